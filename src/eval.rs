@@ -1,0 +1,1 @@
+//! Error metrics against ground truth.

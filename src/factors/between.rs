@@ -1,0 +1,81 @@
+//! Relative pose between two poses: odometry or a loop closure (g2o `EDGE_SE2`, TORO `EDGE2`).
+//!
+//! Measurement `Z = (zx, zy, zθ)`, the pose of `Xⱼ` seen from `Xᵢ`. Residual, as g2o defines it:
+//!
+//! ```text
+//! e = t2v(Z⁻¹ · (Xᵢ⁻¹ · Xⱼ))
+//! e_t = R_zᵀ (Rᵢᵀ (tⱼ − tᵢ) − t_z),     e_θ = norm(θⱼ − θᵢ − θ_z)
+//! ```
+//!
+//! Jacobians with `Rᵢᵀ = [[c, s], [−s, c]]`, `dRᵢᵀ/dθ = [[−s, c], [−c, −s]]`, `d = tⱼ − tᵢ`:
+//!
+//! ```text
+//! ∂e_t/∂tᵢ = −R_zᵀRᵢᵀ    ∂e_t/∂θᵢ = R_zᵀ dRᵢᵀ/dθ d    ∂e_t/∂tⱼ = R_zᵀRᵢᵀ    ∂e_t/∂θⱼ = 0
+//! ∂e_θ/∂θᵢ = −1          ∂e_θ/∂θⱼ = 1
+//! ```
+
+use super::{Information, Linearized, Var};
+use crate::geometry::{Pose2, normalize_angle};
+use crate::graph::Values;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct BetweenFactor {
+    pub i: usize,
+    pub j: usize,
+    pub measurement: Pose2,
+    pub information: Information,
+}
+
+impl BetweenFactor {
+    pub fn residual(&self, v: &Values) -> [f64; 3] {
+        let z = &self.measurement;
+        let d = v.poses[self.i].between(&v.poses[self.j]);
+        let (sz, cz) = z.theta.sin_cos();
+        let (dx, dy) = (d.x - z.x, d.y - z.y);
+        [cz * dx + sz * dy, -sz * dx + cz * dy, normalize_angle(d.theta - z.theta)]
+    }
+
+    pub fn linearize(&self, v: &Values) -> Linearized {
+        let xi = &v.poses[self.i];
+        let xj = &v.poses[self.j];
+        let (si, ci) = xi.theta.sin_cos();
+        let (sz, cz) = self.measurement.theta.sin_cos();
+        let (dx, dy) = (xj.x - xi.x, xj.y - xi.y);
+        // A = R_zᵀ Rᵢᵀ = Rᵀ(θᵢ + θ_z)
+        let (sa, ca) = (si * cz + ci * sz, ci * cz - si * sz);
+        // R_zᵀ dRᵢᵀ/dθ d = dA/dθᵢ d
+        let dtx = -sa * dx + ca * dy;
+        let dty = -ca * dx - sa * dy;
+        let ji = [[-ca, -sa, dtx], [sa, -ca, dty], [0.0, 0.0, -1.0]];
+        let jj = [[ca, sa, 0.0], [-sa, ca, 0.0], [0.0, 0.0, 1.0]];
+        Linearized::binary(3, self.residual(v), [Var::Pose(self.i), Var::Pose(self.j)], [ji, jj])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::{Factor, check_jacobians};
+
+    #[test]
+    fn jacobians_match_central_differences() {
+        let info = Information::from_upper3([1.0, 0.0, 0.0, 1.0, 0.0, 1.0]).unwrap();
+        let values = Values {
+            poses: vec![Pose2::new(1.0, 2.0, 0.4), Pose2::new(3.0, -1.0, 2.5)],
+            landmarks: vec![],
+        };
+        let f = Factor::Between(BetweenFactor {
+            i: 0,
+            j: 1,
+            measurement: Pose2::new(0.5, -0.3, 1.9),
+            information: info,
+        });
+        check_jacobians(&f, &values);
+        let e = f.residual(&values);
+        // Measured exactly: residual zero.
+        let exact = values.poses[0].between(&values.poses[1]);
+        let f0 = BetweenFactor { i: 0, j: 1, measurement: exact, information: info };
+        assert!(f0.residual(&values).iter().all(|r| r.abs() < 1e-12));
+        assert!(e.iter().any(|r| r.abs() > 0.1));
+    }
+}

@@ -1,0 +1,277 @@
+//! Noise models: information matrices (inverse covariances) and robust kernels.
+//!
+//! A factor with residual `e` and information `Ω` contributes `s = eᵀ Ω e` to χ² (g2o's convention). A robust
+//! kernel replaces `s` by `ρ(s)`; iteratively reweighted least squares linearizes it by scaling `Ω` with the
+//! weight `ρ'(s)` (g2o's first-order robustification), so the solvers never see the kernel.
+
+use std::fmt;
+
+/// Why an information or covariance matrix was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NoiseError {
+    #[error("information matrix has a non-finite entry")]
+    NotFinite,
+    #[error("information matrix is not symmetric positive definite (leading minor {0} is not positive)")]
+    NotPositiveDefinite(usize),
+    #[error("standard deviation must be positive and finite, got {0}")]
+    BadSigma(f64),
+}
+
+/// A symmetric positive-definite information matrix of dimension 1, 2 or 3, stored densely in the top-left
+/// corner of a 3×3 array.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Information {
+    pub dim: usize,
+    pub m: [[f64; 3]; 3],
+}
+
+impl Information {
+    /// From a full symmetric matrix (only the upper triangle is read). Checked for finiteness and definiteness.
+    pub fn new(dim: usize, m: [[f64; 3]; 3]) -> Result<Self, NoiseError> {
+        assert!((1..=3).contains(&dim), "information dimension must be 1..=3");
+        let mut s = [[0.0; 3]; 3];
+        for r in 0..dim {
+            for c in r..dim {
+                if !m[r][c].is_finite() {
+                    return Err(NoiseError::NotFinite);
+                }
+                s[r][c] = m[r][c];
+                s[c][r] = m[r][c];
+            }
+        }
+        let info = Self { dim, m: s };
+        info.check_positive_definite()?;
+        Ok(info)
+    }
+    /// 3×3 from g2o's upper-triangle order `I11 I12 I13 I22 I23 I33`.
+    pub fn from_upper3(v: [f64; 6]) -> Result<Self, NoiseError> {
+        Self::new(3, [[v[0], v[1], v[2]], [v[1], v[3], v[4]], [v[2], v[4], v[5]]])
+    }
+    /// 2×2 from `I11 I12 I22`.
+    pub fn from_upper2(v: [f64; 3]) -> Result<Self, NoiseError> {
+        Self::new(2, [[v[0], v[1], 0.0], [v[1], v[2], 0.0], [0.0; 3]])
+    }
+    /// 1×1 information `1/σ²`.
+    pub fn scalar(sigma: f64) -> Result<Self, NoiseError> {
+        Self::from_sigmas(&[sigma])
+    }
+    /// Diagonal information from standard deviations.
+    pub fn from_sigmas(sigmas: &[f64]) -> Result<Self, NoiseError> {
+        let mut m = [[0.0; 3]; 3];
+        for (i, &s) in sigmas.iter().enumerate() {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(NoiseError::BadSigma(s));
+            }
+            m[i][i] = 1.0 / (s * s);
+        }
+        Self::new(sigmas.len(), m)
+    }
+    /// The inverse of a symmetric positive-definite covariance matrix.
+    pub fn from_covariance(dim: usize, cov: [[f64; 3]; 3]) -> Result<Self, NoiseError> {
+        let c = Self::new(dim, cov)?; // validates
+        Self::new(dim, c.inverse())
+    }
+    /// Upper-triangle entries in g2o's order (row by row).
+    pub fn upper(&self) -> Vec<f64> {
+        let mut v = Vec::with_capacity(6);
+        for r in 0..self.dim {
+            for c in r..self.dim {
+                v.push(self.m[r][c]);
+            }
+        }
+        v
+    }
+    /// `eᵀ Ω e`.
+    #[inline]
+    pub fn mahalanobis2(&self, e: &[f64; 3]) -> f64 {
+        let mut s = 0.0;
+        for r in 0..self.dim {
+            let mut t = 0.0;
+            for c in 0..self.dim {
+                t += self.m[r][c] * e[c];
+            }
+            s += e[r] * t;
+        }
+        s
+    }
+    fn cholesky(&self) -> Result<[[f64; 3]; 3], NoiseError> {
+        let n = self.dim;
+        let mut l = [[0.0; 3]; 3];
+        for j in 0..n {
+            let mut d = self.m[j][j];
+            for k in 0..j {
+                d -= l[j][k] * l[j][k];
+            }
+            if d.is_nan() || d <= 0.0 {
+                return Err(NoiseError::NotPositiveDefinite(j + 1));
+            }
+            l[j][j] = d.sqrt();
+            for i in j + 1..n {
+                let mut s = self.m[i][j];
+                for k in 0..j {
+                    s -= l[i][k] * l[j][k];
+                }
+                l[i][j] = s / l[j][j];
+            }
+        }
+        Ok(l)
+    }
+    fn check_positive_definite(&self) -> Result<(), NoiseError> {
+        self.cholesky().map(|_| ())
+    }
+    /// The inverse (a covariance), by Gauss-Jordan on the small block.
+    pub fn inverse(&self) -> [[f64; 3]; 3] {
+        invert_small(self.dim, &self.m)
+    }
+}
+
+/// Invert a small (n ≤ 3) non-singular matrix. Returns non-finite entries if it is singular.
+pub fn invert_small(n: usize, m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut out = [[0.0; 3]; 3];
+    match n {
+        1 => out[0][0] = 1.0 / m[0][0],
+        2 => {
+            let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+            out[0][0] = m[1][1] / det;
+            out[0][1] = -m[0][1] / det;
+            out[1][0] = -m[1][0] / det;
+            out[1][1] = m[0][0] / det;
+        }
+        _ => {
+            let a = m;
+            let c00 = a[1][1] * a[2][2] - a[1][2] * a[2][1];
+            let c01 = a[1][2] * a[2][0] - a[1][0] * a[2][2];
+            let c02 = a[1][0] * a[2][1] - a[1][1] * a[2][0];
+            let det = a[0][0] * c00 + a[0][1] * c01 + a[0][2] * c02;
+            out[0][0] = c00 / det;
+            out[1][0] = c01 / det;
+            out[2][0] = c02 / det;
+            out[0][1] = (a[0][2] * a[2][1] - a[0][1] * a[2][2]) / det;
+            out[1][1] = (a[0][0] * a[2][2] - a[0][2] * a[2][0]) / det;
+            out[2][1] = (a[0][1] * a[2][0] - a[0][0] * a[2][1]) / det;
+            out[0][2] = (a[0][1] * a[1][2] - a[0][2] * a[1][1]) / det;
+            out[1][2] = (a[0][2] * a[1][0] - a[0][0] * a[1][2]) / det;
+            out[2][2] = (a[0][0] * a[1][1] - a[0][1] * a[1][0]) / det;
+        }
+    }
+    out
+}
+
+/// A robust kernel `ρ(s)` applied to the squared Mahalanobis error `s = eᵀΩe`, with g2o's parameterisation
+/// (the parameter is a threshold on the *unsquared* error √s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RobustKernel {
+    /// Plain least squares: `ρ(s) = s`.
+    None,
+    /// `ρ(s) = s` for `s ≤ δ²`, else `2δ√s − δ²`.
+    Huber(f64),
+    /// `ρ(s) = c² ln(1 + s/c²)`.
+    Cauchy(f64),
+    /// `ρ(s) = c²/3 (1 − (1 − s/c²)³)` for `s ≤ c²`, else `c²/3`: outliers get zero weight.
+    Tukey(f64),
+}
+
+impl RobustKernel {
+    /// `(ρ(s), ρ'(s))`.
+    #[inline]
+    pub fn rho(&self, s: f64) -> (f64, f64) {
+        match *self {
+            RobustKernel::None => (s, 1.0),
+            RobustKernel::Huber(d) => {
+                let d2 = d * d;
+                if s <= d2 {
+                    (s, 1.0)
+                } else {
+                    let r = s.sqrt();
+                    (2.0 * d * r - d2, d / r)
+                }
+            }
+            RobustKernel::Cauchy(c) => {
+                let c2 = c * c;
+                let a = 1.0 + s / c2;
+                (c2 * a.ln(), 1.0 / a)
+            }
+            RobustKernel::Tukey(c) => {
+                let c2 = c * c;
+                if s <= c2 {
+                    let a = 1.0 - s / c2;
+                    (c2 / 3.0 * (1.0 - a * a * a), a * a)
+                } else {
+                    (c2 / 3.0, 0.0)
+                }
+            }
+        }
+    }
+    /// Parse `huber:1.345`, `cauchy:1`, `tukey:4.685`, `none`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let mut it = s.splitn(2, ':');
+        let name = it.next().unwrap_or("").trim().to_ascii_lowercase();
+        let param = it.next();
+        let value = |default: f64| -> Result<f64, String> {
+            match param {
+                None => Ok(default),
+                Some(p) => match p.trim().parse::<f64>() {
+                    Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+                    _ => Err(format!("kernel parameter must be a positive number, got '{p}'")),
+                },
+            }
+        };
+        match name.as_str() {
+            "none" | "l2" => Ok(RobustKernel::None),
+            "huber" => Ok(RobustKernel::Huber(value(1.345)?)),
+            "cauchy" => Ok(RobustKernel::Cauchy(value(1.0)?)),
+            "tukey" => Ok(RobustKernel::Tukey(value(4.685)?)),
+            _ => Err(format!("unknown robust kernel '{name}' (expected none, huber, cauchy or tukey)")),
+        }
+    }
+}
+
+impl fmt::Display for RobustKernel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RobustKernel::None => write!(f, "none"),
+            RobustKernel::Huber(d) => write!(f, "huber:{d}"),
+            RobustKernel::Cauchy(c) => write!(f, "cauchy:{c}"),
+            RobustKernel::Tukey(c) => write!(f, "tukey:{c}"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_indefinite_and_nan() {
+        assert!(Information::from_upper3([1.0, 0.0, 0.0, 1.0, 0.0, -1.0]).is_err());
+        assert!(Information::from_upper3([1.0, 2.0, 0.0, 1.0, 0.0, 1.0]).is_err());
+        assert!(Information::from_upper2([f64::NAN, 0.0, 1.0]).is_err());
+        assert!(Information::from_upper3([2.0, 0.1, 0.0, 3.0, 0.2, 4.0]).is_ok());
+    }
+
+    #[test]
+    fn covariance_inverse_roundtrip() {
+        let c = [[2.0, 0.3, 0.1], [0.3, 1.0, 0.2], [0.1, 0.2, 0.5]];
+        let i = Information::from_covariance(3, c).unwrap();
+        for r in 0..3 {
+            for k in 0..3 {
+                let p: f64 = (0..3).map(|j| c[r][j] * i.m[j][k]).sum();
+                assert!((p - if r == k { 1.0 } else { 0.0 }).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn kernel_derivatives_match_finite_differences() {
+        for k in [RobustKernel::Huber(1.3), RobustKernel::Cauchy(0.7), RobustKernel::Tukey(2.0)] {
+            for s in [0.1, 1.0, 3.0, 10.0] {
+                let h = 1e-6;
+                let d = (k.rho(s + h).0 - k.rho(s - h).0) / (2.0 * h);
+                assert!((d - k.rho(s).1).abs() < 1e-6, "{k} at {s}: {d} vs {}", k.rho(s).1);
+            }
+        }
+        assert_eq!(RobustKernel::parse("huber:2").unwrap(), RobustKernel::Huber(2.0));
+        assert!(RobustKernel::parse("bogus:1").is_err());
+        assert!(RobustKernel::parse("huber:-1").is_err());
+    }
+}

@@ -1,0 +1,84 @@
+//! The lab's motion model from controls `u = (Δs, Δθ)` (Thrun, *Probabilistic Robotics*, ch. 11).
+//!
+//! The robot drives `Δs` along its heading, then turns by `Δθ`:
+//!
+//! ```text
+//! g(u, x) = (x + Δs cos θ,  y + Δs sin θ,  θ + Δθ)
+//! G = ∂g/∂x = [[1, 0, −Δs sin θ], [0, 1, Δs cos θ], [0, 0, 1]]
+//! ```
+//!
+//! with motion noise covariance `R` (3×3, world frame), information `R⁻¹`. The factor between consecutive
+//! poses is `e = xⱼ − g(u, xᵢ)` (heading normalised), with `∂e/∂xᵢ = −G` and `∂e/∂xⱼ = I`: exactly the
+//! `[−G I]ᵀ R⁻¹ [−G I]` block that Thrun's `GraphSLAM_linearize` adds to Ω.
+
+use super::{Information, Linearized, Var};
+use crate::geometry::{Pose2, normalize_angle};
+use crate::graph::Values;
+use serde::{Deserialize, Serialize};
+
+/// A control: distance driven along the heading, then heading change.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Control {
+    pub ds: f64,
+    pub dtheta: f64,
+}
+
+impl Control {
+    /// The motion model `g(u, x)`.
+    pub fn apply(&self, x: &Pose2) -> Pose2 {
+        let (s, c) = x.theta.sin_cos();
+        Pose2::new(x.x + self.ds * c, x.y + self.ds * s, x.theta + self.dtheta)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct OdometryFactor {
+    pub i: usize,
+    pub j: usize,
+    pub control: Control,
+    pub information: Information,
+}
+
+impl OdometryFactor {
+    pub fn residual(&self, v: &Values) -> [f64; 3] {
+        let g = self.control.apply(&v.poses[self.i]);
+        let xj = &v.poses[self.j];
+        [xj.x - g.x, xj.y - g.y, normalize_angle(xj.theta - g.theta)]
+    }
+
+    pub fn linearize(&self, v: &Values) -> Linearized {
+        let (s, c) = v.poses[self.i].theta.sin_cos();
+        let ds = self.control.ds;
+        let ji = [[-1.0, 0.0, ds * s], [0.0, -1.0, -ds * c], [0.0, 0.0, -1.0]];
+        let jj = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        Linearized::binary(3, self.residual(v), [Var::Pose(self.i), Var::Pose(self.j)], [ji, jj])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::{Factor, check_jacobians};
+
+    #[test]
+    fn jacobians_match_central_differences() {
+        let values = Values {
+            poses: vec![Pose2::new(1.0, 2.0, 0.9), Pose2::new(1.5, 3.1, 1.4)],
+            landmarks: vec![],
+        };
+        let f = Factor::Odometry(OdometryFactor {
+            i: 0,
+            j: 1,
+            control: Control { ds: 1.2, dtheta: 0.4 },
+            information: Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap(),
+        });
+        check_jacobians(&f, &values);
+    }
+
+    #[test]
+    fn motion_model_drives_along_heading() {
+        let x = Control { ds: 2.0, dtheta: 0.5 }.apply(&Pose2::new(1.0, 1.0, std::f64::consts::FRAC_PI_2));
+        assert!((x.x - 1.0).abs() < 1e-12 && (x.y - 3.0).abs() < 1e-12);
+        assert!((x.theta - (std::f64::consts::FRAC_PI_2 + 0.5)).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,64 @@
+//! A landmark's position measured in the robot frame (g2o `EDGE_SE2_XY`; Victoria Park's `LANDMARK`).
+//!
+//! Measurement `z = (zx, zy)`: the landmark `l` in the frame of pose `X = (t, θ)`. Residual (g2o's):
+//!
+//! ```text
+//! e = Rᵀ (l − t) − z
+//! ∂e/∂t = −Rᵀ    ∂e/∂θ = dRᵀ/dθ (l − t)    ∂e/∂l = Rᵀ
+//! ```
+
+use super::{Information, Linearized, Var};
+use crate::geometry::Point2;
+use crate::graph::Values;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointFactor {
+    pub pose: usize,
+    pub landmark: usize,
+    pub measurement: Point2,
+    pub information: Information,
+}
+
+impl PointFactor {
+    pub fn residual(&self, v: &Values) -> [f64; 3] {
+        let p = v.poses[self.pose].inverse_transform_point(&v.landmarks[self.landmark]);
+        [p.x - self.measurement.x, p.y - self.measurement.y, 0.0]
+    }
+
+    pub fn linearize(&self, v: &Values) -> Linearized {
+        let x = &v.poses[self.pose];
+        let l = &v.landmarks[self.landmark];
+        let (s, c) = x.theta.sin_cos();
+        let (dx, dy) = (l.x - x.x, l.y - x.y);
+        let jp = [[-c, -s, -s * dx + c * dy], [s, -c, -c * dx - s * dy], [0.0; 3]];
+        let jl = [[c, s, 0.0], [-s, c, 0.0], [0.0; 3]];
+        Linearized::binary(
+            2,
+            self.residual(v),
+            [Var::Pose(self.pose), Var::Landmark(self.landmark)],
+            [jp, jl],
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::{Factor, check_jacobians};
+    use crate::geometry::Pose2;
+
+    #[test]
+    fn jacobians_match_central_differences() {
+        let values = Values {
+            poses: vec![Pose2::new(1.0, 2.0, -2.4)],
+            landmarks: vec![Point2::new(4.0, -1.5)],
+        };
+        let f = Factor::Point(PointFactor {
+            pose: 0,
+            landmark: 0,
+            measurement: Point2::new(1.0, 0.5),
+            information: Information::from_upper2([3.0, 0.2, 1.0]).unwrap(),
+        });
+        check_jacobians(&f, &values);
+    }
+}

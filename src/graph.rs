@@ -1,0 +1,177 @@
+//! The problem: variables, factors, the initial estimate and, when known, the ground truth.
+//!
+//! Variables live in dense arrays addressed by small indices (`Values::poses[i]`, `Values::landmarks[j]`); the
+//! ids a file uses are kept beside them (`pose_ids`, `landmark_ids`) and mapped to indices once, at load.
+
+use crate::factors::{Factor, FactorKind, Information, Var};
+use crate::geometry::{Point2, Pose2};
+
+/// An estimate of every variable.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Values {
+    pub poses: Vec<Pose2>,
+    pub landmarks: Vec<Point2>,
+}
+
+impl Values {
+    /// `x ← x ⊕ d` for one variable (additive on each coordinate, heading re-normalised).
+    pub fn apply(&mut self, var: Var, d: &[f64]) {
+        match var {
+            Var::Pose(i) => self.poses[i] = self.poses[i].oplus(d),
+            Var::Landmark(j) => {
+                self.landmarks[j].x += d[0];
+                self.landmarks[j].y += d[1];
+            }
+        }
+    }
+    /// Largest absolute change of any coordinate between two estimates of the same problem (heading
+    /// differences normalised): the lab's convergence measure.
+    pub fn max_change(&self, other: &Values) -> f64 {
+        let mut m: f64 = 0.0;
+        for (a, b) in self.poses.iter().zip(&other.poses) {
+            m = m
+                .max((a.x - b.x).abs())
+                .max((a.y - b.y).abs())
+                .max(crate::geometry::normalize_angle(a.theta - b.theta).abs());
+        }
+        for (a, b) in self.landmarks.iter().zip(&other.landmarks) {
+            m = m.max((a.x - b.x).abs()).max((a.y - b.y).abs());
+        }
+        m
+    }
+}
+
+/// Ground truth, where a data set has it (simulated worlds, Vicon, RTK GPS). `None` marks an unknown entry.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GroundTruth {
+    pub poses: Vec<Option<Pose2>>,
+    pub landmarks: Vec<Option<Point2>>,
+}
+
+impl GroundTruth {
+    pub fn has_poses(&self) -> bool {
+        self.poses.iter().any(Option::is_some)
+    }
+    pub fn has_landmarks(&self) -> bool {
+        self.landmarks.iter().any(Option::is_some)
+    }
+}
+
+/// Noise parameters of a lab world (standard deviations), kept so a user can see and override them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabNoise {
+    /// Motion noise σx, σy, σθ of `R`.
+    pub motion: [f64; 3],
+    /// Measurement noise σ_range, σ_bearing of `Q`.
+    pub measurement: [f64; 2],
+}
+
+/// A factor graph with its initial estimate.
+#[derive(Debug, Clone, Default)]
+pub struct Problem {
+    /// A short name for reports (the file stem or world name).
+    pub name: String,
+    pub initial: Values,
+    /// The id each pose had in its file.
+    pub pose_ids: Vec<i64>,
+    /// The id each landmark had in its file.
+    pub landmark_ids: Vec<i64>,
+    /// Poses held fixed (the gauge). When none is fixed and no prior anchors the graph, the solver holds the
+    /// first pose.
+    pub fixed: Vec<bool>,
+    pub factors: Vec<Factor>,
+    pub truth: Option<GroundTruth>,
+    /// The noise the world was simulated with, when it is a lab world.
+    pub lab_noise: Option<LabNoise>,
+}
+
+/// A problem that refers to a variable it does not have.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProblemError {
+    #[error("factor {factor} refers to {var:?}, which the problem does not have")]
+    MissingVariable { factor: usize, var: Var },
+    #[error("initial estimate of {0} is not finite")]
+    NotFinite(String),
+}
+
+impl Problem {
+    pub fn num_poses(&self) -> usize {
+        self.initial.poses.len()
+    }
+    pub fn num_landmarks(&self) -> usize {
+        self.initial.landmarks.len()
+    }
+    /// A readable name for a variable: `pose 17 (file id 1017)`.
+    pub fn describe(&self, var: Var) -> String {
+        match var {
+            Var::Pose(i) => match self.pose_ids.get(i) {
+                Some(id) => format!("pose {i} (id {id})"),
+                None => format!("pose {i}"),
+            },
+            Var::Landmark(j) => match self.landmark_ids.get(j) {
+                Some(id) => format!("landmark {j} (id {id})"),
+                None => format!("landmark {j}"),
+            },
+        }
+    }
+    /// Checks that every factor refers to existing variables and the estimate is finite.
+    pub fn validate(&self) -> Result<(), ProblemError> {
+        for (k, f) in self.factors.iter().enumerate() {
+            for var in f.vars() {
+                let ok = match var {
+                    Var::Pose(i) => i < self.num_poses(),
+                    Var::Landmark(j) => j < self.num_landmarks(),
+                };
+                if !ok {
+                    return Err(ProblemError::MissingVariable { factor: k, var });
+                }
+            }
+        }
+        for (i, p) in self.initial.poses.iter().enumerate() {
+            if !p.is_finite() {
+                return Err(ProblemError::NotFinite(self.describe(Var::Pose(i))));
+            }
+        }
+        for (j, l) in self.initial.landmarks.iter().enumerate() {
+            if !l.is_finite() {
+                return Err(ProblemError::NotFinite(self.describe(Var::Landmark(j))));
+            }
+        }
+        Ok(())
+    }
+    /// Number of factors of each kind, in [`FactorKind::ALL`] order.
+    pub fn factor_counts(&self) -> Vec<(FactorKind, usize)> {
+        FactorKind::ALL
+            .iter()
+            .map(|k| (*k, self.factors.iter().filter(|f| f.kind() == *k).count()))
+            .filter(|(_, n)| *n > 0)
+            .collect()
+    }
+    /// Replace the information of every factor of `kind`.
+    pub fn set_information(&mut self, kind: FactorKind, info: Information) {
+        for f in &mut self.factors {
+            if f.kind() == kind {
+                *f.information_mut() = info;
+            }
+        }
+    }
+    /// Poses the solver holds fixed: those marked fixed, or else the first pose when nothing else anchors the
+    /// gauge (no pose prior and no landmark prior).
+    pub fn gauge(&self) -> Vec<bool> {
+        let mut fixed = self.fixed.clone();
+        fixed.resize(self.num_poses(), false);
+        let anchored = fixed.iter().any(|&f| f)
+            || self
+                .factors
+                .iter()
+                .any(|f| matches!(f.kind(), FactorKind::PosePrior | FactorKind::LandmarkPrior));
+        if !anchored && !fixed.is_empty() {
+            fixed[0] = true;
+        }
+        fixed
+    }
+    /// χ² of an estimate, without robust kernels.
+    pub fn chi2(&self, values: &Values) -> f64 {
+        self.factors.iter().map(|f| f.chi2(values)).sum()
+    }
+}

@@ -1,0 +1,39 @@
+//! # graphslam
+//!
+//! 2D GraphSLAM: estimate a robot's whole path and its landmark map at once, as one sparse nonlinear
+//! least-squares problem over a factor graph.
+//!
+//! Each measurement is a *factor* ([`factors`]): odometry or controls between consecutive poses, a
+//! landmark sighted from a pose, a loop closure, a prior. Linearizing every factor at the current estimate
+//! gives the information form `(Ω, ξ)` of Thrun's *Probabilistic Robotics* (ch. 11): `Ω = Σ JᵀΩᵢJ` and the
+//! gradient `b = Σ JᵀΩᵢe` (we keep `ξ` relative to the estimate, `ξ = −b`). Solving `Ω δ = ξ` and applying
+//! `δ` is one Gauss-Newton step; GraphSLAM proper first *reduces* the landmarks away (a Schur complement of
+//! their 2×2 blocks), *solves* the pose system and *recovers* the landmarks ([`solve::graphslam`]).
+//!
+//! Data flows one way:
+//!
+//! ```text
+//! file / simulator ──► Problem ──► Solver ──► Solution + Trace ──► evaluation ──► files, figures, JSON
+//!   (io, sim)          (graph)     (solve)                          (eval)         (io, plot, cli)
+//! ```
+//!
+//! - [`geometry`]: `Pose2`, `Point2`, compose / inverse / between.
+//! - [`factors`]: measurement models, one per file, with their math and Jacobian tests.
+//! - [`graph`]: the [`graph::Problem`] (variables, factors, initial estimate, ground truth).
+//! - [`solve`]: the linear system and the optimizers (Gauss-Newton, Levenberg-Marquardt, GraphSLAM).
+//! - [`io`]: readers and writers (g2o, TORO, the lab's format).
+//! - [`sim`]: the lab's simulated worlds.
+//! - [`eval`]: error metrics against ground truth.
+//! - [`plot`]: figures.
+
+pub mod eval;
+pub mod factors;
+pub mod geometry;
+pub mod graph;
+pub mod io;
+pub mod plot;
+pub mod sim;
+pub mod solve;
+
+pub use geometry::{Point2, Pose2};
+pub use graph::{Problem, Values};

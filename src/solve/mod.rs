@@ -1,0 +1,233 @@
+//! Optimizers over one linear system.
+//!
+//! Every iteration *linearizes* all factors at the current estimate into the information form — `Ω` (the
+//! Gauss-Newton approximation of the Hessian, block-sparse) and `ξ = −b` (the negative gradient) — and takes a
+//! step `δ` from it. The optimizers differ only in the step:
+//!
+//! - Gauss-Newton: `Ω δ = ξ`.
+//! - Levenberg-Marquardt: `(Ω + λI) δ = ξ`, with step rejection and g2o's damping schedule.
+//! - GraphSLAM (Thrun): the Gauss-Newton step computed by *reducing* the landmarks away, *solving* the pose
+//!   system and *recovering* the landmarks ([`graphslam`]).
+//!
+//! The sparsity pattern is fixed for a problem, so the fill-reducing ordering and symbolic Cholesky are
+//! computed once ([`linear_system`]) and only the numbers are refilled each iteration.
+
+pub mod gauss_newton;
+pub mod graphslam;
+pub mod init;
+pub mod levenberg_marquardt;
+pub mod linear_system;
+
+use crate::factors::{FactorKind, RobustKernel};
+use crate::graph::{Problem, Values};
+use serde::Serialize;
+use std::fmt;
+
+/// Which step the optimizer takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algorithm {
+    GaussNewton,
+    LevenbergMarquardt,
+    /// Thrun's GraphSLAM: linearize, reduce, solve, recover.
+    Graphslam,
+}
+
+impl Algorithm {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Algorithm::GaussNewton => "gauss-newton",
+            Algorithm::LevenbergMarquardt => "levenberg-marquardt",
+            Algorithm::Graphslam => "graphslam",
+        }
+    }
+}
+
+/// Robust kernels chosen per factor kind; a `None` kind applies to every kind not named otherwise.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RobustConfig {
+    pub rules: Vec<(Option<FactorKind>, RobustKernel)>,
+}
+
+impl RobustConfig {
+    /// The kernel for a kind: its own rule if any, else the `all` rule, else none.
+    pub fn kernel(&self, kind: FactorKind) -> RobustKernel {
+        let own = self.rules.iter().rev().find(|(k, _)| *k == Some(kind));
+        let all = self.rules.iter().rev().find(|(k, _)| k.is_none());
+        own.or(all).map(|(_, r)| *r).unwrap_or(RobustKernel::None)
+    }
+    /// Parse `KIND:KERNEL[:PARAM]`, e.g. `all:huber:1.345` or `point:cauchy:1`.
+    pub fn parse_rule(s: &str) -> Result<(Option<FactorKind>, RobustKernel), String> {
+        let (kind, kernel) = s
+            .split_once(':')
+            .ok_or_else(|| format!("expected KIND:KERNEL[:PARAM], got '{s}'"))?;
+        let kind = if kind == "all" {
+            None
+        } else {
+            Some(FactorKind::parse(kind).ok_or_else(|| {
+                let names: Vec<_> = FactorKind::ALL.iter().map(|k| k.name()).collect();
+                format!("unknown factor kind '{kind}' (expected all, {})", names.join(", "))
+            })?)
+        };
+        Ok((kind, RobustKernel::parse(kernel)?))
+    }
+}
+
+/// Solver settings. `Default` gives g2o-like behaviour for files (LM, 100 iterations).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Options {
+    pub algorithm: Algorithm,
+    pub max_iterations: usize,
+    /// Stop when χ² decreases by less than this fraction in an (accepted) iteration.
+    pub relative_decrease: f64,
+    /// Stop when the step's largest coordinate is below this.
+    pub step_tolerance: f64,
+    /// The lab's test: stop when the largest change of the state is below this (`None`: not used).
+    pub state_tolerance: Option<f64>,
+    pub robust: RobustConfig,
+    /// Keep every iterate in the trace (for per-iteration error against ground truth).
+    pub record_estimates: bool,
+    /// Levenberg-Marquardt: initial λ = `lm_tau` × largest diagonal entry of Ω (g2o's τ = 1e-5).
+    pub lm_tau: f64,
+    /// Levenberg-Marquardt: rejected steps tried per iteration before giving up (g2o: 10).
+    pub lm_max_trials: usize,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            algorithm: Algorithm::LevenbergMarquardt,
+            max_iterations: 100,
+            relative_decrease: 1e-9,
+            step_tolerance: 1e-10,
+            state_tolerance: None,
+            robust: RobustConfig::default(),
+            record_estimates: false,
+            lm_tau: 1e-5,
+            lm_max_trials: 10,
+        }
+    }
+}
+
+/// One row of the per-iteration trace. Iteration 0 is the initial estimate.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Iteration {
+    pub iteration: usize,
+    /// χ² after the iteration (with robust kernels applied, ρ summed, as g2o reports it).
+    pub chi2: f64,
+    /// Largest coordinate of the accepted step (0 for iteration 0).
+    pub step_max: f64,
+    /// Euclidean norm of the accepted step.
+    pub step_norm: f64,
+    /// Levenberg-Marquardt damping used for the accepted step.
+    pub lambda: Option<f64>,
+    /// Steps rejected before this one was accepted.
+    pub rejected: usize,
+    /// Seconds since the optimizer started.
+    pub seconds: f64,
+}
+
+/// Everything the optimizer did, iteration by iteration.
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    pub iterations: Vec<Iteration>,
+    /// Estimate after each iteration (index 0: initial), when [`Options::record_estimates`] is set.
+    pub estimates: Vec<Values>,
+}
+
+/// Why the optimizer stopped.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StopReason {
+    /// χ² decreased by less than `relative_decrease`.
+    RelativeDecrease,
+    /// The step was below `step_tolerance`.
+    StepSize,
+    /// The state changed by less than `state_tolerance` (the lab's test).
+    StateChange,
+    /// The iteration limit was reached before any test was met.
+    MaxIterations,
+    /// Levenberg-Marquardt found no step that lowers χ² (the estimate is at a minimum to machine precision,
+    /// or the problem is badly conditioned).
+    NoImprovement,
+    /// χ² became non-finite or grew by orders of magnitude.
+    Diverged,
+}
+
+impl StopReason {
+    /// Whether this stop means the estimate converged.
+    pub fn converged(&self) -> bool {
+        matches!(
+            self,
+            StopReason::RelativeDecrease | StopReason::StepSize | StopReason::StateChange | StopReason::NoImprovement
+        )
+    }
+    pub fn describe(&self) -> &'static str {
+        match self {
+            StopReason::RelativeDecrease => "converged: relative decrease of chi2 below tolerance",
+            StopReason::StepSize => "converged: step below tolerance",
+            StopReason::StateChange => "converged: largest state change below tolerance",
+            StopReason::MaxIterations => "not converged: iteration limit reached",
+            StopReason::NoImprovement => "converged: no step lowers chi2 further",
+            StopReason::Diverged => "diverged: chi2 not finite or exploding",
+        }
+    }
+}
+
+impl fmt::Display for StopReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s = serde_json::to_value(self).ok().and_then(|v| v.as_str().map(str::to_owned));
+        write!(f, "{}", s.unwrap_or_default())
+    }
+}
+
+/// The run in numbers (Ceres-style summary).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub algorithm: Algorithm,
+    pub chi2_initial: f64,
+    pub chi2_final: f64,
+    pub iterations: usize,
+    pub converged: bool,
+    pub stop_reason: StopReason,
+    /// Optimizer time, from the first linearization to the last update.
+    pub seconds_optimize: f64,
+    /// Of which: symbolic analysis (ordering, elimination tree), done once.
+    pub seconds_symbolic: f64,
+    pub seconds_linearize: f64,
+    pub seconds_factorize: f64,
+}
+
+/// The solved estimate with its trace and summary.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    pub values: Values,
+    pub trace: Trace,
+    pub summary: Summary,
+}
+
+/// Why a solve could not be carried out.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    #[error("the problem is invalid: {0}")]
+    Problem(#[from] crate::graph::ProblemError),
+    #[error(
+        "the linear system is singular: {variable} is not constrained (coordinate {coordinate}); \
+         add a measurement or prior that fixes it"
+    )]
+    Singular { variable: String, coordinate: usize },
+    #[error("the problem has no free variables")]
+    Empty,
+    #[error("linear algebra failed: {0}")]
+    LinearAlgebra(String),
+}
+
+/// Solve `problem` from its initial estimate.
+pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
+    problem.validate()?;
+    match options.algorithm {
+        Algorithm::GaussNewton => gauss_newton::solve(problem, options),
+        Algorithm::LevenbergMarquardt => levenberg_marquardt::solve(problem, options),
+        Algorithm::Graphslam => graphslam::solve(problem, options),
+    }
+}
