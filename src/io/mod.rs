@@ -1,8 +1,34 @@
-//! Readers and writers, one file per format. Every reader returns a [`ReadError`] naming the file, the line
-//! and the field at fault; nothing is skipped silently.
+//! Readers and writers, one file per format: [`g2o`] (with the lab's `GRAPHSLAM_*` extension tags) and
+//! [`toro`]. docs/FORMAT.md describes every tag field by field.
+//!
+//! Both formats are line-based text: a tag, then whitespace-separated fields. Blank lines and lines whose first
+//! non-blank character is `#` are comments. Every reader returns a [`ReadError`] naming the file, the line and
+//! the field at fault; nothing is skipped silently: a tag we do not model is an error unless
+//! [`ReadOptions::skip_unknown`] is set, and then the skipped lines are counted in the [`ReadReport`] for the
+//! caller to show.
+//!
+//! Variables: poses and landmarks share one id space (an id is declared once, as one kind). Poses get indices
+//! in ascending id order, landmarks likewise, so the same file always gives the same [`Problem`];
+//! `pose_ids`/`landmark_ids` keep the file's ids. When a file declares at least one vertex, every edge must name
+//! declared vertices. When it declares none, the edges imply the vertices (their kinds follow from the edge
+//! types) and the initial estimate comes from [`crate::solve::init::initialize_missing`].
 
+pub mod g2o;
+pub mod toro;
+
+use std::collections::HashMap;
 use std::fmt;
+use std::io::Write;
 use std::path::{Path, PathBuf};
+
+use crate::factors::noise::NoiseError;
+use crate::factors::odometry::Control;
+use crate::factors::{
+    BetweenFactor, Factor, Information, LandmarkPriorFactor, OdometryFactor, PointFactor,
+    PosePriorFactor, RangeBearingFactor,
+};
+use crate::geometry::{Point2, Pose2};
+use crate::graph::{GroundTruth, LabNoise, Problem, Values};
 
 /// What went wrong, and where.
 #[derive(Debug, Clone, PartialEq)]
@@ -16,8 +42,18 @@ pub struct ReadError {
 }
 
 impl ReadError {
-    pub fn new(file: &Path, line: usize, field: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { file: file.to_path_buf(), line, field: field.into(), message: message.into() }
+    pub fn new(
+        file: &Path,
+        line: usize,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Self {
+            file: file.to_path_buf(),
+            line,
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -35,3 +71,912 @@ impl fmt::Display for ReadError {
 }
 
 impl std::error::Error for ReadError {}
+
+/// Which reader to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Format {
+    /// By extension (`.g2o`, `.graph`), else by the first tag in the file.
+    #[default]
+    Auto,
+    G2o,
+    Toro,
+}
+
+impl Format {
+    /// Parse a `--format` value: `auto`, `g2o` or `toro` (case-insensitive).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "auto" => Ok(Format::Auto),
+            "g2o" => Ok(Format::G2o),
+            "toro" | "graph" => Ok(Format::Toro),
+            _ => Err(format!("unknown format '{s}' (expected auto, g2o or toro)")),
+        }
+    }
+    pub fn name(&self) -> &'static str {
+        match self {
+            Format::Auto => "auto",
+            Format::G2o => "g2o",
+            Format::Toro => "toro",
+        }
+    }
+    /// The format an extension names: `.g2o` or `.graph` (case-insensitive).
+    pub fn from_extension(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "g2o" => Some(Format::G2o),
+            "graph" => Some(Format::Toro),
+            _ => None,
+        }
+    }
+}
+
+impl fmt::Display for Format {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Reader options.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReadOptions {
+    /// Skip lines whose tag graphslam does not model (counted in [`ReadReport::skipped`]) instead of failing.
+    pub skip_unknown: bool,
+}
+
+/// Lines of one tag that a reader skipped.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SkippedTag {
+    pub tag: String,
+    pub count: usize,
+    /// The first line with this tag (1-based).
+    pub first_line: usize,
+}
+
+/// What a reader did besides building the problem, for the caller to report.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReadReport {
+    /// The format actually read (never `Auto`).
+    pub format: Format,
+    /// Tags skipped because of [`ReadOptions::skip_unknown`], in order of first appearance.
+    pub skipped: Vec<SkippedTag>,
+    /// TORO `EQUIV` lines read and ignored (g2o ignores them too; see docs/FORMAT.md).
+    pub ignored_equiv: usize,
+    /// The file had no vertex lines: vertices were implied by the edges and initialised from them.
+    pub implied_vertices: bool,
+}
+
+impl ReadReport {
+    /// Total number of skipped lines.
+    pub fn skipped_lines(&self) -> usize {
+        self.skipped.iter().map(|s| s.count).sum()
+    }
+    /// One human-readable warning per thing the user should know about (empty when nothing happened).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        for s in &self.skipped {
+            w.push(format!(
+                "skipped {} line{} with tag '{}' (first on line {}), which graphslam does not read",
+                s.count,
+                if s.count == 1 { "" } else { "s" },
+                s.tag,
+                s.first_line
+            ));
+        }
+        if self.ignored_equiv > 0 {
+            w.push(format!(
+                "ignored {} EQUIV line{} (vertex equivalences; g2o ignores them too)",
+                self.ignored_equiv,
+                if self.ignored_equiv == 1 { "" } else { "s" }
+            ));
+        }
+        if self.implied_vertices {
+            w.push("the file has no vertex lines: vertices were implied by the edges and initialised by composing them".into());
+        }
+        w
+    }
+}
+
+/// Read a problem, choosing the reader by `format` ([`Format::Auto`]: by extension, then by the first tag).
+pub fn read_path(path: &Path, format: Format, opts: &ReadOptions) -> Result<Problem, ReadError> {
+    read_path_with_report(path, format, opts).map(|(p, _)| p)
+}
+
+/// [`read_path`], also returning what was skipped or implied (the CLI prints [`ReadReport::warnings`]).
+pub fn read_path_with_report(
+    path: &Path,
+    format: Format,
+    opts: &ReadOptions,
+) -> Result<(Problem, ReadReport), ReadError> {
+    let text = read_text(path)?;
+    let format = match format {
+        Format::Auto => match Format::from_extension(path) {
+            Some(f) => f,
+            None => detect_from_text(&text, path)?,
+        },
+        f => f,
+    };
+    match format {
+        Format::Toro => toro::parse_str(&text, path, opts),
+        _ => g2o::parse_str(&text, path, opts),
+    }
+}
+
+/// The format of a file by its extension, else by its first tag.
+pub fn detect_format(path: &Path) -> Result<Format, ReadError> {
+    if let Some(f) = Format::from_extension(path) {
+        return Ok(f);
+    }
+    detect_from_text(&read_text(path)?, path)
+}
+
+fn detect_from_text(text: &str, file: &Path) -> Result<Format, ReadError> {
+    for (n, line) in text.lines().enumerate() {
+        let Some(tag) = first_token(line) else {
+            continue;
+        };
+        if g2o::is_known_tag(tag) {
+            return Ok(Format::G2o);
+        }
+        if toro::is_known_tag(tag) {
+            return Ok(Format::Toro);
+        }
+        return Err(ReadError::new(
+            file,
+            n + 1,
+            "tag",
+            format!(
+                "cannot tell the format from the first tag '{tag}' (neither a g2o nor a TORO tag); \
+                 name it with --format g2o or --format toro"
+            ),
+        ));
+    }
+    Err(ReadError::new(
+        file,
+        0,
+        "",
+        "file is empty: no vertices and no edges",
+    ))
+}
+
+/// Write `problem` with `values` as the vertex estimates: TORO for a `.graph` extension, else g2o.
+pub fn write_path(path: &Path, problem: &Problem, values: &Values) -> Result<(), std::io::Error> {
+    let file = std::fs::File::create(path)?;
+    let mut w = std::io::BufWriter::new(file);
+    match Format::from_extension(path) {
+        Some(Format::Toro) => toro::write(&mut w, problem, values)?,
+        _ => g2o::write(&mut w, problem, values)?,
+    }
+    w.flush()
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Shared reading machinery.
+
+/// The whole file as text; a non-UTF-8 byte is an error naming its line.
+pub(crate) fn read_text(path: &Path) -> Result<String, ReadError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| ReadError::new(path, 0, "", format!("cannot read file: {e}")))?;
+    String::from_utf8(bytes).map_err(|e| {
+        let upto = e.utf8_error().valid_up_to();
+        let line = e.as_bytes()[..upto].iter().filter(|&&b| b == b'\n').count() + 1;
+        ReadError::new(path, line, "", "line is not valid UTF-8 text")
+    })
+}
+
+/// The tag of a line, `None` for blank and comment lines.
+pub(crate) fn first_token(line: &str) -> Option<&str> {
+    let t = line.split_whitespace().next()?;
+    if t.starts_with('#') { None } else { Some(t) }
+}
+
+/// One data line: its tag and fields, with the field names its tag defines.
+pub(crate) struct Record<'a> {
+    pub file: &'a Path,
+    pub line: usize,
+    pub tag: &'a str,
+    pub fields: Vec<&'a str>,
+    pub names: &'static [&'static str],
+}
+
+impl<'a> Record<'a> {
+    /// Split a line whose tag has a fixed list of fields; a missing or extra field is an error.
+    pub fn fixed(
+        file: &'a Path,
+        line: usize,
+        text: &'a str,
+        names: &'static [&'static str],
+    ) -> Result<Self, ReadError> {
+        let mut it = text.split_whitespace();
+        let tag = it.next().unwrap_or("");
+        let fields: Vec<&str> = it.collect();
+        let rec = Record {
+            file,
+            line,
+            tag,
+            fields,
+            names,
+        };
+        if rec.fields.len() < names.len() {
+            let missing = names[rec.fields.len()];
+            return Err(rec.err(
+                missing,
+                format!(
+                    "truncated line: field '{missing}' is missing ({tag} has {} fields: {}; found {})",
+                    names.len(),
+                    names.join(" "),
+                    rec.fields.len()
+                ),
+            ));
+        }
+        if rec.fields.len() > names.len() {
+            let k = names.len();
+            return Err(rec.err(
+                format!("field {}", k + 1),
+                format!(
+                    "extra field '{}': {tag} has {} fields ({}), this line has {}",
+                    rec.fields[k],
+                    names.len(),
+                    names.join(" "),
+                    rec.fields.len()
+                ),
+            ));
+        }
+        Ok(rec)
+    }
+
+    pub fn err(&self, field: impl Into<String>, message: impl Into<String>) -> ReadError {
+        ReadError::new(self.file, self.line, field, message)
+    }
+
+    fn name(&self, k: usize) -> String {
+        match self.names.get(k) {
+            Some(n) => (*n).to_string(),
+            None => format!("field {}", k + 1),
+        }
+    }
+
+    /// Field `k` as a finite number.
+    pub fn num(&self, k: usize) -> Result<f64, ReadError> {
+        let s = self.fields[k];
+        match s.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            Ok(_) => Err(self.err(
+                self.name(k),
+                format!("'{s}' is not a finite number (NaN and infinity are refused)"),
+            )),
+            Err(_) => Err(self.err(self.name(k), format!("'{s}' is not a number"))),
+        }
+    }
+
+    /// `N` numbers starting at field `k`.
+    pub fn nums<const N: usize>(&self, k: usize) -> Result<[f64; N], ReadError> {
+        let mut out = [0.0; N];
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.num(k + i)?;
+        }
+        Ok(out)
+    }
+
+    /// Field `k` as an integer vertex id.
+    pub fn id(&self, k: usize) -> Result<i64, ReadError> {
+        let s = self.fields[k];
+        s.parse::<i64>()
+            .map_err(|_| self.err(self.name(k), format!("'{s}' is not an integer vertex id")))
+    }
+
+    /// An endpoint reference: the id in field `k`, remembered with its field name for later errors.
+    pub fn end(&self, k: usize) -> Result<EndRef, ReadError> {
+        Ok(EndRef {
+            id: self.id(k)?,
+            field: self.names.get(k).copied().unwrap_or("id"),
+        })
+    }
+
+    /// Wrap an information-matrix error; `order` says which entries the file gave, in which order.
+    pub fn info(
+        &self,
+        r: Result<Information, NoiseError>,
+        order: &str,
+    ) -> Result<Information, ReadError> {
+        r.map_err(|e| self.err("information", format!("{e} (entries {order})")))
+    }
+}
+
+/// The kind of a vertex.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum VertexKind {
+    Pose,
+    Landmark,
+}
+
+impl VertexKind {
+    fn name(self) -> &'static str {
+        match self {
+            VertexKind::Pose => "pose",
+            VertexKind::Landmark => "landmark",
+        }
+    }
+}
+
+/// A vertex id named by an edge, with the field that named it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct EndRef {
+    pub id: i64,
+    pub field: &'static str,
+}
+
+/// A measurement as read, before ids are mapped to indices.
+#[derive(Debug, Clone)]
+pub(crate) enum Measurement {
+    Between(Pose2),
+    Point(Point2),
+    PosePrior(Pose2),
+    LandmarkPrior(Point2),
+    Odometry(Control),
+    RangeBearing { range: f64, bearing: f64 },
+}
+
+impl Measurement {
+    /// The kinds of the first and (for binary factors) second vertex.
+    fn kinds(&self) -> (VertexKind, Option<VertexKind>) {
+        use VertexKind::*;
+        match self {
+            Measurement::Between(_) | Measurement::Odometry(_) => (Pose, Some(Pose)),
+            Measurement::Point(_) | Measurement::RangeBearing { .. } => (Pose, Some(Landmark)),
+            Measurement::PosePrior(_) => (Pose, None),
+            Measurement::LandmarkPrior(_) => (Landmark, None),
+        }
+    }
+}
+
+struct RawEdge {
+    line: usize,
+    tag: String,
+    a: EndRef,
+    b: Option<EndRef>,
+    m: Measurement,
+    info: Information,
+}
+
+struct Decl {
+    kind: VertexKind,
+    line: usize,
+    tag: String,
+}
+
+/// Collects what a reader parsed and turns it into a [`Problem`], checking ids and kinds.
+pub(crate) struct Builder<'a> {
+    file: &'a Path,
+    /// How error messages name this format's vertex lines, e.g. "VERTEX_SE2 or VERTEX_XY".
+    vertex_tags: &'static str,
+    decls: HashMap<i64, Decl>,
+    poses: Vec<(i64, Pose2)>,
+    landmarks: Vec<(i64, Point2)>,
+    edges: Vec<RawEdge>,
+    fix: Vec<(usize, EndRef)>,
+    truth_poses: Vec<(usize, EndRef, Pose2)>,
+    truth_landmarks: Vec<(usize, EndRef, Point2)>,
+    lab_noise: Option<LabNoise>,
+    lab_noise_line: usize,
+    pub report: ReadReport,
+}
+
+impl<'a> Builder<'a> {
+    pub fn new(file: &'a Path, format: Format, vertex_tags: &'static str) -> Self {
+        Self {
+            file,
+            vertex_tags,
+            decls: HashMap::new(),
+            poses: Vec::new(),
+            landmarks: Vec::new(),
+            edges: Vec::new(),
+            fix: Vec::new(),
+            truth_poses: Vec::new(),
+            truth_landmarks: Vec::new(),
+            lab_noise: None,
+            lab_noise_line: 0,
+            report: ReadReport {
+                format,
+                ..Default::default()
+            },
+        }
+    }
+
+    fn declare(
+        &mut self,
+        rec: &Record,
+        field: &str,
+        id: i64,
+        kind: VertexKind,
+    ) -> Result<(), ReadError> {
+        if let Some(d) = self.decls.get(&id) {
+            let msg = if d.kind == kind {
+                format!(
+                    "duplicate id {id}: already declared as a {} by {} on line {}",
+                    d.kind.name(),
+                    d.tag,
+                    d.line
+                )
+            } else {
+                format!(
+                    "id {id} is already a {} ({} on line {}): poses and landmarks share one id space",
+                    d.kind.name(),
+                    d.tag,
+                    d.line
+                )
+            };
+            return Err(rec.err(field, msg));
+        }
+        self.decls.insert(
+            id,
+            Decl {
+                kind,
+                line: rec.line,
+                tag: rec.tag.to_string(),
+            },
+        );
+        Ok(())
+    }
+
+    pub fn pose_vertex(
+        &mut self,
+        rec: &Record,
+        id_field: usize,
+        pose: Pose2,
+    ) -> Result<(), ReadError> {
+        let id = rec.id(id_field)?;
+        self.declare(rec, rec.names[id_field], id, VertexKind::Pose)?;
+        self.poses.push((id, pose));
+        Ok(())
+    }
+
+    pub fn landmark_vertex(
+        &mut self,
+        rec: &Record,
+        id_field: usize,
+        p: Point2,
+    ) -> Result<(), ReadError> {
+        let id = rec.id(id_field)?;
+        self.declare(rec, rec.names[id_field], id, VertexKind::Landmark)?;
+        self.landmarks.push((id, p));
+        Ok(())
+    }
+
+    pub fn edge(
+        &mut self,
+        rec: &Record,
+        a: EndRef,
+        b: Option<EndRef>,
+        m: Measurement,
+        info: Information,
+    ) -> Result<(), ReadError> {
+        if let Some(b) = b
+            && b.id == a.id
+        {
+            return Err(rec.err(b.field, format!("edge from vertex {} to itself", a.id)));
+        }
+        self.edges.push(RawEdge {
+            line: rec.line,
+            tag: rec.tag.to_string(),
+            a,
+            b,
+            m,
+            info,
+        });
+        Ok(())
+    }
+
+    pub fn fix(&mut self, rec: &Record, e: EndRef) {
+        self.fix.push((rec.line, e));
+    }
+
+    pub fn truth_pose(&mut self, rec: &Record, e: EndRef, p: Pose2) {
+        self.truth_poses.push((rec.line, e, p));
+    }
+
+    pub fn truth_landmark(&mut self, rec: &Record, e: EndRef, p: Point2) {
+        self.truth_landmarks.push((rec.line, e, p));
+    }
+
+    pub fn lab_noise(&mut self, rec: &Record, noise: LabNoise) -> Result<(), ReadError> {
+        if self.lab_noise.is_some() {
+            return Err(rec.err(
+                "tag",
+                format!(
+                    "a second {} line (the first is on line {})",
+                    rec.tag, self.lab_noise_line
+                ),
+            ));
+        }
+        self.lab_noise = Some(noise);
+        self.lab_noise_line = rec.line;
+        Ok(())
+    }
+
+    /// Handle a tag the reader does not model: skip and count it, or fail with `message`.
+    pub fn unknown(
+        &mut self,
+        opts: &ReadOptions,
+        line: usize,
+        tag: &str,
+        message: String,
+    ) -> Result<(), ReadError> {
+        if !opts.skip_unknown {
+            return Err(ReadError::new(self.file, line, "tag", message));
+        }
+        match self.report.skipped.iter_mut().find(|s| s.tag == tag) {
+            Some(s) => s.count += 1,
+            None => self.report.skipped.push(SkippedTag {
+                tag: tag.to_string(),
+                count: 1,
+                first_line: line,
+            }),
+        }
+        Ok(())
+    }
+
+    /// Map ids to indices, check every reference, and build the problem (initialising implied vertices).
+    pub fn finish(mut self) -> Result<(Problem, ReadReport), ReadError> {
+        let file = self.file;
+        if self.decls.is_empty() && self.edges.is_empty() {
+            return Err(ReadError::new(
+                file,
+                0,
+                "",
+                "file is empty: no vertices and no edges",
+            ));
+        }
+        let implied = self.decls.is_empty();
+        if implied {
+            self.imply_vertices()?;
+        }
+        self.poses.sort_by_key(|(id, _)| *id);
+        self.landmarks.sort_by_key(|(id, _)| *id);
+        let pose_index: HashMap<i64, usize> = self
+            .poses
+            .iter()
+            .enumerate()
+            .map(|(i, (id, _))| (*id, i))
+            .collect();
+        let lm_index: HashMap<i64, usize> = self
+            .landmarks
+            .iter()
+            .enumerate()
+            .map(|(i, (id, _))| (*id, i))
+            .collect();
+
+        // Resolve one reference to an index of the wanted kind, or say precisely what is wrong with it.
+        let resolve =
+            |line: usize, tag: &str, e: EndRef, want: VertexKind| -> Result<usize, ReadError> {
+                let (own, other) = match want {
+                    VertexKind::Pose => (&pose_index, &lm_index),
+                    VertexKind::Landmark => (&lm_index, &pose_index),
+                };
+                if let Some(&i) = own.get(&e.id) {
+                    return Ok(i);
+                }
+                let msg = if other.contains_key(&e.id) {
+                    let d = &self.decls[&e.id];
+                    format!(
+                        "vertex {} is a {} ({} on line {}), but field '{}' of {tag} needs a {}",
+                        e.id,
+                        d.kind.name(),
+                        d.tag,
+                        d.line,
+                        e.field,
+                        want.name()
+                    )
+                } else if implied {
+                    format!(
+                        "{tag} refers to vertex {}, which no edge of the file implies",
+                        e.id
+                    )
+                } else {
+                    format!(
+                        "{tag} refers to vertex {}, which no {} line declares",
+                        e.id, self.vertex_tags
+                    )
+                };
+                Err(ReadError::new(file, line, e.field, msg))
+            };
+
+        let mut factors = Vec::with_capacity(self.edges.len());
+        for e in &self.edges {
+            let (ka, kb) = e.m.kinds();
+            let a = resolve(e.line, &e.tag, e.a, ka)?;
+            let b = match (e.b, kb) {
+                (Some(r), Some(k)) => resolve(e.line, &e.tag, r, k)?,
+                _ => a,
+            };
+            let information = e.info;
+            factors.push(match &e.m {
+                Measurement::Between(z) => Factor::Between(BetweenFactor {
+                    i: a,
+                    j: b,
+                    measurement: *z,
+                    information,
+                }),
+                Measurement::Point(z) => Factor::Point(PointFactor {
+                    pose: a,
+                    landmark: b,
+                    measurement: *z,
+                    information,
+                }),
+                Measurement::PosePrior(z) => Factor::PosePrior(PosePriorFactor {
+                    pose: a,
+                    measurement: *z,
+                    information,
+                }),
+                Measurement::LandmarkPrior(z) => Factor::LandmarkPrior(LandmarkPriorFactor {
+                    landmark: a,
+                    measurement: *z,
+                    information,
+                }),
+                Measurement::Odometry(u) => Factor::Odometry(OdometryFactor {
+                    i: a,
+                    j: b,
+                    control: *u,
+                    information,
+                }),
+                Measurement::RangeBearing { range, bearing } => {
+                    Factor::RangeBearing(RangeBearingFactor {
+                        pose: a,
+                        landmark: b,
+                        range: *range,
+                        bearing: *bearing,
+                        information,
+                    })
+                }
+            });
+        }
+
+        let mut fixed = vec![false; self.poses.len()];
+        for (line, e) in &self.fix {
+            fixed[resolve(*line, "FIX", *e, VertexKind::Pose)?] = true;
+        }
+
+        let truth = if self.truth_poses.is_empty() && self.truth_landmarks.is_empty() {
+            None
+        } else {
+            let mut t = GroundTruth {
+                poses: vec![None; self.poses.len()],
+                landmarks: vec![None; self.landmarks.len()],
+            };
+            for (line, e, p) in &self.truth_poses {
+                let i = resolve(*line, "GRAPHSLAM_TRUTH_SE2", *e, VertexKind::Pose)?;
+                if t.poses[i].replace(*p).is_some() {
+                    return Err(ReadError::new(
+                        file,
+                        *line,
+                        e.field,
+                        format!("second truth line for pose {}", e.id),
+                    ));
+                }
+            }
+            for (line, e, p) in &self.truth_landmarks {
+                let j = resolve(*line, "GRAPHSLAM_TRUTH_XY", *e, VertexKind::Landmark)?;
+                if t.landmarks[j].replace(*p).is_some() {
+                    return Err(ReadError::new(
+                        file,
+                        *line,
+                        e.field,
+                        format!("second truth line for landmark {}", e.id),
+                    ));
+                }
+            }
+            Some(t)
+        };
+
+        let name = file
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let mut problem = Problem {
+            name,
+            initial: Values {
+                poses: self.poses.iter().map(|(_, p)| *p).collect(),
+                landmarks: self.landmarks.iter().map(|(_, p)| *p).collect(),
+            },
+            pose_ids: self.poses.iter().map(|(id, _)| *id).collect(),
+            landmark_ids: self.landmarks.iter().map(|(id, _)| *id).collect(),
+            fixed,
+            factors,
+            truth,
+            lab_noise: self.lab_noise,
+        };
+        if implied {
+            let known_poses = vec![false; problem.num_poses()];
+            let known_landmarks = vec![false; problem.num_landmarks()];
+            crate::solve::init::initialize_missing(&mut problem, &known_poses, &known_landmarks).map_err(|e| {
+                ReadError::new(
+                    file,
+                    0,
+                    "",
+                    format!("the file has no vertex lines, so initial values come from its edges, but {e}"),
+                )
+            })?;
+            self.report.implied_vertices = true;
+        }
+        Ok((problem, self.report))
+    }
+
+    /// No vertex lines: every id an edge names becomes a vertex of the kind that edge needs.
+    fn imply_vertices(&mut self) -> Result<(), ReadError> {
+        for e in &self.edges {
+            let (ka, kb) = e.m.kinds();
+            let ends = [(Some(e.a), Some(ka)), (e.b, kb)];
+            for (r, k) in ends {
+                let (Some(r), Some(k)) = (r, k) else { continue };
+                match self.decls.get(&r.id) {
+                    Some(d) if d.kind != k => {
+                        return Err(ReadError::new(
+                            self.file,
+                            e.line,
+                            r.field,
+                            format!(
+                                "vertex {} is used as a {} on line {} ({}) and as a {} here: poses and landmarks \
+                                 share one id space",
+                                r.id,
+                                d.kind.name(),
+                                d.line,
+                                d.tag,
+                                k.name()
+                            ),
+                        ));
+                    }
+                    Some(_) => {}
+                    None => {
+                        self.decls.insert(
+                            r.id,
+                            Decl {
+                                kind: k,
+                                line: e.line,
+                                tag: e.tag.clone(),
+                            },
+                        );
+                        // Placeholders: initialize_missing overwrites every one of them.
+                        match k {
+                            VertexKind::Pose => self.poses.push((r.id, Pose2::identity())),
+                            VertexKind::Landmark => self.landmarks.push((r.id, Point2::default())),
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Shared writing machinery.
+
+/// The ids to write: the problem's own when complete and unique across both kinds (always so for a problem
+/// read from a file), else poses `0..n` and landmarks `n..n+m`.
+pub(crate) fn write_ids(problem: &Problem) -> (Vec<i64>, Vec<i64>) {
+    let (n, m) = (problem.num_poses(), problem.num_landmarks());
+    if problem.pose_ids.len() == n && problem.landmark_ids.len() == m {
+        let mut all: Vec<i64> = problem
+            .pose_ids
+            .iter()
+            .chain(&problem.landmark_ids)
+            .copied()
+            .collect();
+        all.sort_unstable();
+        if all.windows(2).all(|w| w[0] != w[1]) {
+            return (problem.pose_ids.clone(), problem.landmark_ids.clone());
+        }
+    }
+    (
+        (0..n as i64).collect(),
+        (n as i64..(n + m) as i64).collect(),
+    )
+}
+
+/// Checks that `values` fits `problem`.
+pub(crate) fn check_values(problem: &Problem, values: &Values) -> std::io::Result<()> {
+    if values.poses.len() != problem.num_poses()
+        || values.landmarks.len() != problem.num_landmarks()
+    {
+        return Err(invalid(format!(
+            "values have {} poses and {} landmarks, the problem {} and {}",
+            values.poses.len(),
+            values.landmarks.len(),
+            problem.num_poses(),
+            problem.num_landmarks()
+        )));
+    }
+    Ok(())
+}
+
+pub(crate) fn invalid(msg: String) -> std::io::Error {
+    std::io::Error::new(std::io::ErrorKind::InvalidInput, msg)
+}
+
+/// `tag` then each field with Rust's `{}` (the shortest text that parses back to the same bits).
+pub(crate) fn write_line<W: Write>(
+    w: &mut W,
+    tag: &str,
+    ints: &[i64],
+    nums: &[f64],
+) -> std::io::Result<()> {
+    w.write_all(tag.as_bytes())?;
+    for i in ints {
+        write!(w, " {i}")?;
+    }
+    for x in nums {
+        write!(w, " {x}")?;
+    }
+    w.write_all(b"\n")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn format_parse_and_extension() {
+        assert_eq!(Format::parse("AUTO"), Ok(Format::Auto));
+        assert_eq!(Format::parse("g2o"), Ok(Format::G2o));
+        assert_eq!(Format::parse("toro"), Ok(Format::Toro));
+        assert!(
+            Format::parse("csv")
+                .unwrap_err()
+                .contains("expected auto, g2o or toro")
+        );
+        assert_eq!(
+            Format::from_extension(Path::new("a/b.G2O")),
+            Some(Format::G2o)
+        );
+        assert_eq!(
+            Format::from_extension(Path::new("w100.graph")),
+            Some(Format::Toro)
+        );
+        assert_eq!(Format::from_extension(Path::new("w100.txt")), None);
+    }
+
+    #[test]
+    fn detects_by_first_tag() {
+        let f = Path::new("x");
+        assert_eq!(
+            detect_from_text("# c\n\nVERTEX2 0 0 0 0\n", f),
+            Ok(Format::Toro)
+        );
+        assert_eq!(
+            detect_from_text("EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n", f),
+            Ok(Format::G2o)
+        );
+        let e = detect_from_text("\nFOO 1\n", f).unwrap_err();
+        assert_eq!((e.line, e.field.as_str()), (2, "tag"));
+        assert_eq!(
+            detect_from_text("# only a comment\n", f).unwrap_err().line,
+            0
+        );
+    }
+
+    #[test]
+    fn display_is_shortest_round_trip() {
+        for x in [
+            0.1,
+            -0.0,
+            1e-300,
+            123456789.123,
+            std::f64::consts::PI,
+            -2.5e17,
+        ] {
+            let s = format!("{x}");
+            assert_eq!(s.parse::<f64>().unwrap().to_bits(), x.to_bits(), "{s}");
+        }
+    }
+
+    #[test]
+    fn write_ids_fall_back_on_collisions() {
+        let mut p = Problem::default();
+        p.initial.poses = vec![Pose2::identity(); 2];
+        p.initial.landmarks = vec![Point2::default(); 1];
+        p.pose_ids = vec![0, 1];
+        p.landmark_ids = vec![1];
+        assert_eq!(write_ids(&p), (vec![0, 1], vec![2]));
+        p.landmark_ids = vec![7];
+        assert_eq!(write_ids(&p), (vec![0, 1], vec![7]));
+    }
+}

@@ -1,1 +1,424 @@
-//! TODO
+//! Initial values for variables a file did not give (Thrun's `GraphSLAM_initialize`, done by composing
+//! measurements instead of integrating controls only).
+//!
+//! Poses: a breadth-first spanning tree over the relative pose factors, each edge used in either direction:
+//!
+//! ```text
+//! Between  Z:  Xⱼ = Xᵢ · Z            Xᵢ = Xⱼ · Z⁻¹
+//! Odometry u:  Xⱼ = g(u, Xᵢ)          θᵢ = θⱼ − Δθ,  tᵢ = tⱼ − Δs (cos θᵢ, sin θᵢ)
+//! ```
+//!
+//! The tree grows from every known pose (fixed ones first, then by index). When no pose is known, the root is
+//! the first fixed pose, else pose 0, placed at its pose prior if it has one, else at the identity. A part of
+//! the graph the tree does not reach but that a pose prior anchors starts from that prior. Each pose takes its
+//! value from the first edge (in BFS order) that reaches it, so the result is deterministic.
+//!
+//! Landmarks: from their first observation in factor order: a point `z` seen from `X` gives `X · z`, a
+//! range-bearing sighting gives [`range_bearing::invert`], a landmark prior gives its measurement.
+//!
+//! A variable nothing reaches is an error naming it.
+
+use std::collections::VecDeque;
+
+use crate::factors::{Factor, Var, range_bearing};
+use crate::geometry::Pose2;
+use crate::graph::Problem;
+
+/// Why initialisation failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InitError {
+    #[error("{what} has {got} entries, the problem has {expected} variables of that kind")]
+    LengthMismatch {
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
+    #[error(
+        "cannot initialise {name}: no chain of relative pose measurements (between / odometry) links it to an \
+         initialised pose, and no pose prior anchors it"
+    )]
+    UnreachablePose { var: Var, name: String },
+    #[error(
+        "cannot initialise {name}: no factor observes it from a pose, and no landmark prior places it"
+    )]
+    UnreachableLandmark { var: Var, name: String },
+}
+
+/// Fill in every pose and landmark not marked known, from the known ones and the factors.
+pub fn initialize_missing(
+    problem: &mut Problem,
+    known_poses: &[bool],
+    known_landmarks: &[bool],
+) -> Result<(), InitError> {
+    let (n, m) = (problem.num_poses(), problem.num_landmarks());
+    if known_poses.len() != n {
+        return Err(InitError::LengthMismatch {
+            what: "known_poses",
+            got: known_poses.len(),
+            expected: n,
+        });
+    }
+    if known_landmarks.len() != m {
+        return Err(InitError::LengthMismatch {
+            what: "known_landmarks",
+            got: known_landmarks.len(),
+            expected: m,
+        });
+    }
+
+    // Relative pose edges at each pose, in factor order.
+    let mut adjacent: Vec<Vec<usize>> = vec![Vec::new(); n];
+    // First pose prior of each pose.
+    let mut prior: Vec<Option<Pose2>> = vec![None; n];
+    for (k, f) in problem.factors.iter().enumerate() {
+        match f {
+            Factor::Between(e) if e.i < n && e.j < n => {
+                adjacent[e.i].push(k);
+                adjacent[e.j].push(k);
+            }
+            Factor::Odometry(e) if e.i < n && e.j < n => {
+                adjacent[e.i].push(k);
+                adjacent[e.j].push(k);
+            }
+            Factor::PosePrior(e) if e.pose < n && prior[e.pose].is_none() => {
+                prior[e.pose] = Some(e.measurement)
+            }
+            _ => {}
+        }
+    }
+
+    let mut done = known_poses.to_vec();
+    let mut queue: VecDeque<usize> = VecDeque::new();
+    let fixed = |i: usize| problem.fixed.get(i).copied().unwrap_or(false);
+    queue.extend((0..n).filter(|&i| done[i] && fixed(i)));
+    queue.extend((0..n).filter(|&i| done[i] && !fixed(i)));
+    if queue.is_empty() && n > 0 {
+        let root = (0..n).find(|&i| fixed(i)).unwrap_or(0);
+        problem.initial.poses[root] = prior[root].unwrap_or_else(Pose2::identity);
+        done[root] = true;
+        queue.push_back(root);
+    }
+    let mut next_unreached = 0;
+    loop {
+        while let Some(a) = queue.pop_front() {
+            let xa = problem.initial.poses[a];
+            for &k in &adjacent[a] {
+                let (b, xb) = match &problem.factors[k] {
+                    Factor::Between(e) if e.i == a => (e.j, xa.compose(&e.measurement)),
+                    Factor::Between(e) => (e.i, xa.compose(&e.measurement.inverse())),
+                    Factor::Odometry(e) if e.i == a => (e.j, e.control.apply(&xa)),
+                    Factor::Odometry(e) => {
+                        let th = xa.theta - e.control.dtheta;
+                        let (s, c) = th.sin_cos();
+                        (
+                            e.i,
+                            Pose2::new(xa.x - e.control.ds * c, xa.y - e.control.ds * s, th),
+                        )
+                    }
+                    _ => continue,
+                };
+                if !done[b] {
+                    problem.initial.poses[b] = xb;
+                    done[b] = true;
+                    queue.push_back(b);
+                }
+            }
+        }
+        // A component the tree did not reach: start it from its pose prior, or give up.
+        while next_unreached < n && done[next_unreached] {
+            next_unreached += 1;
+        }
+        if next_unreached == n {
+            break;
+        }
+        match (next_unreached..n).find(|&i| !done[i] && prior[i].is_some()) {
+            Some(i) => {
+                problem.initial.poses[i] = prior[i].unwrap_or_else(Pose2::identity);
+                done[i] = true;
+                queue.push_back(i);
+            }
+            None => {
+                let var = Var::Pose(next_unreached);
+                return Err(InitError::UnreachablePose {
+                    var,
+                    name: problem.describe(var),
+                });
+            }
+        }
+    }
+
+    let mut lm_done = known_landmarks.to_vec();
+    for f in &problem.factors {
+        let (j, p) = match f {
+            Factor::Point(e) if e.landmark < m && !lm_done[e.landmark] => (
+                e.landmark,
+                problem.initial.poses[e.pose].transform_point(&e.measurement),
+            ),
+            Factor::RangeBearing(e) if e.landmark < m && !lm_done[e.landmark] => (
+                e.landmark,
+                range_bearing::invert(&problem.initial.poses[e.pose], e.range, e.bearing),
+            ),
+            Factor::LandmarkPrior(e) if e.landmark < m && !lm_done[e.landmark] => {
+                (e.landmark, e.measurement)
+            }
+            _ => continue,
+        };
+        problem.initial.landmarks[j] = p;
+        lm_done[j] = true;
+    }
+    if let Some(j) = lm_done.iter().position(|d| !d) {
+        let var = Var::Landmark(j);
+        return Err(InitError::UnreachableLandmark {
+            var,
+            name: problem.describe(var),
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::odometry::Control;
+    use crate::factors::{
+        BetweenFactor, Information, LandmarkPriorFactor, OdometryFactor, PointFactor,
+        PosePriorFactor, RangeBearingFactor,
+    };
+    use crate::geometry::{Point2, normalize_angle};
+    use crate::graph::Values;
+
+    fn i3() -> Information {
+        Information::from_upper3([1.0, 0.0, 0.0, 1.0, 0.0, 1.0]).unwrap()
+    }
+    fn i2() -> Information {
+        Information::from_upper2([1.0, 0.0, 1.0]).unwrap()
+    }
+    fn close(a: &Pose2, b: &Pose2) -> bool {
+        (a.x - b.x).abs() < 1e-12
+            && (a.y - b.y).abs() < 1e-12
+            && normalize_angle(a.theta - b.theta).abs() < 1e-12
+    }
+    fn truth() -> Vec<Pose2> {
+        vec![
+            Pose2::new(0.0, 0.0, 0.0),
+            Pose2::new(1.0, 0.2, 0.5),
+            Pose2::new(1.5, 1.2, 2.0),
+            Pose2::new(0.3, 1.9, -2.8),
+        ]
+    }
+    fn problem(poses: usize, landmarks: usize, factors: Vec<Factor>) -> Problem {
+        Problem {
+            name: "t".into(),
+            initial: Values {
+                poses: vec![Pose2::identity(); poses],
+                landmarks: vec![Point2::default(); landmarks],
+            },
+            pose_ids: (0..poses as i64).map(|i| 10 + i).collect(),
+            landmark_ids: (0..landmarks as i64).map(|j| 100 + j).collect(),
+            fixed: vec![false; poses],
+            factors,
+            truth: None,
+            lab_noise: None,
+        }
+    }
+
+    #[test]
+    fn composes_between_edges_in_both_directions() {
+        let t = truth();
+        // 0→1 forward, 2→1 backward, 2→3 forward: the tree from pose 0 uses edges both ways.
+        let f = |i: usize, j: usize| {
+            Factor::Between(BetweenFactor {
+                i,
+                j,
+                measurement: t[i].between(&t[j]),
+                information: i3(),
+            })
+        };
+        let mut p = problem(4, 0, vec![f(0, 1), f(2, 1), f(2, 3)]);
+        initialize_missing(&mut p, &[false; 4], &[]).unwrap();
+        for (a, b) in p.initial.poses.iter().zip(&t) {
+            assert!(close(a, b), "{a:?} vs {b:?}");
+        }
+        assert!(p.chi2(&p.initial) < 1e-20);
+    }
+
+    #[test]
+    fn composes_controls_in_both_directions() {
+        let t0 = Pose2::new(2.0, -1.0, 0.3);
+        let u1 = Control {
+            ds: 1.5,
+            dtheta: 0.4,
+        };
+        let u2 = Control {
+            ds: -0.7,
+            dtheta: -1.1,
+        };
+        let x1 = u1.apply(&t0);
+        let x2 = u2.apply(&x1);
+        let odo = |i, j, control| {
+            Factor::Odometry(OdometryFactor {
+                i,
+                j,
+                control,
+                information: i3(),
+            })
+        };
+        // Pose 1 known: pose 0 comes from inverting u1, pose 2 from applying u2.
+        let mut p = problem(3, 0, vec![odo(0, 1, u1), odo(1, 2, u2)]);
+        p.initial.poses[1] = x1;
+        initialize_missing(&mut p, &[false, true, false], &[]).unwrap();
+        assert!(close(&p.initial.poses[0], &t0), "{:?}", p.initial.poses[0]);
+        assert!(close(&p.initial.poses[1], &x1));
+        assert!(close(&p.initial.poses[2], &x2));
+    }
+
+    #[test]
+    fn landmarks_from_first_observation() {
+        let x0 = Pose2::identity();
+        let x1 = Pose2::new(1.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let between = Factor::Between(BetweenFactor {
+            i: 0,
+            j: 1,
+            measurement: x0.between(&x1),
+            information: i3(),
+        });
+        // Landmark 0 seen as a point from pose 1 first (at (1, 2)), then from pose 0 with a wrong value.
+        let pt1 = Factor::Point(PointFactor {
+            pose: 1,
+            landmark: 0,
+            measurement: Point2::new(2.0, 0.0),
+            information: i2(),
+        });
+        let pt0 = Factor::Point(PointFactor {
+            pose: 0,
+            landmark: 0,
+            measurement: Point2::new(9.0, 9.0),
+            information: i2(),
+        });
+        // Landmark 1 by range 2 at bearing +90° from pose 1 (heading +90°): at (−1, 0).
+        let rb = Factor::RangeBearing(RangeBearingFactor {
+            pose: 1,
+            landmark: 1,
+            range: 2.0,
+            bearing: std::f64::consts::FRAC_PI_2,
+            information: i2(),
+        });
+        let lp = Factor::LandmarkPrior(LandmarkPriorFactor {
+            landmark: 2,
+            measurement: Point2::new(5.0, 6.0),
+            information: i2(),
+        });
+        let mut p = problem(2, 3, vec![between, pt1, pt0, rb, lp]);
+        initialize_missing(&mut p, &[false; 2], &[false; 3]).unwrap();
+        let l = &p.initial.landmarks;
+        assert!(
+            (l[0].x - 1.0).abs() < 1e-12 && (l[0].y - 2.0).abs() < 1e-12,
+            "{:?}",
+            l[0]
+        );
+        assert!(
+            (l[1].x + 1.0).abs() < 1e-12 && l[1].y.abs() < 1e-12,
+            "{:?}",
+            l[1]
+        );
+        assert_eq!(l[2], Point2::new(5.0, 6.0));
+    }
+
+    #[test]
+    fn known_values_are_kept_and_fixed_pose_is_the_root() {
+        let t = truth();
+        let f = |i: usize, j: usize| {
+            Factor::Between(BetweenFactor {
+                i,
+                j,
+                measurement: t[i].between(&t[j]),
+                information: i3(),
+            })
+        };
+        // No pose known, pose 2 fixed: it becomes the identity and the rest follow from it.
+        let mut p = problem(4, 0, vec![f(0, 1), f(1, 2), f(2, 3)]);
+        p.fixed[2] = true;
+        initialize_missing(&mut p, &[false; 4], &[]).unwrap();
+        assert_eq!(p.initial.poses[2], Pose2::identity());
+        let rel = p.initial.poses[0].between(&p.initial.poses[3]);
+        assert!(close(&rel, &t[0].between(&t[3])));
+        // A known landmark keeps its value.
+        let mut q = problem(
+            1,
+            1,
+            vec![Factor::Point(PointFactor {
+                pose: 0,
+                landmark: 0,
+                measurement: Point2::new(1.0, 1.0),
+                information: i2(),
+            })],
+        );
+        q.initial.landmarks[0] = Point2::new(-3.0, 4.0);
+        initialize_missing(&mut q, &[false], &[true]).unwrap();
+        assert_eq!(q.initial.landmarks[0], Point2::new(-3.0, 4.0));
+    }
+
+    #[test]
+    fn pose_prior_anchors_root_and_separate_components() {
+        let t = truth();
+        let f = |i: usize, j: usize| {
+            Factor::Between(BetweenFactor {
+                i,
+                j,
+                measurement: t[i].between(&t[j]),
+                information: i3(),
+            })
+        };
+        let pr = |pose: usize| {
+            Factor::PosePrior(PosePriorFactor {
+                pose,
+                measurement: t[pose],
+                information: i3(),
+            })
+        };
+        // Two components {0, 1} and {2, 3}, each with a prior: every pose lands on the truth.
+        let mut p = problem(4, 0, vec![f(0, 1), f(2, 3), pr(3), pr(0)]);
+        initialize_missing(&mut p, &[false; 4], &[]).unwrap();
+        for (a, b) in p.initial.poses.iter().zip(&t) {
+            assert!(close(a, b), "{a:?} vs {b:?}");
+        }
+    }
+
+    #[test]
+    fn unreachable_variables_are_named() {
+        let t = truth();
+        let f = Factor::Between(BetweenFactor {
+            i: 0,
+            j: 1,
+            measurement: t[0].between(&t[1]),
+            information: i3(),
+        });
+        let mut p = problem(3, 0, vec![f.clone()]);
+        let e = initialize_missing(&mut p, &[false; 3], &[]).unwrap_err();
+        assert_eq!(
+            e,
+            InitError::UnreachablePose {
+                var: Var::Pose(2),
+                name: "pose 2 (id 12)".into()
+            }
+        );
+        assert!(
+            e.to_string().contains("cannot initialise pose 2 (id 12)"),
+            "{e}"
+        );
+
+        let mut q = problem(2, 2, vec![f]);
+        let e = initialize_missing(&mut q, &[false; 2], &[false; 2]).unwrap_err();
+        assert!(e.to_string().contains("landmark 0 (id 100)"), "{e}");
+
+        let e = initialize_missing(&mut q, &[false; 1], &[false; 2]).unwrap_err();
+        assert!(matches!(
+            e,
+            InitError::LengthMismatch {
+                what: "known_poses",
+                got: 1,
+                expected: 2
+            }
+        ));
+    }
+}
