@@ -249,8 +249,8 @@ pub fn parse_str(
                     ""
                 };
                 let msg = format!(
-                    "unknown tag '{tag}'{hint}; the g2o reader knows {}. Use --skip-unknown to skip tags we do \
-                     not model",
+                    "unknown tag '{tag}'{hint}; use --skip-unknown to skip tags we do not model (the g2o reader \
+                     knows {})",
                     TAGS.join(", ")
                 );
                 b.unknown(opts, ln, tag, msg)?;

@@ -110,8 +110,8 @@ pub fn parse_str(
                         ""
                     };
                     format!(
-                        "unknown tag '{tag}'{hint}; the TORO reader knows {}. Use --skip-unknown to skip tags we \
-                         do not model",
+                        "unknown tag '{tag}'{hint}; use --skip-unknown to skip tags we do not model (the TORO \
+                         reader knows {})",
                         TAGS.join(", ")
                     )
                 };

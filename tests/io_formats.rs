@@ -1,0 +1,719 @@
+//! Readers and writers: malformed input, write → read round trips, and the reference data sets.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use graphslam::factors::odometry::Control;
+use graphslam::factors::{
+    BetweenFactor, Factor, FactorKind, Information, LandmarkPriorFactor, OdometryFactor,
+    PointFactor, PosePriorFactor, RangeBearingFactor,
+};
+use graphslam::graph::{GroundTruth, LabNoise};
+use graphslam::io::{self, Format, ReadError, ReadOptions, ReadReport};
+use graphslam::{Point2, Pose2, Problem, Values};
+
+const STRICT: ReadOptions = ReadOptions {
+    skip_unknown: false,
+};
+const SKIP: ReadOptions = ReadOptions { skip_unknown: true };
+
+/// Write `text` to `<tempdir>/<name>` and read it with format detection.
+fn read_text(
+    name: &str,
+    text: &str,
+    opts: &ReadOptions,
+) -> Result<(Problem, ReadReport), ReadError> {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join(name);
+    std::fs::write(&path, text).unwrap();
+    io::read_path_with_report(&path, Format::Auto, opts)
+}
+
+/// The error reading `text` as a g2o file; asserts its line, field and a phrase of its message.
+fn g2o_error(text: &str, line: usize, field: &str, phrase: &str) -> ReadError {
+    expect_error("case.g2o", text, &STRICT, line, field, phrase)
+}
+
+fn expect_error(
+    name: &str,
+    text: &str,
+    opts: &ReadOptions,
+    line: usize,
+    field: &str,
+    phrase: &str,
+) -> ReadError {
+    let e = match read_text(name, text, opts) {
+        Ok(_) => panic!("expected an error ({phrase}) reading:\n{text}"),
+        Err(e) => e,
+    };
+    assert_eq!(e.line, line, "line of: {e}");
+    assert_eq!(e.field, field, "field of: {e}");
+    assert!(
+        e.message.contains(phrase),
+        "message of '{e}' lacks '{phrase}'"
+    );
+    assert!(e.file.ends_with(name), "file of: {e}");
+    assert!(
+        e.to_string().contains(&format!("{name}:{line}")) || line == 0,
+        "display of: {e}"
+    );
+    e
+}
+
+const V01: &str = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n";
+const INFO6: &str = "1 0 0 1 0 1";
+
+// ---------------------------------------------------------------------------------------------------------
+// (a) malformed input
+
+#[test]
+fn truncated_line_names_the_missing_field() {
+    g2o_error(
+        "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0\n",
+        2,
+        "theta",
+        "truncated line",
+    );
+    g2o_error(
+        &format!("{V01}EDGE_SE2 0 1 1 0 0 1 0 0 1\n"),
+        3,
+        "I23",
+        "field 'I23' is missing",
+    );
+    g2o_error("FIX\n", 1, "id", "truncated line");
+}
+
+#[test]
+fn extra_fields_are_refused() {
+    g2o_error(
+        &format!("{V01}EDGE_SE2 0 1 1 0 0 {INFO6} 7\n"),
+        3,
+        "field 12",
+        "extra field '7'",
+    );
+    g2o_error(
+        "VERTEX_XY 4 1 2 3\n",
+        1,
+        "field 4",
+        "VERTEX_XY has 3 fields",
+    );
+}
+
+#[test]
+fn non_numeric_fields_are_refused() {
+    g2o_error("VERTEX_SE2 0 0 abc 0\n", 1, "y", "'abc' is not a number");
+    g2o_error(
+        "VERTEX_SE2 1.5 0 0 0\n",
+        1,
+        "id",
+        "not an integer vertex id",
+    );
+    g2o_error(
+        &format!("{V01}EDGE_SE2 0 x 1 0 0 {INFO6}\n"),
+        3,
+        "j",
+        "not an integer vertex id",
+    );
+    g2o_error(
+        "VERTEX_SE2 0 0 0 0\nFIX 0 zero\n",
+        2,
+        "id",
+        "'zero' is not an integer vertex id",
+    );
+}
+
+#[test]
+fn nan_and_infinity_are_refused() {
+    g2o_error("VERTEX_SE2 0 nan 0 0\n", 1, "x", "not a finite number");
+    g2o_error(
+        &format!("{V01}EDGE_SE2 0 1 1 0 0 1 0 0 inf 0 1\n"),
+        3,
+        "I22",
+        "not a finite number",
+    );
+    g2o_error("VERTEX_XY 0 1 -infinity\n", 1, "y", "not a finite number");
+}
+
+#[test]
+fn unknown_tags_are_errors_unless_skipped() {
+    let text = format!("{V01}EDGE_SE3:QUAT 0 1\nEDGE_SE2 0 1 1 0 0 {INFO6}\nEDGE_SE3:QUAT 1 0\n");
+    let e = g2o_error(&text, 3, "tag", "unknown tag 'EDGE_SE3:QUAT'");
+    assert!(
+        e.message
+            .contains("use --skip-unknown to skip tags we do not model"),
+        "{e}"
+    );
+    let (p, report) = read_text("case.g2o", &text, &SKIP).unwrap();
+    assert_eq!((p.num_poses(), p.factors.len()), (2, 1));
+    assert_eq!(report.skipped_lines(), 2);
+    assert_eq!(report.skipped[0].tag, "EDGE_SE3:QUAT");
+    assert_eq!(report.skipped[0].first_line, 3);
+    assert!(report.warnings()[0].contains("skipped 2 lines with tag 'EDGE_SE3:QUAT'"));
+    // A TORO tag in a g2o file says which reader to use.
+    g2o_error("VERTEX2 0 0 0 0\n", 1, "tag", "--format toro");
+}
+
+#[test]
+fn edge_to_undeclared_vertex() {
+    let e = g2o_error(
+        &format!("{V01}EDGE_SE2 0 17 1 0 0 {INFO6}\n"),
+        3,
+        "j",
+        "refers to vertex 17",
+    );
+    assert!(
+        e.message
+            .contains("which no VERTEX_SE2 or VERTEX_XY line declares"),
+        "{e}"
+    );
+    // A pose where a landmark is needed, and a FIX / truth line naming nothing.
+    g2o_error(
+        &format!("{V01}EDGE_SE2_XY 0 1 1 0 1 0 1\n"),
+        3,
+        "landmark",
+        "vertex 1 is a pose",
+    );
+    g2o_error(&format!("{V01}FIX 9\n"), 3, "id", "refers to vertex 9");
+    g2o_error(
+        &format!("{V01}GRAPHSLAM_TRUTH_XY 5 1 1\n"),
+        3,
+        "id",
+        "refers to vertex 5",
+    );
+}
+
+#[test]
+fn duplicate_ids_are_refused() {
+    g2o_error(
+        "VERTEX_SE2 3 0 0 0\nVERTEX_SE2 3 1 0 0\n",
+        2,
+        "id",
+        "duplicate id 3: already declared as a pose",
+    );
+    g2o_error(
+        "VERTEX_SE2 3 0 0 0\nVERTEX_XY 3 1 0\n",
+        2,
+        "id",
+        "poses and landmarks share one id space",
+    );
+    // Without vertex lines, one id used as a pose and as a landmark.
+    g2o_error(
+        &format!("EDGE_SE2 0 1 1 0 0 {INFO6}\nEDGE_SE2_XY 0 1 1 0 1 0 1\n"),
+        2,
+        "landmark",
+        "share one id space",
+    );
+    g2o_error(
+        "VERTEX_SE2 0 0 0 0\nGRAPHSLAM_TRUTH_SE2 0 0 0 0\nGRAPHSLAM_TRUTH_SE2 0 1 1 1\n",
+        3,
+        "id",
+        "second truth line",
+    );
+}
+
+#[test]
+fn information_must_be_positive_definite() {
+    let e = g2o_error(
+        &format!("{V01}EDGE_SE2 0 1 1 0 0 1 0 0 1 0 -1\n"),
+        3,
+        "information",
+        "positive definite",
+    );
+    assert!(e.message.contains("I11 I12 I13 I22 I23 I33"), "{e}");
+    g2o_error(
+        "VERTEX_SE2 0 0 0 0\nVERTEX_XY 1 0 0\nEDGE_SE2_XY 0 1 1 0 1 2 1\n",
+        3,
+        "information",
+        "leading minor 2",
+    );
+    // TORO order: I11 I12 I22 I33 I13 I23; a zero I33 (4th entry) is not positive definite.
+    let e = expect_error(
+        "case.graph",
+        "VERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 1 0 1 0 0 0\n",
+        &STRICT,
+        3,
+        "information",
+        "leading minor 3",
+    );
+    assert!(e.message.contains("TORO's order"), "{e}");
+}
+
+#[test]
+fn empty_files_are_refused() {
+    g2o_error("", 0, "", "empty");
+    g2o_error(
+        "# only comments\n\n   \n",
+        0,
+        "",
+        "no vertices and no edges",
+    );
+    g2o_error(
+        "GRAPHSLAM_LAB_NOISE 1 1 1 1 1\n",
+        0,
+        "",
+        "no vertices and no edges",
+    );
+}
+
+#[test]
+fn edge_from_a_vertex_to_itself() {
+    g2o_error(
+        &format!("{V01}EDGE_SE2 1 1 0 0 0 {INFO6}\n"),
+        3,
+        "j",
+        "edge from vertex 1 to itself",
+    );
+    expect_error(
+        "case.graph",
+        "VERTEX2 4 0 0 0\nEDGE2 4 4 0 0 0 1 0 1 1 0 0\n",
+        &STRICT,
+        2,
+        "j",
+        "to itself",
+    );
+}
+
+#[test]
+fn other_semantic_errors() {
+    g2o_error(
+        "VERTEX_SE2 0 0 0 0\nGRAPHSLAM_LAB_NOISE 1 1 -1 1 1\n",
+        2,
+        "sigma_theta",
+        "negative",
+    );
+    g2o_error(
+        "VERTEX_SE2 0 0 0 0\nGRAPHSLAM_LAB_NOISE 1 1 1 1 1\nGRAPHSLAM_LAB_NOISE 1 1 1 1 1\n",
+        3,
+        "tag",
+        "first is on line 2",
+    );
+    g2o_error(
+        "VERTEX_SE2 0 0 0 0\nVERTEX_XY 1 0 0\nGRAPHSLAM_RANGE_BEARING 0 1 -2 0 1 0 1\n",
+        3,
+        "range",
+        "negative",
+    );
+    // Not UTF-8 on line 2.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bin.g2o");
+    std::fs::write(&path, b"VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 \xff 0 0\n").unwrap();
+    let e = io::read_path(&path, Format::Auto, &STRICT).unwrap_err();
+    assert_eq!(
+        (e.line, e.message.as_str()),
+        (2, "line is not valid UTF-8 text")
+    );
+    // A missing file is an error at line 0.
+    let e = io::read_path(&dir.path().join("missing.g2o"), Format::Auto, &STRICT).unwrap_err();
+    assert!(e.line == 0 && e.message.contains("cannot read file"), "{e}");
+}
+
+#[test]
+fn implied_vertices_that_cannot_be_initialised() {
+    // No vertex lines and two unconnected pairs: pose 2 cannot be placed relative to pose 0.
+    let text = format!("EDGE_SE2 0 1 1 0 0 {INFO6}\nEDGE_SE2 2 3 1 0 0 {INFO6}\n");
+    let e = g2o_error(&text, 0, "", "cannot initialise pose 2 (id 2)");
+    assert!(e.message.contains("no vertex lines"), "{e}");
+}
+
+#[test]
+fn toro_br_lines_and_equiv() {
+    let text = "VERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 1 0 1 1 0 0\nBR 0 7 0.1 2.0 0.03 0.1\n\
+                EQUIV 1 0\nBR 1 7 0.2 2.0 0.03 0.1\n";
+    let e = expect_error(
+        "case.graph",
+        text,
+        &STRICT,
+        4,
+        "tag",
+        "GTSAM's bearing-range extension",
+    );
+    assert!(
+        e.message.contains("'BR'") && e.message.contains("not read yet"),
+        "{e}"
+    );
+    let (p, report) = read_text("case.graph", text, &SKIP).unwrap();
+    assert_eq!(
+        (p.num_poses(), p.num_landmarks(), p.factors.len()),
+        (2, 0, 1)
+    );
+    assert_eq!(
+        (report.skipped_lines(), report.ignored_equiv, report.format),
+        (2, 1, Format::Toro)
+    );
+    expect_error(
+        "case.graph",
+        "VERTEX2 0 0 0 0\nEQUIV 0\n",
+        &STRICT,
+        2,
+        "j",
+        "truncated",
+    );
+    expect_error(
+        "case.graph",
+        "VERTEX2 0 0 0 0\nVERTEX_SE2 1 0 0 0\n",
+        &STRICT,
+        2,
+        "tag",
+        "--format g2o",
+    );
+}
+
+#[test]
+fn auto_detects_by_first_tag_without_extension() {
+    let toro = "# a TORO file\nVERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 2 0 3 4 0 0\n";
+    let (p, report) = read_text("plain.txt", toro, &STRICT).unwrap();
+    assert_eq!(report.format, Format::Toro);
+    assert_eq!(p.name, "plain");
+    // TORO order I11 I12 I22 I33 → our diagonal (2, 3, 4).
+    let m = p.factors[0].information().m;
+    assert_eq!([m[0][0], m[1][1], m[2][2]], [2.0, 3.0, 4.0]);
+    let (_, report) = read_text("plain.txt", V01, &STRICT).unwrap();
+    assert_eq!(report.format, Format::G2o);
+    expect_error(
+        "plain.txt",
+        "\nHELLO 1 2\n",
+        &STRICT,
+        2,
+        "tag",
+        "cannot tell the format",
+    );
+}
+
+#[test]
+fn vertices_are_indexed_in_ascending_id_order() {
+    let text = format!(
+        "VERTEX_XY 9 5 5\nVERTEX_SE2 7 1 0 0\nVERTEX_SE2 2 0 0 0\nVERTEX_XY 4 3 3\nFIX 7\n\
+         EDGE_SE2 2 7 1 0 0 {INFO6}\nEDGE_SE2_XY 7 4 2 3 1 0 1\n"
+    );
+    let (p, _) = read_text("order.g2o", &text, &STRICT).unwrap();
+    assert_eq!(p.pose_ids, vec![2, 7]);
+    assert_eq!(p.landmark_ids, vec![4, 9]);
+    assert_eq!(p.fixed, vec![false, true]);
+    assert_eq!(p.initial.poses[1], Pose2::new(1.0, 0.0, 0.0));
+    assert_eq!(p.initial.landmarks[1], Point2::new(5.0, 5.0));
+    match &p.factors[1] {
+        Factor::Point(f) => assert_eq!((f.pose, f.landmark), (1, 0)),
+        f => panic!("{f:?}"),
+    }
+    assert!(p.truth.is_none() && p.lab_noise.is_none());
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// (b) write → read round trips
+
+fn info3(v: [f64; 6]) -> Information {
+    Information::from_upper3(v).unwrap()
+}
+fn info2(v: [f64; 3]) -> Information {
+    Information::from_upper2(v).unwrap()
+}
+
+/// A problem with every factor kind, awkward floats, non-contiguous ids, a fixed pose, truth and noise.
+fn every_kind() -> Problem {
+    let third = 1.0 / 3.0;
+    let poses = vec![
+        Pose2::new(0.0, -0.0, 0.1),
+        Pose2::new(1e-300, 123456789.12345679, std::f64::consts::PI),
+        Pose2::new(-2.5e17, third, -3.0),
+    ];
+    let landmarks = vec![Point2::new(0.1 + 0.2, -7.0), Point2::new(5e-324, 1e300)];
+    let a = info3([3.0 + third, 0.1, -0.2, 2.0, 0.05, 7.0]);
+    let factors = vec![
+        Factor::Between(BetweenFactor {
+            i: 0,
+            j: 1,
+            measurement: Pose2::new(1.1, -0.3, 2.9),
+            information: a,
+        }),
+        Factor::Between(BetweenFactor {
+            i: 2,
+            j: 0,
+            measurement: Pose2::new(-0.0, third, -1.0),
+            information: a,
+        }),
+        Factor::Point(PointFactor {
+            pose: 1,
+            landmark: 0,
+            measurement: Point2::new(0.7, third),
+            information: info2([4.0, 0.3, 2.0 + third]),
+        }),
+        Factor::PosePrior(PosePriorFactor {
+            pose: 2,
+            measurement: Pose2::new(9.0, 8.0, -0.5),
+            information: a,
+        }),
+        Factor::LandmarkPrior(LandmarkPriorFactor {
+            landmark: 1,
+            measurement: Point2::new(1.0, 2.0),
+            information: info2([1e6, 0.0, 1e-6]),
+        }),
+        Factor::Odometry(OdometryFactor {
+            i: 1,
+            j: 2,
+            control: Control {
+                ds: 0.25,
+                dtheta: -7.5,
+            },
+            information: a,
+        }),
+        Factor::RangeBearing(RangeBearingFactor {
+            pose: 0,
+            landmark: 1,
+            range: 12.5,
+            bearing: -3.1,
+            information: info2([100.0, -1.0, 400.0]),
+        }),
+    ];
+    Problem {
+        name: "every_kind".into(),
+        initial: Values {
+            poses: poses.clone(),
+            landmarks: landmarks.clone(),
+        },
+        pose_ids: vec![3, 10, 11],
+        landmark_ids: vec![4, 100],
+        fixed: vec![false, true, false],
+        factors,
+        truth: Some(GroundTruth {
+            poses: vec![Some(poses[2]), None, Some(poses[0])],
+            landmarks: vec![None, Some(landmarks[0])],
+        }),
+        lab_noise: Some(LabNoise {
+            motion: [0.1, 0.2, third],
+            measurement: [0.5, 0.0],
+        }),
+    }
+}
+
+#[test]
+fn g2o_round_trip_is_bit_exact() {
+    let p = every_kind();
+    assert_eq!(
+        p.factor_counts().len(),
+        FactorKind::ALL.len(),
+        "the fixture has every factor kind"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("every_kind.g2o");
+    io::write_path(&path, &p, &p.initial).unwrap();
+    let (q, report) = io::read_path_with_report(&path, Format::Auto, &STRICT).unwrap();
+    assert!(report.warnings().is_empty(), "{:?}", report.warnings());
+    common::assert_same_problem(&p, &q);
+    // And once more through the in-memory writer: the same text.
+    let mut text = Vec::new();
+    io::g2o::write(&mut text, &q, &q.initial).unwrap();
+    assert_eq!(
+        String::from_utf8(text).unwrap(),
+        std::fs::read_to_string(&path).unwrap()
+    );
+}
+
+#[test]
+fn toro_round_trip_is_bit_exact() {
+    let mut p = every_kind();
+    p.factors.retain(|f| matches!(f, Factor::Between(_)));
+    p.initial.landmarks.clear();
+    p.landmark_ids.clear();
+    p.fixed = vec![false; 3];
+    p.truth = None;
+    p.lab_noise = None;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("every_kind.graph");
+    io::write_path(&path, &p, &p.initial).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    // TORO's information order: I11 I12 I22 I33 I13 I23.
+    assert!(
+        text.contains("EDGE2 3 10 1.1 -0.3 2.9 3.3333333333333335 0.1 2 7 -0.2 0.05\n"),
+        "{text}"
+    );
+    let q = io::read_path(&path, Format::Auto, &STRICT).unwrap();
+    common::assert_same_problem(&p, &q);
+    // TORO cannot hold landmarks or other factor kinds.
+    let e = io::toro::write(Vec::new(), &every_kind(), &every_kind().initial).unwrap_err();
+    assert!(e.to_string().contains("landmarks"), "{e}");
+}
+
+#[test]
+fn writer_renumbers_colliding_ids() {
+    let mut p = every_kind();
+    p.landmark_ids = vec![3, 4]; // 3 is also a pose id
+    let mut out = Vec::new();
+    io::g2o::write(&mut out, &p, &p.initial).unwrap();
+    let text = String::from_utf8(out).unwrap();
+    assert!(text.starts_with("VERTEX_SE2 0 "), "{text}");
+    assert!(
+        text.contains("\nVERTEX_XY 3 ") && text.contains("\nVERTEX_XY 4 "),
+        "{text}"
+    );
+    let q = io::g2o::parse_str(&text, Path::new("x.g2o"), &STRICT)
+        .unwrap()
+        .0;
+    assert_eq!(q.pose_ids, vec![0, 1, 2]);
+    assert_eq!(format!("{:?}", q.factors), format!("{:?}", p.factors));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// (c) the reference data sets
+
+fn rel_diff(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+/// Reads a data set and checks its counts and initial χ² against the reference figures.
+fn check_dataset(
+    rel: &str,
+    counts: Option<(usize, usize, usize)>,
+    chi2: f64,
+) -> Option<(Problem, ReadReport)> {
+    let path = common::dataset(rel)?;
+    let (p, report) =
+        io::read_path_with_report(&path, Format::Auto, &STRICT).unwrap_or_else(|e| panic!("{e}"));
+    if let Some((n, m, f)) = counts {
+        assert_eq!(
+            (p.num_poses(), p.num_landmarks(), p.factors.len()),
+            (n, m, f),
+            "{rel}: counts"
+        );
+    }
+    let c = p.chi2(&p.initial);
+    println!(
+        "{rel}: {} poses, {} landmarks, {} factors, initial chi2 {c}",
+        p.num_poses(),
+        p.num_landmarks(),
+        p.factors.len()
+    );
+    assert!(
+        rel_diff(c, chi2) <= 1e-4,
+        "{rel}: initial chi2 {c}, reference {chi2}"
+    );
+    p.validate().unwrap();
+    Some((p, report))
+}
+
+#[test]
+fn simulation_pose_landmark() {
+    if let Some((p, _)) = check_dataset(
+        "g2o/simulation-pose-landmark.g2o",
+        Some((41, 36, 297)),
+        3030.31,
+    ) {
+        assert_eq!(p.name, "simulation-pose-landmark");
+        let counts = p.factor_counts();
+        assert_eq!(
+            counts,
+            vec![(FactorKind::Between, 40), (FactorKind::Point, 257)]
+        );
+    }
+}
+
+#[test]
+fn simulation_pose_pose() {
+    check_dataset(
+        "g2o/simulation-pose-pose.g2o",
+        Some((400, 0, 1773)),
+        138862238.0,
+    );
+}
+
+#[test]
+fn dlr() {
+    check_dataset("g2o/dlr.g2o", Some((3297, 576, 17605)), 369655329.0);
+}
+
+#[test]
+fn intel() {
+    check_dataset("g2o/intel.g2o", Some((1728, 0, 4830)), 1795139.0);
+}
+
+#[test]
+fn m3500() {
+    check_dataset("g2o/M3500.g2o", Some((3500, 0, 5453)), 2566668.0);
+}
+
+#[test]
+fn toro_w100_ignores_equiv_as_g2o_does() {
+    if let Some((p, report)) = check_dataset("toro/w100.graph", Some((100, 0, 300)), 76.953) {
+        assert_eq!(report.ignored_equiv, 40);
+        assert_eq!(report.format, Format::Toro);
+        assert!(report.warnings()[0].contains("ignored 40 EQUIV lines"));
+        assert_eq!(p.name, "w100");
+    }
+}
+
+#[test]
+fn toro_example_br_lines() {
+    let Some(path) = common::dataset("toro/example.graph") else {
+        return;
+    };
+    let e = io::read_path(&path, Format::Auto, &STRICT).unwrap_err();
+    assert_eq!((e.line, e.field.as_str()), (190, "tag"));
+    assert!(e.message.contains("GTSAM's bearing-range extension"), "{e}");
+    let (p, report) = io::read_path_with_report(&path, Format::Auto, &SKIP).unwrap();
+    assert_eq!(
+        (p.num_poses(), p.num_landmarks(), p.factors.len()),
+        (95, 0, 94)
+    );
+    assert_eq!(report.skipped_lines(), 422);
+    assert_eq!(report.skipped[0].tag, "BR");
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// (d) files without vertex lines
+
+/// Copies a data set without its vertex lines into a temporary file and reads it.
+fn read_stripped(rel: &str) -> Option<(Problem, Problem, ReadReport)> {
+    let path = common::dataset(rel)?;
+    let full = io::read_path(&path, Format::Auto, &STRICT).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let stripped: String = text
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("VERTEX"))
+        .flat_map(|l| [l, "\n"])
+        .collect();
+    assert!(!stripped.contains("VERTEX"));
+    let dir = tempfile::tempdir().unwrap();
+    let out: PathBuf = dir.path().join(path.file_name().unwrap());
+    std::fs::write(&out, stripped).unwrap();
+    let (p, report) =
+        io::read_path_with_report(&out, Format::Auto, &STRICT).unwrap_or_else(|e| panic!("{e}"));
+    Some((full, p, report))
+}
+
+fn assert_all_finite(p: &Problem) {
+    for (i, x) in p.initial.poses.iter().enumerate() {
+        assert!(x.is_finite(), "pose {i}: {x:?}");
+    }
+    for (j, l) in p.initial.landmarks.iter().enumerate() {
+        assert!(l.is_finite(), "landmark {j}: {l:?}");
+    }
+    assert!(p.chi2(&p.initial).is_finite());
+}
+
+#[test]
+fn m3500_without_vertices() {
+    let Some((full, p, report)) = read_stripped("g2o/M3500.g2o") else {
+        return;
+    };
+    assert!(report.implied_vertices);
+    assert_eq!(p.pose_ids, full.pose_ids);
+    assert_eq!(p.factors.len(), full.factors.len());
+    assert_all_finite(&p);
+    // The root is the identity and its first odometry edge is reproduced exactly.
+    assert_eq!(p.initial.poses[0], Pose2::identity());
+    assert!(p.factors[0].chi2(&p.initial) < 1e-20);
+}
+
+#[test]
+fn simulation_pose_landmark_without_vertices() {
+    let Some((full, p, report)) = read_stripped("g2o/simulation-pose-landmark.g2o") else {
+        return;
+    };
+    assert!(report.implied_vertices);
+    assert_eq!(
+        (p.pose_ids.clone(), p.landmark_ids.clone()),
+        (full.pose_ids.clone(), full.landmark_ids.clone())
+    );
+    assert_eq!(p.factors, full.factors);
+    assert_all_finite(&p);
+}
