@@ -89,15 +89,10 @@ fn extra_fields_are_refused() {
     g2o_error(
         &format!("{V01}EDGE_SE2 0 1 1 0 0 {INFO6} 7\n"),
         3,
-        "field 12",
-        "extra field '7'",
+        "extra",
+        "extra field 12 ('7')",
     );
-    g2o_error(
-        "VERTEX_XY 4 1 2 3\n",
-        1,
-        "field 4",
-        "VERTEX_XY has 3 fields",
-    );
+    g2o_error("VERTEX_XY 4 1 2 3\n", 1, "extra", "VERTEX_XY has 3 fields");
 }
 
 #[test]

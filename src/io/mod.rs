@@ -311,9 +311,10 @@ impl<'a> Record<'a> {
         if rec.fields.len() > names.len() {
             let k = names.len();
             return Err(rec.err(
-                format!("field {}", k + 1),
+                "extra",
                 format!(
-                    "extra field '{}': {tag} has {} fields ({}), this line has {}",
+                    "extra field {} ('{}'): {tag} has {} fields ({}), this line has {}",
+                    k + 1,
                     rec.fields[k],
                     names.len(),
                     names.join(" "),
@@ -378,7 +379,7 @@ impl<'a> Record<'a> {
         r: Result<Information, NoiseError>,
         order: &str,
     ) -> Result<Information, ReadError> {
-        r.map_err(|e| self.err("information", format!("{e} (entries {order})")))
+        r.map_err(|e| self.err("information", format!("{e}; entries are {order}")))
     }
 }
 
