@@ -52,10 +52,18 @@ pub struct Pose2 {
 
 impl Pose2 {
     pub fn new(x: f64, y: f64, theta: f64) -> Self {
-        Self { x, y, theta: normalize_angle(theta) }
+        Self {
+            x,
+            y,
+            theta: normalize_angle(theta),
+        }
     }
     pub const fn identity() -> Self {
-        Self { x: 0.0, y: 0.0, theta: 0.0 }
+        Self {
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+        }
     }
     /// `[x, y, θ]`, g2o's `t2v`.
     pub fn to_vector(&self) -> [f64; 3] {
@@ -74,12 +82,20 @@ impl Pose2 {
     /// `self · other`.
     pub fn compose(&self, o: &Pose2) -> Pose2 {
         let (s, c) = self.theta.sin_cos();
-        Pose2::new(self.x + c * o.x - s * o.y, self.y + s * o.x + c * o.y, self.theta + o.theta)
+        Pose2::new(
+            self.x + c * o.x - s * o.y,
+            self.y + s * o.x + c * o.y,
+            self.theta + o.theta,
+        )
     }
     /// `self⁻¹`.
     pub fn inverse(&self) -> Pose2 {
         let (s, c) = self.theta.sin_cos();
-        Pose2::new(-c * self.x - s * self.y, s * self.x - c * self.y, -self.theta)
+        Pose2::new(
+            -c * self.x - s * self.y,
+            s * self.x - c * self.y,
+            -self.theta,
+        )
     }
     /// `self⁻¹ · other`: `other` expressed in the frame of `self`.
     pub fn between(&self, o: &Pose2) -> Pose2 {

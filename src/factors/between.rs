@@ -32,7 +32,11 @@ impl BetweenFactor {
         let d = v.poses[self.i].between(&v.poses[self.j]);
         let (sz, cz) = z.theta.sin_cos();
         let (dx, dy) = (d.x - z.x, d.y - z.y);
-        [cz * dx + sz * dy, -sz * dx + cz * dy, normalize_angle(d.theta - z.theta)]
+        [
+            cz * dx + sz * dy,
+            -sz * dx + cz * dy,
+            normalize_angle(d.theta - z.theta),
+        ]
     }
 
     pub fn linearize(&self, v: &Values) -> Linearized {
@@ -48,7 +52,12 @@ impl BetweenFactor {
         let dty = -ca * dx - sa * dy;
         let ji = [[-ca, -sa, dtx], [sa, -ca, dty], [0.0, 0.0, -1.0]];
         let jj = [[ca, sa, 0.0], [-sa, ca, 0.0], [0.0, 0.0, 1.0]];
-        Linearized::binary(3, self.residual(v), [Var::Pose(self.i), Var::Pose(self.j)], [ji, jj])
+        Linearized::binary(
+            3,
+            self.residual(v),
+            [Var::Pose(self.i), Var::Pose(self.j)],
+            [ji, jj],
+        )
     }
 }
 
@@ -74,7 +83,12 @@ mod tests {
         let e = f.residual(&values);
         // Measured exactly: residual zero.
         let exact = values.poses[0].between(&values.poses[1]);
-        let f0 = BetweenFactor { i: 0, j: 1, measurement: exact, information: info };
+        let f0 = BetweenFactor {
+            i: 0,
+            j: 1,
+            measurement: exact,
+            information: info,
+        };
         assert!(f0.residual(&values).iter().all(|r| r.abs() < 1e-12));
         assert!(e.iter().any(|r| r.abs() > 0.1));
     }

@@ -34,7 +34,10 @@ mod tests {
 
     #[test]
     fn jacobians_match_central_differences() {
-        let values = Values { poses: vec![], landmarks: vec![Point2::new(-2.0, 7.0)] };
+        let values = Values {
+            poses: vec![],
+            landmarks: vec![Point2::new(-2.0, 7.0)],
+        };
         let f = Factor::LandmarkPrior(LandmarkPriorFactor {
             landmark: 0,
             measurement: Point2::new(-1.0, 6.0),

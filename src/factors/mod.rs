@@ -58,10 +58,22 @@ pub struct Linearized {
 
 impl Linearized {
     pub(crate) fn unary(dim: usize, e: [f64; 3], v: Var, j: [[f64; 3]; 3]) -> Self {
-        Self { dim, e, nvars: 1, vars: [v, v], jac: [j, [[0.0; 3]; 3]] }
+        Self {
+            dim,
+            e,
+            nvars: 1,
+            vars: [v, v],
+            jac: [j, [[0.0; 3]; 3]],
+        }
     }
     pub(crate) fn binary(dim: usize, e: [f64; 3], v: [Var; 2], j: [[[f64; 3]; 3]; 2]) -> Self {
-        Self { dim, e, nvars: 2, vars: v, jac: j }
+        Self {
+            dim,
+            e,
+            nvars: 2,
+            vars: v,
+            jac: j,
+        }
     }
 }
 
@@ -199,7 +211,11 @@ pub(crate) fn check_jacobians(f: &Factor, values: &Values) {
             for r in 0..lin.dim {
                 let diff = crate::geometry::normalize_angle(ep[r] - em[r]);
                 // Angles wrap: a difference near 2π is a wrap, not a derivative.
-                let num = if diff.abs() < 1.0 { diff } else { ep[r] - em[r] } / (2.0 * h);
+                let num = if diff.abs() < 1.0 {
+                    diff
+                } else {
+                    ep[r] - em[r]
+                } / (2.0 * h);
                 let ana = lin.jac[v][r][c];
                 assert!(
                     (num - ana).abs() <= 1e-6 * (1.0 + ana.abs()),

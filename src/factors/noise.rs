@@ -11,7 +11,9 @@ use std::fmt;
 pub enum NoiseError {
     #[error("information matrix has a non-finite entry")]
     NotFinite,
-    #[error("information matrix is not symmetric positive definite (leading minor {0} is not positive)")]
+    #[error(
+        "information matrix is not symmetric positive definite (leading minor {0} is not positive)"
+    )]
     NotPositiveDefinite(usize),
     #[error("standard deviation must be positive and finite, got {0}")]
     BadSigma(f64),
@@ -28,7 +30,10 @@ pub struct Information {
 impl Information {
     /// From a full symmetric matrix (only the upper triangle is read). Checked for finiteness and definiteness.
     pub fn new(dim: usize, m: [[f64; 3]; 3]) -> Result<Self, NoiseError> {
-        assert!((1..=3).contains(&dim), "information dimension must be 1..=3");
+        assert!(
+            (1..=3).contains(&dim),
+            "information dimension must be 1..=3"
+        );
         let mut s = [[0.0; 3]; 3];
         for r in 0..dim {
             for c in r..dim {
@@ -45,7 +50,10 @@ impl Information {
     }
     /// 3×3 from g2o's upper-triangle order `I11 I12 I13 I22 I23 I33`.
     pub fn from_upper3(v: [f64; 6]) -> Result<Self, NoiseError> {
-        Self::new(3, [[v[0], v[1], v[2]], [v[1], v[3], v[4]], [v[2], v[4], v[5]]])
+        Self::new(
+            3,
+            [[v[0], v[1], v[2]], [v[1], v[3], v[4]], [v[2], v[4], v[5]]],
+        )
     }
     /// 2×2 from `I11 I12 I22`.
     pub fn from_upper2(v: [f64; 3]) -> Result<Self, NoiseError> {
@@ -212,7 +220,9 @@ impl RobustKernel {
                 None => Ok(default),
                 Some(p) => match p.trim().parse::<f64>() {
                     Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-                    _ => Err(format!("kernel parameter must be a positive number, got '{p}'")),
+                    _ => Err(format!(
+                        "kernel parameter must be a positive number, got '{p}'"
+                    )),
                 },
             }
         };
@@ -221,7 +231,9 @@ impl RobustKernel {
             "huber" => Ok(RobustKernel::Huber(value(1.345)?)),
             "cauchy" => Ok(RobustKernel::Cauchy(value(1.0)?)),
             "tukey" => Ok(RobustKernel::Tukey(value(4.685)?)),
-            _ => Err(format!("unknown robust kernel '{name}' (expected none, huber, cauchy or tukey)")),
+            _ => Err(format!(
+                "unknown robust kernel '{name}' (expected none, huber, cauchy or tukey)"
+            )),
         }
     }
 }
@@ -263,14 +275,25 @@ mod tests {
 
     #[test]
     fn kernel_derivatives_match_finite_differences() {
-        for k in [RobustKernel::Huber(1.3), RobustKernel::Cauchy(0.7), RobustKernel::Tukey(2.0)] {
+        for k in [
+            RobustKernel::Huber(1.3),
+            RobustKernel::Cauchy(0.7),
+            RobustKernel::Tukey(2.0),
+        ] {
             for s in [0.1, 1.0, 3.0, 10.0] {
                 let h = 1e-6;
                 let d = (k.rho(s + h).0 - k.rho(s - h).0) / (2.0 * h);
-                assert!((d - k.rho(s).1).abs() < 1e-6, "{k} at {s}: {d} vs {}", k.rho(s).1);
+                assert!(
+                    (d - k.rho(s).1).abs() < 1e-6,
+                    "{k} at {s}: {d} vs {}",
+                    k.rho(s).1
+                );
             }
         }
-        assert_eq!(RobustKernel::parse("huber:2").unwrap(), RobustKernel::Huber(2.0));
+        assert_eq!(
+            RobustKernel::parse("huber:2").unwrap(),
+            RobustKernel::Huber(2.0)
+        );
         assert!(RobustKernel::parse("bogus:1").is_err());
         assert!(RobustKernel::parse("huber:-1").is_err());
     }

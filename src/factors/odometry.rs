@@ -51,7 +51,12 @@ impl OdometryFactor {
         let ds = self.control.ds;
         let ji = [[-1.0, 0.0, ds * s], [0.0, -1.0, -ds * c], [0.0, 0.0, -1.0]];
         let jj = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        Linearized::binary(3, self.residual(v), [Var::Pose(self.i), Var::Pose(self.j)], [ji, jj])
+        Linearized::binary(
+            3,
+            self.residual(v),
+            [Var::Pose(self.i), Var::Pose(self.j)],
+            [ji, jj],
+        )
     }
 }
 
@@ -69,7 +74,10 @@ mod tests {
         let f = Factor::Odometry(OdometryFactor {
             i: 0,
             j: 1,
-            control: Control { ds: 1.2, dtheta: 0.4 },
+            control: Control {
+                ds: 1.2,
+                dtheta: 0.4,
+            },
             information: Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap(),
         });
         check_jacobians(&f, &values);
@@ -77,7 +85,11 @@ mod tests {
 
     #[test]
     fn motion_model_drives_along_heading() {
-        let x = Control { ds: 2.0, dtheta: 0.5 }.apply(&Pose2::new(1.0, 1.0, std::f64::consts::FRAC_PI_2));
+        let x = Control {
+            ds: 2.0,
+            dtheta: 0.5,
+        }
+        .apply(&Pose2::new(1.0, 1.0, std::f64::consts::FRAC_PI_2));
         assert!((x.x - 1.0).abs() < 1e-12 && (x.y - 3.0).abs() < 1e-12);
         assert!((x.theta - (std::f64::consts::FRAC_PI_2 + 0.5)).abs() < 1e-12);
     }

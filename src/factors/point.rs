@@ -30,7 +30,11 @@ impl PointFactor {
         let l = &v.landmarks[self.landmark];
         let (s, c) = x.theta.sin_cos();
         let (dx, dy) = (l.x - x.x, l.y - x.y);
-        let jp = [[-c, -s, -s * dx + c * dy], [s, -c, -c * dx - s * dy], [0.0; 3]];
+        let jp = [
+            [-c, -s, -s * dx + c * dy],
+            [s, -c, -c * dx - s * dy],
+            [0.0; 3],
+        ];
         let jl = [[c, s, 0.0], [-s, c, 0.0], [0.0; 3]];
         Linearized::binary(
             2,

@@ -24,7 +24,11 @@ impl PosePriorFactor {
         let z = &self.measurement;
         let (s, c) = z.theta.sin_cos();
         let (dx, dy) = (x.x - z.x, x.y - z.y);
-        [c * dx + s * dy, -s * dx + c * dy, normalize_angle(x.theta - z.theta)]
+        [
+            c * dx + s * dy,
+            -s * dx + c * dy,
+            normalize_angle(x.theta - z.theta),
+        ]
     }
 
     pub fn linearize(&self, v: &Values) -> Linearized {
@@ -41,7 +45,10 @@ mod tests {
 
     #[test]
     fn jacobians_match_central_differences() {
-        let values = Values { poses: vec![Pose2::new(1.0, 2.0, 3.0)], landmarks: vec![] };
+        let values = Values {
+            poses: vec![Pose2::new(1.0, 2.0, 3.0)],
+            landmarks: vec![],
+        };
         let f = Factor::PosePrior(PosePriorFactor {
             pose: 0,
             measurement: Pose2::new(0.5, 2.5, -3.0),

@@ -16,8 +16,18 @@ pub struct ReadError {
 }
 
 impl ReadError {
-    pub fn new(file: &Path, line: usize, field: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { file: file.to_path_buf(), line, field: field.into(), message: message.into() }
+    pub fn new(
+        file: &Path,
+        line: usize,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Self {
+            file: file.to_path_buf(),
+            line,
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }
 

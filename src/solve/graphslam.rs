@@ -1,4 +1,314 @@
-//! TODO
-use super::{Options, Solution, SolveError};
-use crate::graph::Problem;
-pub fn solve(_p: &Problem, _o: &Options) -> Result<Solution, SolveError> { todo!() }
+//! Thrun's GraphSLAM (*Probabilistic Robotics*, ch. 11, tables 11.1–11.5), step by step.
+//!
+//! 1. **initialize** (table 11.1): the initial estimate — dead reckoning for the poses, landmarks from their
+//!    first sighting. Readers and the simulator put it in [`Problem::initial`](crate::graph::Problem).
+//! 2. **linearize** (table 11.2): every factor adds `JᵀWJ` to `Ω` and `−JᵀWe` to `ξ`. We keep `ξ` relative to
+//!    the current estimate (the book's `ξ` minus `Ωμ`): the algebra below is unchanged, the result is the step
+//!    `δ = μ_new − μ`, and the rounding error no longer grows with the size of the coordinates.
+//! 3. **reduce** (table 11.3): for each landmark `m`, seen from the poses `τ(m)`,
+//!    `Ω̃ ← Ω̃ − Ω_{τ,m} Ω_{m,m}⁻¹ Ω_{m,τ}` and `ξ̃ ← ξ̃ − Ω_{τ,m} Ω_{m,m}⁻¹ ξ_m`: the Schur complement of the
+//!    2×2 landmark blocks, leaving a system over the poses only.
+//! 4. **solve** (table 11.4): `δx = Ω̃⁻¹ ξ̃` for the poses, then **recover** each landmark,
+//!    `δm = Ω_{m,m}⁻¹ (ξ_m − Ω_{m,τ} δx_τ)`.
+//! 5. Repeat from 2 until the state stops changing (table 11.5, `GraphSLAM_known_correspondence`).
+//!
+//! The iterates are those of Gauss-Newton on the full system (a test checks it to 1e-9); what GraphSLAM
+//! changes is the size of the system factored: poses only, with landmark elimination done block by block.
+
+use super::linear_system::{BlockMatrix, Cholesky, Layout, LinearSystem, robust_chi2};
+use super::{Options, Recorder, Solution, SolveError, StopReason, lap};
+use crate::factors::noise::invert_small;
+use crate::graph::{Problem, Values};
+use std::collections::BTreeSet;
+use std::time::Instant;
+
+type M3 = [[f64; 3]; 3];
+
+/// One landmark's place in the full and the reduced system.
+struct LandmarkElimination {
+    /// The landmark's block in the full system.
+    block: usize,
+    /// Its diagonal pair in the full `Ω`.
+    diag: (usize, bool),
+    /// For every pose block `p` that observes it: `(p, pair of (p, m) in the full Ω)`.
+    observers: Vec<(usize, (usize, bool))>,
+    /// For observers `a ≤ b` (indices into `observers`), the pair `(p_a, p_b)` in the reduced `Ω̃`.
+    reduced_pairs: Vec<(usize, usize, (usize, bool))>,
+}
+
+/// The reduced pose system and the bookkeeping of the landmark elimination, built once per problem.
+pub struct Reduction {
+    pub reduced: BlockMatrix,
+    pub xi: Vec<f64>,
+    /// Full pose-pose pairs and their reduced counterparts.
+    pose_pairs: Vec<((usize, bool), (usize, bool))>,
+    landmarks: Vec<LandmarkElimination>,
+    num_pose_scalars: usize,
+}
+
+impl Reduction {
+    pub fn new(full: &LinearSystem) -> Self {
+        let layout = &full.layout;
+        let np = layout.num_pose_blocks;
+        let mut observers: Vec<BTreeSet<usize>> =
+            vec![BTreeSet::new(); layout.block_var.len() - np];
+        let mut pose_pairs_full = Vec::new();
+        for &(r, c) in full.omega.block_pairs() {
+            if r >= np && c < np {
+                observers[r - np].insert(c);
+            } else if r < np && r != c {
+                pose_pairs_full.push((r, c));
+            }
+        }
+        let mut pairs: Vec<(usize, usize)> = pose_pairs_full.clone();
+        for obs in &observers {
+            let v: Vec<_> = obs.iter().copied().collect();
+            for (k, &a) in v.iter().enumerate() {
+                for &b in &v[k + 1..] {
+                    pairs.push((a, b));
+                }
+            }
+        }
+        let dims: Vec<usize> = (0..np).map(|b| layout.dim(b)).collect();
+        let reduced = BlockMatrix::new(&dims, &layout.offset[..np], pairs);
+        let mut pose_pairs = Vec::new();
+        for b in 0..np {
+            pose_pairs.push((
+                full.omega.pair(b, b).expect("diag"),
+                reduced.pair(b, b).expect("diag"),
+            ));
+        }
+        for (r, c) in pose_pairs_full {
+            pose_pairs.push((
+                full.omega.pair(r, c).expect("stored"),
+                reduced.pair(r, c).expect("added"),
+            ));
+        }
+        let landmarks = observers
+            .iter()
+            .enumerate()
+            .map(|(k, obs)| {
+                let block = np + k;
+                let obs: Vec<usize> = obs.iter().copied().collect();
+                let mut reduced_pairs = Vec::new();
+                for a in 0..obs.len() {
+                    for b in a..obs.len() {
+                        reduced_pairs.push((a, b, reduced.pair(obs[a], obs[b]).expect("added")));
+                    }
+                }
+                LandmarkElimination {
+                    block,
+                    diag: full.omega.pair(block, block).expect("diag"),
+                    observers: obs
+                        .iter()
+                        .map(|&p| (p, full.omega.pair(p, block).expect("stored")))
+                        .collect(),
+                    reduced_pairs,
+                }
+            })
+            .collect();
+        let num_pose_scalars = layout.offset.get(np).copied().unwrap_or(layout.n);
+        Self {
+            reduced,
+            xi: vec![0.0; num_pose_scalars],
+            pose_pairs,
+            landmarks,
+            num_pose_scalars,
+        }
+    }
+}
+
+fn mul(a: &M3, b: &M3, n: usize, k: usize, m: usize) -> M3 {
+    let mut c = [[0.0; 3]; 3];
+    for i in 0..n {
+        for j in 0..m {
+            c[i][j] = (0..k).map(|l| a[i][l] * b[l][j]).sum();
+        }
+    }
+    c
+}
+
+fn transpose(a: &M3) -> M3 {
+    let mut t = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            t[i][j] = a[j][i];
+        }
+    }
+    t
+}
+
+/// The landmark block `Ω_mm⁻¹`, or the error naming the landmark when it is not determined.
+fn landmark_inverse(
+    full: &LinearSystem,
+    problem: &Problem,
+    le: &LandmarkElimination,
+) -> Result<M3, SolveError> {
+    let omm = full.omega.get_block(le.diag);
+    let det = omm[0][0] * omm[1][1] - omm[0][1] * omm[1][0];
+    let scale = omm[0][0].abs().max(omm[1][1].abs());
+    if !(det > 1e-14 * scale * scale) {
+        let var = full.layout.block_var[le.block];
+        let coordinate = if omm[0][0] > 0.0 { 1 } else { 0 };
+        return Err(SolveError::Singular {
+            variable: problem.describe(var),
+            coordinate,
+        });
+    }
+    Ok(invert_small(2, &omm))
+}
+
+/// Table 11.3: eliminate the landmarks from `(Ω, ξ)`, giving `(Ω̃, ξ̃)` over the poses.
+pub fn graphslam_reduce(
+    full: &LinearSystem,
+    xi: &[f64],
+    red: &mut Reduction,
+    problem: &Problem,
+) -> Result<(), SolveError> {
+    red.reduced.zero();
+    for &(f, r) in &red.pose_pairs {
+        red.reduced.add_block(r, &full.omega.get_block(f));
+    }
+    red.xi.copy_from_slice(&xi[..red.num_pose_scalars]);
+    let off = &full.layout.offset;
+    for le in &red.landmarks {
+        let inv = landmark_inverse(full, problem, le)?;
+        let om = off[le.block];
+        let xim = [xi[om], xi[om + 1], 0.0];
+        // A_p = Ω_pm Ω_mm⁻¹ (3×2) and Ω_pm for every observer p.
+        let blocks: Vec<(M3, M3)> = le
+            .observers
+            .iter()
+            .map(|&(p, pair)| {
+                let opm = full.omega.get_block(pair);
+                let dp = full.layout.dim(p);
+                (mul(&opm, &inv, dp, 2, 2), opm)
+            })
+            .collect();
+        for (k, &(p, _)) in le.observers.iter().enumerate() {
+            let a = &blocks[k].0;
+            let o = off[p];
+            for i in 0..full.layout.dim(p) {
+                red.xi[o + i] -= a[i][0] * xim[0] + a[i][1] * xim[1];
+            }
+        }
+        for &(ia, ib, pair) in &le.reduced_pairs {
+            let (pa, pb) = (le.observers[ia].0, le.observers[ib].0);
+            // Ω_{pa,m} Ω_mm⁻¹ Ω_{m,pb}
+            let s = mul(
+                &blocks[ia].0,
+                &transpose(&blocks[ib].1),
+                full.layout.dim(pa),
+                2,
+                full.layout.dim(pb),
+            );
+            let mut neg = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    neg[i][j] = -s[i][j];
+                }
+            }
+            // `pair` stores (pa, pb); add_block handles orientation.
+            red.reduced.add_block(pair, &neg);
+        }
+    }
+    Ok(())
+}
+
+/// Table 11.4: solve the reduced system for the poses, then recover the landmarks. Returns the full step.
+pub fn graphslam_solve(
+    full: &LinearSystem,
+    xi: &[f64],
+    red: &Reduction,
+    chol: &mut Cholesky,
+    problem: &Problem,
+) -> Result<Vec<f64>, SolveError> {
+    chol.factorize(&red.reduced)
+        .map_err(|s| full.singular(problem, s))?;
+    let mut dx = red.xi.clone();
+    chol.solve_in_place(&mut dx);
+    let mut delta = vec![0.0; full.layout.n];
+    delta[..dx.len()].copy_from_slice(&dx);
+    let off = &full.layout.offset;
+    for le in &red.landmarks {
+        let inv = landmark_inverse(full, problem, le)?;
+        let om = off[le.block];
+        let mut r = [xi[om], xi[om + 1]];
+        for &(p, pair) in &le.observers {
+            // Ω_mp δx_p = (Ω_pm)ᵀ δx_p
+            let opm = full.omega.get_block(pair);
+            let o = off[p];
+            for i in 0..full.layout.dim(p) {
+                r[0] -= opm[i][0] * dx[o + i];
+                r[1] -= opm[i][1] * dx[o + i];
+            }
+        }
+        delta[om] = inv[0][0] * r[0] + inv[0][1] * r[1];
+        delta[om + 1] = inv[1][0] * r[0] + inv[1][1] * r[1];
+    }
+    Ok(delta)
+}
+
+/// Table 11.5: iterate linearize → reduce → solve until the state stops changing.
+pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
+    let start = Instant::now();
+    let mut rec = Recorder::new(options, start);
+    let layout = Layout::new(problem, &problem.gauge(), true);
+    if layout.n == 0 {
+        return Err(SolveError::Empty);
+    }
+    let mut full = LinearSystem::new(problem, layout);
+    let t = Instant::now();
+    let mut red = Reduction::new(&full);
+    let mut chol = if red.num_pose_scalars > 0 {
+        Some(Cholesky::new(&red.reduced)?)
+    } else {
+        None
+    };
+    lap(&mut rec.seconds_symbolic, t);
+
+    let mut values: Values = problem.initial.clone();
+    let mut chi2 = robust_chi2(problem, &values, &options.robust);
+    rec.initial(chi2, &values);
+    let mut stop = StopReason::MaxIterations;
+    for iteration in 1..=options.max_iterations {
+        let t = Instant::now();
+        full.linearize(problem, &values, &options.robust);
+        let xi = full.xi();
+        lap(&mut rec.seconds_linearize, t);
+        let t = Instant::now();
+        graphslam_reduce(&full, &xi, &mut red, problem)?;
+        let delta = match chol.as_mut() {
+            Some(c) => graphslam_solve(&full, &xi, &red, c, problem)?,
+            None => landmarks_only(&full, &xi, &red, problem)?,
+        };
+        lap(&mut rec.seconds_factorize, t);
+        full.layout.apply(&mut values, &delta);
+        let chi2_new = robust_chi2(problem, &values, &options.robust);
+        rec.push(iteration, chi2_new, &delta, None, 0, &values);
+        let test = rec.stop_test(chi2, chi2_new, &delta);
+        chi2 = chi2_new;
+        if let Some(reason) = test {
+            stop = reason;
+            break;
+        }
+    }
+    Ok(rec.finish(values, stop))
+}
+
+/// Every pose is held: only the landmarks move, each by its own 2×2 solve.
+fn landmarks_only(
+    full: &LinearSystem,
+    xi: &[f64],
+    red: &Reduction,
+    problem: &Problem,
+) -> Result<Vec<f64>, SolveError> {
+    let mut delta = vec![0.0; full.layout.n];
+    for le in &red.landmarks {
+        let inv = landmark_inverse(full, problem, le)?;
+        let om = full.layout.offset[le.block];
+        delta[om] = inv[0][0] * xi[om] + inv[0][1] * xi[om + 1];
+        delta[om + 1] = inv[1][0] * xi[om] + inv[1][1] * xi[om + 1];
+    }
+    Ok(delta)
+}

@@ -1,4 +1,93 @@
-//! TODO
-use super::{Options, Solution, SolveError};
+//! Levenberg-Marquardt: solve `(Ω + λI) δ = ξ`; accept the step only if χ² drops.
+//!
+//! Damping follows g2o's `OptimizationAlgorithmLevenberg` (after Madsen, Nielsen & Tingleff, *Methods for
+//! non-linear least squares problems*, 2004): λ₀ = τ·max diag(Ω) with τ = 1e-5; the gain ratio
+//! `ϱ = (χ²_old − χ²_new) / (δᵀ(λδ + ξ))` compares the actual to the predicted decrease. On `ϱ > 0` the step is
+//! accepted and `λ ← λ·max(1/3, 1 − (2ϱ − 1)³)`; otherwise it is rejected and `λ ← λ·ν, ν ← 2ν`. After
+//! `lm_max_trials` rejections in one iteration the optimizer stops: no step lowers χ².
+
+use super::linear_system::{Cholesky, Layout, LinearSystem, robust_chi2};
+use super::{Options, Recorder, Solution, SolveError, StopReason, lap};
 use crate::graph::Problem;
-pub fn solve(_p: &Problem, _o: &Options) -> Result<Solution, SolveError> { todo!() }
+use std::time::Instant;
+
+pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
+    let start = Instant::now();
+    let mut rec = Recorder::new(options, start);
+    let layout = Layout::new(problem, &problem.gauge(), true);
+    if layout.n == 0 {
+        return Err(SolveError::Empty);
+    }
+    let mut sys = LinearSystem::new(problem, layout);
+    let t = Instant::now();
+    let mut chol = Cholesky::new(&sys.omega)?;
+    lap(&mut rec.seconds_symbolic, t);
+
+    let mut values = problem.initial.clone();
+    let mut chi2 = robust_chi2(problem, &values, &options.robust);
+    rec.initial(chi2, &values);
+    let mut lambda = f64::NAN;
+    let mut nu = 2.0;
+    let mut stop = StopReason::MaxIterations;
+    'outer: for iteration in 1..=options.max_iterations {
+        let t = Instant::now();
+        sys.linearize(problem, &values, &options.robust);
+        lap(&mut rec.seconds_linearize, t);
+        if iteration == 1 {
+            lambda = options.lm_tau * sys.omega.max_diagonal();
+        }
+        let xi = sys.xi();
+        let mut rejected = 0;
+        loop {
+            let t = Instant::now();
+            sys.omega.add_to_diagonal(lambda);
+            let factored = chol.factorize(&sys.omega);
+            sys.omega.add_to_diagonal(-lambda);
+            let mut delta = xi.clone();
+            if let Err(s) = factored {
+                // With damping the system is positive definite unless a variable is entirely unconstrained.
+                if lambda > 0.0 && rejected < options.lm_max_trials {
+                    lap(&mut rec.seconds_factorize, t);
+                    lambda *= nu;
+                    nu *= 2.0;
+                    rejected += 1;
+                    continue;
+                }
+                return Err(sys.singular(problem, s));
+            }
+            chol.solve_in_place(&mut delta);
+            lap(&mut rec.seconds_factorize, t);
+            let mut trial = values.clone();
+            sys.layout.apply(&mut trial, &delta);
+            let chi2_new = robust_chi2(problem, &trial, &options.robust);
+            let predicted: f64 = delta
+                .iter()
+                .zip(&xi)
+                .map(|(d, x)| d * (lambda * d + x))
+                .sum();
+            let rho = (chi2 - chi2_new) / predicted.max(1e-300);
+            if chi2_new.is_finite() && rho > 0.0 {
+                let alpha = 1.0 - (2.0 * rho - 1.0).powi(3);
+                lambda *= alpha.clamp(1.0 / 3.0, 2.0 / 3.0);
+                nu = 2.0;
+                values = trial;
+                rec.push(iteration, chi2_new, &delta, Some(lambda), rejected, &values);
+                let test = rec.stop_test(chi2, chi2_new, &delta);
+                chi2 = chi2_new;
+                if let Some(reason) = test {
+                    stop = reason;
+                    break 'outer;
+                }
+                break;
+            }
+            lambda *= nu;
+            nu *= 2.0;
+            rejected += 1;
+            if rejected >= options.lm_max_trials || !lambda.is_finite() {
+                stop = StopReason::NoImprovement;
+                break 'outer;
+            }
+        }
+    }
+    Ok(rec.finish(values, stop))
+}

@@ -1,1 +1,616 @@
-//! TODO
+//! The information form `(Ω, ξ)` of the linearized problem, block-sparse, with a fill-reducing ordering and
+//! symbolic Cholesky computed once per problem.
+//!
+//! Free variables are numbered into *blocks* (3 scalars for a pose, 2 for a landmark; poses first, then
+//! landmarks); held poses (the gauge) are not unknowns. `Ω` is stored as the lower triangle of a scalar CSC
+//! matrix whose pattern is fixed by the factors: each factor adds `JᵀWJ` to the blocks of the variables it
+//! touches and `JᵀWe` to `b`, where `W = ρ'(eᵀΩe)·Ω` is its (robustly reweighted) information. `ξ = −b`.
+//!
+//! Every block pair's position in the value array is precomputed, so refilling `Ω` is a scatter with no
+//! search; faer's supernodal or simplicial Cholesky then refactors the numbers only.
+
+use super::{RobustConfig, SolveError};
+use crate::factors::{Factor, Linearized, Var};
+use crate::graph::{Problem, Values};
+use dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltError as DenseLltError;
+use faer::sparse::linalg::cholesky::{
+    CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+use std::collections::HashMap;
+
+const NONE: usize = usize::MAX;
+
+/// Which scalar unknowns belong to which variable.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    pose_block: Vec<usize>,
+    landmark_block: Vec<usize>,
+    /// The variable of each block.
+    pub block_var: Vec<Var>,
+    /// Scalar offset of each block.
+    pub offset: Vec<usize>,
+    /// Number of scalar unknowns.
+    pub n: usize,
+    /// Number of pose blocks (they come first).
+    pub num_pose_blocks: usize,
+}
+
+impl Layout {
+    /// Blocks for every free pose, then (if `with_landmarks`) every landmark.
+    pub fn new(problem: &Problem, fixed: &[bool], with_landmarks: bool) -> Self {
+        let mut block_var = Vec::new();
+        let mut pose_block = vec![NONE; problem.num_poses()];
+        for (i, b) in pose_block.iter_mut().enumerate() {
+            if !fixed.get(i).copied().unwrap_or(false) {
+                *b = block_var.len();
+                block_var.push(Var::Pose(i));
+            }
+        }
+        let num_pose_blocks = block_var.len();
+        let mut landmark_block = vec![NONE; problem.num_landmarks()];
+        if with_landmarks {
+            for (j, b) in landmark_block.iter_mut().enumerate() {
+                *b = block_var.len();
+                block_var.push(Var::Landmark(j));
+            }
+        }
+        let mut offset = Vec::with_capacity(block_var.len());
+        let mut n = 0;
+        for v in &block_var {
+            offset.push(n);
+            n += v.dim();
+        }
+        Self {
+            pose_block,
+            landmark_block,
+            block_var,
+            offset,
+            n,
+            num_pose_blocks,
+        }
+    }
+
+    /// The block of a variable, `None` when it is held fixed or not in this system.
+    #[inline]
+    pub fn block(&self, v: Var) -> Option<usize> {
+        let b = match v {
+            Var::Pose(i) => self.pose_block[i],
+            Var::Landmark(j) => self.landmark_block[j],
+        };
+        (b != NONE).then_some(b)
+    }
+
+    pub fn dim(&self, block: usize) -> usize {
+        self.block_var[block].dim()
+    }
+
+    /// Apply a scalar step `delta` (in this layout) to `values`.
+    pub fn apply(&self, values: &mut Values, delta: &[f64]) {
+        for (b, v) in self.block_var.iter().enumerate() {
+            let o = self.offset[b];
+            values.apply(*v, &delta[o..o + v.dim()]);
+        }
+    }
+
+    /// The variable a scalar unknown belongs to, and which coordinate.
+    pub fn variable_of_scalar(&self, s: usize) -> (Var, usize) {
+        let b = self.offset.partition_point(|&o| o <= s) - 1;
+        (self.block_var[b], s - self.offset[b])
+    }
+}
+
+/// A symmetric block matrix with a fixed pattern, stored as the lower triangle of a scalar CSC matrix.
+#[derive(Debug, Clone)]
+pub struct BlockMatrix {
+    pub n: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    pub values: Vec<f64>,
+    /// Block pair `(row, col)`, `row ≥ col`, to its id.
+    pair_id: HashMap<(usize, usize), usize>,
+    /// For each pair and each column of its column block: value index of the pair's first row there.
+    pair_start: Vec<[usize; 3]>,
+    pair_blocks: Vec<(usize, usize)>,
+    /// Value index of each scalar diagonal entry.
+    diag: Vec<usize>,
+    block_dim: Vec<usize>,
+}
+
+impl BlockMatrix {
+    /// The pattern holding every diagonal block and the given off-diagonal block pairs (any order).
+    pub fn new(
+        block_dim: &[usize],
+        offset: &[usize],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+    ) -> Self {
+        let nb = block_dim.len();
+        let mut rows_of_col: Vec<Vec<usize>> = (0..nb).map(|c| vec![c]).collect();
+        for (a, b) in pairs {
+            let (r, c) = if a >= b { (a, b) } else { (b, a) };
+            if r != c {
+                rows_of_col[c].push(r);
+            }
+        }
+        let n: usize = block_dim.iter().sum();
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        let mut pair_id = HashMap::new();
+        let mut pair_start = Vec::new();
+        let mut pair_blocks = Vec::new();
+        let mut diag = vec![0; n];
+        col_ptr.push(0);
+        for c in 0..nb {
+            let rows = &mut rows_of_col[c];
+            rows.sort_unstable();
+            rows.dedup();
+            let first_pair = pair_start.len();
+            for &r in rows.iter() {
+                pair_id.insert((r, c), pair_start.len());
+                pair_start.push([NONE; 3]);
+                pair_blocks.push((r, c));
+            }
+            for j in 0..block_dim[c] {
+                for (k, &r) in rows.iter().enumerate() {
+                    pair_start[first_pair + k][j] = row_idx.len();
+                    let start = if r == c { offset[c] + j } else { offset[r] };
+                    if r == c {
+                        diag[offset[c] + j] = row_idx.len();
+                    }
+                    row_idx.extend(start..offset[r] + block_dim[r]);
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        let values = vec![0.0; row_idx.len()];
+        Self {
+            n,
+            col_ptr,
+            row_idx,
+            values,
+            pair_id,
+            pair_start,
+            pair_blocks,
+            diag,
+            block_dim: block_dim.to_vec(),
+        }
+    }
+
+    /// The id of block pair `(a, b)` (either order) and whether the stored block is the transpose of `(a, b)`.
+    pub fn pair(&self, a: usize, b: usize) -> Option<(usize, bool)> {
+        if a >= b {
+            self.pair_id.get(&(a, b)).map(|&p| (p, false))
+        } else {
+            self.pair_id.get(&(b, a)).map(|&p| (p, true))
+        }
+    }
+
+    /// All stored block pairs `(row, col)` with `row ≥ col`.
+    pub fn block_pairs(&self) -> &[(usize, usize)] {
+        &self.pair_blocks
+    }
+
+    pub fn zero(&mut self) {
+        self.values.iter_mut().for_each(|v| *v = 0.0);
+    }
+
+    /// Add `m` (rows of block `a`, columns of block `b`) to block `(a, b)` of the symmetric matrix.
+    #[inline]
+    pub fn add_block(&mut self, pair: (usize, bool), m: &[[f64; 3]; 3]) {
+        let (p, transposed) = pair;
+        let (r, c) = self.pair_blocks[p];
+        let starts = self.pair_start[p];
+        let (dr, dc) = (self.block_dim[r], self.block_dim[c]);
+        if r == c {
+            for j in 0..dc {
+                for i in j..dr {
+                    self.values[starts[j] + i - j] += m[i][j];
+                }
+            }
+        } else {
+            for j in 0..dc {
+                let s = starts[j];
+                for i in 0..dr {
+                    self.values[s + i] += if transposed { m[j][i] } else { m[i][j] };
+                }
+            }
+        }
+    }
+
+    /// Block `(a, b)` as a dense 3×3 (rows of `a`).
+    pub fn get_block(&self, pair: (usize, bool)) -> [[f64; 3]; 3] {
+        let (p, transposed) = pair;
+        let (r, c) = self.pair_blocks[p];
+        let starts = self.pair_start[p];
+        let (dr, dc) = (self.block_dim[r], self.block_dim[c]);
+        let mut m = [[0.0; 3]; 3];
+        for j in 0..dc {
+            for i in 0..dr {
+                let v = if r == c {
+                    let (ii, jj) = if i >= j { (i, j) } else { (j, i) };
+                    self.values[self.pair_start[p][jj] + ii - jj]
+                } else {
+                    self.values[starts[j] + i]
+                };
+                if transposed { m[j][i] = v } else { m[i][j] = v }
+            }
+        }
+        m
+    }
+
+    /// Add `lambda` to every diagonal entry (Levenberg-Marquardt damping).
+    pub fn add_to_diagonal(&mut self, lambda: f64) {
+        for &d in &self.diag {
+            self.values[d] += lambda;
+        }
+    }
+
+    pub fn max_diagonal(&self) -> f64 {
+        self.diag
+            .iter()
+            .map(|&d| self.values[d])
+            .fold(0.0, f64::max)
+    }
+
+    /// `y = A x` for the full symmetric matrix.
+    pub fn multiply(&self, x: &[f64], y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for j in 0..self.n {
+            for k in self.col_ptr[j]..self.col_ptr[j + 1] {
+                let i = self.row_idx[k];
+                let v = self.values[k];
+                y[i] += v * x[j];
+                if i != j {
+                    y[j] += v * x[i];
+                }
+            }
+        }
+    }
+
+    fn symbolic(&self) -> SymbolicSparseColMatRef<'_, usize> {
+        SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx)
+    }
+
+    fn as_faer(&self) -> SparseColMatRef<'_, usize, f64> {
+        SparseColMatRef::new(self.symbolic(), &self.values)
+    }
+}
+
+/// Sparse Cholesky `Ω = LLᵀ` with the symbolic part (AMD ordering, elimination tree, supernodes) computed
+/// once and reused for every numeric factorization of the same pattern.
+pub struct Cholesky {
+    symbolic: SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+    buffer: MemBuffer,
+    factored: bool,
+}
+
+impl Cholesky {
+    pub fn new(matrix: &BlockMatrix) -> Result<Self, SolveError> {
+        let symbolic = factorize_symbolic_cholesky(
+            matrix.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?;
+        let par = Par::Seq;
+        let req = symbolic
+            .factorize_numeric_llt_scratch::<f64>(par, Default::default())
+            .or(symbolic.solve_in_place_scratch::<f64>(1, par));
+        let l_values = vec![0.0; symbolic.len_val()];
+        Ok(Self {
+            symbolic,
+            l_values,
+            buffer: MemBuffer::new(req),
+            factored: false,
+        })
+    }
+
+    /// Numeric factorization. On failure returns the scalar index (in the matrix's own numbering) of the
+    /// pivot that was not positive: an unknown the system does not constrain.
+    pub fn factorize(&mut self, matrix: &BlockMatrix) -> Result<(), usize> {
+        self.factored = false;
+        let res = self.symbolic.factorize_numeric_llt::<f64>(
+            &mut self.l_values,
+            matrix.as_faer(),
+            Side::Lower,
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut self.buffer),
+            Default::default(),
+        );
+        match res {
+            Ok(_) => {
+                self.factored = true;
+                Ok(())
+            }
+            Err(DenseLltError::NonPositivePivot { index }) => {
+                let original = match self.symbolic.perm() {
+                    Some(p) => p.arrays().0[index.min(matrix.n - 1)],
+                    None => index,
+                };
+                Err(original)
+            }
+        }
+    }
+
+    /// Solve `Ω x = rhs` in place with the last factorization.
+    pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        debug_assert!(self.factored);
+        let n = rhs.len();
+        let llt = faer::sparse::linalg::cholesky::LltRef::<'_, usize, f64>::new(
+            &self.symbolic,
+            &self.l_values,
+        );
+        let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
+        llt.solve_in_place_with_conj(Conj::No, mat, Par::Seq, MemStack::new(&mut self.buffer));
+    }
+}
+
+/// Where each factor's contributions go.
+#[derive(Debug, Clone, Copy)]
+struct FactorSlot {
+    /// Block of each of the factor's variables (`NONE` when held fixed).
+    block: [usize; 2],
+    /// Pair of `(block[0], block[0])`, `(block[1], block[1])`, `(block[0], block[1])`.
+    pair: [(usize, bool); 3],
+}
+
+/// The linearized problem: `Ω` and `b = Σ JᵀWe` (so `ξ = −b`) over one layout.
+pub struct LinearSystem {
+    pub layout: Layout,
+    pub omega: BlockMatrix,
+    pub b: Vec<f64>,
+    slots: Vec<FactorSlot>,
+}
+
+/// `ρ(s)` summed over all factors at `values`: the (robust) χ² that the optimizers minimise.
+pub fn robust_chi2(problem: &Problem, values: &Values, robust: &RobustConfig) -> f64 {
+    let kernels: Vec<_> = problem
+        .factors
+        .iter()
+        .map(|f| robust.kernel(f.kind()))
+        .collect();
+    problem
+        .factors
+        .iter()
+        .zip(&kernels)
+        .map(|(f, k)| k.rho(f.chi2(values)).0)
+        .sum()
+}
+
+impl LinearSystem {
+    /// The pattern for `problem` over `layout`: one block pair per pair of free variables sharing a factor.
+    pub fn new(problem: &Problem, layout: Layout) -> Self {
+        let mut slots = Vec::with_capacity(problem.factors.len());
+        let mut pairs = Vec::new();
+        for f in &problem.factors {
+            let vars = f.vars();
+            let b0 = layout.block(vars[0]).unwrap_or(NONE);
+            let b1 = if vars.len() > 1 {
+                layout.block(vars[1]).unwrap_or(NONE)
+            } else {
+                NONE
+            };
+            if b0 != NONE && b1 != NONE {
+                pairs.push((b0, b1));
+            }
+            slots.push(FactorSlot {
+                block: [b0, b1],
+                pair: [(NONE, false); 3],
+            });
+        }
+        let dims: Vec<usize> = (0..layout.block_var.len()).map(|b| layout.dim(b)).collect();
+        let omega = BlockMatrix::new(&dims, &layout.offset, pairs);
+        for s in &mut slots {
+            let [b0, b1] = s.block;
+            if b0 != NONE {
+                s.pair[0] = omega.pair(b0, b0).expect("diagonal block exists");
+            }
+            if b1 != NONE {
+                s.pair[1] = omega.pair(b1, b1).expect("diagonal block exists");
+            }
+            if b0 != NONE && b1 != NONE {
+                s.pair[2] = omega.pair(b0, b1).expect("pair registered above");
+            }
+        }
+        let b = vec![0.0; layout.n];
+        Self {
+            layout,
+            omega,
+            b,
+            slots,
+        }
+    }
+
+    /// Linearize every factor at `values` into `Ω` and `b`. Returns the robust χ² at `values`.
+    pub fn linearize(&mut self, problem: &Problem, values: &Values, robust: &RobustConfig) -> f64 {
+        self.omega.zero();
+        self.b.iter_mut().for_each(|v| *v = 0.0);
+        let mut chi2 = 0.0;
+        for (f, slot) in problem.factors.iter().zip(&self.slots) {
+            let lin = f.linearize(values);
+            chi2 += accumulate(
+                f,
+                &lin,
+                slot,
+                robust,
+                &self.layout,
+                &mut self.omega,
+                &mut self.b,
+            );
+        }
+        chi2
+    }
+
+    /// `ξ = −b`.
+    pub fn xi(&self) -> Vec<f64> {
+        self.b.iter().map(|v| -v).collect()
+    }
+
+    /// Turn a failed pivot into an error that names the unconstrained variable.
+    pub fn singular(&self, problem: &Problem, scalar: usize) -> SolveError {
+        let (var, coordinate) = self
+            .layout
+            .variable_of_scalar(scalar.min(self.layout.n.saturating_sub(1)));
+        SolveError::Singular {
+            variable: problem.describe(var),
+            coordinate,
+        }
+    }
+}
+
+/// Add one linearized factor's `JᵀWJ` and `JᵀWe` (W = ρ'·Ω). Returns its ρ(eᵀΩe).
+#[inline]
+fn accumulate(
+    f: &Factor,
+    lin: &Linearized,
+    slot: &FactorSlot,
+    robust: &RobustConfig,
+    layout: &Layout,
+    omega: &mut BlockMatrix,
+    b: &mut [f64],
+) -> f64 {
+    let info = f.information();
+    let d = lin.dim;
+    let s = info.mahalanobis2(&lin.e);
+    let (rho, w) = robust.kernel(f.kind()).rho(s);
+    // JᵀW for each variable: (var dim × d)
+    let mut jtw = [[[0.0; 3]; 3]; 2];
+    for v in 0..lin.nvars {
+        if slot.block[v] == NONE {
+            continue;
+        }
+        let dv = lin.vars[v].dim();
+        for c in 0..dv {
+            for k in 0..d {
+                let mut t = 0.0;
+                for r in 0..d {
+                    t += lin.jac[v][r][c] * info.m[r][k];
+                }
+                jtw[v][c][k] = w * t;
+            }
+        }
+        // b_v += JᵀW e
+        let o = layout.offset[slot.block[v]];
+        for c in 0..dv {
+            let mut t = 0.0;
+            for k in 0..d {
+                t += jtw[v][c][k] * lin.e[k];
+            }
+            b[o + c] += t;
+        }
+    }
+    for v in 0..lin.nvars {
+        if slot.block[v] == NONE {
+            continue;
+        }
+        for u in v..lin.nvars {
+            if slot.block[u] == NONE {
+                continue;
+            }
+            // H_vu = (JᵀW)_v J_u
+            let (dv, du) = (lin.vars[v].dim(), lin.vars[u].dim());
+            let mut h = [[0.0; 3]; 3];
+            for i in 0..dv {
+                for j in 0..du {
+                    let mut t = 0.0;
+                    for k in 0..d {
+                        t += jtw[v][i][k] * lin.jac[u][k][j];
+                    }
+                    h[i][j] = t;
+                }
+            }
+            let pair = if u == v { slot.pair[v] } else { slot.pair[2] };
+            omega.add_block(pair, &h);
+        }
+    }
+    rho
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn block_matrix_scatter_and_multiply_match_dense() {
+        // blocks: 3, 2, 3
+        let dims = [3, 2, 3];
+        let offs = [0, 3, 5];
+        let mut m = BlockMatrix::new(&dims, &offs, [(0, 2), (1, 0)]);
+        let mut dense = [[0.0; 8]; 8];
+        let mut k = 1.0;
+        for (a, b) in [(0, 0), (1, 1), (2, 2), (2, 0), (0, 1)] {
+            let mut blk = [[0.0; 3]; 3];
+            for i in 0..dims[a] {
+                for j in 0..dims[b] {
+                    blk[i][j] = if a == b {
+                        (i + j) as f64 + k
+                    } else {
+                        k * (i as f64 - j as f64 + 0.5)
+                    };
+                }
+            }
+            k += 1.0;
+            m.add_block(m.pair(a, b).unwrap(), &blk);
+            for i in 0..dims[a] {
+                for j in 0..dims[b] {
+                    dense[offs[a] + i][offs[b] + j] = blk[i][j];
+                    dense[offs[b] + j][offs[a] + i] = blk[i][j];
+                }
+            }
+            assert_eq!(
+                m.get_block(m.pair(a, b).unwrap())[..dims[a]]
+                    .iter()
+                    .map(|r| r[..dims[b]].to_vec())
+                    .collect::<Vec<_>>(),
+                blk[..dims[a]]
+                    .iter()
+                    .map(|r| r[..dims[b]].to_vec())
+                    .collect::<Vec<_>>()
+            );
+        }
+        let x: Vec<f64> = (0..8).map(|i| (i as f64).sin()).collect();
+        let mut y = vec![0.0; 8];
+        m.multiply(&x, &mut y);
+        for i in 0..8 {
+            let want: f64 = (0..8).map(|j| dense[i][j] * x[j]).sum();
+            assert!((want - y[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn cholesky_solves_and_names_singular_unknown() {
+        let dims = [3, 3];
+        let offs = [0, 3];
+        let mut m = BlockMatrix::new(&dims, &offs, [(0, 1)]);
+        let id = [[4.0, 1.0, 0.0], [1.0, 3.0, 0.5], [0.0, 0.5, 2.0]];
+        m.add_block(m.pair(0, 0).unwrap(), &id);
+        m.add_block(m.pair(1, 1).unwrap(), &id);
+        m.add_block(
+            m.pair(0, 1).unwrap(),
+            &[[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 0.5]],
+        );
+        let mut chol = Cholesky::new(&m).unwrap();
+        chol.factorize(&m).unwrap();
+        let x: Vec<f64> = (0..6).map(|i| i as f64 - 2.0).collect();
+        let mut rhs = vec![0.0; 6];
+        m.multiply(&x, &mut rhs);
+        chol.solve_in_place(&mut rhs);
+        for i in 0..6 {
+            assert!((rhs[i] - x[i]).abs() < 1e-12);
+        }
+        // Make block 1's third coordinate unconstrained.
+        let mut m2 = BlockMatrix::new(&dims, &offs, [(0, 1)]);
+        m2.add_block(m2.pair(0, 0).unwrap(), &id);
+        m2.add_block(
+            m2.pair(1, 1).unwrap(),
+            &[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]],
+        );
+        let mut chol2 = Cholesky::new(&m2).unwrap();
+        assert_eq!(chol2.factorize(&m2), Err(5));
+    }
+}

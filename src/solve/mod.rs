@@ -66,7 +66,10 @@ impl RobustConfig {
         } else {
             Some(FactorKind::parse(kind).ok_or_else(|| {
                 let names: Vec<_> = FactorKind::ALL.iter().map(|k| k.name()).collect();
-                format!("unknown factor kind '{kind}' (expected all, {})", names.join(", "))
+                format!(
+                    "unknown factor kind '{kind}' (expected all, {})",
+                    names.join(", ")
+                )
             })?)
         };
         Ok((kind, RobustKernel::parse(kernel)?))
@@ -159,7 +162,10 @@ impl StopReason {
     pub fn converged(&self) -> bool {
         matches!(
             self,
-            StopReason::RelativeDecrease | StopReason::StepSize | StopReason::StateChange | StopReason::NoImprovement
+            StopReason::RelativeDecrease
+                | StopReason::StepSize
+                | StopReason::StateChange
+                | StopReason::NoImprovement
         )
     }
     pub fn describe(&self) -> &'static str {
@@ -176,7 +182,9 @@ impl StopReason {
 
 impl fmt::Display for StopReason {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let s = serde_json::to_value(self).ok().and_then(|v| v.as_str().map(str::to_owned));
+        let s = serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned));
         write!(f, "{}", s.unwrap_or_default())
     }
 }
@@ -231,3 +239,115 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
         Algorithm::Graphslam => graphslam::solve(problem, options),
     }
 }
+
+/// Bookkeeping shared by the optimizers: the trace, the clock, and the stopping tests.
+pub(crate) struct Recorder<'a> {
+    options: &'a Options,
+    start: std::time::Instant,
+    pub trace: Trace,
+    pub chi2_initial: f64,
+    pub seconds_symbolic: f64,
+    pub seconds_linearize: f64,
+    pub seconds_factorize: f64,
+}
+
+impl<'a> Recorder<'a> {
+    pub fn new(options: &'a Options, start: std::time::Instant) -> Self {
+        Self {
+            options,
+            start,
+            trace: Trace::default(),
+            chi2_initial: f64::NAN,
+            seconds_symbolic: 0.0,
+            seconds_linearize: 0.0,
+            seconds_factorize: 0.0,
+        }
+    }
+
+    pub fn initial(&mut self, chi2: f64, values: &Values) {
+        self.chi2_initial = chi2;
+        self.push(0, chi2, &[], None, 0, values);
+    }
+
+    /// Record an accepted iteration.
+    pub fn push(
+        &mut self,
+        iteration: usize,
+        chi2: f64,
+        step: &[f64],
+        lambda: Option<f64>,
+        rejected: usize,
+        values: &Values,
+    ) {
+        let step_max = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
+        self.trace.iterations.push(Iteration {
+            iteration,
+            chi2,
+            step_max,
+            step_norm,
+            lambda,
+            rejected,
+            seconds: self.start.elapsed().as_secs_f64(),
+        });
+        if self.options.record_estimates {
+            self.trace.estimates.push(values.clone());
+        }
+    }
+
+    /// The stopping tests after an accepted step from `chi2_before` to `chi2_after`.
+    pub fn stop_test(&self, chi2_before: f64, chi2_after: f64, step: &[f64]) -> Option<StopReason> {
+        if !chi2_after.is_finite() || step.iter().any(|v| !v.is_finite()) {
+            return Some(StopReason::Diverged);
+        }
+        let step_max = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if let Some(tol) = self.options.state_tolerance {
+            // The lab's rule is the only convergence test when it is asked for.
+            return (step_max < tol).then_some(StopReason::StateChange);
+        }
+        if step_max < self.options.step_tolerance {
+            return Some(StopReason::StepSize);
+        }
+        let decrease = chi2_before - chi2_after;
+        if decrease >= 0.0
+            && decrease <= self.options.relative_decrease * chi2_before.max(f64::MIN_POSITIVE)
+        {
+            return Some(StopReason::RelativeDecrease);
+        }
+        None
+    }
+
+    pub fn finish(self, values: Values, stop_reason: StopReason) -> Solution {
+        let last = self
+            .trace
+            .iterations
+            .last()
+            .map(|i| (i.iteration, i.chi2))
+            .unwrap_or((0, self.chi2_initial));
+        let summary = Summary {
+            algorithm: self.options.algorithm,
+            chi2_initial: self.chi2_initial,
+            chi2_final: last.1,
+            iterations: last.0,
+            converged: stop_reason.converged(),
+            stop_reason,
+            seconds_optimize: self.start.elapsed().as_secs_f64(),
+            seconds_symbolic: self.seconds_symbolic,
+            seconds_linearize: self.seconds_linearize,
+            seconds_factorize: self.seconds_factorize,
+        };
+        Solution {
+            values,
+            trace: self.trace,
+            summary,
+        }
+    }
+}
+
+/// Seconds since `t`, added to `acc`.
+pub(crate) fn lap(acc: &mut f64, t: std::time::Instant) {
+    *acc += t.elapsed().as_secs_f64();
+}
+
+#[cfg(test)]
+mod tests;

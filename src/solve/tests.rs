@@ -1,0 +1,259 @@
+//! Solver tests on small synthetic problems with known answers.
+
+use super::*;
+use crate::factors::{
+    BetweenFactor, Factor, Information, OdometryFactor, PosePriorFactor, RangeBearingFactor,
+    odometry::Control, range_bearing,
+};
+use crate::geometry::{Point2, Pose2};
+use crate::graph::{Problem, Values};
+
+/// A robot on a circle, odometry by controls, range-bearing sightings of a ring of landmarks, a prior on
+/// pose 0. `noise` perturbs the measurements deterministically; `offset` perturbs the initial estimate.
+fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
+    let n = 24;
+    let u = Control {
+        ds: 1.3,
+        dtheta: std::f64::consts::TAU / n as f64,
+    };
+    let mut truth = vec![Pose2::new(5.0, 0.0, std::f64::consts::FRAC_PI_2)];
+    for k in 1..n {
+        truth.push(u.apply(&truth[k - 1]));
+    }
+    let landmarks: Vec<Point2> = (0..8)
+        .map(|k| (k as f64 * 0.785 + 0.3, 8.0 + k as f64 * 0.3))
+        .map(|(a, r)| Point2::new(r * a.cos(), r * a.sin()))
+        .collect();
+    let wobble = |k: usize, c: usize| noise * ((k * 7 + c * 13) as f64).sin();
+    let mut factors = vec![Factor::PosePrior(PosePriorFactor {
+        pose: 0,
+        measurement: truth[0],
+        information: Information::from_sigmas(&[1e-3, 1e-3, 1e-3]).unwrap(),
+    })];
+    for k in 0..n - 1 {
+        factors.push(Factor::Odometry(OdometryFactor {
+            i: k,
+            j: k + 1,
+            control: Control {
+                ds: u.ds + wobble(k, 0),
+                dtheta: u.dtheta + wobble(k, 1),
+            },
+            information: Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap(),
+        }));
+    }
+    let mut rb = 0;
+    for (k, x) in truth.iter().enumerate() {
+        for (j, m) in landmarks.iter().enumerate() {
+            if (k + j) % 3 == 0 {
+                let (r, b) = range_bearing::predict(x, m);
+                rb += 1;
+                factors.push(Factor::RangeBearing(RangeBearingFactor {
+                    pose: k,
+                    landmark: j,
+                    range: r + wobble(rb, 2),
+                    bearing: b + 0.1 * wobble(rb, 3),
+                    information: Information::from_sigmas(&[0.2, 0.05]).unwrap(),
+                }));
+            }
+        }
+    }
+    // A loop closure, so the pose-pose pattern is not only a chain.
+    factors.push(Factor::Between(BetweenFactor {
+        i: 0,
+        j: n - 1,
+        measurement: truth[0].between(&truth[n - 1]),
+        information: Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap(),
+    }));
+    let initial = Values {
+        poses: truth
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                Pose2::new(
+                    p.x + offset * (k as f64).cos(),
+                    p.y + offset,
+                    p.theta + 0.1 * offset,
+                )
+            })
+            .collect(),
+        landmarks: landmarks
+            .iter()
+            .map(|m| Point2::new(m.x + offset, m.y - offset))
+            .collect(),
+    };
+    let problem = Problem {
+        name: "ring".into(),
+        initial,
+        pose_ids: (0..n as i64).collect(),
+        landmark_ids: (100..108).collect(),
+        fixed: vec![false; n],
+        factors,
+        truth: None,
+        lab_noise: None,
+    };
+    (
+        problem,
+        Values {
+            poses: truth,
+            landmarks,
+        },
+    )
+}
+
+fn opts(algorithm: Algorithm) -> Options {
+    Options {
+        algorithm,
+        record_estimates: true,
+        ..Options::default()
+    }
+}
+
+#[test]
+fn noise_free_data_is_solved_exactly_by_every_algorithm() {
+    let (problem, truth) = ring_world(0.0, 0.5);
+    for algorithm in [
+        Algorithm::GaussNewton,
+        Algorithm::LevenbergMarquardt,
+        Algorithm::Graphslam,
+    ] {
+        let s = solve(&problem, &opts(algorithm)).unwrap();
+        assert!(
+            s.summary.converged,
+            "{algorithm:?}: {:?}",
+            s.summary.stop_reason
+        );
+        assert!(
+            s.summary.chi2_final < 1e-10,
+            "{algorithm:?}: chi2 {}",
+            s.summary.chi2_final
+        );
+        assert!(
+            s.values.max_change(&truth) < 1e-6,
+            "{algorithm:?}: off by {}",
+            s.values.max_change(&truth)
+        );
+        assert!(s.summary.chi2_initial > 1.0);
+    }
+}
+
+#[test]
+fn graphslam_reduction_gives_the_gauss_newton_iterates() {
+    let (problem, _) = ring_world(0.05, 0.8);
+    let o = |a| Options {
+        max_iterations: 8,
+        state_tolerance: Some(0.0),
+        ..opts(a)
+    };
+    let gn = solve(&problem, &o(Algorithm::GaussNewton)).unwrap();
+    let gs = solve(&problem, &o(Algorithm::Graphslam)).unwrap();
+    assert_eq!(gn.trace.estimates.len(), gs.trace.estimates.len());
+    assert_eq!(gn.trace.estimates.len(), 9);
+    for (k, (a, b)) in gn
+        .trace
+        .estimates
+        .iter()
+        .zip(&gs.trace.estimates)
+        .enumerate()
+    {
+        let d = a.max_change(b);
+        assert!(
+            d <= 1e-9,
+            "iteration {k}: GraphSLAM and Gauss-Newton differ by {d}"
+        );
+    }
+    // And they did move: the test is not comparing two unchanged estimates.
+    assert!(gn.trace.estimates[0].max_change(&gn.trace.estimates[8]) > 0.5);
+}
+
+#[test]
+fn levenberg_marquardt_reaches_the_gauss_newton_minimum() {
+    let (problem, _) = ring_world(0.05, 0.8);
+    let gn = solve(&problem, &opts(Algorithm::GaussNewton)).unwrap();
+    let lm = solve(&problem, &opts(Algorithm::LevenbergMarquardt)).unwrap();
+    let rel = (gn.summary.chi2_final - lm.summary.chi2_final).abs() / gn.summary.chi2_final;
+    assert!(
+        rel < 1e-6,
+        "GN {} vs LM {}",
+        gn.summary.chi2_final,
+        lm.summary.chi2_final
+    );
+    assert!(
+        lm.trace
+            .iterations
+            .iter()
+            .skip(1)
+            .all(|i| i.lambda.is_some())
+    );
+    // LM never accepts a step that raises chi2.
+    for w in lm.trace.iterations.windows(2) {
+        assert!(w[1].chi2 <= w[0].chi2);
+    }
+}
+
+#[test]
+fn lab_stopping_rule_reports_state_change_or_iteration_limit() {
+    let (problem, _) = ring_world(0.05, 0.8);
+    let s = solve(
+        &problem,
+        &Options {
+            state_tolerance: Some(1e-4),
+            max_iterations: 20,
+            ..opts(Algorithm::Graphslam)
+        },
+    )
+    .unwrap();
+    assert_eq!(s.summary.stop_reason, StopReason::StateChange);
+    let s = solve(
+        &problem,
+        &Options {
+            state_tolerance: Some(1e-4),
+            max_iterations: 1,
+            ..opts(Algorithm::Graphslam)
+        },
+    )
+    .unwrap();
+    assert_eq!(s.summary.stop_reason, StopReason::MaxIterations);
+    assert!(!s.summary.converged);
+}
+
+#[test]
+fn unconstrained_landmark_is_named() {
+    let (mut problem, _) = ring_world(0.0, 0.0);
+    problem.initial.landmarks.push(Point2::new(1.0, 1.0));
+    problem.landmark_ids.push(4242);
+    for algorithm in [Algorithm::GaussNewton, Algorithm::Graphslam] {
+        let err = solve(&problem, &opts(algorithm)).unwrap_err();
+        match err {
+            SolveError::Singular { ref variable, .. } => {
+                assert!(variable.contains("4242"), "{algorithm:?}: {err}")
+            }
+            other => panic!("{algorithm:?}: expected a singular system, got {other}"),
+        }
+    }
+}
+
+#[test]
+fn robust_kernel_downweights_an_outlier() {
+    let (mut problem, truth) = ring_world(0.0, 0.3);
+    // Corrupt one sighting badly.
+    if let Some(Factor::RangeBearing(f)) = problem
+        .factors
+        .iter_mut()
+        .find(|f| matches!(f, Factor::RangeBearing(_)))
+    {
+        f.range += 5.0;
+    }
+    let plain = solve(&problem, &opts(Algorithm::LevenbergMarquardt)).unwrap();
+    let mut o = opts(Algorithm::LevenbergMarquardt);
+    o.robust
+        .rules
+        .push(RobustConfig::parse_rule("range-bearing:cauchy:1").unwrap());
+    let robust = solve(&problem, &o).unwrap();
+    let err = |v: &Values| v.max_change(&truth);
+    assert!(
+        err(&robust.values) < 0.5 * err(&plain.values),
+        "robust {} plain {}",
+        err(&robust.values),
+        err(&plain.values)
+    );
+}
