@@ -155,6 +155,14 @@ impl Problem {
             }
         }
     }
+    /// Replace the noise of the lab's models: `R` of every control factor and `Q` of every range-bearing
+    /// sighting (standard deviations). This is how a user tunes GraphSLAM.
+    pub fn set_lab_noise(&mut self, noise: LabNoise) -> Result<(), crate::factors::noise::NoiseError> {
+        self.set_information(FactorKind::Odometry, Information::from_sigmas(&noise.motion)?);
+        self.set_information(FactorKind::RangeBearing, Information::from_sigmas(&noise.measurement)?);
+        self.lab_noise = Some(noise);
+        Ok(())
+    }
     /// Poses the solver holds fixed: those marked fixed, or else the first pose when nothing else anchors the
     /// gauge (no pose prior and no landmark prior).
     pub fn gauge(&self) -> Vec<bool> {

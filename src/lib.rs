@@ -23,15 +23,22 @@
 //! - [`solve`]: the linear system and the optimizers (Gauss-Newton, Levenberg-Marquardt, GraphSLAM).
 //! - [`io`]: readers and writers (g2o, TORO, the lab's format).
 //! - [`sim`]: the lab's simulated worlds.
+//! - [`lab`]: the lab's runs (simulate, solve, evaluate, draw): what `graphslam demo` does.
 //! - [`eval`]: error metrics against ground truth.
 //! - [`plot`]: figures.
+//! - [`report`]: the JSON summary of a run.
+
+// Small dense block kernels (2×2, 3×3) read best with explicit indices.
+#![allow(clippy::needless_range_loop)]
 
 pub mod eval;
 pub mod factors;
 pub mod geometry;
 pub mod graph;
 pub mod io;
+pub mod lab;
 pub mod plot;
+pub mod report;
 pub mod sim;
 pub mod solve;
 

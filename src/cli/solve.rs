@@ -1,0 +1,145 @@
+//! `graphslam solve FILE`.
+
+use super::parse_sigmas;
+use clap::{Args, ValueEnum};
+use graphslam::graph::LabNoise;
+use graphslam::io::{self, Format, ReadOptions};
+use graphslam::report::SolveReport;
+use graphslam::solve::{self, Algorithm, Options, RobustConfig};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum AlgorithmArg {
+    #[value(alias = "gn")]
+    GaussNewton,
+    #[value(alias = "lm")]
+    LevenbergMarquardt,
+    /// Thrun's GraphSLAM: reduce the landmarks, solve the poses, recover the landmarks.
+    Graphslam,
+}
+
+impl From<AlgorithmArg> for Algorithm {
+    fn from(a: AlgorithmArg) -> Self {
+        match a {
+            AlgorithmArg::GaussNewton => Algorithm::GaussNewton,
+            AlgorithmArg::LevenbergMarquardt => Algorithm::LevenbergMarquardt,
+            AlgorithmArg::Graphslam => Algorithm::Graphslam,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct SolveArgs {
+    /// The graph file.
+    pub file: PathBuf,
+    /// File format: auto (by extension, then by first tag), g2o, toro.
+    #[arg(long, default_value = "auto", value_parser = parse_format, help_heading = "Input")]
+    pub format: Format,
+    /// Skip lines whose tag graphslam does not model (counted and reported) instead of failing.
+    #[arg(long, help_heading = "Input")]
+    pub skip_unknown: bool,
+    /// Optimizer.
+    #[arg(long, value_enum, default_value = "levenberg-marquardt", help_heading = "Solver")]
+    pub algorithm: AlgorithmArg,
+    /// Iteration limit [default: 100; 20 for graphslam, as in the lab].
+    #[arg(long, help_heading = "Solver")]
+    pub max_iterations: Option<usize>,
+    /// The lab's convergence test: stop when no coordinate changes by more than this (m, rad)
+    /// [default for graphslam: 1e-4; otherwise the relative-decrease and step tests apply].
+    #[arg(long, help_heading = "Solver")]
+    pub tolerance: Option<f64>,
+    /// Stop when χ² decreases by less than this fraction in an iteration.
+    #[arg(long, default_value_t = 1e-6, help_heading = "Solver")]
+    pub relative_decrease: f64,
+    /// Robust kernel per factor kind, KIND:KERNEL[:PARAM], repeatable: e.g. all:huber:1.345,
+    /// point:cauchy:1. Kinds: all, between, point, pose-prior, landmark-prior, odometry, range-bearing.
+    /// Kernels: none, huber, cauchy, tukey.
+    #[arg(long, value_parser = RobustConfig::parse_rule, help_heading = "Solver")]
+    pub robust: Vec<(Option<graphslam::factors::FactorKind>, graphslam::factors::RobustKernel)>,
+    /// Override the motion noise R of control factors: σx,σy,σθ (m, m, rad).
+    #[arg(long, value_parser = parse_sigmas::<3>, help_heading = "Noise (lab files)")]
+    pub motion_noise: Option<[f64; 3]>,
+    /// Override the measurement noise Q of range-bearing sightings: σr,σb (m, rad).
+    #[arg(long, value_parser = parse_sigmas::<2>, help_heading = "Noise (lab files)")]
+    pub measurement_noise: Option<[f64; 2]>,
+    /// Write the solved graph here (format by extension: .graph is TORO, otherwise g2o).
+    #[arg(long, short, help_heading = "Output")]
+    pub output: Option<PathBuf>,
+    /// Print one JSON object on stdout instead of the table.
+    #[arg(long, help_heading = "Output")]
+    pub json: bool,
+}
+
+fn parse_format(s: &str) -> Result<Format, String> {
+    Format::parse(s).ok_or_else(|| format!("unknown format '{s}' (expected auto, g2o or toro)"))
+}
+
+pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
+    let t0 = Instant::now();
+    let read_opts = ReadOptions { skip_unknown: args.skip_unknown };
+    let mut problem = io::read_path(&args.file, args.format, &read_opts)?;
+    if args.motion_noise.is_some() || args.measurement_noise.is_some() {
+        let base = problem.lab_noise.unwrap_or(LabNoise { motion: [0.1, 0.1, 0.05], measurement: [0.1, 0.05] });
+        let noise = LabNoise {
+            motion: args.motion_noise.unwrap_or(base.motion),
+            measurement: args.measurement_noise.unwrap_or(base.measurement),
+        };
+        problem.set_lab_noise(noise)?;
+    }
+    let algorithm: Algorithm = args.algorithm.into();
+    let lab = algorithm == Algorithm::Graphslam;
+    let options = Options {
+        algorithm,
+        max_iterations: args.max_iterations.unwrap_or(if lab { 20 } else { 100 }),
+        state_tolerance: args.tolerance.or(if lab { Some(1e-4) } else { None }),
+        relative_decrease: args.relative_decrease,
+        robust: RobustConfig { rules: args.robust.clone() },
+        ..Options::default()
+    };
+    let solution = solve::solve(&problem, &options)?;
+    if let Some(out) = &args.output {
+        io::write_path(out, &problem, &solution.values)
+            .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    }
+    let report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print_table(&report);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_table(r: &SolveReport) {
+    println!(
+        "{}: {} poses, {} landmarks, {} factors; {}",
+        r.dataset, r.poses, r.landmarks, r.factors, r.algorithm
+    );
+    println!("{:>5}  {:>16}  {:>12}  {:>12}  {:>10}  {:>8}", "iter", "chi2", "step max", "step norm", "lambda", "time s");
+    for it in &r.trace {
+        let lambda = it.lambda.map(|l| format!("{l:.3e}")).unwrap_or_else(|| "-".into());
+        println!(
+            "{:>5}  {:>16.6}  {:>12.3e}  {:>12.3e}  {:>10}  {:>8.4}",
+            it.iteration, it.chi2, it.step_max, it.step_norm, lambda, it.seconds
+        );
+    }
+    println!("stopped: {} after {} iterations", r.stop_description, r.iterations);
+    println!(
+        "chi2 {:.6} -> {:.6}; optimize {:.4} s (symbolic {:.4}, linearize {:.4}, factorize+solve {:.4}); total {:.4} s",
+        r.chi2_initial, r.chi2_final, r.seconds_optimize, r.seconds_symbolic, r.seconds_linearize, r.seconds_factorize, r.seconds_total
+    );
+    if let (Some(me), Some(mae), Some(ate)) = (r.mean_error, r.mae, r.ate) {
+        println!(
+            "vs ground truth: mean error [{:.4}, {:.4}, {:.4}], MAE [{:.4}, {:.4}, {:.4}] (m, m, rad), ATE {:.4} m",
+            me[0], me[1], me[2], mae[0], mae[1], mae[2], ate
+        );
+        if let Some(dr) = r.dead_reckoning_ate {
+            println!("initial estimate ATE {dr:.4} m");
+        }
+    }
+    if let Some(l) = r.landmark_error {
+        println!("landmark error (mean) {l:.4} m");
+    }
+}

@@ -1,0 +1,98 @@
+//! The machine-readable summary of a run (`graphslam solve --json`), with error metrics when the problem
+//! carries ground truth.
+
+use crate::eval;
+use crate::graph::{Problem, Values};
+use crate::solve::{Iteration, Solution};
+use serde::Serialize;
+
+/// One solve, as printed by `graphslam solve --json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SolveReport {
+    pub dataset: String,
+    pub algorithm: String,
+    pub poses: usize,
+    pub landmarks: usize,
+    pub factors: usize,
+    pub chi2_initial: f64,
+    pub chi2_final: f64,
+    pub iterations: usize,
+    pub converged: bool,
+    pub stop_reason: String,
+    /// The stop reason in words.
+    pub stop_description: String,
+    /// Optimizer time only (linearize, factorize, solve, update), excluding reading and writing.
+    pub seconds_optimize: f64,
+    /// Of which the one-time symbolic analysis.
+    pub seconds_symbolic: f64,
+    pub seconds_linearize: f64,
+    pub seconds_factorize: f64,
+    /// Wall time of the whole command: reading, solving, writing.
+    pub seconds_total: f64,
+    /// Mean signed error of `[x, y, θ]` over the poses with ground truth (m, m, rad).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_error: Option<[f64; 3]>,
+    /// Mean absolute error of `[x, y, θ]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mae: Option<[f64; 3]>,
+    /// Absolute trajectory error: position RMSE after the best rigid alignment (m).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ate: Option<f64>,
+    /// Position RMSE without alignment (m).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rmse_position: Option<f64>,
+    /// ATE of the initial estimate (dead reckoning, where the initial estimate is odometry).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dead_reckoning_ate: Option<f64>,
+    /// MAE of the initial estimate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dead_reckoning_mae: Option<[f64; 3]>,
+    /// Mean landmark position error (m), when true landmark positions are known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub landmark_error: Option<f64>,
+    pub trace: Vec<Iteration>,
+}
+
+impl SolveReport {
+    pub fn new(problem: &Problem, solution: &Solution, seconds_total: f64) -> Self {
+        let s = &solution.summary;
+        let errors = pose_errors(problem, &solution.values);
+        let initial_errors = pose_errors(problem, &problem.initial);
+        let landmark = problem
+            .truth
+            .as_ref()
+            .and_then(|t| eval::landmark_error(&solution.values.landmarks, &t.landmarks));
+        Self {
+            dataset: problem.name.clone(),
+            algorithm: s.algorithm.name().to_string(),
+            poses: problem.num_poses(),
+            landmarks: problem.num_landmarks(),
+            factors: problem.factors.len(),
+            chi2_initial: s.chi2_initial,
+            chi2_final: s.chi2_final,
+            iterations: s.iterations,
+            converged: s.converged,
+            stop_reason: s.stop_reason.to_string(),
+            stop_description: s.stop_reason.describe().to_string(),
+            seconds_optimize: s.seconds_optimize,
+            seconds_symbolic: s.seconds_symbolic,
+            seconds_linearize: s.seconds_linearize,
+            seconds_factorize: s.seconds_factorize,
+            seconds_total,
+            mean_error: errors.as_ref().map(|e| e.mean_error),
+            mae: errors.as_ref().map(|e| e.mae),
+            ate: errors.as_ref().map(|e| e.ate),
+            rmse_position: errors.as_ref().map(|e| e.rmse_position),
+            dead_reckoning_ate: initial_errors.as_ref().map(|e| e.ate),
+            dead_reckoning_mae: initial_errors.as_ref().map(|e| e.mae),
+            landmark_error: landmark.map(|l| l.mean),
+            trace: solution.trace.iterations.clone(),
+        }
+    }
+}
+
+/// Pose errors of an estimate against the problem's ground truth, if it has any.
+pub fn pose_errors(problem: &Problem, values: &Values) -> Option<eval::PoseErrors> {
+    let truth = problem.truth.as_ref()?;
+    eval::pose_errors(&values.poses, &truth.poses)
+}
