@@ -11,6 +11,8 @@ use crate::geometry::{Point2, Pose2};
 pub struct Values {
     pub poses: Vec<Pose2>,
     pub landmarks: Vec<Point2>,
+    /// Sensor offsets estimated with the map (e.g. a range bias), in their own units.
+    pub biases: Vec<f64>,
 }
 
 impl Values {
@@ -22,6 +24,7 @@ impl Values {
                 self.landmarks[j].x += d[0];
                 self.landmarks[j].y += d[1];
             }
+            Var::Bias(k) => self.biases[k] += d[0],
         }
     }
     /// Largest absolute change of any coordinate between two estimates of the same problem (heading
@@ -36,6 +39,9 @@ impl Values {
         }
         for (a, b) in self.landmarks.iter().zip(&other.landmarks) {
             m = m.max((a.x - b.x).abs()).max((a.y - b.y).abs());
+        }
+        for (a, b) in self.biases.iter().zip(&other.biases) {
+            m = m.max((a - b).abs());
         }
         m
     }
@@ -76,6 +82,8 @@ pub struct Problem {
     pub pose_ids: Vec<i64>,
     /// The id each landmark had in its file.
     pub landmark_ids: Vec<i64>,
+    /// A name for each estimated sensor bias (e.g. `range offset of beacon 3`).
+    pub bias_names: Vec<String>,
     /// Poses held fixed (the gauge). When none is fixed and no prior anchors the graph, the solver holds the
     /// first pose.
     pub fixed: Vec<bool>,
@@ -112,6 +120,10 @@ impl Problem {
                 Some(id) => format!("landmark {j} (id {id})"),
                 None => format!("landmark {j}"),
             },
+            Var::Bias(k) => match self.bias_names.get(k) {
+                Some(name) => format!("bias {k} ({name})"),
+                None => format!("bias {k}"),
+            },
         }
     }
     /// Checks that every factor refers to existing variables and the estimate is finite.
@@ -121,6 +133,7 @@ impl Problem {
                 let ok = match var {
                     Var::Pose(i) => i < self.num_poses(),
                     Var::Landmark(j) => j < self.num_landmarks(),
+                    Var::Bias(k) => k < self.initial.biases.len(),
                 };
                 if !ok {
                     return Err(ProblemError::MissingVariable { factor: k, var });
@@ -135,6 +148,11 @@ impl Problem {
         for (j, l) in self.initial.landmarks.iter().enumerate() {
             if !l.is_finite() {
                 return Err(ProblemError::NotFinite(self.describe(Var::Landmark(j))));
+            }
+        }
+        for (k, b) in self.initial.biases.iter().enumerate() {
+            if !b.is_finite() {
+                return Err(ProblemError::NotFinite(self.describe(Var::Bias(k))));
             }
         }
         Ok(())
@@ -157,9 +175,18 @@ impl Problem {
     }
     /// Replace the noise of the lab's models: `R` of every control factor and `Q` of every range-bearing
     /// sighting (standard deviations). This is how a user tunes GraphSLAM.
-    pub fn set_lab_noise(&mut self, noise: LabNoise) -> Result<(), crate::factors::noise::NoiseError> {
-        self.set_information(FactorKind::Odometry, Information::from_sigmas(&noise.motion)?);
-        self.set_information(FactorKind::RangeBearing, Information::from_sigmas(&noise.measurement)?);
+    pub fn set_lab_noise(
+        &mut self,
+        noise: LabNoise,
+    ) -> Result<(), crate::factors::noise::NoiseError> {
+        self.set_information(
+            FactorKind::Odometry,
+            Information::from_sigmas(&noise.motion)?,
+        );
+        self.set_information(
+            FactorKind::RangeBearing,
+            Information::from_sigmas(&noise.measurement)?,
+        );
         self.lab_noise = Some(noise);
         Ok(())
     }

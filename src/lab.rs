@@ -34,7 +34,10 @@ impl LabCase {
         Self {
             label: world.name().to_string(),
             world,
-            sim: SimOptions { seed, ..SimOptions::default() },
+            sim: SimOptions {
+                seed,
+                ..SimOptions::default()
+            },
             algorithm: Algorithm::Graphslam,
             max_iterations: DEFAULT_MAX_ITERATIONS,
             tolerance: DEFAULT_TOLERANCE,
@@ -129,7 +132,11 @@ pub fn write_figures(run: &LabRun, dir: &Path, svg: bool) -> Result<Vec<PathBuf>
         run.case.label,
         run.case.algorithm.name(),
         run.solution.summary.iterations,
-        if run.solution.summary.converged { "converged" } else { "not converged" }
+        if run.solution.summary.converged {
+            "converged"
+        } else {
+            "not converged"
+        }
     );
     let layers = MapLayers {
         title: &title_map,
@@ -140,7 +147,13 @@ pub fn write_figures(run: &LabRun, dir: &Path, svg: bool) -> Result<Vec<PathBuf>
         estimate_landmarks: &run.solution.values.landmarks,
         sightings: None,
     };
-    let chi2: Vec<f64> = run.solution.trace.iterations.iter().map(|i| i.chi2).collect();
+    let chi2: Vec<f64> = run
+        .solution
+        .trace
+        .iterations
+        .iter()
+        .map(|i| i.chi2)
+        .collect();
     let title_trend = format!("{}: chi2 and pose error per iteration", run.case.label);
     let trend = TrendSeries {
         title: &title_trend,
@@ -186,7 +199,10 @@ impl DemoRow {
     pub fn new(run: &LabRun, figures: Vec<PathBuf>) -> Self {
         let e = run.errors.clone();
         let d = run.dead_reckoning.clone();
-        let noise = run.problem.lab_noise.unwrap_or(LabNoise { motion: [f64::NAN; 3], measurement: [f64::NAN; 2] });
+        let noise = run.problem.lab_noise.unwrap_or(LabNoise {
+            motion: [f64::NAN; 3],
+            measurement: [f64::NAN; 2],
+        });
         Self {
             dataset: run.case.label.clone(),
             algorithm: run.case.algorithm.name().into(),

@@ -15,7 +15,11 @@ fn parse_world(s: &str) -> Result<World, String> {
 fn parse_pose(s: &str) -> Result<Pose2, String> {
     let v: Vec<f64> = s
         .split(',')
-        .map(|p| p.trim().parse::<f64>().map_err(|_| format!("'{p}' is not a number")))
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("'{p}' is not a number"))
+        })
         .collect::<Result<_, _>>()?;
     match v.as_slice() {
         [x, y, t] if v.iter().all(|a| a.is_finite()) => Ok(Pose2::new(*x, *y, *t)),
@@ -46,9 +50,15 @@ pub fn simulate(args: SimulateArgs) -> Result<ExitCode, Box<dyn std::error::Erro
     if !(args.noise_scale.is_finite() && args.noise_scale > 0.0) {
         return Err(format!("--noise-scale must be positive, got {}", args.noise_scale).into());
     }
-    let opts = SimOptions { seed: args.seed, start_guess: args.start, noise_scale: args.noise_scale, ..SimOptions::default() };
+    let opts = SimOptions {
+        seed: args.seed,
+        start_guess: args.start,
+        noise_scale: args.noise_scale,
+        ..SimOptions::default()
+    };
     let problem = sim::simulate(args.world, &opts);
-    io::write_path(&args.out, &problem, &problem.initial).map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
+    io::write_path(&args.out, &problem, &problem.initial)
+        .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
     eprintln!(
         "wrote {}: {} poses, {} landmarks, {} factors",
         args.out.display(),
@@ -76,7 +86,8 @@ pub struct DemoArgs {
 }
 
 pub fn demo(args: DemoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
     let mut rows = Vec::new();
     for case in lab::demo_cases(args.seed) {
         let run = lab::run_case(&case)?;
@@ -89,7 +100,14 @@ pub fn demo(args: DemoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     }
     println!(
         "{:<15} {:>5} {:>9} {:>26} {:>26} {:>8} {:>26} {:>7}",
-        "dataset", "iter", "converged", "mean error [x, y, θ]", "MAE [x, y, θ]", "ATE m", "dead-reckoning MAE", "time s"
+        "dataset",
+        "iter",
+        "converged",
+        "mean error [x, y, θ]",
+        "MAE [x, y, θ]",
+        "ATE m",
+        "dead-reckoning MAE",
+        "time s"
     );
     let v3 = |v: [f64; 3]| format!("[{:.3}, {:.3}, {:.3}]", v[0], v[1], v[2]);
     for r in &rows {
@@ -105,6 +123,9 @@ pub fn demo(args: DemoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             r.seconds
         );
     }
-    println!("figures in {}/ (map and error per iteration for each run)", args.out.display());
+    println!(
+        "figures in {}/ (map and error per iteration for each run)",
+        args.out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

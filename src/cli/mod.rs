@@ -37,13 +37,19 @@ pub fn run() -> Result<ExitCode, Box<dyn std::error::Error>> {
 pub fn parse_sigmas<const N: usize>(s: &str) -> Result<[f64; N], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     if parts.len() != N {
-        return Err(format!("expected {N} comma-separated standard deviations, got '{s}'"));
+        return Err(format!(
+            "expected {N} comma-separated standard deviations, got '{s}'"
+        ));
     }
     let mut out = [0.0; N];
     for (o, p) in out.iter_mut().zip(parts) {
-        *o = p.parse::<f64>().map_err(|_| format!("'{p}' is not a number"))?;
+        *o = p
+            .parse::<f64>()
+            .map_err(|_| format!("'{p}' is not a number"))?;
         if !(o.is_finite() && *o > 0.0) {
-            return Err(format!("standard deviation must be positive and finite, got '{p}'"));
+            return Err(format!(
+                "standard deviation must be positive and finite, got '{p}'"
+            ));
         }
     }
     Ok(out)

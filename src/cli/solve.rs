@@ -41,7 +41,12 @@ pub struct SolveArgs {
     #[arg(long, help_heading = "Input")]
     pub skip_unknown: bool,
     /// Optimizer.
-    #[arg(long, value_enum, default_value = "levenberg-marquardt", help_heading = "Solver")]
+    #[arg(
+        long,
+        value_enum,
+        default_value = "levenberg-marquardt",
+        help_heading = "Solver"
+    )]
     pub algorithm: AlgorithmArg,
     /// Iteration limit [default: 100; 20 for graphslam, as in the lab].
     #[arg(long, help_heading = "Solver")]
@@ -57,7 +62,10 @@ pub struct SolveArgs {
     /// point:cauchy:1. Kinds: all, between, point, pose-prior, landmark-prior, odometry, range-bearing.
     /// Kernels: none, huber, cauchy, tukey.
     #[arg(long, value_parser = RobustConfig::parse_rule, help_heading = "Solver")]
-    pub robust: Vec<(Option<graphslam::factors::FactorKind>, graphslam::factors::RobustKernel)>,
+    pub robust: Vec<(
+        Option<graphslam::factors::FactorKind>,
+        graphslam::factors::RobustKernel,
+    )>,
     /// Override the motion noise R of control factors: σx,σy,σθ (m, m, rad).
     #[arg(long, value_parser = parse_sigmas::<3>, help_heading = "Noise (lab files)")]
     pub motion_noise: Option<[f64; 3]>,
@@ -78,10 +86,15 @@ fn parse_format(s: &str) -> Result<Format, String> {
 
 pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let t0 = Instant::now();
-    let read_opts = ReadOptions { skip_unknown: args.skip_unknown };
+    let read_opts = ReadOptions {
+        skip_unknown: args.skip_unknown,
+    };
     let mut problem = io::read_path(&args.file, args.format, &read_opts)?;
     if args.motion_noise.is_some() || args.measurement_noise.is_some() {
-        let base = problem.lab_noise.unwrap_or(LabNoise { motion: [0.1, 0.1, 0.05], measurement: [0.1, 0.05] });
+        let base = problem.lab_noise.unwrap_or(LabNoise {
+            motion: [0.1, 0.1, 0.05],
+            measurement: [0.1, 0.05],
+        });
         let noise = LabNoise {
             motion: args.motion_noise.unwrap_or(base.motion),
             measurement: args.measurement_noise.unwrap_or(base.measurement),
@@ -95,7 +108,9 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         max_iterations: args.max_iterations.unwrap_or(if lab { 20 } else { 100 }),
         state_tolerance: args.tolerance.or(if lab { Some(1e-4) } else { None }),
         relative_decrease: args.relative_decrease,
-        robust: RobustConfig { rules: args.robust.clone() },
+        robust: RobustConfig {
+            rules: args.robust.clone(),
+        },
         ..Options::default()
     };
     let solution = solve::solve(&problem, &options)?;
@@ -117,18 +132,33 @@ fn print_table(r: &SolveReport) {
         "{}: {} poses, {} landmarks, {} factors; {}",
         r.dataset, r.poses, r.landmarks, r.factors, r.algorithm
     );
-    println!("{:>5}  {:>16}  {:>12}  {:>12}  {:>10}  {:>8}", "iter", "chi2", "step max", "step norm", "lambda", "time s");
+    println!(
+        "{:>5}  {:>16}  {:>12}  {:>12}  {:>10}  {:>8}",
+        "iter", "chi2", "step max", "step norm", "lambda", "time s"
+    );
     for it in &r.trace {
-        let lambda = it.lambda.map(|l| format!("{l:.3e}")).unwrap_or_else(|| "-".into());
+        let lambda = it
+            .lambda
+            .map(|l| format!("{l:.3e}"))
+            .unwrap_or_else(|| "-".into());
         println!(
             "{:>5}  {:>16.6}  {:>12.3e}  {:>12.3e}  {:>10}  {:>8.4}",
             it.iteration, it.chi2, it.step_max, it.step_norm, lambda, it.seconds
         );
     }
-    println!("stopped: {} after {} iterations", r.stop_description, r.iterations);
+    println!(
+        "stopped: {} after {} iterations",
+        r.stop_description, r.iterations
+    );
     println!(
         "chi2 {:.6} -> {:.6}; optimize {:.4} s (symbolic {:.4}, linearize {:.4}, factorize+solve {:.4}); total {:.4} s",
-        r.chi2_initial, r.chi2_final, r.seconds_optimize, r.seconds_symbolic, r.seconds_linearize, r.seconds_factorize, r.seconds_total
+        r.chi2_initial,
+        r.chi2_final,
+        r.seconds_optimize,
+        r.seconds_symbolic,
+        r.seconds_linearize,
+        r.seconds_factorize,
+        r.seconds_total
     );
     if let (Some(me), Some(mae), Some(ate)) = (r.mean_error, r.mae, r.ate) {
         println!(

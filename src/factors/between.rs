@@ -72,6 +72,7 @@ mod tests {
         let values = Values {
             poses: vec![Pose2::new(1.0, 2.0, 0.4), Pose2::new(3.0, -1.0, 2.5)],
             landmarks: vec![],
+            biases: vec![],
         };
         let f = Factor::Between(BetweenFactor {
             i: 0,

@@ -37,6 +37,7 @@ mod tests {
         let values = Values {
             poses: vec![],
             landmarks: vec![Point2::new(-2.0, 7.0)],
+            biases: vec![],
         };
         let f = Factor::LandmarkPrior(LandmarkPriorFactor {
             landmark: 0,

@@ -27,12 +27,17 @@ pub use range_bearing::RangeBearingFactor;
 
 use crate::graph::Values;
 
-/// A variable a factor depends on: an index into [`Values::poses`] or [`Values::landmarks`].
+/// A variable a factor depends on: an index into [`Values::poses`], [`Values::landmarks`] or
+/// [`Values::biases`] (a sensor's constant offset, estimated with the map).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Var {
     Pose(usize),
     Landmark(usize),
+    Bias(usize),
 }
+
+/// The most variables one factor touches.
+pub const MAX_VARS: usize = 3;
 
 impl Var {
     /// Number of scalar unknowns of this variable.
@@ -40,6 +45,7 @@ impl Var {
         match self {
             Var::Pose(_) => 3,
             Var::Landmark(_) => 2,
+            Var::Bias(_) => 1,
         }
     }
 }
@@ -51,26 +57,38 @@ pub struct Linearized {
     pub dim: usize,
     pub e: [f64; 3],
     pub nvars: usize,
-    pub vars: [Var; 2],
+    pub vars: [Var; MAX_VARS],
     /// `jac[v][row][col]` = ∂e_row / ∂(vars[v])_col.
-    pub jac: [[[f64; 3]; 3]; 2],
+    pub jac: [[[f64; 3]; 3]; MAX_VARS],
 }
 
 impl Linearized {
     pub(crate) fn unary(dim: usize, e: [f64; 3], v: Var, j: [[f64; 3]; 3]) -> Self {
+        let z = [[0.0; 3]; 3];
         Self {
             dim,
             e,
             nvars: 1,
-            vars: [v, v],
-            jac: [j, [[0.0; 3]; 3]],
+            vars: [v; MAX_VARS],
+            jac: [j, z, z],
         }
     }
     pub(crate) fn binary(dim: usize, e: [f64; 3], v: [Var; 2], j: [[[f64; 3]; 3]; 2]) -> Self {
+        let vars = [v[0], v[1], v[1]];
         Self {
             dim,
             e,
             nvars: 2,
+            vars,
+            jac: [j[0], j[1], [[0.0; 3]; 3]],
+        }
+    }
+    #[allow(dead_code)]
+    pub(crate) fn ternary(dim: usize, e: [f64; 3], v: [Var; 3], j: [[[f64; 3]; 3]; 3]) -> Self {
+        Self {
+            dim,
+            e,
+            nvars: 3,
             vars: v,
             jac: j,
         }
@@ -147,12 +165,12 @@ impl Factor {
             Factor::RangeBearing(_) => FactorKind::RangeBearing,
         }
     }
-    /// The variables this factor touches (one or two).
+    /// The variables this factor touches.
     pub fn vars(&self) -> Vec<Var> {
-        let l = self.linearize_vars();
+        let l = self.var_array();
         l[..self.arity()].to_vec()
     }
-    fn linearize_vars(&self) -> [Var; 2] {
+    fn var_array(&self) -> [Var; 2] {
         match self {
             Factor::Between(f) => [Var::Pose(f.i), Var::Pose(f.j)],
             Factor::Point(f) => [Var::Pose(f.pose), Var::Landmark(f.landmark)],

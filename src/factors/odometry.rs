@@ -70,6 +70,7 @@ mod tests {
         let values = Values {
             poses: vec![Pose2::new(1.0, 2.0, 0.9), Pose2::new(1.5, 3.1, 1.4)],
             landmarks: vec![],
+            biases: vec![],
         };
         let f = Factor::Odometry(OdometryFactor {
             i: 0,

@@ -56,6 +56,7 @@ mod tests {
         let values = Values {
             poses: vec![Pose2::new(1.0, 2.0, -2.4)],
             landmarks: vec![Point2::new(4.0, -1.5)],
+            biases: vec![],
         };
         let f = Factor::Point(PointFactor {
             pose: 0,

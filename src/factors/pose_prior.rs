@@ -48,6 +48,7 @@ mod tests {
         let values = Values {
             poses: vec![Pose2::new(1.0, 2.0, 3.0)],
             landmarks: vec![],
+            biases: vec![],
         };
         let f = Factor::PosePrior(PosePriorFactor {
             pose: 0,

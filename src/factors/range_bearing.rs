@@ -68,6 +68,7 @@ mod tests {
         let values = Values {
             poses: vec![Pose2::new(1.0, 2.0, 2.8)],
             landmarks: vec![Point2::new(-3.0, 2.5)],
+            biases: vec![],
         };
         let f = Factor::RangeBearing(RangeBearingFactor {
             pose: 0,

@@ -1,8 +1,8 @@
 //! The information form `(Ω, ξ)` of the linearized problem, block-sparse, with a fill-reducing ordering and
 //! symbolic Cholesky computed once per problem.
 //!
-//! Free variables are numbered into *blocks* (3 scalars for a pose, 2 for a landmark; poses first, then
-//! landmarks); held poses (the gauge) are not unknowns. `Ω` is stored as the lower triangle of a scalar CSC
+//! Free variables are numbered into *blocks* (3 scalars for a pose, 1 for a sensor bias, 2 for a landmark;
+//! poses first, then biases, then landmarks); held poses (the gauge) are not unknowns. `Ω` is stored as the lower triangle of a scalar CSC
 //! matrix whose pattern is fixed by the factors: each factor adds `JᵀWJ` to the blocks of the variables it
 //! touches and `JᵀWe` to `b`, where `W = ρ'(eᵀΩe)·Ω` is its (robustly reweighted) information. `ξ = −b`.
 //!
@@ -10,7 +10,7 @@
 //! search; faer's supernodal or simplicial Cholesky then refactors the numbers only.
 
 use super::{RobustConfig, SolveError};
-use crate::factors::{Factor, Linearized, Var};
+use crate::factors::{Factor, Linearized, MAX_VARS, Var};
 use crate::graph::{Problem, Values};
 use dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltError as DenseLltError;
@@ -28,18 +28,20 @@ const NONE: usize = usize::MAX;
 pub struct Layout {
     pose_block: Vec<usize>,
     landmark_block: Vec<usize>,
+    bias_block: Vec<usize>,
     /// The variable of each block.
     pub block_var: Vec<Var>,
     /// Scalar offset of each block.
     pub offset: Vec<usize>,
     /// Number of scalar unknowns.
     pub n: usize,
-    /// Number of pose blocks (they come first).
+    /// Number of pose and bias blocks: everything but the landmarks, which come last (GraphSLAM's
+    /// reduced system is over these).
     pub num_pose_blocks: usize,
 }
 
 impl Layout {
-    /// Blocks for every free pose, then (if `with_landmarks`) every landmark.
+    /// Blocks for every free pose, every bias, then (if `with_landmarks`) every landmark.
     pub fn new(problem: &Problem, fixed: &[bool], with_landmarks: bool) -> Self {
         let mut block_var = Vec::new();
         let mut pose_block = vec![NONE; problem.num_poses()];
@@ -48,6 +50,11 @@ impl Layout {
                 *b = block_var.len();
                 block_var.push(Var::Pose(i));
             }
+        }
+        let mut bias_block = vec![NONE; problem.initial.biases.len()];
+        for (k, b) in bias_block.iter_mut().enumerate() {
+            *b = block_var.len();
+            block_var.push(Var::Bias(k));
         }
         let num_pose_blocks = block_var.len();
         let mut landmark_block = vec![NONE; problem.num_landmarks()];
@@ -66,6 +73,7 @@ impl Layout {
         Self {
             pose_block,
             landmark_block,
+            bias_block,
             block_var,
             offset,
             n,
@@ -79,6 +87,7 @@ impl Layout {
         let b = match v {
             Var::Pose(i) => self.pose_block[i],
             Var::Landmark(j) => self.landmark_block[j],
+            Var::Bias(k) => self.bias_block[k],
         };
         (b != NONE).then_some(b)
     }
@@ -353,10 +362,10 @@ impl Cholesky {
 /// Where each factor's contributions go.
 #[derive(Debug, Clone, Copy)]
 struct FactorSlot {
-    /// Block of each of the factor's variables (`NONE` when held fixed).
-    block: [usize; 2],
-    /// Pair of `(block[0], block[0])`, `(block[1], block[1])`, `(block[0], block[1])`.
-    pair: [(usize, bool); 3],
+    /// Block of each of the factor's variables (`NONE` when held fixed or absent).
+    block: [usize; MAX_VARS],
+    /// `pair[v][u]` (v ≤ u): the pair of `(block[v], block[u])`.
+    pair: [[(usize, bool); MAX_VARS]; MAX_VARS],
 }
 
 /// The linearized problem: `Ω` and `b = Σ JᵀWe` (so `ξ = −b`) over one layout.
@@ -388,33 +397,29 @@ impl LinearSystem {
         let mut slots = Vec::with_capacity(problem.factors.len());
         let mut pairs = Vec::new();
         for f in &problem.factors {
-            let vars = f.vars();
-            let b0 = layout.block(vars[0]).unwrap_or(NONE);
-            let b1 = if vars.len() > 1 {
-                layout.block(vars[1]).unwrap_or(NONE)
-            } else {
-                NONE
-            };
-            if b0 != NONE && b1 != NONE {
-                pairs.push((b0, b1));
+            let mut block = [NONE; MAX_VARS];
+            for (b, v) in block.iter_mut().zip(f.vars()) {
+                *b = layout.block(v).unwrap_or(NONE);
             }
-            slots.push(FactorSlot {
-                block: [b0, b1],
-                pair: [(NONE, false); 3],
-            });
+            for v in 0..MAX_VARS {
+                for u in v + 1..MAX_VARS {
+                    if block[v] != NONE && block[u] != NONE {
+                        pairs.push((block[v], block[u]));
+                    }
+                }
+            }
+            let pair = [[(NONE, false); MAX_VARS]; MAX_VARS];
+            slots.push(FactorSlot { block, pair });
         }
         let dims: Vec<usize> = (0..layout.block_var.len()).map(|b| layout.dim(b)).collect();
         let omega = BlockMatrix::new(&dims, &layout.offset, pairs);
         for s in &mut slots {
-            let [b0, b1] = s.block;
-            if b0 != NONE {
-                s.pair[0] = omega.pair(b0, b0).expect("diagonal block exists");
-            }
-            if b1 != NONE {
-                s.pair[1] = omega.pair(b1, b1).expect("diagonal block exists");
-            }
-            if b0 != NONE && b1 != NONE {
-                s.pair[2] = omega.pair(b0, b1).expect("pair registered above");
+            for v in 0..MAX_VARS {
+                for u in v..MAX_VARS {
+                    if s.block[v] != NONE && s.block[u] != NONE {
+                        s.pair[v][u] = omega.pair(s.block[v], s.block[u]).expect("pair registered");
+                    }
+                }
             }
         }
         let b = vec![0.0; layout.n];
@@ -479,7 +484,7 @@ fn accumulate(
     let s = info.mahalanobis2(&lin.e);
     let (rho, w) = robust.kernel(f.kind()).rho(s);
     // JᵀW for each variable: (var dim × d)
-    let mut jtw = [[[0.0; 3]; 3]; 2];
+    let mut jtw = [[[0.0; 3]; 3]; MAX_VARS];
     for v in 0..lin.nvars {
         if slot.block[v] == NONE {
             continue;
@@ -524,8 +529,7 @@ fn accumulate(
                     h[i][j] = t;
                 }
             }
-            let pair = if u == v { slot.pair[v] } else { slot.pair[2] };
-            omega.add_block(pair, &h);
+            omega.add_block(slot.pair[v][u], &h);
         }
     }
     rho

@@ -80,12 +80,14 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
             .iter()
             .map(|m| Point2::new(m.x + offset, m.y - offset))
             .collect(),
+        biases: vec![],
     };
     let problem = Problem {
         name: "ring".into(),
         initial,
         pose_ids: (0..n as i64).collect(),
         landmark_ids: (100..108).collect(),
+        bias_names: vec![],
         fixed: vec![false; n],
         factors,
         truth: None,
@@ -96,6 +98,7 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
         Values {
             poses: truth,
             landmarks,
+            biases: vec![],
         },
     )
 }

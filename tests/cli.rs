@@ -1,0 +1,159 @@
+//! The command line as a user runs it: exit codes, error messages, the JSON summary, the demo's figures.
+
+mod common;
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn graphslam(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_graphslam")).args(args).output().expect("run graphslam")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("graphslam-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn json(out: &Output) -> Value {
+    assert!(out.status.success(), "failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("stdout is one JSON value")
+}
+
+#[test]
+fn solve_json_has_the_documented_keys() {
+    let Some(path) = common::dataset("g2o/simulation-pose-landmark.g2o") else { return };
+    let v = json(&graphslam(&["solve", path.to_str().unwrap(), "--json"]));
+    for key in [
+        "poses",
+        "landmarks",
+        "factors",
+        "chi2_initial",
+        "chi2_final",
+        "iterations",
+        "converged",
+        "stop_reason",
+        "seconds_optimize",
+        "seconds_total",
+    ] {
+        assert!(v.get(key).is_some(), "missing key {key}");
+    }
+    assert_eq!(v["poses"], 41);
+    assert_eq!(v["landmarks"], 36);
+    assert_eq!(v["factors"], 297);
+    assert_eq!(v["converged"], true);
+    let chi2 = v["chi2_final"].as_f64().unwrap();
+    assert!((chi2 - 474.0995).abs() / 474.0995 < 1e-4, "{chi2}");
+    assert!(v["seconds_optimize"].as_f64().unwrap() <= v["seconds_total"].as_f64().unwrap());
+}
+
+#[test]
+fn solve_writes_a_graph_that_reads_back_at_the_minimum() {
+    let Some(path) = common::dataset("g2o/intel.g2o") else { return };
+    let dir = temp_dir("roundtrip");
+    let out = dir.join("intel-solved.g2o");
+    let first = json(&graphslam(&["solve", path.to_str().unwrap(), "--json", "-o", out.to_str().unwrap()]));
+    let again = json(&graphslam(&["solve", out.to_str().unwrap(), "--json"]));
+    let (a, b) = (first["chi2_final"].as_f64().unwrap(), again["chi2_initial"].as_f64().unwrap());
+    assert!((a - b).abs() <= 1e-9 * a, "solved {a}, read back {b}");
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn malformed_input_exits_1_with_file_line_and_field() {
+    let dir = temp_dir("malformed");
+    let v = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n";
+    let cases = [
+        ("truncated.g2o", format!("{v}EDGE_SE2 0 1 1 0 0 1 0 0 1 0\n"), ":3"),
+        ("nonnumeric.g2o", format!("{v}EDGE_SE2 0 1 1 zero 0 1 0 0 1 0 1\n"), ":3"),
+        ("nan.g2o", format!("{v}EDGE_SE2 0 1 1 NaN 0 1 0 0 1 0 1\n"), ":3"),
+        ("unknown-id.g2o", format!("{v}EDGE_SE2 0 7 1 0 0 1 0 0 1 0 1\n"), ":3"),
+        ("duplicate.g2o", format!("{v}VERTEX_SE2 1 2 0 0\n"), ":3"),
+        ("not-pd.g2o", format!("{v}EDGE_SE2 0 1 1 0 0 1 0 0 1 0 -1\n"), ":3"),
+        ("empty.g2o", String::new(), "empty.g2o"),
+        ("unknown-tag.g2o", format!("{v}EDGE_SE3 0 1\n"), ":3"),
+    ];
+    for (name, text, place) in cases {
+        let p = write(&dir, name, &text);
+        let out = graphslam(&["solve", p.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{name}: {err}");
+        assert!(err.contains(name) && err.contains(place), "{name}: {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+    }
+    let out = graphslam(&["solve", dir.join("does-not-exist.g2o").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+}
+
+#[test]
+fn unconstrained_variable_is_named() {
+    let dir = temp_dir("singular");
+    // Landmark 5 is declared but never observed: nothing constrains it.
+    let p = write(
+        &dir,
+        "singular.g2o",
+        "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nVERTEX_XY 5 3 3\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n",
+    );
+    let out = graphslam(&["solve", p.to_str().unwrap(), "--algorithm", "gauss-newton"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("landmark") && err.contains("id 5"), "{err}");
+}
+
+#[test]
+fn simulated_file_solves_with_ground_truth_and_noise_overrides() {
+    let dir = temp_dir("sim");
+    let f = dir.join("lab1.g2o");
+    let out = graphslam(&["simulate", "lab1", "--seed", "3", "--out", f.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&graphslam(&["solve", f.to_str().unwrap(), "--algorithm", "graphslam", "--json"]));
+    for key in ["mean_error", "mae", "ate"] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(v["converged"], true);
+    let tuned = json(&graphslam(&[
+        "solve",
+        f.to_str().unwrap(),
+        "--algorithm",
+        "graphslam",
+        "--motion-noise",
+        "0.5,0.5,0.2",
+        "--json",
+    ]));
+    assert_ne!(v["chi2_final"], tuned["chi2_final"], "the override must change the problem");
+    let bad = graphslam(&["solve", f.to_str().unwrap(), "--motion-noise", "0.1,-1,0.1"]);
+    assert_eq!(bad.status.code(), Some(2), "clap rejects a bad flag value with its usage code");
+}
+
+#[test]
+fn demo_shows_the_three_lessons() {
+    let dir = temp_dir("demo");
+    let out = graphslam(&["demo", "--json", "--out", dir.to_str().unwrap()]);
+    let rows = json(&out);
+    let rows = rows.as_array().expect("an array");
+    let get = |name: &str| rows.iter().find(|r| r["dataset"] == name).unwrap_or_else(|| panic!("no row {name}"));
+    let pos_mae = |r: &Value, k: &str| r[k][0].as_f64().unwrap().hypot(r[k][1].as_f64().unwrap());
+    for name in ["lab1", "lab1-far-start", "lab2"] {
+        let r = get(name);
+        assert_eq!(r["converged"], true, "{name}");
+        assert!(r["iterations"].as_u64().unwrap() <= 10, "{name}: {}", r["iterations"]);
+        assert!(pos_mae(r, "mae") < pos_mae(r, "dead_reckoning_mae"), "{name}: MAE not below odometry's");
+    }
+    assert!(pos_mae(get("lab2"), "mae") < pos_mae(get("lab1"), "mae"), "lab2 must beat lab1");
+    let (d, t) = (get("lab3"), get("lab3-tuned"));
+    assert_eq!(t["converged"], true);
+    assert!(d["converged"] == false || pos_mae(d, "mae") >= 5.0 * pos_mae(t, "mae"), "lab3 defaults should fail");
+    for r in rows {
+        for f in r["figures"].as_array().unwrap() {
+            let p = PathBuf::from(f.as_str().unwrap());
+            let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+            assert!(len > 10_000, "{} missing or tiny", p.display());
+        }
+    }
+}
