@@ -9,20 +9,30 @@
 //! parameterisation), so Jacobians are plain partial derivatives, checked against central differences in each
 //! file's tests.
 
+pub mod bearing;
 pub mod between;
+pub mod compass;
+pub mod gps;
+pub mod gyro;
 pub mod landmark_prior;
 pub mod noise;
 pub mod odometry;
 pub mod point;
 pub mod pose_prior;
+pub mod range;
 pub mod range_bearing;
 
+pub use bearing::BearingFactor;
 pub use between::BetweenFactor;
+pub use compass::CompassFactor;
+pub use gps::GpsFactor;
+pub use gyro::GyroFactor;
 pub use landmark_prior::LandmarkPriorFactor;
 pub use noise::{Information, RobustKernel};
 pub use odometry::OdometryFactor;
 pub use point::PointFactor;
 pub use pose_prior::PosePriorFactor;
+pub use range::RangeFactor;
 pub use range_bearing::RangeBearingFactor;
 
 use crate::graph::Values;
@@ -83,7 +93,6 @@ impl Linearized {
             jac: [j[0], j[1], [[0.0; 3]; 3]],
         }
     }
-    #[allow(dead_code)]
     pub(crate) fn ternary(dim: usize, e: [f64; 3], v: [Var; 3], j: [[[f64; 3]; 3]; 3]) -> Self {
         Self {
             dim,
@@ -104,16 +113,26 @@ pub enum FactorKind {
     LandmarkPrior,
     Odometry,
     RangeBearing,
+    Gps,
+    Compass,
+    Gyro,
+    Range,
+    Bearing,
 }
 
 impl FactorKind {
-    pub const ALL: [FactorKind; 6] = [
+    pub const ALL: [FactorKind; 11] = [
         FactorKind::Between,
         FactorKind::Point,
         FactorKind::PosePrior,
         FactorKind::LandmarkPrior,
         FactorKind::Odometry,
         FactorKind::RangeBearing,
+        FactorKind::Gps,
+        FactorKind::Compass,
+        FactorKind::Gyro,
+        FactorKind::Range,
+        FactorKind::Bearing,
     ];
     pub fn name(&self) -> &'static str {
         match self {
@@ -123,6 +142,11 @@ impl FactorKind {
             FactorKind::LandmarkPrior => "landmark-prior",
             FactorKind::Odometry => "odometry",
             FactorKind::RangeBearing => "range-bearing",
+            FactorKind::Gps => "gps",
+            FactorKind::Compass => "compass",
+            FactorKind::Gyro => "gyro",
+            FactorKind::Range => "range",
+            FactorKind::Bearing => "bearing",
         }
     }
     pub fn parse(s: &str) -> Option<Self> {
@@ -139,6 +163,11 @@ pub enum Factor {
     LandmarkPrior(LandmarkPriorFactor),
     Odometry(OdometryFactor),
     RangeBearing(RangeBearingFactor),
+    Gps(GpsFactor),
+    Compass(CompassFactor),
+    Gyro(GyroFactor),
+    Range(RangeFactor),
+    Bearing(BearingFactor),
 }
 
 macro_rules! dispatch {
@@ -150,6 +179,11 @@ macro_rules! dispatch {
             Factor::LandmarkPrior($f) => $e,
             Factor::Odometry($f) => $e,
             Factor::RangeBearing($f) => $e,
+            Factor::Gps($f) => $e,
+            Factor::Compass($f) => $e,
+            Factor::Gyro($f) => $e,
+            Factor::Range($f) => $e,
+            Factor::Bearing($f) => $e,
         }
     };
 }
@@ -163,27 +197,31 @@ impl Factor {
             Factor::LandmarkPrior(_) => FactorKind::LandmarkPrior,
             Factor::Odometry(_) => FactorKind::Odometry,
             Factor::RangeBearing(_) => FactorKind::RangeBearing,
+            Factor::Gps(_) => FactorKind::Gps,
+            Factor::Compass(_) => FactorKind::Compass,
+            Factor::Gyro(_) => FactorKind::Gyro,
+            Factor::Range(_) => FactorKind::Range,
+            Factor::Bearing(_) => FactorKind::Bearing,
         }
     }
-    /// The variables this factor touches.
+    /// The variables this factor touches (one to three).
     pub fn vars(&self) -> Vec<Var> {
-        let l = self.var_array();
-        l[..self.arity()].to_vec()
-    }
-    fn var_array(&self) -> [Var; 2] {
+        let (p, l) = (Var::Pose, Var::Landmark);
         match self {
-            Factor::Between(f) => [Var::Pose(f.i), Var::Pose(f.j)],
-            Factor::Point(f) => [Var::Pose(f.pose), Var::Landmark(f.landmark)],
-            Factor::PosePrior(f) => [Var::Pose(f.pose), Var::Pose(f.pose)],
-            Factor::LandmarkPrior(f) => [Var::Landmark(f.landmark), Var::Landmark(f.landmark)],
-            Factor::Odometry(f) => [Var::Pose(f.i), Var::Pose(f.j)],
-            Factor::RangeBearing(f) => [Var::Pose(f.pose), Var::Landmark(f.landmark)],
-        }
-    }
-    pub fn arity(&self) -> usize {
-        match self {
-            Factor::PosePrior(_) | Factor::LandmarkPrior(_) => 1,
-            _ => 2,
+            Factor::Between(f) => vec![p(f.i), p(f.j)],
+            Factor::Point(f) => vec![p(f.pose), l(f.landmark)],
+            Factor::PosePrior(f) => vec![p(f.pose)],
+            Factor::LandmarkPrior(f) => vec![l(f.landmark)],
+            Factor::Odometry(f) => vec![p(f.i), p(f.j)],
+            Factor::RangeBearing(f) => vec![p(f.pose), l(f.landmark)],
+            Factor::Gps(f) => vec![p(f.pose)],
+            Factor::Compass(f) => vec![p(f.pose)],
+            Factor::Gyro(f) => vec![p(f.i), p(f.j)],
+            Factor::Range(f) => match f.bias {
+                None => vec![p(f.pose), l(f.landmark)],
+                Some(k) => vec![p(f.pose), l(f.landmark), Var::Bias(k)],
+            },
+            Factor::Bearing(f) => vec![p(f.pose), l(f.landmark)],
         }
     }
     pub fn information(&self) -> &Information {

@@ -260,3 +260,78 @@ fn robust_kernel_downweights_an_outlier() {
         err(&plain.values)
     );
 }
+
+#[test]
+fn range_only_with_a_range_bias_recovers_the_bias() {
+    use crate::factors::{GpsFactor, RangeFactor};
+    let (ring, truth) = ring_world(0.0, 0.0);
+    let beacons = [
+        Point2::new(0.0, 0.0),
+        Point2::new(9.0, 1.0),
+        Point2::new(-7.0, 4.0),
+        Point2::new(2.0, -8.0),
+    ];
+    let mut factors: Vec<Factor> = ring
+        .factors
+        .iter()
+        .filter(|f| matches!(f, Factor::Odometry(_) | Factor::PosePrior(_)))
+        .cloned()
+        .collect();
+    // GPS on a few poses only, so the range factors carry the beacons.
+    for k in [6, 12, 18] {
+        factors.push(Factor::Gps(GpsFactor {
+            pose: k,
+            measurement: truth.poses[k].translation(),
+            information: Information::from_sigmas(&[0.1, 0.1]).unwrap(),
+        }));
+    }
+    for (k, x) in truth.poses.iter().enumerate() {
+        for (j, b) in beacons.iter().enumerate() {
+            factors.push(Factor::Range(RangeFactor {
+                pose: k,
+                landmark: j,
+                bias: Some(0),
+                range: b.sub(&x.translation()).norm() + 2.0,
+                information: Information::scalar(0.1).unwrap(),
+            }));
+        }
+    }
+    let problem = Problem {
+        initial: Values {
+            poses: truth.poses.clone(),
+            landmarks: beacons
+                .iter()
+                .map(|b| Point2::new(b.x + 1.0, b.y - 1.0))
+                .collect(),
+            biases: vec![0.0],
+        },
+        landmark_ids: (0..4).collect(),
+        bias_names: vec!["range offset".into()],
+        factors,
+        ..ring
+    };
+    let s = solve(&problem, &opts(Algorithm::LevenbergMarquardt)).unwrap();
+    assert!(s.summary.chi2_final < 1e-8, "{}", s.summary.chi2_final);
+    assert!(
+        (s.values.biases[0] - 2.0).abs() < 1e-5,
+        "bias {}",
+        s.values.biases[0]
+    );
+    for (e, t) in s.values.landmarks.iter().zip(&beacons) {
+        assert!(e.sub(t).norm() < 1e-5);
+    }
+    // GraphSLAM keeps the bias with the poses and eliminates the beacons: same answer.
+    let g = solve(
+        &problem,
+        &Options {
+            max_iterations: 50,
+            ..opts(Algorithm::Graphslam)
+        },
+    )
+    .unwrap();
+    assert!(
+        (g.values.biases[0] - 2.0).abs() < 1e-5,
+        "graphslam bias {}",
+        g.values.biases[0]
+    );
+}

@@ -1,0 +1,66 @@
+//! Bearing only, to a landmark (camera, direction finder): g2o's `EDGE_BEARING_SE2_XY`.
+//!
+//! With `δ = m − t` and `q = δᵀδ`:
+//!
+//! ```text
+//! z = atan2(δy, δx) − θ + η      e = norm(atan2(δy, δx) − θ − z)
+//! ∂e/∂t = (δy, −δx)/q   ∂e/∂θ = −1   ∂e/∂m = (−δy, δx)/q
+//! ```
+//!
+//! A landmark needs bearings from two or more poses with distinct lines of sight (triangulation).
+
+use super::{Information, Linearized, Var};
+use crate::geometry::normalize_angle;
+use crate::graph::Values;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct BearingFactor {
+    pub pose: usize,
+    pub landmark: usize,
+    /// Bearing in the robot frame, radians.
+    pub bearing: f64,
+    pub information: Information,
+}
+
+impl BearingFactor {
+    pub fn residual(&self, v: &Values) -> [f64; 3] {
+        let x = &v.poses[self.pose];
+        let m = &v.landmarks[self.landmark];
+        let b = (m.y - x.y).atan2(m.x - x.x) - x.theta;
+        [normalize_angle(b - self.bearing), 0.0, 0.0]
+    }
+
+    pub fn linearize(&self, v: &Values) -> Linearized {
+        let x = &v.poses[self.pose];
+        let m = &v.landmarks[self.landmark];
+        let (dx, dy) = (m.x - x.x, m.y - x.y);
+        let q = (dx * dx + dy * dy).max(1e-300);
+        let jp = [[dy / q, -dx / q, -1.0], [0.0; 3], [0.0; 3]];
+        let jl = [[-dy / q, dx / q, 0.0], [0.0; 3], [0.0; 3]];
+        let vars = [Var::Pose(self.pose), Var::Landmark(self.landmark)];
+        Linearized::binary(1, self.residual(v), vars, [jp, jl])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::{Factor, check_jacobians};
+    use crate::geometry::{Point2, Pose2};
+
+    #[test]
+    fn jacobians_match_central_differences() {
+        let values = Values {
+            poses: vec![Pose2::new(1.0, 2.0, -0.3)],
+            landmarks: vec![Point2::new(4.0, -1.0)],
+            ..Values::default()
+        };
+        let f = Factor::Bearing(BearingFactor {
+            pose: 0,
+            landmark: 0,
+            bearing: -0.2,
+            information: Information::scalar(0.02).unwrap(),
+        });
+        check_jacobians(&f, &values);
+    }
+}

@@ -1,0 +1,66 @@
+//! A gyro's angular rate integrated over one step: a relative heading between consecutive poses.
+//!
+//! ```text
+//! z = ω, measured over Δt:   Δθ = ω·Δt
+//! e = norm(θⱼ − θᵢ − ω·Δt)   ∂e/∂θᵢ = −1,  ∂e/∂θⱼ = 1
+//! ```
+//!
+//! A rate noise σ_ω gives a heading noise σ_ω·Δt; the information is stored for the heading.
+
+use super::{Information, Linearized, Var};
+use crate::geometry::normalize_angle;
+use crate::graph::Values;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct GyroFactor {
+    pub i: usize,
+    pub j: usize,
+    /// Angular rate, rad/s.
+    pub rate: f64,
+    /// Time between the two poses, s.
+    pub dt: f64,
+    /// Information of the integrated heading change.
+    pub information: Information,
+}
+
+impl GyroFactor {
+    pub fn residual(&self, v: &Values) -> [f64; 3] {
+        let d = v.poses[self.j].theta - v.poses[self.i].theta - self.rate * self.dt;
+        [normalize_angle(d), 0.0, 0.0]
+    }
+
+    pub fn linearize(&self, v: &Values) -> Linearized {
+        let ji = [[0.0, 0.0, -1.0], [0.0; 3], [0.0; 3]];
+        let jj = [[0.0, 0.0, 1.0], [0.0; 3], [0.0; 3]];
+        Linearized::binary(
+            1,
+            self.residual(v),
+            [Var::Pose(self.i), Var::Pose(self.j)],
+            [ji, jj],
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::{Factor, check_jacobians};
+    use crate::geometry::Pose2;
+
+    #[test]
+    fn jacobians_match_central_differences() {
+        let values = Values {
+            poses: vec![Pose2::new(0.0, 0.0, 0.2), Pose2::new(1.0, 0.0, 0.5)],
+            ..Values::default()
+        };
+        let f = Factor::Gyro(GyroFactor {
+            i: 0,
+            j: 1,
+            rate: 0.25,
+            dt: 1.0,
+            information: Information::scalar(0.01).unwrap(),
+        });
+        check_jacobians(&f, &values);
+        assert!((f.residual(&values)[0] - 0.05).abs() < 1e-12);
+    }
+}
