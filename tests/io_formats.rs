@@ -6,8 +6,9 @@ use std::path::{Path, PathBuf};
 
 use graphslam::factors::odometry::Control;
 use graphslam::factors::{
-    BetweenFactor, Factor, FactorKind, Information, LandmarkPriorFactor, OdometryFactor,
-    PointFactor, PosePriorFactor, RangeBearingFactor,
+    BearingFactor, BetweenFactor, CompassFactor, Factor, FactorKind, GpsFactor, GyroFactor,
+    Information, LandmarkPriorFactor, OdometryFactor, PointFactor, PosePriorFactor,
+    RangeBearingFactor, RangeFactor,
 };
 use graphslam::graph::{GroundTruth, LabNoise};
 use graphslam::io::{self, Format, ReadError, ReadOptions, ReadReport};
@@ -304,6 +305,83 @@ fn other_semantic_errors() {
 }
 
 #[test]
+fn other_sensor_tags() {
+    let base = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nVERTEX_XY 5 3 4\n";
+    g2o_error(
+        &format!("{base}GRAPHSLAM_GYRO 0 1 0.1 0 100\n"),
+        4,
+        "dt",
+        "not positive",
+    );
+    g2o_error(
+        &format!("{base}EDGE_BEARING_SE2_XY 0 5 0.3 0\n"),
+        4,
+        "information",
+        "leading minor 1",
+    );
+    g2o_error(
+        &format!("{base}GRAPHSLAM_COMPASS 0 0.3\n"),
+        4,
+        "I11",
+        "truncated",
+    );
+    g2o_error(
+        &format!("{base}GRAPHSLAM_BIAS 0\n"),
+        4,
+        "value",
+        "truncated",
+    );
+    g2o_error(
+        &format!("{base}GRAPHSLAM_BIAS 0 nan\n"),
+        4,
+        "value",
+        "not a finite number",
+    );
+    g2o_error(
+        &format!("{base}GRAPHSLAM_BIAS 0 1\nGRAPHSLAM_BIAS 0 2\n"),
+        5,
+        "id",
+        "duplicate bias id 0",
+    );
+    g2o_error(
+        &format!("{base}GRAPHSLAM_BIAS 0 1\nGRAPHSLAM_RANGE_BIASED 0 5 7 2.5 1\n"),
+        5,
+        "bias",
+        "refers to bias 7, which no GRAPHSLAM_BIAS line declares",
+    );
+    // No GRAPHSLAM_BIAS line: the ranges imply their biases, at 0.
+    let text = format!("{base}GRAPHSLAM_RANGE_BIASED 0 5 7 2.5 1\nGRAPHSLAM_RANGE 1 5 4 1\n");
+    let (p, _) = read_text("b.g2o", &text, &STRICT).unwrap();
+    assert_eq!(
+        (p.initial.biases.clone(), p.bias_names.clone()),
+        (vec![0.0], vec![String::new()])
+    );
+    assert!(matches!(&p.factors[0], Factor::Range(f) if f.bias == Some(0) && f.range == 2.5));
+    assert!(matches!(&p.factors[1], Factor::Range(f) if f.bias.is_none()));
+    // A bias name is the rest of the line, its words joined by single spaces.
+    let (p, _) = read_text(
+        "b.g2o",
+        &format!("{base}GRAPHSLAM_BIAS 3 0.5   range  offset\n"),
+        &STRICT,
+    )
+    .unwrap();
+    assert_eq!(
+        (p.initial.biases.clone(), p.bias_names.clone()),
+        (vec![0.5], vec!["range offset".to_string()])
+    );
+    // g2o's own GPS (EDGE_PRIOR_SE2_XY) and bearing (EDGE_BEARING_SE2_XY) tags: e = t − z, and the bearing
+    // error atan2(4, 3) − 0.5 from the origin.
+    let text = format!("{base}EDGE_PRIOR_SE2_XY 1 1 2 1 0 1\nEDGE_BEARING_SE2_XY 0 5 0.5 4\n");
+    let (p, _) = read_text("b.g2o", &text, &STRICT).unwrap();
+    let expected = 4.0 + 4.0 * (4f64.atan2(3.0) - 0.5).powi(2);
+    assert!(
+        (p.chi2(&p.initial) - expected).abs() < 1e-12,
+        "{}",
+        p.chi2(&p.initial)
+    );
+}
+
+#[test]
 fn implied_vertices_that_cannot_be_initialised() {
     // No vertex lines and two unconnected pairs: pose 2 cannot be placed relative to pose 0.
     let text = format!("EDGE_SE2 0 1 1 0 0 {INFO6}\nEDGE_SE2 2 3 1 0 0 {INFO6}\n");
@@ -403,6 +481,9 @@ fn info3(v: [f64; 6]) -> Information {
 fn info2(v: [f64; 3]) -> Information {
     Information::from_upper2(v).unwrap()
 }
+fn info1(v: f64) -> Information {
+    Information::new(1, [[v, 0.0, 0.0], [0.0; 3], [0.0; 3]]).unwrap()
+}
 
 /// A problem with every factor kind, awkward floats, non-contiguous ids, a fixed pose, truth and noise.
 fn every_kind() -> Problem {
@@ -459,15 +540,54 @@ fn every_kind() -> Problem {
             bearing: -3.1,
             information: info2([100.0, -1.0, 400.0]),
         }),
+        Factor::Gps(GpsFactor {
+            pose: 1,
+            measurement: Point2::new(-4.25, third),
+            information: info2([2.0, 0.5, 3.0]),
+        }),
+        Factor::Compass(CompassFactor {
+            pose: 2,
+            measurement: 1.25,
+            information: info1(1.0 / 0.03),
+        }),
+        Factor::Gyro(GyroFactor {
+            i: 0,
+            j: 2,
+            rate: -0.125,
+            dt: 0.1,
+            information: info1(1e4),
+        }),
+        Factor::Range(RangeFactor {
+            pose: 2,
+            landmark: 0,
+            bias: None,
+            range: 3.5,
+            information: info1(4.0),
+        }),
+        Factor::Range(RangeFactor {
+            pose: 0,
+            landmark: 0,
+            bias: Some(1),
+            range: third,
+            information: info1(0.25),
+        }),
+        Factor::Bearing(BearingFactor {
+            pose: 1,
+            landmark: 1,
+            bearing: -2.75,
+            information: info1(900.0),
+        }),
     ];
     Problem {
         name: "every_kind".into(),
         initial: Values {
             poses: poses.clone(),
             landmarks: landmarks.clone(),
+            biases: vec![0.0, 2.85 + third],
         },
         pose_ids: vec![3, 10, 11],
         landmark_ids: vec![4, 100],
+        bias_names: vec![String::new(), "range offset of beacon 4".into()],
         fixed: vec![false, true, false],
         factors,
         truth: Some(GroundTruth {
@@ -509,6 +629,8 @@ fn toro_round_trip_is_bit_exact() {
     let mut p = every_kind();
     p.factors.retain(|f| matches!(f, Factor::Between(_)));
     p.initial.landmarks.clear();
+    p.initial.biases.clear();
+    p.bias_names.clear();
     p.landmark_ids.clear();
     p.fixed = vec![false; 3];
     p.truth = None;

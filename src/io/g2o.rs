@@ -1,25 +1,33 @@
 //! g2o's text format, 2D types, plus the lab's `GRAPHSLAM_*` extension tags (docs/FORMAT.md has every field).
 //!
 //! ```text
-//! VERTEX_SE2 id x y θ                         a pose
-//! VERTEX_XY id x y                            a landmark
-//! EDGE_SE2 i j dx dy dθ I11 I12 I13 I22 I23 I33      Xⱼ seen from Xᵢ            → Factor::Between
-//! EDGE_SE2_XY pose landmark x y I11 I12 I22           landmark in the pose frame → Factor::Point
-//! EDGE_PRIOR_SE2 pose x y θ I11 I12 I13 I22 I23 I33   absolute pose              → Factor::PosePrior
-//! EDGE_PRIOR_XY landmark x y I11 I12 I22              absolute landmark          → Factor::LandmarkPrior
-//! FIX id [id …]                               poses held fixed
-//! GRAPHSLAM_CONTROL i j ds dθ I11 I12 I13 I22 I23 I33      control u, info R⁻¹ → Factor::Odometry
-//! GRAPHSLAM_RANGE_BEARING pose landmark range bearing I11 I12 I22  info Q⁻¹  → Factor::RangeBearing
-//! GRAPHSLAM_TRUTH_SE2 id x y θ  /  GRAPHSLAM_TRUTH_XY id x y             → Problem::truth
-//! GRAPHSLAM_LAB_NOISE σx σy σθ σrange σbearing                            → Problem::lab_noise
+//! VERTEX_SE2 id x y θ                                   a pose
+//! VERTEX_XY id x y                                      a landmark
+//! EDGE_SE2 i j dx dy dθ I11 I12 I13 I22 I23 I33         Xⱼ seen from Xᵢ            → Factor::Between
+//! EDGE_SE2_XY pose landmark x y I11 I12 I22             landmark in the pose frame → Factor::Point
+//! EDGE_PRIOR_SE2 pose x y θ I11 I12 I13 I22 I23 I33     absolute pose              → Factor::PosePrior
+//! EDGE_PRIOR_XY landmark x y I11 I12 I22                absolute landmark          → Factor::LandmarkPrior
+//! EDGE_PRIOR_SE2_XY pose x y I11 I12 I22                absolute position (GPS)    → Factor::Gps
+//! EDGE_BEARING_SE2_XY pose landmark bearing I11         bearing only               → Factor::Bearing
+//! FIX id [id …]                                         poses held fixed
+//! GRAPHSLAM_CONTROL i j ds dθ I11 I12 I13 I22 I23 I33   control u, info R⁻¹        → Factor::Odometry
+//! GRAPHSLAM_RANGE_BEARING pose landmark range bearing I11 I12 I22   info Q⁻¹       → Factor::RangeBearing
+//! GRAPHSLAM_COMPASS pose θ I11                          absolute heading           → Factor::Compass
+//! GRAPHSLAM_GYRO i j rate dt I11                        heading change rate·dt     → Factor::Gyro
+//! GRAPHSLAM_RANGE pose landmark range I11               range only                 → Factor::Range
+//! GRAPHSLAM_RANGE_BIASED pose landmark bias range I11   range plus a bias variable → Factor::Range
+//! GRAPHSLAM_BIAS id value [name …]                      a bias variable (own id space)
+//! GRAPHSLAM_TRUTH_SE2 id x y θ  /  GRAPHSLAM_TRUTH_XY id x y                      → Problem::truth
+//! GRAPHSLAM_LAB_NOISE σx σy σθ σrange σbearing                                     → Problem::lab_noise
 //! ```
 //!
-//! Information matrices are given as their upper triangle, row by row (g2o's order). `EDGE_PRIOR_SE2` and
-//! `EDGE_PRIOR_XY` are the names g2o's `types_slam2d` registers for `EdgeSE2Prior` and `EdgeXYPrior`;
-//! `EDGE_SE2_PRIOR` is accepted as an alias on reading. The writer emits every factor kind, the truth and the
-//! noise, so writing and reading back gives the same [`Problem`] bit for bit (floats are written with `{}`,
-//! the shortest text that parses back to the same value). g2o itself skips the `GRAPHSLAM_*` lines with a
-//! warning, so a written file still loads there.
+//! Information matrices are given as their upper triangle, row by row (g2o's order). `EDGE_PRIOR_SE2`,
+//! `EDGE_PRIOR_XY`, `EDGE_PRIOR_SE2_XY` and `EDGE_BEARING_SE2_XY` are the names g2o's `types_slam2d`
+//! registers for `EdgeSE2Prior`, `EdgeXYPrior`, `EdgeSE2XYPrior` and `EdgeSE2PointXYBearing`;
+//! `EDGE_SE2_PRIOR` is accepted as an alias on reading. The writer emits every factor kind, the biases, the
+//! truth and the noise, so writing and reading back gives the same [`Problem`] bit for bit (floats are written
+//! with `{}`, the shortest text that parses back to the same value). g2o itself skips the `GRAPHSLAM_*` lines
+//! with a warning, so a written file still loads there.
 
 use std::io::Write;
 use std::path::Path;
@@ -57,8 +65,21 @@ const LAB_NOISE: &[&str] = &[
     "sigma_bearing",
 ];
 
+const GPS: &[&str] = &["pose", "x", "y", "I11", "I12", "I22"];
+const BEARING: &[&str] = &["pose", "landmark", "bearing", "I11"];
+const COMPASS: &[&str] = &["pose", "theta", "I11"];
+const GYRO: &[&str] = &["i", "j", "rate", "dt", "I11"];
+const RANGE: &[&str] = &["pose", "landmark", "range", "I11"];
+const RANGE_BIASED: &[&str] = &["pose", "landmark", "bias", "range", "I11"];
+
 const INFO3: &str = "I11 I12 I13 I22 I23 I33, the upper triangle row by row";
 const INFO2: &str = "I11 I12 I22";
+const INFO1: &str = "I11";
+
+/// A 1×1 information matrix.
+fn info1(v: f64) -> Result<Information, crate::factors::noise::NoiseError> {
+    Information::new(1, [[v, 0.0, 0.0], [0.0; 3], [0.0; 3]])
+}
 
 /// Every tag this reader understands.
 pub const TAGS: &[&str] = &[
@@ -70,8 +91,15 @@ pub const TAGS: &[&str] = &[
     "EDGE_SE2_PRIOR",
     "EDGE_PRIOR_XY",
     "FIX",
+    "EDGE_PRIOR_SE2_XY",
+    "EDGE_BEARING_SE2_XY",
     "GRAPHSLAM_CONTROL",
     "GRAPHSLAM_RANGE_BEARING",
+    "GRAPHSLAM_COMPASS",
+    "GRAPHSLAM_GYRO",
+    "GRAPHSLAM_RANGE",
+    "GRAPHSLAM_RANGE_BIASED",
+    "GRAPHSLAM_BIAS",
     "GRAPHSLAM_TRUTH_SE2",
     "GRAPHSLAM_TRUTH_XY",
     "GRAPHSLAM_LAB_NOISE",
@@ -242,6 +270,69 @@ pub fn parse_str(
                     },
                 )?;
             }
+            "EDGE_PRIOR_SE2_XY" => {
+                let r = Record::fixed(file, ln, line, GPS)?;
+                let p = r.end(0)?;
+                let [x, y] = r.nums(1)?;
+                let info = r.info(Information::from_upper2(r.nums(3)?), INFO2)?;
+                b.edge(&r, p, None, Measurement::Gps(Point2::new(x, y)), info)?;
+            }
+            "EDGE_BEARING_SE2_XY" => {
+                let r = Record::fixed(file, ln, line, BEARING)?;
+                let (p, l) = (r.end(0)?, r.end(1)?);
+                let z = r.num(2)?;
+                let info = r.info(info1(r.num(3)?), INFO1)?;
+                b.edge(&r, p, Some(l), Measurement::Bearing(z), info)?;
+            }
+            "GRAPHSLAM_COMPASS" => {
+                let r = Record::fixed(file, ln, line, COMPASS)?;
+                let p = r.end(0)?;
+                let z = r.num(1)?;
+                let info = r.info(info1(r.num(2)?), INFO1)?;
+                b.edge(&r, p, None, Measurement::Compass(z), info)?;
+            }
+            "GRAPHSLAM_GYRO" => {
+                let r = Record::fixed(file, ln, line, GYRO)?;
+                let (i, j) = (r.end(0)?, r.end(1)?);
+                let [rate, dt] = r.nums(2)?;
+                if dt <= 0.0 {
+                    return Err(r.err("dt", format!("time step {dt} is not positive")));
+                }
+                let info = r.info(info1(r.num(4)?), INFO1)?;
+                b.edge(&r, i, Some(j), Measurement::Gyro { rate, dt }, info)?;
+            }
+            "GRAPHSLAM_RANGE" | "GRAPHSLAM_RANGE_BIASED" => {
+                let biased = tag == "GRAPHSLAM_RANGE_BIASED";
+                let r = Record::fixed(file, ln, line, if biased { RANGE_BIASED } else { RANGE })?;
+                let (p, l) = (r.end(0)?, r.end(1)?);
+                let bias = if biased { Some(r.end(2)?) } else { None };
+                let k = if biased { 3 } else { 2 };
+                let range = r.num(k)?;
+                let info = r.info(info1(r.num(k + 1)?), INFO1)?;
+                b.edge(&r, p, Some(l), Measurement::Range { range, bias }, info)?;
+            }
+            "GRAPHSLAM_BIAS" => {
+                // id value [name …]: the name is the rest of the line, its words joined by single spaces.
+                let words: Vec<&str> = line.split_whitespace().skip(1).collect();
+                let n = words.len().min(2);
+                let r = Record {
+                    file,
+                    line: ln,
+                    tag,
+                    fields: words[..n].to_vec(),
+                    names: &["id", "value"],
+                };
+                if n < 2 {
+                    let missing = r.names[n];
+                    return Err(r.err(
+                        missing,
+                        format!("truncated line: field '{missing}' is missing (GRAPHSLAM_BIAS has fields id value [name …])"),
+                    ));
+                }
+                let e = r.end(0)?;
+                let value = r.num(1)?;
+                b.bias(&r, e, value, words[2..].join(" "))?;
+            }
             _ => {
                 let hint = if super::toro::is_known_tag(tag) {
                     " (a TORO tag: read the file with --format toro)"
@@ -283,6 +374,7 @@ pub(crate) fn check_writable(problem: &Problem, values: &Values) -> std::io::Res
             let ok = match v {
                 crate::factors::Var::Pose(i) => i < problem.num_poses(),
                 crate::factors::Var::Landmark(j) => j < problem.num_landmarks(),
+                crate::factors::Var::Bias(k) => k < values.biases.len(),
             };
             if !ok {
                 return Err(invalid(format!(
@@ -320,6 +412,16 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
     }
     for (j, l) in values.landmarks.iter().enumerate() {
         write_line(&mut w, "VERTEX_XY", &[lid[j]], &[l.x, l.y])?;
+    }
+    for (k, b) in values.biases.iter().enumerate() {
+        // The name goes last, its words joined by single spaces (a line break would end the line).
+        let name = problem.bias_names.get(k).map(String::as_str).unwrap_or("");
+        let name: Vec<&str> = name.split_whitespace().collect();
+        write!(w, "GRAPHSLAM_BIAS {k} {b}")?;
+        if !name.is_empty() {
+            write!(w, " {}", name.join(" "))?;
+        }
+        writeln!(w)?;
     }
     let fixed: Vec<i64> = problem
         .fixed
@@ -368,6 +470,38 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
                 write_line(
                     &mut w,
                     "GRAPHSLAM_RANGE_BEARING",
+                    &[pid[e.pose], lid[e.landmark]],
+                    &nums,
+                )?;
+            }
+            Factor::Gps(e) => {
+                let z = &e.measurement;
+                let nums = [&[z.x, z.y][..], &upper(f, 2)?].concat();
+                write_line(&mut w, "EDGE_PRIOR_SE2_XY", &[pid[e.pose]], &nums)?;
+            }
+            Factor::Compass(e) => {
+                let nums = [&[e.measurement][..], &upper(f, 1)?].concat();
+                write_line(&mut w, "GRAPHSLAM_COMPASS", &[pid[e.pose]], &nums)?;
+            }
+            Factor::Gyro(e) => {
+                let nums = [&[e.rate, e.dt][..], &upper(f, 1)?].concat();
+                write_line(&mut w, "GRAPHSLAM_GYRO", &[pid[e.i], pid[e.j]], &nums)?;
+            }
+            Factor::Range(e) => {
+                let nums = [&[e.range][..], &upper(f, 1)?].concat();
+                let (p, l) = (pid[e.pose], lid[e.landmark]);
+                match e.bias {
+                    None => write_line(&mut w, "GRAPHSLAM_RANGE", &[p, l], &nums)?,
+                    Some(k) => {
+                        write_line(&mut w, "GRAPHSLAM_RANGE_BIASED", &[p, l, k as i64], &nums)?
+                    }
+                }
+            }
+            Factor::Bearing(e) => {
+                let nums = [&[e.bearing][..], &upper(f, 1)?].concat();
+                write_line(
+                    &mut w,
+                    "EDGE_BEARING_SE2_XY",
                     &[pid[e.pose], lid[e.landmark]],
                     &nums,
                 )?;

@@ -24,8 +24,9 @@ use std::path::{Path, PathBuf};
 use crate::factors::noise::NoiseError;
 use crate::factors::odometry::Control;
 use crate::factors::{
-    BetweenFactor, Factor, Information, LandmarkPriorFactor, OdometryFactor, PointFactor,
-    PosePriorFactor, RangeBearingFactor,
+    BearingFactor, BetweenFactor, CompassFactor, Factor, GpsFactor, GyroFactor, Information,
+    LandmarkPriorFactor, OdometryFactor, PointFactor, PosePriorFactor, RangeBearingFactor,
+    RangeFactor,
 };
 use crate::geometry::{Point2, Pose2};
 use crate::graph::{GroundTruth, LabNoise, Problem, Values};
@@ -83,13 +84,13 @@ pub enum Format {
 }
 
 impl Format {
-    /// Parse a `--format` value: `auto`, `g2o` or `toro` (case-insensitive).
-    pub fn parse(s: &str) -> Result<Self, String> {
+    /// Parse a `--format` value: `auto`, `g2o` or `toro` (case-insensitive; `graph` means TORO).
+    pub fn parse(s: &str) -> Option<Self> {
         match s.trim().to_ascii_lowercase().as_str() {
-            "auto" => Ok(Format::Auto),
-            "g2o" => Ok(Format::G2o),
-            "toro" | "graph" => Ok(Format::Toro),
-            _ => Err(format!("unknown format '{s}' (expected auto, g2o or toro)")),
+            "auto" => Some(Format::Auto),
+            "g2o" => Some(Format::G2o),
+            "toro" | "graph" => Some(Format::Toro),
+            _ => None,
         }
     }
     pub fn name(&self) -> &'static str {
@@ -414,7 +415,22 @@ pub(crate) enum Measurement {
     PosePrior(Pose2),
     LandmarkPrior(Point2),
     Odometry(Control),
-    RangeBearing { range: f64, bearing: f64 },
+    RangeBearing {
+        range: f64,
+        bearing: f64,
+    },
+    Gps(Point2),
+    Compass(f64),
+    Gyro {
+        rate: f64,
+        dt: f64,
+    },
+    /// A range, with the bias variable it includes if any.
+    Range {
+        range: f64,
+        bias: Option<EndRef>,
+    },
+    Bearing(f64),
 }
 
 impl Measurement {
@@ -422,9 +438,16 @@ impl Measurement {
     fn kinds(&self) -> (VertexKind, Option<VertexKind>) {
         use VertexKind::*;
         match self {
-            Measurement::Between(_) | Measurement::Odometry(_) => (Pose, Some(Pose)),
-            Measurement::Point(_) | Measurement::RangeBearing { .. } => (Pose, Some(Landmark)),
-            Measurement::PosePrior(_) => (Pose, None),
+            Measurement::Between(_) | Measurement::Odometry(_) | Measurement::Gyro { .. } => {
+                (Pose, Some(Pose))
+            }
+            Measurement::Point(_)
+            | Measurement::RangeBearing { .. }
+            | Measurement::Range { .. }
+            | Measurement::Bearing(_) => (Pose, Some(Landmark)),
+            Measurement::PosePrior(_) | Measurement::Gps(_) | Measurement::Compass(_) => {
+                (Pose, None)
+            }
             Measurement::LandmarkPrior(_) => (Landmark, None),
         }
     }
@@ -459,6 +482,9 @@ pub(crate) struct Builder<'a> {
     truth_landmarks: Vec<(usize, EndRef, Point2)>,
     lab_noise: Option<LabNoise>,
     lab_noise_line: usize,
+    /// Sensor biases: their own id space, declared by `GRAPHSLAM_BIAS` (id → line).
+    bias_decls: HashMap<i64, usize>,
+    biases: Vec<(i64, f64, String)>,
     pub report: ReadReport,
 }
 
@@ -476,6 +502,8 @@ impl<'a> Builder<'a> {
             truth_landmarks: Vec::new(),
             lab_noise: None,
             lab_noise_line: 0,
+            bias_decls: HashMap::new(),
+            biases: Vec::new(),
             report: ReadReport {
                 format,
                 ..Default::default()
@@ -567,6 +595,27 @@ impl<'a> Builder<'a> {
         Ok(())
     }
 
+    /// A sensor bias variable: its id (own id space), initial value and name.
+    pub fn bias(
+        &mut self,
+        rec: &Record,
+        e: EndRef,
+        value: f64,
+        name: String,
+    ) -> Result<(), ReadError> {
+        if let Some(line) = self.bias_decls.insert(e.id, rec.line) {
+            return Err(rec.err(
+                e.field,
+                format!(
+                    "duplicate bias id {}: already declared on line {line}",
+                    e.id
+                ),
+            ));
+        }
+        self.biases.push((e.id, value, name));
+        Ok(())
+    }
+
     pub fn fix(&mut self, rec: &Record, e: EndRef) {
         self.fix.push((rec.line, e));
     }
@@ -631,8 +680,25 @@ impl<'a> Builder<'a> {
         if implied {
             self.imply_vertices()?;
         }
+        let implied_biases = self.bias_decls.is_empty();
+        if implied_biases {
+            for e in &self.edges {
+                if let Measurement::Range { bias: Some(r), .. } = &e.m
+                    && self.bias_decls.insert(r.id, e.line).is_none()
+                {
+                    self.biases.push((r.id, 0.0, String::new()));
+                }
+            }
+        }
         self.poses.sort_by_key(|(id, _)| *id);
         self.landmarks.sort_by_key(|(id, _)| *id);
+        self.biases.sort_by_key(|(id, _, _)| *id);
+        let bias_index: HashMap<i64, usize> = self
+            .biases
+            .iter()
+            .enumerate()
+            .map(|(k, (id, _, _))| (*id, k))
+            .collect();
         let pose_index: HashMap<i64, usize> = self
             .poses
             .iter()
@@ -728,6 +794,55 @@ impl<'a> Builder<'a> {
                         information,
                     })
                 }
+                Measurement::Gps(z) => Factor::Gps(GpsFactor {
+                    pose: a,
+                    measurement: *z,
+                    information,
+                }),
+                Measurement::Compass(z) => Factor::Compass(CompassFactor {
+                    pose: a,
+                    measurement: *z,
+                    information,
+                }),
+                Measurement::Gyro { rate, dt } => Factor::Gyro(GyroFactor {
+                    i: a,
+                    j: b,
+                    rate: *rate,
+                    dt: *dt,
+                    information,
+                }),
+                Measurement::Range { range, bias } => {
+                    let bias = match bias {
+                        None => None,
+                        Some(r) => match bias_index.get(&r.id) {
+                            Some(&k) => Some(k),
+                            None => {
+                                return Err(ReadError::new(
+                                    file,
+                                    e.line,
+                                    r.field,
+                                    format!(
+                                        "{} refers to bias {}, which no GRAPHSLAM_BIAS line declares",
+                                        e.tag, r.id
+                                    ),
+                                ));
+                            }
+                        },
+                    };
+                    Factor::Range(RangeFactor {
+                        pose: a,
+                        landmark: b,
+                        bias,
+                        range: *range,
+                        information,
+                    })
+                }
+                Measurement::Bearing(z) => Factor::Bearing(BearingFactor {
+                    pose: a,
+                    landmark: b,
+                    bearing: *z,
+                    information,
+                }),
             });
         }
 
@@ -777,9 +892,11 @@ impl<'a> Builder<'a> {
             initial: Values {
                 poses: self.poses.iter().map(|(_, p)| *p).collect(),
                 landmarks: self.landmarks.iter().map(|(_, p)| *p).collect(),
+                biases: self.biases.iter().map(|(_, b, _)| *b).collect(),
             },
             pose_ids: self.poses.iter().map(|(id, _)| *id).collect(),
             landmark_ids: self.landmarks.iter().map(|(id, _)| *id).collect(),
+            bias_names: self.biases.iter().map(|(_, _, n)| n.clone()).collect(),
             fixed,
             factors,
             truth,
@@ -877,14 +994,21 @@ pub(crate) fn write_ids(problem: &Problem) -> (Vec<i64>, Vec<i64>) {
 pub(crate) fn check_values(problem: &Problem, values: &Values) -> std::io::Result<()> {
     if values.poses.len() != problem.num_poses()
         || values.landmarks.len() != problem.num_landmarks()
+        || values.biases.len() != problem.initial.biases.len()
     {
         return Err(invalid(format!(
-            "values have {} poses and {} landmarks, the problem {} and {}",
+            "values have {} poses, {} landmarks and {} biases, the problem {}, {} and {}",
             values.poses.len(),
             values.landmarks.len(),
+            values.biases.len(),
             problem.num_poses(),
-            problem.num_landmarks()
+            problem.num_landmarks(),
+            problem.initial.biases.len()
         )));
+    }
+    if let Some(k) = values.biases.iter().position(|b| !b.is_finite()) {
+        let name = problem.describe(crate::factors::Var::Bias(k));
+        return Err(invalid(format!("{name} is not finite")));
     }
     Ok(())
 }
@@ -900,6 +1024,10 @@ pub(crate) fn write_line<W: Write>(
     ints: &[i64],
     nums: &[f64],
 ) -> std::io::Result<()> {
+    if let Some(x) = nums.iter().find(|x| !x.is_finite()) {
+        // The readers refuse NaN and infinity, so such a file would not read back.
+        return Err(invalid(format!("cannot write {x} in a {tag} line")));
+    }
     w.write_all(tag.as_bytes())?;
     for i in ints {
         write!(w, " {i}")?;
@@ -916,14 +1044,10 @@ mod tests {
 
     #[test]
     fn format_parse_and_extension() {
-        assert_eq!(Format::parse("AUTO"), Ok(Format::Auto));
-        assert_eq!(Format::parse("g2o"), Ok(Format::G2o));
-        assert_eq!(Format::parse("toro"), Ok(Format::Toro));
-        assert!(
-            Format::parse("csv")
-                .unwrap_err()
-                .contains("expected auto, g2o or toro")
-        );
+        assert_eq!(Format::parse("AUTO"), Some(Format::Auto));
+        assert_eq!(Format::parse("g2o"), Some(Format::G2o));
+        assert_eq!(Format::parse("toro"), Some(Format::Toro));
+        assert_eq!(Format::parse("csv"), None);
         assert_eq!(
             Format::from_extension(Path::new("a/b.G2O")),
             Some(Format::G2o)

@@ -143,6 +143,12 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
             f.kind().name()
         )));
     }
+    if !values.biases.is_empty() {
+        return Err(invalid(format!(
+            "TORO files hold only poses; this problem has {} bias variables (write it as .g2o)",
+            values.biases.len()
+        )));
+    }
     if problem.fixed.iter().skip(1).any(|&f| f) {
         return Err(invalid(
             "TORO files cannot mark fixed poses other than the first (write it as .g2o)".into(),

@@ -14,14 +14,17 @@
 //! value from the first edge (in BFS order) that reaches it, so the result is deterministic.
 //!
 //! Landmarks: from their first observation in factor order: a point `z` seen from `X` gives `X · z`, a
-//! range-bearing sighting gives [`range_bearing::invert`], a landmark prior gives its measurement.
+//! range-bearing sighting gives [`range_bearing::invert`], a landmark prior gives its measurement. A landmark
+//! with none of these is placed by least squares from all its bearings (intersecting the lines of sight, two
+//! or more not parallel) or else all its ranges (intersecting the circles, linearised; three or more poses
+//! not collinear), each range corrected by the current value of its bias variable.
 //!
 //! A variable nothing reaches is an error naming it.
 
 use std::collections::VecDeque;
 
 use crate::factors::{Factor, Var, range_bearing};
-use crate::geometry::Pose2;
+use crate::geometry::{Point2, Pose2};
 use crate::graph::Problem;
 
 /// Why initialisation failed.
@@ -42,6 +45,17 @@ pub enum InitError {
         "cannot initialise {name}: no factor observes it from a pose, and no landmark prior places it"
     )]
     UnreachableLandmark { var: Var, name: String },
+    #[error(
+        "cannot initialise {name}: it has no point, range-bearing or prior measurement, and its {bearings} \
+         bearing(s) and {ranges} range(s) do not fix it (needs two bearings along distinct lines of sight or \
+         three ranges from non-collinear poses)"
+    )]
+    Underdetermined {
+        var: Var,
+        name: String,
+        bearings: usize,
+        ranges: usize,
+    },
 }
 
 /// Fill in every pose and landmark not marked known, from the known ones and the factors.
@@ -166,14 +180,104 @@ pub fn initialize_missing(
         problem.initial.landmarks[j] = p;
         lm_done[j] = true;
     }
-    if let Some(j) = lm_done.iter().position(|d| !d) {
-        let var = Var::Landmark(j);
-        return Err(InitError::UnreachableLandmark {
-            var,
-            name: problem.describe(var),
-        });
+    // Landmarks seen only by bearings or ranges: intersect all of their lines of sight, or circles.
+    let mut bearings: Vec<Vec<(Point2, f64)>> = vec![Vec::new(); m];
+    let mut ranges: Vec<Vec<(Point2, f64)>> = vec![Vec::new(); m];
+    for f in &problem.factors {
+        match f {
+            Factor::Bearing(e) if e.landmark < m && !lm_done[e.landmark] => {
+                let x = &problem.initial.poses[e.pose];
+                bearings[e.landmark].push((x.translation(), x.theta + e.bearing));
+            }
+            Factor::Range(e) if e.landmark < m && !lm_done[e.landmark] => {
+                let x = &problem.initial.poses[e.pose];
+                let bias = e.bias.and_then(|k| problem.initial.biases.get(k)).copied();
+                ranges[e.landmark].push((x.translation(), e.range - bias.unwrap_or(0.0)));
+            }
+            _ => {}
+        }
+    }
+    for j in 0..m {
+        if lm_done[j] {
+            continue;
+        }
+        let placed = triangulate(&bearings[j]).or_else(|| trilaterate(&ranges[j]));
+        match placed {
+            Some(p) => problem.initial.landmarks[j] = p,
+            None => {
+                let var = Var::Landmark(j);
+                let name = problem.describe(var);
+                let (nb, nr) = (bearings[j].len(), ranges[j].len());
+                return Err(if nb + nr == 0 {
+                    InitError::UnreachableLandmark { var, name }
+                } else {
+                    InitError::Underdetermined {
+                        var,
+                        name,
+                        bearings: nb,
+                        ranges: nr,
+                    }
+                });
+            }
+        }
     }
     Ok(())
+}
+
+/// Solve the 2×2 normal equations `A m = c`; `None` when `A` is (nearly) singular relative to its size.
+fn solve2(a: [[f64; 2]; 2], c: [f64; 2]) -> Option<Point2> {
+    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+    let scale = (a[0][0] + a[1][1]).powi(2);
+    if !(det.is_finite() && scale > 0.0 && det > 1e-9 * scale) {
+        return None;
+    }
+    let p = Point2::new(
+        (a[1][1] * c[0] - a[0][1] * c[1]) / det,
+        (a[0][0] * c[1] - a[1][0] * c[0]) / det,
+    );
+    p.is_finite().then_some(p)
+}
+
+/// Least-squares intersection of lines of sight `(origin, world angle)`: each gives `n·m = n·p` with
+/// `n = (−sin a, cos a)`. Needs two lines that are not parallel.
+fn triangulate(lines: &[(Point2, f64)]) -> Option<Point2> {
+    if lines.len() < 2 {
+        return None;
+    }
+    let (mut a, mut c) = ([[0.0; 2]; 2], [0.0; 2]);
+    for (p, ang) in lines {
+        let (s, co) = ang.sin_cos();
+        let n = [-s, co];
+        let d = n[0] * p.x + n[1] * p.y;
+        for r in 0..2 {
+            for k in 0..2 {
+                a[r][k] += n[r] * n[k];
+            }
+            c[r] += n[r] * d;
+        }
+    }
+    solve2(a, c)
+}
+
+/// Least-squares intersection of circles `(centre, radius)`, linearised by subtracting the first:
+/// `2(pₖ − p₀)·m = ρ₀² − ρₖ² + |pₖ|² − |p₀|²`. Needs three centres that are not collinear.
+fn trilaterate(circles: &[(Point2, f64)]) -> Option<Point2> {
+    if circles.len() < 3 {
+        return None;
+    }
+    let (p0, r0) = circles[0];
+    let (mut a, mut c) = ([[0.0; 2]; 2], [0.0; 2]);
+    for (p, r) in &circles[1..] {
+        let d = [2.0 * (p.x - p0.x), 2.0 * (p.y - p0.y)];
+        let rhs = r0 * r0 - r * r + (p.x * p.x + p.y * p.y) - (p0.x * p0.x + p0.y * p0.y);
+        for i in 0..2 {
+            for k in 0..2 {
+                a[i][k] += d[i] * d[k];
+            }
+            c[i] += d[i] * rhs;
+        }
+    }
+    solve2(a, c)
 }
 
 #[cfg(test)]
@@ -184,7 +288,7 @@ mod tests {
         BetweenFactor, Information, LandmarkPriorFactor, OdometryFactor, PointFactor,
         PosePriorFactor, RangeBearingFactor,
     };
-    use crate::geometry::{Point2, normalize_angle};
+    use crate::geometry::normalize_angle;
     use crate::graph::Values;
 
     fn i3() -> Information {
@@ -212,9 +316,11 @@ mod tests {
             initial: Values {
                 poses: vec![Pose2::identity(); poses],
                 landmarks: vec![Point2::default(); landmarks],
+                biases: vec![],
             },
             pose_ids: (0..poses as i64).map(|i| 10 + i).collect(),
             landmark_ids: (0..landmarks as i64).map(|j| 100 + j).collect(),
+            bias_names: vec![],
             fixed: vec![false; poses],
             factors,
             truth: None,
@@ -420,5 +526,73 @@ mod tests {
                 expected: 2
             }
         ));
+    }
+
+    #[test]
+    fn bearing_and_range_only_landmarks() {
+        use crate::factors::{BearingFactor, RangeFactor};
+        let poses = [
+            Pose2::new(0.0, 0.0, 0.3),
+            Pose2::new(4.0, 0.0, -1.0),
+            Pose2::new(0.0, 5.0, 2.0),
+        ];
+        let lm = [Point2::new(2.0, 3.0), Point2::new(-1.0, 1.5)];
+        let mut factors = Vec::new();
+        for i in 0..2 {
+            factors.push(Factor::Between(BetweenFactor {
+                i,
+                j: i + 1,
+                measurement: poses[i].between(&poses[i + 1]),
+                information: i3(),
+            }));
+        }
+        let one = Information::new(1, [[1.0, 0.0, 0.0], [0.0; 3], [0.0; 3]]).unwrap();
+        for (i, x) in poses.iter().enumerate().take(2) {
+            let (_, b) = range_bearing::predict(x, &lm[0]);
+            factors.push(Factor::Bearing(BearingFactor {
+                pose: i,
+                landmark: 0,
+                bearing: b,
+                information: one,
+            }));
+        }
+        // Ranges measured with a +0.5 offset, estimated as bias 0 (already at its true value).
+        for (i, x) in poses.iter().enumerate() {
+            let (r, _) = range_bearing::predict(x, &lm[1]);
+            factors.push(Factor::Range(RangeFactor {
+                pose: i,
+                landmark: 1,
+                bias: Some(0),
+                range: r + 0.5,
+                information: one,
+            }));
+        }
+        let mut p = problem(3, 2, factors);
+        p.initial.biases = vec![0.5];
+        p.initial.poses[0] = poses[0];
+        initialize_missing(&mut p, &[true, false, false], &[false; 2]).unwrap();
+        for (a, b) in p.initial.landmarks.iter().zip(&lm) {
+            assert!(
+                (a.x - b.x).abs() < 1e-9 && (a.y - b.y).abs() < 1e-9,
+                "{a:?} vs {b:?}"
+            );
+        }
+        assert!(p.chi2(&p.initial) < 1e-15);
+
+        // Two ranges (or one bearing) do not place a landmark.
+        p.factors.truncate(5);
+        let e = initialize_missing(&mut p, &[true, false, false], &[true, false]).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                InitError::Underdetermined {
+                    bearings: 0,
+                    ranges: 1,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("landmark 1 (id 101)"), "{e}");
     }
 }

@@ -40,6 +40,7 @@ pub fn assert_same_problem(a: &Problem, b: &Problem) {
     assert_eq!(a.name, b.name, "name");
     assert_eq!(a.pose_ids, b.pose_ids, "pose ids");
     assert_eq!(a.landmark_ids, b.landmark_ids, "landmark ids");
+    assert_eq!(a.bias_names, b.bias_names, "bias names");
     assert_eq!(a.fixed, b.fixed, "fixed");
     assert_eq!(a.initial, b.initial, "initial values");
     assert_eq!(a.factors.len(), b.factors.len(), "number of factors");
