@@ -283,6 +283,7 @@ pub(crate) fn check_writable(problem: &Problem, values: &Values) -> std::io::Res
             let ok = match v {
                 crate::factors::Var::Pose(i) => i < problem.num_poses(),
                 crate::factors::Var::Landmark(j) => j < problem.num_landmarks(),
+                crate::factors::Var::Bias(k) => k < values.biases.len(),
             };
             if !ok {
                 return Err(invalid(format!(
@@ -371,6 +372,12 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
                     &[pid[e.pose], lid[e.landmark]],
                     &nums,
                 )?;
+            }
+            other => {
+                return Err(invalid(format!(
+                    "{} factors have no g2o tag yet",
+                    other.kind().name()
+                )));
             }
         }
     }

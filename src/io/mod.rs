@@ -776,7 +776,9 @@ impl<'a> Builder<'a> {
             initial: Values {
                 poses: self.poses.iter().map(|(_, p)| *p).collect(),
                 landmarks: self.landmarks.iter().map(|(_, p)| *p).collect(),
+                biases: Vec::new(),
             },
+            bias_names: Vec::new(),
             pose_ids: self.poses.iter().map(|(id, _)| *id).collect(),
             landmark_ids: self.landmarks.iter().map(|(id, _)| *id).collect(),
             fixed,

@@ -1,13 +1,21 @@
-//! Levenberg-Marquardt: solve `(Ω + λI) δ = ξ`; accept the step only if χ² drops.
+//! Levenberg-Marquardt: solve `(Ω + λD) δ = ξ`; accept the step only if χ² drops.
 //!
-//! Damping follows g2o's `OptimizationAlgorithmLevenberg` (after Madsen, Nielsen & Tingleff, *Methods for
-//! non-linear least squares problems*, 2004): λ₀ = τ·max diag(Ω) with τ = 1e-5; the gain ratio
-//! `ϱ = (χ²_old − χ²_new) / (δᵀ(λδ + ξ))` compares the actual to the predicted decrease. On `ϱ > 0` the step is
-//! accepted and `λ ← λ·max(1/3, 1 − (2ϱ − 1)³)`; otherwise it is rejected and `λ ← λ·ν, ν ← 2ν`. After
-//! `lm_max_trials` rejections in one iteration the optimizer stops: no step lowers χ².
+//! The damping schedule is Nielsen's (H. B. Nielsen, *Damping parameter in Marquardt's method*, 1999; also in
+//! Madsen, Nielsen & Tingleff, *Methods for non-linear least squares problems*, 2004), as g2o and Ceres use
+//! it: the gain ratio `ϱ = (χ²_old − χ²_new) / (δᵀ(λDδ + ξ))` compares the actual to the predicted decrease;
+//! on `ϱ > 0` the step is accepted and `λ ← λ·max(1/3, 1 − (2ϱ − 1)³)`, otherwise it is rejected and
+//! `λ ← λ·ν, ν ← 2ν`. After `lm_max_trials` rejections in one iteration the optimizer stops: no step lowers
+//! χ² any more.
+//!
+//! `D` is Marquardt's scaling, the diagonal of `Ω` (clamped to [1e-6, 1e32], as Ceres does): the damping is
+//! invariant to the units of each variable, which matters when positions in metres and headings in radians
+//! carry information of very different sizes. λ₀ defaults to 1e-8: on the benchmark graphs (intel, M3500, dlr,
+//! simulation-pose-pose) it took 5–8 iterations where Ceres' 1e-4 took 11–22 to the same χ², and a bad first
+//! step costs only a few rejections, since ν doubles each time. [`LmDamping::Identity`] gives g2o's `λI` with
+//! λ₀ = τ·max diag(Ω), τ = 1e-5.
 
 use super::linear_system::{Cholesky, Layout, LinearSystem, robust_chi2};
-use super::{Options, Recorder, Solution, SolveError, StopReason, lap};
+use super::{LmDamping, Options, Recorder, Solution, SolveError, StopReason, lap};
 use crate::graph::Problem;
 use std::time::Instant;
 
@@ -33,16 +41,24 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
         let t = Instant::now();
         sys.linearize(problem, &values, &options.robust);
         lap(&mut rec.seconds_linearize, t);
+        let base = sys.omega.diagonal();
+        let scale: Vec<f64> = match options.lm_damping {
+            LmDamping::Identity => vec![1.0; base.len()],
+            LmDamping::Marquardt => base.iter().map(|d| d.clamp(1e-6, 1e32)).collect(),
+        };
         if iteration == 1 {
-            lambda = options.lm_tau * sys.omega.max_diagonal();
+            lambda = match options.lm_damping {
+                LmDamping::Identity => options.lm_tau * sys.omega.max_diagonal(),
+                LmDamping::Marquardt => options.lm_initial_lambda,
+            };
         }
         let xi = sys.xi();
         let mut rejected = 0;
         loop {
             let t = Instant::now();
-            sys.omega.add_to_diagonal(lambda);
+            sys.omega.set_damped_diagonal(&base, lambda, &scale);
             let factored = chol.factorize(&sys.omega);
-            sys.omega.add_to_diagonal(-lambda);
+            sys.omega.set_damped_diagonal(&base, 0.0, &scale);
             let mut delta = xi.clone();
             if let Err(s) = factored {
                 // With damping the system is positive definite unless a variable is entirely unconstrained.
@@ -63,7 +79,8 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
             let predicted: f64 = delta
                 .iter()
                 .zip(&xi)
-                .map(|(d, x)| d * (lambda * d + x))
+                .zip(&scale)
+                .map(|((d, x), s)| d * (lambda * s * d + x))
                 .sum();
             let rho = (chi2 - chi2_new) / predicted.max(1e-300);
             if chi2_new.is_finite() && rho > 0.0 {

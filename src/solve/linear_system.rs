@@ -249,10 +249,16 @@ impl BlockMatrix {
         m
     }
 
-    /// Add `lambda` to every diagonal entry (Levenberg-Marquardt damping).
-    pub fn add_to_diagonal(&mut self, lambda: f64) {
-        for &d in &self.diag {
-            self.values[d] += lambda;
+    /// The scalar diagonal.
+    pub fn diagonal(&self) -> Vec<f64> {
+        self.diag.iter().map(|&d| self.values[d]).collect()
+    }
+
+    /// Set the scalar diagonal to `base[i] + lambda·scale[i]` (Levenberg-Marquardt damping; `scale` all ones
+    /// is g2o's `λI`, the diagonal itself is Marquardt's scaling).
+    pub fn set_damped_diagonal(&mut self, base: &[f64], lambda: f64, scale: &[f64]) {
+        for ((&d, b), s) in self.diag.iter().zip(base).zip(scale) {
+            self.values[d] = b + lambda * s;
         }
     }
 

@@ -43,6 +43,16 @@ impl Algorithm {
     }
 }
 
+/// Levenberg-Marquardt's damping matrix `D` in `(Ω + λD) δ = ξ`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LmDamping {
+    /// `D = diag(Ω)` (Marquardt; Ceres' default): invariant to the units of each unknown.
+    Marquardt,
+    /// `D = I` (g2o's `OptimizationAlgorithmLevenberg`).
+    Identity,
+}
+
 /// Robust kernels chosen per factor kind; a `None` kind applies to every kind not named otherwise.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RobustConfig {
@@ -90,7 +100,12 @@ pub struct Options {
     pub robust: RobustConfig,
     /// Keep every iterate in the trace (for per-iteration error against ground truth).
     pub record_estimates: bool,
-    /// Levenberg-Marquardt: initial λ = `lm_tau` × largest diagonal entry of Ω (g2o's τ = 1e-5).
+    /// Levenberg-Marquardt: how the damping scales with each unknown.
+    pub lm_damping: LmDamping,
+    /// Levenberg-Marquardt with [`LmDamping::Marquardt`]: initial λ (relative to the diagonal).
+    pub lm_initial_lambda: f64,
+    /// Levenberg-Marquardt with [`LmDamping::Identity`]: initial λ = `lm_tau` × largest diagonal entry of Ω
+    /// (g2o's τ = 1e-5).
     pub lm_tau: f64,
     /// Levenberg-Marquardt: rejected steps tried per iteration before giving up (g2o: 10).
     pub lm_max_trials: usize,
@@ -106,6 +121,8 @@ impl Default for Options {
             state_tolerance: None,
             robust: RobustConfig::default(),
             record_estimates: false,
+            lm_damping: LmDamping::Marquardt,
+            lm_initial_lambda: 1e-8,
             lm_tau: 1e-5,
             lm_max_trials: 10,
         }
