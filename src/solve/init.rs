@@ -212,7 +212,9 @@ mod tests {
             initial: Values {
                 poses: vec![Pose2::identity(); poses],
                 landmarks: vec![Point2::default(); landmarks],
+                biases: vec![],
             },
+            bias_names: vec![],
             pose_ids: (0..poses as i64).map(|i| 10 + i).collect(),
             landmark_ids: (0..landmarks as i64).map(|j| 100 + j).collect(),
             fixed: vec![false; poses],
