@@ -248,14 +248,18 @@ impl Figure for MapFigure<'_, '_> {
             .truth_landmarks
             .map_or(0, <[_]>::len)
             .max(l.estimate_landmarks.len());
-        let r = if n_marks > 1000 { 3 } else { 5 };
+        let (r, w) = match n_marks {
+            0..=200 => (5, 2),
+            201..=1000 => (4, 1),
+            _ => (3, 1),
+        };
         if let Some(t) = l.truth_landmarks.filter(|t| !t.is_empty()) {
             let style = BLACK.stroke_width(1);
             chart.draw_series(t.iter().filter_map(pxy).map(|q| Circle::new(q, r, style)))?;
             legend.push((3, Swatch::Hollow(BLACK.to_rgba()), "true landmarks".into()));
         }
         if !l.estimate_landmarks.is_empty() {
-            let style = GREEN_OI.stroke_width(2);
+            let style = GREEN_OI.stroke_width(w);
             chart.draw_series(
                 l.estimate_landmarks
                     .iter()
@@ -494,6 +498,8 @@ mod tests {
         map_figure(&layers(&w, "large"), &path).unwrap();
         let secs = t.elapsed().as_secs_f64();
         eprintln!("large map: {} sightings, {secs:.3} s", w.sightings.len());
+        // A loose bound (debug build, shared machine): catches a pathological slowdown, not a regression of %.
+        assert!(secs < 10.0, "{secs} s");
         assert_png(&path, 20_000);
         cleanup(&dir);
     }

@@ -81,18 +81,21 @@ impl Figure for TrendFigure<'_, '_> {
             dashed: true,
         });
 
+        // With a right axis below, the χ² panel keeps the same right margin so the iteration axes line up.
+        let two_axes = pos_c.is_some() && head_c.is_some();
+        let errors = match (pos_c, head_c) {
+            (Some(p), h) => Some((p, h)),
+            (None, Some(h)) => Some((h, None)),
+            (None, None) => None,
+        };
         let (_, h) = body.dim_in_pixel();
-        let chi2_area = if pos_c.is_some() || head_c.is_some() {
-            let (top, bottom) = body.split_vertically(h / 2);
-            let (left, right) = match (pos_c, head_c) {
-                (Some(p), h) => (p, h),
-                (None, Some(h)) => (h, None),
-                (None, None) => unreachable!("checked above"),
-            };
-            log_panel(&bottom, None, last, &left, right.as_ref())?;
-            top
-        } else {
-            body
+        let chi2_area = match errors {
+            Some((left, right)) => {
+                let (top, bottom) = body.split_vertically(h / 2);
+                log_panel(&bottom, None, last, &left, right.as_ref(), two_axes)?;
+                top
+            }
+            None => body,
         };
         log_panel(
             &chi2_area,
@@ -100,6 +103,7 @@ impl Figure for TrendFigure<'_, '_> {
             last,
             &chi2,
             None,
+            two_axes,
         )?;
         if s.chi2.is_empty() {
             centred_note(&chi2_area, "no iterations recorded")?;
@@ -109,13 +113,15 @@ impl Figure for TrendFigure<'_, '_> {
 }
 
 /// One panel: a header row (caption or legend, and a note when values were clamped) over a chart with the
-/// iteration on x and `left` on a log y axis; `right`, when given, on a second log axis at the right.
+/// iteration on x and `left` on a log y axis; `right`, when given, on a second log axis at the right, for which
+/// `right_margin` reserves room (also in a panel without one, to align it with one that has).
 fn log_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     caption: Option<&str>,
     last: i32,
     left: &Curve,
     right: Option<&Curve>,
+    right_margin: bool,
 ) -> DrawResult<DB> {
     let (w, _) = area.dim_in_pixel();
     let (header, rest) = area.split_vertically(HEADER);
@@ -152,6 +158,9 @@ fn log_panel<DB: DrawingBackend>(
         .y_label_area_size(92);
     if right.is_some() {
         builder.right_y_label_area_size(92);
+    } else if right_margin {
+        // Blank room, not a label area: the primary mesh would mirror its labels into one.
+        builder.margin_right(16 + 92);
     }
     let chart = builder.build_cartesian_2d(0..last, left_axis.range())?;
     let x_fmt = |v: &i32| v.to_string();
