@@ -7,7 +7,9 @@
 //! Text: plotters' default text path links fontconfig and freetype at build time. We use its pure-Rust
 //! `ab_glyph` path instead, with Noto Sans (SIL Open Font License 1.1) embedded from the `notosans` crate, so
 //! `cargo install` needs no system library and a PNG looks the same on every machine. The font is registered
-//! with plotters once, on first use, as family `sans-serif` (regular and bold).
+//! with plotters once, on first use, as family `sans-serif` (regular and bold); plotters measures SVG text with
+//! it. PNG text itself (and wide lines) is drawn by the small backend wrapper in `raster.rs`, which works around
+//! two plotters 0.3.7 rendering faults.
 //!
 //! Inputs are drawn as given; non-finite coordinates or values are left out (a path is broken there), and values
 //! ≤ 0 on a log axis are drawn at the axis floor with a note. Empty inputs give a figure with a note, not an
