@@ -59,8 +59,9 @@ pub struct SolveArgs {
     #[arg(long, default_value_t = 1e-6, help_heading = "Solver")]
     pub relative_decrease: f64,
     /// Robust kernel per factor kind, KIND:KERNEL[:PARAM], repeatable: e.g. all:huber:1.345,
-    /// point:cauchy:1. Kinds: all, between, point, pose-prior, landmark-prior, odometry, range-bearing.
-    /// Kernels: none, huber, cauchy, tukey.
+    /// point:cauchy:1. Kinds: all, between, point, pose-prior, landmark-prior, odometry, range-bearing,
+    /// gps, compass, gyro, range, bearing. Kernels: none, huber, cauchy, tukey (parameter: threshold on the
+    /// whitened error √(eᵀΩe)).
     #[arg(long, value_parser = RobustConfig::parse_rule, help_heading = "Solver")]
     pub robust: Vec<(
         Option<graphslam::factors::FactorKind>,
@@ -86,10 +87,11 @@ fn parse_format(s: &str) -> Result<Format, String> {
 
 pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let t0 = Instant::now();
-    let read_opts = ReadOptions {
-        skip_unknown: args.skip_unknown,
-    };
-    let mut problem = io::read_path(&args.file, args.format, &read_opts)?;
+    let read_opts = ReadOptions { skip_unknown: args.skip_unknown, ..ReadOptions::default() };
+    let (mut problem, read_report) = io::read_path_with_report(&args.file, args.format, &read_opts)?;
+    for w in read_report.warnings() {
+        eprintln!("warning: {}: {w}", args.file.display());
+    }
     if args.motion_noise.is_some() || args.measurement_noise.is_some() {
         let base = problem.lab_noise.unwrap_or(LabNoise {
             motion: [0.1, 0.1, 0.05],
