@@ -314,6 +314,7 @@ mod tests {
         let v = Values {
             poses: vec![Pose2::new(0.0, 0.5, 0.0)],
             landmarks: vec![Point2::new(1.0, 1.0)],
+            ..Values::default()
         };
         let e = evaluate(&v, &gt);
         assert!(close(e.poses.unwrap().mae[1], 0.5));
