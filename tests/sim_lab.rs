@@ -517,3 +517,20 @@ fn invalid_options_are_refused() {
     );
     assert!(sim::try_simulate(World::Lab2, &SimOptions::default()).is_ok());
 }
+
+#[test]
+fn graphslam_takes_the_same_steps_on_lab3() {
+    // The lab runs Thrun's GraphSLAM (reduce, solve, recover): the same Gauss-Newton step, computed otherwise.
+    let t = tuned(World::Lab3, 1);
+    let options = Options {
+        algorithm: Algorithm::Graphslam,
+        max_iterations: sim::recommended_iterations(World::Lab3),
+        state_tolerance: Some(TOL),
+        ..Options::default()
+    };
+    let g = solve::solve(&t, &options).unwrap();
+    let n = gauss_newton(&t, sim::recommended_iterations(World::Lab3));
+    assert_eq!(g.summary.iterations, n.summary.iterations);
+    assert!(g.summary.converged);
+    assert!(g.values.max_change(&n.values) < 1e-6);
+}
