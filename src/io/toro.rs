@@ -110,8 +110,8 @@ pub fn parse_str(
                         ""
                     };
                     format!(
-                        "unknown tag '{tag}'{hint}; the TORO reader knows {}. Use --skip-unknown to skip tags we \
-                         do not model",
+                        "unknown tag '{tag}'{hint}; use --skip-unknown to skip tags we do not model (the TORO \
+                         reader knows {})",
                         TAGS.join(", ")
                     )
                 };
@@ -141,6 +141,12 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
         return Err(invalid(format!(
             "TORO files hold only relative pose edges (EDGE2); this problem has {} factors (write it as .g2o)",
             f.kind().name()
+        )));
+    }
+    if !values.biases.is_empty() {
+        return Err(invalid(format!(
+            "TORO files hold only poses; this problem has {} bias variables (write it as .g2o)",
+            values.biases.len()
         )));
     }
     if problem.fixed.iter().skip(1).any(|&f| f) {
