@@ -35,6 +35,8 @@ pub struct PoseErrors {
     pub mean_error: [f64; 3],
     /// Mean absolute error for x, y (m) and θ (rad).
     pub mae: [f64; 3],
+    /// Mean Euclidean position error (m).
+    pub mean_position_error: f64,
     /// Root-mean-square position error (m).
     pub rmse_position: f64,
     /// Absolute trajectory error: position RMSE after the best rigid alignment (m).
@@ -118,6 +120,7 @@ pub fn pose_errors(est: &[Pose2], truth: &[Option<Pose2>]) -> Option<PoseErrors>
     let mut sum = [0.0; 3];
     let mut abs = [0.0; 3];
     let mut sq_pos = 0.0;
+    let mut dist = 0.0;
     for (e, t) in &pairs {
         let d = [e.x - t.x, e.y - t.y, normalize_angle(e.theta - t.theta)];
         for k in 0..3 {
@@ -125,6 +128,7 @@ pub fn pose_errors(est: &[Pose2], truth: &[Option<Pose2>]) -> Option<PoseErrors>
             abs[k] += d[k].abs();
         }
         sq_pos += d[0] * d[0] + d[1] * d[1];
+        dist += d[0].hypot(d[1]);
     }
     let (pe, pt): (Vec<Point2>, Vec<Point2>) = pairs
         .iter()
@@ -134,6 +138,7 @@ pub fn pose_errors(est: &[Pose2], truth: &[Option<Pose2>]) -> Option<PoseErrors>
         count: pairs.len(),
         mean_error: sum.map(|s| s / n),
         mae: abs.map(|s| s / n),
+        mean_position_error: dist / n,
         rmse_position: (sq_pos / n).sqrt(),
         ate: aligned_rmse(&pe, &pt),
         final_drift: last_e.translation().sub(&last_t.translation()).norm(),

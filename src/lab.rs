@@ -77,7 +77,7 @@ pub struct LabRun {
     /// Errors of the initial estimate (dead reckoning from the start guess).
     pub dead_reckoning: Option<PoseErrors>,
     pub landmarks: Option<LandmarkErrors>,
-    /// Position RMSE (m) of every iterate, index 0 = initial estimate.
+    /// Mean position error (m) of every iterate, index 0 = initial estimate.
     pub position_error: Vec<f64>,
     /// Mean absolute heading error (rad) of every iterate.
     pub heading_error: Vec<f64>,
@@ -105,7 +105,7 @@ pub fn run_case(case: &LabCase) -> Result<LabRun, SolveError> {
     let (mut position_error, mut heading_error) = (Vec::new(), Vec::new());
     for est in &solution.trace.estimates {
         if let Some(e) = eval::pose_errors(&est.poses, &truth.poses) {
-            position_error.push(e.rmse_position);
+            position_error.push(e.mean_position_error);
             heading_error.push(e.mae[2]);
         }
     }
