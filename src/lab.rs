@@ -197,8 +197,8 @@ pub struct DemoRow {
 
 impl DemoRow {
     pub fn new(run: &LabRun, figures: Vec<PathBuf>) -> Self {
-        let e = run.errors.clone();
-        let d = run.dead_reckoning.clone();
+        let e = run.errors;
+        let d = run.dead_reckoning;
         let noise = run.problem.lab_noise.unwrap_or(LabNoise {
             motion: [f64::NAN; 3],
             measurement: [f64::NAN; 2],

@@ -25,7 +25,7 @@
 //! - [`sim`]: the lab's simulated worlds.
 //! - [`lab`]: the lab's runs (simulate, solve, evaluate, draw): what `graphslam demo` does.
 //! - [`eval`]: error metrics against ground truth.
-//! - [`plot`]: figures.
+//! - [`plot`] draws the figures.
 //! - [`report`]: the JSON summary of a run.
 
 // Small dense block kernels (2×2, 3×3) read best with explicit indices.

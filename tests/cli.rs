@@ -7,7 +7,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn graphslam(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_graphslam")).args(args).output().expect("run graphslam")
+    Command::new(env!("CARGO_BIN_EXE_graphslam"))
+        .args(args)
+        .output()
+        .expect("run graphslam")
 }
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -17,13 +20,19 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn json(out: &Output) -> Value {
-    assert!(out.status.success(), "failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("stdout is one JSON value")
 }
 
 #[test]
 fn solve_json_has_the_documented_keys() {
-    let Some(path) = common::dataset("g2o/simulation-pose-landmark.g2o") else { return };
+    let Some(path) = common::dataset("g2o/simulation-pose-landmark.g2o") else {
+        return;
+    };
     let v = json(&graphslam(&["solve", path.to_str().unwrap(), "--json"]));
     for key in [
         "poses",
@@ -50,12 +59,23 @@ fn solve_json_has_the_documented_keys() {
 
 #[test]
 fn solve_writes_a_graph_that_reads_back_at_the_minimum() {
-    let Some(path) = common::dataset("g2o/intel.g2o") else { return };
+    let Some(path) = common::dataset("g2o/intel.g2o") else {
+        return;
+    };
     let dir = temp_dir("roundtrip");
     let out = dir.join("intel-solved.g2o");
-    let first = json(&graphslam(&["solve", path.to_str().unwrap(), "--json", "-o", out.to_str().unwrap()]));
+    let first = json(&graphslam(&[
+        "solve",
+        path.to_str().unwrap(),
+        "--json",
+        "-o",
+        out.to_str().unwrap(),
+    ]));
     let again = json(&graphslam(&["solve", out.to_str().unwrap(), "--json"]));
-    let (a, b) = (first["chi2_final"].as_f64().unwrap(), again["chi2_initial"].as_f64().unwrap());
+    let (a, b) = (
+        first["chi2_final"].as_f64().unwrap(),
+        again["chi2_initial"].as_f64().unwrap(),
+    );
     assert!((a - b).abs() <= 1e-9 * a, "solved {a}, read back {b}");
 }
 
@@ -70,12 +90,32 @@ fn malformed_input_exits_1_with_file_line_and_field() {
     let dir = temp_dir("malformed");
     let v = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n";
     let cases = [
-        ("truncated.g2o", format!("{v}EDGE_SE2 0 1 1 0 0 1 0 0 1 0\n"), ":3"),
-        ("nonnumeric.g2o", format!("{v}EDGE_SE2 0 1 1 zero 0 1 0 0 1 0 1\n"), ":3"),
-        ("nan.g2o", format!("{v}EDGE_SE2 0 1 1 NaN 0 1 0 0 1 0 1\n"), ":3"),
-        ("unknown-id.g2o", format!("{v}EDGE_SE2 0 7 1 0 0 1 0 0 1 0 1\n"), ":3"),
+        (
+            "truncated.g2o",
+            format!("{v}EDGE_SE2 0 1 1 0 0 1 0 0 1 0\n"),
+            ":3",
+        ),
+        (
+            "nonnumeric.g2o",
+            format!("{v}EDGE_SE2 0 1 1 zero 0 1 0 0 1 0 1\n"),
+            ":3",
+        ),
+        (
+            "nan.g2o",
+            format!("{v}EDGE_SE2 0 1 1 NaN 0 1 0 0 1 0 1\n"),
+            ":3",
+        ),
+        (
+            "unknown-id.g2o",
+            format!("{v}EDGE_SE2 0 7 1 0 0 1 0 0 1 0 1\n"),
+            ":3",
+        ),
         ("duplicate.g2o", format!("{v}VERTEX_SE2 1 2 0 0\n"), ":3"),
-        ("not-pd.g2o", format!("{v}EDGE_SE2 0 1 1 0 0 1 0 0 1 0 -1\n"), ":3"),
+        (
+            "not-pd.g2o",
+            format!("{v}EDGE_SE2 0 1 1 0 0 1 0 0 1 0 -1\n"),
+            ":3",
+        ),
         ("empty.g2o", String::new(), "empty.g2o"),
         ("unknown-tag.g2o", format!("{v}EDGE_SE3 0 1\n"), ":3"),
     ];
@@ -110,9 +150,26 @@ fn unconstrained_variable_is_named() {
 fn simulated_file_solves_with_ground_truth_and_noise_overrides() {
     let dir = temp_dir("sim");
     let f = dir.join("lab1.g2o");
-    let out = graphslam(&["simulate", "lab1", "--seed", "3", "--out", f.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v = json(&graphslam(&["solve", f.to_str().unwrap(), "--algorithm", "graphslam", "--json"]));
+    let out = graphslam(&[
+        "simulate",
+        "lab1",
+        "--seed",
+        "3",
+        "--out",
+        f.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = json(&graphslam(&[
+        "solve",
+        f.to_str().unwrap(),
+        "--algorithm",
+        "graphslam",
+        "--json",
+    ]));
     for key in ["mean_error", "mae", "ate"] {
         assert!(v.get(key).is_some(), "missing {key}");
     }
@@ -126,9 +183,16 @@ fn simulated_file_solves_with_ground_truth_and_noise_overrides() {
         "0.5,0.5,0.2",
         "--json",
     ]));
-    assert_ne!(v["chi2_final"], tuned["chi2_final"], "the override must change the problem");
+    assert_ne!(
+        v["chi2_final"], tuned["chi2_final"],
+        "the override must change the problem"
+    );
     let bad = graphslam(&["solve", f.to_str().unwrap(), "--motion-noise", "0.1,-1,0.1"]);
-    assert_eq!(bad.status.code(), Some(2), "clap rejects a bad flag value with its usage code");
+    assert_eq!(
+        bad.status.code(),
+        Some(2),
+        "clap rejects a bad flag value with its usage code"
+    );
 }
 
 #[test]
@@ -137,18 +201,35 @@ fn demo_shows_the_three_lessons() {
     let out = graphslam(&["demo", "--json", "--out", dir.to_str().unwrap()]);
     let rows = json(&out);
     let rows = rows.as_array().expect("an array");
-    let get = |name: &str| rows.iter().find(|r| r["dataset"] == name).unwrap_or_else(|| panic!("no row {name}"));
+    let get = |name: &str| {
+        rows.iter()
+            .find(|r| r["dataset"] == name)
+            .unwrap_or_else(|| panic!("no row {name}"))
+    };
     let pos_mae = |r: &Value, k: &str| r[k][0].as_f64().unwrap().hypot(r[k][1].as_f64().unwrap());
     for name in ["lab1", "lab1-far-start", "lab2"] {
         let r = get(name);
         assert_eq!(r["converged"], true, "{name}");
-        assert!(r["iterations"].as_u64().unwrap() <= 10, "{name}: {}", r["iterations"]);
-        assert!(pos_mae(r, "mae") < pos_mae(r, "dead_reckoning_mae"), "{name}: MAE not below odometry's");
+        assert!(
+            r["iterations"].as_u64().unwrap() <= 10,
+            "{name}: {}",
+            r["iterations"]
+        );
+        assert!(
+            pos_mae(r, "mae") < pos_mae(r, "dead_reckoning_mae"),
+            "{name}: MAE not below odometry's"
+        );
     }
-    assert!(pos_mae(get("lab2"), "mae") < pos_mae(get("lab1"), "mae"), "lab2 must beat lab1");
+    assert!(
+        pos_mae(get("lab2"), "mae") < pos_mae(get("lab1"), "mae"),
+        "lab2 must beat lab1"
+    );
     let (d, t) = (get("lab3"), get("lab3-tuned"));
     assert_eq!(t["converged"], true);
-    assert!(d["converged"] == false || pos_mae(d, "mae") >= 5.0 * pos_mae(t, "mae"), "lab3 defaults should fail");
+    assert!(
+        d["converged"] == false || pos_mae(d, "mae") >= 5.0 * pos_mae(t, "mae"),
+        "lab3 defaults should fail"
+    );
     for r in rows {
         for f in r["figures"].as_array().unwrap() {
             let p = PathBuf::from(f.as_str().unwrap());

@@ -7,13 +7,31 @@ use graphslam::io::{self, Format, ReadOptions};
 use graphslam::solve::{self, Algorithm, Options};
 
 fn check(rel: &str, chi2_initial: f64, chi2_final: f64) {
-    let Some(path) = common::dataset(rel) else { return };
+    let Some(path) = common::dataset(rel) else {
+        return;
+    };
     let problem = io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap();
-    let s = solve::solve(&problem, &Options { algorithm: Algorithm::LevenbergMarquardt, ..Options::default() }).unwrap();
+    let s = solve::solve(
+        &problem,
+        &Options {
+            algorithm: Algorithm::LevenbergMarquardt,
+            ..Options::default()
+        },
+    )
+    .unwrap();
     let rel0 = (s.summary.chi2_initial - chi2_initial).abs() / chi2_initial;
     let rel1 = (s.summary.chi2_final - chi2_final).abs() / chi2_final;
-    assert!(rel0 <= 1e-4, "{rel}: initial chi2 {} vs reference {chi2_initial}", s.summary.chi2_initial);
-    assert!(rel1 <= 1e-4, "{rel}: final chi2 {} vs reference {chi2_final} ({:?})", s.summary.chi2_final, s.summary.stop_reason);
+    assert!(
+        rel0 <= 1e-4,
+        "{rel}: initial chi2 {} vs reference {chi2_initial}",
+        s.summary.chi2_initial
+    );
+    assert!(
+        rel1 <= 1e-4,
+        "{rel}: final chi2 {} vs reference {chi2_final} ({:?})",
+        s.summary.chi2_final,
+        s.summary.stop_reason
+    );
     assert!(s.summary.converged, "{rel}: {:?}", s.summary.stop_reason);
 }
 
@@ -50,9 +68,19 @@ fn toro_w100() {
 /// GraphSLAM (reduce/solve/recover) reaches the same minimum as LM on a file with landmarks.
 #[test]
 fn graphslam_on_simulation_pose_landmark() {
-    let Some(path) = common::dataset("g2o/simulation-pose-landmark.g2o") else { return };
+    let Some(path) = common::dataset("g2o/simulation-pose-landmark.g2o") else {
+        return;
+    };
     let problem = io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap();
-    let o = Options { algorithm: Algorithm::Graphslam, max_iterations: 50, ..Options::default() };
+    let o = Options {
+        algorithm: Algorithm::Graphslam,
+        max_iterations: 50,
+        ..Options::default()
+    };
     let s = solve::solve(&problem, &o).unwrap();
-    assert!((s.summary.chi2_final - 474.0995).abs() / 474.0995 <= 1e-4, "{}", s.summary.chi2_final);
+    assert!(
+        (s.summary.chi2_final - 474.0995).abs() / 474.0995 <= 1e-4,
+        "{}",
+        s.summary.chi2_final
+    );
 }

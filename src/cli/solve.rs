@@ -87,8 +87,11 @@ fn parse_format(s: &str) -> Result<Format, String> {
 
 pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let t0 = Instant::now();
-    let read_opts = ReadOptions { skip_unknown: args.skip_unknown, ..ReadOptions::default() };
-    let (mut problem, read_report) = io::read_path_with_report(&args.file, args.format, &read_opts)?;
+    let read_opts = ReadOptions {
+        skip_unknown: args.skip_unknown,
+    };
+    let (mut problem, read_report) =
+        io::read_path_with_report(&args.file, args.format, &read_opts)?;
     for w in read_report.warnings() {
         eprintln!("warning: {}: {w}", args.file.display());
     }

@@ -147,7 +147,7 @@ fn landmark_inverse(
     let omm = full.omega.get_block(le.diag);
     let det = omm[0][0] * omm[1][1] - omm[0][1] * omm[1][0];
     let scale = omm[0][0].abs().max(omm[1][1].abs());
-    if !(det > 1e-14 * scale * scale) {
+    if det.is_nan() || det <= 1e-14 * scale * scale {
         let var = full.layout.block_var[le.block];
         let coordinate = if omm[0][0] > 0.0 { 1 } else { 0 };
         return Err(SolveError::Singular {
