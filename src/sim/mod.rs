@@ -23,6 +23,11 @@
 //! - **Determinism.** One `ChaCha8Rng` seeded with [`SimOptions::seed`] draws, step by step, the three motion
 //!   errors and then, pose by pose and landmark by landmark, the two measurement errors: the same seed gives
 //!   the same problem bit for bit on every platform.
+//! - **Extra sensors.** [`SimOptions::gps`], [`compass`](SimOptions::compass), [`gyro`](SimOptions::gyro)
+//!   and [`ranges`](SimOptions::ranges) add absolute position, absolute heading, heading-rate and range-only
+//!   factors after the ones above ([`sensors`] has their noise models and what each does to the lab's
+//!   error). Each draws from its own random stream, so with none of them (the default) the problem is the
+//!   one described here, and adding one leaves the rest of the problem unchanged.
 //!
 //! Noise is given as standard deviations per step (motion) and per sighting (measurement). All three worlds
 //! share the robot: σ = 0.05 m along and across, 0.01 rad turn per step; σ = 0.1 m range, 0.02 rad bearing.
@@ -80,6 +85,7 @@
 //! most seeds.
 
 pub mod path;
+pub mod sensors;
 
 use crate::factors::odometry::Control;
 use crate::factors::{
@@ -91,6 +97,7 @@ use path::Segment;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+pub use sensors::{Compass, Gps, Gyro, Ranges};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 /// The lab's worlds.
@@ -174,6 +181,14 @@ pub struct SimOptions {
     pub noise_scale: f64,
     /// Replaces the assumed noise written into the factors (applied after `noise_scale`).
     pub assumed_noise: Option<LabNoise>,
+    /// Absolute position fixes ([`sensors`] has every sensor's noise model).
+    pub gps: Option<Gps>,
+    /// Absolute heading readings.
+    pub compass: Option<Compass>,
+    /// A rate gyro between consecutive poses.
+    pub gyro: Option<Gyro>,
+    /// Range-only readings to the landmarks, optionally with an estimated constant offset.
+    pub ranges: Option<Ranges>,
 }
 
 impl Default for SimOptions {
@@ -183,13 +198,18 @@ impl Default for SimOptions {
             start_guess: None,
             noise_scale: 1.0,
             assumed_noise: None,
+            gps: None,
+            compass: None,
+            gyro: None,
+            ranges: None,
         }
     }
 }
 
 impl SimOptions {
     /// Checks that the options describe a simulation: a positive, finite noise scale, positive finite
-    /// assumed standard deviations and a finite start guess.
+    /// assumed standard deviations, a finite start guess, and sensors with positive finite σ, rates of at
+    /// least one pose, a positive finite gyro time step and a finite range bias.
     pub fn validate(&self) -> Result<(), SimError> {
         if !(self.noise_scale.is_finite() && self.noise_scale > 0.0) {
             return Err(SimError::NoiseScale(self.noise_scale));
@@ -205,7 +225,30 @@ impl SimOptions {
         {
             return Err(SimError::StartGuess);
         }
+        if let Some(g) = &self.gps {
+            g.validate()?;
+        }
+        if let Some(c) = &self.compass {
+            c.validate()?;
+        }
+        if let Some(g) = &self.gyro {
+            g.validate()?;
+        }
+        if let Some(r) = &self.ranges {
+            r.validate()?;
+        }
         Ok(())
+    }
+
+    /// A short label for each extra sensor, in the order GPS, compass, gyro, ranges (empty when none): the
+    /// demo's `sensors` column.
+    pub fn sensor_labels(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        v.extend(self.gps.map(|s| s.label()));
+        v.extend(self.compass.map(|s| s.label()));
+        v.extend(self.gyro.map(|s| s.label()));
+        v.extend(self.ranges.map(|s| s.label()));
+        v
     }
 }
 
@@ -218,6 +261,14 @@ pub enum SimError {
     AssumedNoise(f64),
     #[error("start guess must be finite")]
     StartGuess,
+    #[error("{sensor}: standard deviation must be positive and finite, got {value}")]
+    SensorSigma { sensor: &'static str, value: f64 },
+    #[error("{sensor}: must read at least every pose (every ≥ 1)")]
+    SensorEvery { sensor: &'static str },
+    #[error("gyro: time step must be positive and finite, got {0}")]
+    GyroDt(f64),
+    #[error("ranges: bias must be finite, got {0}")]
+    RangeBias(f64),
 }
 
 /// Standard deviation of the pose prior that anchors pose 0 at the true start (the lab's `Ω₀₀ += ∞`).
@@ -387,16 +438,46 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
         }));
     }
 
+    // Extra sensors, each from its own random stream (see [`sensors`]).
+    if let Some(g) = &opts.gps {
+        factors.extend(sensors::gps(g, opts.seed, &truth));
+    }
+    if let Some(c) = &opts.compass {
+        factors.extend(sensors::compass(c, opts.seed, &truth));
+    }
+    if let Some(g) = &opts.gyro {
+        factors.extend(sensors::gyro(g, opts.seed, &truth));
+    }
+    let (mut biases, mut bias_names) = (Vec::new(), Vec::new());
+    if let Some(r) = &opts.ranges {
+        let s = &spec.sensor;
+        let f = sensors::ranges(
+            r,
+            opts.seed,
+            &truth,
+            &spec.landmarks,
+            &index,
+            s.min_range,
+            s.max_range,
+        );
+        factors.extend(f);
+        if r.estimate_bias {
+            biases.push(0.0);
+            bias_names.push(sensors::RANGE_BIAS_NAME.to_owned());
+        }
+    }
+
     let n = truth.len();
     Ok(Problem {
         name: world.name().to_owned(),
         initial: Values {
             poses: initial_poses,
             landmarks: initial_landmarks,
-            ..Values::default()
+            biases,
         },
         pose_ids: (0..n as i64).collect(),
         landmark_ids,
+        bias_names,
         fixed: vec![false; n],
         factors,
         truth: Some(GroundTruth {
@@ -404,7 +485,6 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
             landmarks: truth_landmarks,
         }),
         lab_noise: Some(assumed),
-        ..Problem::default()
     })
 }
 

@@ -1,0 +1,282 @@
+//! Extra sensors for the lab's worlds: absolute position (GPS), absolute heading (compass), heading rate (gyro)
+//! and range-only to the landmarks, optionally with a constant range offset estimated with the map.
+//!
+//! Each sensor reads the *true* path and adds Gaussian noise of its own σ; its factors carry the information
+//! `1/σ²` of that same noise (the model knows its sensor). [`SimOptions::noise_scale`](super::SimOptions)
+//! does not scale these σ: they are absolute.
+//!
+//! ```text
+//! GPS      at poses t = 0, k, 2k, …      z = tₜ + η,  η ~ N(0, σ² I₂)                → Factor::Gps
+//! compass  at poses t = 0, k, 2k, …      z = norm(θₜ + η),  η ~ N(0, σ²)              → Factor::Compass
+//! gyro     every step t → t+1            ω = norm(θₜ₊₁ − θₜ)/Δt + η,  η ~ N(0, σ_ω²)  → Factor::Gyro
+//!          (σ_ω is the error of the step's mean rate, so the heading change has σ_ω·Δt)
+//! ranges   every pose, every landmark    z = ‖m − tₜ‖ + b + η,  η ~ N(0, σ²)          → Factor::Range
+//!          with min_range ≤ ‖m − tₜ‖ ≤ max_range of the world's sensor, all around
+//!          (a radio beacon has no field of view); b is a constant offset (0 by default). When it is
+//!          estimated, the problem has one bias variable (initial value 0): Values::biases[0],
+//!          Factor::Range { bias: Some(0) }; otherwise the factors model no offset (e = ‖m − t‖ − z)
+//! ```
+//!
+//! Only landmarks that the range-bearing sensor sighted are variables of the problem (their initial estimate
+//! comes from that first sighting), so ranges to a landmark it never sighted are drawn but left out.
+//!
+//! # What they do to the lab's error
+//!
+//! Seed 1 (the demo's cases, [`crate::lab::demo_cases`], checked by `tests/sim_lab.rs`), position MAE with
+//! and without the sensor; "20 seeds" is the mean over seeds 1–20. GPS σ = 0.5 m every 10 poses, compass
+//! σ = 0.02 rad every pose, gyro σ = 0.002 rad/s with Δt = 1 s (0.002 rad per step, a fifth of the
+//! odometry's turn error), ranges σ = 0.1 m.
+//!
+//! - **lab1 + GPS / compass / gyro: 0.224 m → 0.068 / 0.055 / 0.089 m** (20 seeds: 0.144 → 0.071 / 0.060 /
+//!   0.076 m), heading MAE 0.022 → 0.007 / 0.006 / 0.008 rad. Without them, most of lab1's error is one
+//!   rigid rotation of the whole map about the anchored start (seed 1: mean heading error −0.022 rad, mean
+//!   position error (0.19, −0.21) m; the ATE, which aligns the map first, is only 0.10 m). Relative
+//!   measurements cannot see a rigid motion: GPS observes the offset, the compass the rotation, and the gyro,
+//!   though relative, ties every heading five times more tightly to the anchored first one. The ATE hardly
+//!   changes (0.099 → 0.072–0.087 m): the shape was already right.
+//! - **lab1 + ranges: 0.224 → 0.220 m.** More ranges to landmarks already seen with range and bearing fix
+//!   neither the rotation nor much else.
+//! - **lab2 + ranges with a 0.3 m offset: estimated, 0.104 → 0.077 m** (the offset comes out as 0.302 m;
+//!   20 seeds 0.062 → 0.057 m); **unmodelled, 0.104 → 0.216 m** (ATE 0.05 → 0.26 m; 20 seeds 0.208 m):
+//!   ranges 0.3 m too long fight the range-bearing ones and bend the map. One bias variable makes them
+//!   useful again.
+//! - **lab3 (default, loose motion noise) + GPS / compass / gyro: not converged, 2.29 m → converged in
+//!   12 / 9 / 9 iterations, 0.193 / 0.159 / 0.150 m** (20 seeds: 18, 20 and 20 converge within 20
+//!   iterations). lab3 fails because some directions (a stretch bending, a pose swinging around its only
+//!   landmark) are held by the loose odometry alone; each sensor gives them curvature. That the relative
+//!   gyro does it as well as the absolute sensors shows what was missing: stiffness, not absolute
+//!   information. A gyro as noisy as the odometry's true turn error (σ = 0.01 rad/s) still makes all 20
+//!   seeds converge.
+//! - **lab3 + ranges** is a warning, not a fix: all-round ranges to a sparse map are strongly non-convex, and
+//!   from dead reckoning Gauss-Newton settles in a wrong minimum (with the tuned noise: MAE 0.55 m against
+//!   0.12 m without ranges; χ² 8305 against 2783 when started at the truth). Each landmark is ranged from
+//!   hundreds of poses, so GraphSLAM's reduced system fills in and the solve takes about 1.5 s.
+//!
+//! **Determinism.** Each sensor draws from its own ChaCha8 stream of the simulation's seed (stream
+//! [`GPS_STREAM`], [`COMPASS_STREAM`], …; the robot and the range-bearing sensor use stream 0), pose by pose
+//! (and landmark by landmark for ranges). So adding a sensor leaves every other number of the problem
+//! unchanged bit for bit, and the same seed always gives the same readings.
+
+use super::SimError;
+use crate::factors::{
+    CompassFactor, Factor, GpsFactor, GyroFactor, Information, RangeFactor, range_bearing,
+};
+use crate::geometry::{Point2, Pose2, normalize_angle};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// An absolute position fix: σ (m) of each coordinate, one fix every `every` poses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gps {
+    pub sigma: f64,
+    pub every: usize,
+}
+
+/// An absolute heading: σ (rad), one reading every `every` poses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Compass {
+    pub sigma: f64,
+    pub every: usize,
+}
+
+/// A rate gyro read once per step: σ (rad/s) of the step's mean rate, `dt` seconds per step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gyro {
+    pub sigma: f64,
+    pub dt: f64,
+}
+
+/// Range-only to the landmarks: σ (m) and a constant offset `bias` (m) added to every true range; with
+/// `estimate_bias` the problem gets one bias variable for it (initial value 0), without it the offset is
+/// unmodelled (an uncalibrated sensor).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ranges {
+    pub sigma: f64,
+    pub bias: f64,
+    pub estimate_bias: bool,
+}
+
+/// ChaCha8 stream of each sensor's noise (stream 0 is the robot's motion and range-bearing sightings).
+pub const GPS_STREAM: u64 = 1;
+pub const COMPASS_STREAM: u64 = 2;
+pub const GYRO_STREAM: u64 = 3;
+pub const RANGES_STREAM: u64 = 4;
+
+/// The name of the range bias variable in [`Problem::bias_names`](crate::graph::Problem).
+pub const RANGE_BIAS_NAME: &str = "range offset (m)";
+
+fn check_sigma(sensor: &'static str, value: f64) -> Result<(), SimError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::SensorSigma { sensor, value })
+    }
+}
+
+fn check_every(sensor: &'static str, every: usize) -> Result<(), SimError> {
+    if every >= 1 {
+        Ok(())
+    } else {
+        Err(SimError::SensorEvery { sensor })
+    }
+}
+
+impl Gps {
+    pub fn validate(&self) -> Result<(), SimError> {
+        check_sigma("gps", self.sigma)?;
+        check_every("gps", self.every)
+    }
+    /// Short description for tables: `gps 0.5m/10` (σ, one fix every 10 poses).
+    pub fn label(&self) -> String {
+        format!("gps {}m/{}", self.sigma, self.every)
+    }
+}
+
+impl Compass {
+    pub fn validate(&self) -> Result<(), SimError> {
+        check_sigma("compass", self.sigma)?;
+        check_every("compass", self.every)
+    }
+    /// `compass 0.02rad/5`.
+    pub fn label(&self) -> String {
+        format!("compass {}rad/{}", self.sigma, self.every)
+    }
+}
+
+impl Gyro {
+    pub fn validate(&self) -> Result<(), SimError> {
+        check_sigma("gyro", self.sigma)?;
+        if self.dt.is_finite() && self.dt > 0.0 {
+            Ok(())
+        } else {
+            Err(SimError::GyroDt(self.dt))
+        }
+    }
+    /// `gyro 0.002rad/s*1s`.
+    pub fn label(&self) -> String {
+        format!("gyro {}rad/s*{}s", self.sigma, self.dt)
+    }
+}
+
+impl Ranges {
+    pub fn validate(&self) -> Result<(), SimError> {
+        check_sigma("ranges", self.sigma)?;
+        if self.bias.is_finite() {
+            Ok(())
+        } else {
+            Err(SimError::RangeBias(self.bias))
+        }
+    }
+    /// `ranges 0.1m`, `ranges 0.1m+bias 0.3m est` (estimated) or `ranges 0.1m+bias 0.3m unmodelled`.
+    pub fn label(&self) -> String {
+        match (self.bias != 0.0, self.estimate_bias) {
+            (false, false) => format!("ranges {}m", self.sigma),
+            (_, true) => format!("ranges {}m+bias {}m est", self.sigma, self.bias),
+            (true, false) => format!("ranges {}m+bias {}m unmodelled", self.sigma, self.bias),
+        }
+    }
+}
+
+fn rng(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+fn info(sigmas: &[f64]) -> Information {
+    // Validated positive and finite by the sensor's `validate`.
+    Information::from_sigmas(sigmas).expect("sensor sigma validated")
+}
+
+/// GPS factors on the true poses `truth`.
+pub(super) fn gps(g: &Gps, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
+    let mut r = rng(seed, GPS_STREAM);
+    let information = info(&[g.sigma, g.sigma]);
+    (0..truth.len())
+        .step_by(g.every)
+        .map(|t| {
+            let x = truth[t].x + super::normal(&mut r, g.sigma);
+            let y = truth[t].y + super::normal(&mut r, g.sigma);
+            Factor::Gps(GpsFactor {
+                pose: t,
+                measurement: Point2::new(x, y),
+                information,
+            })
+        })
+        .collect()
+}
+
+/// Compass factors on the true poses.
+pub(super) fn compass(c: &Compass, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
+    let mut r = rng(seed, COMPASS_STREAM);
+    let information = info(&[c.sigma]);
+    (0..truth.len())
+        .step_by(c.every)
+        .map(|t| {
+            Factor::Compass(CompassFactor {
+                pose: t,
+                measurement: normalize_angle(truth[t].theta + super::normal(&mut r, c.sigma)),
+                information,
+            })
+        })
+        .collect()
+}
+
+/// Gyro factors between consecutive true poses.
+pub(super) fn gyro(g: &Gyro, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
+    let mut r = rng(seed, GYRO_STREAM);
+    let information = info(&[g.sigma * g.dt]);
+    truth
+        .windows(2)
+        .enumerate()
+        .map(|(t, w)| {
+            let turn = normalize_angle(w[1].theta - w[0].theta);
+            Factor::Gyro(GyroFactor {
+                i: t,
+                j: t + 1,
+                rate: turn / g.dt + super::normal(&mut r, g.sigma),
+                dt: g.dt,
+                information,
+            })
+        })
+        .collect()
+}
+
+/// Range factors from the true poses to the world's landmarks within `[min_range, max_range]`, for the
+/// landmarks that are variables (`index[m]` is the variable of world landmark `m`, `usize::MAX` if none).
+/// With a bias, the factors refer to bias variable 0.
+pub(super) fn ranges(
+    s: &Ranges,
+    seed: u64,
+    truth: &[Pose2],
+    landmarks: &[Point2],
+    index: &[usize],
+    min_range: f64,
+    max_range: f64,
+) -> Vec<Factor> {
+    let mut r = rng(seed, RANGES_STREAM);
+    let information = info(&[s.sigma]);
+    let b = s.bias;
+    let bias = s.estimate_bias.then_some(0);
+    let mut out = Vec::new();
+    for (t, p) in truth.iter().enumerate() {
+        for (m, l) in landmarks.iter().enumerate() {
+            let (d, _) = range_bearing::predict(p, l);
+            if !(min_range..=max_range).contains(&d) {
+                continue;
+            }
+            // Draw before filtering, so the readings do not depend on which landmarks were sighted.
+            let z = d + b + super::normal(&mut r, s.sigma);
+            if index[m] != usize::MAX {
+                out.push(Factor::Range(RangeFactor {
+                    pose: t,
+                    landmark: index[m],
+                    bias,
+                    range: z,
+                    information,
+                }));
+            }
+        }
+    }
+    out
+}
