@@ -4,7 +4,7 @@ use clap::Args;
 use graphslam::geometry::Pose2;
 use graphslam::io;
 use graphslam::lab::{self, DemoRow};
-use graphslam::sim::{self, SimOptions, World};
+use graphslam::sim::{self, Compass, Gps, Gyro, Ranges, SimOptions, World};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -27,6 +27,82 @@ fn parse_pose(s: &str) -> Result<Pose2, String> {
     }
 }
 
+/// `A` or `A,B`: one or two finite numbers.
+fn parse_one_or_two(s: &str, what: &str) -> Result<(f64, Option<f64>), String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| {
+            let x = p
+                .trim()
+                .parse::<f64>()
+                .map_err(|_| format!("'{}' is not a number", p.trim()))?;
+            if x.is_finite() {
+                Ok(x)
+            } else {
+                Err(format!("'{}' is not a finite number", p.trim()))
+            }
+        })
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [a] => Ok((*a, None)),
+        [a, b] => Ok((*a, Some(*b))),
+        _ => Err(format!("expected {what}, got '{s}'")),
+    }
+}
+
+/// A pose count: a positive integer given as a number.
+fn parse_every(x: f64) -> Result<usize, String> {
+    if x >= 1.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
+        Ok(x as usize)
+    } else {
+        Err(format!(
+            "EVERY must be a whole number of poses ≥ 1, got {x}"
+        ))
+    }
+}
+
+fn parse_gps(s: &str) -> Result<Gps, String> {
+    let (sigma, every) = parse_one_or_two(s, "SIGMA[,EVERY]")?;
+    let g = Gps {
+        sigma,
+        every: parse_every(every.unwrap_or(1.0))?,
+    };
+    g.validate().map_err(|e| e.to_string())?;
+    Ok(g)
+}
+
+fn parse_compass(s: &str) -> Result<Compass, String> {
+    let (sigma, every) = parse_one_or_two(s, "SIGMA[,EVERY]")?;
+    let c = Compass {
+        sigma,
+        every: parse_every(every.unwrap_or(1.0))?,
+    };
+    c.validate().map_err(|e| e.to_string())?;
+    Ok(c)
+}
+
+fn parse_gyro(s: &str) -> Result<Gyro, String> {
+    let (sigma, dt) = parse_one_or_two(s, "SIGMA[,DT]")?;
+    let g = Gyro {
+        sigma,
+        dt: dt.unwrap_or(1.0),
+    };
+    g.validate().map_err(|e| e.to_string())?;
+    Ok(g)
+}
+
+/// `SIGMA[,BIAS]`; the bias is estimated unless `--unmodelled-bias` says otherwise (set after parsing).
+fn parse_ranges(s: &str) -> Result<Ranges, String> {
+    let (sigma, bias) = parse_one_or_two(s, "SIGMA[,BIAS]")?;
+    let r = Ranges {
+        sigma,
+        bias: bias.unwrap_or(0.0),
+        estimate_bias: bias.is_some(),
+    };
+    r.validate().map_err(|e| e.to_string())?;
+    Ok(r)
+}
+
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
     /// The world: lab1 (small map, simple loop), lab2 (dense map), lab3 (long looping path, sparse map).
@@ -38,9 +114,26 @@ pub struct SimulateArgs {
     /// Start the initial estimate (dead reckoning) here instead of at the true start: x,y,theta.
     #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
     pub start: Option<Pose2>,
-    /// Scale the robot's true noise and the assumed noise by this factor.
+    /// Scale the robot's true noise and the assumed noise by this factor (not the extra sensors' σ).
     #[arg(long, default_value_t = 1.0)]
     pub noise_scale: f64,
+    /// Add GPS fixes: position + N(0, SIGMA²) per coordinate (m), at poses 0, EVERY, 2·EVERY, … (default 1).
+    #[arg(long, value_name = "SIGMA[,EVERY]", value_parser = parse_gps)]
+    pub gps: Option<Gps>,
+    /// Add a compass: heading + N(0, SIGMA²) (rad), at poses 0, EVERY, 2·EVERY, … (default 1).
+    #[arg(long, value_name = "SIGMA[,EVERY]", value_parser = parse_compass)]
+    pub compass: Option<Compass>,
+    /// Add a gyro between consecutive poses: the step's true mean turn rate + N(0, SIGMA²) (rad/s), steps of
+    /// DT seconds (default 1).
+    #[arg(long, value_name = "SIGMA[,DT]", value_parser = parse_gyro)]
+    pub gyro: Option<Gyro>,
+    /// Add range-only readings to every landmark within the world's sensor range, all around: true range +
+    /// BIAS + N(0, SIGMA²) (m). With BIAS, a bias variable is estimated (unless --unmodelled-bias).
+    #[arg(long, value_name = "SIGMA[,BIAS]", value_parser = parse_ranges, allow_hyphen_values = true)]
+    pub ranges: Option<Ranges>,
+    /// With --ranges SIGMA,BIAS: put the offset in the readings but not in the model (no bias variable).
+    #[arg(long, requires = "ranges")]
+    pub unmodelled_bias: bool,
     /// Output file (the lab's g2o-based format, see docs/FORMAT.md).
     #[arg(long)]
     pub out: PathBuf,
@@ -50,13 +143,23 @@ pub fn simulate(args: SimulateArgs) -> Result<ExitCode, Box<dyn std::error::Erro
     if !(args.noise_scale.is_finite() && args.noise_scale > 0.0) {
         return Err(format!("--noise-scale must be positive, got {}", args.noise_scale).into());
     }
+    let mut ranges = args.ranges;
+    if let Some(r) = ranges.as_mut()
+        && args.unmodelled_bias
+    {
+        r.estimate_bias = false;
+    }
     let opts = SimOptions {
         seed: args.seed,
         start_guess: args.start,
         noise_scale: args.noise_scale,
+        gps: args.gps,
+        compass: args.compass,
+        gyro: args.gyro,
+        ranges,
         ..SimOptions::default()
     };
-    let problem = sim::simulate(args.world, &opts);
+    let problem = sim::try_simulate(args.world, &opts)?;
     io::write_path(&args.out, &problem, &problem.initial)
         .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
     eprintln!(
@@ -88,18 +191,21 @@ pub struct DemoArgs {
 pub fn demo(args: DemoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+    let cases = lab::demo_cases(args.seed);
+    let baselines = lab::baseline(&cases);
     let mut rows = Vec::new();
-    for case in lab::demo_cases(args.seed) {
-        let run = lab::run_case(&case)?;
+    for (case, base) in cases.iter().zip(&baselines) {
+        let run = lab::run_case(case)?;
         let figures = lab::write_figures(&run, &args.out, args.svg)?;
-        rows.push(DemoRow::new(&run, figures));
+        let base = base.map(|b| cases[b].label.clone());
+        rows.push(DemoRow::new(&run, figures, base));
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rows)?);
         return Ok(ExitCode::SUCCESS);
     }
     println!(
-        "{:<15} {:>5} {:>9} {:>26} {:>26} {:>8} {:>26} {:>7}",
+        "{:<23} {:>5} {:>9} {:>26} {:>26} {:>8} {:>26} {:>7}  sensors",
         "dataset",
         "iter",
         "converged",
@@ -112,7 +218,7 @@ pub fn demo(args: DemoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let v3 = |v: [f64; 3]| format!("[{:.3}, {:.3}, {:.3}]", v[0], v[1], v[2]);
     for r in &rows {
         println!(
-            "{:<15} {:>5} {:>9} {:>26} {:>26} {:>8.3} {:>26} {:>7.3}",
+            "{:<23} {:>5} {:>9} {:>26} {:>26} {:>8.3} {:>26} {:>7.3}  {}",
             r.dataset,
             r.iterations,
             if r.converged { "yes" } else { "no" },
@@ -120,8 +226,54 @@ pub fn demo(args: DemoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             v3(r.mae),
             r.ate,
             v3(r.dead_reckoning_mae),
-            r.seconds
+            r.seconds,
+            if r.sensors.is_empty() {
+                "-".to_string()
+            } else {
+                r.sensors.join(", ")
+            }
         );
+    }
+    // Each sensor run against the plain run of its world and seed.
+    let with_base: Vec<(&DemoRow, &DemoRow)> = rows
+        .iter()
+        .filter_map(|r| {
+            let b = r.baseline.as_ref()?;
+            rows.iter().find(|p| &p.dataset == b).map(|p| (r, p))
+        })
+        .collect();
+    if !with_base.is_empty() {
+        println!();
+        println!(
+            "what each sensor adds (position MAE = mean of the x and y MAE; against the plain run of the same world and seed):"
+        );
+        println!(
+            "{:<23} {:<10} {:>23} {:>17} {:>15}  converged",
+            "dataset", "vs", "position MAE m", "heading MAE rad", "ATE m"
+        );
+        let pos = |r: &DemoRow| 0.5 * (r.mae[0] + r.mae[1]);
+        for (r, p) in with_base {
+            let biases: Vec<String> = r
+                .biases
+                .iter()
+                .map(|b| format!("{} estimated {:.3}", b.name, b.value))
+                .collect();
+            println!(
+                "{:<23} {:<10} {:>23} {:>17} {:>15}  {} → {}{}",
+                r.dataset,
+                p.dataset,
+                format!("{:.3} → {:.3} (×{:.2})", pos(p), pos(r), pos(r) / pos(p)),
+                format!("{:.4} → {:.4}", p.mae[2], r.mae[2]),
+                format!("{:.3} → {:.3}", p.ate, r.ate),
+                if p.converged { "yes" } else { "no" },
+                if r.converged { "yes" } else { "no" },
+                if biases.is_empty() {
+                    String::new()
+                } else {
+                    format!("; {}", biases.join(", "))
+                }
+            );
+        }
     }
     println!(
         "figures in {}/ (map and error per iteration for each run)",
