@@ -230,11 +230,163 @@ fn demo_shows_the_three_lessons() {
         d["converged"] == false || pos_mae(d, "mae") >= 5.0 * pos_mae(t, "mae"),
         "lab3 defaults should fail"
     );
+    // The sensor rows, each against the plain run of its world: lab1's rigid error goes, lab3 converges, a
+    // range offset is harmless when estimated and costly when not.
+    let pos = |r: &Value| 0.5 * (r["mae"][0].as_f64().unwrap() + r["mae"][1].as_f64().unwrap());
+    for (name, base, factor) in [
+        ("lab1+gps", "lab1", 0.35),
+        ("lab1+compass", "lab1", 0.3),
+        ("lab1+gyro", "lab1", 0.45),
+        ("lab2+ranges-bias", "lab2", 0.8),
+        ("lab3+gps", "lab3", 0.1),
+        ("lab3+compass", "lab3", 0.1),
+        ("lab3+gyro", "lab3", 0.1),
+    ] {
+        let (r, b) = (get(name), get(base));
+        assert_eq!(r["baseline"], base, "{name}");
+        assert_eq!(r["sensors"].as_array().unwrap().len(), 1, "{name}");
+        assert_eq!(r["converged"], true, "{name}");
+        assert!(
+            pos(r) < factor * pos(b),
+            "{name}: {} vs {base} {}",
+            pos(r),
+            pos(b)
+        );
+    }
+    assert!(
+        get("lab1+gps")["sensors"][0]
+            .as_str()
+            .unwrap()
+            .starts_with("gps")
+    );
+    let est = get("lab2+ranges-bias");
+    assert_eq!(est["biases"][0]["name"], "range offset (m)");
+    assert!((est["biases"][0]["value"].as_f64().unwrap() - 0.3).abs() < 0.01);
+    let unmodelled = get("lab2+ranges-unmodelled");
+    assert!(unmodelled["biases"].as_array().unwrap().is_empty());
+    assert!(pos(unmodelled) > 1.8 * pos(get("lab2")));
+    for name in ["lab1", "lab2", "lab3", "lab3-tuned", "lab1-far-start"] {
+        assert!(get(name)["sensors"].as_array().unwrap().is_empty());
+        assert_eq!(get(name)["baseline"], Value::Null);
+    }
     for r in rows {
+        for key in [
+            "dataset",
+            "algorithm",
+            "iterations",
+            "converged",
+            "mean_error",
+            "mae",
+            "ate",
+        ] {
+            assert!(r.get(key).is_some(), "missing {key}");
+        }
         for f in r["figures"].as_array().unwrap() {
             let p = PathBuf::from(f.as_str().unwrap());
             let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
             assert!(len > 10_000, "{} missing or tiny", p.display());
         }
+    }
+}
+
+#[test]
+fn simulate_adds_sensors_that_read_back() {
+    let dir = temp_dir("sensors");
+    let f = dir.join("lab1-sensors.g2o");
+    let out = graphslam(&[
+        "simulate",
+        "lab1",
+        "--gps",
+        "0.5,10",
+        "--compass",
+        "0.02",
+        "--gyro",
+        "0.002,0.5",
+        "--ranges",
+        "0.1,0.3",
+        "--out",
+        f.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&f).unwrap();
+    let count = |tag: &str| text.lines().filter(|l| l.starts_with(tag)).count();
+    // 159 poses: GPS at 0, 10, …, 150; a compass reading at every pose; a gyro reading per step.
+    assert_eq!(count("EDGE_PRIOR_SE2_XY "), 16);
+    assert_eq!(count("GRAPHSLAM_COMPASS "), 159);
+    assert_eq!(count("GRAPHSLAM_GYRO "), 158);
+    assert!(count("GRAPHSLAM_RANGE_BIASED ") > 159);
+    assert_eq!(count("GRAPHSLAM_RANGE "), 0);
+    assert!(text.contains("GRAPHSLAM_BIAS 0 0 range offset (m)"));
+    // The same problem as the library's simulation with these options.
+    let p = graphslam::io::read_path(
+        &f,
+        graphslam::io::Format::Auto,
+        &graphslam::io::ReadOptions::default(),
+    )
+    .unwrap();
+    let opts = graphslam::sim::SimOptions {
+        gps: Some(graphslam::sim::Gps {
+            sigma: 0.5,
+            every: 10,
+        }),
+        compass: Some(graphslam::sim::Compass {
+            sigma: 0.02,
+            every: 1,
+        }),
+        gyro: Some(graphslam::sim::Gyro {
+            sigma: 0.002,
+            dt: 0.5,
+        }),
+        ranges: Some(graphslam::sim::Ranges {
+            sigma: 0.1,
+            bias: 0.3,
+            estimate_bias: true,
+        }),
+        ..Default::default()
+    };
+    let q = graphslam::sim::simulate(graphslam::sim::World::Lab1, &opts);
+    assert_eq!(p.factors.len(), q.factors.len());
+    assert_eq!(p.chi2(&p.initial), q.chi2(&q.initial));
+    // It solves.
+    let v = json(&graphslam(&["solve", f.to_str().unwrap(), "--json"]));
+    assert_eq!(v["converged"], true);
+    // Without the bias variable: plain GRAPHSLAM_RANGE lines.
+    let g = dir.join("lab1-unmodelled.g2o");
+    let out = graphslam(&[
+        "simulate",
+        "lab1",
+        "--ranges",
+        "0.1,0.3",
+        "--unmodelled-bias",
+        "--out",
+        g.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let text = std::fs::read_to_string(&g).unwrap();
+    assert!(text.contains("GRAPHSLAM_RANGE ") && !text.contains("GRAPHSLAM_BIAS"));
+    // Bad sensor values are usage errors (exit 2) that name the problem.
+    for (flag, value, says) in [
+        ("--gps", "0", "positive"),
+        ("--gps", "0.5,0", "EVERY"),
+        ("--gps", "0.5,2.5", "EVERY"),
+        ("--compass", "nan", "finite"),
+        ("--gyro", "0.01,-1", "time step"),
+        ("--ranges", "0.1,0.3,1", "SIGMA[,BIAS]"),
+    ] {
+        let out = graphslam(&[
+            "simulate",
+            "lab1",
+            flag,
+            value,
+            "--out",
+            f.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: {err}");
+        assert!(err.contains(says), "{flag} {value}: {err}");
     }
 }

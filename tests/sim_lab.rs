@@ -534,3 +534,458 @@ fn graphslam_takes_the_same_steps_on_lab3() {
     assert!(g.summary.converged);
     assert!(g.values.max_change(&n.values) < 1e-6);
 }
+
+// ---------------------------------------------------------------------------------------------------------
+// Extra sensors: GPS, compass, gyro, range-only (src/sim/sensors.rs).
+
+use graphslam::lab::{self, LabCase, demo_sensors};
+use graphslam::sim::{Compass, Gps, Gyro, Ranges};
+
+/// A sensor added to a case's options.
+type AddSensor = fn(&mut SimOptions);
+
+fn all_sensors(seed: u64) -> SimOptions {
+    SimOptions {
+        seed,
+        gps: Some(Gps {
+            sigma: 0.5,
+            every: 10,
+        }),
+        compass: Some(Compass {
+            sigma: 0.02,
+            every: 3,
+        }),
+        gyro: Some(Gyro {
+            sigma: 0.004,
+            dt: 0.5,
+        }),
+        ranges: Some(Ranges {
+            sigma: 0.1,
+            bias: 0.3,
+            estimate_bias: true,
+        }),
+        ..SimOptions::default()
+    }
+}
+
+#[test]
+fn sensors_leave_the_plain_problem_unchanged() {
+    for w in World::ALL {
+        let plain = sim_seed(w, 2);
+        let p = sim::simulate(w, &all_sensors(2));
+        // The plain factors come first, bit for bit; the initial estimate and truth are the same.
+        assert_eq!(p.factors[..plain.factors.len()], plain.factors[..], "{w}");
+        assert_eq!(p.initial.poses, plain.initial.poses);
+        assert_eq!(p.initial.landmarks, plain.initial.landmarks);
+        assert_eq!(
+            (p.truth.as_ref(), p.lab_noise),
+            (plain.truth.as_ref(), plain.lab_noise)
+        );
+        assert!(plain.initial.biases.is_empty() && plain.bias_names.is_empty());
+        assert_eq!(p.initial.biases, vec![0.0]);
+        assert_eq!(
+            p.bias_names,
+            vec![sim::sensors::RANGE_BIAS_NAME.to_string()]
+        );
+        p.validate().unwrap();
+        // Each sensor has its own stream: GPS alone gives the same fixes as GPS with everything else.
+        let gps_only = sim::simulate(
+            w,
+            &SimOptions {
+                gps: all_sensors(2).gps,
+                ..sim_opts(2)
+            },
+        );
+        let fixes = |p: &Problem| -> Vec<Factor> {
+            p.factors
+                .iter()
+                .filter(|f| f.kind() == FactorKind::Gps)
+                .cloned()
+                .collect()
+        };
+        assert_eq!(fixes(&gps_only), fixes(&p));
+        // Same seed, same readings; another seed, other readings.
+        assert_eq!(sim::simulate(w, &all_sensors(2)).factors, p.factors);
+        assert_ne!(fixes(&sim::simulate(w, &all_sensors(3))), fixes(&p));
+    }
+}
+
+fn sim_opts(seed: u64) -> SimOptions {
+    SimOptions {
+        seed,
+        ..SimOptions::default()
+    }
+}
+
+/// Mean and standard deviation.
+fn stats(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    (
+        m,
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt(),
+    )
+}
+
+#[test]
+fn sensor_readings_follow_their_noise_models() {
+    // lab3 (767 poses) with every sensor at every pose: enough readings to check each noise's mean and σ.
+    let (gps, compass, gyro, ranges) = (
+        Gps {
+            sigma: 0.5,
+            every: 1,
+        },
+        Compass {
+            sigma: 0.02,
+            every: 1,
+        },
+        Gyro {
+            sigma: 0.004,
+            dt: 0.5,
+        },
+        Ranges {
+            sigma: 0.1,
+            bias: 0.3,
+            estimate_bias: false,
+        },
+    );
+    let p = sim::simulate(
+        World::Lab3,
+        &SimOptions {
+            gps: Some(gps),
+            compass: Some(compass),
+            gyro: Some(gyro),
+            ranges: Some(ranges),
+            ..sim_opts(1)
+        },
+    );
+    let truth = p.truth.as_ref().unwrap();
+    let x = |t: usize| truth.poses[t].unwrap();
+    let (mut eg, mut ec, mut ey, mut er) = (vec![], vec![], vec![], vec![]);
+    let mut range_poses = std::collections::BTreeSet::new();
+    for f in &p.factors {
+        match f {
+            Factor::Gps(g) => {
+                eg.push(g.measurement.x - x(g.pose).x);
+                eg.push(g.measurement.y - x(g.pose).y);
+                assert_eq!(
+                    g.information,
+                    Information::from_sigmas(&[0.5, 0.5]).unwrap()
+                );
+            }
+            Factor::Compass(c) => {
+                ec.push(normalize_angle(c.measurement - x(c.pose).theta));
+                assert_eq!(c.information, Information::scalar(0.02).unwrap());
+            }
+            Factor::Gyro(g) => {
+                assert_eq!((g.j, g.dt), (g.i + 1, 0.5));
+                let turn = normalize_angle(x(g.j).theta - x(g.i).theta);
+                ey.push(g.rate - turn / g.dt);
+                // The information is that of the heading change: σ_ω·Δt = 0.002 rad.
+                assert_eq!(g.information, Information::scalar(0.004 * 0.5).unwrap());
+            }
+            Factor::Range(r) => {
+                assert_eq!(r.bias, None, "unmodelled offset: no bias variable");
+                let d = x(r.pose)
+                    .translation()
+                    .sub(&truth.landmarks[r.landmark].unwrap())
+                    .norm();
+                // Within the world's sensor range, all around (no field of view).
+                assert!((0.5..=8.0).contains(&d), "range {d}");
+                er.push(r.range - d);
+                range_poses.insert(r.pose);
+            }
+            _ => {}
+        }
+    }
+    let n = p.num_poses();
+    assert_eq!((eg.len(), ec.len(), ey.len()), (2 * n, n, n - 1));
+    assert!(p.initial.biases.is_empty());
+    for (name, e, mean, sigma) in [
+        ("gps", &eg, 0.0, 0.5),
+        ("compass", &ec, 0.0, 0.02),
+        ("gyro", &ey, 0.0, 0.004),
+        ("ranges", &er, 0.3, 0.1),
+    ] {
+        let (m, s) = stats(e);
+        // Mean within 4 standard errors, σ within 10 % (n ≥ 700 readings).
+        assert!(e.len() >= 700, "{name}: {} readings", e.len());
+        assert!(
+            (m - mean).abs() < 4.0 * sigma / (e.len() as f64).sqrt(),
+            "{name}: mean {m}"
+        );
+        assert!((s / sigma - 1.0).abs() < 0.1, "{name}: σ {s}");
+    }
+    // The range-only sensor sees all around: it reads from many poses where the 120° range-bearing sensor
+    // sees nothing.
+    let sighting_poses: std::collections::BTreeSet<usize> = p
+        .factors
+        .iter()
+        .filter_map(|f| match f {
+            Factor::RangeBearing(rb) => Some(rb.pose),
+            _ => None,
+        })
+        .collect();
+    assert!(range_poses.len() > sighting_poses.len() + n / 10);
+
+    // Rates: one fix every k poses, at poses 0, k, 2k, …
+    let q = sim::simulate(
+        World::Lab1,
+        &SimOptions {
+            gps: Some(Gps {
+                sigma: 1.0,
+                every: 10,
+            }),
+            compass: Some(Compass {
+                sigma: 0.1,
+                every: 7,
+            }),
+            ..sim_opts(1)
+        },
+    );
+    let at = |kind| -> Vec<usize> {
+        q.factors
+            .iter()
+            .filter_map(|f| match f {
+                Factor::Gps(g) if kind == FactorKind::Gps => Some(g.pose),
+                Factor::Compass(c) if kind == FactorKind::Compass => Some(c.pose),
+                _ => None,
+            })
+            .collect()
+    };
+    assert_eq!(
+        at(FactorKind::Gps),
+        (0..159).step_by(10).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        at(FactorKind::Compass),
+        (0..159).step_by(7).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn sensor_problems_round_trip_through_g2o() {
+    use graphslam::io::{self, ReadOptions};
+    for w in [World::Lab1, World::Lab3] {
+        let p = sim::simulate(w, &all_sensors(4));
+        let mut text = Vec::new();
+        io::g2o::write(&mut text, &p, &p.initial).unwrap();
+        let text = String::from_utf8(text).unwrap();
+        for tag in [
+            "EDGE_PRIOR_SE2_XY ",
+            "GRAPHSLAM_COMPASS ",
+            "GRAPHSLAM_GYRO ",
+            "GRAPHSLAM_RANGE_BIASED ",
+            "GRAPHSLAM_BIAS 0 0 range offset (m)\n",
+        ] {
+            assert!(text.contains(tag), "{w}: no {tag}");
+        }
+        let (q, _) = io::g2o::parse_str(
+            &text,
+            std::path::Path::new("lab.g2o"),
+            &ReadOptions::default(),
+        )
+        .unwrap();
+        // The reader orders landmarks by id; map them back through the ids to compare.
+        let to_p: Vec<usize> = q
+            .landmark_ids
+            .iter()
+            .map(|id| p.landmark_ids.iter().position(|x| x == id).unwrap())
+            .collect();
+        let mut factors = q.factors.clone();
+        for f in &mut factors {
+            match f {
+                Factor::RangeBearing(r) => r.landmark = to_p[r.landmark],
+                Factor::Range(r) => r.landmark = to_p[r.landmark],
+                _ => {}
+            }
+        }
+        assert_eq!(factors, p.factors, "{w}");
+        assert_eq!(q.initial.poses, p.initial.poses);
+        assert_eq!(q.initial.biases, p.initial.biases);
+        assert_eq!(q.bias_names, p.bias_names);
+        for (k, &j) in to_p.iter().enumerate() {
+            assert_eq!(q.initial.landmarks[k], p.initial.landmarks[j]);
+        }
+        // Same problem, same χ².
+        assert_eq!(q.chi2(&q.initial), p.chi2(&p.initial));
+    }
+}
+
+#[test]
+fn invalid_sensor_options_are_refused() {
+    let bad = |o: SimOptions| sim::try_simulate(World::Lab1, &o).unwrap_err();
+    let gps = |sigma, every| SimOptions {
+        gps: Some(Gps { sigma, every }),
+        ..SimOptions::default()
+    };
+    assert!(matches!(
+        bad(gps(0.0, 1)),
+        sim::SimError::SensorSigma { sensor: "gps", .. }
+    ));
+    assert!(matches!(
+        bad(gps(f64::NAN, 1)),
+        sim::SimError::SensorSigma { .. }
+    ));
+    assert_eq!(
+        bad(gps(1.0, 0)),
+        sim::SimError::SensorEvery { sensor: "gps" }
+    );
+    let compass = SimOptions {
+        compass: Some(Compass {
+            sigma: -0.1,
+            every: 1,
+        }),
+        ..SimOptions::default()
+    };
+    assert!(matches!(
+        bad(compass),
+        sim::SimError::SensorSigma {
+            sensor: "compass",
+            ..
+        }
+    ));
+    let gyro = SimOptions {
+        gyro: Some(Gyro {
+            sigma: 0.01,
+            dt: 0.0,
+        }),
+        ..SimOptions::default()
+    };
+    assert_eq!(bad(gyro), sim::SimError::GyroDt(0.0));
+    let ranges = SimOptions {
+        ranges: Some(Ranges {
+            sigma: 0.1,
+            bias: f64::INFINITY,
+            estimate_bias: true,
+        }),
+        ..SimOptions::default()
+    };
+    assert_eq!(bad(ranges), sim::SimError::RangeBias(f64::INFINITY));
+}
+
+/// Position MAE (mean of x and y), heading MAE, ATE, converged, iterations of a lab case solved the lab's way.
+fn lab_run(case: &LabCase) -> (f64, f64, f64, bool, usize, Vec<f64>) {
+    let r = lab::run_case(case).unwrap();
+    let e = r.errors.unwrap();
+    let s = r.solution.summary;
+    (
+        0.5 * (e.mae[0] + e.mae[1]),
+        e.mae[2],
+        e.ate,
+        s.converged,
+        s.iterations,
+        r.solution.values.biases,
+    )
+}
+
+#[test]
+fn absolute_sensors_remove_lab1s_rigid_error() {
+    use demo_sensors::{COMPASS, GPS, GYRO};
+    let plain = LabCase::new(World::Lab1, 1);
+    let (m0, h0, a0, ..) = lab_run(&plain);
+    assert!(
+        (m0 - 0.224).abs() < 0.002 && (h0 - 0.0222).abs() < 0.0005 && (a0 - 0.099).abs() < 0.002
+    );
+    // Most of it is a rigid motion: the ATE (after alignment) is well under half the MAE.
+    assert!(a0 < 0.5 * m0);
+    // (sensor, position MAE, factor against plain, heading MAE)
+    let cases: [(&str, AddSensor, f64, f64, f64); 3] = [
+        ("gps", |o| o.gps = Some(GPS), 0.068, 0.35, 0.0073),
+        ("compass", |o| o.compass = Some(COMPASS), 0.055, 0.3, 0.0062),
+        ("gyro", |o| o.gyro = Some(GYRO), 0.089, 0.45, 0.0082),
+    ];
+    for (name, f, mae, factor, heading) in cases {
+        let (m, h, a, conv, it, _) = lab_run(&plain.with_sensors(name, f));
+        eprintln!("lab1+{name}: MAE {m:.3} heading {h:.4} ATE {a:.3} {it} it");
+        assert!(conv && it <= 6, "{name}: {it} iterations");
+        assert!((m - mae).abs() < 0.002, "{name}: MAE {m}");
+        assert!(m < factor * m0, "{name}: {m} vs plain {m0}");
+        assert!(
+            (h - heading).abs() < 0.0005 && h < 0.4 * h0,
+            "{name}: heading {h}"
+        );
+        // The shape was right already: the ATE changes far less than the MAE.
+        assert!(a < a0 && a > 0.65 * a0, "{name}: ATE {a}");
+    }
+    // Over seeds 1–10 too: each sensor at least halves the mean position MAE.
+    let mean = |f: &dyn Fn(&mut SimOptions)| {
+        (1..=10)
+            .map(|s| lab_run(&LabCase::new(World::Lab1, s).with_sensors("x", f)).0)
+            .sum::<f64>()
+            / 10.0
+    };
+    let base = mean(&|_| {});
+    for (name, f, ..) in cases {
+        let m = mean(&f);
+        assert!(m < 0.6 * base, "{name}: mean MAE {m} vs {base}");
+    }
+}
+
+#[test]
+fn range_offset_must_be_estimated() {
+    use demo_sensors::{RANGES_BIASED, RANGES_UNMODELLED};
+    let plain = LabCase::new(World::Lab2, 1);
+    let (m0, _, a0, ..) = lab_run(&plain);
+    let (m, _, a, conv, _, biases) =
+        lab_run(&plain.with_sensors("est", |o| o.ranges = Some(RANGES_BIASED)));
+    assert!(conv);
+    assert_eq!(biases.len(), 1);
+    assert!(
+        (biases[0] - 0.3).abs() < 0.01,
+        "estimated offset {}",
+        biases[0]
+    );
+    assert!((m - 0.077).abs() < 0.002 && m < 0.8 * m0, "MAE {m} vs {m0}");
+    assert!(a < a0);
+    let (u, _, ua, conv, _, biases) =
+        lab_run(&plain.with_sensors("unmod", |o| o.ranges = Some(RANGES_UNMODELLED)));
+    assert!(conv && biases.is_empty());
+    assert!(
+        (u - 0.216).abs() < 0.003 && u > 1.8 * m0,
+        "unmodelled MAE {u} vs {m0}"
+    );
+    assert!(ua > 4.0 * a0, "unmodelled ATE {ua} vs {a0}");
+    // Ranges without offset on lab1 hardly change anything: they add no absolute information.
+    let l1 = LabCase::new(World::Lab1, 1);
+    let r = Ranges {
+        sigma: 0.1,
+        bias: 0.0,
+        estimate_bias: false,
+    };
+    let (p1, ..) = lab_run(&l1);
+    let (q1, ..) = lab_run(&l1.with_sensors("r", |o| o.ranges = Some(r)));
+    assert!((q1 - p1).abs() < 0.01, "{q1} vs {p1}");
+}
+
+#[test]
+fn any_of_the_three_sensors_makes_lab3_converge() {
+    use demo_sensors::{COMPASS, GPS, GYRO};
+    let plain = LabCase::new(World::Lab3, 1);
+    let (m0, _, _, conv0, ..) = lab_run(&plain);
+    assert!(!conv0 && (m0 - 2.288).abs() < 0.01, "plain MAE {m0}");
+    let cases: [(&str, AddSensor, f64, usize); 3] = [
+        ("gps", |o| o.gps = Some(GPS), 0.193, 12),
+        ("compass", |o| o.compass = Some(COMPASS), 0.159, 9),
+        ("gyro", |o| o.gyro = Some(GYRO), 0.150, 9),
+    ];
+    for (name, f, mae, iterations) in cases {
+        let (m, _, _, conv, it, _) = lab_run(&plain.with_sensors(name, f));
+        eprintln!("lab3+{name}: MAE {m:.3}, {it} iterations");
+        assert!(
+            conv && it == iterations,
+            "{name}: {it} iterations, converged {conv}"
+        );
+        assert!((m - mae).abs() < 0.003, "{name}: MAE {m}");
+        assert!(m < 0.1 * m0, "{name}: {m} vs {m0}");
+    }
+    // The relative gyro does it even when it is as noisy as the odometry's true turn (another seed too).
+    let noisy = Gyro {
+        sigma: 0.01,
+        dt: 1.0,
+    };
+    let c = LabCase::new(World::Lab3, 2).with_sensors("g", |o| o.gyro = Some(noisy));
+    let (m, _, _, conv, it, _) = lab_run(&c);
+    eprintln!("lab3 seed 2 + gyro 0.01 rad/s: MAE {m:.3}, {it} iterations");
+    assert!(conv && it <= 12 && m < 0.5, "{it} it, MAE {m}");
+}
