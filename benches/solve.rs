@@ -11,11 +11,15 @@
 //! Data come from `$GRAPHSLAM_DATA` or `<crate>/../shared/datasets`. When a file is missing the benchmark is
 //! skipped with a message, unless `CI=true`, where that is an error.
 //!
-//! Not yet here: the lab's simulated worlds (`graphslam::sim`), to be added once that module exists.
+//! The lab's simulated worlds (seed 1) are solved the lab's way: GraphSLAM steps, stop when the largest
+//! state change is below 1e-4, at most 20 iterations (lab3 with its tuned noise and iteration limit); the
+//! simulation itself is not timed.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use graphslam::graph::Problem;
 use graphslam::io::{Format, ReadOptions, read_path};
+use graphslam::lab::LabCase;
+use graphslam::sim::{World, simulate};
 use graphslam::solve::{Algorithm, Options, solve};
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -49,32 +53,38 @@ fn load(relative: &str) -> Option<Problem> {
 }
 
 /// Benchmarks one solve of `file` with `options` under the name `id`.
-fn bench_solve(c: &mut Criterion, id: &str, file: &str, options: &Options) {
-    let Some(problem) = load(file) else { return };
+fn bench_file(c: &mut Criterion, id: &str, file: &str, options: &Options) {
+    if let Some(problem) = load(file) {
+        bench_problem(c, id, &problem, options);
+    }
+}
+
+/// Benchmarks one solve of `problem` with `options` under the name `id`.
+fn bench_problem(c: &mut Criterion, id: &str, problem: &Problem, options: &Options) {
     // Fail here, once, rather than timing a solver that errors out.
-    if let Err(e) = solve(&problem, options) {
+    if let Err(e) = solve(problem, options) {
         panic!("{id}: solve failed: {e}");
     }
     let mut group = c.benchmark_group("solve");
-    // A solve takes 0.05-1 s: few samples, enough time for them.
+    // A solve takes 0.01-1 s: few samples, enough time for them.
     group.sample_size(10);
     group.warm_up_time(Duration::from_secs(1));
     group.measurement_time(Duration::from_secs(8));
     group.bench_function(id, |b| {
-        b.iter(|| solve(black_box(&problem), black_box(options)))
+        b.iter(|| solve(black_box(problem), black_box(options)))
     });
     group.finish();
 }
 
 fn pose_graphs(c: &mut Criterion) {
     let lm = Options::default();
-    bench_solve(c, "intel/lm", "g2o/intel.g2o", &lm);
-    bench_solve(c, "M3500/lm", "g2o/M3500.g2o", &lm);
+    bench_file(c, "intel/lm", "g2o/intel.g2o", &lm);
+    bench_file(c, "M3500/lm", "g2o/M3500.g2o", &lm);
 }
 
 fn landmarks(c: &mut Criterion) {
     let lm = Options::default();
-    bench_solve(
+    bench_file(
         c,
         "simulation-pose-landmark/lm",
         "g2o/simulation-pose-landmark.g2o",
@@ -84,14 +94,33 @@ fn landmarks(c: &mut Criterion) {
         algorithm: Algorithm::Graphslam,
         ..Options::default()
     };
-    bench_solve(
+    bench_file(
         c,
         "simulation-pose-landmark/graphslam",
         "g2o/simulation-pose-landmark.g2o",
         &graphslam,
     );
-    bench_solve(c, "dlr/lm", "g2o/dlr.g2o", &lm);
+    bench_file(c, "dlr/lm", "g2o/dlr.g2o", &lm);
 }
 
-criterion_group!(benches, pose_graphs, landmarks);
+fn lab_worlds(c: &mut Criterion) {
+    let cases = [
+        LabCase::new(World::Lab1, 1),
+        LabCase::new(World::Lab2, 1),
+        LabCase::tuned(World::Lab3, 1),
+    ];
+    for case in cases {
+        let problem = simulate(case.world, &case.sim);
+        let options = Options {
+            algorithm: case.algorithm,
+            max_iterations: case.max_iterations,
+            state_tolerance: Some(case.tolerance),
+            ..Options::default()
+        };
+        let id = format!("{}/{}", case.label, case.algorithm.name());
+        bench_problem(c, &id, &problem, &options);
+    }
+}
+
+criterion_group!(benches, pose_graphs, landmarks, lab_worlds);
 criterion_main!(benches);
