@@ -4,7 +4,9 @@
 # For each data set, every tool runs N times (default 5), interleaved (run 1 of every tool on every data set,
 # then run 2, ...), so that a slow phase of a shared machine hits all tools alike. The table gives the
 # median optimizer time of each tool and its ratio to graphslam's median (tool / graphslam: above 1 means
-# graphslam is faster). Every tool times its optimizer in-process; loading the file is excluded:
+# graphslam is faster), and the time per iteration (the tools stop on different tests, so their iteration
+# counts differ). Every tool times its optimizer in-process, one-time symbolic analysis included; loading
+# the file is excluded:
 #   graphslam  `graphslam solve FILE --json`, field seconds_optimize (LM, default options)
 #   g2o        bench/reference/g2o_lm.py   (g2opy, LM, first pose fixed)
 #   gtsam      bench/reference/gtsam_lm.py (GTSAM LM, prior on the first pose; pose graphs only)
@@ -205,15 +207,17 @@ for f in files:
             continue  # not asked for (--tools)
         t = median(tool, "seconds_optimize")
         if results[tool] is None:
-            rows.append([name, tool, "n/a", "n/a", "n/a", "n/a"])
+            rows.append([name, tool, "n/a", "n/a", "n/a", "n/a", "n/a"])
             continue
         it = median(tool, "iterations")
         ratio = "n/a" if t is None or not base_t else f"{t / base_t:.2f}"
+        per_it = "n/a" if t is None or not it else f"{1000 * t / it:.2f}"
         rows.append([name, tool, fmt_chi2(median(tool, "chi2_final")),
-                     "n/a" if it is None else f"{it:g}", "n/a" if t is None else f"{t:.4f}", ratio])
+                     "n/a" if it is None else f"{it:g}", "n/a" if t is None else f"{t:.4f}", ratio, per_it])
 
-print(f"| data set | tool | χ² final | iterations | median optimize s ({runs} runs) | ratio to graphslam |")
-print("|---|---|---:|---:|---:|---:|")
+print(f"| data set | tool | χ² final | iterations | median optimize s ({runs} runs) | ratio to graphslam "
+      "| ms / iteration |")
+print("|---|---|---:|---:|---:|---:|---:|")
 for r in rows:
     print("| " + " | ".join(r) + " |")
 if notes:
@@ -221,5 +225,6 @@ if notes:
     for n in notes:
         print(f"- n/a: {n}")
 print()
-print("ratio = tool's median / graphslam's median optimizer time (above 1: graphslam is faster).")
+print("ratio = tool's median / graphslam's median optimizer time (above 1: graphslam is faster); "
+      "ms / iteration = median time / median iterations.")
 PY

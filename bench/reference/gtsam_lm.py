@@ -7,8 +7,8 @@ different problem. The gauge is removed as GTSAM's own examples do, with a tight
 (sigmas 1e-6 m, 1e-6 m, 1e-8 rad). LM runs with at most 100 iterations and relative error tolerance 1e-6
 (GTSAM's other defaults).
 
-Timing: only `optimize()` (reading the file and building the optimizer's input are excluded; GTSAM's
-optimizer constructor, which linearizes nothing, is excluded too).
+Timing: constructing the optimizer (where GTSAM computes its fill-reducing ordering, once, and the initial
+error) plus `optimize()`; reading the file and building the factor graph are excluded.
 chi2 (chi2_initial, chi2_final) is the quantity g2o and graphslam report, sum of e^T Omega e over the file's
 edges with g2o's residual e = t2v(Z^-1 Xi^-1 Xj) (translation as is, angle wrapped), evaluated here on GTSAM's
 estimates. GTSAM itself minimizes a slightly different error: its BetweenFactor<Pose2> residual is the SE(2)
@@ -60,9 +60,8 @@ def main():
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(100)
     params.setRelativeErrorTol(1e-6)
-    optimizer = gtsam.LevenbergMarquardtOptimizer(anchored, initial, params)
-
     t0 = time.perf_counter()
+    optimizer = gtsam.LevenbergMarquardtOptimizer(anchored, initial, params)
     result = optimizer.optimize()
     seconds = time.perf_counter() - t0
 
