@@ -122,5 +122,11 @@ fn lab_worlds(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, pose_graphs, landmarks, lab_worlds);
+// No HTML plots: criterion's plotting backend needs system fonts this project does not install (it panics
+// without them); the numbers are printed and kept in target/criterion either way.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = pose_graphs, landmarks, lab_worlds
+}
 criterion_main!(benches);
