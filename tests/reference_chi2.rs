@@ -84,3 +84,42 @@ fn graphslam_on_simulation_pose_landmark() {
         s.summary.chi2_final
     );
 }
+
+/// With every vertex line deleted, the graph is initialised along a spanning tree (landmarks from their first
+/// observation) and still reaches the reference minimum.
+fn check_stripped(rel: &str, chi2_final: f64) {
+    let Some(path) = common::dataset(rel) else {
+        return;
+    };
+    let text = std::fs::read_to_string(&path).unwrap();
+    let stripped: String = text
+        .lines()
+        .filter(|l| !l.starts_with("VERTEX"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let out = std::env::temp_dir().join(format!(
+        "graphslam-stripped-{}-{}",
+        std::process::id(),
+        path.file_name().unwrap().to_string_lossy()
+    ));
+    std::fs::write(&out, stripped).unwrap();
+    let problem = io::read_path(&out, Format::Auto, &ReadOptions::default()).unwrap();
+    let s = solve::solve(&problem, &Options::default()).unwrap();
+    let rel1 = (s.summary.chi2_final - chi2_final).abs() / chi2_final;
+    assert!(
+        rel1 <= 1e-4,
+        "{rel} without vertices: chi2 {} vs {chi2_final}",
+        s.summary.chi2_final
+    );
+    let _ = std::fs::remove_file(out);
+}
+
+#[test]
+fn m3500_without_vertex_lines() {
+    check_stripped("g2o/M3500.g2o", 137.913);
+}
+
+#[test]
+fn simulation_pose_landmark_without_vertex_lines() {
+    check_stripped("g2o/simulation-pose-landmark.g2o", 474.0995);
+}
