@@ -96,3 +96,69 @@ pub fn pose_errors(problem: &Problem, values: &Values) -> Option<eval::PoseError
     let truth = problem.truth.as_ref()?;
     eval::pose_errors(&values.poses, &truth.poses)
 }
+
+/// The figures of a solve, in `dir`: the map (estimate over the initial estimate, and the truth when known),
+/// χ² (and pose error when there is ground truth) per iteration, and the block pattern of Ω.
+pub fn write_figures(
+    problem: &Problem,
+    solution: &Solution,
+    dir: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>, crate::plot::PlotError> {
+    use crate::plot::{self, MapLayers, TrendSeries};
+    let name = if problem.name.is_empty() {
+        "graph"
+    } else {
+        problem.name.as_str()
+    };
+    let truth = problem.truth.clone().unwrap_or_default();
+    let truth_poses: Vec<_> = truth.poses.iter().flatten().copied().collect();
+    let truth_landmarks: Vec<_> = truth.landmarks.iter().flatten().copied().collect();
+    let s = &solution.summary;
+    let title = format!(
+        "{name}: {} after {} iterations ({})",
+        s.algorithm.name(),
+        s.iterations,
+        if s.converged {
+            "converged"
+        } else {
+            "not converged"
+        }
+    );
+    let map = dir.join(format!("{name}-map.png"));
+    plot::map_figure(
+        &MapLayers {
+            title: &title,
+            truth_poses: (!truth_poses.is_empty()).then_some(&truth_poses[..]),
+            truth_landmarks: (!truth_landmarks.is_empty()).then_some(&truth_landmarks[..]),
+            dead_reckoning: Some(&problem.initial.poses),
+            estimate_poses: &solution.values.poses,
+            estimate_landmarks: &solution.values.landmarks,
+            sightings: None,
+        },
+        &map,
+    )?;
+    let chi2: Vec<f64> = solution.trace.iterations.iter().map(|i| i.chi2).collect();
+    let (mut pos, mut head) = (Vec::new(), Vec::new());
+    for est in &solution.trace.estimates {
+        if let Some(e) = pose_errors(problem, est) {
+            pos.push(e.mean_position_error);
+            head.push(e.mae[2]);
+        }
+    }
+    let trend_title = format!("{name}: chi2 per iteration");
+    let trend = dir.join(format!("{name}-error.png"));
+    plot::error_trend_figure(
+        &TrendSeries {
+            title: &trend_title,
+            chi2: &chi2,
+            position_error: (!pos.is_empty()).then_some(&pos[..]),
+            heading_error: (!head.is_empty()).then_some(&head[..]),
+        },
+        &trend,
+    )?;
+    let (np, nl, blocks) = crate::solve::linear_system::information_pattern(problem);
+    let omega = dir.join(format!("{name}-omega.png"));
+    let omega_title = format!("{name}: nonzero blocks of the information matrix");
+    plot::omega_figure(&omega_title, np, nl, &blocks, &omega)?;
+    Ok(vec![map, trend, omega])
+}

@@ -238,3 +238,27 @@ fn demo_shows_the_three_lessons() {
         }
     }
 }
+
+#[test]
+fn solve_writes_map_error_and_omega_figures() {
+    let Some(path) = common::dataset("g2o/simulation-pose-landmark.g2o") else {
+        return;
+    };
+    let dir = temp_dir("figures");
+    let out = graphslam(&[
+        "solve",
+        path.to_str().unwrap(),
+        "--figures",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in ["map", "error", "omega"] {
+        let p = dir.join(format!("simulation-pose-landmark-{f}.png"));
+        let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 10_000, "{} missing or tiny", p.display());
+    }
+}

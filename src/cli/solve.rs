@@ -76,6 +76,9 @@ pub struct SolveArgs {
     /// Write the solved graph here (format by extension: .graph is TORO, otherwise g2o).
     #[arg(long, short, help_heading = "Output")]
     pub output: Option<PathBuf>,
+    /// Write figures here: the map, χ² (and error, with ground truth) per iteration, the pattern of Ω.
+    #[arg(long, help_heading = "Output")]
+    pub figures: Option<PathBuf>,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
@@ -113,6 +116,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         max_iterations: args.max_iterations.unwrap_or(if lab { 20 } else { 100 }),
         state_tolerance: args.tolerance.or(if lab { Some(1e-4) } else { None }),
         relative_decrease: args.relative_decrease,
+        record_estimates: args.figures.is_some() && problem.truth.is_some(),
         robust: RobustConfig {
             rules: args.robust.clone(),
         },
@@ -122,6 +126,13 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     if let Some(out) = &args.output {
         io::write_path(out, &problem, &solution.values)
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    }
+    if let Some(dir) = &args.figures {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        for f in graphslam::report::write_figures(&problem, &solution, dir)? {
+            eprintln!("wrote {}", f.display());
+        }
     }
     let report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     if args.json {

@@ -474,6 +474,24 @@ impl LinearSystem {
     }
 }
 
+/// The block pattern of the full information matrix of `problem` (every variable, none held): the number of
+/// pose-and-bias blocks, the number of landmark blocks, and every nonzero block `(row, col)`, both triangles.
+/// What the Ω figure draws.
+pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usize)>) {
+    let layout = Layout::new(problem, &[], true);
+    let np = layout.num_pose_blocks;
+    let nl = layout.block_var.len() - np;
+    let sys = LinearSystem::new(problem, layout);
+    let mut blocks = Vec::with_capacity(2 * sys.omega.block_pairs().len());
+    for &(r, c) in sys.omega.block_pairs() {
+        blocks.push((r, c));
+        if r != c {
+            blocks.push((c, r));
+        }
+    }
+    (np, nl, blocks)
+}
+
 /// Add one linearized factor's `JᵀWJ` and `JᵀWe` (W = ρ'·Ω). Returns its ρ(eᵀΩe).
 #[inline]
 fn accumulate(
