@@ -15,10 +15,10 @@
 //! The iterates are those of Gauss-Newton on the full system (a test checks it to 1e-9); what GraphSLAM
 //! changes is the size of the system factored: poses only, with landmark elimination done block by block.
 
-use super::linear_system::{BlockMatrix, Cholesky, Layout, LinearSystem, robust_chi2};
-use super::{Options, Recorder, Solution, SolveError, StopReason, lap};
+use super::linear_system::{BlockMatrix, Cholesky, LinearSystem};
+use super::{Options, Solution, SolveError, lap};
 use crate::factors::noise::invert_small;
-use crate::graph::{Problem, Values};
+use crate::graph::Problem;
 use std::collections::BTreeSet;
 use std::time::Instant;
 
@@ -251,13 +251,7 @@ pub fn graphslam_solve(
 
 /// Table 11.5: iterate linearize → reduce → solve until the state stops changing.
 pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let start = Instant::now();
-    let mut rec = Recorder::new(options, start);
-    let layout = Layout::new(problem, &problem.gauge(), true);
-    if layout.n == 0 {
-        return Err(SolveError::Empty);
-    }
-    let mut full = LinearSystem::new(problem, layout);
+    let (mut rec, full) = super::setup(problem, options)?;
     let t = Instant::now();
     let mut red = Reduction::new(&full);
     let mut chol = if red.num_pose_scalars > 0 {
@@ -266,34 +260,13 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
         None
     };
     lap(&mut rec.seconds_symbolic, t);
-
-    let mut values: Values = problem.initial.clone();
-    let mut chi2 = robust_chi2(problem, &values, &options.robust);
-    rec.initial(chi2, &values);
-    let mut stop = StopReason::MaxIterations;
-    for iteration in 1..=options.max_iterations {
-        let t = Instant::now();
-        full.linearize(problem, &values, &options.robust);
-        let xi = full.xi();
-        lap(&mut rec.seconds_linearize, t);
-        let t = Instant::now();
-        graphslam_reduce(&full, &xi, &mut red, problem)?;
-        let delta = match chol.as_mut() {
-            Some(c) => graphslam_solve(&full, &xi, &red, c, problem)?,
-            None => landmarks_only(&full, &xi, &red, problem)?,
-        };
-        lap(&mut rec.seconds_factorize, t);
-        full.layout.apply(&mut values, &delta);
-        let chi2_new = robust_chi2(problem, &values, &options.robust);
-        rec.push(iteration, chi2_new, &delta, None, 0, &values);
-        let test = rec.stop_test(chi2, chi2_new, &delta);
-        chi2 = chi2_new;
-        if let Some(reason) = test {
-            stop = reason;
-            break;
+    super::undamped_iterations(problem, options, rec, full, |full, xi| {
+        graphslam_reduce(full, xi, &mut red, problem)?;
+        match chol.as_mut() {
+            Some(c) => graphslam_solve(full, xi, &red, c, problem),
+            None => landmarks_only(full, xi, &red, problem),
         }
-    }
-    Ok(rec.finish(values, stop))
+    })
 }
 
 /// Every pose is held: only the landmarks move, each by its own 2×2 solve.

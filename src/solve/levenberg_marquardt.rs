@@ -14,19 +14,13 @@
 //! step costs only a few rejections, since ν doubles each time. [`LmDamping::Identity`] gives g2o's `λI` with
 //! λ₀ = τ·max diag(Ω), τ = 1e-5.
 
-use super::linear_system::{Cholesky, Layout, LinearSystem, robust_chi2};
-use super::{LmDamping, Options, Recorder, Solution, SolveError, StopReason, lap};
+use super::linear_system::{Cholesky, robust_chi2};
+use super::{LmDamping, Options, Solution, SolveError, StopReason, lap};
 use crate::graph::Problem;
 use std::time::Instant;
 
 pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let start = Instant::now();
-    let mut rec = Recorder::new(options, start);
-    let layout = Layout::new(problem, &problem.gauge(), true);
-    if layout.n == 0 {
-        return Err(SolveError::Empty);
-    }
-    let mut sys = LinearSystem::new(problem, layout);
+    let (mut rec, mut sys) = super::setup(problem, options)?;
     let t = Instant::now();
     let mut chol = Cholesky::new(&sys.omega)?;
     lap(&mut rec.seconds_symbolic, t);

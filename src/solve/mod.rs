@@ -361,6 +361,53 @@ impl<'a> Recorder<'a> {
     }
 }
 
+/// The full system over the free variables, and a recorder whose clock starts now.
+pub(crate) fn setup<'a>(
+    problem: &Problem,
+    options: &'a Options,
+) -> Result<(Recorder<'a>, linear_system::LinearSystem), SolveError> {
+    let rec = Recorder::new(options, std::time::Instant::now());
+    let layout = linear_system::Layout::new(problem, &problem.gauge(), true);
+    if layout.n == 0 {
+        return Err(SolveError::Empty);
+    }
+    Ok((rec, linear_system::LinearSystem::new(problem, layout)))
+}
+
+/// The loop shared by Gauss-Newton and GraphSLAM, which take every step they compute: linearize at the
+/// estimate, `step(Ω, ξ)`, apply, test. They differ only in how `step` solves `Ω δ = ξ`.
+pub(crate) fn undamped_iterations(
+    problem: &Problem,
+    options: &Options,
+    mut rec: Recorder<'_>,
+    mut sys: linear_system::LinearSystem,
+    mut step: impl FnMut(&linear_system::LinearSystem, &[f64]) -> Result<Vec<f64>, SolveError>,
+) -> Result<Solution, SolveError> {
+    let mut values = problem.initial.clone();
+    let mut chi2 = linear_system::robust_chi2(problem, &values, &options.robust);
+    rec.initial(chi2, &values);
+    let mut stop = StopReason::MaxIterations;
+    for iteration in 1..=options.max_iterations {
+        let t = std::time::Instant::now();
+        sys.linearize(problem, &values, &options.robust);
+        let xi = sys.xi();
+        lap(&mut rec.seconds_linearize, t);
+        let t = std::time::Instant::now();
+        let delta = step(&sys, &xi)?;
+        lap(&mut rec.seconds_factorize, t);
+        sys.layout.apply(&mut values, &delta);
+        let chi2_new = linear_system::robust_chi2(problem, &values, &options.robust);
+        rec.push(iteration, chi2_new, &delta, None, 0, &values);
+        let test = rec.stop_test(chi2, chi2_new, &delta);
+        chi2 = chi2_new;
+        if let Some(reason) = test {
+            stop = reason;
+            break;
+        }
+    }
+    Ok(rec.finish(values, stop))
+}
+
 /// Seconds since `t`, added to `acc`.
 pub(crate) fn lap(acc: &mut f64, t: std::time::Instant) {
     *acc += t.elapsed().as_secs_f64();
