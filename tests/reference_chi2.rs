@@ -123,3 +123,30 @@ fn m3500_without_vertex_lines() {
 fn simulation_pose_landmark_without_vertex_lines() {
     check_stripped("g2o/simulation-pose-landmark.g2o", 474.0995);
 }
+
+/// Dogleg and Gauss-Newton reach g2o's minimum too.
+#[test]
+fn every_optimizer_reaches_the_reference_on_intel_and_dlr() {
+    for (rel, chi2) in [("g2o/intel.g2o", 359.996), ("g2o/dlr.g2o", 56860.35)] {
+        let Some(path) = common::dataset(rel) else {
+            return;
+        };
+        let problem = io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap();
+        for algorithm in [Algorithm::GaussNewton, Algorithm::Dogleg] {
+            let s = solve::solve(
+                &problem,
+                &Options {
+                    algorithm,
+                    ..Options::default()
+                },
+            )
+            .unwrap();
+            let r = (s.summary.chi2_final - chi2).abs() / chi2;
+            assert!(
+                r <= 1e-4,
+                "{rel} {algorithm:?}: {} vs {chi2}",
+                s.summary.chi2_final
+            );
+        }
+    }
+}

@@ -16,6 +16,8 @@ pub enum AlgorithmArg {
     GaussNewton,
     #[value(alias = "lm")]
     LevenbergMarquardt,
+    /// Powell's dogleg trust region.
+    Dogleg,
     /// Thrun's GraphSLAM: reduce the landmarks, solve the poses, recover the landmarks.
     Graphslam,
 }
@@ -25,6 +27,7 @@ impl From<AlgorithmArg> for Algorithm {
         match a {
             AlgorithmArg::GaussNewton => Algorithm::GaussNewton,
             AlgorithmArg::LevenbergMarquardt => Algorithm::LevenbergMarquardt,
+            AlgorithmArg::Dogleg => Algorithm::Dogleg,
             AlgorithmArg::Graphslam => Algorithm::Graphslam,
         }
     }

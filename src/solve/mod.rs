@@ -6,12 +6,14 @@
 //!
 //! - Gauss-Newton: `Ω δ = ξ`.
 //! - Levenberg-Marquardt: `(Ω + λI) δ = ξ`, with step rejection and g2o's damping schedule.
+//! - Dogleg: a trust-region blend of the Gauss-Newton and steepest-descent steps ([`dogleg`]).
 //! - GraphSLAM (Thrun): the Gauss-Newton step computed by *reducing* the landmarks away, *solving* the pose
 //!   system and *recovering* the landmarks ([`graphslam`]).
 //!
 //! The sparsity pattern is fixed for a problem, so the fill-reducing ordering and symbolic Cholesky are
 //! computed once ([`linear_system`]) and only the numbers are refilled each iteration.
 
+pub mod dogleg;
 pub mod gauss_newton;
 pub mod graphslam;
 pub mod init;
@@ -29,6 +31,8 @@ use std::fmt;
 pub enum Algorithm {
     GaussNewton,
     LevenbergMarquardt,
+    /// Powell's dogleg trust region.
+    Dogleg,
     /// Thrun's GraphSLAM: linearize, reduce, solve, recover.
     Graphslam,
 }
@@ -38,6 +42,7 @@ impl Algorithm {
         match self {
             Algorithm::GaussNewton => "gauss-newton",
             Algorithm::LevenbergMarquardt => "levenberg-marquardt",
+            Algorithm::Dogleg => "dogleg",
             Algorithm::Graphslam => "graphslam",
         }
     }
@@ -107,6 +112,8 @@ pub struct Options {
     /// Levenberg-Marquardt with [`LmDamping::Identity`]: initial λ = `lm_tau` × largest diagonal entry of Ω
     /// (g2o's τ = 1e-5).
     pub lm_tau: f64,
+    /// Dogleg: initial trust-region radius (in the units of the state; GTSAM's default 1).
+    pub dogleg_initial_radius: f64,
     /// Levenberg-Marquardt: rejected steps tried per iteration before giving up (g2o: 10).
     pub lm_max_trials: usize,
 }
@@ -125,6 +132,7 @@ impl Default for Options {
             lm_initial_lambda: 1e-8,
             lm_tau: 1e-5,
             lm_max_trials: 10,
+            dogleg_initial_radius: 1.0,
         }
     }
 }
@@ -253,6 +261,7 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
     match options.algorithm {
         Algorithm::GaussNewton => gauss_newton::solve(problem, options),
         Algorithm::LevenbergMarquardt => levenberg_marquardt::solve(problem, options),
+        Algorithm::Dogleg => dogleg::solve(problem, options),
         Algorithm::Graphslam => graphslam::solve(problem, options),
     }
 }

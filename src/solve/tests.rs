@@ -117,6 +117,7 @@ fn noise_free_data_is_solved_exactly_by_every_algorithm() {
     for algorithm in [
         Algorithm::GaussNewton,
         Algorithm::LevenbergMarquardt,
+        Algorithm::Dogleg,
         Algorithm::Graphslam,
     ] {
         let s = solve(&problem, &opts(algorithm)).unwrap();
