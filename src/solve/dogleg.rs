@@ -58,6 +58,7 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
     'outer: for iteration in 1..=options.max_iterations {
         let t = Instant::now();
         sys.linearize(problem, &values, &options.robust);
+        sys.check_diagonal_blocks(problem)?;
         let xi = sys.xi();
         lap(&mut rec.seconds_linearize, t);
         let t = Instant::now();

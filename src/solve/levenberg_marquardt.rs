@@ -34,6 +34,7 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
     'outer: for iteration in 1..=options.max_iterations {
         let t = Instant::now();
         sys.linearize(problem, &values, &options.robust);
+        sys.check_diagonal_blocks(problem)?;
         lap(&mut rec.seconds_linearize, t);
         let base = sys.omega.diagonal();
         let scale: Vec<f64> = match options.lm_damping {

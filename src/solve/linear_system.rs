@@ -462,6 +462,35 @@ impl LinearSystem {
         self.b.iter().map(|v| -v).collect()
     }
 
+    /// A variable whose own diagonal block is singular can move along the block's null vector without changing
+    /// any residual, so the whole system is singular there, whatever the factorization's rounding says (one
+    /// bearing to a landmark is the common case). Checked block by block with a pivot tolerance relative to the
+    /// block's largest diagonal entry; Levenberg-Marquardt's damping would otherwise hide it.
+    pub fn check_diagonal_blocks(&self, problem: &Problem) -> Result<(), SolveError> {
+        for (b, var) in self.layout.block_var.iter().enumerate() {
+            let n = var.dim();
+            let m = self
+                .omega
+                .get_block(self.omega.pair(b, b).expect("diagonal block"));
+            let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max);
+            let mut l = [[0.0; 3]; 3];
+            for j in 0..n {
+                let d = m[j][j] - (0..j).map(|k| l[j][k] * l[j][k]).sum::<f64>();
+                if d.is_nan() || d <= 1e-10 * scale || scale == 0.0 {
+                    return Err(SolveError::Singular {
+                        variable: problem.describe(*var),
+                        coordinate: j,
+                    });
+                }
+                l[j][j] = d.sqrt();
+                for i in j + 1..n {
+                    l[i][j] = (m[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>()) / l[j][j];
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Turn a failed pivot into an error that names the unconstrained variable.
     pub fn singular(&self, problem: &Problem, scalar: usize) -> SolveError {
         let (var, coordinate) = self

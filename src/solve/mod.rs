@@ -249,6 +249,11 @@ pub enum SolveError {
          add a measurement or prior that fixes it"
     )]
     Singular { variable: String, coordinate: usize },
+    #[error(
+        "{variable} (and {others} other variable(s) linked to it) is not connected to any fixed pose or prior: \
+         nothing ties it to the rest of the map; add a measurement that links it, or a prior"
+    )]
+    Unanchored { variable: String, others: usize },
     #[error("the problem has no free variables")]
     Empty,
     #[error("linear algebra failed: {0}")]
@@ -376,11 +381,85 @@ pub(crate) fn setup<'a>(
     options: &'a Options,
 ) -> Result<(Recorder<'a>, linear_system::LinearSystem), SolveError> {
     let rec = Recorder::new(options, std::time::Instant::now());
-    let layout = linear_system::Layout::new(problem, &problem.gauge(), true);
+    let gauge = problem.gauge();
+    check_anchored(problem, &gauge)?;
+    let layout = linear_system::Layout::new(problem, &gauge, true);
     if layout.n == 0 {
         return Err(SolveError::Empty);
     }
     Ok((rec, linear_system::LinearSystem::new(problem, layout)))
+}
+
+/// Every variable must be linked, through factors, to a held pose or to a factor on one variable (a prior, a
+/// GPS fix, …): otherwise its part of the graph can move freely and the system is singular. Levenberg-Marquardt
+/// would hide that behind its damping, so it is checked here, for every optimizer, by a union-find over factors.
+fn check_anchored(problem: &Problem, fixed: &[bool]) -> Result<(), SolveError> {
+    use crate::factors::Var;
+    let (np, nl) = (problem.num_poses(), problem.num_landmarks());
+    let n = np + nl + problem.initial.biases.len();
+    let index = |v: Var| match v {
+        Var::Pose(i) => i,
+        Var::Landmark(j) => np + j,
+        Var::Bias(k) => np + nl + k,
+    };
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    let mut anchored = vec![false; n];
+    for (i, &f) in fixed.iter().enumerate() {
+        anchored[i] |= f;
+    }
+    for f in &problem.factors {
+        let vars = f.vars();
+        if vars.len() == 1 {
+            anchored[index(vars[0])] = true;
+        }
+        for w in vars.windows(2) {
+            let (a, b) = (
+                find(&mut parent, index(w[0])),
+                find(&mut parent, index(w[1])),
+            );
+            parent[a] = b;
+        }
+    }
+    let mut root_anchored = vec![false; n];
+    for x in 0..n {
+        if anchored[x] {
+            let r = find(&mut parent, x);
+            root_anchored[r] = true;
+        }
+    }
+    // Biases are offsets of sensors, anchored by the measurements they enter; only poses and landmarks count.
+    let mut first_free: Option<usize> = None;
+    let mut count = 0;
+    for x in 0..np + nl {
+        let r = find(&mut parent, x);
+        if !root_anchored[r] {
+            let first = *first_free.get_or_insert(x);
+            if find(&mut parent, first) == r {
+                count += 1;
+            }
+        }
+    }
+    match first_free {
+        None => Ok(()),
+        Some(x) => {
+            let var = if x < np {
+                Var::Pose(x)
+            } else {
+                Var::Landmark(x - np)
+            };
+            Err(SolveError::Unanchored {
+                variable: problem.describe(var),
+                others: count - 1,
+            })
+        }
+    }
 }
 
 /// The loop shared by Gauss-Newton and GraphSLAM, which take every step they compute: linearize at the
@@ -399,6 +478,7 @@ pub(crate) fn undamped_iterations(
     for iteration in 1..=options.max_iterations {
         let t = std::time::Instant::now();
         sys.linearize(problem, &values, &options.robust);
+        sys.check_diagonal_blocks(problem)?;
         let xi = sys.xi();
         lap(&mut rec.seconds_linearize, t);
         let t = std::time::Instant::now();

@@ -221,17 +221,64 @@ fn lab_stopping_rule_reports_state_change_or_iteration_limit() {
 }
 
 #[test]
-fn unconstrained_landmark_is_named() {
+fn landmark_seen_by_one_bearing_only_is_named() {
+    // Linked to the map, but one bearing leaves its range free: the system is singular along that direction.
     let (mut problem, _) = ring_world(0.0, 0.0);
+    let m = problem.num_landmarks();
     problem.initial.landmarks.push(Point2::new(1.0, 1.0));
     problem.landmark_ids.push(4242);
-    for algorithm in [Algorithm::GaussNewton, Algorithm::Graphslam] {
+    problem
+        .factors
+        .push(Factor::Bearing(crate::factors::BearingFactor {
+            pose: 0,
+            landmark: m,
+            bearing: 0.3,
+            information: Information::scalar(0.01).unwrap(),
+        }));
+    for algorithm in [
+        Algorithm::GaussNewton,
+        Algorithm::LevenbergMarquardt,
+        Algorithm::Dogleg,
+        Algorithm::Graphslam,
+    ] {
         let err = solve(&problem, &opts(algorithm)).unwrap_err();
         match err {
             SolveError::Singular { ref variable, .. } => {
                 assert!(variable.contains("4242"), "{algorithm:?}: {err}")
             }
             other => panic!("{algorithm:?}: expected a singular system, got {other}"),
+        }
+    }
+}
+
+#[test]
+fn a_part_of_the_graph_tied_to_nothing_is_named_by_every_optimizer() {
+    let (mut problem, _) = ring_world(0.0, 0.0);
+    // Two extra poses linked to each other but to nothing else.
+    let n = problem.num_poses();
+    problem.initial.poses.push(Pose2::new(50.0, 0.0, 0.0));
+    problem.initial.poses.push(Pose2::new(51.0, 0.0, 0.0));
+    problem.pose_ids.extend([900, 901]);
+    problem.fixed.extend([false, false]);
+    problem.factors.push(Factor::Between(BetweenFactor {
+        i: n,
+        j: n + 1,
+        measurement: Pose2::new(1.0, 0.0, 0.0),
+        information: Information::from_sigmas(&[0.1, 0.1, 0.1]).unwrap(),
+    }));
+    for algorithm in [
+        Algorithm::GaussNewton,
+        Algorithm::LevenbergMarquardt,
+        Algorithm::Dogleg,
+        Algorithm::Graphslam,
+    ] {
+        let err = solve(&problem, &opts(algorithm)).unwrap_err();
+        match &err {
+            SolveError::Unanchored { variable, others } => {
+                assert!(variable.contains("id 900"), "{algorithm:?}: {err}");
+                assert_eq!(*others, 1);
+            }
+            other => panic!("{algorithm:?}: expected an unanchored part, got {other}"),
         }
     }
 }
