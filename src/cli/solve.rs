@@ -16,6 +16,8 @@ pub enum AlgorithmArg {
     GaussNewton,
     #[value(alias = "lm")]
     LevenbergMarquardt,
+    /// Powell's dogleg trust region.
+    Dogleg,
     /// Thrun's GraphSLAM: reduce the landmarks, solve the poses, recover the landmarks.
     Graphslam,
 }
@@ -25,6 +27,7 @@ impl From<AlgorithmArg> for Algorithm {
         match a {
             AlgorithmArg::GaussNewton => Algorithm::GaussNewton,
             AlgorithmArg::LevenbergMarquardt => Algorithm::LevenbergMarquardt,
+            AlgorithmArg::Dogleg => Algorithm::Dogleg,
             AlgorithmArg::Graphslam => Algorithm::Graphslam,
         }
     }
@@ -76,6 +79,9 @@ pub struct SolveArgs {
     /// Write the solved graph here (format by extension: .graph is TORO, otherwise g2o).
     #[arg(long, short, help_heading = "Output")]
     pub output: Option<PathBuf>,
+    /// Write figures here: the map, χ² (and error, with ground truth) per iteration, the pattern of Ω.
+    #[arg(long, help_heading = "Output")]
+    pub figures: Option<PathBuf>,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
@@ -87,8 +93,11 @@ fn parse_format(s: &str) -> Result<Format, String> {
 
 pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let t0 = Instant::now();
-    let read_opts = ReadOptions { skip_unknown: args.skip_unknown, ..ReadOptions::default() };
-    let (mut problem, read_report) = io::read_path_with_report(&args.file, args.format, &read_opts)?;
+    let read_opts = ReadOptions {
+        skip_unknown: args.skip_unknown,
+    };
+    let (mut problem, read_report) =
+        io::read_path_with_report(&args.file, args.format, &read_opts)?;
     for w in read_report.warnings() {
         eprintln!("warning: {}: {w}", args.file.display());
     }
@@ -110,6 +119,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         max_iterations: args.max_iterations.unwrap_or(if lab { 20 } else { 100 }),
         state_tolerance: args.tolerance.or(if lab { Some(1e-4) } else { None }),
         relative_decrease: args.relative_decrease,
+        record_estimates: args.figures.is_some() && problem.truth.is_some(),
         robust: RobustConfig {
             rules: args.robust.clone(),
         },
@@ -119,6 +129,13 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     if let Some(out) = &args.output {
         io::write_path(out, &problem, &solution.values)
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    }
+    if let Some(dir) = &args.figures {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        for f in graphslam::report::write_figures(&problem, &solution, dir)? {
+            eprintln!("wrote {}", f.display());
+        }
     }
     let report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     if args.json {

@@ -6,12 +6,14 @@
 //!
 //! - Gauss-Newton: `Ω δ = ξ`.
 //! - Levenberg-Marquardt: `(Ω + λI) δ = ξ`, with step rejection and g2o's damping schedule.
+//! - Dogleg: a trust-region blend of the Gauss-Newton and steepest-descent steps ([`dogleg`]).
 //! - GraphSLAM (Thrun): the Gauss-Newton step computed by *reducing* the landmarks away, *solving* the pose
 //!   system and *recovering* the landmarks ([`graphslam`]).
 //!
 //! The sparsity pattern is fixed for a problem, so the fill-reducing ordering and symbolic Cholesky are
 //! computed once ([`linear_system`]) and only the numbers are refilled each iteration.
 
+pub mod dogleg;
 pub mod gauss_newton;
 pub mod graphslam;
 pub mod init;
@@ -29,6 +31,8 @@ use std::fmt;
 pub enum Algorithm {
     GaussNewton,
     LevenbergMarquardt,
+    /// Powell's dogleg trust region.
+    Dogleg,
     /// Thrun's GraphSLAM: linearize, reduce, solve, recover.
     Graphslam,
 }
@@ -38,6 +42,7 @@ impl Algorithm {
         match self {
             Algorithm::GaussNewton => "gauss-newton",
             Algorithm::LevenbergMarquardt => "levenberg-marquardt",
+            Algorithm::Dogleg => "dogleg",
             Algorithm::Graphslam => "graphslam",
         }
     }
@@ -107,6 +112,8 @@ pub struct Options {
     /// Levenberg-Marquardt with [`LmDamping::Identity`]: initial λ = `lm_tau` × largest diagonal entry of Ω
     /// (g2o's τ = 1e-5).
     pub lm_tau: f64,
+    /// Dogleg: initial trust-region radius (in the units of the state; GTSAM's default 1).
+    pub dogleg_initial_radius: f64,
     /// Levenberg-Marquardt: rejected steps tried per iteration before giving up (g2o: 10).
     pub lm_max_trials: usize,
 }
@@ -125,6 +132,7 @@ impl Default for Options {
             lm_initial_lambda: 1e-8,
             lm_tau: 1e-5,
             lm_max_trials: 10,
+            dogleg_initial_radius: 1.0,
         }
     }
 }
@@ -241,6 +249,11 @@ pub enum SolveError {
          add a measurement or prior that fixes it"
     )]
     Singular { variable: String, coordinate: usize },
+    #[error(
+        "{variable} (and {others} other variable(s) linked to it) is not connected to any fixed pose or prior: \
+         nothing ties it to the rest of the map; add a measurement that links it, or a prior"
+    )]
+    Unanchored { variable: String, others: usize },
     #[error("the problem has no free variables")]
     Empty,
     #[error("linear algebra failed: {0}")]
@@ -253,6 +266,7 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
     match options.algorithm {
         Algorithm::GaussNewton => gauss_newton::solve(problem, options),
         Algorithm::LevenbergMarquardt => levenberg_marquardt::solve(problem, options),
+        Algorithm::Dogleg => dogleg::solve(problem, options),
         Algorithm::Graphslam => graphslam::solve(problem, options),
     }
 }
@@ -359,6 +373,128 @@ impl<'a> Recorder<'a> {
             summary,
         }
     }
+}
+
+/// The full system over the free variables, and a recorder whose clock starts now.
+pub(crate) fn setup<'a>(
+    problem: &Problem,
+    options: &'a Options,
+) -> Result<(Recorder<'a>, linear_system::LinearSystem), SolveError> {
+    let rec = Recorder::new(options, std::time::Instant::now());
+    let gauge = problem.gauge();
+    check_anchored(problem, &gauge)?;
+    let layout = linear_system::Layout::new(problem, &gauge, true);
+    if layout.n == 0 {
+        return Err(SolveError::Empty);
+    }
+    Ok((rec, linear_system::LinearSystem::new(problem, layout)))
+}
+
+/// Every variable must be linked, through factors, to a held pose or to a factor on one variable (a prior, a
+/// GPS fix, …): otherwise its part of the graph can move freely and the system is singular. Levenberg-Marquardt
+/// would hide that behind its damping, so it is checked here, for every optimizer, by a union-find over factors.
+fn check_anchored(problem: &Problem, fixed: &[bool]) -> Result<(), SolveError> {
+    use crate::factors::Var;
+    let (np, nl) = (problem.num_poses(), problem.num_landmarks());
+    let n = np + nl + problem.initial.biases.len();
+    let index = |v: Var| match v {
+        Var::Pose(i) => i,
+        Var::Landmark(j) => np + j,
+        Var::Bias(k) => np + nl + k,
+    };
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    let mut anchored = vec![false; n];
+    for (i, &f) in fixed.iter().enumerate() {
+        anchored[i] |= f;
+    }
+    for f in &problem.factors {
+        let vars = f.vars();
+        if vars.len() == 1 {
+            anchored[index(vars[0])] = true;
+        }
+        for w in vars.windows(2) {
+            let (a, b) = (
+                find(&mut parent, index(w[0])),
+                find(&mut parent, index(w[1])),
+            );
+            parent[a] = b;
+        }
+    }
+    let mut root_anchored = vec![false; n];
+    for x in 0..n {
+        if anchored[x] {
+            let r = find(&mut parent, x);
+            root_anchored[r] = true;
+        }
+    }
+    // Biases are offsets of sensors, anchored by the measurements they enter; only poses and landmarks count.
+    let mut first_free: Option<usize> = None;
+    let mut count = 0;
+    for x in 0..np + nl {
+        let r = find(&mut parent, x);
+        if !root_anchored[r] {
+            let first = *first_free.get_or_insert(x);
+            if find(&mut parent, first) == r {
+                count += 1;
+            }
+        }
+    }
+    match first_free {
+        None => Ok(()),
+        Some(x) => {
+            let var = if x < np {
+                Var::Pose(x)
+            } else {
+                Var::Landmark(x - np)
+            };
+            Err(SolveError::Unanchored {
+                variable: problem.describe(var),
+                others: count - 1,
+            })
+        }
+    }
+}
+
+/// The loop shared by Gauss-Newton and GraphSLAM, which take every step they compute: linearize at the
+/// estimate, `step(Ω, ξ)`, apply, test. They differ only in how `step` solves `Ω δ = ξ`.
+pub(crate) fn undamped_iterations(
+    problem: &Problem,
+    options: &Options,
+    mut rec: Recorder<'_>,
+    mut sys: linear_system::LinearSystem,
+    mut step: impl FnMut(&linear_system::LinearSystem, &[f64]) -> Result<Vec<f64>, SolveError>,
+) -> Result<Solution, SolveError> {
+    let mut values = problem.initial.clone();
+    let mut chi2 = linear_system::robust_chi2(problem, &values, &options.robust);
+    rec.initial(chi2, &values);
+    let mut stop = StopReason::MaxIterations;
+    for iteration in 1..=options.max_iterations {
+        let t = std::time::Instant::now();
+        sys.linearize(problem, &values, &options.robust);
+        sys.check_diagonal_blocks(problem)?;
+        let xi = sys.xi();
+        lap(&mut rec.seconds_linearize, t);
+        let t = std::time::Instant::now();
+        let delta = step(&sys, &xi)?;
+        lap(&mut rec.seconds_factorize, t);
+        sys.layout.apply(&mut values, &delta);
+        let chi2_new = linear_system::robust_chi2(problem, &values, &options.robust);
+        rec.push(iteration, chi2_new, &delta, None, 0, &values);
+        let test = rec.stop_test(chi2, chi2_new, &delta);
+        chi2 = chi2_new;
+        if let Some(reason) = test {
+            stop = reason;
+            break;
+        }
+    }
+    Ok(rec.finish(values, stop))
 }
 
 /// Seconds since `t`, added to `acc`.
