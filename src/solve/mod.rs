@@ -123,7 +123,7 @@ impl Default for Options {
         Self {
             algorithm: Algorithm::LevenbergMarquardt,
             max_iterations: 100,
-            relative_decrease: 1e-9,
+            relative_decrease: 1e-6,
             step_tolerance: 1e-10,
             state_tolerance: None,
             robust: RobustConfig::default(),
@@ -311,7 +311,7 @@ impl<'a> Recorder<'a> {
         values: &Values,
     ) {
         let step_max = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let step_norm = step.iter().fold(0.0, |s, v| s + v * v).sqrt();
         self.trace.iterations.push(Iteration {
             iteration,
             chi2,
