@@ -5,7 +5,7 @@ use clap::{Args, ValueEnum};
 use graphslam::graph::LabNoise;
 use graphslam::io::{self, Format, ReadOptions};
 use graphslam::report::SolveReport;
-use graphslam::solve::{self, Algorithm, Options, RobustConfig};
+use graphslam::solve::{self, Algorithm, LmDamping, Options, RobustConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -56,11 +56,14 @@ pub struct SolveArgs {
     pub max_iterations: Option<usize>,
     /// The lab's convergence test: stop when no coordinate changes by more than this (m, rad)
     /// [default for graphslam: 1e-4; otherwise the relative-decrease and step tests apply].
-    #[arg(long, help_heading = "Solver")]
+    #[arg(long, value_parser = parse_positive, help_heading = "Solver")]
     pub tolerance: Option<f64>,
     /// Stop when χ² decreases by less than this fraction in an iteration.
-    #[arg(long, default_value_t = 1e-6, help_heading = "Solver")]
+    #[arg(long, default_value_t = 1e-6, value_parser = parse_positive, help_heading = "Solver")]
     pub relative_decrease: f64,
+    /// Levenberg-Marquardt damping: marquardt (λ·diag Ω, scale-free) or identity (λI, as g2o).
+    #[arg(long, value_enum, default_value = "marquardt", help_heading = "Solver")]
+    pub lm_damping: DampingArg,
     /// Robust kernel per factor kind, KIND:KERNEL[:PARAM], repeatable: e.g. all:huber:1.345,
     /// point:cauchy:1. Kinds: all, between, point, pose-prior, landmark-prior, odometry, range-bearing,
     /// gps, compass, gyro, range, bearing. Kernels: none, huber, cauchy, tukey (parameter: threshold on the
@@ -85,6 +88,19 @@ pub struct SolveArgs {
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum DampingArg {
+    Marquardt,
+    Identity,
+}
+
+fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a positive number, got '{s}'")),
+    }
 }
 
 fn parse_format(s: &str) -> Result<Format, String> {
@@ -120,6 +136,10 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         state_tolerance: args.tolerance.or(if lab { Some(1e-4) } else { None }),
         relative_decrease: args.relative_decrease,
         record_estimates: args.figures.is_some() && problem.truth.is_some(),
+        lm_damping: match args.lm_damping {
+            DampingArg::Marquardt => LmDamping::Marquardt,
+            DampingArg::Identity => LmDamping::Identity,
+        },
         robust: RobustConfig {
             rules: args.robust.clone(),
         },
