@@ -130,7 +130,7 @@ pub mod demo_sensors {
 /// - `lab2+ranges-bias`: range-only readings 0.3 m too long, with the offset estimated: the offset is
 ///   recovered (0.30 m) and the extra ranges lower the error by a quarter; `lab2+ranges-unmodelled`: the
 ///   same readings with the offset left out of the model: they contradict the range-bearing sightings, the
-///   map bends to compromise, and the error doubles (ATE fivefold).
+///   map comes out stretched (its far sides about half a metre out), and the error doubles (ATE fivefold).
 /// - `lab3+gps`, `lab3+compass`, `lab3+gyro`: with lab3's loose default motion noise Gauss-Newton does not
 ///   converge, because some directions are held by the odometry alone. Each sensor gives those directions
 ///   curvature and Gauss-Newton converges, in 9–12 iterations, to an error about ten times smaller. The

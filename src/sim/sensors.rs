@@ -38,8 +38,8 @@
 //!   neither the rotation nor much else.
 //! - **lab2 + ranges with a 0.3 m offset: estimated, 0.104 → 0.077 m** (the offset comes out as 0.302 m;
 //!   20 seeds 0.062 → 0.057 m); **unmodelled, 0.104 → 0.216 m** (ATE 0.05 → 0.26 m; 20 seeds 0.208 m):
-//!   ranges 0.3 m too long fight the range-bearing ones and bend the map. One bias variable makes them
-//!   useful again.
+//!   ranges 0.3 m too long fight the range-bearing ones and stretch the map (its far sides come out
+//!   about half a metre too far). One bias variable makes them useful again.
 //! - **lab3 (default, loose motion noise) + GPS / compass / gyro: not converged, 2.29 m → converged in
 //!   12 / 9 / 9 iterations, 0.193 / 0.159 / 0.150 m** (20 seeds: 18, 20 and 20 converge within 20
 //!   iterations). lab3 fails because some directions (a stretch bending, a pose swinging around its only
