@@ -8,7 +8,7 @@
 //!   correction `uₜ`. It really moves by a noisy version of the command: distance `Δs + εₛ`, a sideways slip
 //!   `ε_l` and turn `Δθ + ε_θ`. The odometry reports the command `uₜ`, so the factor `xₜ₊₁ − g(uₜ, xₜ)` has
 //!   error `(R(θₜ)(εₛ, ε_l), ε_θ)`: with `σₛ = σ_l` exactly the diagonal world-frame `R` of
-//!   [`OdometryFactor`](crate::factors::OdometryFactor). Following the track keeps the true path on the
+//!   [`OdometryFactor`]. Following the track keeps the true path on the
 //!   designed loops, so landmarks are revisited as planned, while dead reckoning still drifts freely.
 //! - **Sensing.** From every true pose, each landmark with `min_range ≤ r ≤ max_range` and `|b| ≤ fov/2` is
 //!   sighted with range and bearing noise. Landmarks never sighted are left out of the problem.
