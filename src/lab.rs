@@ -285,12 +285,7 @@ pub fn write_figures(run: &LabRun, dir: &Path, svg: bool) -> Result<Vec<PathBuf>
     Ok(paths)
 }
 
-/// An estimated sensor bias: its name ([`Problem::bias_names`]) and value.
-#[derive(Debug, Clone, Serialize)]
-pub struct BiasEstimate {
-    pub name: String,
-    pub value: f64,
-}
+pub use crate::report::BiasEstimate;
 
 /// One row of the demo's table and JSON.
 #[derive(Debug, Clone, Serialize)]
@@ -345,17 +340,7 @@ impl DemoRow {
             measurement_noise: noise.measurement,
             sensors: run.case.sim.sensor_labels(),
             baseline,
-            biases: run
-                .solution
-                .values
-                .biases
-                .iter()
-                .enumerate()
-                .map(|(k, b)| BiasEstimate {
-                    name: run.problem.bias_names.get(k).cloned().unwrap_or_default(),
-                    value: *b,
-                })
-                .collect(),
+            biases: BiasEstimate::all(&run.problem, &run.solution.values),
             seconds: run.seconds,
             figures,
         }

@@ -6,6 +6,35 @@ use crate::graph::{Problem, Values};
 use crate::solve::{Iteration, Solution};
 use serde::Serialize;
 
+/// An estimated sensor bias: its name ([`Problem::bias_names`]) and value.
+#[derive(Debug, Clone, Serialize)]
+pub struct BiasEstimate {
+    pub name: String,
+    pub value: f64,
+}
+
+impl BiasEstimate {
+    /// Every bias of `values`, named as `problem` names them.
+    pub fn all(problem: &Problem, values: &Values) -> Vec<BiasEstimate> {
+        let name = |k: usize| {
+            problem
+                .bias_names
+                .get(k)
+                .cloned()
+                .unwrap_or_else(|| format!("bias {k}"))
+        };
+        values
+            .biases
+            .iter()
+            .enumerate()
+            .map(|(k, b)| BiasEstimate {
+                name: name(k),
+                value: *b,
+            })
+            .collect()
+    }
+}
+
 /// One solve, as printed by `graphslam solve --json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct SolveReport {
@@ -50,6 +79,9 @@ pub struct SolveReport {
     /// Mean landmark position error (m), when true landmark positions are known.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub landmark_error: Option<f64>,
+    /// Estimated sensor biases (empty when the problem has none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub biases: Vec<BiasEstimate>,
     pub trace: Vec<Iteration>,
 }
 
@@ -86,6 +118,7 @@ impl SolveReport {
             dead_reckoning_ate: initial_errors.as_ref().map(|e| e.ate),
             dead_reckoning_mae: initial_errors.as_ref().map(|e| e.mae),
             landmark_error: landmark.map(|l| l.mean),
+            biases: BiasEstimate::all(problem, &solution.values),
             trace: solution.trace.iterations.clone(),
         }
     }

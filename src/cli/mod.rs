@@ -20,7 +20,8 @@ enum Command {
     Solve(solve::SolveArgs),
     /// Make a lab world with ground truth and write it to a file.
     Simulate(lab::SimulateArgs),
-    /// Run the lab: lab1, lab2 and lab3 (default and tuned), print the table, write the figures.
+    /// Run the lab: lab1, lab2, lab3 (default and tuned) and the worlds with GPS, compass, gyro or ranges
+    /// added; print the table, write the figures.
     Demo(lab::DemoArgs),
 }
 

@@ -211,4 +211,7 @@ fn print_table(r: &SolveReport) {
     if let Some(l) = r.landmark_error {
         println!("landmark error (mean) {l:.4} m");
     }
+    for b in &r.biases {
+        println!("estimated {}: {:.4}", b.name, b.value);
+    }
 }
