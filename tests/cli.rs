@@ -417,3 +417,44 @@ fn solve_writes_map_error_and_omega_figures() {
         assert!(len > 10_000, "{} missing or tiny", p.display());
     }
 }
+
+#[test]
+fn same_input_same_output_bit_for_bit() {
+    let Some(path) = common::dataset("g2o/dlr.g2o") else {
+        return;
+    };
+    let dir = temp_dir("determinism");
+    let mut outputs = Vec::new();
+    for k in 0..2 {
+        let out = dir.join(format!("dlr-{k}.g2o"));
+        let run = graphslam(&["solve", path.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+        assert!(run.status.success());
+        outputs.push(std::fs::read(&out).unwrap());
+    }
+    assert!(
+        outputs[0] == outputs[1],
+        "two solves of the same file wrote different graphs"
+    );
+    let a = dir.join("lab3-a.g2o");
+    let b = dir.join("lab3-b.g2o");
+    for p in [&a, &b] {
+        assert!(
+            graphslam(&[
+                "simulate",
+                "lab3",
+                "--seed",
+                "7",
+                "--gps",
+                "0.5,10",
+                "--out",
+                p.to_str().unwrap()
+            ])
+            .status
+            .success()
+        );
+    }
+    assert!(
+        std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+        "simulate is not deterministic"
+    );
+}
