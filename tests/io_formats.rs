@@ -16,8 +16,12 @@ use graphslam::{Point2, Pose2, Problem, Values};
 
 const STRICT: ReadOptions = ReadOptions {
     skip_unknown: false,
+    ..ReadOptions::DEFAULT
 };
-const SKIP: ReadOptions = ReadOptions { skip_unknown: true };
+const SKIP: ReadOptions = ReadOptions {
+    skip_unknown: true,
+    ..ReadOptions::DEFAULT
+};
 
 /// Write `text` to `<tempdir>/<name>` and read it with format detection.
 fn read_text(
@@ -393,19 +397,17 @@ fn implied_vertices_that_cannot_be_initialised() {
 fn toro_br_lines_and_equiv() {
     let text = "VERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 1 0 1 1 0 0\nBR 0 7 0.1 2.0 0.03 0.1\n\
                 EQUIV 1 0\nBR 1 7 0.2 2.0 0.03 0.1\n";
-    let e = expect_error(
-        "case.graph",
-        text,
-        &STRICT,
-        4,
-        "tag",
-        "GTSAM's bearing-range extension",
-    );
+    // Read as TORO, BR lines are GTSAM's extension: an error, or skipped.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("case.graph");
+    std::fs::write(&path, text).unwrap();
+    let e = io::read_path_with_report(&path, Format::Toro, &STRICT).unwrap_err();
+    assert_eq!((e.line, e.field.as_str()), (4, "tag"), "{e}");
     assert!(
-        e.message.contains("'BR'") && e.message.contains("not read yet"),
+        e.message.contains("'BR'") && e.message.contains("--format gtsam"),
         "{e}"
     );
-    let (p, report) = read_text("case.graph", text, &SKIP).unwrap();
+    let (p, report) = io::read_path_with_report(&path, Format::Toro, &SKIP).unwrap();
     assert_eq!(
         (p.num_poses(), p.num_landmarks(), p.factors.len()),
         (2, 0, 1)
@@ -414,6 +416,13 @@ fn toro_br_lines_and_equiv() {
         (report.skipped_lines(), report.ignored_equiv, report.format),
         (2, 1, Format::Toro)
     );
+    // Auto-detection reads a .graph file with BR lines as GTSAM's.
+    let (p, report) = read_text("case.graph", text, &STRICT).unwrap();
+    assert_eq!(
+        (p.num_poses(), p.num_landmarks(), p.factors.len()),
+        (2, 1, 3)
+    );
+    assert_eq!((report.ignored_equiv, report.format), (1, Format::Gtsam));
     expect_error(
         "case.graph",
         "VERTEX2 0 0 0 0\nEQUIV 0\n",
@@ -763,10 +772,12 @@ fn toro_example_br_lines() {
     let Some(path) = common::dataset("toro/example.graph") else {
         return;
     };
-    let e = io::read_path(&path, Format::Auto, &STRICT).unwrap_err();
+    // Auto-detection reads it as GTSAM's (tests/real_data.rs checks that); as TORO the BR lines are refused.
+    assert_eq!(io::detect_format(&path).unwrap(), Format::Gtsam);
+    let e = io::read_path(&path, Format::Toro, &STRICT).unwrap_err();
     assert_eq!((e.line, e.field.as_str()), (190, "tag"));
     assert!(e.message.contains("GTSAM's bearing-range extension"), "{e}");
-    let (p, report) = io::read_path_with_report(&path, Format::Auto, &SKIP).unwrap();
+    let (p, report) = io::read_path_with_report(&path, Format::Toro, &SKIP).unwrap();
     assert_eq!(
         (p.num_poses(), p.num_landmarks(), p.factors.len()),
         (95, 0, 94)

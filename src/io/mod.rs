@@ -1,20 +1,31 @@
-//! Readers and writers, one file per format: [`g2o`] (with the lab's `GRAPHSLAM_*` extension tags) and
-//! [`toro`]. docs/FORMAT.md describes every tag field by field.
+//! Readers and writers, one file per format: [`g2o`] (with the lab's `GRAPHSLAM_*` extension tags), [`toro`],
+//! [`gtsam`] (GTSAM's text files: Victoria Park, `.graph` files with `BR` lines), and the real data sets
+//! [`plaza`] (CMU range-only), [`utias`] (UTIAS MRCLAM) and [`freiburg`] (the Freiburg robot-mapping course's
+//! `sensor_data.dat`). docs/FORMAT.md describes every tag and column field by field.
 //!
-//! Both formats are line-based text: a tag, then whitespace-separated fields. Blank lines and lines whose first
-//! non-blank character is `#` are comments. Every reader returns a [`ReadError`] naming the file, the line and
-//! the field at fault; nothing is skipped silently: a tag we do not model is an error unless
+//! The graph formats are line-based text: a tag, then whitespace-separated fields. Blank lines and lines whose
+//! first non-blank character is `#` are comments. Every reader returns a [`ReadError`] naming the file, the line
+//! and the field at fault; nothing is skipped silently: a tag we do not model is an error unless
 //! [`ReadOptions::skip_unknown`] is set, and then the skipped lines are counted in the [`ReadReport`] for the
 //! caller to show.
 //!
-//! Variables: poses and landmarks share one id space (an id is declared once, as one kind). Poses get indices
-//! in ascending id order, landmarks likewise, so the same file always gives the same [`Problem`];
+//! Variables (g2o, TORO): poses and landmarks share one id space (an id is declared once, as one kind). Poses
+//! get indices in ascending id order, landmarks likewise, so the same file always gives the same [`Problem`];
 //! `pose_ids`/`landmark_ids` keep the file's ids. When a file declares at least one vertex, every edge must name
 //! declared vertices. When it declares none, the edges imply the vertices (their kinds follow from the edge
-//! types) and the initial estimate comes from [`crate::solve::init::initialize_missing`].
+//! types) and the initial estimate comes from [`crate::solve::init::initialize_missing`]. GTSAM files and the
+//! data sets keep poses and landmarks in separate id spaces (landmark 5 and pose 5 are different variables).
+//!
+//! The data-set readers turn logs into a graph: a pose per odometry step or sighting time, relative-pose
+//! factors from the odometry, sightings as factors, ground truth attached by time. Their noise models are
+//! documented per reader and can be overridden with [`ReadOptions`].
 
+pub mod freiburg;
 pub mod g2o;
+pub mod gtsam;
+pub mod plaza;
 pub mod toro;
+pub mod utias;
 
 use std::collections::HashMap;
 use std::fmt;
@@ -76,20 +87,33 @@ impl std::error::Error for ReadError {}
 /// Which reader to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Format {
-    /// By extension (`.g2o`, `.graph`), else by the first tag in the file.
+    /// By extension and content (see [`detect_format`]).
     #[default]
     Auto,
     G2o,
     Toro,
+    /// GTSAM's text format (`ODOMETRY`, `LANDMARK`, `BR`, `VERTEX2`, `EDGE2`).
+    Gtsam,
+    /// CMU Plaza range-only data (`*_DR.txt`, `*_TD.txt`, `*_GT.csv`, `*_TL.csv`).
+    Plaza,
+    /// UTIAS MRCLAM, one robot (`Odometry.csv`, `Measurement.csv`, `Barcodes.csv`, …).
+    Utias,
+    /// The Freiburg robot-mapping course's `sensor_data.dat` (with `world.dat`).
+    Freiburg,
 }
 
 impl Format {
-    /// Parse a `--format` value: `auto`, `g2o` or `toro` (case-insensitive; `graph` means TORO).
+    /// Parse a `--format` value: `auto`, `g2o`, `toro`, `gtsam`, `plaza`, `utias` or `freiburg`
+    /// (case-insensitive; `graph` means TORO).
     pub fn parse(s: &str) -> Option<Self> {
         match s.trim().to_ascii_lowercase().as_str() {
             "auto" => Some(Format::Auto),
             "g2o" => Some(Format::G2o),
             "toro" | "graph" => Some(Format::Toro),
+            "gtsam" => Some(Format::Gtsam),
+            "plaza" => Some(Format::Plaza),
+            "utias" => Some(Format::Utias),
+            "freiburg" => Some(Format::Freiburg),
             _ => None,
         }
     }
@@ -98,9 +122,17 @@ impl Format {
             Format::Auto => "auto",
             Format::G2o => "g2o",
             Format::Toro => "toro",
+            Format::Gtsam => "gtsam",
+            Format::Plaza => "plaza",
+            Format::Utias => "utias",
+            Format::Freiburg => "freiburg",
         }
     }
-    /// The format an extension names: `.g2o` or `.graph` (case-insensitive).
+    /// Every name [`Format::parse`] accepts (its canonical ones).
+    pub const NAMES: &'static [&'static str] =
+        &["auto", "g2o", "toro", "gtsam", "plaza", "utias", "freiburg"];
+    /// The format an extension names: `.g2o` or `.graph` (case-insensitive). A `.graph` file may still turn
+    /// out to be GTSAM's (it has `BR` lines): [`detect_format`] looks inside.
     pub fn from_extension(path: &Path) -> Option<Format> {
         let ext = path.extension()?.to_str()?.to_ascii_lowercase();
         match ext.as_str() {
@@ -117,11 +149,74 @@ impl fmt::Display for Format {
     }
 }
 
-/// Reader options.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+/// Bias variables for range measurements (Plaza): a constant offset `b` in `z = ‖m − t‖ + b + η`, estimated
+/// with the map (initial value 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RangeBias {
+    /// No bias variable: ranges are taken as unbiased.
+    #[default]
+    None,
+    /// One bias shared by every beacon (one sensor offset).
+    Shared,
+    /// One bias per beacon.
+    PerBeacon,
+}
+
+impl RangeBias {
+    /// Parse `none`, `shared` or `per-beacon` (also `per_beacon`, `perbeacon`), case-insensitive.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "none" => Some(RangeBias::None),
+            "shared" => Some(RangeBias::Shared),
+            "per-beacon" | "per_beacon" | "perbeacon" => Some(RangeBias::PerBeacon),
+            _ => None,
+        }
+    }
+    pub fn name(&self) -> &'static str {
+        match self {
+            RangeBias::None => "none",
+            RangeBias::Shared => "shared",
+            RangeBias::PerBeacon => "per-beacon",
+        }
+    }
+}
+
+/// Reader options. The noise fields apply to the data-set readers (Plaza, UTIAS, Freiburg), which build their
+/// factors' information from a sensor model; `None` keeps each reader's default (docs/FORMAT.md lists them).
+/// Graph files (g2o, TORO, GTSAM) carry their own information and ignore them.
+#[derive(Debug, Clone, PartialEq)]
 pub struct ReadOptions {
     /// Skip lines whose tag graphslam does not model (counted in [`ReadReport::skipped`]) instead of failing.
     pub skip_unknown: bool,
+    /// Plaza: estimate a range bias (none, one shared, or one per beacon).
+    pub range_bias: RangeBias,
+    /// Odometry standard deviations `σx σy σθ` (m, m, rad) of one step (Plaza, Freiburg) or, for UTIAS, of one
+    /// second of driving (the covariance grows linearly with the interval).
+    pub odometry_sigmas: Option<[f64; 3]>,
+    /// Range standard deviation (m): Plaza ranges, UTIAS and Freiburg sightings.
+    pub range_sigma: Option<f64>,
+    /// Bearing standard deviation (rad): UTIAS and Freiburg sightings.
+    pub bearing_sigma: Option<f64>,
+    /// Plaza: a known range scale `s` (calibration): each range `z` is used as `z / s`. `None` means 1.
+    pub range_scale: Option<f64>,
+}
+
+impl ReadOptions {
+    /// The defaults, usable in `const` items (`ReadOptions { skip_unknown: true, ..ReadOptions::DEFAULT }`).
+    pub const DEFAULT: ReadOptions = ReadOptions {
+        skip_unknown: false,
+        range_bias: RangeBias::None,
+        odometry_sigmas: None,
+        range_sigma: None,
+        bearing_sigma: None,
+        range_scale: None,
+    };
+}
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
 }
 
 /// Lines of one tag that a reader skipped.
@@ -144,6 +239,8 @@ pub struct ReadReport {
     pub ignored_equiv: usize,
     /// The file had no vertex lines: vertices were implied by the edges and initialised from them.
     pub implied_vertices: bool,
+    /// What a data-set reader built or could not find (e.g. a missing ground-truth file), one line each.
+    pub notes: Vec<String>,
 }
 
 impl ReadReport {
@@ -173,6 +270,7 @@ impl ReadReport {
         if self.implied_vertices {
             w.push("the file has no vertex lines: vertices were implied by the edges and initialised by composing them".into());
         }
+        w.extend(self.notes.iter().cloned());
         w
     }
 }
@@ -183,31 +281,108 @@ pub fn read_path(path: &Path, format: Format, opts: &ReadOptions) -> Result<Prob
 }
 
 /// [`read_path`], also returning what was skipped or implied (the CLI prints [`ReadReport::warnings`]).
+/// `path` is a file, or for the data sets (Plaza, UTIAS, Freiburg) a file of the set or its folder.
 pub fn read_path_with_report(
     path: &Path,
     format: Format,
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
-    let text = read_text(path)?;
-    let format = match format {
-        Format::Auto => match Format::from_extension(path) {
-            Some(f) => f,
-            None => detect_from_text(&text, path)?,
-        },
-        f => f,
+    let (format, text) = match format {
+        Format::Auto => detect(path)?,
+        f => (f, None),
+    };
+    let text_or_read = |text: Option<String>| match text {
+        Some(t) => Ok(t),
+        None => read_text(path),
     };
     match format {
-        Format::Toro => toro::parse_str(&text, path, opts),
-        _ => g2o::parse_str(&text, path, opts),
+        Format::Toro => toro::parse_str(&text_or_read(text)?, path, opts),
+        Format::Gtsam => gtsam::parse_str(&text_or_read(text)?, path, opts),
+        Format::Plaza => plaza::read_with_report(path, opts),
+        Format::Utias => utias::read_with_report(path, opts),
+        Format::Freiburg => freiburg::read_with_report(path, opts),
+        Format::G2o | Format::Auto => g2o::parse_str(&text_or_read(text)?, path, opts),
     }
 }
 
-/// The format of a file by its extension, else by its first tag.
+/// The format of a path:
+///
+/// - a folder: Plaza if it holds one `*_DR.txt`, UTIAS if it holds `Odometry.csv` and `Measurement.csv`,
+///   Freiburg if it holds `sensor_data.dat`;
+/// - a file named `*_DR.txt` (Plaza), one of UTIAS's five CSV names, or `sensor_data.dat` (Freiburg);
+/// - `.g2o`: g2o; `.graph`: TORO, or GTSAM when the file has `BR` lines;
+/// - else by the first tag: a g2o tag, a TORO tag (GTSAM when `BR` lines follow), `ODOMETRY` with more than
+///   three fields, `LANDMARK` or `BR` (GTSAM), `ODOMETRY` with three fields or `SENSOR` (Freiburg).
 pub fn detect_format(path: &Path) -> Result<Format, ReadError> {
-    if let Some(f) = Format::from_extension(path) {
-        return Ok(f);
+    detect(path).map(|(f, _)| f)
+}
+
+/// [`detect_format`], also returning the file's text when it had to read it.
+fn detect(path: &Path) -> Result<(Format, Option<String>), ReadError> {
+    if path.is_dir() {
+        return detect_folder(path).map(|f| (f, None));
     }
-    detect_from_text(&read_text(path)?, path)
+    if let Some(f) = detect_by_name(path) {
+        return Ok((f, None));
+    }
+    if Format::from_extension(path) == Some(Format::G2o) {
+        return Ok((Format::G2o, None));
+    }
+    let text = read_text(path)?;
+    let f = if Format::from_extension(path) == Some(Format::Toro) {
+        if has_tag(&text, "BR") {
+            Format::Gtsam
+        } else {
+            Format::Toro
+        }
+    } else {
+        detect_from_text(&text, path)?
+    };
+    Ok((f, Some(text)))
+}
+
+/// A data-set file recognised by its name.
+fn detect_by_name(path: &Path) -> Option<Format> {
+    let name = path.file_name()?.to_str()?;
+    if plaza::is_dr_name(name) {
+        return Some(Format::Plaza);
+    }
+    if utias::FILES.contains(&name) {
+        return Some(Format::Utias);
+    }
+    if name == freiburg::SENSOR_FILE {
+        return Some(Format::Freiburg);
+    }
+    None
+}
+
+fn detect_folder(dir: &Path) -> Result<Format, ReadError> {
+    if !plaza::dr_files(dir)?.is_empty() {
+        return Ok(Format::Plaza);
+    }
+    if dir.join(utias::ODOMETRY_FILE).is_file() && dir.join(utias::MEASUREMENT_FILE).is_file() {
+        return Ok(Format::Utias);
+    }
+    if dir.join(freiburg::SENSOR_FILE).is_file() {
+        return Ok(Format::Freiburg);
+    }
+    Err(ReadError::new(
+        dir,
+        0,
+        "",
+        format!(
+            "this folder is not a data set graphslam knows: it expects a Plaza '*_DR.txt', UTIAS '{}' and '{}', \
+             or Freiburg '{}'",
+            utias::ODOMETRY_FILE,
+            utias::MEASUREMENT_FILE,
+            freiburg::SENSOR_FILE
+        ),
+    ))
+}
+
+/// Whether some line of `text` has tag `tag`.
+fn has_tag(text: &str, tag: &str) -> bool {
+    text.lines().any(|l| first_token(l) == Some(tag))
 }
 
 fn detect_from_text(text: &str, file: &Path) -> Result<Format, ReadError> {
@@ -219,15 +394,28 @@ fn detect_from_text(text: &str, file: &Path) -> Result<Format, ReadError> {
             return Ok(Format::G2o);
         }
         if toro::is_known_tag(tag) {
-            return Ok(Format::Toro);
+            return Ok(if has_tag(text, "BR") {
+                Format::Gtsam
+            } else {
+                Format::Toro
+            });
+        }
+        // GTSAM's ODOMETRY has 11 fields, the Freiburg course's 3.
+        let fields = line.split_whitespace().count() - 1;
+        match tag {
+            "ODOMETRY" if fields == 3 => return Ok(Format::Freiburg),
+            "SENSOR" => return Ok(Format::Freiburg),
+            "ODOMETRY" | "LANDMARK" | "BR" => return Ok(Format::Gtsam),
+            _ => {}
         }
         return Err(ReadError::new(
             file,
             n + 1,
             "tag",
             format!(
-                "cannot tell the format from the first tag '{tag}' (neither a g2o nor a TORO tag); \
-                 name it with --format g2o or --format toro"
+                "cannot tell the format from the first tag '{tag}' (not a g2o, TORO, GTSAM or Freiburg tag); \
+                 name it with --format ({})",
+                Format::NAMES[1..].join(", ")
             ),
         ));
     }
@@ -289,7 +477,18 @@ impl<'a> Record<'a> {
     ) -> Result<Self, ReadError> {
         let mut it = text.split_whitespace();
         let tag = it.next().unwrap_or("");
-        let fields: Vec<&str> = it.collect();
+        Self::with_fields(file, line, tag, it.collect(), names)
+    }
+
+    /// A record from fields already split (CSV rows, tagless number columns); `tag` names the kind of line in
+    /// messages. A missing or extra field is an error.
+    pub fn with_fields(
+        file: &'a Path,
+        line: usize,
+        tag: &'a str,
+        fields: Vec<&'a str>,
+        names: &'static [&'static str],
+    ) -> Result<Self, ReadError> {
         let rec = Record {
             file,
             line,
@@ -364,6 +563,19 @@ impl<'a> Record<'a> {
         let s = self.fields[k];
         s.parse::<i64>()
             .map_err(|_| self.err(self.name(k), format!("'{s}' is not an integer vertex id")))
+    }
+
+    /// Field `k` as an integer id that the file may write as a float (`5.0000000000000000e+000`).
+    pub fn int_id(&self, k: usize) -> Result<i64, ReadError> {
+        let s = self.fields[k];
+        if let Ok(i) = s.parse::<i64>() {
+            return Ok(i);
+        }
+        match s.parse::<f64>() {
+            Ok(v) if v.is_finite() && v.fract() == 0.0 && v.abs() < 9.0e15 => Ok(v as i64),
+            Ok(_) => Err(self.err(self.name(k), format!("'{s}' is not an integer id"))),
+            Err(_) => Err(self.err(self.name(k), format!("'{s}' is not an integer id"))),
+        }
     }
 
     /// An endpoint reference: the id in field `k`, remembered with its field name for later errors.
@@ -962,6 +1174,147 @@ impl<'a> Builder<'a> {
             }
         }
         Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Shared machinery of the GTSAM and data-set readers.
+
+/// [`Problem::name`] for a file: its stem.
+pub(crate) fn file_stem(file: &Path) -> String {
+    file.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// A covariance the noise model refused, worded for a covariance (NoiseError speaks of information).
+pub(crate) fn covariance_error(e: NoiseError, order: &str) -> String {
+    let what = match e {
+        NoiseError::NotFinite => {
+            "covariance has a non-finite entry or is too small to invert".to_string()
+        }
+        NoiseError::NotPositiveDefinite(k) => format!(
+            "covariance is not symmetric positive definite (leading minor {k} is not positive)"
+        ),
+        NoiseError::BadSigma(s) => format!("standard deviation {s} is not positive and finite"),
+    };
+    format!("{what}; entries are {order}")
+}
+
+/// [`crate::solve::init::initialize_missing`], its failure as a [`ReadError`] about `file`.
+pub(crate) fn initialize(
+    problem: &mut Problem,
+    known_poses: &[bool],
+    known_landmarks: &[bool],
+    file: &Path,
+) -> Result<(), ReadError> {
+    crate::solve::init::initialize_missing(problem, known_poses, known_landmarks)
+        .map_err(|e| ReadError::new(file, 0, "", format!("initial values: {e}")))
+}
+
+/// A file beside `path` (in the same folder).
+pub(crate) fn sibling(path: &Path, name: &str) -> PathBuf {
+    match path.parent() {
+        Some(d) => d.join(name),
+        None => PathBuf::from(name),
+    }
+}
+
+/// The data rows of a CSV file with a header line: each row's 1-based line number and its fields. The header
+/// must name `columns` (case-insensitive, spaces ignored), so a file of another kind is refused at line 1.
+pub(crate) fn csv_rows<'t>(
+    text: &'t str,
+    file: &Path,
+    columns: &[&str],
+) -> Result<Vec<(usize, Vec<&'t str>)>, ReadError> {
+    let mut rows = Vec::new();
+    let mut header_seen = false;
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if !header_seen {
+            let got: Vec<String> = fields.iter().map(|f| f.to_ascii_lowercase()).collect();
+            if got.len() != columns.len() || got.iter().zip(columns).any(|(g, c)| g != c) {
+                return Err(ReadError::new(
+                    file,
+                    n + 1,
+                    "header",
+                    format!(
+                        "expected the header '{}', found '{line}'",
+                        columns.join(",")
+                    ),
+                ));
+            }
+            header_seen = true;
+            continue;
+        }
+        rows.push((n + 1, fields));
+    }
+    if !header_seen {
+        return Err(ReadError::new(
+            file,
+            0,
+            "",
+            format!(
+                "file is empty (expected the header '{}')",
+                columns.join(",")
+            ),
+        ));
+    }
+    Ok(rows)
+}
+
+/// Times must not go backwards: `t` on `line` after `prev`.
+pub(crate) fn check_time_order(
+    rec: &Record,
+    field: &str,
+    t: f64,
+    prev: Option<f64>,
+) -> Result<(), ReadError> {
+    match prev {
+        Some(p) if t < p => Err(rec.err(
+            field,
+            format!("time {t} is earlier than the previous row's {p}: rows must be in time order"),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Ground-truth poses by time, for attaching truth to poses made at other times.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Track {
+    pub times: Vec<f64>,
+    pub poses: Vec<Pose2>,
+}
+
+impl Track {
+    /// The pose at `t`, interpolated linearly between the two samples around it (the heading along the
+    /// shorter arc); `None` outside the track or where those samples are more than `max_gap` seconds apart.
+    pub fn at(&self, t: f64, max_gap: f64) -> Option<Pose2> {
+        let n = self.times.len();
+        if n == 0 || t < self.times[0] || t > self.times[n - 1] {
+            return None;
+        }
+        let k = self.times.partition_point(|&s| s < t);
+        if k < n && self.times[k] == t {
+            return Some(self.poses[k]);
+        }
+        let (a, b) = (k - 1, k);
+        let (ta, tb) = (self.times[a], self.times[b]);
+        if tb - ta > max_gap {
+            return None;
+        }
+        let s = (t - ta) / (tb - ta);
+        let (pa, pb) = (&self.poses[a], &self.poses[b]);
+        let dth = crate::geometry::normalize_angle(pb.theta - pa.theta);
+        Some(Pose2::new(
+            pa.x + s * (pb.x - pa.x),
+            pa.y + s * (pb.y - pa.y),
+            pa.theta + s * dth,
+        ))
     }
 }
 

@@ -16,8 +16,9 @@
 //! the initial χ² 76.9527 that g2o reports (76.953), whereas merging the vertices gives 18.34 and adding a
 //! zero-motion identity-information edge per line gives 94.45.
 //!
-//! `BR pose landmark bearing range σ_b σ_r` lines (GTSAM's bearing-range extension of this format) are not
-//! read yet: they are an error unless [`ReadOptions::skip_unknown`] is set, and then are counted in the report.
+//! `BR pose landmark bearing range σ_b σ_r` lines (GTSAM's bearing-range extension of this format) are read by
+//! [`super::gtsam`] (auto-detection picks it for a `.graph` file with `BR` lines); read as TORO they are an
+//! error unless [`ReadOptions::skip_unknown`] is set, and then are counted in the report.
 
 use std::io::Write;
 use std::path::Path;
@@ -100,8 +101,8 @@ pub fn parse_str(
             }
             _ => {
                 let msg = if tag == "BR" {
-                    "tag 'BR' is GTSAM's bearing-range extension of the TORO format, which graphslam does not \
-                     read yet; use --skip-unknown to skip these lines"
+                    "tag 'BR' is GTSAM's bearing-range extension of the TORO format: read the file with \
+                     --format gtsam, or use --skip-unknown to skip these lines"
                         .to_string()
                 } else {
                     let hint = if super::g2o::is_known_tag(tag) {

@@ -1,0 +1,216 @@
+//! The Freiburg robot-mapping course's simulated data (Stachniss, Grisetti): `sensor_data.dat` with the true
+//! landmark positions in `world.dat` beside it.
+//!
+//! ```text
+//! sensor_data.dat   ODOMETRY r1 t r2          one step: rotate r1 (rad), translate t (m), rotate r2 (rad)
+//!                   SENSOR id range bearing   a landmark seen after that step (m, rad from the heading)
+//! world.dat         id x y                    true landmark positions (no tag)
+//! ```
+//!
+//! What we build:
+//!
+//! - pose 0 at the identity, held fixed ([`Problem::fixed`]), as the course's robot starts at the origin;
+//! - one pose per `ODOMETRY` line, `Xₖ = Xₖ₋₁ · (t cos r1, t sin r1, r1 + r2)`, as a [`Factor::Between`] with
+//!   information `diag(σx, σy, σθ)⁻²`, by default `σ = (0.05 m, 0.05 m, 0.02 rad)` per step
+//!   ([`ReadOptions::odometry_sigmas`]);
+//! - each `SENSOR` line a [`Factor::RangeBearing`] on the pose of the step it follows (pose 0 before the first
+//!   step), `σ_r = 0.1 m`, `σ_b = 0.035 rad` by default ([`ReadOptions::range_sigma`],
+//!   [`ReadOptions::bearing_sigma`]);
+//! - landmarks (the file's ids) from their first sighting; truth from `world.dat` (no pose truth).
+//!
+//! `world.dat` is optional; when present, a sighting of an id it does not list is an error. Ranges may be
+//! slightly negative (the simulator adds unclipped Gaussian noise) and are kept as they are.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::path::{Path, PathBuf};
+
+use super::{Format, ReadError, ReadOptions, ReadReport, Record, first_token, read_text, sibling};
+use crate::factors::{BetweenFactor, Factor, Information, RangeBearingFactor};
+use crate::geometry::{Point2, Pose2};
+use crate::graph::{GroundTruth, Problem, Values};
+
+pub const SENSOR_FILE: &str = "sensor_data.dat";
+pub const WORLD_FILE: &str = "world.dat";
+
+/// Default odometry standard deviations per step.
+pub const ODOMETRY_SIGMAS: [f64; 3] = [0.05, 0.05, 0.02];
+/// Default sighting standard deviations.
+pub const RANGE_SIGMA: f64 = 0.1;
+pub const BEARING_SIGMA: f64 = 0.035;
+
+const ODOMETRY: &[&str] = &["r1", "t", "r2"];
+const SENSOR: &[&str] = &["id", "range", "bearing"];
+const WORLD: &[&str] = &["id", "x", "y"];
+
+/// Read the course data from `sensor_data.dat` (or any file of that format) or its folder.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<Problem, ReadError> {
+    read_with_report(path, opts).map(|(p, _)| p)
+}
+
+/// Read the course data, also reporting a missing `world.dat`.
+pub fn read_with_report(
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Problem, ReadReport), ReadError> {
+    let sensor: PathBuf = if path.is_dir() {
+        path.join(SENSOR_FILE)
+    } else {
+        path.to_path_buf()
+    };
+    let world_path = sibling(&sensor, WORLD_FILE);
+    let mut report = ReadReport {
+        format: Format::Freiburg,
+        ..Default::default()
+    };
+    let world = if world_path.is_file() {
+        Some(read_world(&world_path)?)
+    } else {
+        report.notes.push(format!(
+            "no {WORLD_FILE} beside {}: landmarks have no truth",
+            sensor.display()
+        ));
+        None
+    };
+    let text = read_text(&sensor)?;
+
+    let sig = opts.odometry_sigmas.unwrap_or(ODOMETRY_SIGMAS);
+    let sig_err = |e: crate::factors::noise::NoiseError, what: &str| {
+        ReadError::new(&sensor, 0, "", format!("{what} standard deviations: {e}"))
+    };
+    let odo_info = Information::from_sigmas(&sig).map_err(|e| sig_err(e, "odometry"))?;
+    let rb_info = Information::from_sigmas(&[
+        opts.range_sigma.unwrap_or(RANGE_SIGMA),
+        opts.bearing_sigma.unwrap_or(BEARING_SIGMA),
+    ])
+    .map_err(|e| sig_err(e, "range and bearing"))?;
+
+    let mut poses = vec![Pose2::identity()];
+    let mut factors = Vec::new();
+    // (line, pose, id, range, bearing)
+    let mut sightings: Vec<(usize, usize, i64, f64, f64)> = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let ln = n + 1;
+        let Some(tag) = first_token(line) else {
+            continue;
+        };
+        match tag {
+            "ODOMETRY" => {
+                let r = Record::fixed(&sensor, ln, line, ODOMETRY)?;
+                let [r1, t, r2] = r.nums(0)?;
+                let z = Pose2::new(t * r1.cos(), t * r1.sin(), r1 + r2);
+                let k = poses.len() - 1;
+                poses.push(poses[k].compose(&z));
+                factors.push(Factor::Between(BetweenFactor {
+                    i: k,
+                    j: k + 1,
+                    measurement: z,
+                    information: odo_info,
+                }));
+            }
+            "SENSOR" => {
+                let r = Record::fixed(&sensor, ln, line, SENSOR)?;
+                let id = r.id(0)?;
+                // The simulator adds Gaussian noise to the true range without clipping: where the robot
+                // passes over a landmark the range can be slightly negative (line 1541: −0.035 m). The
+                // residual ‖m − t‖ − z treats it as the noisy measurement it is.
+                let [range, bearing] = r.nums(1)?;
+                if let Some(w) = &world
+                    && !w.contains_key(&id)
+                {
+                    return Err(r.err("id", format!("landmark {id} is not listed in {WORLD_FILE}")));
+                }
+                sightings.push((ln, poses.len() - 1, id, range, bearing));
+            }
+            _ => {
+                return Err(ReadError::new(
+                    &sensor,
+                    ln,
+                    "tag",
+                    format!(
+                        "unknown tag '{tag}': the course's sensor data has only ODOMETRY r1 t r2 and SENSOR id range bearing lines"
+                    ),
+                ));
+            }
+        }
+    }
+    if factors.is_empty() && sightings.is_empty() {
+        return Err(ReadError::new(
+            &sensor,
+            0,
+            "",
+            "file is empty: no ODOMETRY and no SENSOR lines",
+        ));
+    }
+    let ids: Vec<i64> = sightings
+        .iter()
+        .map(|s| s.2)
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let index: HashMap<i64, usize> = ids.iter().enumerate().map(|(k, &id)| (id, k)).collect();
+    for &(_, pose, id, range, bearing) in &sightings {
+        factors.push(Factor::RangeBearing(RangeBearingFactor {
+            pose,
+            landmark: index[&id],
+            range,
+            bearing,
+            information: rb_info,
+        }));
+    }
+    let n = poses.len();
+    let truth = world.as_ref().map(|w| GroundTruth {
+        poses: vec![None; n],
+        landmarks: ids.iter().map(|id| w.get(id).copied()).collect(),
+    });
+    let mut fixed = vec![false; n];
+    fixed[0] = true;
+    let mut problem = Problem {
+        name: super::file_stem(&sensor),
+        initial: Values {
+            poses,
+            landmarks: vec![Point2::default(); ids.len()],
+            biases: Vec::new(),
+        },
+        pose_ids: (0..n as i64).collect(),
+        landmark_ids: ids,
+        bias_names: Vec::new(),
+        fixed,
+        factors,
+        truth,
+        lab_noise: None,
+    };
+    let known_lm = vec![false; problem.num_landmarks()];
+    super::initialize(&mut problem, &vec![true; n], &known_lm, &sensor)?;
+    Ok((problem, report))
+}
+
+fn read_world(path: &Path) -> Result<BTreeMap<i64, Point2>, ReadError> {
+    let text = read_text(path)?;
+    let mut out = BTreeMap::new();
+    let mut lines: HashMap<i64, usize> = HashMap::new();
+    for (n, line) in text.lines().enumerate() {
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        if fields.is_empty() || fields[0].starts_with('#') {
+            continue;
+        }
+        let r = Record::with_fields(path, n + 1, "a landmark row", fields, WORLD)?;
+        let id = r.id(0)?;
+        let [x, y] = r.nums(1)?;
+        if let Some(first) = lines.insert(id, n + 1) {
+            return Err(r.err(
+                "id",
+                format!("landmark {id} is listed twice (first on line {first})"),
+            ));
+        }
+        out.insert(id, Point2::new(x, y));
+    }
+    if out.is_empty() {
+        return Err(ReadError::new(
+            path,
+            0,
+            "",
+            "file is empty: no landmark rows (id x y)",
+        ));
+    }
+    Ok(out)
+}
