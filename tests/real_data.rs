@@ -1,0 +1,454 @@
+//! The real-data readers against the reference figures of the data sets (shared/datasets/README.md): GTSAM's
+//! example.graph and Victoria Park, CMU Plaza (range-only), UTIAS MRCLAM1 and the Freiburg course data.
+//!
+//! Solves that take more than a second in release mode (tens of seconds unoptimised) are ignored in debug
+//! builds; `cargo test --release` runs them all.
+
+mod common;
+
+use std::path::PathBuf;
+
+use graphslam::factors::Factor;
+use graphslam::graph::GroundTruth;
+use graphslam::io::{self, Format, RangeBias, ReadOptions, ReadReport};
+use graphslam::solve::{self, Options, RobustConfig, Solution, StopReason};
+use graphslam::{Point2, Pose2, Problem, Values};
+
+/// A data set's folder (or file), or `None` to skip (see `common::dataset`).
+fn data(rel: &str) -> Option<PathBuf> {
+    let path = common::data_root().join(rel);
+    if path.exists() {
+        return Some(path);
+    }
+    // Defer to the shared helper for the message and the CI rule.
+    common::dataset(rel)
+}
+
+fn read(path: &std::path::Path, opts: &ReadOptions) -> (Problem, ReadReport) {
+    io::read_path_with_report(path, Format::Auto, opts).unwrap()
+}
+
+fn solve_with(p: &Problem, robust: &[&str]) -> Solution {
+    let mut o = Options::default();
+    for r in robust {
+        o.robust.rules.push(RobustConfig::parse_rule(r).unwrap());
+    }
+    solve::solve(p, &o).unwrap()
+}
+
+fn rel_diff(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Errors against ground truth (positions only).
+
+/// The rotation and translation `(θ, t)` that best map `a` onto `b` in least squares (Umeyama without scale).
+fn rigid_fit(a: &[Point2], b: &[Point2]) -> (f64, Point2) {
+    let n = a.len() as f64;
+    let mean = |v: &[Point2]| {
+        Point2::new(
+            v.iter().map(|p| p.x).sum::<f64>() / n,
+            v.iter().map(|p| p.y).sum::<f64>() / n,
+        )
+    };
+    let (ma, mb) = (mean(a), mean(b));
+    let (mut c, mut s) = (0.0, 0.0);
+    for (p, q) in a.iter().zip(b) {
+        let (pa, qb) = (p.sub(&ma), q.sub(&mb));
+        c += pa.x * qb.x + pa.y * qb.y;
+        s += pa.x * qb.y - pa.y * qb.x;
+    }
+    let th = s.atan2(c);
+    let r = Pose2::new(0.0, 0.0, th).transform_point(&ma);
+    (th, Point2::new(mb.x - r.x, mb.y - r.y))
+}
+
+/// RMS distance between matched points, raw and after the best rigid alignment.
+fn rmse(a: &[Point2], b: &[Point2]) -> (f64, f64) {
+    let rms = |a: &[Point2]| {
+        (a.iter()
+            .zip(b)
+            .map(|(p, q)| p.sub(q).norm().powi(2))
+            .sum::<f64>()
+            / a.len() as f64)
+            .sqrt()
+    };
+    let (th, t) = rigid_fit(a, b);
+    let x = Pose2::new(t.x, t.y, th);
+    let aligned: Vec<Point2> = a.iter().map(|p| x.transform_point(p)).collect();
+    (rms(a), rms(&aligned))
+}
+
+/// Estimated and true positions of every pose with truth.
+fn pose_pairs(v: &Values, t: &GroundTruth) -> (Vec<Point2>, Vec<Point2>) {
+    v.poses
+        .iter()
+        .zip(&t.poses)
+        .filter_map(|(e, t)| t.map(|t| (e.translation(), t.translation())))
+        .unzip()
+}
+
+fn landmark_pairs(v: &Values, t: &GroundTruth) -> (Vec<Point2>, Vec<Point2>) {
+    v.landmarks
+        .iter()
+        .zip(&t.landmarks)
+        .filter_map(|(e, t)| t.map(|t| (*e, t)))
+        .unzip()
+}
+
+/// (raw RMSE, ATE after alignment, error of the last pose with truth).
+fn pose_errors(v: &Values, t: &GroundTruth) -> (f64, f64, f64) {
+    let (e, g) = pose_pairs(v, t);
+    let (raw, ate) = rmse(&e, &g);
+    let last = e[e.len() - 1].sub(&g[g.len() - 1]).norm();
+    (raw, ate, last)
+}
+
+/// (mean landmark error, mean after alignment).
+fn landmark_errors(v: &Values, t: &GroundTruth) -> (f64, f64) {
+    let (e, g) = landmark_pairs(v, t);
+    let (th, tr) = rigid_fit(&e, &g);
+    let x = Pose2::new(tr.x, tr.y, th);
+    let n = e.len() as f64;
+    let raw = e.iter().zip(&g).map(|(p, q)| p.sub(q).norm()).sum::<f64>() / n;
+    let al = e
+        .iter()
+        .zip(&g)
+        .map(|(p, q)| x.transform_point(p).sub(q).norm())
+        .sum::<f64>()
+        / n;
+    (raw, al)
+}
+
+#[test]
+fn rigid_fit_recovers_a_motion() {
+    let a = [
+        Point2::new(0.0, 0.0),
+        Point2::new(3.0, 1.0),
+        Point2::new(-1.0, 2.0),
+    ];
+    let x = Pose2::new(4.0, -2.0, 0.7);
+    let b: Vec<Point2> = a.iter().map(|p| x.transform_point(p)).collect();
+    let (th, t) = rigid_fit(&a, &b);
+    assert!((th - 0.7).abs() < 1e-12 && (t.x - 4.0).abs() < 1e-12 && (t.y + 2.0).abs() < 1e-12);
+    let (raw, aligned) = rmse(&a, &b);
+    assert!(raw > 1.0 && aligned < 1e-12);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// GTSAM text
+
+#[test]
+fn gtsam_example_graph_reaches_gtsam_chi2() {
+    let Some(path) = data("toro/example.graph") else {
+        return;
+    };
+    let (p, report) = read(&path, &ReadOptions::default());
+    assert_eq!(report.format, Format::Gtsam);
+    assert_eq!((p.num_poses(), p.num_landmarks()), (95, 24));
+    let counts: Vec<(&str, usize)> = p
+        .factor_counts()
+        .iter()
+        .map(|(k, n)| (k.name(), *n))
+        .collect();
+    assert_eq!(counts, [("between", 94), ("range-bearing", 422)]);
+    // GTSAM: 4478.1 → 559.05 with LM; load2D adds no prior, and the first VERTEX2 is not at the identity, so
+    // the initial χ² shows no prior on the first pose was used (we hold it fixed instead).
+    let chi0 = p.chi2(&p.initial);
+    assert!(rel_diff(chi0, 4478.1) < 1e-4, "initial χ² {chi0}");
+    assert!(p.factors.iter().all(|f| !matches!(f, Factor::PosePrior(_))));
+    let s = solve_with(&p, &[]);
+    assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+    assert!(
+        rel_diff(s.summary.chi2_final, 559.05) <= 1e-3,
+        "final χ² {}",
+        s.summary.chi2_final
+    );
+}
+
+#[test]
+fn victoria_park_reads_as_gtsam_odometry_and_landmarks() {
+    let Some(path) = data("victoria_park/victoria_park.txt") else {
+        return;
+    };
+    let (p, report) = read(&path, &ReadOptions::default());
+    assert_eq!(report.format, Format::Gtsam);
+    assert!(report.implied_vertices);
+    assert_eq!((p.num_poses(), p.num_landmarks()), (6969, 151));
+    let counts: Vec<(&str, usize)> = p
+        .factor_counts()
+        .iter()
+        .map(|(k, n)| (k.name(), *n))
+        .collect();
+    assert_eq!(counts, [("between", 6968), ("point", 3640)]);
+    // The odometry chain from pose 0 at the identity gives g2o's initial χ² (1.33e8).
+    assert_eq!(p.initial.poses[0], Pose2::identity());
+    let chi0 = p.chi2(&p.initial);
+    assert!(rel_diff(chi0, 1.33018e8) < 1e-4, "initial χ² {chi0}");
+}
+
+/// LM from odometry stops in a local minimum (as g2o's does, at 5.03e5); a Cauchy kernel on every factor
+/// first, then plain LM from its estimate, reaches χ² 6184.12, 80 times lower.
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy solve: run with cargo test --release"
+)]
+fn victoria_park_converges() {
+    let Some(path) = data("victoria_park/victoria_park.txt") else {
+        return;
+    };
+    let (p, _) = read(&path, &ReadOptions::default());
+    let plain = solve::solve(
+        &p,
+        &Options {
+            max_iterations: 400,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(plain.summary.stop_reason, StopReason::RelativeDecrease);
+    assert!(
+        rel_diff(plain.summary.chi2_final, 503458.4) < 1e-4,
+        "plain LM χ² {}",
+        plain.summary.chi2_final
+    );
+
+    let robust = solve_with(&p, &["all:cauchy:1"]);
+    assert!(robust.summary.converged, "{:?}", robust.summary.stop_reason);
+    let mut q = p.clone();
+    q.initial = robust.values;
+    let refined = solve_with(&q, &[]);
+    assert!(
+        refined.summary.converged,
+        "{:?}",
+        refined.summary.stop_reason
+    );
+    let chi = refined.summary.chi2_final;
+    assert!(rel_diff(chi, 6184.12) < 1e-4, "refined χ² {chi}");
+    assert!(chi < plain.summary.chi2_final / 50.0);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Plaza
+
+#[test]
+fn plaza_structure_truth_and_dead_reckoning() {
+    let Some(dir) = data("plaza") else {
+        return;
+    };
+    let opts = ReadOptions {
+        range_bias: RangeBias::PerBeacon,
+        ..ReadOptions::default()
+    };
+    let (p, report) = read(&dir, &opts);
+    assert_eq!(report.format, Format::Plaza);
+    assert!(report.notes.is_empty(), "{:?}", report.notes);
+    assert_eq!(p.name, "Plaza1");
+    // A pose per odometry row plus the start; beacons 0, 1, 5, 6.
+    assert_eq!((p.num_poses(), p.num_landmarks()), (9658, 4));
+    assert_eq!(p.landmark_ids, [0, 1, 5, 6]);
+    assert_eq!(p.initial.biases, [0.0; 4]);
+    assert_eq!(p.bias_names[2], "range bias of beacon 5");
+    let counts: Vec<(&str, usize)> = p
+        .factor_counts()
+        .iter()
+        .map(|(k, n)| (k.name(), *n))
+        .collect();
+    assert_eq!(
+        counts,
+        [("between", 9657), ("pose-prior", 1), ("range", 3529)]
+    );
+    let t = p.truth.as_ref().unwrap();
+    assert!(t.poses.iter().all(Option::is_some) && t.landmarks.iter().all(Option::is_some));
+    // The prior is at the true start, GT's first row.
+    assert_eq!(p.initial.poses[0], Pose2::new(0.0, 0.0, 4.222432));
+    // Each range on the pose nearest in time reproduces the README's bias: median(measured − true) ≈ 2.85 m.
+    let mut d: Vec<f64> = p
+        .factors
+        .iter()
+        .filter_map(|f| match f {
+            Factor::Range(r) => {
+                let x = t.poses[r.pose]?;
+                let m = t.landmarks[r.landmark]?;
+                assert_eq!(r.bias, Some(r.landmark));
+                Some(r.range - x.translation().sub(&m).norm())
+            }
+            _ => None,
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    let median = d[d.len() / 2];
+    assert!((median - 2.85).abs() < 0.01, "median offset {median}");
+    // Dead reckoning from the true start: ATE 1.51 m (README: 1.517 m).
+    let (_, ate, _) = pose_errors(&p.initial, t);
+    assert!((ate - 1.517).abs() < 0.015, "dead-reckoning ATE {ate}");
+    // Every file can name the set.
+    for f in [
+        "Plaza1_DR.txt",
+        "Plaza1_TD.txt",
+        "Plaza1_GT.csv",
+        "Plaza1_TL.csv",
+    ] {
+        let (q, r) = io::read_path_with_report(&dir.join(f), Format::Plaza, &opts).unwrap();
+        assert_eq!((q.num_poses(), r.format), (9658, Format::Plaza), "{f}");
+    }
+    assert_eq!(
+        io::detect_format(&dir.join("Plaza1_DR.txt")).unwrap(),
+        Format::Plaza
+    );
+}
+
+/// With a shared range bias and a Cauchy kernel on the ranges the path beats dead reckoning (1.517 m) and
+/// GTSAM's batch LM (1.96 m). The bias is not +2.85 m: the ranges carry a 7 % scale error, which a constant
+/// offset cannot model; with the scale known the ATE drops to 0.2 m.
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy solve: run with cargo test --release"
+)]
+fn plaza_beats_dead_reckoning_and_gtsam() {
+    let Some(dir) = data("plaza") else {
+        return;
+    };
+    let opts = ReadOptions {
+        range_bias: RangeBias::Shared,
+        ..ReadOptions::default()
+    };
+    let (p, _) = read(&dir, &opts);
+    let t = p.truth.clone().unwrap();
+    let (_, ate_dr, _) = pose_errors(&p.initial, &t);
+    let s = solve_with(&p, &["range:cauchy:1"]);
+    assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+    let (_, ate, _) = pose_errors(&s.values, &t);
+    assert!(
+        ate < 1.2 && ate < ate_dr && ate < 1.96,
+        "ATE {ate} (dead reckoning {ate_dr})"
+    );
+    let bias = s.values.biases[0];
+    assert!((-1.0..-0.4).contains(&bias), "shared bias {bias}");
+
+    let scaled = ReadOptions {
+        range_scale: Some(1.0694),
+        ..opts
+    };
+    let (p, _) = read(&dir, &scaled);
+    let s = solve_with(&p, &["range:cauchy:1"]);
+    let (_, ate, _) = pose_errors(&s.values, &t);
+    let (_, lm_aligned) = landmark_errors(&s.values, &t);
+    assert!(ate < 0.25, "ATE with the range scale {ate}");
+    assert!(
+        lm_aligned < 0.15,
+        "beacon error after alignment {lm_aligned}"
+    );
+    assert!(
+        s.values.biases[0].abs() < 0.2,
+        "bias {}",
+        s.values.biases[0]
+    );
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// UTIAS MRCLAM1
+
+#[test]
+fn utias_structure_and_dead_reckoning() {
+    let Some(dir) = data("utias_mrclam1") else {
+        return;
+    };
+    let (p, report) = read(&dir, &ReadOptions::default());
+    assert_eq!(report.format, Format::Utias);
+    assert_eq!(
+        report.notes,
+        ["1277 sighting(s) of robots (subjects 1-5) were left out; only landmarks 6-20 are mapped"]
+    );
+    assert_eq!((p.num_poses(), p.num_landmarks()), (4738, 15));
+    assert_eq!(p.landmark_ids, (6..=20).collect::<Vec<i64>>());
+    let counts: Vec<(&str, usize)> = p
+        .factor_counts()
+        .iter()
+        .map(|(k, n)| (k.name(), *n))
+        .collect();
+    assert_eq!(
+        counts,
+        [
+            ("between", 4737),
+            ("pose-prior", 1),
+            ("range-bearing", 6443)
+        ]
+    );
+    let t = p.truth.as_ref().unwrap();
+    assert!(t.poses.iter().all(Option::is_some) && t.landmarks.iter().all(Option::is_some));
+    // Dead reckoning from the true start drifts 6.35 m over the run (README), which validates the integration.
+    let (raw, _, last) = pose_errors(&p.initial, t);
+    assert!((last - 6.35).abs() < 0.02, "final drift {last}");
+    // README: raw RMSE 4.73 m sampled over the whole run; at the sighting times it is 4.62 m.
+    assert!((raw - 4.62).abs() < 0.02, "dead-reckoning RMSE {raw}");
+    assert_eq!(
+        io::detect_format(&dir.join("Measurement.csv")).unwrap(),
+        Format::Utias
+    );
+}
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy solve: run with cargo test --release"
+)]
+fn utias_slam_beats_dead_reckoning() {
+    let Some(dir) = data("utias_mrclam1") else {
+        return;
+    };
+    let (p, _) = read(&dir, &ReadOptions::default());
+    let t = p.truth.clone().unwrap();
+    let (_, ate_dr, _) = pose_errors(&p.initial, &t);
+    let (_, lm_dr) = landmark_errors(&p.initial, &t);
+    let s = solve_with(&p, &["all:huber:1"]);
+    assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+    let (raw, ate, _) = pose_errors(&s.values, &t);
+    let (lm, lm_aligned) = landmark_errors(&s.values, &t);
+    assert!(
+        ate < 0.08 && ate < ate_dr / 20.0,
+        "ATE {ate} (dead reckoning {ate_dr})"
+    );
+    assert!(raw < 0.3, "raw RMSE {raw}");
+    assert!(
+        lm < 0.5 && lm_aligned < 0.06 && lm_aligned < lm_dr,
+        "landmarks {lm} / {lm_aligned} (dead reckoning {lm_dr})"
+    );
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Freiburg course
+
+#[test]
+fn freiburg_course_maps_the_world() {
+    let Some(dir) = data("freiburg_course") else {
+        return;
+    };
+    let (p, report) = read(&dir, &ReadOptions::default());
+    assert_eq!(report.format, Format::Freiburg);
+    assert_eq!((p.num_poses(), p.num_landmarks()), (332, 9));
+    assert_eq!(p.fixed.iter().filter(|f| **f).count(), 1);
+    assert!(p.fixed[0] && p.initial.poses[0] == Pose2::identity());
+    let counts: Vec<(&str, usize)> = p
+        .factor_counts()
+        .iter()
+        .map(|(k, n)| (k.name(), *n))
+        .collect();
+    assert_eq!(counts, [("between", 331), ("range-bearing", 1212)]);
+    let t = p.truth.clone().unwrap();
+    let (lm0, _) = landmark_errors(&p.initial, &t);
+    let s = solve_with(&p, &[]);
+    assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+    let (lm, lm_aligned) = landmark_errors(&s.values, &t);
+    // The map's shape is right to 2 cm; the whole map sits 0.2 m / 1.8° off the world frame, fixed by pose 0.
+    assert!(
+        lm < 0.25 && lm_aligned < 0.03,
+        "landmark error {lm}, aligned {lm_aligned} (initial {lm0})"
+    );
+    // The file alone names the set too.
+    let (q, _) = read(&dir.join("sensor_data.dat"), &ReadOptions::default());
+    assert_eq!(q.num_poses(), 332);
+}
