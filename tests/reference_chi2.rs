@@ -7,13 +7,31 @@ use graphslam::io::{self, Format, ReadOptions};
 use graphslam::solve::{self, Algorithm, Options};
 
 fn check(rel: &str, chi2_initial: f64, chi2_final: f64) {
-    let Some(path) = common::dataset(rel) else { return };
+    let Some(path) = common::dataset(rel) else {
+        return;
+    };
     let problem = io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap();
-    let s = solve::solve(&problem, &Options { algorithm: Algorithm::LevenbergMarquardt, ..Options::default() }).unwrap();
+    let s = solve::solve(
+        &problem,
+        &Options {
+            algorithm: Algorithm::LevenbergMarquardt,
+            ..Options::default()
+        },
+    )
+    .unwrap();
     let rel0 = (s.summary.chi2_initial - chi2_initial).abs() / chi2_initial;
     let rel1 = (s.summary.chi2_final - chi2_final).abs() / chi2_final;
-    assert!(rel0 <= 1e-4, "{rel}: initial chi2 {} vs reference {chi2_initial}", s.summary.chi2_initial);
-    assert!(rel1 <= 1e-4, "{rel}: final chi2 {} vs reference {chi2_final} ({:?})", s.summary.chi2_final, s.summary.stop_reason);
+    assert!(
+        rel0 <= 1e-4,
+        "{rel}: initial chi2 {} vs reference {chi2_initial}",
+        s.summary.chi2_initial
+    );
+    assert!(
+        rel1 <= 1e-4,
+        "{rel}: final chi2 {} vs reference {chi2_final} ({:?})",
+        s.summary.chi2_final,
+        s.summary.stop_reason
+    );
     assert!(s.summary.converged, "{rel}: {:?}", s.summary.stop_reason);
 }
 
@@ -50,9 +68,85 @@ fn toro_w100() {
 /// GraphSLAM (reduce/solve/recover) reaches the same minimum as LM on a file with landmarks.
 #[test]
 fn graphslam_on_simulation_pose_landmark() {
-    let Some(path) = common::dataset("g2o/simulation-pose-landmark.g2o") else { return };
+    let Some(path) = common::dataset("g2o/simulation-pose-landmark.g2o") else {
+        return;
+    };
     let problem = io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap();
-    let o = Options { algorithm: Algorithm::Graphslam, max_iterations: 50, ..Options::default() };
+    let o = Options {
+        algorithm: Algorithm::Graphslam,
+        max_iterations: 50,
+        ..Options::default()
+    };
     let s = solve::solve(&problem, &o).unwrap();
-    assert!((s.summary.chi2_final - 474.0995).abs() / 474.0995 <= 1e-4, "{}", s.summary.chi2_final);
+    assert!(
+        (s.summary.chi2_final - 474.0995).abs() / 474.0995 <= 1e-4,
+        "{}",
+        s.summary.chi2_final
+    );
+}
+
+/// With every vertex line deleted, the graph is initialised along a spanning tree (landmarks from their first
+/// observation) and still reaches the reference minimum.
+fn check_stripped(rel: &str, chi2_final: f64) {
+    let Some(path) = common::dataset(rel) else {
+        return;
+    };
+    let text = std::fs::read_to_string(&path).unwrap();
+    let stripped: String = text
+        .lines()
+        .filter(|l| !l.starts_with("VERTEX"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let out = std::env::temp_dir().join(format!(
+        "graphslam-stripped-{}-{}",
+        std::process::id(),
+        path.file_name().unwrap().to_string_lossy()
+    ));
+    std::fs::write(&out, stripped).unwrap();
+    let problem = io::read_path(&out, Format::Auto, &ReadOptions::default()).unwrap();
+    let s = solve::solve(&problem, &Options::default()).unwrap();
+    let rel1 = (s.summary.chi2_final - chi2_final).abs() / chi2_final;
+    assert!(
+        rel1 <= 1e-4,
+        "{rel} without vertices: chi2 {} vs {chi2_final}",
+        s.summary.chi2_final
+    );
+    let _ = std::fs::remove_file(out);
+}
+
+#[test]
+fn m3500_without_vertex_lines() {
+    check_stripped("g2o/M3500.g2o", 137.913);
+}
+
+#[test]
+fn simulation_pose_landmark_without_vertex_lines() {
+    check_stripped("g2o/simulation-pose-landmark.g2o", 474.0995);
+}
+
+/// Dogleg and Gauss-Newton reach g2o's minimum too.
+#[test]
+fn every_optimizer_reaches_the_reference_on_intel_and_dlr() {
+    for (rel, chi2) in [("g2o/intel.g2o", 359.996), ("g2o/dlr.g2o", 56860.35)] {
+        let Some(path) = common::dataset(rel) else {
+            return;
+        };
+        let problem = io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap();
+        for algorithm in [Algorithm::GaussNewton, Algorithm::Dogleg] {
+            let s = solve::solve(
+                &problem,
+                &Options {
+                    algorithm,
+                    ..Options::default()
+                },
+            )
+            .unwrap();
+            let r = (s.summary.chi2_final - chi2).abs() / chi2;
+            assert!(
+                r <= 1e-4,
+                "{rel} {algorithm:?}: {} vs {chi2}",
+                s.summary.chi2_final
+            );
+        }
+    }
 }

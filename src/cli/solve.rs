@@ -5,7 +5,7 @@ use clap::{Args, ValueEnum};
 use graphslam::graph::LabNoise;
 use graphslam::io::{self, Format, ReadOptions};
 use graphslam::report::SolveReport;
-use graphslam::solve::{self, Algorithm, Options, RobustConfig};
+use graphslam::solve::{self, Algorithm, LmDamping, Options, RobustConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -16,6 +16,8 @@ pub enum AlgorithmArg {
     GaussNewton,
     #[value(alias = "lm")]
     LevenbergMarquardt,
+    /// Powell's dogleg trust region.
+    Dogleg,
     /// Thrun's GraphSLAM: reduce the landmarks, solve the poses, recover the landmarks.
     Graphslam,
 }
@@ -25,6 +27,7 @@ impl From<AlgorithmArg> for Algorithm {
         match a {
             AlgorithmArg::GaussNewton => Algorithm::GaussNewton,
             AlgorithmArg::LevenbergMarquardt => Algorithm::LevenbergMarquardt,
+            AlgorithmArg::Dogleg => Algorithm::Dogleg,
             AlgorithmArg::Graphslam => Algorithm::Graphslam,
         }
     }
@@ -53,14 +56,18 @@ pub struct SolveArgs {
     pub max_iterations: Option<usize>,
     /// The lab's convergence test: stop when no coordinate changes by more than this (m, rad)
     /// [default for graphslam: 1e-4; otherwise the relative-decrease and step tests apply].
-    #[arg(long, help_heading = "Solver")]
+    #[arg(long, value_parser = parse_positive, help_heading = "Solver")]
     pub tolerance: Option<f64>,
     /// Stop when χ² decreases by less than this fraction in an iteration.
-    #[arg(long, default_value_t = 1e-6, help_heading = "Solver")]
+    #[arg(long, default_value_t = 1e-6, value_parser = parse_positive, help_heading = "Solver")]
     pub relative_decrease: f64,
+    /// Levenberg-Marquardt damping: marquardt (λ·diag Ω, scale-free) or identity (λI, as g2o).
+    #[arg(long, value_enum, default_value = "marquardt", help_heading = "Solver")]
+    pub lm_damping: DampingArg,
     /// Robust kernel per factor kind, KIND:KERNEL[:PARAM], repeatable: e.g. all:huber:1.345,
-    /// point:cauchy:1. Kinds: all, between, point, pose-prior, landmark-prior, odometry, range-bearing.
-    /// Kernels: none, huber, cauchy, tukey.
+    /// point:cauchy:1. Kinds: all, between, point, pose-prior, landmark-prior, odometry, range-bearing,
+    /// gps, compass, gyro, range, bearing. Kernels: none, huber, cauchy, tukey (parameter: threshold on the
+    /// whitened error √(eᵀΩe)).
     #[arg(long, value_parser = RobustConfig::parse_rule, help_heading = "Solver")]
     pub robust: Vec<(
         Option<graphslam::factors::FactorKind>,
@@ -75,9 +82,25 @@ pub struct SolveArgs {
     /// Write the solved graph here (format by extension: .graph is TORO, otherwise g2o).
     #[arg(long, short, help_heading = "Output")]
     pub output: Option<PathBuf>,
+    /// Write figures here: the map, χ² (and error, with ground truth) per iteration, the pattern of Ω.
+    #[arg(long, help_heading = "Output")]
+    pub figures: Option<PathBuf>,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum DampingArg {
+    Marquardt,
+    Identity,
+}
+
+fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a positive number, got '{s}'")),
+    }
 }
 
 fn parse_format(s: &str) -> Result<Format, String> {
@@ -89,7 +112,11 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let read_opts = ReadOptions {
         skip_unknown: args.skip_unknown,
     };
-    let mut problem = io::read_path(&args.file, args.format, &read_opts)?;
+    let (mut problem, read_report) =
+        io::read_path_with_report(&args.file, args.format, &read_opts)?;
+    for w in read_report.warnings() {
+        eprintln!("warning: {}: {w}", args.file.display());
+    }
     if args.motion_noise.is_some() || args.measurement_noise.is_some() {
         let base = problem.lab_noise.unwrap_or(LabNoise {
             motion: [0.1, 0.1, 0.05],
@@ -108,6 +135,11 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         max_iterations: args.max_iterations.unwrap_or(if lab { 20 } else { 100 }),
         state_tolerance: args.tolerance.or(if lab { Some(1e-4) } else { None }),
         relative_decrease: args.relative_decrease,
+        record_estimates: args.figures.is_some() && problem.truth.is_some(),
+        lm_damping: match args.lm_damping {
+            DampingArg::Marquardt => LmDamping::Marquardt,
+            DampingArg::Identity => LmDamping::Identity,
+        },
         robust: RobustConfig {
             rules: args.robust.clone(),
         },
@@ -117,6 +149,13 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     if let Some(out) = &args.output {
         io::write_path(out, &problem, &solution.values)
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    }
+    if let Some(dir) = &args.figures {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        for f in graphslam::report::write_figures(&problem, &solution, dir)? {
+            eprintln!("wrote {}", f.display());
+        }
     }
     let report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     if args.json {
