@@ -304,7 +304,7 @@ fn utias_structure_and_dead_reckoning() {
     // Dead reckoning from the true start drifts 6.35 m over the run (README), which validates the integration.
     let (raw, _, last) = pose_errors(&p.initial, t);
     assert!((last - 6.35).abs() < 0.02, "final drift {last}");
-    // README: raw RMSE 4.73 m sampled over the whole run; at the sighting times it is 4.62 m.
+    // README: raw RMSE 4.73 m, sampled at every odometry time (4.722 m so); at the pose times it is 4.62 m.
     assert!((raw - 4.62).abs() < 0.02, "dead-reckoning RMSE {raw}");
     assert_eq!(
         io::detect_format(&dir.join("Measurement.csv")).unwrap(),
