@@ -3,7 +3,7 @@
 use super::parse_sigmas;
 use clap::{Args, ValueEnum};
 use graphslam::graph::LabNoise;
-use graphslam::io::{self, Format, ReadOptions};
+use graphslam::io::{self, Format, RangeBias, ReadOptions};
 use graphslam::report::SolveReport;
 use graphslam::solve::{self, Algorithm, LmDamping, Options, RobustConfig};
 use std::path::PathBuf;
@@ -37,12 +37,29 @@ impl From<AlgorithmArg> for Algorithm {
 pub struct SolveArgs {
     /// The graph file.
     pub file: PathBuf,
-    /// File format: auto (by extension, then by first tag), g2o, toro.
+    /// File format: auto (by folder contents, file name, extension, then first tag), g2o, toro, gtsam,
+    /// plaza, utias, freiburg. FILE may be the main file of a multi-file set (Plaza1_DR.txt,
+    /// sensor_data.dat) or its folder (utias_mrclam1/).
     #[arg(long, default_value = "auto", value_parser = parse_format, help_heading = "Input")]
     pub format: Format,
     /// Skip lines whose tag graphslam does not model (counted and reported) instead of failing.
     #[arg(long, help_heading = "Input")]
     pub skip_unknown: bool,
+    /// Range-only data (Plaza): estimate a range offset: none, shared (one for the sensor) or per-beacon.
+    #[arg(long, default_value = "none", value_parser = parse_range_bias, help_heading = "Real data sets")]
+    pub range_bias: RangeBias,
+    /// Odometry noise σx,σy,σθ of one step (Plaza, Freiburg) or of one second (UTIAS) [default: the reader's].
+    #[arg(long, value_parser = parse_sigmas::<3>, help_heading = "Real data sets")]
+    pub odometry_noise: Option<[f64; 3]>,
+    /// Range noise σ (m) of range-only or range-bearing readings [default: the reader's].
+    #[arg(long, value_parser = parse_positive, help_heading = "Real data sets")]
+    pub range_sigma: Option<f64>,
+    /// Bearing noise σ (rad) of range-bearing readings [default: the reader's].
+    #[arg(long, value_parser = parse_positive, help_heading = "Real data sets")]
+    pub bearing_sigma: Option<f64>,
+    /// Plaza: a known range scale (calibration); each range z is used as z / SCALE.
+    #[arg(long, value_parser = parse_positive, help_heading = "Real data sets")]
+    pub range_scale: Option<f64>,
     /// Optimizer.
     #[arg(
         long,
@@ -104,13 +121,25 @@ fn parse_positive(s: &str) -> Result<f64, String> {
 }
 
 fn parse_format(s: &str) -> Result<Format, String> {
-    Format::parse(s).ok_or_else(|| format!("unknown format '{s}' (expected auto, g2o or toro)"))
+    Format::parse(s).ok_or_else(|| {
+        format!("unknown format '{s}' (expected auto, g2o, toro, gtsam, plaza, utias or freiburg)")
+    })
+}
+
+fn parse_range_bias(s: &str) -> Result<RangeBias, String> {
+    RangeBias::parse(s)
+        .ok_or_else(|| format!("unknown range bias '{s}' (expected none, shared or per-beacon)"))
 }
 
 pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let t0 = Instant::now();
     let read_opts = ReadOptions {
         skip_unknown: args.skip_unknown,
+        range_bias: args.range_bias,
+        odometry_sigmas: args.odometry_noise,
+        range_sigma: args.range_sigma,
+        bearing_sigma: args.bearing_sigma,
+        range_scale: args.range_scale,
     };
     let (mut problem, read_report) =
         io::read_path_with_report(&args.file, args.format, &read_opts)?;
