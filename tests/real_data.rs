@@ -270,6 +270,38 @@ fn plaza_beats_dead_reckoning_and_gtsam() {
     );
 }
 
+/// The ranges' error is a scale: estimated as a variable beside the offset, it comes out near the robust
+/// line fit's 1.069, the offset near 0, and the path within a quarter metre.
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "about 30 s in a debug build; run with --release"
+)]
+fn plaza_estimates_the_range_scale() {
+    let Some(dir) = data("plaza") else {
+        return;
+    };
+    let opts = ReadOptions {
+        range_bias: RangeBias::Shared,
+        estimate_range_scale: true,
+        ..ReadOptions::default()
+    };
+    let (p, _) = read(&dir, &opts);
+    assert_eq!(p.bias_names.len(), 2);
+    let t = p.truth.clone().unwrap();
+    let (_, ate_dr, _) = pose_errors(&p.initial, &t);
+    let s = solve_with(&p, &["range:cauchy:1"]);
+    assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+    let (offset, scale) = (s.values.biases[0], s.values.biases[1]);
+    assert!((1.05..1.08).contains(&scale), "range scale {scale}");
+    assert!(offset.abs() < 0.2, "range offset {offset}");
+    let (_, ate, _) = pose_errors(&s.values, &t);
+    assert!(
+        ate < 0.25 && ate < ate_dr / 5.0,
+        "ATE {ate} (dead reckoning {ate_dr})"
+    );
+}
+
 // ---------------------------------------------------------------------------------------------------------
 // UTIAS MRCLAM1
 

@@ -60,6 +60,9 @@ pub struct SolveArgs {
     /// Plaza: a known range scale (calibration); each range z is used as z / SCALE.
     #[arg(long, value_parser = parse_positive, help_heading = "Real data sets")]
     pub range_scale: Option<f64>,
+    /// Plaza: estimate a range scale s as a variable (z = s·r + b), beside any --range-bias offset.
+    #[arg(long, help_heading = "Real data sets")]
+    pub estimate_range_scale: bool,
     /// Optimizer.
     #[arg(
         long,
@@ -140,6 +143,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         range_sigma: args.range_sigma,
         bearing_sigma: args.bearing_sigma,
         range_scale: args.range_scale,
+        estimate_range_scale: args.estimate_range_scale,
     };
     let (mut problem, read_report) =
         io::read_path_with_report(&args.file, args.format, &read_opts)?;

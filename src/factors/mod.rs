@@ -47,7 +47,7 @@ pub enum Var {
 }
 
 /// The most variables one factor touches.
-pub const MAX_VARS: usize = 3;
+pub const MAX_VARS: usize = 4;
 
 impl Var {
     /// Number of scalar unknowns of this variable.
@@ -74,33 +74,23 @@ pub struct Linearized {
 
 impl Linearized {
     pub(crate) fn unary(dim: usize, e: [f64; 3], v: Var, j: [[f64; 3]; 3]) -> Self {
-        let z = [[0.0; 3]; 3];
-        Self {
-            dim,
-            e,
-            nvars: 1,
-            vars: [v; MAX_VARS],
-            jac: [j, z, z],
-        }
+        Self::from_parts(dim, e, &[v], &[j])
     }
     pub(crate) fn binary(dim: usize, e: [f64; 3], v: [Var; 2], j: [[[f64; 3]; 3]; 2]) -> Self {
-        let vars = [v[0], v[1], v[1]];
-        Self {
-            dim,
-            e,
-            nvars: 2,
-            vars,
-            jac: [j[0], j[1], [[0.0; 3]; 3]],
-        }
+        Self::from_parts(dim, e, &v, &j)
     }
-    pub(crate) fn ternary(dim: usize, e: [f64; 3], v: [Var; 3], j: [[[f64; 3]; 3]; 3]) -> Self {
-        Self {
+    /// `vars.len()` variables with their Jacobians (extra Jacobian entries are ignored).
+    pub(crate) fn from_parts(dim: usize, e: [f64; 3], vars: &[Var], jac: &[[[f64; 3]; 3]]) -> Self {
+        let mut out = Self {
             dim,
             e,
-            nvars: 3,
-            vars: v,
-            jac: j,
-        }
+            nvars: vars.len(),
+            vars: [vars[0]; MAX_VARS],
+            jac: [[[0.0; 3]; 3]; MAX_VARS],
+        };
+        out.vars[..vars.len()].copy_from_slice(vars);
+        out.jac[..vars.len()].copy_from_slice(&jac[..vars.len()]);
+        out
     }
 }
 
@@ -217,10 +207,7 @@ impl Factor {
             Factor::Gps(f) => vec![p(f.pose)],
             Factor::Compass(f) => vec![p(f.pose)],
             Factor::Gyro(f) => vec![p(f.i), p(f.j)],
-            Factor::Range(f) => match f.bias {
-                None => vec![p(f.pose), l(f.landmark)],
-                Some(k) => vec![p(f.pose), l(f.landmark), Var::Bias(k)],
-            },
+            Factor::Range(f) => f.vars(),
             Factor::Bearing(f) => vec![p(f.pose), l(f.landmark)],
         }
     }

@@ -1,15 +1,17 @@
-//! Range only, to a beacon or landmark (UWB, radio, sonar), optionally with a constant range offset
-//! estimated as a variable.
+//! Range only, to a beacon or landmark (UWB, radio, sonar), with an optional calibration estimated as
+//! variables: a constant offset `b` and a scale `s`.
 //!
-//! With `δ = m − t` and `r = ‖δ‖`, and `b` the bias variable (0 when none is estimated):
+//! With `δ = m − t` and `r = ‖δ‖`; `b` is the offset variable (0 when none is estimated) and `s` the scale
+//! variable (1 when none is estimated):
 //!
 //! ```text
-//! z = r + b + η          e = r + b − z
-//! ∂e/∂t = −δᵀ/r   ∂e/∂θ = 0   ∂e/∂m = δᵀ/r   ∂e/∂b = 1
+//! z = s·r + b + η          e = s·r + b − z
+//! ∂e/∂t = −s·δᵀ/r   ∂e/∂θ = 0   ∂e/∂m = s·δᵀ/r   ∂e/∂b = 1   ∂e/∂s = r
 //! ```
 //!
 //! A single range leaves a landmark on a circle: each landmark needs ranges from three or more poses that are
-//! not collinear (initialised by trilateration).
+//! not collinear (initialised by trilateration). Offset and scale are separable from the map only when ranges
+//! of different lengths are seen.
 
 use super::{Information, Linearized, Var};
 use crate::graph::Values;
@@ -18,8 +20,10 @@ use crate::graph::Values;
 pub struct RangeFactor {
     pub pose: usize,
     pub landmark: usize,
-    /// The bias variable added to the predicted range, if one is estimated.
+    /// The offset variable added to the predicted range, if one is estimated.
     pub bias: Option<usize>,
+    /// The scale variable multiplying the true range, if one is estimated.
+    pub scale: Option<usize>,
     pub range: f64,
     pub information: Information,
 }
@@ -32,25 +36,35 @@ impl RangeFactor {
         (dx, dy, dx.hypot(dy).max(1e-12))
     }
 
+    /// The variables, in the order of [`RangeFactor::linearize`]'s Jacobians.
+    pub fn vars(&self) -> Vec<Var> {
+        let mut v = vec![Var::Pose(self.pose), Var::Landmark(self.landmark)];
+        v.extend(self.bias.map(Var::Bias));
+        v.extend(self.scale.map(Var::Bias));
+        v
+    }
+
     pub fn residual(&self, v: &Values) -> [f64; 3] {
         let (_, _, r) = self.delta(v);
         let b = self.bias.map_or(0.0, |k| v.biases[k]);
-        [r + b - self.range, 0.0, 0.0]
+        let s = self.scale.map_or(1.0, |k| v.biases[k]);
+        [s * r + b - self.range, 0.0, 0.0]
     }
 
     pub fn linearize(&self, v: &Values) -> Linearized {
         let (dx, dy, r) = self.delta(v);
-        let jp = [[-dx / r, -dy / r, 0.0], [0.0; 3], [0.0; 3]];
-        let jl = [[dx / r, dy / r, 0.0], [0.0; 3], [0.0; 3]];
-        let e = self.residual(v);
-        let (p, l) = (Var::Pose(self.pose), Var::Landmark(self.landmark));
-        match self.bias {
-            None => Linearized::binary(1, e, [p, l], [jp, jl]),
-            Some(k) => {
-                let jb = [[1.0, 0.0, 0.0], [0.0; 3], [0.0; 3]];
-                Linearized::ternary(1, e, [p, l, Var::Bias(k)], [jp, jl, jb])
-            }
+        let s = self.scale.map_or(1.0, |k| v.biases[k]);
+        let z = [[0.0; 3]; 3];
+        let row = |a: f64, b: f64| [[a, b, 0.0], [0.0; 3], [0.0; 3]];
+        let mut jac = vec![row(-s * dx / r, -s * dy / r), row(s * dx / r, s * dy / r)];
+        if self.bias.is_some() {
+            jac.push(row(1.0, 0.0));
         }
+        if self.scale.is_some() {
+            jac.push(row(r, 0.0));
+        }
+        jac.resize(super::MAX_VARS, z);
+        Linearized::from_parts(1, self.residual(v), &self.vars(), &jac)
     }
 }
 
@@ -61,23 +75,34 @@ mod tests {
     use crate::geometry::{Point2, Pose2};
 
     #[test]
-    fn jacobians_match_central_differences_with_and_without_bias() {
+    fn jacobians_match_central_differences_with_and_without_calibration() {
         let values = Values {
             poses: vec![Pose2::new(1.0, 2.0, 0.3)],
             landmarks: vec![Point2::new(-2.0, 6.0)],
-            biases: vec![0.7],
+            biases: vec![0.7, 1.05],
         };
-        for bias in [None, Some(0)] {
+        for (bias, scale) in [
+            (None, None),
+            (Some(0), None),
+            (None, Some(1)),
+            (Some(0), Some(1)),
+        ] {
             let f = Factor::Range(RangeFactor {
                 pose: 0,
                 landmark: 0,
                 bias,
+                scale,
                 range: 5.5,
                 information: Information::scalar(0.2).unwrap(),
             });
             check_jacobians(&f, &values);
-            let want = 5.0 + if bias.is_some() { 0.7 } else { 0.0 } - 5.5;
-            assert!((f.residual(&values)[0] - want).abs() < 1e-12);
+            let s = if scale.is_some() { 1.05 } else { 1.0 };
+            let b = if bias.is_some() { 0.7 } else { 0.0 };
+            assert!((f.residual(&values)[0] - (s * 5.0 + b - 5.5)).abs() < 1e-12);
+            assert_eq!(
+                f.vars().len(),
+                2 + bias.is_some() as usize + scale.is_some() as usize
+            );
         }
     }
 }

@@ -16,6 +16,8 @@
 //! GRAPHSLAM_GYRO i j rate dt I11                        heading change rate·dt     → Factor::Gyro
 //! GRAPHSLAM_RANGE pose landmark range I11               range only                 → Factor::Range
 //! GRAPHSLAM_RANGE_BIASED pose landmark bias range I11   range plus a bias variable → Factor::Range
+//! GRAPHSLAM_RANGE_SCALED pose landmark scale range I11  range times a scale variable → Factor::Range
+//! GRAPHSLAM_RANGE_AFFINE pose landmark bias scale range I11   scale·range + bias   → Factor::Range
 //! GRAPHSLAM_BIAS id value [name …]                      a bias variable (own id space)
 //! GRAPHSLAM_TRUTH_SE2 id x y θ  /  GRAPHSLAM_TRUTH_XY id x y                      → Problem::truth
 //! GRAPHSLAM_LAB_NOISE σx σy σθ σrange σbearing                                     → Problem::lab_noise
@@ -71,6 +73,8 @@ const COMPASS: &[&str] = &["pose", "theta", "I11"];
 const GYRO: &[&str] = &["i", "j", "rate", "dt", "I11"];
 const RANGE: &[&str] = &["pose", "landmark", "range", "I11"];
 const RANGE_BIASED: &[&str] = &["pose", "landmark", "bias", "range", "I11"];
+const RANGE_SCALED: &[&str] = &["pose", "landmark", "scale", "range", "I11"];
+const RANGE_AFFINE: &[&str] = &["pose", "landmark", "bias", "scale", "range", "I11"];
 
 const INFO3: &str = "I11 I12 I13 I22 I23 I33, the upper triangle row by row";
 const INFO2: &str = "I11 I12 I22";
@@ -99,6 +103,8 @@ pub const TAGS: &[&str] = &[
     "GRAPHSLAM_GYRO",
     "GRAPHSLAM_RANGE",
     "GRAPHSLAM_RANGE_BIASED",
+    "GRAPHSLAM_RANGE_SCALED",
+    "GRAPHSLAM_RANGE_AFFINE",
     "GRAPHSLAM_BIAS",
     "GRAPHSLAM_TRUTH_SE2",
     "GRAPHSLAM_TRUTH_XY",
@@ -301,15 +307,38 @@ pub fn parse_str(
                 let info = r.info(info1(r.num(4)?), INFO1)?;
                 b.edge(&r, i, Some(j), Measurement::Gyro { rate, dt }, info)?;
             }
-            "GRAPHSLAM_RANGE" | "GRAPHSLAM_RANGE_BIASED" => {
-                let biased = tag == "GRAPHSLAM_RANGE_BIASED";
-                let r = Record::fixed(file, ln, line, if biased { RANGE_BIASED } else { RANGE })?;
+            "GRAPHSLAM_RANGE"
+            | "GRAPHSLAM_RANGE_BIASED"
+            | "GRAPHSLAM_RANGE_SCALED"
+            | "GRAPHSLAM_RANGE_AFFINE" => {
+                // Which calibration variables the tag names, in field order after pose and landmark.
+                let (names, has_bias, has_scale) = match tag {
+                    "GRAPHSLAM_RANGE" => (RANGE, false, false),
+                    "GRAPHSLAM_RANGE_BIASED" => (RANGE_BIASED, true, false),
+                    "GRAPHSLAM_RANGE_SCALED" => (RANGE_SCALED, false, true),
+                    _ => (RANGE_AFFINE, true, true),
+                };
+                let r = Record::fixed(file, ln, line, names)?;
                 let (p, l) = (r.end(0)?, r.end(1)?);
-                let bias = if biased { Some(r.end(2)?) } else { None };
-                let k = if biased { 3 } else { 2 };
+                let mut k = 2;
+                let mut next = |present: bool| -> Result<Option<super::EndRef>, ReadError> {
+                    if !present {
+                        return Ok(None);
+                    }
+                    k += 1;
+                    r.end(k - 1).map(Some)
+                };
+                let bias = next(has_bias)?;
+                let scale = next(has_scale)?;
                 let range = r.num(k)?;
                 let info = r.info(info1(r.num(k + 1)?), INFO1)?;
-                b.edge(&r, p, Some(l), Measurement::Range { range, bias }, info)?;
+                b.edge(
+                    &r,
+                    p,
+                    Some(l),
+                    Measurement::Range { range, bias, scale },
+                    info,
+                )?;
             }
             "GRAPHSLAM_BIAS" => {
                 // id value [name …]: the name is the rest of the line, its words joined by single spaces.
@@ -490,11 +519,20 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
             Factor::Range(e) => {
                 let nums = [&[e.range][..], &upper(f, 1)?].concat();
                 let (p, l) = (pid[e.pose], lid[e.landmark]);
-                match e.bias {
-                    None => write_line(&mut w, "GRAPHSLAM_RANGE", &[p, l], &nums)?,
-                    Some(k) => {
+                match (e.bias, e.scale) {
+                    (None, None) => write_line(&mut w, "GRAPHSLAM_RANGE", &[p, l], &nums)?,
+                    (Some(k), None) => {
                         write_line(&mut w, "GRAPHSLAM_RANGE_BIASED", &[p, l, k as i64], &nums)?
                     }
+                    (None, Some(s)) => {
+                        write_line(&mut w, "GRAPHSLAM_RANGE_SCALED", &[p, l, s as i64], &nums)?
+                    }
+                    (Some(k), Some(s)) => write_line(
+                        &mut w,
+                        "GRAPHSLAM_RANGE_AFFINE",
+                        &[p, l, k as i64, s as i64],
+                        &nums,
+                    )?,
                 }
             }
             Factor::Bearing(e) => {

@@ -199,6 +199,8 @@ pub struct ReadOptions {
     pub bearing_sigma: Option<f64>,
     /// Plaza: a known range scale `s` (calibration): each range `z` is used as `z / s`. `None` means 1.
     pub range_scale: Option<f64>,
+    /// Plaza: estimate one range scale `s` as a variable (`z = s·r + b`), beside any offset of `range_bias`.
+    pub estimate_range_scale: bool,
 }
 
 impl ReadOptions {
@@ -210,6 +212,7 @@ impl ReadOptions {
         range_sigma: None,
         bearing_sigma: None,
         range_scale: None,
+        estimate_range_scale: false,
     };
 }
 
@@ -637,10 +640,11 @@ pub(crate) enum Measurement {
         rate: f64,
         dt: f64,
     },
-    /// A range, with the bias variable it includes if any.
+    /// A range, with the offset and scale variables it includes if any.
     Range {
         range: f64,
         bias: Option<EndRef>,
+        scale: Option<EndRef>,
     },
     Bearing(f64),
 }
@@ -895,10 +899,15 @@ impl<'a> Builder<'a> {
         let implied_biases = self.bias_decls.is_empty();
         if implied_biases {
             for e in &self.edges {
-                if let Measurement::Range { bias: Some(r), .. } = &e.m
-                    && self.bias_decls.insert(r.id, e.line).is_none()
-                {
-                    self.biases.push((r.id, 0.0, String::new()));
+                if let Measurement::Range { bias, scale, .. } = &e.m {
+                    // An implied offset starts at 0, an implied scale at 1.
+                    for (r, start) in [(bias, 0.0), (scale, 1.0)] {
+                        if let Some(r) = r
+                            && self.bias_decls.insert(r.id, e.line).is_none()
+                        {
+                            self.biases.push((r.id, start, String::new()));
+                        }
+                    }
                 }
             }
         }
@@ -1023,28 +1032,27 @@ impl<'a> Builder<'a> {
                     dt: *dt,
                     information,
                 }),
-                Measurement::Range { range, bias } => {
-                    let bias = match bias {
-                        None => None,
-                        Some(r) => match bias_index.get(&r.id) {
-                            Some(&k) => Some(k),
-                            None => {
-                                return Err(ReadError::new(
-                                    file,
-                                    e.line,
-                                    r.field,
-                                    format!(
-                                        "{} refers to bias {}, which no GRAPHSLAM_BIAS line declares",
-                                        e.tag, r.id
-                                    ),
-                                ));
-                            }
-                        },
+                Measurement::Range { range, bias, scale } => {
+                    let resolve = |r: &Option<EndRef>| -> Result<Option<usize>, ReadError> {
+                        let Some(r) = r else { return Ok(None) };
+                        match bias_index.get(&r.id) {
+                            Some(&k) => Ok(Some(k)),
+                            None => Err(ReadError::new(
+                                file,
+                                e.line,
+                                r.field,
+                                format!(
+                                    "{} refers to bias {}, which no GRAPHSLAM_BIAS line declares",
+                                    e.tag, r.id
+                                ),
+                            )),
+                        }
                     };
                     Factor::Range(RangeFactor {
                         pose: a,
                         landmark: b,
-                        bias,
+                        bias: resolve(bias)?,
+                        scale: resolve(scale)?,
                         range: *range,
                         information,
                     })

@@ -22,7 +22,8 @@
 //!   [`ReadOptions::range_scale`] when one is given; ranges more than a second outside the odometry's time
 //!   span are left out (counted in the report's notes);
 //! - with [`ReadOptions::range_bias`] `Shared` one bias variable for all ranges, `PerBeacon` one per beacon,
-//!   each starting at 0: `z = ‖m − t‖ + b + η`;
+//!   each starting at 0: `z = ‖m − t‖ + b + η`; with [`ReadOptions::estimate_range_scale`] one scale variable
+//!   too, starting at 1: `z = s·‖m − t‖ + b + η`;
 //! - beacons (landmarks, ids from TD) placed by trilateration from the dead-reckoned poses
 //!   ([`crate::solve::init`]);
 //! - truth: each pose's GT interpolated at its time (GT rows share the DR times), beacons from TL.
@@ -38,8 +39,9 @@
 //! than dead reckoning. The ranges are not offset by a constant: measured ≈ 1.069 × true + 0.03 m (robust
 //! line fit; the residuals then have MAD 0.36 m and none beyond 3 m), so the median offset of +2.85 m is a
 //! 7 % scale error. A constant bias variable ([`RangeBias`]) cannot absorb a scale, so with
-//! [`RangeBias::Shared`] it settles near −0.7 m while the beacons move outwards; a known scale
-//! ([`ReadOptions::range_scale`]) removes the error.
+//! [`RangeBias::Shared`] it settles near −0.7 m while the beacons move outwards; estimating the scale
+//! ([`ReadOptions::estimate_range_scale`]) or giving a known one ([`ReadOptions::range_scale`]) removes the
+//! error.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
@@ -265,7 +267,7 @@ pub fn read_with_report(
         .enumerate()
         .map(|(k, &id)| (id, k))
         .collect();
-    let (biases, bias_names): (Vec<f64>, Vec<String>) = match opts.range_bias {
+    let (mut biases, mut bias_names): (Vec<f64>, Vec<String>) = match opts.range_bias {
         RangeBias::None => (vec![], vec![]),
         RangeBias::Shared => (vec![0.0], vec!["range bias (all beacons)".to_string()]),
         RangeBias::PerBeacon => (
@@ -276,6 +278,13 @@ pub fn read_with_report(
                 .collect(),
         ),
     };
+    // One scale shared by every range (the ranging hardware's clock or speed-of-light calibration), after the
+    // offsets, starting at 1.
+    let scale_var = opts.estimate_range_scale.then(|| {
+        biases.push(1.0);
+        bias_names.push("range scale (all beacons)".to_string());
+        biases.len() - 1
+    });
     let mut outside = 0;
     let last = times[times.len() - 1];
     for r in &ranges {
@@ -293,6 +302,7 @@ pub fn read_with_report(
             pose: nearest(&times, r.time),
             landmark,
             bias,
+            scale: scale_var,
             range: r.range / scale,
             information: range_info,
         }));

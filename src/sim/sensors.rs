@@ -272,6 +272,7 @@ pub(super) fn ranges(
                     pose: t,
                     landmark: index[m],
                     bias,
+                    scale: None,
                     range: z,
                     information,
                 }));

@@ -563,6 +563,7 @@ mod tests {
                 pose: i,
                 landmark: 1,
                 bias: Some(0),
+                scale: None,
                 range: r + 0.5,
                 information: one,
             }));

@@ -339,6 +339,7 @@ fn range_only_with_a_range_bias_recovers_the_bias() {
                 pose: k,
                 landmark: j,
                 bias: Some(0),
+                scale: None,
                 range: b.sub(&x.translation()).norm() + 2.0,
                 information: Information::scalar(0.1).unwrap(),
             }));
