@@ -1,0 +1,142 @@
+//! Machinery shared by the GTSAM and data-set readers: companion files, CSV rows, time order, dead-reckoned
+//! tracks, and initialisation of the implied vertices.
+
+use super::*;
+
+/// [`Problem::name`] for a file: its stem.
+pub(crate) fn file_stem(file: &Path) -> String {
+    file.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// A covariance the noise model refused, worded for a covariance (NoiseError speaks of information).
+pub(crate) fn covariance_error(e: NoiseError, order: &str) -> String {
+    let what = match e {
+        NoiseError::NotFinite => {
+            "covariance has a non-finite entry or is too small to invert".to_string()
+        }
+        NoiseError::NotPositiveDefinite(k) => format!(
+            "covariance is not symmetric positive definite (leading minor {k} is not positive)"
+        ),
+        NoiseError::BadSigma(s) => format!("standard deviation {s} is not positive and finite"),
+    };
+    format!("{what}; entries are {order}")
+}
+
+/// [`crate::solve::init::initialize_missing`], its failure as a [`ReadError`] about `file`.
+pub(crate) fn initialize(
+    problem: &mut Problem,
+    known_poses: &[bool],
+    known_landmarks: &[bool],
+    file: &Path,
+) -> Result<(), ReadError> {
+    crate::solve::init::initialize_missing(problem, known_poses, known_landmarks)
+        .map_err(|e| ReadError::new(file, 0, "", format!("initial values: {e}")))
+}
+
+/// A file beside `path` (in the same folder).
+pub(crate) fn sibling(path: &Path, name: &str) -> PathBuf {
+    match path.parent() {
+        Some(d) => d.join(name),
+        None => PathBuf::from(name),
+    }
+}
+
+/// The data rows of a CSV file with a header line: each row's 1-based line number and its fields. The header
+/// must name `columns` (case-insensitive, spaces ignored), so a file of another kind is refused at line 1.
+pub(crate) fn csv_rows<'t>(
+    text: &'t str,
+    file: &Path,
+    columns: &[&str],
+) -> Result<Vec<(usize, Vec<&'t str>)>, ReadError> {
+    let mut rows = Vec::new();
+    let mut header_seen = false;
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if !header_seen {
+            let got: Vec<String> = fields.iter().map(|f| f.to_ascii_lowercase()).collect();
+            if got.len() != columns.len() || got.iter().zip(columns).any(|(g, c)| g != c) {
+                return Err(ReadError::new(
+                    file,
+                    n + 1,
+                    "header",
+                    format!(
+                        "expected the header '{}', found '{line}'",
+                        columns.join(",")
+                    ),
+                ));
+            }
+            header_seen = true;
+            continue;
+        }
+        rows.push((n + 1, fields));
+    }
+    if !header_seen {
+        return Err(ReadError::new(
+            file,
+            0,
+            "",
+            format!(
+                "file is empty (expected the header '{}')",
+                columns.join(",")
+            ),
+        ));
+    }
+    Ok(rows)
+}
+
+/// Times must not go backwards: `t` on `line` after `prev`.
+pub(crate) fn check_time_order(
+    rec: &Record,
+    field: &str,
+    t: f64,
+    prev: Option<f64>,
+) -> Result<(), ReadError> {
+    match prev {
+        Some(p) if t < p => Err(rec.err(
+            field,
+            format!("time {t} is earlier than the previous row's {p}: rows must be in time order"),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Ground-truth poses by time, for attaching truth to poses made at other times.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Track {
+    pub times: Vec<f64>,
+    pub poses: Vec<Pose2>,
+}
+
+impl Track {
+    /// The pose at `t`, interpolated linearly between the two samples around it (the heading along the
+    /// shorter arc); `None` outside the track or where those samples are more than `max_gap` seconds apart.
+    pub fn at(&self, t: f64, max_gap: f64) -> Option<Pose2> {
+        let n = self.times.len();
+        if n == 0 || t < self.times[0] || t > self.times[n - 1] {
+            return None;
+        }
+        let k = self.times.partition_point(|&s| s < t);
+        if k < n && self.times[k] == t {
+            return Some(self.poses[k]);
+        }
+        let (a, b) = (k - 1, k);
+        let (ta, tb) = (self.times[a], self.times[b]);
+        if tb - ta > max_gap {
+            return None;
+        }
+        let s = (t - ta) / (tb - ta);
+        let (pa, pb) = (&self.poses[a], &self.poses[b]);
+        let dth = crate::geometry::normalize_angle(pb.theta - pa.theta);
+        Some(Pose2::new(
+            pa.x + s * (pb.x - pa.x),
+            pa.y + s * (pb.y - pa.y),
+            pa.theta + s * dth,
+        ))
+    }
+}
