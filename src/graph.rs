@@ -98,8 +98,13 @@ pub struct Problem {
 pub enum ProblemError {
     #[error("factor {factor} refers to {var:?}, which the problem does not have")]
     MissingVariable { factor: usize, var: Var },
-    #[error("initial estimate of {0} is not finite")]
+    #[error("the estimate of {0} is not finite")]
     NotFinite(String),
+    #[error("values have {values:?} (poses, landmarks, biases), the problem {problem:?}")]
+    Shape {
+        values: (usize, usize, usize),
+        problem: (usize, usize, usize),
+    },
 }
 
 impl Problem {
@@ -128,34 +133,62 @@ impl Problem {
     }
     /// Checks that every factor refers to existing variables and the estimate is finite.
     pub fn validate(&self) -> Result<(), ProblemError> {
+        self.validate_values(&self.initial)
+    }
+    /// Checks that `values` has this problem's shape, that every factor refers to variables it has, and
+    /// that every value is finite (what the solvers and the writers need).
+    pub fn validate_values(&self, values: &Values) -> Result<(), ProblemError> {
+        let shape = (
+            values.poses.len(),
+            values.landmarks.len(),
+            values.biases.len(),
+        );
+        let want = (
+            self.num_poses(),
+            self.num_landmarks(),
+            self.initial.biases.len(),
+        );
+        if shape != want {
+            return Err(ProblemError::Shape {
+                values: shape,
+                problem: want,
+            });
+        }
         for (k, f) in self.factors.iter().enumerate() {
             for var in f.vars() {
                 let ok = match var {
-                    Var::Pose(i) => i < self.num_poses(),
-                    Var::Landmark(j) => j < self.num_landmarks(),
-                    Var::Bias(k) => k < self.initial.biases.len(),
+                    Var::Pose(i) => i < shape.0,
+                    Var::Landmark(j) => j < shape.1,
+                    Var::Bias(b) => b < shape.2,
                 };
                 if !ok {
                     return Err(ProblemError::MissingVariable { factor: k, var });
                 }
             }
         }
-        for (i, p) in self.initial.poses.iter().enumerate() {
-            if !p.is_finite() {
-                return Err(ProblemError::NotFinite(self.describe(Var::Pose(i))));
-            }
+        let not_finite = values
+            .poses
+            .iter()
+            .position(|p| !p.is_finite())
+            .map(Var::Pose)
+            .or_else(|| {
+                values
+                    .landmarks
+                    .iter()
+                    .position(|l| !l.is_finite())
+                    .map(Var::Landmark)
+            })
+            .or_else(|| {
+                values
+                    .biases
+                    .iter()
+                    .position(|b| !b.is_finite())
+                    .map(Var::Bias)
+            });
+        match not_finite {
+            Some(var) => Err(ProblemError::NotFinite(self.describe(var))),
+            None => Ok(()),
         }
-        for (j, l) in self.initial.landmarks.iter().enumerate() {
-            if !l.is_finite() {
-                return Err(ProblemError::NotFinite(self.describe(Var::Landmark(j))));
-            }
-        }
-        for (k, b) in self.initial.biases.iter().enumerate() {
-            if !b.is_finite() {
-                return Err(ProblemError::NotFinite(self.describe(Var::Bias(k))));
-            }
-        }
-        Ok(())
     }
     /// Number of factors of each kind, in [`FactorKind::ALL`] order.
     pub fn factor_counts(&self) -> Vec<(FactorKind, usize)> {

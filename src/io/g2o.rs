@@ -35,8 +35,8 @@ use std::io::Write;
 use std::path::Path;
 
 use super::{
-    Builder, Format, Measurement, ReadError, ReadOptions, ReadReport, Record, check_values,
-    first_token, invalid, read_text, write_ids, write_line,
+    Builder, Format, Measurement, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
+    read_text, write_ids, write_line,
 };
 use crate::factors::odometry::Control;
 use crate::factors::{Factor, Information};
@@ -397,38 +397,9 @@ fn upper(f: &Factor, dim: usize) -> std::io::Result<Vec<f64>> {
 /// Checks that every factor refers to existing variables and every written number is finite, so the file
 /// reads back.
 pub(crate) fn check_writable(problem: &Problem, values: &Values) -> std::io::Result<()> {
-    check_values(problem, values)?;
-    for (k, f) in problem.factors.iter().enumerate() {
-        for v in f.vars() {
-            let ok = match v {
-                crate::factors::Var::Pose(i) => i < problem.num_poses(),
-                crate::factors::Var::Landmark(j) => j < problem.num_landmarks(),
-                crate::factors::Var::Bias(k) => k < values.biases.len(),
-            };
-            if !ok {
-                return Err(invalid(format!(
-                    "factor {k} refers to {v:?}, which the problem does not have"
-                )));
-            }
-        }
-    }
-    for (i, p) in values.poses.iter().enumerate() {
-        if !p.is_finite() {
-            return Err(invalid(format!(
-                "{} is not finite",
-                problem.describe(crate::factors::Var::Pose(i))
-            )));
-        }
-    }
-    for (j, l) in values.landmarks.iter().enumerate() {
-        if !l.is_finite() {
-            return Err(invalid(format!(
-                "{} is not finite",
-                problem.describe(crate::factors::Var::Landmark(j))
-            )));
-        }
-    }
-    Ok(())
+    problem
+        .validate_values(values)
+        .map_err(|e| invalid(e.to_string()))
 }
 
 /// Write `problem` in g2o format with `values` as the vertex estimates: vertices, `FIX`, factors in order,

@@ -1,4 +1,4 @@
-//! Machinery shared by the writers: ids to write, value checks, and one formatted line per record (floats in
+//! Machinery shared by the writers: ids to write and one formatted line per record (floats in
 //! Rust's shortest round-trip form, so write → read gives the same numbers).
 
 use super::*;
@@ -23,29 +23,6 @@ pub(crate) fn write_ids(problem: &Problem) -> (Vec<i64>, Vec<i64>) {
         (0..n as i64).collect(),
         (n as i64..(n + m) as i64).collect(),
     )
-}
-
-/// Checks that `values` fits `problem`.
-pub(crate) fn check_values(problem: &Problem, values: &Values) -> std::io::Result<()> {
-    if values.poses.len() != problem.num_poses()
-        || values.landmarks.len() != problem.num_landmarks()
-        || values.biases.len() != problem.initial.biases.len()
-    {
-        return Err(invalid(format!(
-            "values have {} poses, {} landmarks and {} biases, the problem {}, {} and {}",
-            values.poses.len(),
-            values.landmarks.len(),
-            values.biases.len(),
-            problem.num_poses(),
-            problem.num_landmarks(),
-            problem.initial.biases.len()
-        )));
-    }
-    if let Some(k) = values.biases.iter().position(|b| !b.is_finite()) {
-        let name = problem.describe(crate::factors::Var::Bias(k));
-        return Err(invalid(format!("{name} is not finite")));
-    }
-    Ok(())
 }
 
 pub(crate) fn invalid(msg: String) -> std::io::Error {
