@@ -140,3 +140,20 @@ impl Track {
         ))
     }
 }
+
+/// A ground-truth CSV of timed poses (`header` names its four columns: time, x, y, heading), in time order.
+pub(crate) fn read_pose_track(path: &Path, header: &[&str]) -> Result<Track, ReadError> {
+    let text = read_text(path)?;
+    let mut track = Track::default();
+    for (ln, fields) in csv_rows(&text, path, header)? {
+        let r = Record::with_fields(path, ln, "a ground-truth row", fields, header)?;
+        let [t, x, y, th] = r.nums(0)?;
+        check_time_order(&r, "time", t, track.times.last().copied())?;
+        track.times.push(t);
+        track.poses.push(Pose2::new(x, y, th));
+    }
+    if track.times.is_empty() {
+        return Err(ReadError::new(path, 0, "", "file has a header but no rows"));
+    }
+    Ok(track)
+}

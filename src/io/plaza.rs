@@ -173,7 +173,7 @@ pub fn read_with_report(
     let odometry = read_dr(&dr_path)?;
     let ranges = read_td(&td_path)?;
     let gt = if gt_path.is_file() {
-        Some(read_gt(&gt_path)?)
+        Some(read_pose_track(&gt_path, GT)?)
     } else {
         report.notes.push(format!(
             "no ground-truth file {}: the start pose is the identity and poses have no truth",
@@ -433,22 +433,6 @@ fn read_td(path: &Path) -> Result<Vec<RangeRow>, ReadError> {
         ));
     }
     Ok(out)
-}
-
-fn read_gt(path: &Path) -> Result<Track, ReadError> {
-    let text = read_text(path)?;
-    let mut track = Track::default();
-    for (ln, fields) in csv_rows(&text, path, GT)? {
-        let r = Record::with_fields(path, ln, "a ground-truth row", fields, GT)?;
-        let [t, x, y, th] = r.nums(0)?;
-        check_time_order(&r, "time", t, track.times.last().copied())?;
-        track.times.push(t);
-        track.poses.push(Pose2::new(x, y, th));
-    }
-    if track.times.is_empty() {
-        return Err(ReadError::new(path, 0, "", "file has a header but no rows"));
-    }
-    Ok(track)
 }
 
 fn read_tl(path: &Path) -> Result<BTreeMap<i64, Point2>, ReadError> {

@@ -154,7 +154,7 @@ pub fn read_with_report(
         ));
     }
     let gt = if file(GROUNDTRUTH_FILE).is_file() {
-        Some(read_groundtruth(&file(GROUNDTRUTH_FILE))?)
+        Some(read_pose_track(&file(GROUNDTRUTH_FILE), GROUNDTRUTH)?)
     } else {
         report.notes.push(format!(
             "no {GROUNDTRUTH_FILE}: the start pose is the identity and poses have no truth"
@@ -381,22 +381,6 @@ fn read_measurements(
         });
     }
     Ok((out, others))
-}
-
-fn read_groundtruth(path: &Path) -> Result<Track, ReadError> {
-    let text = read_text(path)?;
-    let mut track = Track::default();
-    for (ln, fields) in csv_rows(&text, path, GROUNDTRUTH)? {
-        let r = Record::with_fields(path, ln, "a ground-truth row", fields, GROUNDTRUTH)?;
-        let [t, x, y, th] = r.nums(0)?;
-        check_time_order(&r, "time", t, track.times.last().copied())?;
-        track.times.push(t);
-        track.poses.push(Pose2::new(x, y, th));
-    }
-    if track.times.is_empty() {
-        return Err(ReadError::new(path, 0, "", "file has a header but no rows"));
-    }
-    Ok(track)
 }
 
 fn read_landmarks(path: &Path) -> Result<BTreeMap<i64, Point2>, ReadError> {
