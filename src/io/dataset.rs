@@ -142,7 +142,10 @@ impl Track {
 }
 
 /// A ground-truth CSV of timed poses (`header` names its four columns: time, x, y, heading), in time order.
-pub(crate) fn read_pose_track(path: &Path, header: &[&str]) -> Result<Track, ReadError> {
+pub(crate) fn read_pose_track(
+    path: &Path,
+    header: &'static [&'static str],
+) -> Result<Track, ReadError> {
     let text = read_text(path)?;
     let mut track = Track::default();
     for (ln, fields) in csv_rows(&text, path, header)? {

@@ -47,8 +47,8 @@ use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
 use super::{
-    Format, RangeBias, ReadError, ReadOptions, ReadReport, Record, Track, check_time_order,
-    csv_rows, file_stem, read_text, sibling,
+    Format, RangeBias, ReadError, ReadOptions, ReadReport, Record, check_time_order, csv_rows,
+    file_stem, read_pose_track, read_text, sibling,
 };
 use crate::factors::{BetweenFactor, Factor, Information, PosePriorFactor, RangeFactor};
 use crate::geometry::{Point2, Pose2};

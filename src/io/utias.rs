@@ -43,8 +43,8 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use super::{
-    Format, ReadError, ReadOptions, ReadReport, Record, Track, check_time_order, csv_rows,
-    read_text, sibling,
+    Format, ReadError, ReadOptions, ReadReport, Record, check_time_order, csv_rows,
+    read_pose_track, read_text, sibling,
 };
 use crate::factors::{BetweenFactor, Factor, Information, PosePriorFactor, RangeBearingFactor};
 use crate::geometry::{Point2, Pose2};
