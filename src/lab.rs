@@ -10,6 +10,15 @@ use crate::graph::{LabNoise, Problem};
 use crate::plot::{self, MapLayers, PlotError, TrendSeries};
 use crate::sim::{self, SimOptions, World};
 use crate::solve::{self, Algorithm, Options, Solution, SolveError};
+
+/// Why a lab run could not be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LabError {
+    #[error("cannot simulate: {0}")]
+    Sim(#[from] sim::SimError),
+    #[error(transparent)]
+    Solve(#[from] SolveError),
+}
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -197,9 +206,9 @@ pub struct LabRun {
 }
 
 /// Simulate and solve one case.
-pub fn run_case(case: &LabCase) -> Result<LabRun, SolveError> {
+pub fn run_case(case: &LabCase) -> Result<LabRun, LabError> {
     let t0 = Instant::now();
-    let problem = sim::simulate(case.world, &case.sim);
+    let problem = sim::try_simulate(case.world, &case.sim)?;
     let options = Options {
         algorithm: case.algorithm,
         max_iterations: case.max_iterations,
