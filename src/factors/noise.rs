@@ -63,6 +63,26 @@ impl Information {
     pub fn scalar(sigma: f64) -> Result<Self, NoiseError> {
         Self::from_sigmas(&[sigma])
     }
+    /// Diagonal 3×3 information from standard deviations known at compile time (a reader's defaults). A
+    /// σ that is not positive and finite fails the build when used in a `const`.
+    pub const fn from_sigmas3_const(s: [f64; 3]) -> Self {
+        assert!(
+            s[0] > 0.0
+                && s[1] > 0.0
+                && s[2] > 0.0
+                && s[0].is_finite()
+                && s[1].is_finite()
+                && s[2].is_finite()
+        );
+        Self {
+            dim: 3,
+            m: [
+                [1.0 / (s[0] * s[0]), 0.0, 0.0],
+                [0.0, 1.0 / (s[1] * s[1]), 0.0],
+                [0.0, 0.0, 1.0 / (s[2] * s[2])],
+            ],
+        }
+    }
     /// Diagonal information from standard deviations.
     pub fn from_sigmas(sigmas: &[f64]) -> Result<Self, NoiseError> {
         let mut m = [[0.0; 3]; 3];

@@ -60,6 +60,7 @@ pub const ODOMETRY_SIGMAS: [f64; 3] = [0.02, 0.02, 0.002];
 pub const RANGE_SIGMA: f64 = 0.5;
 /// Standard deviations of the prior on the start pose.
 pub const START_SIGMAS: [f64; 3] = [0.01, 0.01, 0.01];
+const START_INFORMATION: Information = Information::from_sigmas3_const(START_SIGMAS);
 
 const DR: &[&str] = &["time", "distance", "heading_change"];
 const TD: &[&str] = &["time", "robot_id", "beacon_id", "range"];
@@ -227,7 +228,7 @@ pub fn read_with_report(
     factors.push(Factor::PosePrior(PosePriorFactor {
         pose: 0,
         measurement: poses[0],
-        information: Information::from_sigmas(&START_SIGMAS).expect("positive constants"),
+        information: START_INFORMATION,
     }));
     for (k, &(_, t, ds, dth)) in odometry.iter().enumerate() {
         let z = Pose2::new(ds, 0.0, dth);

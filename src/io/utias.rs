@@ -71,6 +71,7 @@ pub const RANGE_SIGMA: f64 = 0.15;
 pub const BEARING_SIGMA: f64 = 0.02;
 /// Standard deviations of the prior on the start pose.
 pub const START_SIGMAS: [f64; 3] = [0.01, 0.01, 0.01];
+const START_INFORMATION: Information = Information::from_sigmas3_const(START_SIGMAS);
 /// The shortest interval the odometry covariance is scaled with (s), so it stays invertible.
 const MIN_INTERVAL: f64 = 0.01;
 /// Subjects that are landmarks.
@@ -207,7 +208,7 @@ pub fn read_with_report(
     let mut factors = vec![Factor::PosePrior(PosePriorFactor {
         pose: 0,
         measurement: poses[0],
-        information: Information::from_sigmas(&START_SIGMAS).expect("positive constants"),
+        information: START_INFORMATION,
     })];
     for k in 1..times.len() {
         let (ta, tb) = (times[k - 1], times[k]);

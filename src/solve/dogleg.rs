@@ -12,7 +12,7 @@
 //! ϱ < 0.25); a step with ϱ ≤ 0 is rejected and retried with half the radius, which costs no factorization
 //! (Nocedal & Wright, *Numerical Optimization*, §4.1; GTSAM's `DoglegOptimizer` uses the same rules).
 
-use super::linear_system::{Cholesky, robust_chi2};
+use super::linear_system::robust_chi2;
 use super::{Options, Solution, SolveError, StopReason, lap};
 use crate::graph::Problem;
 use std::time::Instant;
@@ -44,10 +44,7 @@ fn dogleg_step(gn: &[f64], sd: &[f64], xi: &[f64], radius: f64) -> Vec<f64> {
 }
 
 pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let (mut rec, mut sys) = super::setup(problem, options)?;
-    let t = Instant::now();
-    let mut chol = Cholesky::new(&sys.omega)?;
-    lap(&mut rec.seconds_symbolic, t);
+    let (mut rec, mut sys, mut chol) = super::setup_full(problem, options)?;
 
     let mut values = problem.initial.clone();
     let mut chi2 = robust_chi2(problem, &values, &options.robust);

@@ -14,16 +14,13 @@
 //! step costs only a few rejections, since ν doubles each time. [`LmDamping::Identity`] gives g2o's `λI` with
 //! λ₀ = τ·max diag(Ω), τ = 1e-5.
 
-use super::linear_system::{Cholesky, robust_chi2};
+use super::linear_system::robust_chi2;
 use super::{LmDamping, Options, Solution, SolveError, StopReason, lap};
 use crate::graph::Problem;
 use std::time::Instant;
 
 pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let (mut rec, mut sys) = super::setup(problem, options)?;
-    let t = Instant::now();
-    let mut chol = Cholesky::new(&sys.omega)?;
-    lap(&mut rec.seconds_symbolic, t);
+    let (mut rec, mut sys, mut chol) = super::setup_full(problem, options)?;
 
     let mut values = problem.initial.clone();
     let mut chi2 = robust_chi2(problem, &values, &options.robust);

@@ -390,6 +390,25 @@ pub(crate) fn setup<'a>(
     Ok((rec, linear_system::LinearSystem::new(problem, layout)))
 }
 
+/// [`setup`] plus the symbolic Cholesky of the full system (ordering and elimination tree, timed as symbolic).
+pub(crate) fn setup_full<'a>(
+    problem: &Problem,
+    options: &'a Options,
+) -> Result<
+    (
+        Recorder<'a>,
+        linear_system::LinearSystem,
+        linear_system::Cholesky,
+    ),
+    SolveError,
+> {
+    let (mut rec, sys) = setup(problem, options)?;
+    let t = std::time::Instant::now();
+    let chol = linear_system::Cholesky::new(&sys.omega)?;
+    lap(&mut rec.seconds_symbolic, t);
+    Ok((rec, sys, chol))
+}
+
 /// Every variable must be linked, through factors, to a held pose or to a factor on one variable (a prior, a
 /// GPS fix, …): otherwise its part of the graph can move freely and the system is singular. Levenberg-Marquardt
 /// would hide that behind its damping, so it is checked here, for every optimizer, by a union-find over factors.
