@@ -502,7 +502,11 @@ mod tests {
             -2.5e17,
         ] {
             let s = format!("{x}");
-            assert_eq!(s.parse::<f64>().unwrap().to_bits(), x.to_bits(), "{s}");
+            assert_eq!(
+                s.parse::<f64>().ok().map(f64::to_bits),
+                Some(x.to_bits()),
+                "{s}"
+            );
         }
     }
 
