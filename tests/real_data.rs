@@ -405,3 +405,34 @@ fn freiburg_course_maps_the_world() {
     let (q, _) = read(&dir.join("sensor_data.dat"), &ReadOptions::default());
     assert_eq!(q.num_poses(), 332);
 }
+
+/// From odometry, plain LM stops in Victoria Park's local minimum near 5.03e5 (where g2o also ends); a Cauchy
+/// pass followed by a plain one (`--robust all:cauchy:1 --refine`) reaches a least-squares minimum ~80× lower.
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "about 30 s in a debug build; run with --release"
+)]
+fn victoria_park_robust_then_plain_finds_the_lower_minimum() {
+    let Some(path) = data("victoria_park/victoria_park.txt") else {
+        return;
+    };
+    let (p, _) = read(&path, &ReadOptions::default());
+    let mut o = graphslam::solve::Options {
+        refine: true,
+        ..Default::default()
+    };
+    o.robust
+        .rules
+        .push(graphslam::solve::RobustConfig::parse_rule("all:cauchy:1").unwrap());
+    let s = graphslam::solve::solve(&p, &o).unwrap();
+    assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+    assert!(
+        rel_diff(s.summary.chi2_final, 6184.12) < 1e-3,
+        "chi2 {}",
+        s.summary.chi2_final
+    );
+    assert!(s.trace.iterations.iter().any(|i| i.pass == 2));
+    // The plain χ² of the answer is what is reported.
+    assert!(rel_diff(p.chi2(&s.values), s.summary.chi2_final) < 1e-9);
+}

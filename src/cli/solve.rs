@@ -93,6 +93,9 @@ pub struct SolveArgs {
         Option<graphslam::factors::FactorKind>,
         graphslam::factors::RobustKernel,
     )>,
+    /// With --robust: then solve again without kernels from the robust estimate (reports the plain χ²).
+    #[arg(long, help_heading = "Solver")]
+    pub refine: bool,
     /// Override the motion noise R of control factors: σx,σy,σθ (m, m, rad).
     #[arg(long, value_parser = parse_sigmas::<3>, help_heading = "Noise (lab files)")]
     pub motion_noise: Option<[f64; 3]>,
@@ -169,6 +172,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         state_tolerance: args.tolerance.or(if lab { Some(1e-4) } else { None }),
         relative_decrease: args.relative_decrease,
         record_estimates: args.figures.is_some() && problem.truth.is_some(),
+        refine: args.refine,
         lm_damping: match args.lm_damping {
             DampingArg::Marquardt => LmDamping::Marquardt,
             DampingArg::Identity => LmDamping::Identity,

@@ -105,6 +105,10 @@ pub struct Options {
     pub robust: RobustConfig,
     /// Keep every iterate in the trace (for per-iteration error against ground truth).
     pub record_estimates: bool,
+    /// With robust kernels: after the robust solve, solve again without kernels from its estimate. The kernels
+    /// get the estimate past measurements that a bad start puts far off (Victoria Park from odometry); the
+    /// plain pass then finds the least-squares minimum, whose χ² compares with other tools'.
+    pub refine: bool,
     /// Levenberg-Marquardt: how the damping scales with each unknown.
     pub lm_damping: LmDamping,
     /// Levenberg-Marquardt with [`LmDamping::Marquardt`]: initial λ (relative to the diagonal).
@@ -128,6 +132,7 @@ impl Default for Options {
             state_tolerance: None,
             robust: RobustConfig::default(),
             record_estimates: false,
+            refine: false,
             lm_damping: LmDamping::Marquardt,
             lm_initial_lambda: 1e-8,
             lm_tau: 1e-5,
@@ -153,6 +158,8 @@ pub struct Iteration {
     pub rejected: usize,
     /// Seconds since the optimizer started.
     pub seconds: f64,
+    /// 1, or 2 for the plain pass of [`Options::refine`].
+    pub pass: u8,
 }
 
 /// Everything the optimizer did, iteration by iteration.
@@ -261,13 +268,67 @@ pub enum SolveError {
 }
 
 /// Solve `problem` from its initial estimate.
+///
+/// With [`Options::refine`] and robust kernels, a second pass without kernels starts from the robust
+/// estimate (see [`Options::refine`]); the trace continues across both passes.
 pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
     problem.validate()?;
+    let first = solve_pass(problem, options)?;
+    if !options.refine || options.robust.rules.is_empty() {
+        return Ok(first);
+    }
+    let refined_problem = Problem {
+        initial: first.values.clone(),
+        ..problem.clone()
+    };
+    let plain = Options {
+        robust: RobustConfig::default(),
+        refine: false,
+        ..options.clone()
+    };
+    let second = solve_pass(&refined_problem, &plain)?;
+    let mut joined = join_passes(first, second);
+    // Both ends of a refined run are plain least-squares χ², comparable with other tools'.
+    joined.summary.chi2_initial = problem.chi2(&problem.initial);
+    Ok(joined)
+}
+
+fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
     match options.algorithm {
         Algorithm::GaussNewton => gauss_newton::solve(problem, options),
         Algorithm::LevenbergMarquardt => levenberg_marquardt::solve(problem, options),
         Algorithm::Dogleg => dogleg::solve(problem, options),
         Algorithm::Graphslam => graphslam::solve(problem, options),
+    }
+}
+
+/// The robust pass followed by the plain one: one trace (the plain pass's rows renumbered after the robust
+/// pass's, its iteration 0 — the plain χ² of the robust estimate — kept as the boundary), times added, the
+/// final χ² and stop reason the plain pass's.
+fn join_passes(first: Solution, second: Solution) -> Solution {
+    let (n, t) = (first.summary.iterations, first.summary.seconds_optimize);
+    let mut trace = first.trace;
+    for mut it in second.trace.iterations {
+        it.iteration += n;
+        it.seconds += t;
+        it.pass = 2;
+        trace.iterations.push(it);
+    }
+    trace.estimates.extend(second.trace.estimates);
+    let (a, b) = (first.summary, second.summary);
+    let summary = Summary {
+        iterations: a.iterations + b.iterations,
+        seconds_optimize: a.seconds_optimize + b.seconds_optimize,
+        seconds_symbolic: a.seconds_symbolic + b.seconds_symbolic,
+        seconds_linearize: a.seconds_linearize + b.seconds_linearize,
+        seconds_factorize: a.seconds_factorize + b.seconds_factorize,
+        chi2_initial: a.chi2_initial,
+        ..b
+    };
+    Solution {
+        values: second.values,
+        trace,
+        summary,
     }
 }
 
@@ -320,6 +381,7 @@ impl<'a> Recorder<'a> {
             lambda,
             rejected,
             seconds: self.start.elapsed().as_secs_f64(),
+            pass: 1,
         });
         if self.options.record_estimates {
             self.trace.estimates.push(values.clone());

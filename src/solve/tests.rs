@@ -384,3 +384,50 @@ fn range_only_with_a_range_bias_recovers_the_bias() {
         g.values.biases[0]
     );
 }
+
+#[test]
+fn refine_runs_a_plain_pass_after_the_robust_one() {
+    let (mut problem, _) = ring_world(0.02, 0.3);
+    if let Some(Factor::RangeBearing(f)) = problem
+        .factors
+        .iter_mut()
+        .find(|f| matches!(f, Factor::RangeBearing(_)))
+    {
+        f.range += 5.0;
+    }
+    let mut o = opts(Algorithm::LevenbergMarquardt);
+    o.robust
+        .rules
+        .push(RobustConfig::parse_rule("all:cauchy:1").unwrap());
+    let robust = solve(&problem, &o).unwrap();
+    let refined = solve(
+        &problem,
+        &Options {
+            refine: true,
+            ..o.clone()
+        },
+    )
+    .unwrap();
+    // The second pass is plain LM from the robust estimate.
+    let from_robust = Problem {
+        initial: robust.values.clone(),
+        ..problem.clone()
+    };
+    let plain = solve(&from_robust, &opts(Algorithm::LevenbergMarquardt)).unwrap();
+    assert_eq!(refined.values, plain.values);
+    assert_eq!(refined.summary.chi2_final, plain.summary.chi2_final);
+    assert_eq!(refined.summary.chi2_initial, problem.chi2(&problem.initial));
+    assert_eq!(
+        refined.summary.iterations,
+        robust.summary.iterations + plain.summary.iterations
+    );
+    assert!(
+        refined
+            .trace
+            .iterations
+            .iter()
+            .filter(|i| i.pass == 2)
+            .count()
+            == plain.trace.iterations.len()
+    );
+}
