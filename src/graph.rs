@@ -131,6 +131,17 @@ impl Problem {
             },
         }
     }
+    /// A factor for messages: its index, kind and variables, e.g. `factor 17 (between: pose 3 (id 3) → pose
+    /// 4 (id 4))`.
+    pub fn describe_factor(&self, index: usize) -> String {
+        match self.factors.get(index) {
+            Some(f) => {
+                let vars: Vec<String> = f.vars().into_iter().map(|v| self.describe(v)).collect();
+                format!("factor {index} ({}: {})", f.kind().name(), vars.join(" → "))
+            }
+            None => format!("factor {index}"),
+        }
+    }
     /// Checks that every factor refers to existing variables and the estimate is finite.
     pub fn validate(&self) -> Result<(), ProblemError> {
         self.validate_values(&self.initial)

@@ -5,7 +5,9 @@ use clap::{Args, ValueEnum};
 use graphslam::graph::LabNoise;
 use graphslam::io::{self, Format, RangeBias, ReadOptions};
 use graphslam::report::SolveReport;
-use graphslam::solve::{self, Algorithm, LmDamping, Options, RobustConfig};
+use graphslam::solve::{
+    self, Algorithm, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
+};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -71,6 +73,11 @@ pub struct SolveArgs {
         help_heading = "Solver"
     )]
     pub algorithm: AlgorithmArg,
+    /// How each step's linear system is solved: cholesky (the full system) or schur (Thrun's reduction:
+    /// eliminate the landmarks, solve the poses, recover the landmarks) [default: cholesky; graphslam is
+    /// always schur].
+    #[arg(long, value_enum, help_heading = "Solver")]
+    pub linear_solver: Option<LinearSolverArg>,
     /// Iteration limit [default: 100; 20 for graphslam, as in the lab].
     #[arg(long, help_heading = "Solver")]
     pub max_iterations: Option<usize>,
@@ -111,6 +118,12 @@ pub struct SolveArgs {
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum LinearSolverArg {
+    Cholesky,
+    Schur,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -164,23 +177,29 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         };
         problem.set_lab_noise(noise)?;
     }
-    let algorithm: Algorithm = args.algorithm.into();
-    let lab = algorithm == Algorithm::Graphslam;
+    let defaults = Options::for_algorithm(args.algorithm.into());
     let options = Options {
-        algorithm,
-        max_iterations: args.max_iterations.unwrap_or(if lab { 20 } else { 100 }),
-        state_tolerance: args.tolerance.or(if lab { Some(1e-4) } else { None }),
+        linear_solver: match args.linear_solver {
+            Some(LinearSolverArg::Cholesky) => LinearSolver::Cholesky,
+            Some(LinearSolverArg::Schur) => LinearSolver::Schur,
+            None => defaults.linear_solver,
+        },
+        max_iterations: args.max_iterations.unwrap_or(defaults.max_iterations),
+        state_tolerance: args.tolerance.or(defaults.state_tolerance),
         relative_decrease: args.relative_decrease,
         record_estimates: args.figures.is_some() && problem.truth.is_some(),
         refine: args.refine,
-        lm_damping: match args.lm_damping {
-            DampingArg::Marquardt => LmDamping::Marquardt,
-            DampingArg::Identity => LmDamping::Identity,
+        lm: LmOptions {
+            damping: match args.lm_damping {
+                DampingArg::Marquardt => LmDamping::Marquardt,
+                DampingArg::Identity => LmDamping::Identity,
+            },
+            ..defaults.lm.clone()
         },
         robust: RobustConfig {
             rules: args.robust.clone(),
         },
-        ..Options::default()
+        ..defaults
     };
     let solution = solve::solve(&problem, &options)?;
     if let Some(out) = &args.output {
@@ -210,11 +229,12 @@ fn print_table(r: &SolveReport) {
     );
     println!(
         "{:>5}  {:>16}  {:>12}  {:>12}  {:>10}  {:>8}",
-        "iter", "chi2", "step max", "step norm", "lambda", "time s"
+        "iter", "chi2", "step max", "step norm", "λ or Δ", "time s"
     );
     for it in &r.trace {
         let lambda = it
             .lambda
+            .or(it.radius)
             .map(|l| format!("{l:.3e}"))
             .unwrap_or_else(|| "-".into());
         println!(

@@ -10,12 +10,12 @@
 //!
 //! The gain ratio `ϱ = (χ² − χ²_new) / (m(0) − m(δ))` grows Δ (×3 when ϱ > 0.75) or shrinks it (½ when
 //! ϱ < 0.25); a step with ϱ ≤ 0 is rejected and retried with half the radius, which costs no factorization
-//! (Nocedal & Wright, *Numerical Optimization*, §4.1; GTSAM's `DoglegOptimizer` uses the same rules).
+//! (Nocedal & Wright, *Numerical Optimization*, §4.1; GTSAM's `DoglegOptimizer` uses the same rules). After
+//! [`DoglegOptions::max_trials`] rejections in one iteration, or when Δ falls below
+//! [`DoglegOptions::min_radius`], no step lowers χ² any more.
 
-use super::linear_system::robust_chi2;
-use super::{Options, Solution, SolveError, StopReason, lap};
-use crate::graph::Problem;
-use std::time::Instant;
+use super::driver::{Linearization, Proposal, StepPolicy, Verdict};
+use super::{Damping, DoglegOptions, SolveError};
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
@@ -43,72 +43,82 @@ fn dogleg_step(gn: &[f64], sd: &[f64], xi: &[f64], radius: f64) -> Vec<f64> {
     sd.iter().zip(&d).map(|(s, d)| s + beta * d).collect()
 }
 
-pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let (mut rec, mut sys, mut chol) = super::setup_full(problem, options)?;
+/// Powell's rules over the trust radius Δ.
+pub struct Dogleg<'a> {
+    options: &'a DoglegOptions,
+    radius: f64,
+    /// This iteration's Gauss-Newton step and Cauchy point.
+    gn: Vec<f64>,
+    sd: Vec<f64>,
+    rejected: usize,
+}
 
-    let mut values = problem.initial.clone();
-    let mut chi2 = robust_chi2(problem, &values, &options.robust);
-    rec.initial(chi2, &values);
-    let mut radius = options.dogleg_initial_radius;
-    let mut stop = StopReason::MaxIterations;
-    let mut omega_xi = vec![0.0; sys.layout.n];
-    'outer: for iteration in 1..=options.max_iterations {
-        let t = Instant::now();
-        sys.linearize(problem, &values, &options.robust);
-        sys.check_diagonal_blocks(problem)?;
-        let xi = sys.xi();
-        lap(&mut rec.seconds_linearize, t);
-        let t = Instant::now();
-        chol.factorize(&sys.omega)
-            .map_err(|s| sys.singular(problem, s))?;
-        let mut gn = xi.clone();
-        chol.solve_in_place(&mut gn);
-        sys.omega.multiply(&xi, &mut omega_xi);
-        let curvature = dot(&xi, &omega_xi);
+impl<'a> Dogleg<'a> {
+    pub fn new(options: &'a DoglegOptions) -> Self {
+        Self {
+            options,
+            radius: options.initial_radius,
+            gn: Vec::new(),
+            sd: Vec::new(),
+            rejected: 0,
+        }
+    }
+}
+
+impl StepPolicy for Dogleg<'_> {
+    /// The Gauss-Newton step from the linear solver (with Schur: reduced, solved, recovered), and the Cauchy
+    /// point from the full `ξ` and `Ω ξ`.
+    fn prepare(&mut self, lin: &mut Linearization, _iteration: usize) -> Result<(), SolveError> {
+        self.gn = lin.factorize_and_solve()?;
+        let xi = &lin.xi;
+        let mut omega_xi = vec![0.0; xi.len()];
+        lin.sys.omega.multiply(xi, &mut omega_xi);
+        let curvature = dot(xi, &omega_xi);
         let alpha = if curvature > 0.0 {
-            dot(&xi, &xi) / curvature
+            dot(xi, xi) / curvature
         } else {
             0.0
         };
-        let sd: Vec<f64> = xi.iter().map(|v| alpha * v).collect();
-        lap(&mut rec.seconds_factorize, t);
-        let mut rejected = 0;
-        loop {
-            let delta = dogleg_step(&gn, &sd, &xi, radius);
-            let mut trial = values.clone();
-            sys.layout.apply(&mut trial, &delta);
-            let chi2_new = robust_chi2(problem, &trial, &options.robust);
-            // m(0) − m(δ) = 2ξᵀδ − δᵀΩδ
-            let mut od = vec![0.0; delta.len()];
-            sys.omega.multiply(&delta, &mut od);
-            let predicted = 2.0 * dot(&xi, &delta) - dot(&delta, &od);
-            let rho = (chi2 - chi2_new) / predicted.max(1e-300);
-            let step_norm = dot(&delta, &delta).sqrt();
-            if chi2_new.is_finite() && rho > 0.0 {
-                if rho > 0.75 {
-                    radius = radius.max(3.0 * step_norm);
-                } else if rho < 0.25 {
-                    radius *= 0.5;
-                }
-                values = trial;
-                rec.push(iteration, chi2_new, &delta, Some(radius), rejected, &values);
-                let test = rec.stop_test(chi2, chi2_new, &delta);
-                chi2 = chi2_new;
-                if let Some(reason) = test {
-                    stop = reason;
-                    break 'outer;
-                }
-                break;
-            }
-            radius = 0.5 * step_norm.min(radius);
-            rejected += 1;
-            if rejected >= options.lm_max_trials.max(20) || radius < 1e-12 {
-                stop = StopReason::NoImprovement;
-                break 'outer;
-            }
-        }
+        self.sd = xi.iter().map(|v| alpha * v).collect();
+        self.rejected = 0;
+        Ok(())
     }
-    Ok(rec.finish(values, stop))
+
+    fn propose(&mut self, lin: &mut Linearization) -> Result<Proposal, SolveError> {
+        Ok(Proposal::Step(dogleg_step(
+            &self.gn,
+            &self.sd,
+            &lin.xi,
+            self.radius,
+        )))
+    }
+
+    fn judge(&mut self, lin: &Linearization, delta: &[f64], chi2: f64, chi2_new: f64) -> Verdict {
+        // m(0) − m(δ) = 2ξᵀδ − δᵀΩδ
+        let mut od = vec![0.0; delta.len()];
+        lin.sys.omega.multiply(delta, &mut od);
+        let predicted = 2.0 * dot(&lin.xi, delta) - dot(delta, &od);
+        let rho = (chi2 - chi2_new) / predicted.max(1e-300);
+        let step_norm = dot(delta, delta).sqrt();
+        if chi2_new.is_finite() && rho > 0.0 {
+            if rho > 0.75 {
+                self.radius = self.radius.max(3.0 * step_norm);
+            } else if rho < 0.25 {
+                self.radius *= 0.5;
+            }
+            return Verdict::Accept;
+        }
+        self.radius = 0.5 * step_norm.min(self.radius);
+        self.rejected += 1;
+        if self.rejected >= self.options.max_trials || self.radius < self.options.min_radius {
+            return Verdict::GiveUp;
+        }
+        Verdict::Reject
+    }
+
+    fn damping(&self) -> Option<Damping> {
+        Some(Damping::Radius(self.radius))
+    }
 }
 
 #[cfg(test)]

@@ -1,18 +1,29 @@
 //! Gauss-Newton: linearize, solve `Ω δ = ξ`, apply `δ`, repeat.
 //!
 //! No step control: each step is the minimiser of the local quadratic model, so χ² may rise on a badly
-//! nonlinear problem (the lab's third world shows it). Levenberg-Marquardt adds the control.
+//! nonlinear problem (the lab's third world shows it). Levenberg-Marquardt adds the control. With
+//! [`LinearSolver::Schur`](super::LinearSolver) this is Thrun's GraphSLAM ([`super::graphslam`]).
 
-use super::{Options, Solution, SolveError};
-use crate::graph::Problem;
+use super::driver::{Linearization, Proposal, StepPolicy, Verdict};
+use super::{Damping, SolveError};
 
-pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let (rec, sys, mut chol) = super::setup_full(problem, options)?;
-    super::undamped_iterations(problem, options, rec, sys, |sys, xi| {
-        chol.factorize(&sys.omega)
-            .map_err(|s| sys.singular(problem, s))?;
-        let mut delta = xi.to_vec();
-        chol.solve_in_place(&mut delta);
-        Ok(delta)
-    })
+/// Take every step computed.
+pub struct GaussNewton;
+
+impl StepPolicy for GaussNewton {
+    fn prepare(&mut self, _lin: &mut Linearization, _iteration: usize) -> Result<(), SolveError> {
+        Ok(())
+    }
+
+    fn propose(&mut self, lin: &mut Linearization) -> Result<Proposal, SolveError> {
+        lin.factorize_and_solve().map(Proposal::Step)
+    }
+
+    fn judge(&mut self, _: &Linearization, _: &[f64], _: f64, _: f64) -> Verdict {
+        Verdict::Accept
+    }
+
+    fn damping(&self) -> Option<Damping> {
+        None
+    }
 }

@@ -12,15 +12,19 @@
 //!    `δm = Ω_{m,m}⁻¹ (ξ_m − Ω_{m,τ} δx_τ)`.
 //! 5. Repeat from 2 until the state stops changing (table 11.5, `GraphSLAM_known_correspondence`).
 //!
-//! The iterates are those of Gauss-Newton on the full system (a test checks it to 1e-9); what GraphSLAM
-//! changes is the size of the system factored: poses only, with landmark elimination done block by block.
+//! Steps 3 and 4 are a linear solver ([`Schur`], chosen by [`LinearSolver::Schur`](super::LinearSolver)),
+//! so every method can use them: Levenberg-Marquardt damps the full `Ω`'s diagonal before the reduction, and
+//! dogleg takes its Gauss-Newton part from here. `--algorithm graphslam` is Gauss-Newton with this solver
+//! and the lab's state-change test; its iterates are those of Gauss-Newton on the full system (a test checks
+//! it to 1e-9). What the reduction changes is the size of the system factored: poses only, with the landmark
+//! elimination done block by block.
 
+use super::SolveError;
+use super::linear_solver::SparseSolver;
 use super::linear_system::{BlockMatrix, Cholesky, LinearSystem};
-use super::{Options, Solution, SolveError, lap};
 use crate::factors::noise::invert_small;
 use crate::graph::Problem;
 use std::collections::BTreeSet;
-use std::time::Instant;
 
 type M3 = [[f64; 3]; 3];
 
@@ -34,6 +38,9 @@ struct LandmarkElimination {
     observers: Vec<(usize, (usize, bool))>,
     /// For observers `a ≤ b` (indices into `observers`), the pair `(p_a, p_b)` in the reduced `Ω̃`.
     reduced_pairs: Vec<(usize, usize, (usize, bool))>,
+    /// From the last reduction: `Ω_mm⁻¹`, and for every observer `p` the gain `Ω_pm Ω_mm⁻¹` and `Ω_pm`.
+    inverse: M3,
+    gains: Vec<(M3, M3)>,
 }
 
 /// The reduced pose system and the bookkeeping of the landmark elimination, built once per problem.
@@ -104,6 +111,8 @@ impl Reduction {
                         .map(|&p| (p, full.omega.pair(p, block).expect("stored")))
                         .collect(),
                     reduced_pairs,
+                    inverse: [[0.0; 3]; 3],
+                    gains: vec![([[0.0; 3]; 3], [[0.0; 3]; 3]); obs.len()],
                 }
             })
             .collect();
@@ -158,10 +167,10 @@ fn landmark_inverse(
     Ok(invert_small(2, &omm))
 }
 
-/// Table 11.3: eliminate the landmarks from `(Ω, ξ)`, giving `(Ω̃, ξ̃)` over the poses.
+/// Table 11.3, the matrix part: eliminate the landmarks from `Ω`, giving `Ω̃` over the poses, and keep each
+/// landmark's `Ω_mm⁻¹` and gains `Ω_pm Ω_mm⁻¹` for reducing `ξ` ([`graphslam_solve`]) and for [`recover`].
 pub fn graphslam_reduce(
     full: &LinearSystem,
-    xi: &[f64],
     red: &mut Reduction,
     problem: &Problem,
 ) -> Result<(), SolveError> {
@@ -169,74 +178,66 @@ pub fn graphslam_reduce(
     for &(f, r) in &red.pose_pairs {
         red.reduced.add_block(r, &full.omega.get_block(f));
     }
-    red.xi.copy_from_slice(&xi[..red.num_pose_scalars]);
-    let off = &full.layout.offset;
-    for le in &red.landmarks {
-        let inv = landmark_inverse(full, problem, le)?;
-        let om = off[le.block];
-        let xim = [xi[om], xi[om + 1], 0.0];
-        // A_p = Ω_pm Ω_mm⁻¹ (3×2) and Ω_pm for every observer p.
-        let blocks: Vec<(M3, M3)> = le
-            .observers
-            .iter()
-            .map(|&(p, pair)| {
-                let opm = full.omega.get_block(pair);
-                let dp = full.layout.dim(p);
-                (mul(&opm, &inv, dp, 2, 2), opm)
-            })
-            .collect();
-        for (k, &(p, _)) in le.observers.iter().enumerate() {
-            let a = &blocks[k].0;
-            let o = off[p];
-            for i in 0..full.layout.dim(p) {
-                red.xi[o + i] -= a[i][0] * xim[0] + a[i][1] * xim[1];
-            }
+    let layout = &full.layout;
+    for le in &mut red.landmarks {
+        le.inverse = landmark_inverse(full, problem, le)?;
+        for (gain, &(p, pair)) in le.gains.iter_mut().zip(&le.observers) {
+            let opm = full.omega.get_block(pair);
+            *gain = (mul(&opm, &le.inverse, layout.dim(p), 2, 2), opm);
         }
         for &(ia, ib, pair) in &le.reduced_pairs {
             let (pa, pb) = (le.observers[ia].0, le.observers[ib].0);
-            // Ω_{pa,m} Ω_mm⁻¹ Ω_{m,pb}
+            // −Ω_{pa,m} Ω_mm⁻¹ Ω_{m,pb}; `pair` stores (pa, pb) and add_block handles orientation.
             let s = mul(
-                &blocks[ia].0,
-                &transpose(&blocks[ib].1),
-                full.layout.dim(pa),
+                &le.gains[ia].0,
+                &transpose(&le.gains[ib].1),
+                layout.dim(pa),
                 2,
-                full.layout.dim(pb),
+                layout.dim(pb),
             );
-            let mut neg = [[0.0; 3]; 3];
-            for i in 0..3 {
-                for j in 0..3 {
-                    neg[i][j] = -s[i][j];
-                }
-            }
-            // `pair` stores (pa, pb); add_block handles orientation.
-            red.reduced.add_block(pair, &neg);
+            red.reduced.add_block(pair, &s.map(|row| row.map(|v| -v)));
         }
     }
     Ok(())
 }
 
-/// Table 11.4: solve the reduced system for the poses, then recover the landmarks. Returns the full step.
+/// Table 11.3's `ξ̃ = ξ_x − Σ_m Ω_{τ,m} Ω_mm⁻¹ ξ_m`, then table 11.4: `δx = Ω̃⁻¹ ξ̃` for the poses, with the
+/// factorization of the last [`graphslam_reduce`].
 pub fn graphslam_solve(
     full: &LinearSystem,
     xi: &[f64],
-    red: &Reduction,
+    red: &mut Reduction,
     chol: &mut Cholesky,
-    problem: &Problem,
-) -> Result<Vec<f64>, SolveError> {
-    chol.factorize(&red.reduced)
-        .map_err(|s| full.singular(problem, s))?;
-    let mut dx = red.xi.clone();
-    chol.solve_in_place(&mut dx);
-    let mut delta = vec![0.0; full.layout.n];
-    delta[..dx.len()].copy_from_slice(&dx);
+) -> Vec<f64> {
+    red.xi.copy_from_slice(&xi[..red.num_pose_scalars]);
     let off = &full.layout.offset;
     for le in &red.landmarks {
-        let inv = landmark_inverse(full, problem, le)?;
+        let om = off[le.block];
+        let xim = [xi[om], xi[om + 1]];
+        for (&(p, _), (a, _)) in le.observers.iter().zip(&le.gains) {
+            let o = off[p];
+            for i in 0..full.layout.dim(p) {
+                red.xi[o + i] -= a[i][0] * xim[0] + a[i][1] * xim[1];
+            }
+        }
+    }
+    let mut dx = red.xi.clone();
+    chol.solve_in_place(&mut dx);
+    dx
+}
+
+/// Table 11.4's recovery: each landmark from its own block, `δm = Ω_mm⁻¹ (ξ_m − Ω_{m,τ} δx_τ)`. Returns the
+/// full step (poses `dx` first).
+pub fn recover(full: &LinearSystem, xi: &[f64], red: &Reduction, dx: &[f64]) -> Vec<f64> {
+    let mut delta = vec![0.0; full.layout.n];
+    delta[..dx.len()].copy_from_slice(dx);
+    let off = &full.layout.offset;
+    for le in &red.landmarks {
+        let inv = &le.inverse;
         let om = off[le.block];
         let mut r = [xi[om], xi[om + 1]];
-        for &(p, pair) in &le.observers {
+        for (&(p, _), (_, opm)) in le.observers.iter().zip(&le.gains) {
             // Ω_mp δx_p = (Ω_pm)ᵀ δx_p
-            let opm = full.omega.get_block(pair);
             let o = off[p];
             for i in 0..full.layout.dim(p) {
                 r[0] -= opm[i][0] * dx[o + i];
@@ -246,42 +247,44 @@ pub fn graphslam_solve(
         delta[om] = inv[0][0] * r[0] + inv[0][1] * r[1];
         delta[om + 1] = inv[1][0] * r[0] + inv[1][1] * r[1];
     }
-    Ok(delta)
+    delta
 }
 
-/// Table 11.5: iterate linearize → reduce → solve until the state stops changing.
-pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let (mut rec, full) = super::setup(problem, options)?;
-    let t = Instant::now();
-    let mut red = Reduction::new(&full);
-    let mut chol = if red.num_pose_scalars > 0 {
-        Some(Cholesky::new(&red.reduced)?)
-    } else {
-        None
-    };
-    lap(&mut rec.seconds_symbolic, t);
-    super::undamped_iterations(problem, options, rec, full, |full, xi| {
-        graphslam_reduce(full, xi, &mut red, problem)?;
-        match chol.as_mut() {
-            Some(c) => graphslam_solve(full, xi, &red, c, problem),
-            None => landmarks_only(full, xi, &red, problem),
-        }
-    })
+/// Thrun's reduce → solve → recover as a [`SparseSolver`]: the symbolic Cholesky of the reduced pose system
+/// is analysed once; with every pose held only the landmarks' own blocks remain.
+pub struct Schur {
+    red: Reduction,
+    chol: Option<Cholesky>,
 }
 
-/// Every pose is held: only the landmarks move, each by its own 2×2 solve.
-fn landmarks_only(
-    full: &LinearSystem,
-    xi: &[f64],
-    red: &Reduction,
-    problem: &Problem,
-) -> Result<Vec<f64>, SolveError> {
-    let mut delta = vec![0.0; full.layout.n];
-    for le in &red.landmarks {
-        let inv = landmark_inverse(full, problem, le)?;
-        let om = full.layout.offset[le.block];
-        delta[om] = inv[0][0] * xi[om] + inv[0][1] * xi[om + 1];
-        delta[om + 1] = inv[1][0] * xi[om] + inv[1][1] * xi[om + 1];
+impl Schur {
+    pub fn new(full: &LinearSystem) -> Result<Self, SolveError> {
+        let red = Reduction::new(full);
+        let chol = if red.num_pose_scalars > 0 {
+            Some(Cholesky::new(&red.reduced)?)
+        } else {
+            None
+        };
+        Ok(Self { red, chol })
     }
-    Ok(delta)
+}
+
+impl SparseSolver for Schur {
+    fn factorize(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError> {
+        graphslam_reduce(sys, &mut self.red, problem)?;
+        match self.chol.as_mut() {
+            Some(c) => c
+                .factorize(&self.red.reduced)
+                .map_err(|s| sys.singular(problem, s)),
+            None => Ok(()),
+        }
+    }
+
+    fn solve(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64> {
+        let dx = match self.chol.as_mut() {
+            Some(c) => graphslam_solve(sys, rhs, &mut self.red, c),
+            None => Vec::new(),
+        };
+        recover(sys, rhs, &self.red, &dx)
+    }
 }

@@ -1,0 +1,301 @@
+//! The one optimizer loop: linearize, propose a step, accept or reject it, record, test for a stop.
+//!
+//! What differs between methods is a [`StepPolicy`]: how a step is proposed from the linearized system, and
+//! whether a trial is accepted. Gauss-Newton, Levenberg-Marquardt and dogleg are one file each; a new method
+//! (a line search, a GNC outer schedule of kernels) is one more implementation of the trait.
+
+use super::linear_solver::{SparseSolver, analyse};
+use super::linear_system::{LinearSystem, robust_chi2};
+use super::{
+    Damping, Iteration, Options, Solution, SolveError, StopReason, Summary, Trace, checks,
+};
+use crate::graph::{Problem, Values};
+use std::time::Instant;
+
+/// The linearized problem at the current estimate, with its linear solver and `ξ`.
+pub struct Linearization<'a> {
+    pub problem: &'a Problem,
+    pub options: &'a Options,
+    pub sys: LinearSystem,
+    pub solver: Box<dyn SparseSolver>,
+    /// `ξ = −b` at the current estimate.
+    pub xi: Vec<f64>,
+}
+
+impl Linearization<'_> {
+    /// Factorize `Ω` as it stands and solve `Ω δ = ξ` (the Gauss-Newton step, when `Ω` is undamped).
+    pub fn factorize_and_solve(&mut self) -> Result<Vec<f64>, SolveError> {
+        self.solver.factorize(&self.sys, self.problem)?;
+        Ok(self.solver.solve(&self.sys, &self.xi))
+    }
+}
+
+/// What a policy offers the loop.
+pub enum Proposal {
+    Step(Vec<f64>),
+    /// No step this time (a damped factorization failed): counts as a rejection, ask again.
+    Retry,
+    /// No step lowers χ² any more.
+    GiveUp,
+}
+
+/// The policy's verdict on a trial step.
+pub enum Verdict {
+    Accept,
+    Reject,
+    GiveUp,
+}
+
+/// One method's step rule.
+pub trait StepPolicy {
+    /// Once after each linearization, before the first proposal (factorize, reset per-iteration counters).
+    fn prepare(&mut self, lin: &mut Linearization, iteration: usize) -> Result<(), SolveError>;
+    /// A step from the current linearization.
+    fn propose(&mut self, lin: &mut Linearization) -> Result<Proposal, SolveError>;
+    /// Accept or reject the trial `delta`, which takes χ² from `chi2` to `chi2_new` (maybe not finite),
+    /// updating the policy's own state (damping, radius).
+    fn judge(&mut self, lin: &Linearization, delta: &[f64], chi2: f64, chi2_new: f64) -> Verdict;
+    /// The damping or radius to record beside an accepted step (after [`StepPolicy::judge`]).
+    fn damping(&self) -> Option<Damping>;
+}
+
+/// Run `policy` on `problem` from its initial estimate.
+pub fn run(
+    problem: &Problem,
+    options: &Options,
+    policy: &mut dyn StepPolicy,
+) -> Result<Solution, SolveError> {
+    let start = Instant::now();
+    let mut rec = Recorder::new(options, start);
+    let mut lin = setup(problem, options, &mut rec)?;
+    let mut values = problem.initial.clone();
+    let mut chi2 = robust_chi2(problem, &values, &options.robust);
+    checks::finite_chi2(
+        problem,
+        &values,
+        &options.robust,
+        chi2,
+        "at the initial estimate",
+    )?;
+    rec.initial(chi2, &values);
+    let mut stop = StopReason::MaxIterations;
+    for iteration in 1..=options.max_iterations {
+        linearize(&mut lin, &values, &mut rec)?;
+        let t = Instant::now();
+        policy.prepare(&mut lin, iteration)?;
+        lap(&mut rec.seconds_factorize, t);
+        let state = (&mut values, &mut chi2);
+        if let Some(reason) = iterate(&mut lin, policy, &mut rec, state, iteration)? {
+            stop = reason;
+            break;
+        }
+    }
+    // Damping (and a lucky rounding in Gauss-Newton) can hide a free direction: test the undamped system.
+    linearize(&mut lin, &values, &mut rec)?;
+    checks::undamped_rank(&mut lin)?;
+    Ok(rec.finish(values, stop))
+}
+
+/// The full system over the free variables, its structural checks, and the linear solver's analysis.
+fn setup<'a>(
+    problem: &'a Problem,
+    options: &'a Options,
+    rec: &mut Recorder,
+) -> Result<Linearization<'a>, SolveError> {
+    let gauge = problem.gauge();
+    checks::check_anchored(problem, &gauge)?;
+    checks::check_rotation_freedom(problem, &gauge)?;
+    let layout = super::linear_system::Layout::new(problem, &gauge, true);
+    if layout.n == 0 {
+        return Err(SolveError::Empty);
+    }
+    let sys = LinearSystem::new(problem, layout);
+    let t = Instant::now();
+    let solver = analyse(options.effective_linear_solver(), &sys)?;
+    lap(&mut rec.seconds_symbolic, t);
+    let xi = vec![0.0; sys.layout.n];
+    Ok(Linearization {
+        problem,
+        options,
+        sys,
+        solver,
+        xi,
+    })
+}
+
+/// Linearize at `values`, check what came out, and set `ξ`.
+fn linearize(
+    lin: &mut Linearization,
+    values: &Values,
+    rec: &mut Recorder,
+) -> Result<(), SolveError> {
+    let t = Instant::now();
+    lin.sys.linearize(lin.problem, values, &lin.options.robust);
+    checks::finite_linearization(lin, values)?;
+    lin.sys
+        .check_diagonal_blocks(lin.problem)
+        .map_err(|e| checks::diagnose(&lin.sys, lin.problem, e))?;
+    lin.xi = lin.sys.xi();
+    lap(&mut rec.seconds_linearize, t);
+    Ok(())
+}
+
+/// Propose and judge steps until one is accepted (then record it and run the stop tests) or the policy
+/// gives up.
+fn iterate(
+    lin: &mut Linearization,
+    policy: &mut dyn StepPolicy,
+    rec: &mut Recorder,
+    (values, chi2): (&mut Values, &mut f64),
+    iteration: usize,
+) -> Result<Option<StopReason>, SolveError> {
+    let mut rejected = 0;
+    loop {
+        let t = Instant::now();
+        let proposal = policy
+            .propose(lin)
+            .map_err(|e| checks::diagnose(&lin.sys, lin.problem, e))?;
+        lap(&mut rec.seconds_factorize, t);
+        let delta = match proposal {
+            Proposal::Step(delta) => delta,
+            Proposal::Retry => {
+                rejected += 1;
+                continue;
+            }
+            Proposal::GiveUp => return Ok(Some(StopReason::NoImprovement)),
+        };
+        checks::finite_step(lin, &delta, iteration)?;
+        let mut trial = values.clone();
+        lin.sys.layout.apply(&mut trial, &delta);
+        let chi2_new = robust_chi2(lin.problem, &trial, &lin.options.robust);
+        match policy.judge(lin, &delta, *chi2, chi2_new) {
+            Verdict::Accept => {
+                let when = format!("after iteration {iteration}");
+                checks::finite_chi2(lin.problem, &trial, &lin.options.robust, chi2_new, &when)?;
+                *values = trial;
+                rec.push(
+                    iteration,
+                    chi2_new,
+                    &delta,
+                    policy.damping(),
+                    rejected,
+                    values,
+                );
+                let test = rec.stop_test(*chi2, chi2_new, &delta);
+                *chi2 = chi2_new;
+                return Ok(test);
+            }
+            Verdict::Reject => rejected += 1,
+            Verdict::GiveUp => return Ok(Some(StopReason::NoImprovement)),
+        }
+    }
+}
+
+/// Bookkeeping of a run: the trace, the clock, and the stopping tests.
+struct Recorder<'a> {
+    options: &'a Options,
+    start: Instant,
+    trace: Trace,
+    chi2_initial: f64,
+    seconds_symbolic: f64,
+    seconds_linearize: f64,
+    seconds_factorize: f64,
+}
+
+impl<'a> Recorder<'a> {
+    fn new(options: &'a Options, start: Instant) -> Self {
+        Self {
+            options,
+            start,
+            trace: Trace::default(),
+            chi2_initial: f64::NAN,
+            seconds_symbolic: 0.0,
+            seconds_linearize: 0.0,
+            seconds_factorize: 0.0,
+        }
+    }
+
+    fn initial(&mut self, chi2: f64, values: &Values) {
+        self.chi2_initial = chi2;
+        self.push(0, chi2, &[], None, 0, values);
+    }
+
+    /// Record an accepted iteration.
+    fn push(
+        &mut self,
+        iteration: usize,
+        chi2: f64,
+        step: &[f64],
+        damping: Option<Damping>,
+        rejected: usize,
+        values: &Values,
+    ) {
+        let step_max = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let step_norm = step.iter().fold(0.0, |s, v| s + v * v).sqrt();
+        self.trace.iterations.push(Iteration {
+            iteration,
+            chi2,
+            step_max,
+            step_norm,
+            lambda: damping.and_then(Damping::lambda),
+            radius: damping.and_then(Damping::radius),
+            rejected,
+            seconds: self.start.elapsed().as_secs_f64(),
+            pass: 1,
+        });
+        if self.options.record_estimates {
+            self.trace.estimates.push(values.clone());
+        }
+    }
+
+    /// The stopping tests after an accepted step from `chi2_before` to `chi2_after` (both finite).
+    fn stop_test(&self, chi2_before: f64, chi2_after: f64, step: &[f64]) -> Option<StopReason> {
+        let step_max = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if let Some(tol) = self.options.state_tolerance {
+            // The lab's rule is the only convergence test when it is asked for.
+            return (step_max < tol).then_some(StopReason::StateChange);
+        }
+        if step_max < self.options.step_tolerance {
+            return Some(StopReason::StepSize);
+        }
+        let decrease = chi2_before - chi2_after;
+        if decrease >= 0.0
+            && decrease <= self.options.relative_decrease * chi2_before.max(f64::MIN_POSITIVE)
+        {
+            return Some(StopReason::RelativeDecrease);
+        }
+        None
+    }
+
+    fn finish(self, values: Values, stop_reason: StopReason) -> Solution {
+        let last = self
+            .trace
+            .iterations
+            .last()
+            .map(|i| (i.iteration, i.chi2))
+            .unwrap_or((0, self.chi2_initial));
+        let summary = Summary {
+            algorithm: self.options.algorithm,
+            linear_solver: self.options.effective_linear_solver(),
+            chi2_initial: self.chi2_initial,
+            chi2_final: last.1,
+            iterations: last.0,
+            converged: stop_reason.converged(),
+            stop_reason,
+            seconds_optimize: self.start.elapsed().as_secs_f64(),
+            seconds_symbolic: self.seconds_symbolic,
+            seconds_linearize: self.seconds_linearize,
+            seconds_factorize: self.seconds_factorize,
+        };
+        Solution {
+            values,
+            trace: self.trace,
+            summary,
+        }
+    }
+}
+
+/// Seconds since `t`, added to `acc`.
+fn lap(acc: &mut f64, t: Instant) {
+    *acc += t.elapsed().as_secs_f64();
+}

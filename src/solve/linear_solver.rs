@@ -1,0 +1,46 @@
+//! The linear solver as a choice: analyse the pattern once, then factorize and solve many times.
+//!
+//! The step policies put whatever damping they need on `Ω`'s diagonal, call [`SparseSolver::factorize`], and
+//! solve for as many right-hand sides as they like; [`analyse`] picks the implementation from
+//! [`LinearSolver`]. A new solver (an iterative one, a different elimination order) implements the trait.
+
+use super::graphslam::Schur;
+use super::linear_system::{Cholesky, LinearSystem};
+use super::{LinearSolver, SolveError};
+use crate::graph::Problem;
+
+/// "Analyse once, factorize and solve many times" over one [`LinearSystem`]'s pattern.
+pub trait SparseSolver {
+    /// Factorize `sys.omega` as it is now (damping included).
+    fn factorize(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError>;
+    /// Solve `Ω δ = rhs` with the last factorization; `sys.omega` must still be the matrix factorized.
+    fn solve(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64>;
+}
+
+/// The symbolic analysis for `kind` over `sys`'s pattern.
+pub fn analyse(
+    kind: LinearSolver,
+    sys: &LinearSystem,
+) -> Result<Box<dyn SparseSolver>, SolveError> {
+    Ok(match kind {
+        LinearSolver::Cholesky => Box::new(FullCholesky(Cholesky::new(&sys.omega)?)),
+        LinearSolver::Schur => Box::new(Schur::new(sys)?),
+    })
+}
+
+/// Sparse Cholesky of the full system.
+struct FullCholesky(Cholesky);
+
+impl SparseSolver for FullCholesky {
+    fn factorize(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError> {
+        self.0
+            .factorize(&sys.omega)
+            .map_err(|s| sys.singular(problem, s))
+    }
+
+    fn solve(&mut self, _sys: &LinearSystem, rhs: &[f64]) -> Vec<f64> {
+        let mut x = rhs.to_vec();
+        self.0.solve_in_place(&mut x);
+        x
+    }
+}

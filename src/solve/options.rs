@@ -1,0 +1,212 @@
+//! What the optimizer is asked to do: the method, the linear solver, the stopping tests, and each method's
+//! own settings.
+
+use crate::factors::{FactorKind, RobustKernel};
+use serde::Serialize;
+
+/// Which step the optimizer takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algorithm {
+    GaussNewton,
+    LevenbergMarquardt,
+    /// Powell's dogleg trust region.
+    Dogleg,
+    /// Thrun's GraphSLAM: Gauss-Newton steps with the landmarks eliminated ([`LinearSolver::Schur`]) and the
+    /// lab's state-change test ([`Options::graphslam`] gives its defaults).
+    Graphslam,
+}
+
+impl Algorithm {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Algorithm::GaussNewton => "gauss-newton",
+            Algorithm::LevenbergMarquardt => "levenberg-marquardt",
+            Algorithm::Dogleg => "dogleg",
+            Algorithm::Graphslam => "graphslam",
+        }
+    }
+}
+
+/// How `Ω δ = ξ` is solved; every method works with either.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinearSolver {
+    /// Sparse Cholesky of the full system.
+    Cholesky,
+    /// Thrun's reduce → solve → recover: the Schur complement of the landmark blocks, a Cholesky of the pose
+    /// system, then each landmark from its own 2×2 block ([`super::graphslam`]).
+    Schur,
+}
+
+impl LinearSolver {
+    pub fn name(&self) -> &'static str {
+        match self {
+            LinearSolver::Cholesky => "cholesky",
+            LinearSolver::Schur => "schur",
+        }
+    }
+}
+
+/// Levenberg-Marquardt's damping matrix `D` in `(Ω + λD) δ = ξ`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LmDamping {
+    /// `D = diag(Ω)` (Marquardt; Ceres' default): invariant to the units of each unknown.
+    Marquardt,
+    /// `D = I` (g2o's `OptimizationAlgorithmLevenberg`).
+    Identity,
+}
+
+/// Levenberg-Marquardt's settings ([`super::levenberg_marquardt`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LmOptions {
+    /// How the damping scales with each unknown.
+    pub damping: LmDamping,
+    /// With [`LmDamping::Marquardt`]: initial λ (relative to the diagonal).
+    pub initial_lambda: f64,
+    /// With [`LmDamping::Identity`]: initial λ = `tau` × largest diagonal entry of Ω (g2o's τ = 1e-5).
+    pub tau: f64,
+    /// Rejected steps tried per iteration before giving up (g2o: 10).
+    pub max_trials: usize,
+}
+
+impl Default for LmOptions {
+    fn default() -> Self {
+        Self {
+            damping: LmDamping::Marquardt,
+            initial_lambda: 1e-8,
+            tau: 1e-5,
+            max_trials: 10,
+        }
+    }
+}
+
+/// Dogleg's settings ([`super::dogleg`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DoglegOptions {
+    /// Initial trust-region radius Δ (in the units of the state; GTSAM's default 1).
+    pub initial_radius: f64,
+    /// Rejected steps (each halving Δ) per iteration before giving up.
+    pub max_trials: usize,
+    /// Give up when Δ falls below this.
+    pub min_radius: f64,
+}
+
+impl Default for DoglegOptions {
+    fn default() -> Self {
+        Self {
+            initial_radius: 1.0,
+            max_trials: 20,
+            min_radius: 1e-12,
+        }
+    }
+}
+
+/// Robust kernels chosen per factor kind; a `None` kind applies to every kind not named otherwise.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RobustConfig {
+    pub rules: Vec<(Option<FactorKind>, RobustKernel)>,
+}
+
+impl RobustConfig {
+    /// The kernel for a kind: its own rule if any, else the `all` rule, else none.
+    pub fn kernel(&self, kind: FactorKind) -> RobustKernel {
+        let own = self.rules.iter().rev().find(|(k, _)| *k == Some(kind));
+        let all = self.rules.iter().rev().find(|(k, _)| k.is_none());
+        own.or(all).map(|(_, r)| *r).unwrap_or(RobustKernel::None)
+    }
+    /// Parse `KIND:KERNEL[:PARAM]`, e.g. `all:huber:1.345` or `point:cauchy:1`.
+    pub fn parse_rule(s: &str) -> Result<(Option<FactorKind>, RobustKernel), String> {
+        let (kind, kernel) = s
+            .split_once(':')
+            .ok_or_else(|| format!("expected KIND:KERNEL[:PARAM], got '{s}'"))?;
+        let kind = if kind == "all" {
+            None
+        } else {
+            Some(FactorKind::parse(kind).ok_or_else(|| {
+                let names: Vec<_> = FactorKind::ALL.iter().map(|k| k.name()).collect();
+                format!(
+                    "unknown factor kind '{kind}' (expected all, {})",
+                    names.join(", ")
+                )
+            })?)
+        };
+        Ok((kind, RobustKernel::parse(kernel)?))
+    }
+}
+
+/// Solver settings. `Default` gives g2o-like behaviour for files (LM, Cholesky, 100 iterations).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Options {
+    pub algorithm: Algorithm,
+    /// How each step's linear system is solved. [`Algorithm::Graphslam`] always uses [`LinearSolver::Schur`].
+    pub linear_solver: LinearSolver,
+    pub max_iterations: usize,
+    /// Stop when χ² decreases by less than this fraction in an (accepted) iteration.
+    pub relative_decrease: f64,
+    /// Stop when the step's largest coordinate is below this.
+    pub step_tolerance: f64,
+    /// The lab's test: stop when the largest change of the state is below this (`None`: not used).
+    pub state_tolerance: Option<f64>,
+    pub robust: RobustConfig,
+    /// Keep every iterate in the trace (for per-iteration error against ground truth).
+    pub record_estimates: bool,
+    /// With robust kernels: after the robust solve, solve again without kernels from its estimate. The kernels
+    /// get the estimate past measurements that a bad start puts far off (Victoria Park from odometry); the
+    /// plain pass then finds the least-squares minimum, whose χ² compares with other tools'.
+    pub refine: bool,
+    pub lm: LmOptions,
+    pub dogleg: DoglegOptions,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            algorithm: Algorithm::LevenbergMarquardt,
+            linear_solver: LinearSolver::Cholesky,
+            max_iterations: 100,
+            relative_decrease: 1e-6,
+            step_tolerance: 1e-10,
+            state_tolerance: None,
+            robust: RobustConfig::default(),
+            record_estimates: false,
+            refine: false,
+            lm: LmOptions::default(),
+            dogleg: DoglegOptions::default(),
+        }
+    }
+}
+
+impl Options {
+    /// The lab's iteration limit for [`Algorithm::Graphslam`] (and the lab's runs).
+    pub const LAB_MAX_ITERATIONS: usize = 20;
+    /// The lab's state-change tolerance (m, rad).
+    pub const LAB_STATE_TOLERANCE: f64 = 1e-4;
+
+    /// The defaults for `algorithm`: [`Algorithm::Graphslam`] gets the lab's test (20 iterations, state
+    /// change below 1e-4) and the Schur solver; the others the file defaults of [`Options::default`].
+    pub fn for_algorithm(algorithm: Algorithm) -> Self {
+        match algorithm {
+            Algorithm::Graphslam => Self {
+                algorithm,
+                linear_solver: LinearSolver::Schur,
+                max_iterations: Self::LAB_MAX_ITERATIONS,
+                state_tolerance: Some(Self::LAB_STATE_TOLERANCE),
+                ..Self::default()
+            },
+            _ => Self {
+                algorithm,
+                ..Self::default()
+            },
+        }
+    }
+
+    /// The linear solver actually used: GraphSLAM is defined by its reduction.
+    pub fn effective_linear_solver(&self) -> LinearSolver {
+        match self.algorithm {
+            Algorithm::Graphslam => LinearSolver::Schur,
+            _ => self.linear_solver,
+        }
+    }
+}
