@@ -82,7 +82,9 @@ pub fn run(
     for iteration in 1..=options.max_iterations {
         linearize(&mut lin, &values, &mut rec)?;
         let t = Instant::now();
-        policy.prepare(&mut lin, iteration)?;
+        policy
+            .prepare(&mut lin, iteration)
+            .map_err(|e| checks::diagnose(&lin.sys, problem, e))?;
         lap(&mut rec.seconds_factorize, t);
         let state = (&mut values, &mut chi2);
         if let Some(reason) = iterate(&mut lin, policy, &mut rec, state, iteration)? {

@@ -431,3 +431,335 @@ fn refine_runs_a_plain_pass_after_the_robust_one() {
             == plain.trace.iterations.len()
     );
 }
+
+#[test]
+fn schur_gives_the_cholesky_answer_under_every_method() {
+    let (problem, _) = ring_world(0.05, 0.8);
+    for algorithm in [
+        Algorithm::GaussNewton,
+        Algorithm::LevenbergMarquardt,
+        Algorithm::Dogleg,
+    ] {
+        let with = |linear_solver| Options {
+            linear_solver,
+            ..opts(algorithm)
+        };
+        let chol = solve(&problem, &with(LinearSolver::Cholesky)).unwrap();
+        let schur = solve(&problem, &with(LinearSolver::Schur)).unwrap();
+        assert_eq!(schur.summary.linear_solver, LinearSolver::Schur);
+        let rel =
+            (chol.summary.chi2_final - schur.summary.chi2_final).abs() / chol.summary.chi2_final;
+        assert!(
+            rel < 1e-9,
+            "{algorithm:?}: {} vs {}",
+            chol.summary.chi2_final,
+            schur.summary.chi2_final
+        );
+        assert_eq!(
+            chol.summary.iterations, schur.summary.iterations,
+            "{algorithm:?}"
+        );
+        assert!(
+            chol.values.max_change(&schur.values) < 1e-8,
+            "{algorithm:?}"
+        );
+        assert!(chol.summary.chi2_final < 0.1 * chol.summary.chi2_initial);
+    }
+}
+
+#[test]
+fn trace_rows_say_lambda_for_lm_and_radius_for_dogleg() {
+    let (problem, _) = ring_world(0.05, 0.8);
+    let lm = solve(&problem, &opts(Algorithm::LevenbergMarquardt)).unwrap();
+    let dl = solve(&problem, &opts(Algorithm::Dogleg)).unwrap();
+    let rows = |s: &Solution| s.trace.iterations[1..].to_vec();
+    assert!(
+        rows(&lm)
+            .iter()
+            .all(|i| i.lambda.is_some() && i.radius.is_none())
+    );
+    assert!(
+        rows(&dl)
+            .iter()
+            .all(|i| i.radius.is_some() && i.lambda.is_none())
+    );
+    let json = serde_json::to_string(&dl.trace.iterations[1]).unwrap();
+    assert!(
+        json.contains("\"radius\"") && !json.contains("lambda"),
+        "{json}"
+    );
+}
+
+/// Chain A (poses 0–4, prior on 0) and chain B (poses 5–9) joined only by landmark 0, which pose 4 and pose 5
+/// sight by point factors; chain B also sights landmark 1 alone. B can turn about landmark 0.
+fn two_chains_through_one_landmark() -> Problem {
+    use crate::factors::PointFactor;
+    let info3 = Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap();
+    let info2 = Information::from_sigmas(&[0.1, 0.1]).unwrap();
+    let poses: Vec<Pose2> = (0..10)
+        .map(|k| Pose2::new(k as f64, 0.1 * k as f64, 0.05))
+        .collect();
+    let landmarks = vec![Point2::new(4.5, 2.0), Point2::new(8.0, -2.0)];
+    let mut factors = vec![Factor::PosePrior(PosePriorFactor {
+        pose: 0,
+        measurement: poses[0],
+        information: info3,
+    })];
+    for k in (0..4).chain(5..9) {
+        factors.push(Factor::Between(BetweenFactor {
+            i: k,
+            j: k + 1,
+            measurement: poses[k].between(&poses[k + 1]),
+            information: info3,
+        }));
+    }
+    for (pose, landmark) in [(4, 0), (5, 0), (7, 1), (9, 1)] {
+        let local = poses[pose].inverse_transform_point(&landmarks[landmark]);
+        factors.push(Factor::Point(PointFactor {
+            pose,
+            landmark,
+            measurement: Point2::new(local.x + 0.01, local.y - 0.02),
+            information: info2,
+        }));
+    }
+    let offset = |k: usize| 0.05 * (k as f64).sin();
+    Problem {
+        name: "two chains".into(),
+        initial: Values {
+            poses: poses
+                .iter()
+                .enumerate()
+                .map(|(k, p)| Pose2::new(p.x + offset(k), p.y, p.theta))
+                .collect(),
+            landmarks,
+            biases: vec![],
+        },
+        pose_ids: (0..10).collect(),
+        landmark_ids: vec![100, 101],
+        bias_names: vec![],
+        fixed: vec![false; 10],
+        factors,
+        truth: None,
+        lab_noise: None,
+    }
+}
+
+fn singular_configurations() -> Vec<(&'static str, Options)> {
+    let robust = RobustConfig {
+        rules: vec![RobustConfig::parse_rule("all:huber:1").unwrap()],
+    };
+    vec![
+        ("LM", opts(Algorithm::LevenbergMarquardt)),
+        (
+            "LM robust",
+            Options {
+                robust,
+                ..opts(Algorithm::LevenbergMarquardt)
+            },
+        ),
+        (
+            "LM identity",
+            Options {
+                lm: LmOptions {
+                    damping: LmDamping::Identity,
+                    ..LmOptions::default()
+                },
+                ..opts(Algorithm::LevenbergMarquardt)
+            },
+        ),
+        ("GN", opts(Algorithm::GaussNewton)),
+        ("dogleg", opts(Algorithm::Dogleg)),
+        (
+            "dogleg schur",
+            Options {
+                linear_solver: LinearSolver::Schur,
+                ..opts(Algorithm::Dogleg)
+            },
+        ),
+        ("graphslam", Options::for_algorithm(Algorithm::Graphslam)),
+    ]
+}
+
+#[test]
+fn a_chain_that_can_turn_about_one_landmark_is_singular_for_every_method() {
+    let problem = two_chains_through_one_landmark();
+    for (name, o) in singular_configurations() {
+        let err = solve(&problem, &o).unwrap_err();
+        match &err {
+            SolveError::FreeRotation {
+                variable,
+                others,
+                pivot,
+            } => {
+                assert!(variable.starts_with("pose 5"), "{name}: {err}");
+                assert_eq!(*others, 4, "{name}");
+                assert!(pivot.contains("id 100"), "{name}: {err}");
+            }
+            other => panic!("{name}: expected a free rotation, got {other}"),
+        }
+        let msg = err.to_string();
+        assert!(
+            msg.contains("singular") && msg.contains("can turn about landmark 0 (id 100)"),
+            "{msg}"
+        );
+    }
+    // A second shared landmark fixes the rotation: the same problem then solves.
+    let mut fixed = problem.clone();
+    fixed
+        .factors
+        .push(Factor::Point(crate::factors::PointFactor {
+            pose: 4,
+            landmark: 1,
+            measurement: problem.initial.poses[4]
+                .inverse_transform_point(&problem.initial.landmarks[1]),
+            information: Information::from_sigmas(&[0.1, 0.1]).unwrap(),
+        }));
+    for (name, o) in singular_configurations() {
+        let s = solve(&fixed, &o).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(s.summary.converged, "{name}");
+    }
+}
+
+#[test]
+fn the_undamped_rank_check_finds_what_the_structural_test_cannot_read() {
+    // A gyro factor is outside the structural test's kinds; it ties two headings of chain B to each other,
+    // which leaves the turn about landmark 0 free. Only the numerical check at the end can see it.
+    let mut problem = two_chains_through_one_landmark();
+    problem
+        .factors
+        .push(Factor::Gyro(crate::factors::GyroFactor {
+            i: 6,
+            j: 7,
+            rate: 0.0,
+            dt: 1.0,
+            information: Information::scalar(100.0).unwrap(),
+        }));
+    for (name, o) in singular_configurations() {
+        let err = solve(&problem, &o).unwrap_err();
+        match &err {
+            SolveError::Singular { variable, .. } => {
+                let pose: usize = variable[5..].split(' ').next().unwrap().parse().unwrap();
+                assert!(
+                    (5..10).contains(&pose) || variable.contains("id 101"),
+                    "{name}: {err}"
+                );
+            }
+            other => panic!("{name}: expected a singular system, got {other}"),
+        }
+    }
+}
+
+#[test]
+fn an_overflowing_coordinate_is_an_error_naming_the_factor_never_converged() {
+    let (mut problem, _) = ring_world(0.0, 0.0);
+    problem.initial.poses[3].x = 1e308;
+    let robust = RobustConfig {
+        rules: vec![RobustConfig::parse_rule("all:cauchy:1").unwrap()],
+    };
+    for o in [
+        opts(Algorithm::LevenbergMarquardt),
+        opts(Algorithm::Dogleg),
+        opts(Algorithm::GaussNewton),
+        Options {
+            robust,
+            ..opts(Algorithm::LevenbergMarquardt)
+        },
+    ] {
+        let err = solve(&problem, &o).unwrap_err();
+        match &err {
+            SolveError::NonFinite {
+                quantity,
+                place,
+                when,
+            } => {
+                assert_eq!(quantity, "chi2");
+                assert!(
+                    place.starts_with("factor ") && place.contains("pose 3 (id 3)"),
+                    "{err}"
+                );
+                assert_eq!(when, "at the initial estimate");
+            }
+            other => panic!(
+                "{:?}: expected a non-finite error, got {other}",
+                o.algorithm
+            ),
+        }
+        assert!(
+            err.to_string()
+                .starts_with("numerical breakdown: the chi2 of factor "),
+            "{err}"
+        );
+    }
+    // A measurement of 1e308 likewise.
+    let (mut problem, _) = ring_world(0.0, 0.0);
+    let k = problem
+        .factors
+        .iter()
+        .position(|f| matches!(f, Factor::Between(_)))
+        .unwrap();
+    if let Factor::Between(f) = &mut problem.factors[k] {
+        f.measurement.x = 1e308;
+    }
+    let err = solve(&problem, &opts(Algorithm::LevenbergMarquardt)).unwrap_err();
+    assert!(
+        err.to_string().contains(&format!(
+            "the chi2 of factor {k} (between: pose 0 (id 0) → pose 23 (id 23))"
+        )),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_huge_information_is_numerical_breakdown_not_a_missing_constraint() {
+    let (mut problem, _) = ring_world(0.02, 0.1);
+    let k = problem
+        .factors
+        .iter()
+        .position(|f| matches!(f, Factor::Odometry(_)))
+        .unwrap();
+    *problem.factors[k].information_mut() =
+        Information::from_sigmas(&[1e-100, 1e-100, 1e-100]).unwrap();
+    for algorithm in [
+        Algorithm::LevenbergMarquardt,
+        Algorithm::GaussNewton,
+        Algorithm::Dogleg,
+    ] {
+        let err = solve(&problem, &opts(algorithm)).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                SolveError::BadlyScaled { .. } | SolveError::NonFinite { .. }
+            ),
+            "{algorithm:?}: {err}"
+        );
+        let msg = err.to_string();
+        assert!(msg.starts_with("numerical breakdown"), "{msg}");
+        assert!(!msg.contains("is not constrained"), "{msg}");
+        if let SolveError::BadlyScaled { heaviest, .. } = &err {
+            assert!(
+                heaviest.starts_with(&format!("factor {k} (odometry")),
+                "{msg}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_vertex_far_out_is_numerical_breakdown_not_a_missing_constraint() {
+    for x in [1e160, 1e200, 1e308] {
+        let (mut problem, _) = ring_world(0.0, 0.0);
+        problem.initial.poses[5].x = x;
+        for algorithm in [
+            Algorithm::LevenbergMarquardt,
+            Algorithm::Dogleg,
+            Algorithm::GaussNewton,
+        ] {
+            let err = solve(&problem, &opts(algorithm)).unwrap_err();
+            let msg = err.to_string();
+            assert!(
+                msg.starts_with("numerical breakdown") && msg.contains("pose 5 (id 5)"),
+                "{x} {algorithm:?}: {msg}"
+            );
+        }
+    }
+}
