@@ -150,3 +150,35 @@ fn every_optimizer_reaches_the_reference_on_intel_and_dlr() {
         }
     }
 }
+
+/// The Schur solver (landmarks eliminated, poses solved, landmarks recovered) under Levenberg-Marquardt and
+/// dogleg reaches g2o's minimum on a file with landmarks, as the full Cholesky does. (dlr takes 1.6 s and
+/// 2.4 s this way, so it is measured from the CLI rather than tested here.)
+#[test]
+fn schur_under_lm_and_dogleg_on_simulation_pose_landmark() {
+    let Some(path) = common::dataset("g2o/simulation-pose-landmark.g2o") else {
+        return;
+    };
+    let problem = io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap();
+    for algorithm in [Algorithm::LevenbergMarquardt, Algorithm::Dogleg] {
+        let s = solve::solve(
+            &problem,
+            &Options {
+                algorithm,
+                linear_solver: solve::LinearSolver::Schur,
+                ..Options::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            s.summary.converged,
+            "{algorithm:?}: {:?}",
+            s.summary.stop_reason
+        );
+        assert!(
+            (s.summary.chi2_final - 474.0995).abs() / 474.0995 <= 1e-4,
+            "{algorithm:?}: {}",
+            s.summary.chi2_final
+        );
+    }
+}

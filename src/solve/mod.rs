@@ -207,7 +207,7 @@ pub enum SolveError {
     },
     #[error(
         "numerical breakdown at {variable} (coordinate {coordinate}), not a missing constraint: the diagonal \
-         of the information matrix spans {orders} orders of magnitude (largest at {largest}; heaviest factor \
+         of the information matrix spans {orders} orders of magnitude (largest at {largest}; heaviest \
          {heaviest}), too many to factorize in double precision; check the units and sizes of the \
          information and of the coordinates"
     )]
