@@ -110,7 +110,7 @@ fn lab_worlds(c: &mut Criterion) {
         LabCase::tuned(World::Lab3, 1),
     ];
     for case in cases {
-        let problem = simulate(case.world, &case.sim);
+        let problem = simulate(case.world, &case.sim).unwrap();
         let options = Options {
             algorithm: case.algorithm,
             max_iterations: case.max_iterations,

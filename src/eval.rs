@@ -145,6 +145,16 @@ pub fn pose_errors(est: &[Pose2], truth: &[Option<Pose2>]) -> Option<PoseErrors>
     })
 }
 
+/// Mean position error (m) and heading MAE (rad) of each estimate in `iterates` (e.g. a solver's recorded
+/// iterates), left out where no pose has a truth.
+pub fn iterate_errors(iterates: &[Values], truth: &[Option<Pose2>]) -> (Vec<f64>, Vec<f64>) {
+    iterates
+        .iter()
+        .filter_map(|v| pose_errors(&v.poses, truth))
+        .map(|e| (e.mean_position_error, e.mae[2]))
+        .unzip()
+}
+
 /// Errors of an estimated map against the truth, landmark by landmark (as [`pose_errors`] pairs poses). `None`
 /// when no landmark has a truth.
 pub fn landmark_error(est: &[Point2], truth: &[Option<Point2>]) -> Option<LandmarkErrors> {

@@ -63,15 +63,6 @@ impl GroundTruth {
     }
 }
 
-/// Noise parameters of a lab world (standard deviations), kept so a user can see and override them.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LabNoise {
-    /// Motion noise σx, σy, σθ of `R`.
-    pub motion: [f64; 3],
-    /// Measurement noise σ_range, σ_bearing of `Q`.
-    pub measurement: [f64; 2],
-}
-
 /// A factor graph with its initial estimate.
 #[derive(Debug, Clone, Default)]
 pub struct Problem {
@@ -89,8 +80,6 @@ pub struct Problem {
     pub fixed: Vec<bool>,
     pub factors: Vec<Factor>,
     pub truth: Option<GroundTruth>,
-    /// The noise the world was simulated with, when it is a lab world.
-    pub lab_noise: Option<LabNoise>,
 }
 
 /// A problem that refers to a variable it does not have.
@@ -206,23 +195,6 @@ impl Problem {
             }
         }
     }
-    /// Replace the noise of the lab's models: `R` of every control factor and `Q` of every range-bearing
-    /// sighting (standard deviations). This is how a user tunes GraphSLAM.
-    pub fn set_lab_noise(
-        &mut self,
-        noise: LabNoise,
-    ) -> Result<(), crate::factors::noise::NoiseError> {
-        self.set_information(
-            FactorKind::Odometry,
-            Information::from_sigmas(&noise.motion)?,
-        );
-        self.set_information(
-            FactorKind::RangeBearing,
-            Information::from_sigmas(&noise.measurement)?,
-        );
-        self.lab_noise = Some(noise);
-        Ok(())
-    }
     /// Poses the solver holds fixed: those marked fixed, or else the first pose when nothing else anchors the
     /// gauge (no pose prior and no landmark prior).
     pub fn gauge(&self) -> Vec<bool> {
@@ -242,4 +214,40 @@ impl Problem {
     pub fn chi2(&self, values: &Values) -> f64 {
         self.factors.iter().map(|f| f.chi2(values)).sum()
     }
+    /// Which blocks of the full information matrix Ω (every variable, none held) are nonzero: a block per
+    /// variable on the diagonal and one for each pair of variables that share a factor.
+    pub fn block_pattern(&self) -> BlockPattern {
+        let (np, nb) = (self.num_poses(), self.initial.biases.len());
+        // Ω's block order: poses, biases, then landmarks (the solver's layout with every variable free).
+        let block = |v: Var| match v {
+            Var::Pose(i) => i,
+            Var::Bias(k) => np + k,
+            Var::Landmark(j) => np + nb + j,
+        };
+        let n = np + nb + self.num_landmarks();
+        let mut blocks: Vec<(usize, usize)> = (0..n).map(|b| (b, b)).collect();
+        for f in &self.factors {
+            let vars: Vec<usize> = f.vars().into_iter().map(block).collect();
+            for (a, &r) in vars.iter().enumerate() {
+                blocks.extend(vars[a + 1..].iter().flat_map(|&c| [(r, c), (c, r)]));
+            }
+        }
+        blocks.sort_unstable();
+        blocks.dedup();
+        BlockPattern {
+            pose_blocks: np + nb,
+            landmark_blocks: self.num_landmarks(),
+            blocks,
+        }
+    }
+}
+
+/// The nonzero blocks of Ω ([`Problem::block_pattern`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlockPattern {
+    /// Pose and bias blocks, which come first.
+    pub pose_blocks: usize,
+    pub landmark_blocks: usize,
+    /// Every nonzero block `(row, col)`, both triangles, sorted.
+    pub blocks: Vec<(usize, usize)>,
 }

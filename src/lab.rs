@@ -6,28 +6,109 @@
 //! each sensor does, and why, is in [`demo_cases`].
 
 use crate::eval::{self, LandmarkErrors, PoseErrors};
-use crate::graph::{LabNoise, Problem};
-use crate::plot::{self, MapLayers, PlotError, TrendSeries};
+use crate::factors::noise::NoiseError;
+use crate::factors::{FactorKind, Information};
+use crate::graph::Problem;
+use crate::plot::{self, PlotError};
+use crate::report::SolveReport;
 use crate::sim::{self, SimOptions, World};
 use crate::solve::{self, Algorithm, Options, Solution, SolveError};
+use serde::Serialize;
+use std::path::Path;
+use std::time::Instant;
+
+pub use crate::report::BiasEstimate;
+pub use crate::sim::LabNoise;
 
 /// Why a lab run could not be made.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum LabError {
     #[error("cannot simulate: {0}")]
     Sim(#[from] sim::SimError),
     #[error(transparent)]
     Solve(#[from] SolveError),
+    #[error(transparent)]
+    Plot(#[from] PlotError),
 }
-use serde::Serialize;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// The lab's default convergence threshold: the largest change of any coordinate (m or rad) between two
 /// iterations.
 pub const DEFAULT_TOLERANCE: f64 = 1e-4;
 /// The lab's default iteration limit.
 pub const DEFAULT_MAX_ITERATIONS: usize = 20;
+
+/// Solver options for `algorithm` with the given limits, defaults where `None`: for Thrun's GraphSLAM the lab's
+/// rule ([`DEFAULT_MAX_ITERATIONS`], the state-change test at [`DEFAULT_TOLERANCE`]), for the other methods
+/// the solver's own defaults ([`Options::default`]).
+pub fn solve_options(
+    algorithm: Algorithm,
+    max_iterations: Option<usize>,
+    tolerance: Option<f64>,
+) -> Options {
+    let base = Options::default();
+    let lab = algorithm == Algorithm::Graphslam;
+    Options {
+        algorithm,
+        max_iterations: max_iterations.unwrap_or(if lab {
+            DEFAULT_MAX_ITERATIONS
+        } else {
+            base.max_iterations
+        }),
+        state_tolerance: tolerance.or(if lab { Some(DEFAULT_TOLERANCE) } else { None }),
+        ..base
+    }
+}
+
+/// New noise for the lab's two models, each applied to every factor of its kind: `R` (σx, σy, σθ) of the
+/// odometry factors and `Q` (σ_range, σ_bearing) of the range-bearing sightings. This is how a user tunes
+/// GraphSLAM (`graphslam solve --motion-noise/--measurement-noise`); a model left `None` keeps its factors'
+/// information.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NoiseOverride {
+    pub motion: Option<[f64; 3]>,
+    pub measurement: Option<[f64; 2]>,
+}
+
+impl NoiseOverride {
+    pub fn is_empty(&self) -> bool {
+        self.motion.is_none() && self.measurement.is_none()
+    }
+    /// Put the new information on the factors of `problem`. Returns the lab noise the problem now has, given
+    /// the one it had (`noise`, e.g. from a file's `GRAPHSLAM_LAB_NOISE` line): `None` when it had none and
+    /// only one model is overridden.
+    pub fn apply(
+        &self,
+        problem: &mut Problem,
+        noise: Option<LabNoise>,
+    ) -> Result<Option<LabNoise>, NoiseError> {
+        // Both informations first, so a refused σ leaves the problem unchanged.
+        let r = self
+            .motion
+            .map(|s| Information::from_sigmas(&s))
+            .transpose()?;
+        let q = self
+            .measurement
+            .map(|s| Information::from_sigmas(&s))
+            .transpose()?;
+        if let Some(r) = r {
+            problem.set_information(FactorKind::Odometry, r);
+        }
+        if let Some(q) = q {
+            problem.set_information(FactorKind::RangeBearing, q);
+        }
+        Ok(match (noise, self.motion, self.measurement) {
+            (Some(n), m, q) => Some(LabNoise {
+                motion: m.unwrap_or(n.motion),
+                measurement: q.unwrap_or(n.measurement),
+            }),
+            (None, Some(motion), Some(measurement)) => Some(LabNoise {
+                motion,
+                measurement,
+            }),
+            (None, _, _) => None,
+        })
+    }
+}
 
 /// One run of the lab.
 #[derive(Debug, Clone)]
@@ -192,6 +273,8 @@ pub fn baseline(cases: &[LabCase]) -> Vec<Option<usize>> {
 pub struct LabRun {
     pub case: LabCase,
     pub problem: Problem,
+    /// The noise the problem's factors assume ([`sim::assumed_noise`]).
+    pub noise: LabNoise,
     pub solution: Solution,
     pub errors: Option<PoseErrors>,
     /// Errors of the initial estimate (dead reckoning from the start guess).
@@ -208,150 +291,130 @@ pub struct LabRun {
 /// Simulate and solve one case.
 pub fn run_case(case: &LabCase) -> Result<LabRun, LabError> {
     let t0 = Instant::now();
-    let problem = sim::try_simulate(case.world, &case.sim)?;
+    let problem = sim::simulate(case.world, &case.sim)?;
     let options = Options {
-        algorithm: case.algorithm,
-        max_iterations: case.max_iterations,
-        state_tolerance: Some(case.tolerance),
         record_estimates: true,
-        ..Options::default()
+        ..solve_options(
+            case.algorithm,
+            Some(case.max_iterations),
+            Some(case.tolerance),
+        )
     };
     let solution = solve::solve(&problem, &options)?;
     let seconds = t0.elapsed().as_secs_f64();
     let truth = problem.truth.clone().unwrap_or_default();
-    let errors = eval::pose_errors(&solution.values.poses, &truth.poses);
-    let dead_reckoning = eval::pose_errors(&problem.initial.poses, &truth.poses);
-    let landmarks = eval::landmark_error(&solution.values.landmarks, &truth.landmarks);
-    let (mut position_error, mut heading_error) = (Vec::new(), Vec::new());
-    for est in &solution.trace.estimates {
-        if let Some(e) = eval::pose_errors(&est.poses, &truth.poses) {
-            position_error.push(e.mean_position_error);
-            heading_error.push(e.mae[2]);
-        }
-    }
+    let (position_error, heading_error) =
+        eval::iterate_errors(&solution.trace.estimates, &truth.poses);
     Ok(LabRun {
         case: case.clone(),
+        noise: sim::assumed_noise(case.world, &case.sim),
+        errors: eval::pose_errors(&solution.values.poses, &truth.poses),
+        dead_reckoning: eval::pose_errors(&problem.initial.poses, &truth.poses),
+        landmarks: eval::landmark_error(&solution.values.landmarks, &truth.landmarks),
         problem,
         solution,
-        errors,
-        dead_reckoning,
-        landmarks,
         position_error,
         heading_error,
         seconds,
     })
 }
 
-/// The map and the error trend of a run, as PNG (and SVG when `svg`), in `dir`.
-pub fn write_figures(run: &LabRun, dir: &Path, svg: bool) -> Result<Vec<PathBuf>, PlotError> {
-    let truth = run.problem.truth.clone().unwrap_or_default();
-    let truth_poses: Vec<_> = truth.poses.iter().flatten().copied().collect();
-    let truth_landmarks: Vec<_> = truth.landmarks.iter().flatten().copied().collect();
-    let title_map = format!(
-        "{}: {} after {} iterations ({})",
-        run.case.label,
-        run.case.algorithm.name(),
-        run.solution.summary.iterations,
-        if run.solution.summary.converged {
-            "converged"
-        } else {
-            "not converged"
-        }
-    );
-    let layers = MapLayers {
-        title: &title_map,
-        truth_poses: Some(&truth_poses),
-        truth_landmarks: Some(&truth_landmarks),
-        dead_reckoning: Some(&run.problem.initial.poses),
-        estimate_poses: &run.solution.values.poses,
-        estimate_landmarks: &run.solution.values.landmarks,
-        sightings: None,
-    };
-    let chi2: Vec<f64> = run
-        .solution
-        .trace
-        .iterations
-        .iter()
-        .map(|i| i.chi2)
-        .collect();
-    let title_trend = format!("{}: chi2 and pose error per iteration", run.case.label);
-    let trend = TrendSeries {
-        title: &title_trend,
-        chi2: &chi2,
-        position_error: Some(&run.position_error),
-        heading_error: Some(&run.heading_error),
-    };
-    let mut paths = Vec::new();
-    let exts: &[&str] = if svg { &["png", "svg"] } else { &["png"] };
-    for ext in exts {
-        let map = dir.join(format!("{}-map.{ext}", run.case.label));
-        plot::map_figure(&layers, &map)?;
-        let err = dir.join(format!("{}-error.{ext}", run.case.label));
-        plot::error_trend_figure(&trend, &err)?;
-        paths.push(map);
-        paths.push(err);
-    }
-    Ok(paths)
-}
-
-pub use crate::report::BiasEstimate;
-
-/// One row of the demo's table and JSON.
+/// One row of the demo's table and JSON: the run's [`SolveReport`] (named by the case's label) and what the
+/// lab adds: its noise, sensors and baseline.
 #[derive(Debug, Clone, Serialize)]
-pub struct DemoRow {
-    pub dataset: String,
-    pub algorithm: String,
-    pub iterations: usize,
-    pub converged: bool,
-    pub stop_reason: String,
-    pub mean_error: [f64; 3],
-    pub mae: [f64; 3],
-    pub ate: f64,
-    pub dead_reckoning_mae: [f64; 3],
-    pub dead_reckoning_ate: f64,
-    pub landmark_error: Option<f64>,
-    pub chi2_final: f64,
+pub struct LabReport {
+    #[serde(flatten)]
+    pub run: SolveReport,
     pub motion_noise: [f64; 3],
     pub measurement_noise: [f64; 2],
     /// The extra sensors ([`SimOptions::sensor_labels`]), empty for a plain run.
     pub sensors: Vec<String>,
     /// The `dataset` of the plain run this one is compared with ([`baseline`]).
     pub baseline: Option<String>,
-    /// The estimated sensor biases (e.g. the range offset, m).
-    pub biases: Vec<BiasEstimate>,
+    /// Simulation plus solve, seconds.
     pub seconds: f64,
-    pub figures: Vec<PathBuf>,
 }
 
-impl DemoRow {
+impl LabReport {
     /// The row of `run`; `baseline` names the plain run it is compared with.
-    pub fn new(run: &LabRun, figures: Vec<PathBuf>, baseline: Option<String>) -> Self {
-        let e = run.errors;
-        let d = run.dead_reckoning;
-        let noise = run.problem.lab_noise.unwrap_or(LabNoise {
-            motion: [f64::NAN; 3],
-            measurement: [f64::NAN; 2],
-        });
+    pub fn new(run: &LabRun, baseline: Option<String>) -> Self {
+        let mut report = SolveReport::new(&run.problem, &run.solution, run.seconds);
+        report.dataset = run.case.label.clone();
         Self {
-            dataset: run.case.label.clone(),
-            algorithm: run.case.algorithm.name().into(),
-            iterations: run.solution.summary.iterations,
-            converged: run.solution.summary.converged,
-            stop_reason: run.solution.summary.stop_reason.to_string(),
-            mean_error: e.as_ref().map(|e| e.mean_error).unwrap_or([f64::NAN; 3]),
-            mae: e.as_ref().map(|e| e.mae).unwrap_or([f64::NAN; 3]),
-            ate: e.as_ref().map(|e| e.ate).unwrap_or(f64::NAN),
-            dead_reckoning_mae: d.as_ref().map(|e| e.mae).unwrap_or([f64::NAN; 3]),
-            dead_reckoning_ate: d.as_ref().map(|e| e.ate).unwrap_or(f64::NAN),
-            landmark_error: run.landmarks.as_ref().map(|l| l.mean),
-            chi2_final: run.solution.summary.chi2_final,
-            motion_noise: noise.motion,
-            measurement_noise: noise.measurement,
+            run: report,
+            motion_noise: run.noise.motion,
+            measurement_noise: run.noise.measurement,
             sensors: run.case.sim.sensor_labels(),
             baseline,
-            biases: BiasEstimate::all(&run.problem, &run.solution.values),
             seconds: run.seconds,
-            figures,
         }
     }
+    /// Position MAE: the mean of the x and y MAE (m); NaN without ground truth.
+    pub fn position_mae(&self) -> f64 {
+        self.run.mae.map_or(f64::NAN, |m| 0.5 * (m[0] + m[1]))
+    }
+}
+
+/// The figures of a run ([`plot::run_figures`], named by the case's label), PNG and, with `svg`, SVG, in `dir`.
+pub fn write_figures(
+    run: &LabRun,
+    dir: &Path,
+    svg: bool,
+) -> Result<Vec<std::path::PathBuf>, PlotError> {
+    plot::run_figures(&run.problem, &run.solution, &run.case.label, dir, svg)
+}
+
+/// Run every case of [`demo_cases`] for `seed`, writing each run's figures to `dir` (which must exist).
+pub fn run_demo(seed: u64, dir: &Path, svg: bool) -> Result<Vec<LabReport>, LabError> {
+    let cases = demo_cases(seed);
+    let baselines = baseline(&cases);
+    let mut rows = Vec::new();
+    for (case, base) in cases.iter().zip(&baselines) {
+        let run = run_case(case)?;
+        let mut row = LabReport::new(&run, base.map(|b| cases[b].label.clone()));
+        row.run.figures = write_figures(&run, dir, svg)?;
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// What an extra sensor did: a run with it against the plain run of the same world and seed.
+#[derive(Debug, Clone, Serialize)]
+pub struct SensorEffect {
+    pub dataset: String,
+    pub baseline: String,
+    /// Position MAE (m) without and with the sensor ([`LabReport::position_mae`]).
+    pub position_mae: [f64; 2],
+    /// With over without.
+    pub position_mae_ratio: f64,
+    /// Heading MAE (rad) without and with.
+    pub heading_mae: [f64; 2],
+    /// ATE (m) without and with.
+    pub ate: [f64; 2],
+    /// Whether each run converged.
+    pub converged: [bool; 2],
+    /// The sensor run's estimated biases.
+    pub biases: Vec<BiasEstimate>,
+}
+
+/// The effect of each row's sensors against its baseline row (rows without a baseline in `rows` are left out).
+pub fn sensor_effects(rows: &[LabReport]) -> Vec<SensorEffect> {
+    let nan3 = [f64::NAN; 3];
+    rows.iter()
+        .filter_map(|r| {
+            let b = r.baseline.as_ref()?;
+            let p = rows.iter().find(|p| &p.run.dataset == b)?;
+            let (pm, rm) = (p.position_mae(), r.position_mae());
+            Some(SensorEffect {
+                dataset: r.run.dataset.clone(),
+                baseline: b.clone(),
+                position_mae: [pm, rm],
+                position_mae_ratio: rm / pm,
+                heading_mae: [p.run.mae.unwrap_or(nan3)[2], r.run.mae.unwrap_or(nan3)[2]],
+                ate: [p.run.ate.unwrap_or(f64::NAN), r.run.ate.unwrap_or(f64::NAN)],
+                converged: [p.run.converged, r.run.converged],
+                biases: r.run.biases.clone(),
+            })
+        })
+        .collect()
 }

@@ -37,6 +37,7 @@ pub mod geometry;
 pub mod graph;
 pub mod io;
 pub mod lab;
+pub mod output;
 pub mod plot;
 pub mod report;
 pub mod sim;

@@ -2,14 +2,28 @@
 
 mod cli;
 
+use std::io::Write;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     match cli::run() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(1)
+            // A reader that went away (`graphslam demo --json | head`) is not an error: stop quietly, as
+            // Unix tools do.
+            if e.downcast_ref::<cli::StdoutError>()
+                .is_some_and(|s| s.0.kind() == std::io::ErrorKind::BrokenPipe)
+            {
+                return ExitCode::SUCCESS;
+            }
+            let code = if e.downcast_ref::<graphslam::output::Overwrite>().is_some() {
+                2
+            } else {
+                1
+            };
+            // Nowhere left to report a failing stderr.
+            let _ = writeln!(std::io::stderr(), "error: {e}");
+            ExitCode::from(code)
         }
     }
 }

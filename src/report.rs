@@ -1,5 +1,6 @@
-//! The machine-readable summary of a run (`graphslam solve --json`), with error metrics when the problem
-//! carries ground truth.
+//! The machine-readable summary of a run, with error metrics when the problem carries ground truth: what
+//! `graphslam solve --json` prints, and the core of each `graphslam demo --json` row
+//! ([`crate::lab::LabReport`]).
 
 use crate::eval;
 use crate::graph::{Problem, Values};
@@ -80,12 +81,14 @@ pub struct SolveReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub landmark_error: Option<f64>,
     /// Estimated sensor biases (empty when the problem has none).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub biases: Vec<BiasEstimate>,
+    /// The figures written for this run ([`crate::plot::run_figures`]).
+    pub figures: Vec<std::path::PathBuf>,
     pub trace: Vec<Iteration>,
 }
 
 impl SolveReport {
+    /// The report of `solution`; `seconds_total` is the wall time of the whole run.
     pub fn new(problem: &Problem, solution: &Solution, seconds_total: f64) -> Self {
         let s = &solution.summary;
         let errors = pose_errors(problem, &solution.values);
@@ -119,6 +122,7 @@ impl SolveReport {
             dead_reckoning_mae: initial_errors.as_ref().map(|e| e.mae),
             landmark_error: landmark.map(|l| l.mean),
             biases: BiasEstimate::all(problem, &solution.values),
+            figures: Vec::new(),
             trace: solution.trace.iterations.clone(),
         }
     }
@@ -128,70 +132,4 @@ impl SolveReport {
 pub fn pose_errors(problem: &Problem, values: &Values) -> Option<eval::PoseErrors> {
     let truth = problem.truth.as_ref()?;
     eval::pose_errors(&values.poses, &truth.poses)
-}
-
-/// The figures of a solve, in `dir`: the map (estimate over the initial estimate, and the truth when known),
-/// χ² (and pose error when there is ground truth) per iteration, and the block pattern of Ω.
-pub fn write_figures(
-    problem: &Problem,
-    solution: &Solution,
-    dir: &std::path::Path,
-) -> Result<Vec<std::path::PathBuf>, crate::plot::PlotError> {
-    use crate::plot::{self, MapLayers, TrendSeries};
-    let name = if problem.name.is_empty() {
-        "graph"
-    } else {
-        problem.name.as_str()
-    };
-    let truth = problem.truth.clone().unwrap_or_default();
-    let truth_poses: Vec<_> = truth.poses.iter().flatten().copied().collect();
-    let truth_landmarks: Vec<_> = truth.landmarks.iter().flatten().copied().collect();
-    let s = &solution.summary;
-    let title = format!(
-        "{name}: {} after {} iterations ({})",
-        s.algorithm.name(),
-        s.iterations,
-        if s.converged {
-            "converged"
-        } else {
-            "not converged"
-        }
-    );
-    let map = dir.join(format!("{name}-map.png"));
-    plot::map_figure(
-        &MapLayers {
-            title: &title,
-            truth_poses: (!truth_poses.is_empty()).then_some(&truth_poses[..]),
-            truth_landmarks: (!truth_landmarks.is_empty()).then_some(&truth_landmarks[..]),
-            dead_reckoning: Some(&problem.initial.poses),
-            estimate_poses: &solution.values.poses,
-            estimate_landmarks: &solution.values.landmarks,
-            sightings: None,
-        },
-        &map,
-    )?;
-    let chi2: Vec<f64> = solution.trace.iterations.iter().map(|i| i.chi2).collect();
-    let (mut pos, mut head) = (Vec::new(), Vec::new());
-    for est in &solution.trace.estimates {
-        if let Some(e) = pose_errors(problem, est) {
-            pos.push(e.mean_position_error);
-            head.push(e.mae[2]);
-        }
-    }
-    let trend_title = format!("{name}: chi2 per iteration");
-    let trend = dir.join(format!("{name}-error.png"));
-    plot::error_trend_figure(
-        &TrendSeries {
-            title: &trend_title,
-            chi2: &chi2,
-            position_error: (!pos.is_empty()).then_some(&pos[..]),
-            heading_error: (!head.is_empty()).then_some(&head[..]),
-        },
-        &trend,
-    )?;
-    let (np, nl, blocks) = crate::solve::linear_system::information_pattern(problem);
-    let omega = dir.join(format!("{name}-omega.png"));
-    let omega_title = format!("{name}: nonzero blocks of the information matrix");
-    plot::omega_figure(&omega_title, np, nl, &blocks, &omega)?;
-    Ok(vec![map, trend, omega])
 }

@@ -351,7 +351,7 @@ fn simulate_adds_sensors_that_read_back() {
         }),
         ..Default::default()
     };
-    let q = graphslam::sim::simulate(graphslam::sim::World::Lab1, &opts);
+    let q = graphslam::sim::simulate(graphslam::sim::World::Lab1, &opts).unwrap();
     assert_eq!(p.factors.len(), q.factors.len());
     assert_eq!(p.chi2(&p.initial), q.chi2(&q.initial));
     // It solves.

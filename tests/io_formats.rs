@@ -10,8 +10,9 @@ use graphslam::factors::{
     Information, LandmarkPriorFactor, OdometryFactor, PointFactor, PosePriorFactor,
     RangeBearingFactor, RangeFactor,
 };
-use graphslam::graph::{GroundTruth, LabNoise};
+use graphslam::graph::GroundTruth;
 use graphslam::io::{self, Format, ReadError, ReadOptions, ReadReport};
+use graphslam::sim::LabNoise;
 use graphslam::{Point2, Pose2, Problem, Values};
 
 const STRICT: ReadOptions = ReadOptions {
@@ -468,7 +469,7 @@ fn vertices_are_indexed_in_ascending_id_order() {
         "VERTEX_XY 9 5 5\nVERTEX_SE2 7 1 0 0\nVERTEX_SE2 2 0 0 0\nVERTEX_XY 4 3 3\nFIX 7\n\
          EDGE_SE2 2 7 1 0 0 {INFO6}\nEDGE_SE2_XY 7 4 2 3 1 0 1\n"
     );
-    let (p, _) = read_text("order.g2o", &text, &STRICT).unwrap();
+    let (p, report) = read_text("order.g2o", &text, &STRICT).unwrap();
     assert_eq!(p.pose_ids, vec![2, 7]);
     assert_eq!(p.landmark_ids, vec![4, 9]);
     assert_eq!(p.fixed, vec![false, true]);
@@ -478,7 +479,7 @@ fn vertices_are_indexed_in_ascending_id_order() {
         Factor::Point(f) => assert_eq!((f.pose, f.landmark), (1, 0)),
         f => panic!("{f:?}"),
     }
-    assert!(p.truth.is_none() && p.lab_noise.is_none());
+    assert!(p.truth.is_none() && report.lab_noise.is_none());
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -621,12 +622,14 @@ fn every_kind() -> Problem {
             poses: vec![Some(poses[2]), None, Some(poses[0])],
             landmarks: vec![None, Some(landmarks[0])],
         }),
-        lab_noise: Some(LabNoise {
-            motion: [0.1, 0.2, third],
-            measurement: [0.5, 0.0],
-        }),
     }
 }
+
+/// The lab noise line written with [`every_kind`].
+const EVERY_KIND_NOISE: LabNoise = LabNoise {
+    motion: [0.1, 0.2, 1.0 / 3.0],
+    measurement: [0.5, 0.0],
+};
 
 #[test]
 fn g2o_round_trip_is_bit_exact() {
@@ -638,13 +641,14 @@ fn g2o_round_trip_is_bit_exact() {
     );
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("every_kind.g2o");
-    io::write_path(&path, &p, &p.initial).unwrap();
+    io::write_path_with_noise(&path, &p, &p.initial, Some(&EVERY_KIND_NOISE)).unwrap();
     let (q, report) = io::read_path_with_report(&path, Format::Auto, &STRICT).unwrap();
     assert!(report.warnings().is_empty(), "{:?}", report.warnings());
     common::assert_same_problem(&p, &q);
+    assert_eq!(report.lab_noise, Some(EVERY_KIND_NOISE));
     // And once more through the in-memory writer: the same text.
     let mut text = Vec::new();
-    io::g2o::write(&mut text, &q, &q.initial).unwrap();
+    io::g2o::write_with_noise(&mut text, &q, &q.initial, report.lab_noise.as_ref()).unwrap();
     assert_eq!(
         String::from_utf8(text).unwrap(),
         std::fs::read_to_string(&path).unwrap()
@@ -661,7 +665,6 @@ fn toro_round_trip_is_bit_exact() {
     p.landmark_ids.clear();
     p.fixed = vec![false; 3];
     p.truth = None;
-    p.lab_noise = None;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("every_kind.graph");
     io::write_path(&path, &p, &p.initial).unwrap();

@@ -5,7 +5,7 @@
 use graphslam::eval::{self, PoseErrors};
 use graphslam::factors::{Factor, FactorKind, Information, range_bearing};
 use graphslam::geometry::{Pose2, normalize_angle};
-use graphslam::graph::LabNoise;
+use graphslam::sim::LabNoise;
 use graphslam::sim::{self, SimOptions, World};
 use graphslam::solve::{self, Algorithm, Options, Solution, StopReason};
 use graphslam::{Problem, Values};
@@ -20,6 +20,7 @@ fn sim_seed(world: World, seed: u64) -> Problem {
             ..SimOptions::default()
         },
     )
+    .unwrap()
 }
 
 fn tuned(world: World, seed: u64) -> Problem {
@@ -28,7 +29,7 @@ fn tuned(world: World, seed: u64) -> Problem {
         assumed_noise: Some(sim::tuned_noise(world)),
         ..SimOptions::default()
     };
-    sim::simulate(world, &opts)
+    sim::simulate(world, &opts).unwrap()
 }
 
 fn gauss_newton(p: &Problem, max_iterations: usize) -> Solution {
@@ -64,7 +65,6 @@ fn same_problem(a: &Problem, b: &Problem) -> bool {
         && a.pose_ids == b.pose_ids
         && a.landmark_ids == b.landmark_ids
         && a.fixed == b.fixed
-        && a.lab_noise == b.lab_noise
 }
 
 #[test]
@@ -176,7 +176,7 @@ fn problem_structure_and_ids() {
             );
         }
         let noise = sim::spec(w).assumed_noise;
-        assert_eq!(p.lab_noise, Some(noise));
+        assert_eq!(sim::assumed_noise(w, &SimOptions::default()), noise);
         let r = Information::from_sigmas(&noise.motion).unwrap();
         let q = Information::from_sigmas(&noise.measurement).unwrap();
         let mut priors = 0;
@@ -284,7 +284,8 @@ fn start_guess_moves_only_the_initial_estimate() {
             start_guess: Some(guess),
             ..SimOptions::default()
         },
-    );
+    )
+    .unwrap();
     assert_eq!(far.initial.poses[0], guess);
     assert_eq!(far.factors, near.factors);
     assert_eq!(far.truth, near.truth);
@@ -301,16 +302,17 @@ fn start_guess_moves_only_the_initial_estimate() {
 #[test]
 fn noise_options() {
     let base = sim_seed(World::Lab1, 1);
-    let scaled = sim::simulate(
-        World::Lab1,
-        &SimOptions {
-            seed: 1,
-            noise_scale: 3.0,
-            ..SimOptions::default()
-        },
-    );
+    let scaled_opts = SimOptions {
+        seed: 1,
+        noise_scale: 3.0,
+        ..SimOptions::default()
+    };
+    let scaled = sim::simulate(World::Lab1, &scaled_opts).unwrap();
     let n = sim::spec(World::Lab1).assumed_noise;
-    assert_eq!(scaled.lab_noise.unwrap().motion, n.motion.map(|s| 3.0 * s));
+    assert_eq!(
+        sim::assumed_noise(World::Lab1, &scaled_opts).motion,
+        n.motion.map(|s| 3.0 * s)
+    );
     assert!(
         errors(&scaled, &scaled.initial).rmse_position
             > 2.0 * errors(&base, &base.initial).rmse_position
@@ -319,15 +321,13 @@ fn noise_options() {
         motion: [0.2, 0.3, 0.04],
         measurement: [0.5, 0.1],
     };
-    let p = sim::simulate(
-        World::Lab1,
-        &SimOptions {
-            seed: 1,
-            assumed_noise: Some(own),
-            ..SimOptions::default()
-        },
-    );
-    assert_eq!(p.lab_noise, Some(own));
+    let own_opts = SimOptions {
+        seed: 1,
+        assumed_noise: Some(own),
+        ..SimOptions::default()
+    };
+    let p = sim::simulate(World::Lab1, &own_opts).unwrap();
+    assert_eq!(sim::assumed_noise(World::Lab1, &own_opts), own);
     assert_eq!(p.truth, base.truth);
     for f in &p.factors {
         match f {
@@ -364,7 +364,8 @@ fn lab1_converges_in_a_handful_of_iterations() {
             start_guess: Some(Pose2::new(10.0, 10.0, 0.0)),
             ..SimOptions::default()
         },
-    );
+    )
+    .unwrap();
     assert!(pos_mae(&far, &far.initial) > 9.0);
     let f = gauss_newton(&far, 20);
     assert!(
@@ -382,7 +383,8 @@ fn lab1_converges_in_a_handful_of_iterations() {
             noise_scale: 3.0,
             ..SimOptions::default()
         },
-    );
+    )
+    .unwrap();
     let n = gauss_newton(&noisy, 20);
     assert!(
         n.summary.converged && n.summary.iterations <= 12,
@@ -477,7 +479,7 @@ fn lab3_default_noise_fails_even_from_the_truth() {
 
 #[test]
 fn invalid_options_are_refused() {
-    let bad = |o: SimOptions| sim::try_simulate(World::Lab1, &o).unwrap_err();
+    let bad = |o: SimOptions| sim::simulate(World::Lab1, &o).unwrap_err();
     assert_eq!(
         bad(SimOptions {
             noise_scale: 0.0,
@@ -515,7 +517,7 @@ fn invalid_options_are_refused() {
         }),
         sim::SimError::StartGuess
     );
-    assert!(sim::try_simulate(World::Lab2, &SimOptions::default()).is_ok());
+    assert!(sim::simulate(World::Lab2, &SimOptions::default()).is_ok());
 }
 
 #[test]
@@ -572,14 +574,17 @@ fn all_sensors(seed: u64) -> SimOptions {
 fn sensors_leave_the_plain_problem_unchanged() {
     for w in World::ALL {
         let plain = sim_seed(w, 2);
-        let p = sim::simulate(w, &all_sensors(2));
+        let p = sim::simulate(w, &all_sensors(2)).unwrap();
         // The plain factors come first, bit for bit; the initial estimate and truth are the same.
         assert_eq!(p.factors[..plain.factors.len()], plain.factors[..], "{w}");
         assert_eq!(p.initial.poses, plain.initial.poses);
         assert_eq!(p.initial.landmarks, plain.initial.landmarks);
         assert_eq!(
-            (p.truth.as_ref(), p.lab_noise),
-            (plain.truth.as_ref(), plain.lab_noise)
+            (p.truth.as_ref(), sim::assumed_noise(w, &all_sensors(2))),
+            (
+                plain.truth.as_ref(),
+                sim::assumed_noise(w, &SimOptions::default())
+            )
         );
         assert!(plain.initial.biases.is_empty() && plain.bias_names.is_empty());
         assert_eq!(p.initial.biases, vec![0.0]);
@@ -595,7 +600,8 @@ fn sensors_leave_the_plain_problem_unchanged() {
                 gps: all_sensors(2).gps,
                 ..sim_opts(2)
             },
-        );
+        )
+        .unwrap();
         let fixes = |p: &Problem| -> Vec<Factor> {
             p.factors
                 .iter()
@@ -605,8 +611,14 @@ fn sensors_leave_the_plain_problem_unchanged() {
         };
         assert_eq!(fixes(&gps_only), fixes(&p));
         // Same seed, same readings; another seed, other readings.
-        assert_eq!(sim::simulate(w, &all_sensors(2)).factors, p.factors);
-        assert_ne!(fixes(&sim::simulate(w, &all_sensors(3))), fixes(&p));
+        assert_eq!(
+            sim::simulate(w, &all_sensors(2)).unwrap().factors,
+            p.factors
+        );
+        assert_ne!(
+            fixes(&sim::simulate(w, &all_sensors(3)).unwrap()),
+            fixes(&p)
+        );
     }
 }
 
@@ -658,7 +670,8 @@ fn sensor_readings_follow_their_noise_models() {
             ranges: Some(ranges),
             ..sim_opts(1)
         },
-    );
+    )
+    .unwrap();
     let truth = p.truth.as_ref().unwrap();
     let x = |t: usize| truth.poses[t].unwrap();
     let (mut eg, mut ec, mut ey, mut er) = (vec![], vec![], vec![], vec![]);
@@ -742,7 +755,8 @@ fn sensor_readings_follow_their_noise_models() {
             }),
             ..sim_opts(1)
         },
-    );
+    )
+    .unwrap();
     let at = |kind| -> Vec<usize> {
         q.factors
             .iter()
@@ -767,7 +781,7 @@ fn sensor_readings_follow_their_noise_models() {
 fn sensor_problems_round_trip_through_g2o() {
     use graphslam::io::{self, ReadOptions};
     for w in [World::Lab1, World::Lab3] {
-        let p = sim::simulate(w, &all_sensors(4));
+        let p = sim::simulate(w, &all_sensors(4)).unwrap();
         let mut text = Vec::new();
         io::g2o::write(&mut text, &p, &p.initial).unwrap();
         let text = String::from_utf8(text).unwrap();
@@ -814,7 +828,7 @@ fn sensor_problems_round_trip_through_g2o() {
 
 #[test]
 fn invalid_sensor_options_are_refused() {
-    let bad = |o: SimOptions| sim::try_simulate(World::Lab1, &o).unwrap_err();
+    let bad = |o: SimOptions| sim::simulate(World::Lab1, &o).unwrap_err();
     let gps = |sigma, every| SimOptions {
         gps: Some(Gps { sigma, every }),
         ..SimOptions::default()

@@ -1,10 +1,12 @@
 //! `graphslam simulate` and `graphslam demo`.
 
+use super::{CliResult, in_range, note, parse_number, print_out};
 use clap::Args;
 use graphslam::geometry::Pose2;
 use graphslam::io;
-use graphslam::lab::{self, DemoRow};
+use graphslam::lab::{self, LabReport};
 use graphslam::sim::{self, Compass, Gps, Gyro, Ranges, SimOptions, World};
+use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -103,6 +105,10 @@ fn parse_ranges(s: &str) -> Result<Ranges, String> {
     Ok(r)
 }
 
+fn parse_noise_scale(s: &str) -> Result<f64, String> {
+    in_range(parse_number(s)?, &sim::NOISE_SCALE_RANGE, "the noise scale")
+}
+
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
     /// The world: lab1 (small map, simple loop), lab2 (dense map), lab3 (long looping path, sparse map).
@@ -114,8 +120,9 @@ pub struct SimulateArgs {
     /// Start the initial estimate (dead reckoning) here instead of at the true start: x,y,theta.
     #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
     pub start: Option<Pose2>,
-    /// Scale the robot's true noise and the assumed noise by this factor (not the extra sensors' σ).
-    #[arg(long, default_value_t = 1.0)]
+    /// Scale the robot's true noise and the assumed noise by this factor, in [1e-6, 1e6] (not the extra
+    /// sensors' σ).
+    #[arg(long, default_value = "1", value_parser = parse_noise_scale)]
     pub noise_scale: f64,
     /// Add GPS fixes: position + N(0, SIGMA²) per coordinate (m), at poses 0, EVERY, 2·EVERY, … (default 1).
     #[arg(long, value_name = "SIGMA[,EVERY]", value_parser = parse_gps)]
@@ -139,10 +146,7 @@ pub struct SimulateArgs {
     pub out: PathBuf,
 }
 
-pub fn simulate(args: SimulateArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
-    if !(args.noise_scale.is_finite() && args.noise_scale > 0.0) {
-        return Err(format!("--noise-scale must be positive, got {}", args.noise_scale).into());
-    }
+pub fn simulate(args: SimulateArgs) -> CliResult {
     let mut ranges = args.ranges;
     if let Some(r) = ranges.as_mut()
         && args.unmodelled_bias
@@ -159,16 +163,17 @@ pub fn simulate(args: SimulateArgs) -> Result<ExitCode, Box<dyn std::error::Erro
         ranges,
         ..SimOptions::default()
     };
-    let problem = sim::try_simulate(args.world, &opts)?;
-    io::write_path(&args.out, &problem, &problem.initial)
+    let problem = sim::simulate(args.world, &opts)?;
+    let noise = sim::assumed_noise(args.world, &opts);
+    io::write_path_with_noise(&args.out, &problem, &problem.initial, Some(&noise))
         .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
-    eprintln!(
+    note(&format!(
         "wrote {}: {} poses, {} landmarks, {} factors",
         args.out.display(),
         problem.num_poses(),
         problem.num_landmarks(),
         problem.factors.len()
-    );
+    ));
     Ok(ExitCode::SUCCESS)
 }
 
@@ -188,23 +193,34 @@ pub struct DemoArgs {
     pub svg: bool,
 }
 
-pub fn demo(args: DemoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
+pub fn demo(args: DemoArgs) -> CliResult {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
-    let cases = lab::demo_cases(args.seed);
-    let baselines = lab::baseline(&cases);
-    let mut rows = Vec::new();
-    for (case, base) in cases.iter().zip(&baselines) {
-        let run = lab::run_case(case)?;
-        let figures = lab::write_figures(&run, &args.out, args.svg)?;
-        let base = base.map(|b| cases[b].label.clone());
-        rows.push(DemoRow::new(&run, figures, base));
-    }
+    let rows = lab::run_demo(args.seed, &args.out, args.svg)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&rows)?);
+        print_out(&format!("{}\n", serde_json::to_string_pretty(&rows)?))?;
         return Ok(ExitCode::SUCCESS);
     }
-    println!(
+    let mut s = runs_table(&rows);
+    s.push_str(&effects_table(&lab::sensor_effects(&rows)));
+    let _ = writeln!(
+        s,
+        "figures in {}/ (map, error per iteration and pattern of Ω for each run)",
+        args.out.display()
+    );
+    print_out(&s)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn yes_no(b: bool) -> &'static str {
+    if b { "yes" } else { "no" }
+}
+
+/// One line per run. (Writing to a String cannot fail.)
+fn runs_table(rows: &[LabReport]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
         "{:<23} {:>5} {:>9} {:>26} {:>26} {:>8} {:>26} {:>7}  sensors",
         "dataset",
         "iter",
@@ -215,69 +231,66 @@ pub fn demo(args: DemoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         "dead-reckoning MAE",
         "time s"
     );
-    let v3 = |v: [f64; 3]| format!("[{:.3}, {:.3}, {:.3}]", v[0], v[1], v[2]);
-    for r in &rows {
-        println!(
-            "{:<23} {:>5} {:>9} {:>26} {:>26} {:>8.3} {:>26} {:>7.3}  {}",
-            r.dataset,
-            r.iterations,
-            if r.converged { "yes" } else { "no" },
-            v3(r.mean_error),
-            v3(r.mae),
-            r.ate,
-            v3(r.dead_reckoning_mae),
+    let v3 = |v: Option<[f64; 3]>| {
+        let v = v.unwrap_or([f64::NAN; 3]);
+        format!("[{:.3}, {:.3}, {:.3}]", v[0], v[1], v[2])
+    };
+    for r in rows {
+        let sensors = if r.sensors.is_empty() {
+            "-".to_string()
+        } else {
+            r.sensors.join(", ")
+        };
+        let _ = writeln!(
+            s,
+            "{:<23} {:>5} {:>9} {:>26} {:>26} {:>8.3} {:>26} {:>7.3}  {sensors}",
+            r.run.dataset,
+            r.run.iterations,
+            yes_no(r.run.converged),
+            v3(r.run.mean_error),
+            v3(r.run.mae),
+            r.run.ate.unwrap_or(f64::NAN),
+            v3(r.run.dead_reckoning_mae),
             r.seconds,
-            if r.sensors.is_empty() {
-                "-".to_string()
-            } else {
-                r.sensors.join(", ")
-            }
         );
     }
-    // Each sensor run against the plain run of its world and seed.
-    let with_base: Vec<(&DemoRow, &DemoRow)> = rows
-        .iter()
-        .filter_map(|r| {
-            let b = r.baseline.as_ref()?;
-            rows.iter().find(|p| &p.dataset == b).map(|p| (r, p))
-        })
-        .collect();
-    if !with_base.is_empty() {
-        println!();
-        println!(
-            "what each sensor adds (position MAE = mean of the x and y MAE; against the plain run of the same world and seed):"
-        );
-        println!(
-            "{:<23} {:<10} {:>23} {:>17} {:>15}  converged",
-            "dataset", "vs", "position MAE m", "heading MAE rad", "ATE m"
-        );
-        let pos = |r: &DemoRow| 0.5 * (r.mae[0] + r.mae[1]);
-        for (r, p) in with_base {
-            let biases: Vec<String> = r
-                .biases
-                .iter()
-                .map(|b| format!("{} estimated {:.3}", b.name, b.value))
-                .collect();
-            println!(
-                "{:<23} {:<10} {:>23} {:>17} {:>15}  {} → {}{}",
-                r.dataset,
-                p.dataset,
-                format!("{:.3} → {:.3} (×{:.2})", pos(p), pos(r), pos(r) / pos(p)),
-                format!("{:.4} → {:.4}", p.mae[2], r.mae[2]),
-                format!("{:.3} → {:.3}", p.ate, r.ate),
-                if p.converged { "yes" } else { "no" },
-                if r.converged { "yes" } else { "no" },
-                if biases.is_empty() {
-                    String::new()
-                } else {
-                    format!("; {}", biases.join(", "))
-                }
-            );
-        }
+    s
+}
+
+/// Each sensor run against the plain run of its world and seed (empty without sensor runs).
+fn effects_table(effects: &[lab::SensorEffect]) -> String {
+    let mut s = String::new();
+    if effects.is_empty() {
+        return s;
     }
-    println!(
-        "figures in {}/ (map and error per iteration for each run)",
-        args.out.display()
+    let _ = writeln!(
+        s,
+        "\nwhat each sensor adds (position MAE = mean of the x and y MAE; against the plain run of the same world and seed):"
     );
-    Ok(ExitCode::SUCCESS)
+    let _ = writeln!(
+        s,
+        "{:<23} {:<10} {:>23} {:>17} {:>15}  converged",
+        "dataset", "vs", "position MAE m", "heading MAE rad", "ATE m"
+    );
+    for e in effects {
+        let biases: String = e
+            .biases
+            .iter()
+            .map(|b| format!("; {} estimated {:.3}", b.name, b.value))
+            .collect();
+        let [p0, p1] = e.position_mae;
+        let _ = writeln!(
+            s,
+            "{:<23} {:<10} {:>23} {:>17} {:>15}  {} → {}{}",
+            e.dataset,
+            e.baseline,
+            format!("{p0:.3} → {p1:.3} (×{:.2})", e.position_mae_ratio),
+            format!("{:.4} → {:.4}", e.heading_mae[0], e.heading_mae[1]),
+            format!("{:.3} → {:.3}", e.ate[0], e.ate[1]),
+            yes_no(e.converged[0]),
+            yes_no(e.converged[1]),
+            biases
+        );
+    }
+    s
 }

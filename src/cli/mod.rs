@@ -4,6 +4,7 @@ mod lab;
 mod solve;
 
 use clap::{Parser, Subcommand};
+use std::io::Write;
 use std::process::ExitCode;
 
 /// 2D GraphSLAM: solve pose graphs and landmark maps, run the classic lab on simulated worlds.
@@ -25,7 +26,9 @@ enum Command {
     Demo(lab::DemoArgs),
 }
 
-pub fn run() -> Result<ExitCode, Box<dyn std::error::Error>> {
+pub type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;
+
+pub fn run() -> CliResult {
     let cli = Cli::parse();
     match cli.command {
         Command::Solve(args) => solve::run(args),
@@ -34,9 +37,56 @@ pub fn run() -> Result<ExitCode, Box<dyn std::error::Error>> {
     }
 }
 
-/// Parse `a,b,c` into exactly `N` positive numbers.
+/// Standard output could not be written (a closed pipe, a full disk).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write to standard output: {0}")]
+pub struct StdoutError(pub std::io::Error);
+
+/// Write `text` to stdout and flush it, an error as [`StdoutError`].
+pub fn print_out(text: &str) -> Result<(), StdoutError> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .map_err(StdoutError)
+}
+
+/// A line on stderr (progress, warnings). A failing stderr has nowhere to be reported, so it is ignored.
+pub fn note(line: &str) {
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
+
+/// A value in `range`, or the message clap shows with the flag's name (exit 2).
+pub fn in_range(v: f64, range: &std::ops::RangeInclusive<f64>, what: &str) -> Result<f64, String> {
+    if range.contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{what} must be in [{:e}, {:e}], got {v}",
+            range.start(),
+            range.end()
+        ))
+    }
+}
+
+/// Parse one number (NaN and infinities are refused by the ranges that follow).
+pub fn parse_number(s: &str) -> Result<f64, String> {
+    s.trim()
+        .parse::<f64>()
+        .map_err(|_| format!("'{}' is not a number", s.trim()))
+}
+
+/// A standard deviation: positive, in [`graphslam::sim::SIGMA_RANGE`].
+pub fn parse_sigma(s: &str) -> Result<f64, String> {
+    in_range(
+        parse_number(s)?,
+        &graphslam::sim::SIGMA_RANGE,
+        "a standard deviation (positive)",
+    )
+}
+
+/// Parse `a,b,c` into exactly `N` standard deviations ([`parse_sigma`]).
 pub fn parse_sigmas<const N: usize>(s: &str) -> Result<[f64; N], String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let parts: Vec<&str> = s.split(',').collect();
     if parts.len() != N {
         return Err(format!(
             "expected {N} comma-separated standard deviations, got '{s}'"
@@ -44,14 +94,7 @@ pub fn parse_sigmas<const N: usize>(s: &str) -> Result<[f64; N], String> {
     }
     let mut out = [0.0; N];
     for (o, p) in out.iter_mut().zip(parts) {
-        *o = p
-            .parse::<f64>()
-            .map_err(|_| format!("'{p}' is not a number"))?;
-        if !(o.is_finite() && *o > 0.0) {
-            return Err(format!(
-                "standard deviation must be positive and finite, got '{p}'"
-            ));
-        }
+        *o = parse_sigma(p)?;
     }
     Ok(out)
 }

@@ -1,12 +1,16 @@
 //! `graphslam solve FILE`.
 
-use super::parse_sigmas;
+use super::{CliResult, in_range, note, parse_number, parse_sigma, parse_sigmas, print_out};
 use clap::{Args, ValueEnum};
-use graphslam::graph::LabNoise;
-use graphslam::io::{self, Format, RangeBias, ReadOptions};
+use graphslam::factors::{FactorKind, RobustKernel};
+use graphslam::io::{self, Format, RangeBias, ReadOptions, ReadReport};
+use graphslam::lab::NoiseOverride;
+use graphslam::output::{self, Inputs};
+use graphslam::plot;
 use graphslam::report::SolveReport;
 use graphslam::solve::{self, Algorithm, LmDamping, Options, RobustConfig};
-use std::path::PathBuf;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -52,13 +56,13 @@ pub struct SolveArgs {
     #[arg(long, value_parser = parse_sigmas::<3>, help_heading = "Real data sets")]
     pub odometry_noise: Option<[f64; 3]>,
     /// Range noise σ (m) of range-only or range-bearing readings [default: the reader's].
-    #[arg(long, value_parser = parse_positive, help_heading = "Real data sets")]
+    #[arg(long, value_parser = parse_sigma, help_heading = "Real data sets")]
     pub range_sigma: Option<f64>,
     /// Bearing noise σ (rad) of range-bearing readings [default: the reader's].
-    #[arg(long, value_parser = parse_positive, help_heading = "Real data sets")]
+    #[arg(long, value_parser = parse_sigma, help_heading = "Real data sets")]
     pub bearing_sigma: Option<f64>,
-    /// Plaza: a known range scale (calibration); each range z is used as z / SCALE.
-    #[arg(long, value_parser = parse_positive, help_heading = "Real data sets")]
+    /// Plaza: a known range scale (calibration) in [1e-6, 1e6]; each range z is used as z / SCALE.
+    #[arg(long, value_parser = parse_scale, help_heading = "Real data sets")]
     pub range_scale: Option<f64>,
     /// Plaza: estimate a range scale s as a variable (z = s·r + b), beside any --range-bias offset.
     #[arg(long, help_heading = "Real data sets")]
@@ -71,28 +75,26 @@ pub struct SolveArgs {
         help_heading = "Solver"
     )]
     pub algorithm: AlgorithmArg,
-    /// Iteration limit [default: 100; 20 for graphslam, as in the lab].
+    /// Iteration limit [default: the solver's; the lab's for graphslam].
     #[arg(long, help_heading = "Solver")]
     pub max_iterations: Option<usize>,
-    /// The lab's convergence test: stop when no coordinate changes by more than this (m, rad)
-    /// [default for graphslam: 1e-4; otherwise the relative-decrease and step tests apply].
-    #[arg(long, value_parser = parse_positive, help_heading = "Solver")]
+    /// The lab's convergence test: stop when no coordinate changes by more than this (m, rad), in
+    /// [1e-15, 1e6] [default for graphslam: the lab's; otherwise the relative-decrease and step tests apply].
+    #[arg(long, value_parser = parse_tolerance, help_heading = "Solver")]
     pub tolerance: Option<f64>,
-    /// Stop when χ² decreases by less than this fraction in an iteration.
-    #[arg(long, default_value_t = 1e-6, value_parser = parse_positive, help_heading = "Solver")]
-    pub relative_decrease: f64,
+    /// Stop when χ² decreases by less than this fraction in an iteration, in [1e-15, 1e6] [default: the
+    /// solver's].
+    #[arg(long, value_parser = parse_tolerance, help_heading = "Solver")]
+    pub relative_decrease: Option<f64>,
     /// Levenberg-Marquardt damping: marquardt (λ·diag Ω, scale-free) or identity (λI, as g2o).
     #[arg(long, value_enum, default_value = "marquardt", help_heading = "Solver")]
     pub lm_damping: DampingArg,
     /// Robust kernel per factor kind, KIND:KERNEL[:PARAM], repeatable: e.g. all:huber:1.345,
     /// point:cauchy:1. Kinds: all, between, point, pose-prior, landmark-prior, odometry, range-bearing,
     /// gps, compass, gyro, range, bearing. Kernels: none, huber, cauchy, tukey (parameter: threshold on the
-    /// whitened error √(eᵀΩe)).
-    #[arg(long, value_parser = RobustConfig::parse_rule, help_heading = "Solver")]
-    pub robust: Vec<(
-        Option<graphslam::factors::FactorKind>,
-        graphslam::factors::RobustKernel,
-    )>,
+    /// whitened error √(eᵀΩe), in [1e-6, 1e6]).
+    #[arg(long, value_parser = parse_robust, help_heading = "Solver")]
+    pub robust: Vec<(Option<FactorKind>, RobustKernel)>,
     /// With --robust: then solve again without kernels from the robust estimate (reports the plain χ²).
     #[arg(long, help_heading = "Solver")]
     pub refine: bool,
@@ -111,6 +113,9 @@ pub struct SolveArgs {
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
+    /// Allow -o and --figures to overwrite the input or files of its data set (still written atomically).
+    #[arg(long, help_heading = "Output")]
+    pub force: bool,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -119,16 +124,33 @@ pub enum DampingArg {
     Identity,
 }
 
-fn parse_positive(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("expected a positive number, got '{s}'")),
+/// Tolerances and thresholds: positive, at least 1e-15 (below that no f64 change is measurable).
+fn parse_tolerance(s: &str) -> Result<f64, String> {
+    in_range(parse_number(s)?, &(1e-15..=1e6), "the tolerance")
+}
+
+fn parse_scale(s: &str) -> Result<f64, String> {
+    in_range(parse_number(s)?, &(1e-6..=1e6), "the range scale")
+}
+
+/// A robust kernel rule whose parameter (a threshold on the whitened error) is in [1e-6, 1e6].
+fn parse_robust(s: &str) -> Result<(Option<FactorKind>, RobustKernel), String> {
+    let (kind, kernel) = RobustConfig::parse_rule(s)?;
+    match kernel {
+        RobustKernel::None => {}
+        RobustKernel::Huber(c) | RobustKernel::Cauchy(c) | RobustKernel::Tukey(c) => {
+            in_range(c, &(1e-6..=1e6), "the kernel parameter")?;
+        }
     }
+    Ok((kind, kernel))
 }
 
 fn parse_format(s: &str) -> Result<Format, String> {
     Format::parse(s).ok_or_else(|| {
-        format!("unknown format '{s}' (expected auto, g2o, toro, gtsam, plaza, utias or freiburg)")
+        format!(
+            "unknown format '{s}' (expected one of: {})",
+            Format::NAMES.join(", ")
+        )
     })
 }
 
@@ -137,7 +159,48 @@ fn parse_range_bias(s: &str) -> Result<RangeBias, String> {
         .ok_or_else(|| format!("unknown range bias '{s}' (expected none, shared or per-beacon)"))
 }
 
-pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
+/// What -o and --figures must not overwrite: the input, and the folder of a multi-file data set (or the
+/// folder given as input).
+fn inputs(file: &Path, report: &ReadReport) -> Inputs {
+    let mut folders = Vec::new();
+    if file.is_dir() {
+        folders.push(file.to_path_buf());
+    } else if matches!(
+        report.format,
+        Format::Plaza | Format::Utias | Format::Freiburg
+    ) && let Some(dir) = file.parent()
+    {
+        folders.push(if dir.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            dir.to_path_buf()
+        });
+    }
+    Inputs {
+        files: vec![file.to_path_buf()],
+        folders,
+    }
+}
+
+fn options(args: &SolveArgs, record_estimates: bool) -> Options {
+    let base =
+        graphslam::lab::solve_options(args.algorithm.into(), args.max_iterations, args.tolerance);
+    Options {
+        relative_decrease: args.relative_decrease.unwrap_or(base.relative_decrease),
+        record_estimates,
+        refine: args.refine,
+        lm_damping: match args.lm_damping {
+            DampingArg::Marquardt => LmDamping::Marquardt,
+            DampingArg::Identity => LmDamping::Identity,
+        },
+        robust: RobustConfig {
+            rules: args.robust.clone(),
+        },
+        ..base
+    }
+}
+
+pub fn run(args: SolveArgs) -> CliResult {
     let t0 = Instant::now();
     let read_opts = ReadOptions {
         skip_unknown: args.skip_unknown,
@@ -151,64 +214,62 @@ pub fn run(args: SolveArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let (mut problem, read_report) =
         io::read_path_with_report(&args.file, args.format, &read_opts)?;
     for w in read_report.warnings() {
-        eprintln!("warning: {}: {w}", args.file.display());
+        note(&format!("warning: {}: {w}", args.file.display()));
     }
-    if args.motion_noise.is_some() || args.measurement_noise.is_some() {
-        let base = problem.lab_noise.unwrap_or(LabNoise {
-            motion: [0.1, 0.1, 0.05],
-            measurement: [0.1, 0.05],
-        });
-        let noise = LabNoise {
-            motion: args.motion_noise.unwrap_or(base.motion),
-            measurement: args.measurement_noise.unwrap_or(base.measurement),
-        };
-        problem.set_lab_noise(noise)?;
-    }
-    let algorithm: Algorithm = args.algorithm.into();
-    let lab = algorithm == Algorithm::Graphslam;
-    let options = Options {
-        algorithm,
-        max_iterations: args.max_iterations.unwrap_or(if lab { 20 } else { 100 }),
-        state_tolerance: args.tolerance.or(if lab { Some(1e-4) } else { None }),
-        relative_decrease: args.relative_decrease,
-        record_estimates: args.figures.is_some() && problem.truth.is_some(),
-        refine: args.refine,
-        lm_damping: match args.lm_damping {
-            DampingArg::Marquardt => LmDamping::Marquardt,
-            DampingArg::Identity => LmDamping::Identity,
-        },
-        robust: RobustConfig {
-            rules: args.robust.clone(),
-        },
-        ..Options::default()
-    };
-    let solution = solve::solve(&problem, &options)?;
+    // Refuse an overwrite before any work is done.
+    let protect = inputs(&args.file, &read_report);
     if let Some(out) = &args.output {
-        io::write_path(out, &problem, &solution.values)
+        output::check_target(out, &protect, args.force)?;
+    }
+    if let Some(dir) = &args.figures {
+        output::check_target(&dir.join("figure.png"), &protect, args.force)?;
+    }
+    let noise = NoiseOverride {
+        motion: args.motion_noise,
+        measurement: args.measurement_noise,
+    }
+    .apply(&mut problem, read_report.lab_noise)?;
+    let record = args.figures.is_some() && problem.truth.is_some();
+    let solution = solve::solve(&problem, &options(&args, record))?;
+    if let Some(out) = &args.output {
+        io::write_path_with_noise(out, &problem, &solution.values, noise.as_ref())
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     }
+    let mut figures = Vec::new();
     if let Some(dir) = &args.figures {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        for f in graphslam::report::write_figures(&problem, &solution, dir)? {
-            eprintln!("wrote {}", f.display());
+        let name = if problem.name.is_empty() {
+            "graph"
+        } else {
+            problem.name.as_str()
+        };
+        figures = plot::run_figures(&problem, &solution, name, dir, false)?;
+        for f in &figures {
+            note(&format!("wrote {}", f.display()));
         }
     }
-    let report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
+    let mut report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
+    report.figures = figures;
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        print_out(&format!("{}\n", serde_json::to_string(&report)?))?;
     } else {
-        print_table(&report);
+        print_out(&table(&report))?;
     }
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_table(r: &SolveReport) {
-    println!(
+/// The human-readable summary of a solve.
+fn table(r: &SolveReport) -> String {
+    // Writing to a String cannot fail.
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
         "{}: {} poses, {} landmarks, {} factors; {}",
         r.dataset, r.poses, r.landmarks, r.factors, r.algorithm
     );
-    println!(
+    let _ = writeln!(
+        s,
         "{:>5}  {:>16}  {:>12}  {:>12}  {:>10}  {:>8}",
         "iter", "chi2", "step max", "step norm", "lambda", "time s"
     );
@@ -217,16 +278,19 @@ fn print_table(r: &SolveReport) {
             .lambda
             .map(|l| format!("{l:.3e}"))
             .unwrap_or_else(|| "-".into());
-        println!(
+        let _ = writeln!(
+            s,
             "{:>5}  {:>16.6}  {:>12.3e}  {:>12.3e}  {:>10}  {:>8.4}",
             it.iteration, it.chi2, it.step_max, it.step_norm, lambda, it.seconds
         );
     }
-    println!(
+    let _ = writeln!(
+        s,
         "stopped: {} after {} iterations",
         r.stop_description, r.iterations
     );
-    println!(
+    let _ = writeln!(
+        s,
         "chi2 {:.6} -> {:.6}; optimize {:.4} s (symbolic {:.4}, linearize {:.4}, factorize+solve {:.4}); total {:.4} s",
         r.chi2_initial,
         r.chi2_final,
@@ -237,18 +301,20 @@ fn print_table(r: &SolveReport) {
         r.seconds_total
     );
     if let (Some(me), Some(mae), Some(ate)) = (r.mean_error, r.mae, r.ate) {
-        println!(
+        let _ = writeln!(
+            s,
             "vs ground truth: mean error [{:.4}, {:.4}, {:.4}], MAE [{:.4}, {:.4}, {:.4}] (m, m, rad), ATE {:.4} m",
             me[0], me[1], me[2], mae[0], mae[1], mae[2], ate
         );
         if let Some(dr) = r.dead_reckoning_ate {
-            println!("initial estimate ATE {dr:.4} m");
+            let _ = writeln!(s, "initial estimate ATE {dr:.4} m");
         }
     }
     if let Some(l) = r.landmark_error {
-        println!("landmark error (mean) {l:.4} m");
+        let _ = writeln!(s, "landmark error (mean) {l:.4} m");
     }
     for b in &r.biases {
-        println!("estimated {}: {:.4}", b.name, b.value);
+        let _ = writeln!(s, "estimated {}: {:.4}", b.name, b.value);
     }
+    s
 }

@@ -511,6 +511,7 @@ impl<'a> Builder<'a> {
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
+        self.report.lab_noise = self.lab_noise;
         let mut problem = Problem {
             name,
             initial: Values {
@@ -524,7 +525,6 @@ impl<'a> Builder<'a> {
             fixed,
             factors,
             truth,
-            lab_noise: self.lab_noise,
         };
         if implied {
             let known_poses = vec![false; problem.num_poses()];

@@ -20,7 +20,7 @@
 //! GRAPHSLAM_RANGE_AFFINE pose landmark bias scale range I11   scale·range + bias   → Factor::Range
 //! GRAPHSLAM_BIAS id value [name …]                      a bias variable (own id space)
 //! GRAPHSLAM_TRUTH_SE2 id x y θ  /  GRAPHSLAM_TRUTH_XY id x y                      → Problem::truth
-//! GRAPHSLAM_LAB_NOISE σx σy σθ σrange σbearing                                     → Problem::lab_noise
+//! GRAPHSLAM_LAB_NOISE σx σy σθ σrange σbearing                                     → ReadReport::lab_noise
 //! ```
 //!
 //! Information matrices are given as their upper triangle, row by row (g2o's order). `EDGE_PRIOR_SE2`,
@@ -41,7 +41,8 @@ use super::{
 use crate::factors::odometry::Control;
 use crate::factors::{Factor, Information};
 use crate::geometry::{Point2, Pose2};
-use crate::graph::{LabNoise, Problem, Values};
+use crate::graph::{Problem, Values};
+use crate::sim::LabNoise;
 
 const VERTEX_SE2: &[&str] = &["id", "x", "y", "theta"];
 const VERTEX_XY: &[&str] = &["id", "x", "y"];
@@ -404,7 +405,17 @@ pub(crate) fn check_writable(problem: &Problem, values: &Values) -> std::io::Res
 
 /// Write `problem` in g2o format with `values` as the vertex estimates: vertices, `FIX`, factors in order,
 /// then truth and lab noise.
-pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io::Result<()> {
+pub fn write<W: Write>(w: W, problem: &Problem, values: &Values) -> std::io::Result<()> {
+    write_with_noise(w, problem, values, None)
+}
+
+/// [`write`], with a `GRAPHSLAM_LAB_NOISE` line for `lab_noise` (the lab's files).
+pub fn write_with_noise<W: Write>(
+    mut w: W,
+    problem: &Problem,
+    values: &Values,
+    lab_noise: Option<&LabNoise>,
+) -> std::io::Result<()> {
     check_writable(problem, values)?;
     let (pid, lid) = write_ids(problem);
     for (i, p) in values.poses.iter().enumerate() {
@@ -534,7 +545,7 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
             }
         }
     }
-    if let Some(n) = &problem.lab_noise {
+    if let Some(n) = lab_noise {
         let [sx, sy, st] = n.motion;
         let [sr, sb] = n.measurement;
         write_line(&mut w, "GRAPHSLAM_LAB_NOISE", &[], &[sx, sy, st, sr, sb])?;

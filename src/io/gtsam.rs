@@ -297,7 +297,6 @@ pub fn parse_str(
         bias_names: Vec::new(),
         factors,
         truth: None,
-        lab_noise: None,
     };
     let missing = known.iter().filter(|k| !**k).count();
     if missing > 0 {

@@ -50,7 +50,8 @@ use crate::factors::{
     RangeFactor,
 };
 use crate::geometry::{Point2, Pose2};
-use crate::graph::{GroundTruth, LabNoise, Problem, Values};
+use crate::graph::{GroundTruth, Problem, Values};
+use crate::sim::LabNoise;
 
 /// What went wrong, and where.
 #[derive(Debug, Clone, PartialEq)]
@@ -242,7 +243,7 @@ pub struct SkippedTag {
 }
 
 /// What a reader did besides building the problem, for the caller to report.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct ReadReport {
     /// The format actually read (never `Auto`).
     pub format: Format,
@@ -254,6 +255,8 @@ pub struct ReadReport {
     pub implied_vertices: bool,
     /// What a data-set reader built or could not find (e.g. a missing ground-truth file), one line each.
     pub notes: Vec<String>,
+    /// The lab's noise from a `GRAPHSLAM_LAB_NOISE` line, when the file has one.
+    pub lab_noise: Option<LabNoise>,
 }
 
 impl ReadReport {
@@ -440,15 +443,23 @@ fn detect_from_text(text: &str, file: &Path) -> Result<Format, ReadError> {
     ))
 }
 
-/// Write `problem` with `values` as the vertex estimates: TORO for a `.graph` extension, else g2o.
+/// Write `problem` with `values` as the vertex estimates: TORO for a `.graph` extension, else g2o. The file is
+/// replaced atomically ([`crate::output::write_file`]): on any error the old one stays as it was.
 pub fn write_path(path: &Path, problem: &Problem, values: &Values) -> Result<(), std::io::Error> {
-    let file = std::fs::File::create(path)?;
-    let mut w = std::io::BufWriter::new(file);
-    match Format::from_extension(path) {
-        Some(Format::Toro) => toro::write(&mut w, problem, values)?,
-        _ => g2o::write(&mut w, problem, values)?,
-    }
-    w.flush()
+    write_path_with_noise(path, problem, values, None)
+}
+
+/// [`write_path`], with the lab's noise line in a g2o file (TORO has no place for it).
+pub fn write_path_with_noise(
+    path: &Path,
+    problem: &Problem,
+    values: &Values,
+    lab_noise: Option<&LabNoise>,
+) -> Result<(), std::io::Error> {
+    crate::output::write_file(path, |w| match Format::from_extension(path) {
+        Some(Format::Toro) => toro::write(w, problem, values),
+        _ => g2o::write_with_noise(w, problem, values, lab_noise),
+    })
 }
 
 #[cfg(test)]

@@ -347,7 +347,6 @@ pub fn read_with_report(
         fixed: vec![false; n],
         factors,
         truth,
-        lab_noise: None,
     };
     let known_lm = vec![false; problem.num_landmarks()];
     super::initialize(&mut problem, &vec![true; n], &known_lm, &td_path)?;

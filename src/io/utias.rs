@@ -269,7 +269,6 @@ pub fn read_with_report(
         fixed: vec![false; n],
         factors,
         truth,
-        lab_noise: None,
     };
     let known_lm = vec![false; problem.num_landmarks()];
     super::initialize(

@@ -1,5 +1,6 @@
 //! Figures: the map ([`map_figure`]), the error trend over iterations ([`error_trend_figure`]) and the block
-//! pattern of the information matrix Ω ([`omega_figure`]).
+//! pattern of the information matrix Ω ([`omega_figure`]); [`run_figures`] draws all three for a solved
+//! problem.
 //!
 //! The format follows the file extension: `.png` (bitmap, 1000×800 px) or `.svg` (vector; text is kept as
 //! `<text>` in font-family `sans-serif`, so the viewer's sans font draws it).
@@ -18,10 +19,12 @@
 mod map;
 mod omega;
 mod raster;
+mod run;
 mod trend;
 
 pub use map::{MapLayers, map_figure};
 pub use omega::omega_figure;
+pub use run::run_figures;
 pub use trend::{TrendSeries, error_trend_figure};
 
 use plotters::coord::Shift;
@@ -42,6 +45,8 @@ pub enum PlotError {
     Drawing { path: PathBuf, message: String },
     #[error("invalid figure input: {0}")]
     InvalidInput(String),
+    #[error("cannot write figure: {0}")]
+    Io(#[from] std::io::Error),
 }
 
 /// Size of every figure in pixels (PNG) or user units (SVG).
@@ -96,9 +101,20 @@ fn ensure_fonts() -> Result<(), PlotError> {
         .map_err(PlotError::Font)
 }
 
+/// Draw `fig` to `path`, atomically: drawn to a temporary file beside it and renamed over it when complete.
 fn render(fig: &impl Figure, path: &Path) -> Result<(), PlotError> {
     let format = Format::from_path(path)?;
     ensure_fonts()?;
+    crate::output::write_via(path, |tmp| render_to(fig, format, tmp)).map_err(|e| match e {
+        PlotError::Drawing { message, .. } => PlotError::Drawing {
+            path: path.to_path_buf(),
+            message,
+        },
+        e => e,
+    })
+}
+
+fn render_to(fig: &impl Figure, format: Format, path: &Path) -> Result<(), PlotError> {
     let err = |e: &dyn std::fmt::Display| PlotError::Drawing {
         path: path.to_path_buf(),
         message: e.to_string(),

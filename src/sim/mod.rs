@@ -18,8 +18,8 @@
 //!   noise, and a pose prior holding pose 0 at the true start with σ = [`ANCHOR_SIGMA`] (the lab's
 //!   `Ω₀₀ += ∞`). The initial estimate is dead reckoning from the start guess (the true start unless
 //!   [`SimOptions::start_guess`] says otherwise) and each landmark placed by its first sighting from that
-//!   path (Thrun's `GraphSLAM_initialize`). `truth` holds the true poses and landmarks, `lab_noise` the
-//!   assumed noise.
+//!   path (Thrun's `GraphSLAM_initialize`). `truth` holds the true poses and landmarks ([`assumed_noise`]
+//!   gives the assumed noise).
 //! - **Determinism.** One `ChaCha8Rng` seeded with [`SimOptions::seed`] draws, step by step, the three motion
 //!   errors and then, pose by pose and landmark by landmark, the two measurement errors: the same seed gives
 //!   the same problem bit for bit on every platform.
@@ -92,7 +92,7 @@ use crate::factors::{
     Factor, Information, OdometryFactor, PosePriorFactor, RangeBearingFactor, range_bearing,
 };
 use crate::geometry::{Point2, Pose2, normalize_angle};
-use crate::graph::{GroundTruth, LabNoise, Problem, Values};
+use crate::graph::{GroundTruth, Problem, Values};
 use path::Segment;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -146,6 +146,29 @@ impl Sensor {
     pub fn sees(&self, range: f64, bearing: f64) -> bool {
         range >= self.min_range && range <= self.max_range && bearing.abs() <= 0.5 * self.fov
     }
+}
+
+/// The noise GraphSLAM assumes for a lab world (standard deviations): `R` of the odometry factors and `Q` of the
+/// range-bearing sightings. Files of the lab's format carry it in their `GRAPHSLAM_LAB_NOISE` line
+/// ([`crate::io::ReadReport::lab_noise`]); [`crate::lab::NoiseOverride`] puts new values on a problem.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabNoise {
+    /// Motion noise σx, σy, σθ of `R`.
+    pub motion: [f64; 3],
+    /// Measurement noise σ_range, σ_bearing of `Q`.
+    pub measurement: [f64; 2],
+}
+
+/// The standard deviations the simulator and the CLI accept (m, rad or m/s, rad/s): small enough that σ² and
+/// 1/σ² stay normal floating-point numbers with room for sums of many factors.
+pub const SIGMA_RANGE: std::ops::RangeInclusive<f64> = 1e-9..=1e6;
+
+/// The noise scales [`SimOptions::noise_scale`] accepts: every scaled σ of the worlds stays in [`SIGMA_RANGE`].
+pub const NOISE_SCALE_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e6;
+
+/// Whether `s` is a standard deviation in [`SIGMA_RANGE`] (false for NaN).
+pub fn valid_sigma(s: f64) -> bool {
+    SIGMA_RANGE.contains(&s)
 }
 
 /// How the real robot and sensor err (standard deviations).
@@ -207,16 +230,17 @@ impl Default for SimOptions {
 }
 
 impl SimOptions {
-    /// Checks that the options describe a simulation: a positive, finite noise scale, positive finite
-    /// assumed standard deviations, a finite start guess, and sensors with positive finite σ, rates of at
-    /// least one pose, a positive finite gyro time step and a finite range bias.
+    /// Checks that the options describe a simulation: a noise scale in [`NOISE_SCALE_RANGE`], assumed
+    /// standard deviations in [`SIGMA_RANGE`], a finite start guess, and sensors with σ in [`SIGMA_RANGE`],
+    /// rates of at least one pose, a gyro time step in [`sensors::GYRO_DT_RANGE`] and a range bias of at most
+    /// [`sensors::MAX_RANGE_BIAS`] m.
     pub fn validate(&self) -> Result<(), SimError> {
-        if !(self.noise_scale.is_finite() && self.noise_scale > 0.0) {
+        if !NOISE_SCALE_RANGE.contains(&self.noise_scale) {
             return Err(SimError::NoiseScale(self.noise_scale));
         }
         if let Some(n) = &self.assumed_noise {
             let sigmas = n.motion.iter().chain(&n.measurement);
-            if let Some(&s) = sigmas.into_iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+            if let Some(&s) = sigmas.into_iter().find(|s| !valid_sigma(**s)) {
                 return Err(SimError::AssumedNoise(s));
             }
         }
@@ -252,23 +276,25 @@ impl SimOptions {
     }
 }
 
-/// Options that [`try_simulate`] refuses.
+/// Options that [`simulate`] refuses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
-    #[error("noise scale must be positive and finite, got {0}")]
+    #[error("noise scale must be positive, in [1e-6, 1e6], got {0}")]
     NoiseScale(f64),
-    #[error("assumed noise: every standard deviation must be positive and finite, got {0}")]
+    #[error("assumed noise: every standard deviation must be positive, in [1e-9, 1e6], got {0}")]
     AssumedNoise(f64),
     #[error("start guess must be finite")]
     StartGuess,
-    #[error("{sensor}: standard deviation must be positive and finite, got {value}")]
+    #[error("{sensor}: standard deviation must be positive, in [1e-9, 1e6], got {value}")]
     SensorSigma { sensor: &'static str, value: f64 },
     #[error("{sensor}: must read at least every pose (every ≥ 1)")]
     SensorEvery { sensor: &'static str },
-    #[error("gyro: time step must be positive and finite, got {0}")]
+    #[error("gyro: time step must be in [1e-6, 1e6] s, got {0}")]
     GyroDt(f64),
-    #[error("ranges: bias must be finite, got {0}")]
+    #[error("ranges: bias must be at most 1e6 m either way, got {0}")]
     RangeBias(f64),
+    #[error("noise: {0}")]
+    Noise(crate::factors::noise::NoiseError),
 }
 
 /// Standard deviation of the pose prior that anchors pose 0 at the true start (the lab's `Ω₀₀ += ∞`).
@@ -328,20 +354,20 @@ fn normal(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
     sigma * z
 }
 
-/// Simulate `world`: drive the track with noisy motion, sight landmarks, and build the GraphSLAM problem.
-///
-/// # Panics
-///
-/// When `opts` fails [`SimOptions::validate`]; [`try_simulate`] returns the error instead.
-pub fn simulate(world: World, opts: &SimOptions) -> Problem {
-    match try_simulate(world, opts) {
-        Ok(p) => p,
-        Err(e) => panic!("invalid simulation options: {e}"),
-    }
+/// The noise the factors of `simulate(world, opts)` assume: [`SimOptions::assumed_noise`], or the world's
+/// default times [`SimOptions::noise_scale`].
+pub fn assumed_noise(world: World, opts: &SimOptions) -> LabNoise {
+    let spec = spec(world);
+    let k = opts.noise_scale;
+    opts.assumed_noise.unwrap_or(LabNoise {
+        motion: spec.assumed_noise.motion.map(|s| s * k),
+        measurement: spec.assumed_noise.measurement.map(|s| s * k),
+    })
 }
 
-/// [`simulate`], refusing invalid options with an error.
-pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
+/// Simulate `world`: drive the track with noisy motion, sight landmarks, and build the GraphSLAM problem.
+/// Options that fail [`SimOptions::validate`] are refused with the error.
+pub fn simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
     opts.validate()?;
     let spec = spec(world);
     let k = opts.noise_scale;
@@ -349,10 +375,7 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
         motion: spec.true_noise.motion.map(|s| s * k),
         measurement: spec.true_noise.measurement.map(|s| s * k),
     };
-    let assumed = opts.assumed_noise.unwrap_or(LabNoise {
-        motion: spec.assumed_noise.motion.map(|s| s * k),
-        measurement: spec.assumed_noise.measurement.map(|s| s * k),
-    });
+    let assumed = assumed_noise(world, opts);
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
 
     // Drive: the robot tracks the reference path, commanding corrections from its true deviation; it moves
@@ -410,15 +433,15 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
         }
     }
 
-    // Positive and finite: validated above, or the world's own constants times a validated scale.
-    let info = |s: &[f64]| Information::from_sigmas(s).expect("noise validated");
-    let r_info = info(&assumed.motion);
-    let q_info = info(&assumed.measurement);
+    // In range: validated above, or the world's own constants times a validated scale.
+    let info = |s: &[f64]| Information::from_sigmas(s).map_err(SimError::Noise);
+    let r_info = info(&assumed.motion)?;
+    let q_info = info(&assumed.measurement)?;
     let mut factors = Vec::with_capacity(1 + commands.len() + sightings.len());
     factors.push(Factor::PosePrior(PosePriorFactor {
         pose: 0,
         measurement: spec.start,
-        information: info(&[ANCHOR_SIGMA; 3]),
+        information: info(&[ANCHOR_SIGMA; 3])?,
     }));
     for (t, u) in commands.iter().enumerate() {
         factors.push(Factor::Odometry(OdometryFactor {
@@ -440,13 +463,13 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
 
     // Extra sensors, each from its own random stream (see [`sensors`]).
     if let Some(g) = &opts.gps {
-        factors.extend(sensors::gps(g, opts.seed, &truth));
+        factors.extend(sensors::gps(g, opts.seed, &truth)?);
     }
     if let Some(c) = &opts.compass {
-        factors.extend(sensors::compass(c, opts.seed, &truth));
+        factors.extend(sensors::compass(c, opts.seed, &truth)?);
     }
     if let Some(g) = &opts.gyro {
-        factors.extend(sensors::gyro(g, opts.seed, &truth));
+        factors.extend(sensors::gyro(g, opts.seed, &truth)?);
     }
     let (mut biases, mut bias_names) = (Vec::new(), Vec::new());
     if let Some(r) = &opts.ranges {
@@ -459,7 +482,7 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
             &index,
             s.min_range,
             s.max_range,
-        );
+        )?;
         factors.extend(f);
         if r.estimate_bias {
             biases.push(0.0);
@@ -484,7 +507,6 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
             poses: truth.into_iter().map(Some).collect(),
             landmarks: truth_landmarks,
         }),
-        lab_noise: Some(assumed),
     })
 }
 
@@ -648,7 +670,8 @@ mod tests {
                     seed: 5,
                     ..SimOptions::default()
                 },
-            );
+            )
+            .unwrap();
             let truth = &p.truth.as_ref().unwrap().poses;
             let mut worst: f64 = 0.0;
             for (r, t) in reference.iter().zip(truth) {

@@ -105,8 +105,14 @@ pub const RANGES_STREAM: u64 = 4;
 /// The name of the range bias variable in [`Problem::bias_names`](crate::graph::Problem).
 pub const RANGE_BIAS_NAME: &str = "range offset (m)";
 
+/// Gyro time steps [`Gyro::validate`] accepts (s).
+pub const GYRO_DT_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e6;
+
+/// The largest range offset [`Ranges::validate`] accepts (m, either sign).
+pub const MAX_RANGE_BIAS: f64 = 1e6;
+
 fn check_sigma(sensor: &'static str, value: f64) -> Result<(), SimError> {
-    if value.is_finite() && value > 0.0 {
+    if super::valid_sigma(value) {
         Ok(())
     } else {
         Err(SimError::SensorSigma { sensor, value })
@@ -146,11 +152,11 @@ impl Compass {
 impl Gyro {
     pub fn validate(&self) -> Result<(), SimError> {
         check_sigma("gyro", self.sigma)?;
-        if self.dt.is_finite() && self.dt > 0.0 {
-            Ok(())
-        } else {
-            Err(SimError::GyroDt(self.dt))
+        if !GYRO_DT_RANGE.contains(&self.dt) {
+            return Err(SimError::GyroDt(self.dt));
         }
+        // The factor's heading change has σ·Δt: that too must be a usable standard deviation.
+        check_sigma("gyro (sigma times dt)", self.sigma * self.dt)
     }
     /// `gyro 0.002rad/s*1s`.
     pub fn label(&self) -> String {
@@ -161,7 +167,7 @@ impl Gyro {
 impl Ranges {
     pub fn validate(&self) -> Result<(), SimError> {
         check_sigma("ranges", self.sigma)?;
-        if self.bias.is_finite() {
+        if self.bias.abs() <= MAX_RANGE_BIAS {
             Ok(())
         } else {
             Err(SimError::RangeBias(self.bias))
@@ -183,16 +189,15 @@ fn rng(seed: u64, stream: u64) -> ChaCha8Rng {
     r
 }
 
-fn info(sigmas: &[f64]) -> Information {
-    // Validated positive and finite by the sensor's `validate`.
-    Information::from_sigmas(sigmas).expect("sensor sigma validated")
+fn info(sigmas: &[f64]) -> Result<Information, SimError> {
+    Information::from_sigmas(sigmas).map_err(SimError::Noise)
 }
 
 /// GPS factors on the true poses `truth`.
-pub(super) fn gps(g: &Gps, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
+pub(super) fn gps(g: &Gps, seed: u64, truth: &[Pose2]) -> Result<Vec<Factor>, SimError> {
     let mut r = rng(seed, GPS_STREAM);
-    let information = info(&[g.sigma, g.sigma]);
-    (0..truth.len())
+    let information = info(&[g.sigma, g.sigma])?;
+    Ok((0..truth.len())
         .step_by(g.every)
         .map(|t| {
             let x = truth[t].x + super::normal(&mut r, g.sigma);
@@ -203,14 +208,14 @@ pub(super) fn gps(g: &Gps, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
                 information,
             })
         })
-        .collect()
+        .collect())
 }
 
 /// Compass factors on the true poses.
-pub(super) fn compass(c: &Compass, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
+pub(super) fn compass(c: &Compass, seed: u64, truth: &[Pose2]) -> Result<Vec<Factor>, SimError> {
     let mut r = rng(seed, COMPASS_STREAM);
-    let information = info(&[c.sigma]);
-    (0..truth.len())
+    let information = info(&[c.sigma])?;
+    Ok((0..truth.len())
         .step_by(c.every)
         .map(|t| {
             Factor::Compass(CompassFactor {
@@ -219,14 +224,14 @@ pub(super) fn compass(c: &Compass, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
                 information,
             })
         })
-        .collect()
+        .collect())
 }
 
 /// Gyro factors between consecutive true poses.
-pub(super) fn gyro(g: &Gyro, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
+pub(super) fn gyro(g: &Gyro, seed: u64, truth: &[Pose2]) -> Result<Vec<Factor>, SimError> {
     let mut r = rng(seed, GYRO_STREAM);
-    let information = info(&[g.sigma * g.dt]);
-    truth
+    let information = info(&[g.sigma * g.dt])?;
+    Ok(truth
         .windows(2)
         .enumerate()
         .map(|(t, w)| {
@@ -239,7 +244,7 @@ pub(super) fn gyro(g: &Gyro, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
                 information,
             })
         })
-        .collect()
+        .collect())
 }
 
 /// Range factors from the true poses to the world's landmarks within `[min_range, max_range]`, for the
@@ -253,9 +258,9 @@ pub(super) fn ranges(
     index: &[usize],
     min_range: f64,
     max_range: f64,
-) -> Vec<Factor> {
+) -> Result<Vec<Factor>, SimError> {
     let mut r = rng(seed, RANGES_STREAM);
-    let information = info(&[s.sigma]);
+    let information = info(&[s.sigma])?;
     let b = s.bias;
     let bias = s.estimate_bias.then_some(0);
     let mut out = Vec::new();
@@ -279,5 +284,5 @@ pub(super) fn ranges(
             }
         }
     }
-    out
+    Ok(out)
 }

@@ -324,7 +324,6 @@ mod tests {
             fixed: vec![false; poses],
             factors,
             truth: None,
-            lab_noise: None,
         }
     }
 

@@ -91,7 +91,6 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
         fixed: vec![false; n],
         factors,
         truth: None,
-        lab_noise: None,
     };
     (
         problem,

@@ -48,7 +48,6 @@ pub fn assert_same_problem(a: &Problem, b: &Problem) {
         assert_eq!(format!("{fa:?}"), format!("{fb:?}"), "factor {k}");
     }
     assert_eq!(a.truth, b.truth, "truth");
-    assert_eq!(a.lab_noise, b.lab_noise, "lab noise");
     assert_eq!(
         format!("{a:?}"),
         format!("{b:?}"),
