@@ -458,3 +458,242 @@ fn same_input_same_output_bit_for_bit() {
         "simulate is not deterministic"
     );
 }
+
+/// A problem small enough to solve in milliseconds.
+const TWO_POSES: &str = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n";
+
+#[test]
+fn stdout_errors_end_the_program_without_a_panic() {
+    let dir = temp_dir("stdout");
+    let f = write(&dir, "two.g2o", TWO_POSES);
+    // A full disk: exit 1 with one line.
+    if let Ok(full) = std::fs::File::create("/dev/full") {
+        let out = Command::new(env!("CARGO_BIN_EXE_graphslam"))
+            .args(["solve", f.to_str().unwrap(), "--json"])
+            .stdout(full)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains("cannot write to standard output"), "{err}");
+    }
+    // A reader that went away before the output: a quiet exit, as Unix tools do.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_graphslam"))
+        .args(["solve", f.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn invalid_option_values_exit_2_naming_the_flag_and_range() {
+    let dir = temp_dir("ranges");
+    let f = write(&dir, "two.g2o", TWO_POSES);
+    let out_file = dir.join("out.g2o");
+    let (f, o) = (f.to_str().unwrap(), out_file.to_str().unwrap());
+    let sim = |flag: &'static str, v: &'static str| vec!["simulate", "lab1", "--out", o, flag, v];
+    let solve = |flag: &'static str, v: &'static str| vec!["solve", f, flag, v];
+    let cases = [
+        (sim("--noise-scale", "nan"), "[1e-6, 1e6]"),
+        (sim("--noise-scale", "0"), "[1e-6, 1e6]"),
+        (sim("--noise-scale", "-1"), "[1e-6, 1e6]"),
+        (sim("--noise-scale", "1e300"), "[1e-6, 1e6]"),
+        (sim("--noise-scale", "1e-320"), "[1e-6, 1e6]"),
+        (sim("--gps", "1e300"), "[1e-9, 1e6]"),
+        (sim("--compass", "1e300"), "[1e-9, 1e6]"),
+        (sim("--gyro", "1,1e-300"), "[1e-6, 1e6]"),
+        (sim("--ranges", "1e300"), "[1e-9, 1e6]"),
+        (solve("--motion-noise", "1e300,1e300,1e300"), "[1e-9, 1e6]"),
+        (solve("--odometry-noise", "1e300,1,1"), "[1e-9, 1e6]"),
+        (solve("--robust", "all:tukey:1e-320"), "[1e-6, 1e6]"),
+    ];
+    for (args, range) in cases {
+        let out = graphslam(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(args[args.len() - 2]),
+            "{args:?} names no flag: {err}"
+        );
+        assert!(err.contains(range), "{args:?} states no range: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    assert!(!out_file.exists(), "nothing is written on a usage error");
+}
+
+#[test]
+fn refuses_to_overwrite_the_input_and_keeps_targets_on_failure() {
+    let dir = temp_dir("overwrite");
+    let f = write(&dir, "two.g2o", TWO_POSES);
+    let fs = f.to_str().unwrap();
+    let out = graphslam(&["solve", fs, "-o", fs]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--force") && err.contains("input"), "{err}");
+    assert_eq!(std::fs::read_to_string(&f).unwrap(), TWO_POSES);
+    // With --force the input is replaced, by the complete solved graph.
+    let out = graphslam(&["solve", fs, "-o", fs, "--force"]);
+    assert!(out.status.success());
+    let text = std::fs::read_to_string(&f).unwrap();
+    assert!(
+        text.starts_with("VERTEX_SE2 0 ") && text.contains("EDGE_SE2 0 1 "),
+        "{text}"
+    );
+    // A check that fails while writing (TORO holds no landmarks) leaves the old target as it was.
+    let landmarks = write(
+        &dir,
+        "lm.g2o",
+        "VERTEX_SE2 0 0 0 0\nVERTEX_XY 1 1 0\nEDGE_SE2_XY 0 1 1 0 1 0 1\n",
+    );
+    let old = write(&dir, "old.graph", "old contents\n");
+    let out = graphslam(&[
+        "solve",
+        landmarks.to_str().unwrap(),
+        "-o",
+        old.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("only poses"), "{err}");
+    assert_eq!(std::fs::read_to_string(&old).unwrap(), "old contents\n");
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn refuses_to_write_into_a_data_set() {
+    let Some(dr) = common::dataset("plaza/Plaza1_DR.txt") else {
+        return;
+    };
+    // A copy of the set, so a failure of this test cannot damage the shared one.
+    let dir = temp_dir("plaza-copy");
+    for name in [
+        "Plaza1_DR.txt",
+        "Plaza1_TD.txt",
+        "Plaza1_GT.csv",
+        "Plaza1_TL.csv",
+    ] {
+        std::fs::copy(dr.with_file_name(name), dir.join(name)).unwrap();
+    }
+    let gt = dir.join("Plaza1_GT.csv");
+    let before = std::fs::read(&gt).unwrap();
+    let input = dir.join("Plaza1_DR.txt");
+    let out = graphslam(&["solve", input.to_str().unwrap(), "-o", gt.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("data set") && err.contains("--force"), "{err}");
+    assert_eq!(std::fs::read(&gt).unwrap(), before);
+}
+
+/// Wait for `child` at most `secs` seconds; kill it and fail if it is still running.
+fn wait_or_kill(
+    child: &mut std::process::Child,
+    secs: u64,
+    what: &str,
+) -> std::process::ExitStatus {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if t0.elapsed().as_secs() >= secs {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            panic!("{what}: still running after {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_killed_write_leaves_the_old_file_intact() {
+    let dir = temp_dir("killed");
+    // A graph large enough that its write takes real work: a chain of 20 000 poses.
+    let mut text = String::new();
+    for i in 0..20_000 {
+        text.push_str(&format!("VERTEX_SE2 {i} {i} 0 0\n"));
+    }
+    for i in 1..20_000 {
+        text.push_str(&format!("EDGE_SE2 {} {i} 1 0 0 1 0 0 1 0 1\n", i - 1));
+    }
+    let input = write(&dir, "chain.g2o", &text);
+    let target = write(&dir, "existing.g2o", "the old graph\n");
+    // The test hook holds the finished temporary file for 60 s before the rename; the kill lands there.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_graphslam"))
+        .args([
+            "solve",
+            input.to_str().unwrap(),
+            "-o",
+            target.to_str().unwrap(),
+        ])
+        .env(graphslam::output::PAUSE_ENV, "60000")
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    let temp = loop {
+        let found = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .map(|e| e.path())
+            .find(|p| p.to_string_lossy().contains(".existing.g2o.tmp-"));
+        // Complete: its last edge is written (the pause comes after the last byte and the sync).
+        if let Some(p) = found
+            && std::fs::read_to_string(&p).is_ok_and(|t| t.contains("EDGE_SE2 19998 19999 "))
+        {
+            break p;
+        }
+        assert!(t0.elapsed().as_secs() < 60, "no temporary file appeared");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "exited before the kill"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(std::fs::read_to_string(&target).unwrap(), "the old graph\n");
+    assert!(
+        temp.exists(),
+        "the half-done work is a hidden temporary, not the target"
+    );
+}
+
+#[test]
+fn figures_of_a_huge_ground_truth_finish() {
+    let dir = temp_dir("huge-truth");
+    let f = write(
+        &dir,
+        "huge.g2o",
+        &format!(
+            "{TWO_POSES}GRAPHSLAM_TRUTH_SE2 0 0 0 0\nGRAPHSLAM_TRUTH_SE2 1 1.7e308 -1.7e308 0\n"
+        ),
+    );
+    let figs = dir.join("figs");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_graphslam"))
+        .args([
+            "solve",
+            f.to_str().unwrap(),
+            "--figures",
+            figs.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let status = wait_or_kill(&mut child, 60, "solve --figures with a truth at 1.7e308");
+    assert!(status.success());
+    let map = figs.join("huge-map.png");
+    assert!(std::fs::metadata(&map).map(|m| m.len()).unwrap_or(0) > 10_000);
+}

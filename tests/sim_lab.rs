@@ -1003,3 +1003,83 @@ fn any_of_the_three_sensors_makes_lab3_converge() {
     eprintln!("lab3 seed 2 + gyro 0.01 rad/s: MAE {m:.3}, {it} iterations");
     assert!(conv && it <= 12 && m < 0.5, "{it} it, MAE {m}");
 }
+
+#[test]
+fn simulate_refuses_out_of_range_values_instead_of_panicking() {
+    use graphslam::sim::{Compass, Gps, Gyro, Ranges, SimError};
+    let run = |o: SimOptions| sim::simulate(World::Lab1, &o).unwrap_err();
+    for k in [1e300, 1e-320, 0.0, -1.0, f64::NAN] {
+        let e = run(SimOptions {
+            noise_scale: k,
+            ..SimOptions::default()
+        });
+        assert!(matches!(e, SimError::NoiseScale(_)), "{k}: {e}");
+    }
+    let gps = Gps {
+        sigma: 1e300,
+        every: 1,
+    };
+    let e = run(SimOptions {
+        gps: Some(gps),
+        ..SimOptions::default()
+    });
+    assert!(e.to_string().contains("[1e-9, 1e6]"), "{e}");
+    let compass = Compass {
+        sigma: 1e300,
+        every: 1,
+    };
+    assert!(matches!(
+        run(SimOptions {
+            compass: Some(compass),
+            ..SimOptions::default()
+        }),
+        SimError::SensorSigma { .. }
+    ));
+    let gyro = Gyro {
+        sigma: 1.0,
+        dt: 1e-300,
+    };
+    assert_eq!(
+        run(SimOptions {
+            gyro: Some(gyro),
+            ..SimOptions::default()
+        }),
+        SimError::GyroDt(1e-300)
+    );
+    // σ and Δt each in range, but their product (the factor's σ) is not.
+    let tiny = Gyro {
+        sigma: 1e-9,
+        dt: 1e-6,
+    };
+    assert!(matches!(
+        run(SimOptions {
+            gyro: Some(tiny),
+            ..SimOptions::default()
+        }),
+        SimError::SensorSigma { .. }
+    ));
+    let ranges = Ranges {
+        sigma: 1e300,
+        bias: 0.0,
+        estimate_bias: false,
+    };
+    assert!(matches!(
+        run(SimOptions {
+            ranges: Some(ranges),
+            ..SimOptions::default()
+        }),
+        SimError::SensorSigma { .. }
+    ));
+    // The extremes of the ranges still simulate.
+    for k in [*sim::NOISE_SCALE_RANGE.start(), 1e3] {
+        let p = sim::simulate(
+            World::Lab1,
+            &SimOptions {
+                noise_scale: k,
+                ..SimOptions::default()
+            },
+        )
+        .unwrap();
+        p.validate().unwrap();
+    }
+}

@@ -122,7 +122,7 @@ pub struct SimulateArgs {
     pub start: Option<Pose2>,
     /// Scale the robot's true noise and the assumed noise by this factor, in [1e-6, 1e6] (not the extra
     /// sensors' σ).
-    #[arg(long, default_value = "1", value_parser = parse_noise_scale)]
+    #[arg(long, default_value = "1", value_parser = parse_noise_scale, allow_hyphen_values = true)]
     pub noise_scale: f64,
     /// Add GPS fixes: position + N(0, SIGMA²) per coordinate (m), at poses 0, EVERY, 2·EVERY, … (default 1).
     #[arg(long, value_name = "SIGMA[,EVERY]", value_parser = parse_gps)]

@@ -61,7 +61,7 @@ pub fn in_range(v: f64, range: &std::ops::RangeInclusive<f64>, what: &str) -> Re
         Ok(v)
     } else {
         Err(format!(
-            "{what} must be in [{:e}, {:e}], got {v}",
+            "{what} must be in [{:e}, {:e}], got {v:?}",
             range.start(),
             range.end()
         ))

@@ -53,16 +53,16 @@ pub struct SolveArgs {
     #[arg(long, default_value = "none", value_parser = parse_range_bias, help_heading = "Real data sets")]
     pub range_bias: RangeBias,
     /// Odometry noise σx,σy,σθ of one step (Plaza, Freiburg) or of one second (UTIAS) [default: the reader's].
-    #[arg(long, value_parser = parse_sigmas::<3>, help_heading = "Real data sets")]
+    #[arg(long, value_parser = parse_sigmas::<3>, allow_hyphen_values = true, help_heading = "Real data sets")]
     pub odometry_noise: Option<[f64; 3]>,
     /// Range noise σ (m) of range-only or range-bearing readings [default: the reader's].
-    #[arg(long, value_parser = parse_sigma, help_heading = "Real data sets")]
+    #[arg(long, value_parser = parse_sigma, allow_hyphen_values = true, help_heading = "Real data sets")]
     pub range_sigma: Option<f64>,
     /// Bearing noise σ (rad) of range-bearing readings [default: the reader's].
-    #[arg(long, value_parser = parse_sigma, help_heading = "Real data sets")]
+    #[arg(long, value_parser = parse_sigma, allow_hyphen_values = true, help_heading = "Real data sets")]
     pub bearing_sigma: Option<f64>,
     /// Plaza: a known range scale (calibration) in [1e-6, 1e6]; each range z is used as z / SCALE.
-    #[arg(long, value_parser = parse_scale, help_heading = "Real data sets")]
+    #[arg(long, value_parser = parse_scale, allow_hyphen_values = true, help_heading = "Real data sets")]
     pub range_scale: Option<f64>,
     /// Plaza: estimate a range scale s as a variable (z = s·r + b), beside any --range-bias offset.
     #[arg(long, help_heading = "Real data sets")]
@@ -80,11 +80,11 @@ pub struct SolveArgs {
     pub max_iterations: Option<usize>,
     /// The lab's convergence test: stop when no coordinate changes by more than this (m, rad), in
     /// [1e-15, 1e6] [default for graphslam: the lab's; otherwise the relative-decrease and step tests apply].
-    #[arg(long, value_parser = parse_tolerance, help_heading = "Solver")]
+    #[arg(long, value_parser = parse_tolerance, allow_hyphen_values = true, help_heading = "Solver")]
     pub tolerance: Option<f64>,
     /// Stop when χ² decreases by less than this fraction in an iteration, in [1e-15, 1e6] [default: the
     /// solver's].
-    #[arg(long, value_parser = parse_tolerance, help_heading = "Solver")]
+    #[arg(long, value_parser = parse_tolerance, allow_hyphen_values = true, help_heading = "Solver")]
     pub relative_decrease: Option<f64>,
     /// Levenberg-Marquardt damping: marquardt (λ·diag Ω, scale-free) or identity (λI, as g2o).
     #[arg(long, value_enum, default_value = "marquardt", help_heading = "Solver")]
@@ -99,10 +99,10 @@ pub struct SolveArgs {
     #[arg(long, help_heading = "Solver")]
     pub refine: bool,
     /// Override the motion noise R of control factors: σx,σy,σθ (m, m, rad).
-    #[arg(long, value_parser = parse_sigmas::<3>, help_heading = "Noise (lab files)")]
+    #[arg(long, value_parser = parse_sigmas::<3>, allow_hyphen_values = true, help_heading = "Noise (lab files)")]
     pub motion_noise: Option<[f64; 3]>,
     /// Override the measurement noise Q of range-bearing sightings: σr,σb (m, rad).
-    #[arg(long, value_parser = parse_sigmas::<2>, help_heading = "Noise (lab files)")]
+    #[arg(long, value_parser = parse_sigmas::<2>, allow_hyphen_values = true, help_heading = "Noise (lab files)")]
     pub measurement_noise: Option<[f64; 2]>,
     /// Write the solved graph here (format by extension: .graph is TORO, otherwise g2o).
     #[arg(long, short, help_heading = "Output")]

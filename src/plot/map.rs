@@ -23,8 +23,8 @@ pub struct MapLayers<'a> {
     pub sightings: Option<&'a [(Point2, Point2)]>,
 }
 
-/// Draw the map to `path` (`.png` or `.svg`). Non-finite coordinates are left out; an empty map is drawn with a
-/// "no data" note.
+/// Draw the map to `path` (`.png` or `.svg`). Non-finite coordinates, and those beyond [`MAX_COORDINATE`], are
+/// left out; an empty map is drawn with a "no data" note.
 pub fn map_figure(layers: &MapLayers, path: &Path) -> Result<(), PlotError> {
     render(&MapFigure { layers }, path)
 }
@@ -42,12 +42,20 @@ struct MapFigure<'a, 'b> {
     layers: &'b MapLayers<'a>,
 }
 
+/// Coordinates beyond this (m) are left out like non-finite ones: the axis arithmetic (span, padding, ticks)
+/// must stay finite, and no map of a robot's world is that large.
+pub const MAX_COORDINATE: f64 = 1e12;
+
+fn drawable(x: f64, y: f64) -> Option<(f64, f64)> {
+    (x.abs() <= MAX_COORDINATE && y.abs() <= MAX_COORDINATE).then_some((x, y))
+}
+
 fn xy(p: &Pose2) -> Option<(f64, f64)> {
-    p.is_finite().then_some((p.x, p.y))
+    drawable(p.x, p.y)
 }
 
 fn pxy(p: &Point2) -> Option<(f64, f64)> {
-    p.is_finite().then_some((p.x, p.y))
+    drawable(p.x, p.y)
 }
 
 /// Split a path into its runs of finite points (a non-finite pose breaks the line).

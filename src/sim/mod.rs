@@ -279,19 +279,19 @@ impl SimOptions {
 /// Options that [`simulate`] refuses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
-    #[error("noise scale must be positive, in [1e-6, 1e6], got {0}")]
+    #[error("noise scale must be positive, in [1e-6, 1e6], got {0:?}")]
     NoiseScale(f64),
-    #[error("assumed noise: every standard deviation must be positive, in [1e-9, 1e6], got {0}")]
+    #[error("assumed noise: every standard deviation must be positive, in [1e-9, 1e6], got {0:?}")]
     AssumedNoise(f64),
     #[error("start guess must be finite")]
     StartGuess,
-    #[error("{sensor}: standard deviation must be positive, in [1e-9, 1e6], got {value}")]
+    #[error("{sensor}: standard deviation must be positive, in [1e-9, 1e6], got {value:?}")]
     SensorSigma { sensor: &'static str, value: f64 },
     #[error("{sensor}: must read at least every pose (every ≥ 1)")]
     SensorEvery { sensor: &'static str },
-    #[error("gyro: time step must be in [1e-6, 1e6] s, got {0}")]
+    #[error("gyro: time step must be in [1e-6, 1e6] s, got {0:?}")]
     GyroDt(f64),
-    #[error("ranges: bias must be at most 1e6 m either way, got {0}")]
+    #[error("ranges: bias must be at most 1e6 m either way, got {0:?}")]
     RangeBias(f64),
     #[error("noise: {0}")]
     Noise(crate::factors::noise::NoiseError),
