@@ -198,7 +198,26 @@ impl Figure for MapFigure<'_, '_> {
 
         // (rank in the legend, swatch, text): the legend lists truth, then estimates, then sightings.
         let mut legend: Vec<(u8, Swatch, String)> = vec![];
+        let area = chart.plotting_area();
+        self.draw_paths(area, &mut legend)?;
+        self.draw_landmarks(area, &mut legend)?;
+        if b.is_none() {
+            centred_note(&area.strip_coord_spec(), "no data")?;
+        }
+        self.draw_side(&side, legend)
+    }
+}
 
+type Legend = Vec<(u8, Swatch, String)>;
+
+impl MapFigure<'_, '_> {
+    /// Sightings, dead reckoning, the estimated and the true path, bottom to top.
+    fn draw_paths<DB: DrawingBackend>(
+        &self,
+        area: &MapArea<DB>,
+        legend: &mut Legend,
+    ) -> DrawResult<DB> {
+        let l = self.layers;
         if let Some(s) = l.sightings.filter(|s| !s.is_empty()) {
             let stride = s.len().div_ceil(MAX_SIGHTINGS);
             // Fainter as they get denser, so thousands of rays stay a haze rather than a solid fill.
@@ -206,11 +225,11 @@ impl Figure for MapFigure<'_, '_> {
             let style = SIGHTING
                 .mix((0.25 * (1500.0 / drawn).sqrt()).clamp(0.05, 0.25))
                 .stroke_width(1);
-            chart.draw_series(
-                s.iter()
-                    .step_by(stride)
-                    .filter_map(|(a, c)| Some(PathElement::new(vec![pxy(a)?, pxy(c)?], style))),
-            )?;
+            for (a, c) in s.iter().step_by(stride) {
+                if let (Some(a), Some(c)) = (pxy(a), pxy(c)) {
+                    area.draw(&PathElement::new(vec![a, c], style))?;
+                }
+            }
             let label = if stride > 1 {
                 format!("sightings (1 in {stride})")
             } else {
@@ -220,7 +239,7 @@ impl Figure for MapFigure<'_, '_> {
         }
         if let Some(d) = l.dead_reckoning.filter(|d| !d.is_empty()) {
             let style = VERMILLION.mix(0.75).stroke_width(2);
-            draw_path(chart.plotting_area(), d, style.color, |run| {
+            draw_path(area, d, style.color, |run| {
                 DashedPathElement::new(run, 8, 5, style)
             })?;
             legend.push((
@@ -231,12 +250,9 @@ impl Figure for MapFigure<'_, '_> {
         }
         if !l.estimate_poses.is_empty() {
             let style = BLUE_OI.stroke_width(2);
-            draw_path(
-                chart.plotting_area(),
-                l.estimate_poses,
-                BLUE_OI.to_rgba(),
-                |run| PathElement::new(run, style),
-            )?;
+            draw_path(area, l.estimate_poses, BLUE_OI.to_rgba(), |run| {
+                PathElement::new(run, style)
+            })?;
             legend.push((
                 2,
                 Swatch::Line(BLUE_OI.to_rgba(), 2),
@@ -246,11 +262,21 @@ impl Figure for MapFigure<'_, '_> {
         // The thin true path on top of the thicker estimate, so both stay visible where they agree.
         if let Some(t) = l.truth_poses.filter(|t| !t.is_empty()) {
             let style = TRUTH_PATH.stroke_width(1);
-            draw_path(chart.plotting_area(), t, TRUTH_PATH.to_rgba(), |run| {
+            draw_path(area, t, TRUTH_PATH.to_rgba(), |run| {
                 PathElement::new(run, style)
             })?;
             legend.push((0, Swatch::Line(TRUTH_PATH.to_rgba(), 1), "true path".into()));
         }
+        Ok(())
+    }
+
+    /// True landmarks (hollow circles) under the estimated ones (crosses).
+    fn draw_landmarks<DB: DrawingBackend>(
+        &self,
+        area: &MapArea<DB>,
+        legend: &mut Legend,
+    ) -> DrawResult<DB> {
+        let l = self.layers;
         // Smaller markers when there are many, so dense maps stay legible.
         let n_marks = l
             .truth_landmarks
@@ -263,17 +289,16 @@ impl Figure for MapFigure<'_, '_> {
         };
         if let Some(t) = l.truth_landmarks.filter(|t| !t.is_empty()) {
             let style = BLACK.stroke_width(1);
-            chart.draw_series(t.iter().filter_map(pxy).map(|q| Circle::new(q, r, style)))?;
+            for q in t.iter().filter_map(pxy) {
+                area.draw(&Circle::new(q, r, style))?;
+            }
             legend.push((3, Swatch::Hollow(BLACK.to_rgba()), "true landmarks".into()));
         }
         if !l.estimate_landmarks.is_empty() {
             let style = GREEN_OI.stroke_width(w);
-            chart.draw_series(
-                l.estimate_landmarks
-                    .iter()
-                    .filter_map(pxy)
-                    .map(|q| Cross::new(q, r, style)),
-            )?;
+            for q in l.estimate_landmarks.iter().filter_map(pxy) {
+                area.draw(&Cross::new(q, r, style))?;
+            }
             legend.push((
                 4,
                 Swatch::Cross(GREEN_OI.to_rgba()),
@@ -281,14 +306,21 @@ impl Figure for MapFigure<'_, '_> {
             ));
         }
 
-        if b.is_none() {
-            centred_note(&chart.plotting_area().strip_coord_spec(), "no data")?;
-        }
+        Ok(())
+    }
+
+    /// The legend and the counts in the side strip.
+    fn draw_side<DB: DrawingBackend>(
+        &self,
+        side: &DrawingArea<DB, Shift>,
+        mut legend: Legend,
+    ) -> DrawResult<DB> {
+        let l = self.layers;
         if !legend.is_empty() {
             legend.sort_by_key(|e| e.0);
             let legend: Vec<(Swatch, String)> =
                 legend.into_iter().map(|(_, s, t)| (s, t)).collect();
-            let bottom = vertical_legend(&side, (4, 12), SIDE_W as i32 - 16, &legend)?;
+            let bottom = vertical_legend(side, (4, 12), SIDE_W as i32 - 16, &legend)?;
             // Counts under the legend: what a reader checks first on a large map.
             let mut lines = vec![plural(l.estimate_poses.len(), "pose")];
             let landmarks = plural(l.estimate_landmarks.len(), "landmark");

@@ -9,6 +9,7 @@
 //! rectangle: the element count stays bounded by the pixel grid whatever the problem size.
 
 use super::*;
+use plotters::coord::types::RangedCoordf64;
 
 /// Draw the block pattern to `path` (`.png` or `.svg`). `blocks` lists the nonzero blocks as given (pass both
 /// triangles for the full symmetric pattern); duplicates are fine. A block outside the
@@ -109,6 +110,27 @@ impl Figure for OmegaFigure<'_> {
             .y_label_formatter(&y_fmt)
             .draw()?;
 
+        let area = chart.plotting_area();
+        let (grid, bin) = self.draw_cells(area, side_px)?;
+        self.draw_frame(area)?;
+        if n == 0 {
+            centred_note(&area.strip_coord_spec(), "empty matrix")?;
+        }
+        self.draw_side(&side, &grid, bin)
+    }
+}
+
+type OmegaArea<DB> = DrawingArea<DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+impl OmegaFigure<'_> {
+    /// Draw the nonzero cells; returns the grid of cell kinds (0: empty, else kind + 1) and the bin size.
+    fn draw_cells<DB: DrawingBackend>(
+        &self,
+        area: &OmegaArea<DB>,
+        side_px: u32,
+    ) -> Result<(Vec<u8>, usize), DrawingAreaErrorKind<DB::ErrorType>> {
+        let n = self.n_poses + self.n_landmarks;
+        let nf = n.max(1) as f64;
         // Bin blocks onto a grid of cells at least 2 px wide, so a lone block (a loop closure) stays visible.
         let bins = Bins::new(
             self.n_poses,
@@ -123,7 +145,6 @@ impl Figure for OmegaFigure<'_> {
         }
         let cell_px = side_px as f64 * bin as f64 / nf;
         let separate = cell_px >= SEPARATE_CELL_PX;
-        let area = chart.plotting_area();
         let rect = |r: usize, c0: usize, c1: usize, kind: u8| {
             let (x0, x1) = (bins.span(c0).0 as f64, bins.span(c1 - 1).1 as f64);
             let (r0, r1) = bins.span(r);
@@ -154,6 +175,12 @@ impl Figure for OmegaFigure<'_> {
                 c = end;
             }
         }
+        Ok((grid, bin))
+    }
+
+    /// The dashed pose/landmark boundary and the frame (the mesh is off).
+    fn draw_frame<DB: DrawingBackend>(&self, area: &OmegaArea<DB>) -> DrawResult<DB> {
+        let nf = (self.n_poses + self.n_landmarks).max(1) as f64;
         if self.n_poses > 0 && self.n_landmarks > 0 {
             let b = self.n_poses as f64;
             let style = VERMILLION.stroke_width(1);
@@ -170,15 +197,21 @@ impl Figure for OmegaFigure<'_> {
                 style,
             ))?;
         }
-        // Frame, since the mesh is off.
         area.draw(&Rectangle::new(
             [(0.0, 0.0), (nf, -nf)],
             RGBColor(120, 120, 120).stroke_width(1),
         ))?;
-        if n == 0 {
-            centred_note(&area.strip_coord_spec(), "empty matrix")?;
-        }
+        Ok(())
+    }
 
+    /// Legend and counts in the side strip.
+    fn draw_side<DB: DrawingBackend>(
+        &self,
+        side: &DrawingArea<DB, Shift>,
+        grid: &[u8],
+        bin: usize,
+    ) -> DrawResult<DB> {
+        let nf = (self.n_poses + self.n_landmarks).max(1) as f64;
         // Legend and counts.
         let mut legend = vec![];
         for (kind, label) in ["pose–pose", "pose–landmark", "landmark–landmark"]
@@ -201,7 +234,7 @@ impl Figure for OmegaFigure<'_> {
         let bottom = if legend.is_empty() {
             12
         } else {
-            vertical_legend(&side, (4, 12), SIDE_W as i32 - 16, &legend)?
+            vertical_legend(side, (4, 12), SIDE_W as i32 - 16, &legend)?
         };
         let mut distinct = self.blocks.to_vec();
         distinct.sort_unstable();

@@ -378,44 +378,8 @@ pub fn simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
     let assumed = assumed_noise(world, opts);
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
 
-    // Drive: the robot tracks the reference path, commanding corrections from its true deviation; it moves
-    // by the commanded control plus noise, and its odometry reports the command.
-    let reference = path::integrate(&spec.start, &spec.script);
-    let mut truth = Vec::with_capacity(reference.len());
-    let mut commands = Vec::with_capacity(spec.script.len());
-    let mut x = spec.start;
-    truth.push(x);
-    for (t, u) in spec.script.iter().enumerate() {
-        let e = reference[t].between(&x); // along-track, cross-track, heading error
-        let cmd = Control {
-            ds: u.ds - GAIN_ALONG * e.x,
-            dtheta: u.dtheta - GAIN_CROSS * e.y / u.ds - GAIN_HEADING * e.theta,
-        };
-        let ds = cmd.ds + normal(&mut rng, tn.motion[0]);
-        let slip = normal(&mut rng, tn.motion[1]);
-        let dth = cmd.dtheta + normal(&mut rng, tn.motion[2]);
-        let (s, c) = x.theta.sin_cos();
-        x = Pose2::new(
-            x.x + ds * c - slip * s,
-            x.y + ds * s + slip * c,
-            x.theta + dth,
-        );
-        truth.push(x);
-        commands.push(cmd);
-    }
-
-    // Sense: every landmark in range and field of view of the true pose, with noisy range and bearing.
-    let mut sightings = Vec::new(); // (pose, world landmark index, range, bearing)
-    for (t, p) in truth.iter().enumerate() {
-        for (m, l) in spec.landmarks.iter().enumerate() {
-            let (r, b) = range_bearing::predict(p, l);
-            if spec.sensor.sees(r, b) {
-                let zr = r + normal(&mut rng, tn.measurement[0]);
-                let zb = normalize_angle(b + normal(&mut rng, tn.measurement[1]));
-                sightings.push((t, m, zr, zb));
-            }
-        }
-    }
+    let (truth, commands) = drive(&spec, &tn, &mut rng);
+    let sightings = sense(&spec, &tn, &truth, &mut rng);
 
     // Only landmarks that were sighted become variables, numbered in order of first sighting.
     let start_guess = opts.start_guess.unwrap_or(spec.start);
@@ -461,34 +425,7 @@ pub fn simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
         }));
     }
 
-    // Extra sensors, each from its own random stream (see [`sensors`]).
-    if let Some(g) = &opts.gps {
-        factors.extend(sensors::gps(g, opts.seed, &truth)?);
-    }
-    if let Some(c) = &opts.compass {
-        factors.extend(sensors::compass(c, opts.seed, &truth)?);
-    }
-    if let Some(g) = &opts.gyro {
-        factors.extend(sensors::gyro(g, opts.seed, &truth)?);
-    }
-    let (mut biases, mut bias_names) = (Vec::new(), Vec::new());
-    if let Some(r) = &opts.ranges {
-        let s = &spec.sensor;
-        let f = sensors::ranges(
-            r,
-            opts.seed,
-            &truth,
-            &spec.landmarks,
-            &index,
-            s.min_range,
-            s.max_range,
-        )?;
-        factors.extend(f);
-        if r.estimate_bias {
-            biases.push(0.0);
-            bias_names.push(sensors::RANGE_BIAS_NAME.to_owned());
-        }
-    }
+    let (biases, bias_names) = add_sensors(opts, &spec, &truth, &index, &mut factors)?;
 
     let n = truth.len();
     Ok(Problem {
@@ -508,6 +445,96 @@ pub fn simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
             landmarks: truth_landmarks,
         }),
     })
+}
+
+/// The extra sensors' factors, each from its own random stream (see [`sensors`]), appended to `factors`;
+/// returns the bias variables they need (initial values and names).
+fn add_sensors(
+    opts: &SimOptions,
+    spec: &WorldSpec,
+    truth: &[Pose2],
+    index: &[usize],
+    factors: &mut Vec<Factor>,
+) -> Result<(Vec<f64>, Vec<String>), SimError> {
+    if let Some(g) = &opts.gps {
+        factors.extend(sensors::gps(g, opts.seed, truth)?);
+    }
+    if let Some(c) = &opts.compass {
+        factors.extend(sensors::compass(c, opts.seed, truth)?);
+    }
+    if let Some(g) = &opts.gyro {
+        factors.extend(sensors::gyro(g, opts.seed, truth)?);
+    }
+    let (mut biases, mut bias_names) = (Vec::new(), Vec::new());
+    if let Some(r) = &opts.ranges {
+        let s = &spec.sensor;
+        let f = sensors::ranges(
+            r,
+            opts.seed,
+            truth,
+            &spec.landmarks,
+            index,
+            s.min_range,
+            s.max_range,
+        )?;
+        factors.extend(f);
+        if r.estimate_bias {
+            biases.push(0.0);
+            bias_names.push(sensors::RANGE_BIAS_NAME.to_owned());
+        }
+    }
+    Ok((biases, bias_names))
+}
+
+/// Drive: the robot tracks the reference path, commanding corrections from its true deviation; it moves by the
+/// commanded control plus noise, and its odometry reports the command. Returns the true poses and the commands.
+fn drive(spec: &WorldSpec, tn: &TrueNoise, rng: &mut ChaCha8Rng) -> (Vec<Pose2>, Vec<Control>) {
+    let reference = path::integrate(&spec.start, &spec.script);
+    let mut truth = Vec::with_capacity(reference.len());
+    let mut commands = Vec::with_capacity(spec.script.len());
+    let mut x = spec.start;
+    truth.push(x);
+    for (t, u) in spec.script.iter().enumerate() {
+        let e = reference[t].between(&x); // along-track, cross-track, heading error
+        let cmd = Control {
+            ds: u.ds - GAIN_ALONG * e.x,
+            dtheta: u.dtheta - GAIN_CROSS * e.y / u.ds - GAIN_HEADING * e.theta,
+        };
+        let ds = cmd.ds + normal(rng, tn.motion[0]);
+        let slip = normal(rng, tn.motion[1]);
+        let dth = cmd.dtheta + normal(rng, tn.motion[2]);
+        let (s, c) = x.theta.sin_cos();
+        x = Pose2::new(
+            x.x + ds * c - slip * s,
+            x.y + ds * s + slip * c,
+            x.theta + dth,
+        );
+        truth.push(x);
+        commands.push(cmd);
+    }
+    (truth, commands)
+}
+
+/// Sense: every landmark in range and field of view of each true pose, with noisy range and bearing:
+/// `(pose, world landmark index, range, bearing)`.
+fn sense(
+    spec: &WorldSpec,
+    tn: &TrueNoise,
+    truth: &[Pose2],
+    rng: &mut ChaCha8Rng,
+) -> Vec<(usize, usize, f64, f64)> {
+    let mut sightings = Vec::new(); // (pose, world landmark index, range, bearing)
+    for (t, p) in truth.iter().enumerate() {
+        for (m, l) in spec.landmarks.iter().enumerate() {
+            let (r, b) = range_bearing::predict(p, l);
+            if spec.sensor.sees(r, b) {
+                let zr = r + normal(rng, tn.measurement[0]);
+                let zb = normalize_angle(b + normal(rng, tn.measurement[1]));
+                sightings.push((t, m, zr, zb));
+            }
+        }
+    }
+    sightings
 }
 
 // Track-following gains per step: along-track error, cross-track error (divided by the step length, so the loop
