@@ -112,6 +112,39 @@ impl Figure for TrendFigure<'_, '_> {
     }
 }
 
+/// A panel's header row: its caption, or a legend of its curves; and a note when values were clamped.
+fn panel_header<DB: DrawingBackend>(
+    header: &DrawingArea<DB, Shift>,
+    w: u32,
+    caption: Option<&str>,
+    left: &Curve,
+    right: Option<&Curve>,
+    clamped: bool,
+) -> DrawResult<DB> {
+    let row_y = HEADER as i32 / 2;
+    match caption {
+        Some(text) => {
+            let style = font(CAPTION_SIZE).pos(Pos::new(HPos::Left, VPos::Center));
+            header.draw_text(text, &style, (100, row_y))?;
+        }
+        None => {
+            let mut entries = vec![(swatch(left), left.legend.to_string())];
+            if let Some(r) = right {
+                entries.push((swatch(r), r.legend.to_string()));
+            }
+            horizontal_legend(header, (100, row_y), &entries)?;
+        }
+    }
+    if clamped {
+        let note = "values ≤ 0 drawn at the lower edge";
+        let style = font(NOTE_SIZE)
+            .color(&GREY_TEXT)
+            .pos(Pos::new(HPos::Right, VPos::Center));
+        header.draw_text(note, &style, (w as i32 - 12, row_y))?;
+    }
+    Ok(())
+}
+
 /// One panel: a header row (caption or legend, and a note when values were clamped) over a chart with the
 /// iteration on x and `left` on a log y axis; `right`, when given, on a second log axis at the right, for which
 /// `right_margin` reserves room (also in a panel without one, to align it with one that has).
@@ -128,27 +161,8 @@ fn log_panel<DB: DrawingBackend>(
     let left_axis = LogAxis::from_values([left.values]);
     let right_axis = right.map(|c| LogAxis::from_values([c.values]));
 
-    let row_y = HEADER as i32 / 2;
-    match caption {
-        Some(text) => {
-            let style = font(CAPTION_SIZE).pos(Pos::new(HPos::Left, VPos::Center));
-            header.draw_text(text, &style, (100, row_y))?;
-        }
-        None => {
-            let mut entries = vec![(swatch(left), left.legend.to_string())];
-            if let Some(r) = right {
-                entries.push((swatch(r), r.legend.to_string()));
-            }
-            horizontal_legend(&header, (100, row_y), &entries)?;
-        }
-    }
-    if left_axis.clamped || right_axis.is_some_and(|a| a.clamped) {
-        let note = "values ≤ 0 drawn at the lower edge";
-        let style = font(NOTE_SIZE)
-            .color(&GREY_TEXT)
-            .pos(Pos::new(HPos::Right, VPos::Center));
-        header.draw_text(note, &style, (w as i32 - 12, row_y))?;
-    }
+    let clamped = left_axis.clamped || right_axis.is_some_and(|a| a.clamped);
+    panel_header(&header, w, caption, left, right, clamped)?;
 
     let mut builder = ChartBuilder::on(&rest);
     builder
