@@ -2,8 +2,8 @@
 //! ground truth, draw it. `graphslam demo` runs [`demo_cases`].
 //!
 //! Besides the three lessons of the worlds (see [`crate::sim`]), the demo adds one sensor at a time to lab1,
-//! lab2 and lab3 and compares each run with the plain run of the same world and seed ([`baseline`]); what
-//! each sensor does, and why, is in [`demo_cases`].
+//! lab2 and lab3 and compares each run with the plain run of the same world and seed ([`baseline`],
+//! [`sensor_effects`]); docs/LAB.md says what each sensor does, and why, with the measured figures.
 
 use crate::eval::{self, LandmarkErrors, PoseErrors};
 use crate::factors::noise::NoiseError;
@@ -210,21 +210,10 @@ pub mod demo_sensors {
 }
 
 /// The demo: lab1 (also from a start guessed far off), lab2, and lab3 with default and tuned parameters;
-/// then one extra sensor at a time ([`demo_sensors`]), each to be read against the plain run of its world:
-///
-/// - `lab1+gps`, `lab1+compass`, `lab1+gyro`: lab1's error is mostly one rigid rotation and shift of the
-///   whole map about the anchored start (seed 1: mean error (0.19, −0.21) m, ATE after alignment 0.10 m
-///   against a position MAE of 0.22 m), which relative measurements cannot see. GPS observes the offset
-///   directly, the compass the rotation, and the gyro ties every heading more tightly to the anchored first
-///   one: the MAE drops three- to fourfold while the ATE (the shape) hardly changes.
-/// - `lab2+ranges-bias`: range-only readings 0.3 m too long, with the offset estimated: the offset is
-///   recovered (0.30 m) and the extra ranges lower the error by a quarter; `lab2+ranges-unmodelled`: the
-///   same readings with the offset left out of the model: they contradict the range-bearing sightings, the
-///   map comes out stretched (its far sides about half a metre out), and the error doubles (ATE fivefold).
-/// - `lab3+gps`, `lab3+compass`, `lab3+gyro`: with lab3's loose default motion noise Gauss-Newton does not
-///   converge, because some directions are held by the odometry alone. Each sensor gives those directions
-///   curvature and Gauss-Newton converges, in 9–12 iterations, to an error about ten times smaller. The
-///   gyro does it although it is *relative*: what was missing was stiffness, not absolute information.
+/// then one extra sensor at a time ([`demo_sensors`]), each to be read against the plain run of its world
+/// ([`baseline`]): `lab1+gps`, `lab1+compass`, `lab1+gyro`, `lab2+ranges-bias` (offset estimated),
+/// `lab2+ranges-unmodelled` (offset left out of the model), `lab3+gps`, `lab3+compass`, `lab3+gyro`.
+/// docs/LAB.md says what each run shows, with its figures.
 pub fn demo_cases(seed: u64) -> Vec<LabCase> {
     use demo_sensors::*;
     let mut far = LabCase::new(World::Lab1, seed);

@@ -10,11 +10,12 @@
 //! `δ` is one Gauss-Newton step; GraphSLAM proper first *reduces* the landmarks away (a Schur complement of
 //! their 2×2 blocks), *solves* the pose system and *recovers* the landmarks ([`solve::graphslam`]).
 //!
-//! Data flows one way:
+//! Data flows one way, and each layer uses only the ones before it:
 //!
 //! ```text
-//! file / simulator ──► Problem ──► Solver ──► Solution + Trace ──► evaluation ──► files, figures, JSON
-//!   (io, sim)          (graph)     (solve)                          (eval)         (io, plot, cli)
+//! file / simulator ──► Problem ──► Solver ──► Solution + Trace ──► evaluation ──► report, figures ──► CLI
+//!   (io, sim)          (graph)     (solve)                          (eval)         (report, plot)     (main)
+//!                                        the lab's runs (lab) use them all; writes go through (output)
 //! ```
 //!
 //! - [`geometry`]: `Pose2`, `Point2`, compose / inverse / between.
@@ -22,11 +23,13 @@
 //! - [`graph`]: the [`graph::Problem`] (variables, factors, initial estimate, ground truth).
 //! - [`solve`]: the linear system and the optimizers (Gauss-Newton, Levenberg-Marquardt, GraphSLAM).
 //! - [`io`]: readers and writers (g2o, TORO, the lab's format).
-//! - [`sim`]: the lab's simulated worlds.
-//! - [`lab`]: the lab's runs (simulate, solve, evaluate, draw): what `graphslam demo` does.
+//! - [`sim`]: the lab's simulated worlds and their noise ([`sim::LabNoise`]).
+//! - [`lab`]: the lab's runs (simulate, solve, evaluate, draw): what `graphslam demo` does; its defaults, its
+//!   noise override ([`lab::NoiseOverride`]) and the sensors' effects.
 //! - [`eval`]: error metrics against ground truth.
-//! - [`plot`] draws the figures.
-//! - [`report`]: the JSON summary of a run.
+//! - [`report`]: the summary of a run ([`report::SolveReport`]), for `solve` and each `demo` row.
+//! - [`plot`] draws the figures; [`plot::run_figures`] the set of one run.
+//! - [`output`]: atomic file writes, and the check that an output does not overwrite an input.
 
 // Small dense block kernels (2×2, 3×3) read best with explicit indices.
 #![allow(clippy::needless_range_loop)]

@@ -409,7 +409,7 @@ pub fn write<W: Write>(w: W, problem: &Problem, values: &Values) -> std::io::Res
     write_with_noise(w, problem, values, None)
 }
 
-/// [`write`], with a `GRAPHSLAM_LAB_NOISE` line for `lab_noise` (the lab's files).
+/// [`write()`], with a `GRAPHSLAM_LAB_NOISE` line for `lab_noise` (the lab's files).
 pub fn write_with_noise<W: Write>(
     mut w: W,
     problem: &Problem,

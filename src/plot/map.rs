@@ -23,7 +23,7 @@ pub struct MapLayers<'a> {
     pub sightings: Option<&'a [(Point2, Point2)]>,
 }
 
-/// Draw the map to `path` (`.png` or `.svg`). Non-finite coordinates, and those beyond [`MAX_COORDINATE`], are
+/// Draw the map to `path` (`.png` or `.svg`). Non-finite coordinates, and those beyond 1e12 m, are
 /// left out; an empty map is drawn with a "no data" note.
 pub fn map_figure(layers: &MapLayers, path: &Path) -> Result<(), PlotError> {
     render(&MapFigure { layers }, path)

@@ -11,9 +11,9 @@ pub struct TrendSeries<'a> {
     pub title: &'a str,
     /// χ² per iteration, index 0 = initial.
     pub chi2: &'a [f64],
-    /// Mean position error per iteration [m].
+    /// Mean position error per iteration (m).
     pub position_error: Option<&'a [f64]>,
-    /// Mean |heading error| per iteration [rad].
+    /// Mean |heading error| per iteration (rad).
     pub heading_error: Option<&'a [f64]>,
 }
 

@@ -34,55 +34,15 @@
 //!
 //! # The worlds
 //!
-//! Figures below use the lab's rule (Gauss-Newton, or GraphSLAM, which takes the same steps, from the initial
-//! estimate; stop when the largest change of any coordinate is below 1e-4; at most 20 iterations). Position
-//! MAE is the mean of the x and y mean absolute errors. Ranges are over seeds 1–50; single numbers are seed 1,
-//! checked by `tests/sim_lab.rs`.
+//! - **lab1: the basics.** Ten landmarks around a 30 m × 20 m rounded rectangle, one lap plus the first side
+//!   again, a sensor that sees all around (range 10 m): every direction of the state is pinned by measurements.
+//! - **lab2: more landmarks, less error.** The same robot and track with 46 landmarks lining both sides: the
+//!   map, not the odometry, carries the estimate.
+//! - **lab3: when the default parameters fail.** A figure-eight driven four times past a sparse map with a
+//!   narrow sensor, and an assumed motion noise far looser than the robot's: plain Gauss-Newton does not
+//!   converge until the noise is tuned ([`tuned_noise`], [`recommended_iterations`]).
 //!
-//! **lab1: the basics.** Ten landmarks around a 30 m × 20 m rounded rectangle (corner radius 4 m), one lap
-//! plus the first side again (158 steps of 0.75 m), so the loop closes on landmarks seen at the start. The
-//! sensor sees all around (range 10 m), so most poses sight two or three landmarks and every direction of the
-//! state is pinned by measurements. The assumed noise is the true noise. Gauss-Newton converges in 4–7
-//! iterations (seed 1: 6, position MAE 0.22 m against 0.59 m for dead reckoning), just as fast from a start
-//! guessed 14 m off ((10, 10, 0) instead of the origin: the anchor pulls the whole map back in the first
-//! step), and in 5–7 even with lab3's loose default motion noise. With all noise three times larger it needs
-//! 7–13 iterations (five times: 12–20, one seed in twenty more): larger residuals slow Gauss-Newton's final
-//! approach.
-//!
-//! **lab2: more landmarks, less error.** The same robot and track with 46 landmarks lining both sides every
-//! 3.5 m, about ten sightings per pose. Gauss-Newton converges in 4–6 iterations with less than half lab1's
-//! error (seed 1: 0.10 m; mean over seeds 0.06 m against 0.14 m) and half its posterior uncertainty (mean
-//! position σ from `Ω⁻¹` at the solution 0.12 m against 0.23 m): the map, not the odometry, now carries the
-//! estimate.
-//!
-//! **lab3: when the default parameters fail.** A figure-eight of two 270° lobes (radius 7 m) crossing at the
-//! origin, driven four times (766 steps of 0.5 m): every landmark is revisited on each lap, so loops close
-//! again and again. The map is as sparse as lab1's (ten landmarks) and the sensor is narrower (range 8 m,
-//! field of view 120°): about a third of the poses see nothing and most of the rest see a single landmark.
-//! The file's assumed motion noise is a cautious generic guess, σ = (0.5 m, 0.5 m, 0.2 rad) per step: ten
-//! and twenty times what this robot really does.
-//!
-//! With it, plain Gauss-Newton does not converge for any seed: the largest change per iteration stays at
-//! metres, χ² rises and falls by orders of magnitude, and after 20 (or 100) iterations the path is about as
-//! wrong as dead reckoning (seed 1: position MAE 2.29 m, dead reckoning 1.86 m). This is not a bad start:
-//! started *at the truth* it drifts away just the same. The reason
-//! is the Gauss-Newton approximation itself. It replaces the Hessian of χ² by `JᵀΩJ`, dropping the term
-//! `Σ eᵢᵀΩᵢ∇²eᵢ`; near a minimum with nonzero residuals the iteration contracts only if that dropped term
-//! is small against `JᵀΩJ` in every direction (Nocedal & Wright, *Numerical Optimization*, ch. 10). Here some
-//! directions are pinned by odometry alone: a stretch that sees no landmark can bend, and a pose that sees a
-//! single landmark can swing around it on a circle (range and bearing unchanged if its heading turns along).
-//! With the loose default `R`, `JᵀΩJ` is tiny along those curved directions, the linear model steps along
-//! their tangents by metres, the next linearisation sees the curvature as a new residual, and the iterates
-//! wander. lab1's all-round view of two or three landmarks per pose leaves no such direction, which is why
-//! lab1 converges even with this loose `R`.
-//!
-//! Tuning fixes it: with the motion noise set to what the robot really does ([`tuned_noise`]: 0.05 m,
-//! 0.05 m, 0.01 rad) the odometry stiffens the chain, the swing and bend directions gain curvature, and
-//! Gauss-Newton converges in 10–18 iterations ([`recommended_iterations`] allows 50) to an error eight times
-//! smaller on average (seed 1: 15 iterations, 0.12 m). In about a third of the runs (seed 1 among them) the
-//! error first rises above dead reckoning's, as the first steps move whole laps at once, before it falls.
-//! Motion noise of four to five times the true one, σ = (0.2 m, 0.2 m, 0.05 rad), already fails again for
-//! most seeds.
+//! docs/LAB.md gives what each world teaches with the figures measured on it (checked by `tests/sim_lab.rs`).
 
 pub mod path;
 pub mod sensors;

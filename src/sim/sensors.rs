@@ -22,35 +22,7 @@
 //!
 //! # What they do to the lab's error
 //!
-//! Seed 1 (the demo's cases, [`crate::lab::demo_cases`], checked by `tests/sim_lab.rs`), position MAE with
-//! and without the sensor; "20 seeds" is the mean over seeds 1–20. GPS σ = 0.5 m every 10 poses, compass
-//! σ = 0.02 rad every pose, gyro σ = 0.002 rad/s with Δt = 1 s (0.002 rad per step, a fifth of the
-//! odometry's turn error), ranges σ = 0.1 m.
-//!
-//! - **lab1 + GPS / compass / gyro: 0.224 m → 0.068 / 0.055 / 0.089 m** (20 seeds: 0.144 → 0.071 / 0.060 /
-//!   0.076 m), heading MAE 0.022 → 0.007 / 0.006 / 0.008 rad. Without them, most of lab1's error is one
-//!   rigid rotation of the whole map about the anchored start (seed 1: mean heading error −0.022 rad, mean
-//!   position error (0.19, −0.21) m; the ATE, which aligns the map first, is only 0.10 m). Relative
-//!   measurements cannot see a rigid motion: GPS observes the offset, the compass the rotation, and the gyro,
-//!   though relative, ties every heading five times more tightly to the anchored first one. The ATE hardly
-//!   changes (0.099 → 0.072–0.087 m): the shape was already right.
-//! - **lab1 + ranges: 0.224 → 0.220 m.** More ranges to landmarks already seen with range and bearing fix
-//!   neither the rotation nor much else.
-//! - **lab2 + ranges with a 0.3 m offset: estimated, 0.104 → 0.077 m** (the offset comes out as 0.302 m;
-//!   20 seeds 0.062 → 0.057 m); **unmodelled, 0.104 → 0.216 m** (ATE 0.05 → 0.26 m; 20 seeds 0.208 m):
-//!   ranges 0.3 m too long fight the range-bearing ones and stretch the map (its far sides come out
-//!   about half a metre too far). One bias variable makes them useful again.
-//! - **lab3 (default, loose motion noise) + GPS / compass / gyro: not converged, 2.29 m → converged in
-//!   12 / 9 / 9 iterations, 0.193 / 0.159 / 0.150 m** (20 seeds: 18, 20 and 20 converge within 20
-//!   iterations). lab3 fails because some directions (a stretch bending, a pose swinging around its only
-//!   landmark) are held by the loose odometry alone; each sensor gives them curvature. That the relative
-//!   gyro does it as well as the absolute sensors shows what was missing: stiffness, not absolute
-//!   information. A gyro as noisy as the odometry's true turn error (σ = 0.01 rad/s) still makes all 20
-//!   seeds converge.
-//! - **lab3 + ranges** is a warning, not a fix: all-round ranges to a sparse map are strongly non-convex, and
-//!   from dead reckoning Gauss-Newton settles in a wrong minimum (with the tuned noise: MAE 0.55 m against
-//!   0.12 m without ranges; χ² 8305 against 2783 when started at the truth). Each landmark is ranged from
-//!   hundreds of poses, so GraphSLAM's reduced system fills in and the solve takes about 1.5 s.
+//! docs/LAB.md gives each sensor's effect on the lab's worlds, measured (checked by `tests/sim_lab.rs`).
 //!
 //! **Determinism.** Each sensor draws from its own ChaCha8 stream of the simulation's seed (stream
 //! [`GPS_STREAM`], [`COMPASS_STREAM`], …; the robot and the range-bearing sensor use stream 0), pose by pose
