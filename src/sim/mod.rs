@@ -18,8 +18,8 @@
 //!   noise, and a pose prior holding pose 0 at the true start with σ = [`ANCHOR_SIGMA`] (the lab's
 //!   `Ω₀₀ += ∞`). The initial estimate is dead reckoning from the start guess (the true start unless
 //!   [`SimOptions::start_guess`] says otherwise) and each landmark placed by its first sighting from that
-//!   path (Thrun's `GraphSLAM_initialize`). `truth` holds the true poses and landmarks, `lab_noise` the
-//!   assumed noise.
+//!   path (Thrun's `GraphSLAM_initialize`). `truth` holds the true poses and landmarks ([`assumed_noise`]
+//!   gives the assumed noise).
 //! - **Determinism.** One `ChaCha8Rng` seeded with [`SimOptions::seed`] draws, step by step, the three motion
 //!   errors and then, pose by pose and landmark by landmark, the two measurement errors: the same seed gives
 //!   the same problem bit for bit on every platform.
@@ -34,55 +34,15 @@
 //!
 //! # The worlds
 //!
-//! Figures below use the lab's rule (Gauss-Newton, or GraphSLAM, which takes the same steps, from the initial
-//! estimate; stop when the largest change of any coordinate is below 1e-4; at most 20 iterations). Position
-//! MAE is the mean of the x and y mean absolute errors. Ranges are over seeds 1–50; single numbers are seed 1,
-//! checked by `tests/sim_lab.rs`.
+//! - **lab1: the basics.** Ten landmarks around a 30 m × 20 m rounded rectangle, one lap plus the first side
+//!   again, a sensor that sees all around (range 10 m): every direction of the state is pinned by measurements.
+//! - **lab2: more landmarks, less error.** The same robot and track with 46 landmarks lining both sides: the
+//!   map, not the odometry, carries the estimate.
+//! - **lab3: when the default parameters fail.** A figure-eight driven four times past a sparse map with a
+//!   narrow sensor, and an assumed motion noise far looser than the robot's: plain Gauss-Newton does not
+//!   converge until the noise is tuned ([`tuned_noise`], [`recommended_iterations`]).
 //!
-//! **lab1: the basics.** Ten landmarks around a 30 m × 20 m rounded rectangle (corner radius 4 m), one lap
-//! plus the first side again (158 steps of 0.75 m), so the loop closes on landmarks seen at the start. The
-//! sensor sees all around (range 10 m), so most poses sight two or three landmarks and every direction of the
-//! state is pinned by measurements. The assumed noise is the true noise. Gauss-Newton converges in 4–7
-//! iterations (seed 1: 6, position MAE 0.22 m against 0.59 m for dead reckoning), just as fast from a start
-//! guessed 14 m off ((10, 10, 0) instead of the origin: the anchor pulls the whole map back in the first
-//! step), and in 5–7 even with lab3's loose default motion noise. With all noise three times larger it needs
-//! 7–13 iterations (five times: 12–20, one seed in twenty more): larger residuals slow Gauss-Newton's final
-//! approach.
-//!
-//! **lab2: more landmarks, less error.** The same robot and track with 46 landmarks lining both sides every
-//! 3.5 m, about ten sightings per pose. Gauss-Newton converges in 4–6 iterations with less than half lab1's
-//! error (seed 1: 0.10 m; mean over seeds 0.06 m against 0.14 m) and half its posterior uncertainty (mean
-//! position σ from `Ω⁻¹` at the solution 0.12 m against 0.23 m): the map, not the odometry, now carries the
-//! estimate.
-//!
-//! **lab3: when the default parameters fail.** A figure-eight of two 270° lobes (radius 7 m) crossing at the
-//! origin, driven four times (766 steps of 0.5 m): every landmark is revisited on each lap, so loops close
-//! again and again. The map is as sparse as lab1's (ten landmarks) and the sensor is narrower (range 8 m,
-//! field of view 120°): about a third of the poses see nothing and most of the rest see a single landmark.
-//! The file's assumed motion noise is a cautious generic guess, σ = (0.5 m, 0.5 m, 0.2 rad) per step: ten
-//! and twenty times what this robot really does.
-//!
-//! With it, plain Gauss-Newton does not converge for any seed: the largest change per iteration stays at
-//! metres, χ² rises and falls by orders of magnitude, and after 20 (or 100) iterations the path is about as
-//! wrong as dead reckoning (seed 1: position MAE 2.29 m, dead reckoning 1.86 m). This is not a bad start:
-//! started *at the truth* it drifts away just the same. The reason
-//! is the Gauss-Newton approximation itself. It replaces the Hessian of χ² by `JᵀΩJ`, dropping the term
-//! `Σ eᵢᵀΩᵢ∇²eᵢ`; near a minimum with nonzero residuals the iteration contracts only if that dropped term
-//! is small against `JᵀΩJ` in every direction (Nocedal & Wright, *Numerical Optimization*, ch. 10). Here some
-//! directions are pinned by odometry alone: a stretch that sees no landmark can bend, and a pose that sees a
-//! single landmark can swing around it on a circle (range and bearing unchanged if its heading turns along).
-//! With the loose default `R`, `JᵀΩJ` is tiny along those curved directions, the linear model steps along
-//! their tangents by metres, the next linearisation sees the curvature as a new residual, and the iterates
-//! wander. lab1's all-round view of two or three landmarks per pose leaves no such direction, which is why
-//! lab1 converges even with this loose `R`.
-//!
-//! Tuning fixes it: with the motion noise set to what the robot really does ([`tuned_noise`]: 0.05 m,
-//! 0.05 m, 0.01 rad) the odometry stiffens the chain, the swing and bend directions gain curvature, and
-//! Gauss-Newton converges in 10–18 iterations ([`recommended_iterations`] allows 50) to an error eight times
-//! smaller on average (seed 1: 15 iterations, 0.12 m). In about a third of the runs (seed 1 among them) the
-//! error first rises above dead reckoning's, as the first steps move whole laps at once, before it falls.
-//! Motion noise of four to five times the true one, σ = (0.2 m, 0.2 m, 0.05 rad), already fails again for
-//! most seeds.
+//! docs/LAB.md gives what each world teaches with the figures measured on it (checked by `tests/sim_lab.rs`).
 
 pub mod path;
 pub mod sensors;
@@ -92,7 +52,7 @@ use crate::factors::{
     Factor, Information, OdometryFactor, PosePriorFactor, RangeBearingFactor, range_bearing,
 };
 use crate::geometry::{Point2, Pose2, normalize_angle};
-use crate::graph::{GroundTruth, LabNoise, Problem, Values};
+use crate::graph::{GroundTruth, Problem, Values};
 use path::Segment;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -146,6 +106,29 @@ impl Sensor {
     pub fn sees(&self, range: f64, bearing: f64) -> bool {
         range >= self.min_range && range <= self.max_range && bearing.abs() <= 0.5 * self.fov
     }
+}
+
+/// The noise GraphSLAM assumes for a lab world (standard deviations): `R` of the odometry factors and `Q` of the
+/// range-bearing sightings. Files of the lab's format carry it in their `GRAPHSLAM_LAB_NOISE` line
+/// ([`crate::io::ReadReport::lab_noise`]); [`crate::lab::NoiseOverride`] puts new values on a problem.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabNoise {
+    /// Motion noise σx, σy, σθ of `R`.
+    pub motion: [f64; 3],
+    /// Measurement noise σ_range, σ_bearing of `Q`.
+    pub measurement: [f64; 2],
+}
+
+/// The standard deviations the simulator and the CLI accept (m, rad or m/s, rad/s): small enough that σ² and
+/// 1/σ² stay normal floating-point numbers with room for sums of many factors.
+pub const SIGMA_RANGE: std::ops::RangeInclusive<f64> = 1e-9..=1e6;
+
+/// The noise scales [`SimOptions::noise_scale`] accepts: every scaled σ of the worlds stays in [`SIGMA_RANGE`].
+pub const NOISE_SCALE_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e6;
+
+/// Whether `s` is a standard deviation in [`SIGMA_RANGE`] (false for NaN).
+pub fn valid_sigma(s: f64) -> bool {
+    SIGMA_RANGE.contains(&s)
 }
 
 /// How the real robot and sensor err (standard deviations).
@@ -207,16 +190,17 @@ impl Default for SimOptions {
 }
 
 impl SimOptions {
-    /// Checks that the options describe a simulation: a positive, finite noise scale, positive finite
-    /// assumed standard deviations, a finite start guess, and sensors with positive finite σ, rates of at
-    /// least one pose, a positive finite gyro time step and a finite range bias.
+    /// Checks that the options describe a simulation: a noise scale in [`NOISE_SCALE_RANGE`], assumed
+    /// standard deviations in [`SIGMA_RANGE`], a finite start guess, and sensors with σ in [`SIGMA_RANGE`],
+    /// rates of at least one pose, a gyro time step in [`sensors::GYRO_DT_RANGE`] and a range bias of at most
+    /// [`sensors::MAX_RANGE_BIAS`] m.
     pub fn validate(&self) -> Result<(), SimError> {
-        if !(self.noise_scale.is_finite() && self.noise_scale > 0.0) {
+        if !NOISE_SCALE_RANGE.contains(&self.noise_scale) {
             return Err(SimError::NoiseScale(self.noise_scale));
         }
         if let Some(n) = &self.assumed_noise {
             let sigmas = n.motion.iter().chain(&n.measurement);
-            if let Some(&s) = sigmas.into_iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+            if let Some(&s) = sigmas.into_iter().find(|s| !valid_sigma(**s)) {
                 return Err(SimError::AssumedNoise(s));
             }
         }
@@ -252,23 +236,25 @@ impl SimOptions {
     }
 }
 
-/// Options that [`try_simulate`] refuses.
+/// Options that [`simulate`] refuses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
-    #[error("noise scale must be positive and finite, got {0}")]
+    #[error("noise scale must be positive, in [1e-6, 1e6], got {0:?}")]
     NoiseScale(f64),
-    #[error("assumed noise: every standard deviation must be positive and finite, got {0}")]
+    #[error("assumed noise: every standard deviation must be positive, in [1e-9, 1e6], got {0:?}")]
     AssumedNoise(f64),
     #[error("start guess must be finite")]
     StartGuess,
-    #[error("{sensor}: standard deviation must be positive and finite, got {value}")]
+    #[error("{sensor}: standard deviation must be positive, in [1e-9, 1e6], got {value:?}")]
     SensorSigma { sensor: &'static str, value: f64 },
     #[error("{sensor}: must read at least every pose (every ≥ 1)")]
     SensorEvery { sensor: &'static str },
-    #[error("gyro: time step must be positive and finite, got {0}")]
+    #[error("gyro: time step must be in [1e-6, 1e6] s, got {0:?}")]
     GyroDt(f64),
-    #[error("ranges: bias must be finite, got {0}")]
+    #[error("ranges: bias must be at most 1e6 m either way, got {0:?}")]
     RangeBias(f64),
+    #[error("noise: {0}")]
+    Noise(crate::factors::noise::NoiseError),
 }
 
 /// Standard deviation of the pose prior that anchors pose 0 at the true start (the lab's `Ω₀₀ += ∞`).
@@ -328,20 +314,20 @@ fn normal(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
     sigma * z
 }
 
-/// Simulate `world`: drive the track with noisy motion, sight landmarks, and build the GraphSLAM problem.
-///
-/// # Panics
-///
-/// When `opts` fails [`SimOptions::validate`]; [`try_simulate`] returns the error instead.
-pub fn simulate(world: World, opts: &SimOptions) -> Problem {
-    match try_simulate(world, opts) {
-        Ok(p) => p,
-        Err(e) => panic!("invalid simulation options: {e}"),
-    }
+/// The noise the factors of `simulate(world, opts)` assume: [`SimOptions::assumed_noise`], or the world's
+/// default times [`SimOptions::noise_scale`].
+pub fn assumed_noise(world: World, opts: &SimOptions) -> LabNoise {
+    let spec = spec(world);
+    let k = opts.noise_scale;
+    opts.assumed_noise.unwrap_or(LabNoise {
+        motion: spec.assumed_noise.motion.map(|s| s * k),
+        measurement: spec.assumed_noise.measurement.map(|s| s * k),
+    })
 }
 
-/// [`simulate`], refusing invalid options with an error.
-pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
+/// Simulate `world`: drive the track with noisy motion, sight landmarks, and build the GraphSLAM problem.
+/// Options that fail [`SimOptions::validate`] are refused with the error.
+pub fn simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
     opts.validate()?;
     let spec = spec(world);
     let k = opts.noise_scale;
@@ -349,50 +335,11 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
         motion: spec.true_noise.motion.map(|s| s * k),
         measurement: spec.true_noise.measurement.map(|s| s * k),
     };
-    let assumed = opts.assumed_noise.unwrap_or(LabNoise {
-        motion: spec.assumed_noise.motion.map(|s| s * k),
-        measurement: spec.assumed_noise.measurement.map(|s| s * k),
-    });
+    let assumed = assumed_noise(world, opts);
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
 
-    // Drive: the robot tracks the reference path, commanding corrections from its true deviation; it moves
-    // by the commanded control plus noise, and its odometry reports the command.
-    let reference = path::integrate(&spec.start, &spec.script);
-    let mut truth = Vec::with_capacity(reference.len());
-    let mut commands = Vec::with_capacity(spec.script.len());
-    let mut x = spec.start;
-    truth.push(x);
-    for (t, u) in spec.script.iter().enumerate() {
-        let e = reference[t].between(&x); // along-track, cross-track, heading error
-        let cmd = Control {
-            ds: u.ds - GAIN_ALONG * e.x,
-            dtheta: u.dtheta - GAIN_CROSS * e.y / u.ds - GAIN_HEADING * e.theta,
-        };
-        let ds = cmd.ds + normal(&mut rng, tn.motion[0]);
-        let slip = normal(&mut rng, tn.motion[1]);
-        let dth = cmd.dtheta + normal(&mut rng, tn.motion[2]);
-        let (s, c) = x.theta.sin_cos();
-        x = Pose2::new(
-            x.x + ds * c - slip * s,
-            x.y + ds * s + slip * c,
-            x.theta + dth,
-        );
-        truth.push(x);
-        commands.push(cmd);
-    }
-
-    // Sense: every landmark in range and field of view of the true pose, with noisy range and bearing.
-    let mut sightings = Vec::new(); // (pose, world landmark index, range, bearing)
-    for (t, p) in truth.iter().enumerate() {
-        for (m, l) in spec.landmarks.iter().enumerate() {
-            let (r, b) = range_bearing::predict(p, l);
-            if spec.sensor.sees(r, b) {
-                let zr = r + normal(&mut rng, tn.measurement[0]);
-                let zb = normalize_angle(b + normal(&mut rng, tn.measurement[1]));
-                sightings.push((t, m, zr, zb));
-            }
-        }
-    }
+    let (truth, commands) = drive(&spec, &tn, &mut rng);
+    let sightings = sense(&spec, &tn, &truth, &mut rng);
 
     // Only landmarks that were sighted become variables, numbered in order of first sighting.
     let start_guess = opts.start_guess.unwrap_or(spec.start);
@@ -410,15 +357,15 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
         }
     }
 
-    // Positive and finite: validated above, or the world's own constants times a validated scale.
-    let info = |s: &[f64]| Information::from_sigmas(s).expect("noise validated");
-    let r_info = info(&assumed.motion);
-    let q_info = info(&assumed.measurement);
+    // In range: validated above, or the world's own constants times a validated scale.
+    let info = |s: &[f64]| Information::from_sigmas(s).map_err(SimError::Noise);
+    let r_info = info(&assumed.motion)?;
+    let q_info = info(&assumed.measurement)?;
     let mut factors = Vec::with_capacity(1 + commands.len() + sightings.len());
     factors.push(Factor::PosePrior(PosePriorFactor {
         pose: 0,
         measurement: spec.start,
-        information: info(&[ANCHOR_SIGMA; 3]),
+        information: info(&[ANCHOR_SIGMA; 3])?,
     }));
     for (t, u) in commands.iter().enumerate() {
         factors.push(Factor::Odometry(OdometryFactor {
@@ -438,34 +385,7 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
         }));
     }
 
-    // Extra sensors, each from its own random stream (see [`sensors`]).
-    if let Some(g) = &opts.gps {
-        factors.extend(sensors::gps(g, opts.seed, &truth));
-    }
-    if let Some(c) = &opts.compass {
-        factors.extend(sensors::compass(c, opts.seed, &truth));
-    }
-    if let Some(g) = &opts.gyro {
-        factors.extend(sensors::gyro(g, opts.seed, &truth));
-    }
-    let (mut biases, mut bias_names) = (Vec::new(), Vec::new());
-    if let Some(r) = &opts.ranges {
-        let s = &spec.sensor;
-        let f = sensors::ranges(
-            r,
-            opts.seed,
-            &truth,
-            &spec.landmarks,
-            &index,
-            s.min_range,
-            s.max_range,
-        );
-        factors.extend(f);
-        if r.estimate_bias {
-            biases.push(0.0);
-            bias_names.push(sensors::RANGE_BIAS_NAME.to_owned());
-        }
-    }
+    let (biases, bias_names) = add_sensors(opts, &spec, &truth, &index, &mut factors)?;
 
     let n = truth.len();
     Ok(Problem {
@@ -484,8 +404,97 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
             poses: truth.into_iter().map(Some).collect(),
             landmarks: truth_landmarks,
         }),
-        lab_noise: Some(assumed),
     })
+}
+
+/// The extra sensors' factors, each from its own random stream (see [`sensors`]), appended to `factors`;
+/// returns the bias variables they need (initial values and names).
+fn add_sensors(
+    opts: &SimOptions,
+    spec: &WorldSpec,
+    truth: &[Pose2],
+    index: &[usize],
+    factors: &mut Vec<Factor>,
+) -> Result<(Vec<f64>, Vec<String>), SimError> {
+    if let Some(g) = &opts.gps {
+        factors.extend(sensors::gps(g, opts.seed, truth)?);
+    }
+    if let Some(c) = &opts.compass {
+        factors.extend(sensors::compass(c, opts.seed, truth)?);
+    }
+    if let Some(g) = &opts.gyro {
+        factors.extend(sensors::gyro(g, opts.seed, truth)?);
+    }
+    let (mut biases, mut bias_names) = (Vec::new(), Vec::new());
+    if let Some(r) = &opts.ranges {
+        let s = &spec.sensor;
+        let f = sensors::ranges(
+            r,
+            opts.seed,
+            truth,
+            &spec.landmarks,
+            index,
+            s.min_range,
+            s.max_range,
+        )?;
+        factors.extend(f);
+        if r.estimate_bias {
+            biases.push(0.0);
+            bias_names.push(sensors::RANGE_BIAS_NAME.to_owned());
+        }
+    }
+    Ok((biases, bias_names))
+}
+
+/// Drive: the robot tracks the reference path, commanding corrections from its true deviation; it moves by the
+/// commanded control plus noise, and its odometry reports the command. Returns the true poses and the commands.
+fn drive(spec: &WorldSpec, tn: &TrueNoise, rng: &mut ChaCha8Rng) -> (Vec<Pose2>, Vec<Control>) {
+    let reference = path::integrate(&spec.start, &spec.script);
+    let mut truth = Vec::with_capacity(reference.len());
+    let mut commands = Vec::with_capacity(spec.script.len());
+    let mut x = spec.start;
+    truth.push(x);
+    for (t, u) in spec.script.iter().enumerate() {
+        let e = reference[t].between(&x); // along-track, cross-track, heading error
+        let cmd = Control {
+            ds: u.ds - GAIN_ALONG * e.x,
+            dtheta: u.dtheta - GAIN_CROSS * e.y / u.ds - GAIN_HEADING * e.theta,
+        };
+        let ds = cmd.ds + normal(rng, tn.motion[0]);
+        let slip = normal(rng, tn.motion[1]);
+        let dth = cmd.dtheta + normal(rng, tn.motion[2]);
+        let (s, c) = x.theta.sin_cos();
+        x = Pose2::new(
+            x.x + ds * c - slip * s,
+            x.y + ds * s + slip * c,
+            x.theta + dth,
+        );
+        truth.push(x);
+        commands.push(cmd);
+    }
+    (truth, commands)
+}
+
+/// Sense: every landmark in range and field of view of each true pose, with noisy range and bearing:
+/// `(pose, world landmark index, range, bearing)`.
+fn sense(
+    spec: &WorldSpec,
+    tn: &TrueNoise,
+    truth: &[Pose2],
+    rng: &mut ChaCha8Rng,
+) -> Vec<(usize, usize, f64, f64)> {
+    let mut sightings = Vec::new(); // (pose, world landmark index, range, bearing)
+    for (t, p) in truth.iter().enumerate() {
+        for (m, l) in spec.landmarks.iter().enumerate() {
+            let (r, b) = range_bearing::predict(p, l);
+            if spec.sensor.sees(r, b) {
+                let zr = r + normal(rng, tn.measurement[0]);
+                let zb = normalize_angle(b + normal(rng, tn.measurement[1]));
+                sightings.push((t, m, zr, zb));
+            }
+        }
+    }
+    sightings
 }
 
 // Track-following gains per step: along-track error, cross-track error (divided by the step length, so the loop
@@ -648,7 +657,8 @@ mod tests {
                     seed: 5,
                     ..SimOptions::default()
                 },
-            );
+            )
+            .unwrap();
             let truth = &p.truth.as_ref().unwrap().poses;
             let mut worst: f64 = 0.0;
             for (r, t) in reference.iter().zip(truth) {

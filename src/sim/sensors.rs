@@ -22,35 +22,7 @@
 //!
 //! # What they do to the lab's error
 //!
-//! Seed 1 (the demo's cases, [`crate::lab::demo_cases`], checked by `tests/sim_lab.rs`), position MAE with
-//! and without the sensor; "20 seeds" is the mean over seeds 1–20. GPS σ = 0.5 m every 10 poses, compass
-//! σ = 0.02 rad every pose, gyro σ = 0.002 rad/s with Δt = 1 s (0.002 rad per step, a fifth of the
-//! odometry's turn error), ranges σ = 0.1 m.
-//!
-//! - **lab1 + GPS / compass / gyro: 0.224 m → 0.068 / 0.055 / 0.089 m** (20 seeds: 0.144 → 0.071 / 0.060 /
-//!   0.076 m), heading MAE 0.022 → 0.007 / 0.006 / 0.008 rad. Without them, most of lab1's error is one
-//!   rigid rotation of the whole map about the anchored start (seed 1: mean heading error −0.022 rad, mean
-//!   position error (0.19, −0.21) m; the ATE, which aligns the map first, is only 0.10 m). Relative
-//!   measurements cannot see a rigid motion: GPS observes the offset, the compass the rotation, and the gyro,
-//!   though relative, ties every heading five times more tightly to the anchored first one. The ATE hardly
-//!   changes (0.099 → 0.072–0.087 m): the shape was already right.
-//! - **lab1 + ranges: 0.224 → 0.220 m.** More ranges to landmarks already seen with range and bearing fix
-//!   neither the rotation nor much else.
-//! - **lab2 + ranges with a 0.3 m offset: estimated, 0.104 → 0.077 m** (the offset comes out as 0.302 m;
-//!   20 seeds 0.062 → 0.057 m); **unmodelled, 0.104 → 0.216 m** (ATE 0.05 → 0.26 m; 20 seeds 0.208 m):
-//!   ranges 0.3 m too long fight the range-bearing ones and stretch the map (its far sides come out
-//!   about half a metre too far). One bias variable makes them useful again.
-//! - **lab3 (default, loose motion noise) + GPS / compass / gyro: not converged, 2.29 m → converged in
-//!   12 / 9 / 9 iterations, 0.193 / 0.159 / 0.150 m** (20 seeds: 18, 20 and 20 converge within 20
-//!   iterations). lab3 fails because some directions (a stretch bending, a pose swinging around its only
-//!   landmark) are held by the loose odometry alone; each sensor gives them curvature. That the relative
-//!   gyro does it as well as the absolute sensors shows what was missing: stiffness, not absolute
-//!   information. A gyro as noisy as the odometry's true turn error (σ = 0.01 rad/s) still makes all 20
-//!   seeds converge.
-//! - **lab3 + ranges** is a warning, not a fix: all-round ranges to a sparse map are strongly non-convex, and
-//!   from dead reckoning Gauss-Newton settles in a wrong minimum (with the tuned noise: MAE 0.55 m against
-//!   0.12 m without ranges; χ² 8305 against 2783 when started at the truth). Each landmark is ranged from
-//!   hundreds of poses, so GraphSLAM's reduced system fills in and the solve takes about 1.5 s.
+//! docs/LAB.md gives each sensor's effect on the lab's worlds, measured (checked by `tests/sim_lab.rs`).
 //!
 //! **Determinism.** Each sensor draws from its own ChaCha8 stream of the simulation's seed (stream
 //! [`GPS_STREAM`], [`COMPASS_STREAM`], …; the robot and the range-bearing sensor use stream 0), pose by pose
@@ -105,8 +77,14 @@ pub const RANGES_STREAM: u64 = 4;
 /// The name of the range bias variable in [`Problem::bias_names`](crate::graph::Problem).
 pub const RANGE_BIAS_NAME: &str = "range offset (m)";
 
+/// Gyro time steps [`Gyro::validate`] accepts (s).
+pub const GYRO_DT_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e6;
+
+/// The largest range offset [`Ranges::validate`] accepts (m, either sign).
+pub const MAX_RANGE_BIAS: f64 = 1e6;
+
 fn check_sigma(sensor: &'static str, value: f64) -> Result<(), SimError> {
-    if value.is_finite() && value > 0.0 {
+    if super::valid_sigma(value) {
         Ok(())
     } else {
         Err(SimError::SensorSigma { sensor, value })
@@ -146,11 +124,11 @@ impl Compass {
 impl Gyro {
     pub fn validate(&self) -> Result<(), SimError> {
         check_sigma("gyro", self.sigma)?;
-        if self.dt.is_finite() && self.dt > 0.0 {
-            Ok(())
-        } else {
-            Err(SimError::GyroDt(self.dt))
+        if !GYRO_DT_RANGE.contains(&self.dt) {
+            return Err(SimError::GyroDt(self.dt));
         }
+        // The factor's heading change has σ·Δt: that too must be a usable standard deviation.
+        check_sigma("gyro (sigma times dt)", self.sigma * self.dt)
     }
     /// `gyro 0.002rad/s*1s`.
     pub fn label(&self) -> String {
@@ -161,7 +139,7 @@ impl Gyro {
 impl Ranges {
     pub fn validate(&self) -> Result<(), SimError> {
         check_sigma("ranges", self.sigma)?;
-        if self.bias.is_finite() {
+        if self.bias.abs() <= MAX_RANGE_BIAS {
             Ok(())
         } else {
             Err(SimError::RangeBias(self.bias))
@@ -183,16 +161,15 @@ fn rng(seed: u64, stream: u64) -> ChaCha8Rng {
     r
 }
 
-fn info(sigmas: &[f64]) -> Information {
-    // Validated positive and finite by the sensor's `validate`.
-    Information::from_sigmas(sigmas).expect("sensor sigma validated")
+fn info(sigmas: &[f64]) -> Result<Information, SimError> {
+    Information::from_sigmas(sigmas).map_err(SimError::Noise)
 }
 
 /// GPS factors on the true poses `truth`.
-pub(super) fn gps(g: &Gps, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
+pub(super) fn gps(g: &Gps, seed: u64, truth: &[Pose2]) -> Result<Vec<Factor>, SimError> {
     let mut r = rng(seed, GPS_STREAM);
-    let information = info(&[g.sigma, g.sigma]);
-    (0..truth.len())
+    let information = info(&[g.sigma, g.sigma])?;
+    Ok((0..truth.len())
         .step_by(g.every)
         .map(|t| {
             let x = truth[t].x + super::normal(&mut r, g.sigma);
@@ -203,14 +180,14 @@ pub(super) fn gps(g: &Gps, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
                 information,
             })
         })
-        .collect()
+        .collect())
 }
 
 /// Compass factors on the true poses.
-pub(super) fn compass(c: &Compass, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
+pub(super) fn compass(c: &Compass, seed: u64, truth: &[Pose2]) -> Result<Vec<Factor>, SimError> {
     let mut r = rng(seed, COMPASS_STREAM);
-    let information = info(&[c.sigma]);
-    (0..truth.len())
+    let information = info(&[c.sigma])?;
+    Ok((0..truth.len())
         .step_by(c.every)
         .map(|t| {
             Factor::Compass(CompassFactor {
@@ -219,14 +196,14 @@ pub(super) fn compass(c: &Compass, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
                 information,
             })
         })
-        .collect()
+        .collect())
 }
 
 /// Gyro factors between consecutive true poses.
-pub(super) fn gyro(g: &Gyro, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
+pub(super) fn gyro(g: &Gyro, seed: u64, truth: &[Pose2]) -> Result<Vec<Factor>, SimError> {
     let mut r = rng(seed, GYRO_STREAM);
-    let information = info(&[g.sigma * g.dt]);
-    truth
+    let information = info(&[g.sigma * g.dt])?;
+    Ok(truth
         .windows(2)
         .enumerate()
         .map(|(t, w)| {
@@ -239,7 +216,7 @@ pub(super) fn gyro(g: &Gyro, seed: u64, truth: &[Pose2]) -> Vec<Factor> {
                 information,
             })
         })
-        .collect()
+        .collect())
 }
 
 /// Range factors from the true poses to the world's landmarks within `[min_range, max_range]`, for the
@@ -253,9 +230,9 @@ pub(super) fn ranges(
     index: &[usize],
     min_range: f64,
     max_range: f64,
-) -> Vec<Factor> {
+) -> Result<Vec<Factor>, SimError> {
     let mut r = rng(seed, RANGES_STREAM);
-    let information = info(&[s.sigma]);
+    let information = info(&[s.sigma])?;
     let b = s.bias;
     let bias = s.estimate_bias.then_some(0);
     let mut out = Vec::new();
@@ -279,5 +256,5 @@ pub(super) fn ranges(
             }
         }
     }
-    out
+    Ok(out)
 }

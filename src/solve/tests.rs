@@ -91,7 +91,6 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
         fixed: vec![false; n],
         factors,
         truth: None,
-        lab_noise: None,
     };
     (
         problem,
@@ -540,7 +539,6 @@ fn two_chains_through_one_landmark() -> Problem {
         fixed: vec![false; 10],
         factors,
         truth: None,
-        lab_noise: None,
     }
 }
 
