@@ -20,6 +20,7 @@
 //! factors from the odometry, sightings as factors, ground truth attached by time. Their noise models are
 //! documented per reader and can be overridden with [`ReadOptions`].
 
+pub mod anchor;
 pub mod freiburg;
 pub mod g2o;
 pub mod gtsam;
