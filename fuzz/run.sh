@@ -23,6 +23,11 @@ art="$here/artifacts/$target"
 mkdir -p "$art"
 log="$art/last-run.log"
 before=$(find "$art" -maxdepth 1 -type f \( -name 'crash-*' -o -name 'timeout-*' -o -name 'oom-*' \) | wc -l)
+scratch_base=/dev/shm
+[ -d "$scratch_base" ] || scratch_base="${TMPDIR:-/tmp}"
+GRAPHSLAM_FUZZ_SCRATCH="$(mktemp -d "$scratch_base/graphslam-fuzz.XXXXXX")"
+export GRAPHSLAM_FUZZ_SCRATCH
+trap 'rm -rf "$GRAPHSLAM_FUZZ_SCRATCH"' EXIT
 set +e
 nice -n 19 "$bin" "$here/corpus/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
     -max_len=16384 -print_final_stats=1 -artifact_prefix="$art/" -dict="$here/dict/$target.dict" \

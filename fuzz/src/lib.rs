@@ -88,6 +88,12 @@ fn scratch_dir() -> PathBuf {
     SCRATCH.with(|s| {
         s.borrow_mut()
             .get_or_insert_with(|| {
+                // run.sh names one folder for the whole run (fork mode starts many processes) and removes it.
+                if let Some(d) = std::env::var_os("GRAPHSLAM_FUZZ_SCRATCH") {
+                    let d = PathBuf::from(d);
+                    std::fs::create_dir_all(&d).expect("scratch folder");
+                    return d;
+                }
                 let base = Path::new("/dev/shm");
                 let base = if base.is_dir() {
                     base.to_path_buf()
