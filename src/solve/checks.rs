@@ -1,5 +1,6 @@
 //! Checks that keep a result honest: structure before solving (every part anchored, no part free to turn
-//! about a single landmark), finiteness at every step, and the rank of the undamped system at the end.
+//! about a single landmark), finiteness at every step, and the rank of the undamped system at the end
+//! unless the structure proves it ([`Rigidity`]).
 //!
 //! A damped method (Levenberg-Marquardt, dogleg's short steps) converges on a rank-deficient problem to one
 //! of infinitely many answers and calls it converged; a coordinate or information near the limits of double
@@ -10,7 +11,7 @@ use super::RobustConfig;
 use super::SolveError;
 use super::driver::Linearization;
 use super::linear_system::LinearSystem;
-use crate::factors::{FactorKind, Var};
+use crate::factors::{Factor, FactorKind, RobustKernel, Var};
 use crate::graph::{Problem, Values};
 
 /// Every variable must be linked, through factors, to a held pose or to a factor on one variable (a prior, a
@@ -104,6 +105,52 @@ const RIGID_KINDS: [FactorKind; 6] = [
     FactorKind::LandmarkPrior,
 ];
 
+/// What the structural test proves about the rank of the undamped `Ω`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rigidity {
+    /// Every pose is tied to a held pose or a pose prior through pose-pose links, and every landmark to a
+    /// pose by a point or range-bearing sighting or to a prior, with plain least squares. Each such link's
+    /// Jacobian in the variable it ties is invertible at every estimate (a rotation; for range-bearing a
+    /// rotation scaled by the range), and every information matrix is positive definite, so `Ω` has full
+    /// rank wherever it is finite and the listed range-bearing factors see their landmark at a range above
+    /// zero. The numerical check is then redundant.
+    Proven { range_bearing: Vec<usize> },
+    /// The structure does not settle it (other factor kinds, biases, robust kernels, or a part fixed only
+    /// through two landmarks, which fails when they coincide): the numerical check must run.
+    Unproven,
+}
+
+impl Rigidity {
+    /// With robust kernels a factor's weight can fall to (near) zero, so the structure no longer proves rank.
+    pub fn under(self, robust: &RobustConfig) -> Self {
+        let reweighted = robust
+            .rules
+            .iter()
+            .any(|(_, k)| !matches!(k, RobustKernel::None));
+        if reweighted { Rigidity::Unproven } else { self }
+    }
+
+    /// Whether the proof holds at `values`: every listed range-bearing sighting has a bearing (range clearly
+    /// above zero, relative to the coordinates' size).
+    pub fn holds_at(&self, problem: &Problem, values: &Values) -> bool {
+        let Rigidity::Proven { range_bearing } = self else {
+            return false;
+        };
+        range_bearing.iter().all(|&k| {
+            let Factor::RangeBearing(f) = &problem.factors[k] else {
+                return false;
+            };
+            let (x, m) = (&values.poses[f.pose], &values.landmarks[f.landmark]);
+            let size = 1f64
+                .max(x.x.abs())
+                .max(x.y.abs())
+                .max(m.x.abs())
+                .max(m.y.abs());
+            (m.x - x.x).hypot(m.y - x.y) > 1e-9 * size
+        })
+    }
+}
+
 /// Parts of the map joined to the rest only through one landmark can turn about it: nothing in the
 /// measurements fixes that rotation, so the system is singular, and a damped method would hide it.
 ///
@@ -111,33 +158,42 @@ const RIGID_KINDS: [FactorKind; 6] = [
 /// landmarks with a prior, are fixed; a cluster that sights two fixed landmarks becomes fixed, and so do the
 /// landmarks it sights; repeated until nothing changes. A cluster left over sights at most one fixed
 /// landmark. Problems with other kinds (GPS, compass, ranges, bearings, biases) are left to the numerical
-/// check at the end, as the test cannot tell what those fix.
-pub fn check_rotation_freedom(problem: &Problem, fixed: &[bool]) -> Result<(), SolveError> {
+/// check at the end, as the test cannot tell what those fix. When every cluster is fixed by its own anchor
+/// the rank is proven ([`Rigidity::Proven`]).
+pub fn check_rotation_freedom(problem: &Problem, fixed: &[bool]) -> Result<Rigidity, SolveError> {
     if !problem.initial.biases.is_empty()
         || problem
             .factors
             .iter()
             .any(|f| !RIGID_KINDS.contains(&f.kind()))
     {
-        return Ok(());
+        return Ok(Rigidity::Unproven);
     }
     let (np, nl) = (problem.num_poses(), problem.num_landmarks());
     let mut parent: Vec<usize> = (0..np).collect();
     let mut sightings = Vec::new();
     let mut known = vec![false; nl];
+    let mut covered = vec![false; nl];
+    let mut range_bearing = Vec::new();
     let mut rigid = vec![false; np];
     for (i, &f) in fixed.iter().enumerate() {
         rigid[i] |= f;
     }
-    for f in &problem.factors {
+    for (k, f) in problem.factors.iter().enumerate() {
         match (f.kind(), f.vars().as_slice()) {
             (_, &[Var::Pose(a), Var::Pose(b)]) => {
                 let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
                 parent[ra] = rb;
             }
-            (_, &[Var::Pose(p), Var::Landmark(m)]) => sightings.push((p, m)),
+            (kind, &[Var::Pose(p), Var::Landmark(m)]) => {
+                sightings.push((p, m));
+                covered[m] = true;
+                if kind == FactorKind::RangeBearing {
+                    range_bearing.push(k);
+                }
+            }
             (_, &[Var::Pose(p)]) => rigid[p] = true,
-            (_, &[Var::Landmark(m)]) => known[m] = true,
+            (_, &[Var::Landmark(m)]) => (known[m], covered[m]) = (true, true),
             _ => {}
         }
     }
@@ -147,6 +203,10 @@ pub fn check_rotation_freedom(problem: &Problem, fixed: &[bool]) -> Result<(), S
             let r = find(&mut parent, p);
             cluster_rigid[r] = true;
         }
+    }
+    let anchored_alone = (0..np).all(|p| cluster_rigid[find(&mut parent, p)]);
+    if anchored_alone && covered.iter().all(|&c| c) {
+        return Ok(Rigidity::Proven { range_bearing });
     }
     let sightings: Vec<(usize, usize)> = sightings
         .into_iter()
@@ -170,7 +230,7 @@ pub fn check_rotation_freedom(problem: &Problem, fixed: &[bool]) -> Result<(), S
             });
         }
     }
-    Ok(())
+    Ok(Rigidity::Unproven)
 }
 
 /// The fixed-point spread of [`check_rotation_freedom`] over `(cluster, landmark)` sightings. Returns, for each
@@ -356,14 +416,22 @@ pub fn diagnose(sys: &LinearSystem, problem: &Problem, err: SolveError) -> Solve
 /// the reciprocal of the rounding error, 1e13 and more.
 const MAX_AMPLIFICATION: f64 = 1e12;
 
-/// The numerical rank check at the final estimate: factorize the undamped `Ω` (damping can hide a free
-/// direction, and a singular `Ω` can round to a tiny positive pivot), then solve the Jacobi-scaled system for
-/// a fixed right-hand side. A free direction shows as a huge solution; its largest entry names the variable.
+/// The numerical rank check: factorize the undamped `Ω` of the last linearization (damping can hide a free
+/// direction, and a singular `Ω` can round to a tiny positive pivot), then test it as
+/// [`rank_of_factorization`] does. Costs one factorization and one solve.
 pub fn undamped_rank(lin: &mut Linearization) -> Result<(), SolveError> {
     let (sys, problem) = (&lin.sys, lin.problem);
     lin.solver
         .factorize(sys, problem)
         .map_err(|e| diagnose(sys, problem, e))?;
+    rank_of_factorization(lin)
+}
+
+/// With the linear solver holding the factorization of the undamped `Ω` in `lin.sys`: solve the
+/// Jacobi-scaled system for a fixed right-hand side. A free direction shows as a huge solution; its largest
+/// entry names the variable. Costs one solve.
+pub fn rank_of_factorization(lin: &mut Linearization) -> Result<(), SolveError> {
+    let (sys, problem) = (&lin.sys, lin.problem);
     let sqrt_d: Vec<f64> = sys.omega.diagonal().iter().map(|d| d.sqrt()).collect();
     let r: Vec<f64> = (0..sys.layout.n)
         .map(|i| (1.7 * i as f64 + 0.3).sin())

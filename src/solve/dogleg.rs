@@ -119,6 +119,10 @@ impl StepPolicy for Dogleg<'_> {
     fn damping(&self) -> Option<Damping> {
         Some(Damping::Radius(self.radius))
     }
+
+    fn holds_undamped_factorization(&self) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]

@@ -20,6 +20,8 @@ pub struct Linearization<'a> {
     pub solver: Box<dyn SparseSolver>,
     /// `ξ = −b` at the current estimate.
     pub xi: Vec<f64>,
+    /// What the structure proves about the rank of `Ω` (decides whether the numerical check runs).
+    pub rigidity: checks::Rigidity,
 }
 
 impl Linearization<'_> {
@@ -57,6 +59,11 @@ pub trait StepPolicy {
     fn judge(&mut self, lin: &Linearization, delta: &[f64], chi2: f64, chi2_new: f64) -> Verdict;
     /// The damping or radius to record beside an accepted step (after [`StepPolicy::judge`]).
     fn damping(&self) -> Option<Damping>;
+    /// Whether, after a successful iteration, the linear solver holds the factorization of the undamped `Ω`
+    /// of the current linearization (Gauss-Newton, dogleg): the rank check then costs one solve.
+    fn holds_undamped_factorization(&self) -> bool {
+        false
+    }
 }
 
 /// Run `policy` on `problem` from its initial estimate.
@@ -79,7 +86,9 @@ pub fn run(
     )?;
     rec.initial(chi2, &values);
     let mut stop = StopReason::MaxIterations;
+    let mut linearized = false;
     for iteration in 1..=options.max_iterations {
+        linearized = true;
         linearize(&mut lin, &values, &mut rec)?;
         let t = Instant::now();
         policy
@@ -92,10 +101,36 @@ pub fn run(
             break;
         }
     }
-    // Damping (and a lucky rounding in Gauss-Newton) can hide a free direction: test the undamped system.
-    linearize(&mut lin, &values, &mut rec)?;
-    checks::undamped_rank(&mut lin)?;
+    final_rank(&mut lin, &values, &mut rec, &*policy, linearized)?;
     Ok(rec.finish(values, stop))
+}
+
+/// Damping (and a lucky rounding in Gauss-Newton) can hide a free direction: test the undamped system,
+/// unless the structure proves its rank ([`checks::Rigidity`]; pose graphs and point-landmark maps anchored
+/// by a held pose or prior cost nothing). The test uses the last linearization, the one the final step came
+/// from, and the factorization the policy already holds when it is undamped (one solve); otherwise it
+/// costs one factorization of that `Ω`, and a linearization too when no iteration ran.
+fn final_rank(
+    lin: &mut Linearization,
+    values: &Values,
+    rec: &mut Recorder,
+    policy: &dyn StepPolicy,
+    linearized: bool,
+) -> Result<(), SolveError> {
+    if lin.rigidity.holds_at(lin.problem, values) {
+        return Ok(());
+    }
+    if !linearized {
+        linearize(lin, values, rec)?;
+    }
+    let t = Instant::now();
+    let result = if linearized && policy.holds_undamped_factorization() {
+        checks::rank_of_factorization(lin)
+    } else {
+        checks::undamped_rank(lin)
+    };
+    lap(&mut rec.seconds_factorize, t);
+    result
 }
 
 /// The full system over the free variables, its structural checks, and the linear solver's analysis.
@@ -106,7 +141,7 @@ fn setup<'a>(
 ) -> Result<Linearization<'a>, SolveError> {
     let gauge = problem.gauge();
     checks::check_anchored(problem, &gauge)?;
-    checks::check_rotation_freedom(problem, &gauge)?;
+    let rigidity = checks::check_rotation_freedom(problem, &gauge)?.under(&options.robust);
     let layout = super::linear_system::Layout::new(problem, &gauge, true);
     if layout.n == 0 {
         return Err(SolveError::Empty);
@@ -122,6 +157,7 @@ fn setup<'a>(
         sys,
         solver,
         xi,
+        rigidity,
     })
 }
 

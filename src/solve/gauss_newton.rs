@@ -26,4 +26,8 @@ impl StepPolicy for GaussNewton {
     fn damping(&self) -> Option<Damping> {
         None
     }
+
+    fn holds_undamped_factorization(&self) -> bool {
+        true
+    }
 }

@@ -763,3 +763,118 @@ fn a_vertex_far_out_is_numerical_breakdown_not_a_missing_constraint() {
         }
     }
 }
+
+#[test]
+fn the_structure_proves_the_rank_of_anchored_pose_graphs_and_landmark_maps() {
+    use checks::{Rigidity, check_rotation_freedom};
+    // Odometry, range-bearing sightings and a pose prior: proven, given the ranges are not zero.
+    let (problem, _) = ring_world(0.0, 0.0);
+    let rigidity = check_rotation_freedom(&problem, &problem.gauge()).unwrap();
+    let Rigidity::Proven { range_bearing } = &rigidity else {
+        panic!("expected a proof, got {rigidity:?}");
+    };
+    let sightings = problem
+        .factors
+        .iter()
+        .filter(|f| matches!(f, Factor::RangeBearing(_)))
+        .count();
+    assert_eq!(range_bearing.len(), sightings);
+    assert!(rigidity.holds_at(&problem, &problem.initial));
+    // A landmark on top of the pose that sights it by range-bearing has no bearing: the proof fails there.
+    let Factor::RangeBearing(f) = &problem.factors[range_bearing[0]] else {
+        unreachable!()
+    };
+    let mut on_top = problem.initial.clone();
+    let x = on_top.poses[f.pose];
+    on_top.landmarks[f.landmark] = Point2::new(x.x, x.y);
+    assert!(!rigidity.holds_at(&problem, &on_top));
+    // Robust kernels can weigh a factor down to nothing: no proof.
+    let robust = RobustConfig {
+        rules: vec![RobustConfig::parse_rule("all:huber:1").unwrap()],
+    };
+    assert_eq!(rigidity.clone().under(&robust), Rigidity::Unproven);
+    assert_eq!(rigidity.clone().under(&RobustConfig::default()), rigidity);
+    // A kind outside the structural test (a gyro) leaves the rank to the numerical check.
+    let mut gyro = problem.clone();
+    gyro.factors.push(Factor::Gyro(crate::factors::GyroFactor {
+        i: 1,
+        j: 2,
+        rate: 0.0,
+        dt: 1.0,
+        information: Information::scalar(1.0).unwrap(),
+    }));
+    assert_eq!(
+        check_rotation_freedom(&gyro, &gyro.gauge()).unwrap(),
+        Rigidity::Unproven
+    );
+}
+
+/// Poses 0–2 (a chain) with no pose prior, sighting landmarks 0 and 1, which have priors at `a` and `b`.
+fn chain_held_by_two_landmark_priors(a: Point2, b: Point2) -> Problem {
+    use crate::factors::{LandmarkPriorFactor, PointFactor};
+    let info3 = Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap();
+    let info2 = Information::from_sigmas(&[0.1, 0.1]).unwrap();
+    let poses: Vec<Pose2> = (0..3).map(|k| Pose2::new(k as f64, 0.0, 0.1)).collect();
+    let landmarks = vec![a, b];
+    let mut factors: Vec<Factor> = (0..2)
+        .map(|k| {
+            Factor::Between(BetweenFactor {
+                i: k,
+                j: k + 1,
+                measurement: poses[k].between(&poses[k + 1]),
+                information: info3,
+            })
+        })
+        .collect();
+    for (landmark, &m) in landmarks.iter().enumerate() {
+        factors.push(Factor::LandmarkPrior(LandmarkPriorFactor {
+            landmark,
+            measurement: m,
+            information: info2,
+        }));
+        factors.push(Factor::Point(PointFactor {
+            pose: landmark,
+            landmark,
+            measurement: poses[landmark].inverse_transform_point(&m),
+            information: info2,
+        }));
+    }
+    Problem {
+        name: "chain held by two landmark priors".into(),
+        initial: Values {
+            poses,
+            landmarks,
+            biases: vec![],
+        },
+        pose_ids: (0..3).collect(),
+        landmark_ids: vec![100, 101],
+        bias_names: vec![],
+        fixed: vec![false; 3],
+        factors,
+        truth: None,
+        lab_noise: None,
+    }
+}
+
+#[test]
+fn a_part_held_only_by_two_landmarks_is_checked_numerically() {
+    // Two distinct landmarks fix the chain: the structure accepts it without a proof, the solve converges.
+    let apart = chain_held_by_two_landmark_priors(Point2::new(0.5, 2.0), Point2::new(1.5, -2.0));
+    assert_eq!(
+        checks::check_rotation_freedom(&apart, &apart.gauge()).unwrap(),
+        checks::Rigidity::Unproven
+    );
+    for (name, o) in singular_configurations() {
+        let s = solve(&apart, &o).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(s.summary.converged, "{name}");
+    }
+    // Two landmarks at one place leave the chain free to turn about it: only the numerical check sees it,
+    // under every method (LM pays a factorization, Gauss-Newton and dogleg reuse theirs).
+    let together = chain_held_by_two_landmark_priors(Point2::new(0.5, 2.0), Point2::new(0.5, 2.0));
+    for (name, o) in singular_configurations() {
+        match solve(&together, &o) {
+            Err(SolveError::Singular { .. }) => {}
+            other => panic!("{name}: expected a singular system, got {other:?}"),
+        }
+    }
+}
