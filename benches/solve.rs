@@ -1,12 +1,13 @@
 //! Criterion benchmarks of `graphslam::solve::solve` on the shared data sets.
 //!
 //! Each benchmark times one whole solve from the file's initial estimate with the default options
-//! (Levenberg-Marquardt, g2o-like settings): symbolic analysis, every linearization, factorization and
-//! update. Reading the file is done once, outside the timing. The side-by-side comparison with g2o, GTSAM
+//! (Levenberg-Marquardt, g2o-like settings, sparse Cholesky; `lm-schur`: the same with the landmarks
+//! eliminated by the Schur solver): symbolic analysis, every linearization, factorization and update. Reading the file is done once, outside the timing. The side-by-side comparison with g2o, GTSAM
 //! and factrs is `bench/compare.sh`; this bench is for tracking graphslam's own speed between commits:
 //!
 //!     cargo bench --bench solve            # all
 //!     cargo bench --bench solve -- intel   # one
+//!     cargo bench --bench solve -- --test  # each once, as a test
 //!
 //! Data come from `$GRAPHSLAM_DATA` or `<crate>/../shared/datasets`. When a file is missing the benchmark is
 //! skipped with a message, unless `CI=true`, where that is an error.
@@ -20,7 +21,7 @@ use graphslam::graph::Problem;
 use graphslam::io::{Format, ReadOptions, read_path};
 use graphslam::lab::LabCase;
 use graphslam::sim::{World, simulate};
-use graphslam::solve::{Algorithm, Options, solve};
+use graphslam::solve::{Algorithm, LinearSolver, Options, solve};
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -101,6 +102,18 @@ fn landmarks(c: &mut Criterion) {
         &graphslam,
     );
     bench_file(c, "dlr/lm", "g2o/dlr.g2o", &lm);
+    // The same LM steps with the landmarks eliminated (Thrun's reduction as the linear solver).
+    let lm_schur = Options {
+        linear_solver: LinearSolver::Schur,
+        ..Options::default()
+    };
+    bench_file(
+        c,
+        "simulation-pose-landmark/lm-schur",
+        "g2o/simulation-pose-landmark.g2o",
+        &lm_schur,
+    );
+    bench_file(c, "dlr/lm-schur", "g2o/dlr.g2o", &lm_schur);
 }
 
 fn lab_worlds(c: &mut Criterion) {
