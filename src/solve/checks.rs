@@ -412,8 +412,9 @@ pub fn diagnose(sys: &LinearSystem, problem: &Problem, err: SolveError) -> Solve
 }
 
 /// Largest amplification `‖D^½ Ω⁻¹ D^½ r‖∞ / ‖r‖∞` of the Jacobi-scaled undamped system that still counts
-/// as full rank. Chain-like pose graphs of thousands of poses stay below about 1e9; a free direction gives
-/// the reciprocal of the rounding error, 1e13 and more.
+/// as full rank. A well-posed graph's amplification grows with its size and conditioning but stays orders
+/// of magnitude below this; a free direction gives the reciprocal of the rounding error, above it (docs/
+/// has the figures measured on the data sets).
 const MAX_AMPLIFICATION: f64 = 1e12;
 
 /// The numerical rank check: factorize the undamped `Ω` of the last linearization (damping can hide a free

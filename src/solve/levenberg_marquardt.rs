@@ -9,9 +9,11 @@
 //!
 //! `D` is Marquardt's scaling, the diagonal of `Ω` (clamped to [1e-6, 1e32], as Ceres does): the damping is
 //! invariant to the units of each variable, which matters when positions in metres and headings in radians
-//! carry information of very different sizes. λ₀ defaults to 1e-8: on the benchmark graphs (intel, M3500, dlr,
-//! simulation-pose-pose) it took 5–8 iterations where Ceres' 1e-4 took 11–22 to the same χ², and a bad first
-//! step costs only a few rejections, since ν doubles each time. [`LmDamping::Identity`] gives g2o's `λI` with λ₀ = τ·max diag(Ω), τ = 1e-5.
+//! carry information of very different sizes. λ₀ defaults to 1e-8, far below Ceres' 1e-4: from
+//! the good initial estimates that files usually give, the first steps are then nearly Gauss-Newton steps
+//! and the minimum is reached in fewer iterations (docs/ has the counts), while a bad first step costs only
+//! a few rejections, since ν doubles each time. [`LmDamping::Identity`] gives g2o's `λI` with
+//! λ₀ = τ·max diag(Ω), τ = 1e-5.
 //!
 //! The damping goes on the full `Ω`'s diagonal before the linear solver sees it, so with
 //! [`LinearSolver::Schur`](super::LinearSolver) the landmark blocks are damped before they are eliminated:

@@ -13,7 +13,7 @@ pub enum Algorithm {
     /// Powell's dogleg trust region.
     Dogleg,
     /// Thrun's GraphSLAM: Gauss-Newton steps with the landmarks eliminated ([`LinearSolver::Schur`]) and the
-    /// lab's state-change test ([`Options::graphslam`] gives its defaults).
+    /// lab's state-change test ([`Options::for_algorithm`] gives its defaults).
     Graphslam,
 }
 
