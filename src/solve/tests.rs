@@ -850,7 +850,6 @@ fn chain_held_by_two_landmark_priors(a: Point2, b: Point2) -> Problem {
         fixed: vec![false; 3],
         factors,
         truth: None,
-        lab_noise: None,
     }
 }
 
