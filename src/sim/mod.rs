@@ -44,6 +44,7 @@
 //!
 //! docs/LAB.md gives what each world teaches with the figures measured on it (checked by `tests/sim_lab.rs`).
 
+pub mod manhattan;
 pub mod path;
 pub mod sensors;
 
