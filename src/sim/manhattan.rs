@@ -107,7 +107,8 @@ impl ManhattanOptions {
 
     fn side_cells(&self) -> i64 {
         self.side
-            .unwrap_or_else(|| ((self.poses as f64 / 3.0).sqrt().ceil() as usize).max(4)) as i64
+            .unwrap_or_else(|| ((self.poses as f64 / 3.0).sqrt().ceil() as usize).max(4))
+            as i64
     }
 }
 
@@ -183,8 +184,7 @@ pub fn manhattan(opts: &ManhattanOptions) -> Result<Problem, ManhattanError> {
         let candidates = earlier.partition_point(|&k| k + MIN_CLOSURE_GAP <= t);
         if candidates > 0 && rng.random_bool(opts.closure_probability) {
             let k = earlier[rng.random_range(0..candidates)];
-            let z = true_pose(walk.cells[k], walk.headings[k])
-                .between(&true_pose(cell2, h2));
+            let z = true_pose(walk.cells[k], walk.headings[k]).between(&true_pose(cell2, h2));
             factors.push(between(k, t, noisy(&mut rng, z, &opts.sigmas), info));
         }
         earlier.push(t);
@@ -202,7 +202,12 @@ fn between(i: usize, j: usize, measurement: Pose2, information: Information) -> 
 }
 
 /// The problem: odometry composed from the true start as the initial estimate, pose 0 fixed.
-fn problem(opts: &ManhattanOptions, walk: Walk, odometry: Vec<Pose2>, factors: Vec<Factor>) -> Problem {
+fn problem(
+    opts: &ManhattanOptions,
+    walk: Walk,
+    odometry: Vec<Pose2>,
+    factors: Vec<Factor>,
+) -> Problem {
     let n = walk.cells.len();
     let truth: Vec<Pose2> = (0..n)
         .map(|t| true_pose(walk.cells[t], walk.headings[t]))
@@ -255,7 +260,14 @@ mod tests {
         })
         .unwrap();
         let truth = Values {
-            poses: p.truth.as_ref().unwrap().poses.iter().map(|t| t.unwrap()).collect(),
+            poses: p
+                .truth
+                .as_ref()
+                .unwrap()
+                .poses
+                .iter()
+                .map(|t| t.unwrap())
+                .collect(),
             ..Values::default()
         };
         // Residuals are of the order of the 1e-9 noise: χ² per factor of order one.
@@ -263,7 +275,12 @@ mod tests {
         assert!(chi2 < 10.0 * p.factors.len() as f64, "chi2 {chi2}");
         // Every pose stays on the grid, inside the square.
         let side = ManhattanOptions::default().side_cells() as f64;
-        assert!(truth.poses.iter().all(|q| q.x >= 0.0 && q.x < side && q.y >= 0.0 && q.y < side));
+        assert!(
+            truth
+                .poses
+                .iter()
+                .all(|q| q.x >= 0.0 && q.x < side && q.y >= 0.0 && q.y < side)
+        );
     }
 
     #[test]
@@ -278,11 +295,19 @@ mod tests {
             .count();
         assert_eq!(odometry, n - 1);
         let per_pose = p.factors.len() as f64 / n as f64;
-        assert!((1.3..=1.7).contains(&per_pose), "{per_pose} factors per pose");
+        assert!(
+            (1.3..=1.7).contains(&per_pose),
+            "{per_pose} factors per pose"
+        );
         assert!(p.factors.iter().all(|f| f.kind() == FactorKind::Between));
         for f in &p.factors {
             if let Factor::Between(b) = f {
-                assert!(b.j == b.i + 1 || b.j >= b.i + MIN_CLOSURE_GAP, "{} -> {}", b.i, b.j);
+                assert!(
+                    b.j == b.i + 1 || b.j >= b.i + MIN_CLOSURE_GAP,
+                    "{} -> {}",
+                    b.i,
+                    b.j
+                );
             }
         }
         assert!(p.fixed[0] && p.fixed.iter().filter(|&&f| f).count() == 1);
@@ -310,12 +335,30 @@ mod tests {
     #[test]
     fn invalid_options_are_errors_not_panics() {
         let bad = [
-            ManhattanOptions { poses: 1, ..Default::default() },
-            ManhattanOptions { sigmas: [f64::NAN, 0.1, 0.1], ..Default::default() },
-            ManhattanOptions { sigmas: [0.1, 0.1, 1e300], ..Default::default() },
-            ManhattanOptions { closure_probability: 1.5, ..Default::default() },
-            ManhattanOptions { turn_probability: f64::NAN, ..Default::default() },
-            ManhattanOptions { side: Some(1), ..Default::default() },
+            ManhattanOptions {
+                poses: 1,
+                ..Default::default()
+            },
+            ManhattanOptions {
+                sigmas: [f64::NAN, 0.1, 0.1],
+                ..Default::default()
+            },
+            ManhattanOptions {
+                sigmas: [0.1, 0.1, 1e300],
+                ..Default::default()
+            },
+            ManhattanOptions {
+                closure_probability: 1.5,
+                ..Default::default()
+            },
+            ManhattanOptions {
+                turn_probability: f64::NAN,
+                ..Default::default()
+            },
+            ManhattanOptions {
+                side: Some(1),
+                ..Default::default()
+            },
         ];
         for o in bad {
             assert!(manhattan(&o).is_err(), "{o:?}");

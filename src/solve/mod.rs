@@ -21,6 +21,7 @@
 //! numerically rank-deficient system at the end are errors, never "converged".
 
 pub mod checks;
+pub mod chordal;
 pub mod dogleg;
 pub mod driver;
 pub mod gauss_newton;

@@ -1,0 +1,463 @@
+//! Chordal initialisation: headings first, by a linear relaxation, then positions by one linear solve.
+//!
+//! Local methods started from composed odometry fail on long paths because the heading error of the
+//! composition grows without bound (a Manhattan world of 10⁵ steps is many radians off). The chordal
+//! relaxation (Martinec & Pajdla, CVPR 2007; Carlone, Tron, Daniilidis & Dellaert, *Initialization techniques
+//! for 3D SLAM*, ICRA 2015, who found it the best of the estimators they compared) estimates every rotation at
+//! once from all relative-rotation measurements, loop closures included, without any start:
+//!
+//! 1. **Headings.** Each heading `θᵢ` becomes a vector `rᵢ = (cos θᵢ, sin θᵢ)`, relaxed to any vector of ℝ².
+//!    A relative rotation `θⱼ = θᵢ + Δθ` is the linear constraint `rⱼ − Rot(Δθ) rᵢ = 0` (the first column of
+//!    `Rⱼ = Rᵢ R_Δθ`), an absolute one (prior, compass) `rᵢ = (cos θ, sin θ)`. Each is weighted by the
+//!    information of its heading: for small errors `‖rⱼ − Rot(Δθ) rᵢ‖² ≈ (θⱼ − θᵢ − Δθ)²`. The weighted
+//!    least-squares solution is projected back, `θᵢ = atan2(rᵢ.y, rᵢ.x)`.
+//! 2. **Positions.** With the headings fixed, every translational part is linear in the pose positions: a
+//!    between factor `tⱼ − tᵢ = Rᵢ t_z`, odometry `tⱼ − tᵢ = Δs (cos θᵢ, sin θᵢ)`, GPS and priors `tᵢ = p`.
+//!    Each is weighted by its translational information turned into the world frame. One sparse solve gives
+//!    every position.
+//!
+//! Landmarks are then placed from their first sightings from the new poses, as for a file without landmark
+//! vertices (the lab's `GraphSLAM_initialize`): sightings carry no relative rotation between poses, and
+//! with headings held at their relaxed values a joint linear solve over landmarks would let one drifted
+//! heading bend the whole map. Held poses (the problem's gauge) keep their value and enter as known terms; a variable that nothing in a step constrains
+//! keeps its current estimate, through a tiny pull (`1e-10` of the largest weight) towards it that also keeps
+//! every system positive definite. Biases are left as they are.
+
+use super::SolveError;
+use super::linear_system::{BlockMatrix, Cholesky};
+use crate::factors::{Factor, Information};
+use crate::geometry::{Pose2, normalize_angle};
+use crate::graph::{Problem, Values};
+use std::collections::BTreeMap;
+
+type M2 = [[f64; 2]; 2];
+
+const I2: M2 = [[1.0, 0.0], [0.0, 1.0]];
+
+/// The strength of the pull towards the current estimate, relative to the largest weight.
+const PULL: f64 = 1e-10;
+
+fn rot(t: f64) -> M2 {
+    let (s, c) = t.sin_cos();
+    [[c, -s], [s, c]]
+}
+
+fn mul(a: &M2, b: &M2) -> M2 {
+    let mut m = [[0.0; 2]; 2];
+    for (i, row) in m.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = a[i][0] * b[0][j] + a[i][1] * b[1][j];
+        }
+    }
+    m
+}
+
+fn transpose(a: &M2) -> M2 {
+    [[a[0][0], a[1][0]], [a[0][1], a[1][1]]]
+}
+
+fn apply(a: &M2, x: [f64; 2]) -> [f64; 2] {
+    [
+        a[0][0] * x[0] + a[0][1] * x[1],
+        a[1][0] * x[0] + a[1][1] * x[1],
+    ]
+}
+
+fn scale(a: &M2, s: f64) -> M2 {
+    [[a[0][0] * s, a[0][1] * s], [a[1][0] * s, a[1][1] * s]]
+}
+
+/// `A W Aᵀ`: a weight given in the frame `A` turned into the world frame.
+fn to_world(a: &M2, w: &M2) -> M2 {
+    mul(&mul(a, w), &transpose(a))
+}
+
+fn xy_block(info: &Information) -> M2 {
+    [[info.m[0][0], info.m[0][1]], [info.m[1][0], info.m[1][1]]]
+}
+
+/// One 2-vector of a linear least-squares problem: an unknown (its index) or a known value.
+#[derive(Debug, Clone, Copy)]
+enum Term {
+    Unknown(usize),
+    Known([f64; 2]),
+}
+
+/// A weighted linear least-squares problem over 2-vectors: `Σ (Σₖ Jₖ xₖ − c)ᵀ W (Σₖ Jₖ xₖ − c)`, solved by
+/// its normal equations with the engine's block Cholesky.
+struct LinearLeastSquares {
+    current: Vec<[f64; 2]>,
+    blocks: BTreeMap<(usize, usize), M2>,
+    rhs: Vec<[f64; 2]>,
+    max_weight: f64,
+}
+
+impl LinearLeastSquares {
+    fn new(current: Vec<[f64; 2]>) -> Self {
+        let n = current.len();
+        Self {
+            current,
+            blocks: BTreeMap::new(),
+            rhs: vec![[0.0; 2]; n],
+            max_weight: 0.0,
+        }
+    }
+
+    /// Add the residual `Σₖ Jₖ xₖ − c` with weight `w`.
+    fn add(&mut self, terms: &[(Term, M2)], c: [f64; 2], w: M2) {
+        if !w.iter().flatten().all(|v| v.is_finite()) {
+            return;
+        }
+        self.max_weight = self.max_weight.max(w[0][0]).max(w[1][1]);
+        let mut c = c;
+        for (t, j) in terms {
+            if let Term::Known(x) = t {
+                let jx = apply(j, *x);
+                c = [c[0] - jx[0], c[1] - jx[1]];
+            }
+        }
+        for (ta, ja) in terms {
+            let Term::Unknown(a) = *ta else { continue };
+            let jtw = mul(&transpose(ja), &w);
+            let g = apply(&jtw, c);
+            self.rhs[a] = [self.rhs[a][0] + g[0], self.rhs[a][1] + g[1]];
+            for (tb, jb) in terms {
+                let Term::Unknown(b) = *tb else { continue };
+                if b <= a {
+                    let h = mul(&jtw, jb);
+                    let e = self.blocks.entry((a, b)).or_insert([[0.0; 2]; 2]);
+                    for (r, row) in e.iter_mut().enumerate() {
+                        for (col, v) in row.iter_mut().enumerate() {
+                            *v += h[r][col];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The least-squares solution, with the pull towards the current values.
+    fn solve(mut self) -> Result<Vec<[f64; 2]>, SolveError> {
+        let n = self.current.len();
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let eps = PULL * self.max_weight.max(1.0);
+        for (a, x) in self.current.iter().enumerate() {
+            let e = self.blocks.entry((a, a)).or_insert([[0.0; 2]; 2]);
+            e[0][0] += eps;
+            e[1][1] += eps;
+            self.rhs[a] = [self.rhs[a][0] + eps * x[0], self.rhs[a][1] + eps * x[1]];
+        }
+        let dims = vec![2; n];
+        let offsets: Vec<usize> = (0..n).map(|a| 2 * a).collect();
+        let mut m = BlockMatrix::new(&dims, &offsets, self.blocks.keys().copied());
+        for (&(a, b), h) in &self.blocks {
+            let pair = m
+                .pair(a, b)
+                .ok_or_else(|| SolveError::LinearAlgebra("chordal: missing block".into()))?;
+            let mut full = [[0.0; 3]; 3];
+            for r in 0..2 {
+                full[r][..2].copy_from_slice(&h[r]);
+            }
+            m.add_block(pair, &full);
+        }
+        let mut chol = Cholesky::new(&m)?;
+        chol.factorize(&m).map_err(|s| {
+            SolveError::LinearAlgebra(format!("chordal initialisation: pivot {s} is not positive"))
+        })?;
+        let mut x: Vec<f64> = self.rhs.iter().flatten().copied().collect();
+        chol.solve_in_place(&mut x);
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::LinearAlgebra(
+                "chordal initialisation: the solution is not finite".into(),
+            ));
+        }
+        Ok(x.chunks(2).map(|c| [c[0], c[1]]).collect())
+    }
+}
+
+/// The unknown index of each free pose (`None`: held by the gauge).
+fn free_poses(problem: &Problem) -> (Vec<Option<usize>>, usize) {
+    let gauge = problem.gauge();
+    let mut next = 0;
+    let index = gauge
+        .iter()
+        .map(|&held| {
+            (!held).then(|| {
+                next += 1;
+                next - 1
+            })
+        })
+        .collect();
+    (index, next)
+}
+
+/// Step 1: every heading from the relative and absolute rotation measurements.
+fn headings(problem: &Problem, values: &Values) -> Result<Vec<f64>, SolveError> {
+    let (index, n) = free_poses(problem);
+    let unit = |t: f64| [t.cos(), t.sin()];
+    let mut current = vec![[0.0; 2]; n];
+    for (i, k) in index.iter().enumerate() {
+        if let Some(k) = k {
+            current[*k] = unit(values.poses[i].theta);
+        }
+    }
+    let mut ls = LinearLeastSquares::new(current);
+    let term = |i: usize| match index[i] {
+        Some(k) => Term::Unknown(k),
+        None => Term::Known(unit(values.poses[i].theta)),
+    };
+    let relative = |ls: &mut LinearLeastSquares, i: usize, j: usize, d: f64, w: f64| {
+        let r = rot(d);
+        ls.add(
+            &[(term(j), I2), (term(i), scale(&r, -1.0))],
+            [0.0; 2],
+            scale(&I2, w),
+        );
+    };
+    for f in &problem.factors {
+        match f {
+            Factor::Between(b) => relative(
+                &mut ls,
+                b.i,
+                b.j,
+                b.measurement.theta,
+                b.information.m[2][2],
+            ),
+            Factor::Odometry(o) => {
+                relative(&mut ls, o.i, o.j, o.control.dtheta, o.information.m[2][2])
+            }
+            Factor::Gyro(g) => relative(&mut ls, g.i, g.j, g.rate * g.dt, g.information.m[0][0]),
+            Factor::PosePrior(p) => {
+                let w = scale(&I2, p.information.m[2][2]);
+                ls.add(&[(term(p.pose), I2)], unit(p.measurement.theta), w);
+            }
+            Factor::Compass(c) => {
+                let w = scale(&I2, c.information.m[0][0]);
+                ls.add(&[(term(c.pose), I2)], unit(c.measurement), w);
+            }
+            _ => {}
+        }
+    }
+    let r = ls.solve()?;
+    Ok(index
+        .iter()
+        .enumerate()
+        .map(|(i, k)| match k {
+            Some(k) if r[*k][0].hypot(r[*k][1]) > 0.0 => r[*k][1].atan2(r[*k][0]),
+            _ => normalize_angle(values.poses[i].theta),
+        })
+        .collect())
+}
+
+/// Step 2: every pose position, with the headings fixed.
+fn positions(problem: &Problem, values: &Values, theta: &[f64]) -> Result<Vec<Pose2>, SolveError> {
+    let (index, n) = free_poses(problem);
+    let mut current = vec![[0.0; 2]; n];
+    for (i, k) in index.iter().enumerate() {
+        if let Some(k) = k {
+            current[*k] = [values.poses[i].x, values.poses[i].y];
+        }
+    }
+    let mut ls = LinearLeastSquares::new(current);
+    let pose = |i: usize| match index[i] {
+        Some(k) => Term::Unknown(k),
+        None => Term::Known([values.poses[i].x, values.poses[i].y]),
+    };
+    let minus = scale(&I2, -1.0);
+    for f in &problem.factors {
+        match f {
+            Factor::Between(b) => {
+                let ri = rot(theta[b.i]);
+                let a = mul(&ri, &rot(b.measurement.theta));
+                let c = apply(&ri, [b.measurement.x, b.measurement.y]);
+                let w = to_world(&a, &xy_block(&b.information));
+                ls.add(&[(pose(b.j), I2), (pose(b.i), minus)], c, w);
+            }
+            Factor::Odometry(o) => {
+                let c = [
+                    o.control.ds * theta[o.i].cos(),
+                    o.control.ds * theta[o.i].sin(),
+                ];
+                ls.add(
+                    &[(pose(o.j), I2), (pose(o.i), minus)],
+                    c,
+                    xy_block(&o.information),
+                );
+            }
+            Factor::Gps(g) => {
+                let c = [g.measurement.x, g.measurement.y];
+                ls.add(&[(pose(g.pose), I2)], c, xy_block(&g.information));
+            }
+            Factor::PosePrior(p) => {
+                let w = to_world(&rot(p.measurement.theta), &xy_block(&p.information));
+                ls.add(&[(pose(p.pose), I2)], [p.measurement.x, p.measurement.y], w);
+            }
+            _ => {}
+        }
+    }
+    let x = ls.solve()?;
+    Ok(index
+        .iter()
+        .enumerate()
+        .map(|(i, k)| match k {
+            Some(k) => Pose2::new(x[*k][0], x[*k][1], theta[i]),
+            None => values.poses[i],
+        })
+        .collect())
+}
+
+/// The chordal estimate of every pose (headings, then positions), starting from (and, where nothing
+/// constrains a pose, falling back to) `values`.
+pub fn chordal_poses(problem: &Problem, values: &Values) -> Result<Vec<Pose2>, SolveError> {
+    problem.validate_values(values)?;
+    let theta = headings(problem, values)?;
+    positions(problem, values, &theta)
+}
+
+/// [`chordal_poses`], then every landmark from its first sightings from those poses (as a file without
+/// landmark vertices is initialised); biases are kept.
+pub fn chordal(problem: &Problem, values: &Values) -> Result<Values, SolveError> {
+    let poses = chordal_poses(problem, values)?;
+    if problem.num_landmarks() == 0 {
+        return Ok(Values {
+            poses,
+            ..values.clone()
+        });
+    }
+    let mut placed = Problem {
+        initial: Values {
+            poses,
+            ..values.clone()
+        },
+        ..problem.clone()
+    };
+    let known_poses = vec![true; placed.num_poses()];
+    let known_landmarks = vec![false; placed.num_landmarks()];
+    super::init::initialize_missing(&mut placed, &known_poses, &known_landmarks)
+        .map_err(|e| SolveError::LinearAlgebra(format!("chordal initialisation: {e}")))?;
+    Ok(placed.initial)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Point2;
+    use crate::sim::manhattan::{ManhattanOptions, manhattan};
+    use crate::solve::{self, Options};
+
+    fn rms_position_error(a: &[Pose2], b: &[Pose2]) -> f64 {
+        let s: f64 = a
+            .iter()
+            .zip(b)
+            .map(|(p, q)| (p.x - q.x).powi(2) + (p.y - q.y).powi(2))
+            .sum();
+        (s / a.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn noise_free_graphs_are_recovered_exactly_from_any_start() {
+        let mut p = manhattan(&ManhattanOptions {
+            poses: 3000,
+            sigmas: [1e-9; 3],
+            ..ManhattanOptions::default()
+        })
+        .unwrap();
+        let truth: Vec<Pose2> = p
+            .truth
+            .as_ref()
+            .unwrap()
+            .poses
+            .iter()
+            .map(|t| t.unwrap())
+            .collect();
+        // A start with every free pose at the origin and random headings: nothing of it survives.
+        for (i, q) in p.initial.poses.iter_mut().enumerate().skip(1) {
+            *q = Pose2::new(0.0, 0.0, (i as f64 * 0.7).sin() * 3.0);
+        }
+        let v = chordal(&p, &p.initial).unwrap();
+        let err = rms_position_error(&v.poses, &truth);
+        assert!(err < 1e-4, "rms position error {err}");
+        for (a, b) in v.poses.iter().zip(&truth) {
+            assert!(normalize_angle(a.theta - b.theta).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn a_long_walk_starts_inside_the_basin_where_odometry_does_not() {
+        let p = manhattan(&ManhattanOptions {
+            poses: 20_000,
+            seed: 2,
+            ..ManhattanOptions::default()
+        })
+        .unwrap();
+        let truth: Vec<Pose2> = p
+            .truth
+            .as_ref()
+            .unwrap()
+            .poses
+            .iter()
+            .map(|t| t.unwrap())
+            .collect();
+        let odometry_error = rms_position_error(&p.initial.poses, &truth);
+        let v = chordal(&p, &p.initial).unwrap();
+        let chordal_error = rms_position_error(&v.poses, &truth);
+        assert!(chordal_error < 0.5, "chordal rms {chordal_error} m");
+        assert!(
+            odometry_error > 10.0 * chordal_error,
+            "odometry rms {odometry_error} m"
+        );
+        // From the chordal start, LM reaches the optimum: χ² near its degrees of freedom.
+        let started = Problem {
+            initial: v,
+            ..p.clone()
+        };
+        let s = solve::solve(&started, &Options::default()).unwrap();
+        let dof = 3.0 * (p.factors.len() as f64 - (p.num_poses() - 1) as f64);
+        let ratio = s.summary.chi2_final / dof;
+        assert!(
+            (0.8..1.2).contains(&ratio),
+            "chi2 {} for {dof} dof",
+            s.summary.chi2_final
+        );
+    }
+
+    #[test]
+    fn gps_fixes_pull_the_path_and_the_landmarks_follow() {
+        let opts = crate::sim::SimOptions {
+            gps: Some(crate::sim::Gps {
+                sigma: 0.5,
+                every: 10,
+            }),
+            ..crate::sim::SimOptions::default()
+        };
+        let p = crate::sim::simulate(crate::sim::World::Lab1, &opts);
+        let v = chordal(&p, &p.initial).unwrap();
+        let truth = p.truth.as_ref().unwrap();
+        let landmark_error = |ls: &[Point2]| {
+            let s: f64 = ls
+                .iter()
+                .zip(&truth.landmarks)
+                .map(|(l, t)| (l.x - t.unwrap().x).hypot(l.y - t.unwrap().y))
+                .sum();
+            s / ls.len() as f64
+        };
+        let true_poses: Vec<Pose2> = truth.poses.iter().map(|t| t.unwrap()).collect();
+        let (dr, ch) = (
+            rms_position_error(&p.initial.poses, &true_poses),
+            rms_position_error(&v.poses, &true_poses),
+        );
+        let (before, after) = (
+            landmark_error(&p.initial.landmarks),
+            landmark_error(&v.landmarks),
+        );
+        assert!(ch < 0.7 * dr, "poses {ch} m, dead reckoning {dr} m");
+        assert!(
+            after < before,
+            "landmarks {after} m, first sightings {before} m"
+        );
+        // Landmarks are placed from their first sighting, so they keep their count and order.
+        assert_eq!(v.landmarks.len(), p.num_landmarks());
+    }
+}
