@@ -34,6 +34,7 @@
 // Small dense block kernels (2×2, 3×3) read best with explicit indices.
 #![allow(clippy::needless_range_loop)]
 
+pub mod corrupt;
 pub mod eval;
 pub mod factors;
 pub mod geometry;
