@@ -264,7 +264,7 @@ mod tests {
 
     #[test]
     fn wrong_ids_always_name_another_landmark() {
-        let p = simulate(World::Lab2, &SimOptions::default());
+        let p = simulate(World::Lab2, &SimOptions::default()).unwrap();
         let c = corrupt(
             &p,
             &CorruptOptions {
@@ -290,7 +290,7 @@ mod tests {
 
     #[test]
     fn impossible_requests_are_errors() {
-        let p = simulate(World::Lab1, &SimOptions::default());
+        let p = simulate(World::Lab1, &SimOptions::default()).unwrap();
         for fraction in [0.0, -1.0, f64::NAN, 11.0] {
             let o = CorruptOptions {
                 fraction,

@@ -16,7 +16,8 @@ fn main() -> ExitCode {
             {
                 return ExitCode::SUCCESS;
             }
-            let code = if e.downcast_ref::<graphslam::output::Overwrite>().is_some() {
+            let usage = e.downcast_ref::<cli::UsageError>().is_some();
+            let code = if usage || e.downcast_ref::<graphslam::output::Overwrite>().is_some() {
                 2
             } else {
                 1

@@ -1,17 +1,44 @@
 //! `graphslam simulate` and `graphslam demo`.
 
-use super::{CliResult, in_range, note, parse_number, print_out};
+use super::{CliResult, UsageError, in_range, note, parse_number, print_out};
 use clap::Args;
 use graphslam::geometry::Pose2;
 use graphslam::io;
 use graphslam::lab::{self, LabReport};
-use graphslam::sim::{self, Compass, Gps, Gyro, Ranges, SimOptions, World};
+use graphslam::sim::{self, Compass, Gps, Gyro, Ranges, SimOptions, World, manhattan};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-fn parse_world(s: &str) -> Result<World, String> {
-    World::parse(s).ok_or_else(|| format!("unknown world '{s}' (expected lab1, lab2 or lab3)"))
+/// What `simulate` makes: a lab world, or a Manhattan pose graph.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SimWorld {
+    Lab(World),
+    Manhattan,
+}
+
+fn parse_world(s: &str) -> Result<SimWorld, String> {
+    if s.trim().eq_ignore_ascii_case("manhattan") {
+        return Ok(SimWorld::Manhattan);
+    }
+    World::parse(s)
+        .map(SimWorld::Lab)
+        .ok_or_else(|| format!("unknown world '{s}' (expected lab1, lab2, lab3 or manhattan)"))
+}
+
+fn parse_poses(s: &str) -> Result<usize, String> {
+    let n: usize = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{}' is not a whole number", s.trim()))?;
+    if (2..=manhattan::MAX_POSES).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!(
+            "the number of poses must be in [2, {}], got {n}",
+            manhattan::MAX_POSES
+        ))
+    }
 }
 
 fn parse_pose(s: &str) -> Result<Pose2, String> {
@@ -111,9 +138,13 @@ fn parse_noise_scale(s: &str) -> Result<f64, String> {
 
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// The world: lab1 (small map, simple loop), lab2 (dense map), lab3 (long looping path, sparse map).
+    /// The world: lab1 (small map, simple loop), lab2 (dense map), lab3 (long looping path, sparse map), or
+    /// manhattan (an Olson-style grid-walk pose graph of --poses poses, for scale and initialisation tests).
     #[arg(value_parser = parse_world)]
-    pub world: World,
+    pub world: SimWorld,
+    /// manhattan: the number of poses, in [2, 10⁷] [default: 10000].
+    #[arg(long, value_parser = parse_poses)]
+    pub poses: Option<usize>,
     /// Seed of the simulated noise (same seed, same file).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -147,6 +178,15 @@ pub struct SimulateArgs {
 }
 
 pub fn simulate(args: SimulateArgs) -> CliResult {
+    let world = match args.world {
+        SimWorld::Lab(w) if args.poses.is_none() => w,
+        SimWorld::Lab(w) => {
+            return Err(Box::new(UsageError(format!(
+                "--poses is for manhattan, not {w}"
+            ))));
+        }
+        SimWorld::Manhattan => return simulate_manhattan(&args),
+    };
     let mut ranges = args.ranges;
     if let Some(r) = ranges.as_mut()
         && args.unmodelled_bias
@@ -163,18 +203,51 @@ pub fn simulate(args: SimulateArgs) -> CliResult {
         ranges,
         ..SimOptions::default()
     };
-    let problem = sim::simulate(args.world, &opts)?;
-    let noise = sim::assumed_noise(args.world, &opts);
+    let problem = sim::simulate(world, &opts)?;
+    let noise = sim::assumed_noise(world, &opts);
     io::write_path_with_noise(&args.out, &problem, &problem.initial, Some(&noise))
         .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
+    wrote(&args.out, &problem);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `simulate manhattan`: the lab's sensor and noise flags do not apply to it.
+fn simulate_manhattan(args: &SimulateArgs) -> CliResult {
+    let lab_only = [
+        (args.start.is_some(), "--start"),
+        (args.noise_scale != 1.0, "--noise-scale"),
+        (args.gps.is_some(), "--gps"),
+        (args.compass.is_some(), "--compass"),
+        (args.gyro.is_some(), "--gyro"),
+        (args.ranges.is_some(), "--ranges"),
+    ];
+    if let Some((_, flag)) = lab_only.iter().find(|(given, _)| *given) {
+        return Err(Box::new(UsageError(format!(
+            "{flag} is for the lab worlds, not manhattan"
+        ))));
+    }
+    let opts = manhattan::ManhattanOptions {
+        poses: args
+            .poses
+            .unwrap_or(manhattan::ManhattanOptions::default().poses),
+        seed: args.seed,
+        ..manhattan::ManhattanOptions::default()
+    };
+    let problem = manhattan::manhattan(&opts)?;
+    io::write_path(&args.out, &problem, &problem.initial)
+        .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
+    wrote(&args.out, &problem);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn wrote(out: &std::path::Path, problem: &graphslam::graph::Problem) {
     note(&format!(
         "wrote {}: {} poses, {} landmarks, {} factors",
-        args.out.display(),
+        out.display(),
         problem.num_poses(),
         problem.num_landmarks(),
         problem.factors.len()
     ));
-    Ok(ExitCode::SUCCESS)
 }
 
 #[derive(Debug, Args)]

@@ -1,5 +1,6 @@
 //! Subcommands and their flags.
 
+mod corrupt;
 mod lab;
 mod solve;
 
@@ -19,8 +20,11 @@ pub struct Cli {
 enum Command {
     /// Optimize a graph file (g2o, TORO, or the lab's format) and report what happened.
     Solve(solve::SolveArgs),
-    /// Make a lab world with ground truth and write it to a file.
+    /// Make a lab world (or a Manhattan pose graph) with ground truth and write it to a file.
     Simulate(lab::SimulateArgs),
+    /// Add planted outliers to a graph (false loop closures or wrong landmark ids) and record which
+    /// factors are false, so a robust solve can be scored.
+    Corrupt(corrupt::CorruptArgs),
     /// Run the lab: lab1, lab2, lab3 (default and tuned) and the worlds with GPS, compass, gyro or ranges
     /// added; print the table, write the figures.
     Demo(lab::DemoArgs),
@@ -34,8 +38,14 @@ pub fn run() -> CliResult {
         Command::Solve(args) => solve::run(args),
         Command::Simulate(args) => lab::simulate(args),
         Command::Demo(args) => lab::demo(args),
+        Command::Corrupt(args) => corrupt::run(args),
     }
 }
+
+/// Flags that do not go together (exit 2, as clap's own usage errors).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
 
 /// Standard output could not be written (a closed pipe, a full disk).
 #[derive(Debug, thiserror::Error)]

@@ -8,6 +8,7 @@ use graphslam::lab::NoiseOverride;
 use graphslam::output::{self, Inputs};
 use graphslam::plot;
 use graphslam::report::SolveReport;
+use graphslam::solve::chordal::{self, InitMethod};
 use graphslam::solve::{
     self, Algorithm, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
 };
@@ -105,6 +106,11 @@ pub struct SolveArgs {
     /// With --robust: then solve again without kernels from the robust estimate (reports the plain χ²).
     #[arg(long, help_heading = "Solver")]
     pub refine: bool,
+    /// Where to start: file (the file's estimate), spanning-tree (compose the relative-pose factors again
+    /// from the gauge), chordal (headings by the chordal relaxation, then positions; for long paths whose
+    /// composed odometry is far off). Landmarks follow from their first sightings.
+    #[arg(long, default_value = "file", value_parser = parse_init, help_heading = "Solver")]
+    pub init: InitMethod,
     /// Override the motion noise R of control factors: σx,σy,σθ (m, m, rad).
     #[arg(long, value_parser = parse_sigmas::<3>, allow_hyphen_values = true, help_heading = "Noise (lab files)")]
     pub motion_noise: Option<[f64; 3]>,
@@ -158,7 +164,17 @@ fn parse_robust(s: &str) -> Result<(Option<FactorKind>, RobustKernel), String> {
     Ok((kind, kernel))
 }
 
-fn parse_format(s: &str) -> Result<Format, String> {
+fn parse_init(s: &str) -> Result<InitMethod, String> {
+    InitMethod::parse(s.trim()).ok_or_else(|| {
+        let names: Vec<_> = InitMethod::ALL.iter().map(|m| m.name()).collect();
+        format!(
+            "unknown initialisation '{s}' (expected {})",
+            names.join(", ")
+        )
+    })
+}
+
+pub(super) fn parse_format(s: &str) -> Result<Format, String> {
     Format::parse(s).ok_or_else(|| {
         format!(
             "unknown format '{s}' (expected one of: {})",
@@ -250,6 +266,9 @@ pub fn run(args: SolveArgs) -> CliResult {
         measurement: args.measurement_noise,
     }
     .apply(&mut problem, read_report.lab_noise)?;
+    if args.init != InitMethod::File {
+        problem.initial = chordal::initial_estimate(&problem, args.init)?;
+    }
     let record = args.figures.is_some() && problem.truth.is_some();
     let solution = solve::solve(&problem, &options(&args, record))?;
     if let Some(out) = &args.output {

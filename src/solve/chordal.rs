@@ -340,6 +340,55 @@ pub fn chordal(problem: &Problem, values: &Values) -> Result<Values, SolveError>
     Ok(placed.initial)
 }
 
+/// Where the optimizer starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InitMethod {
+    /// The estimate the file gives (its vertex lines; without them, the reader's spanning tree).
+    #[default]
+    File,
+    /// Every pose composed again along a breadth-first spanning tree of the relative-pose factors from the
+    /// gauge, landmarks from their first sightings.
+    SpanningTree,
+    /// [`chordal`]: headings by the chordal relaxation over every relative rotation, then positions.
+    Chordal,
+}
+
+impl InitMethod {
+    pub const ALL: [InitMethod; 3] = [
+        InitMethod::File,
+        InitMethod::SpanningTree,
+        InitMethod::Chordal,
+    ];
+    pub fn name(&self) -> &'static str {
+        match self {
+            InitMethod::File => "file",
+            InitMethod::SpanningTree => "spanning-tree",
+            InitMethod::Chordal => "chordal",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == s)
+    }
+}
+
+/// The initial estimate `method` gives for `problem`.
+pub fn initial_estimate(problem: &Problem, method: InitMethod) -> Result<Values, SolveError> {
+    match method {
+        InitMethod::File => Ok(problem.initial.clone()),
+        InitMethod::Chordal => chordal(problem, &problem.initial),
+        InitMethod::SpanningTree => {
+            let mut placed = problem.clone();
+            let known_poses = problem.gauge();
+            let known_landmarks = vec![false; problem.num_landmarks()];
+            super::init::initialize_missing(&mut placed, &known_poses, &known_landmarks).map_err(
+                |e| SolveError::LinearAlgebra(format!("spanning-tree initialisation: {e}")),
+            )?;
+            Ok(placed.initial)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -432,7 +481,7 @@ mod tests {
             }),
             ..crate::sim::SimOptions::default()
         };
-        let p = crate::sim::simulate(crate::sim::World::Lab1, &opts);
+        let p = crate::sim::simulate(crate::sim::World::Lab1, &opts).unwrap();
         let v = chordal(&p, &p.initial).unwrap();
         let truth = p.truth.as_ref().unwrap();
         let landmark_error = |ls: &[Point2]| {
