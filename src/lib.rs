@@ -35,6 +35,7 @@ pub mod eval;
 pub mod factors;
 pub mod geometry;
 pub mod graph;
+pub mod init;
 pub mod io;
 pub mod lab;
 pub mod plot;

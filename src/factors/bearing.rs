@@ -9,7 +9,8 @@
 //!
 //! A landmark needs bearings from two or more poses with distinct lines of sight (triangulation).
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, LandmarkHint};
 use crate::geometry::normalize_angle;
 use crate::graph::Values;
 
@@ -22,15 +23,62 @@ pub struct BearingFactor {
     pub information: Information,
 }
 
-impl BearingFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for BearingFactor {
+    const NAME: &'static str = "bearing";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "EDGE_BEARING_SE2_XY",
+            &["pose", "landmark", "bearing", "I11"],
+            &[VarKind::Pose, VarKind::Landmark],
+            1,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Pose(self.pose), Var::Landmark(self.landmark)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.pose = vars[0];
+        self.landmark = vars[1];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        Ok(Self {
+            pose: vars[0],
+            landmark: vars[1],
+            bearing: nums[0],
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        nums.push(self.bearing);
+        0
+    }
+    fn landmark_hint(&self, v: &Values) -> Option<(usize, LandmarkHint)> {
+        let x = &v.poses[self.pose];
+        let line = LandmarkHint::Line {
+            origin: x.translation(),
+            angle: x.theta + self.bearing,
+        };
+        Some((self.landmark, line))
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let x = &v.poses[self.pose];
         let m = &v.landmarks[self.landmark];
         let b = (m.y - x.y).atan2(m.x - x.x) - x.theta;
         [normalize_angle(b - self.bearing), 0.0, 0.0]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let x = &v.poses[self.pose];
         let m = &v.landmarks[self.landmark];
         let (dx, dy) = (m.x - x.x, m.y - x.y);

@@ -14,7 +14,8 @@
 //! ∂e_θ/∂θᵢ = −1          ∂e_θ/∂θⱼ = 1
 //! ```
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, PoseHint};
 use crate::geometry::{Pose2, normalize_angle};
 use crate::graph::Values;
 
@@ -26,8 +27,59 @@ pub struct BetweenFactor {
     pub information: Information,
 }
 
-impl BetweenFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for BetweenFactor {
+    const NAME: &'static str = "between";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "EDGE_SE2",
+            &["i", "j", "dx", "dy", "dtheta", "I11", "I12", "I13", "I22", "I23", "I33"],
+            &[VarKind::Pose, VarKind::Pose],
+            3,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Pose(self.i), Var::Pose(self.j)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.i = vars[0];
+        self.j = vars[1];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        Ok(Self {
+            i: vars[0],
+            j: vars[1],
+            measurement: Pose2::new(nums[0], nums[1], nums[2]),
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        let z = &self.measurement;
+        nums.extend([z.x, z.y, z.theta]);
+        0
+    }
+    fn pose_hint(&self) -> PoseHint {
+        PoseHint::Link(self.i, self.j)
+    }
+    /// `Xⱼ = Xᵢ · Z`, `Xᵢ = Xⱼ · Z⁻¹`.
+    fn propagate(&self, from: usize, x: &Pose2) -> Option<(usize, Pose2)> {
+        if from == self.i {
+            Some((self.j, x.compose(&self.measurement)))
+        } else {
+            Some((self.i, x.compose(&self.measurement.inverse())))
+        }
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let z = &self.measurement;
         let d = v.poses[self.i].between(&v.poses[self.j]);
         let (sz, cz) = z.theta.sin_cos();
@@ -39,7 +91,7 @@ impl BetweenFactor {
         ]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let xi = &v.poses[self.i];
         let xj = &v.poses[self.j];
         let (si, ci) = xi.theta.sin_cos();

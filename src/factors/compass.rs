@@ -4,7 +4,8 @@
 //! z = θ + η        e = norm(θ − z)        ∂e/∂θ = 1
 //! ```
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList};
 use crate::geometry::normalize_angle;
 use crate::graph::Values;
 
@@ -16,8 +17,45 @@ pub struct CompassFactor {
     pub information: Information,
 }
 
-impl CompassFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for CompassFactor {
+    const NAME: &'static str = "compass";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "GRAPHSLAM_COMPASS",
+            &["pose", "theta", "I11"],
+            &[VarKind::Pose],
+            1,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Pose(self.pose)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.pose = vars[0];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        Ok(Self {
+            pose: vars[0],
+            measurement: nums[0],
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        nums.push(self.measurement);
+        0
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         [
             normalize_angle(v.poses[self.pose].theta - self.measurement),
             0.0,
@@ -25,7 +63,7 @@ impl CompassFactor {
         ]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let j = [[0.0, 0.0, 1.0], [0.0; 3], [0.0; 3]];
         Linearized::unary(1, self.residual(v), Var::Pose(self.pose), j)
     }

@@ -4,7 +4,8 @@
 //! z = t + η,   η ~ N(0, Σ)        e = t − z        ∂e/∂t = I,  ∂e/∂θ = 0
 //! ```
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList};
 use crate::geometry::Point2;
 use crate::graph::Values;
 
@@ -15,13 +16,50 @@ pub struct GpsFactor {
     pub information: Information,
 }
 
-impl GpsFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for GpsFactor {
+    const NAME: &'static str = "gps";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "EDGE_PRIOR_SE2_XY",
+            &["pose", "x", "y", "I11", "I12", "I22"],
+            &[VarKind::Pose],
+            2,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Pose(self.pose)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.pose = vars[0];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        Ok(Self {
+            pose: vars[0],
+            measurement: Point2::new(nums[0], nums[1]),
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        nums.extend([self.measurement.x, self.measurement.y]);
+        0
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let x = &v.poses[self.pose];
         [x.x - self.measurement.x, x.y - self.measurement.y, 0.0]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let j = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0; 3]];
         Linearized::unary(2, self.residual(v), Var::Pose(self.pose), j)
     }

@@ -7,7 +7,8 @@
 //!
 //! A rate noise σ_ω gives a heading noise σ_ω·Δt; the information is stored for the heading.
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList};
 use crate::geometry::normalize_angle;
 use crate::graph::Values;
 
@@ -23,13 +24,57 @@ pub struct GyroFactor {
     pub information: Information,
 }
 
-impl GyroFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for GyroFactor {
+    const NAME: &'static str = "gyro";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "GRAPHSLAM_GYRO",
+            &["i", "j", "rate", "dt", "I11"],
+            &[VarKind::Pose, VarKind::Pose],
+            1,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Pose(self.i), Var::Pose(self.j)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.i = vars[0];
+        self.j = vars[1];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        let (rate, dt) = (nums[0], nums[1]);
+        if dt <= 0.0 {
+            return Err(("dt", format!("time step {dt} is not positive")));
+        }
+        Ok(Self {
+            i: vars[0],
+            j: vars[1],
+            rate,
+            dt,
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        nums.extend([self.rate, self.dt]);
+        0
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let d = v.poses[self.j].theta - v.poses[self.i].theta - self.rate * self.dt;
         [normalize_angle(d), 0.0, 0.0]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let ji = [[0.0, 0.0, -1.0], [0.0; 3], [0.0; 3]];
         let jj = [[0.0, 0.0, 1.0], [0.0; 3], [0.0; 3]];
         Linearized::binary(

@@ -4,7 +4,8 @@
 //! e = l − z        ∂e/∂l = I
 //! ```
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, LandmarkHint};
 use crate::geometry::Point2;
 use crate::graph::Values;
 
@@ -15,13 +16,53 @@ pub struct LandmarkPriorFactor {
     pub information: Information,
 }
 
-impl LandmarkPriorFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for LandmarkPriorFactor {
+    const NAME: &'static str = "landmark-prior";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "EDGE_PRIOR_XY",
+            &["landmark", "x", "y", "I11", "I12", "I22"],
+            &[VarKind::Landmark],
+            2,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Landmark(self.landmark)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.landmark = vars[0];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        Ok(Self {
+            landmark: vars[0],
+            measurement: Point2::new(nums[0], nums[1]),
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        nums.extend([self.measurement.x, self.measurement.y]);
+        0
+    }
+    fn landmark_hint(&self, _v: &Values) -> Option<(usize, LandmarkHint)> {
+        Some((self.landmark, LandmarkHint::At(self.measurement)))
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let l = &v.landmarks[self.landmark];
         [l.x - self.measurement.x, l.y - self.measurement.y, 0.0]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let j = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0; 3]];
         Linearized::unary(2, self.residual(v), Var::Landmark(self.landmark), j)
     }

@@ -1,39 +1,24 @@
 //! Measurement models: one file each, with the math in its doc comment.
 //!
 //! Every factor turns the current estimate into a residual `e` (measurement prediction minus measurement, angles
-//! normalised) and its Jacobians with respect to the variables it touches. The solvers see only [`Linearized`]:
-//! `e`, the Jacobian blocks, and the information matrix `Ω`. Factors live in the [`Factor`] enum so the
-//! linearization loop is monomorphic (no `Box<dyn>` per factor).
+//! normalised) and its Jacobians with respect to the variables it touches (one to [`MAX_VARS`]). The solvers see
+//! only [`Linearized`]: `e`, the Jacobian blocks, and the information matrix `Ω`. Factors live in the [`Factor`]
+//! enum so the linearization loop is monomorphic (no `Box<dyn>` per factor).
+//!
+//! A kind is declared in one place: its file implements [`Model`] (name, variables, residual, Jacobians, g2o
+//! tags and field layout, initialisation hints), and one line of the [`factor_kinds!`] list below adds it to
+//! [`FactorKind`] and [`Factor`]. The builder, the g2o reader and writer and the initialiser read only
+//! [`Model`], so a new kind needs no edit elsewhere.
 //!
 //! State increments are additive on `(x, y, θ)` and on landmark `(x, y)` (g2o's `VertexSE2`/`VertexPointXY`
 //! parameterisation), so Jacobians are plain partial derivatives, checked against central differences in each
 //! file's tests.
 
-pub mod bearing;
-pub mod between;
-pub mod compass;
-pub mod gps;
-pub mod gyro;
-pub mod landmark_prior;
+pub mod model;
 pub mod noise;
-pub mod odometry;
-pub mod point;
-pub mod pose_prior;
-pub mod range;
-pub mod range_bearing;
 
-pub use bearing::BearingFactor;
-pub use between::BetweenFactor;
-pub use compass::CompassFactor;
-pub use gps::GpsFactor;
-pub use gyro::GyroFactor;
-pub use landmark_prior::LandmarkPriorFactor;
+pub use model::{G2oLayout, LandmarkHint, Model, PoseHint, VarKind, VarList};
 pub use noise::{Information, RobustKernel};
-pub use odometry::OdometryFactor;
-pub use point::PointFactor;
-pub use pose_prior::PosePriorFactor;
-pub use range::RangeFactor;
-pub use range_bearing::RangeBearingFactor;
 
 use crate::graph::Values;
 
@@ -94,139 +79,114 @@ impl Linearized {
     }
 }
 
-/// The measurement kinds graphslam models. Names are those used on the command line (`--robust KIND:…`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum FactorKind {
-    Between,
-    Point,
-    PosePrior,
-    LandmarkPrior,
-    Odometry,
-    RangeBearing,
-    Gps,
-    Compass,
-    Gyro,
-    Range,
-    Bearing,
+/// Declares every factor kind: `Variant => module::Type`. Generates the modules, [`FactorKind`] (with its
+/// [`FactorKind::ALL`] list and names), the [`Factor`] enum and its dispatch. Adding a kind is one line here and
+/// one file implementing [`Model`].
+macro_rules! factor_kinds {
+    ($($kind:ident => $module:ident :: $ty:ident,)+) => {
+        $(pub mod $module; pub use $module::$ty;)+
+
+        /// The measurement kinds graphslam models. Names are those used on the command line (`--robust KIND:…`).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum FactorKind { $($kind,)+ }
+
+        impl FactorKind {
+            pub const ALL: [FactorKind; <[&str]>::len(&[$(stringify!($kind)),+])] = [$(FactorKind::$kind,)+];
+            pub fn name(&self) -> &'static str {
+                match self { $(FactorKind::$kind => <$ty as Model>::NAME,)+ }
+            }
+            /// The g2o lines this kind is read from and written as.
+            pub fn g2o_layouts(&self) -> &'static [G2oLayout] {
+                match self { $(FactorKind::$kind => <$ty as Model>::G2O,)+ }
+            }
+            /// A factor from one g2o line (see [`Model::from_g2o`]).
+            pub fn from_g2o(
+                &self,
+                layout: usize,
+                vars: &[usize],
+                nums: &[f64],
+                information: Information,
+            ) -> Result<Factor, (&'static str, String)> {
+                match self {
+                    $(FactorKind::$kind => <$ty as Model>::from_g2o(layout, vars, nums, information).map(Factor::$kind),)+
+                }
+            }
+        }
+
+        /// A measurement in the graph.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum Factor { $($kind($ty),)+ }
+
+        impl Factor {
+            pub fn kind(&self) -> FactorKind {
+                match self { $(Factor::$kind(_) => FactorKind::$kind,)+ }
+            }
+            /// The variables this factor touches (one to [`MAX_VARS`]), in the order of its Jacobians.
+            #[inline]
+            pub fn vars(&self) -> VarList {
+                match self { $(Factor::$kind(f) => f.vars(),)+ }
+            }
+            /// Replace the variable indices, given in [`Factor::vars`] order (the kinds stay).
+            pub fn set_vars(&mut self, vars: &[usize]) {
+                match self { $(Factor::$kind(f) => f.set_vars(vars),)+ }
+            }
+            pub fn information(&self) -> &Information {
+                match self { $(Factor::$kind(f) => f.information(),)+ }
+            }
+            pub fn information_mut(&mut self) -> &mut Information {
+                match self { $(Factor::$kind(f) => f.information_mut(),)+ }
+            }
+            /// Residual and Jacobians at `values`.
+            #[inline]
+            pub fn linearize(&self, values: &Values) -> Linearized {
+                match self { $(Factor::$kind(f) => f.linearize(values),)+ }
+            }
+            /// Residual only (cheaper than [`Factor::linearize`] where a model has a cheaper path).
+            #[inline]
+            pub fn residual(&self, values: &Values) -> [f64; 3] {
+                match self { $(Factor::$kind(f) => f.residual(values),)+ }
+            }
+            /// The g2o layout (an index into [`FactorKind::g2o_layouts`]) and measurement numbers to write.
+            pub fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+                match self { $(Factor::$kind(f) => f.to_g2o(nums),)+ }
+            }
+            /// What this factor tells the initialiser about poses.
+            pub fn pose_hint(&self) -> PoseHint {
+                match self { $(Factor::$kind(f) => f.pose_hint(),)+ }
+            }
+            /// The other end of a relative pose factor and its pose predicted from pose `from` at `x`.
+            pub fn propagate(&self, from: usize, x: &crate::geometry::Pose2) -> Option<(usize, crate::geometry::Pose2)> {
+                match self { $(Factor::$kind(f) => f.propagate(from, x),)+ }
+            }
+            /// What this factor tells the initialiser about a landmark, at the poses and biases of `values`.
+            pub fn landmark_hint(&self, values: &Values) -> Option<(usize, LandmarkHint)> {
+                match self { $(Factor::$kind(f) => f.landmark_hint(values),)+ }
+            }
+        }
+    };
+}
+
+factor_kinds! {
+    Between => between::BetweenFactor,
+    Point => point::PointFactor,
+    PosePrior => pose_prior::PosePriorFactor,
+    LandmarkPrior => landmark_prior::LandmarkPriorFactor,
+    Odometry => odometry::OdometryFactor,
+    RangeBearing => range_bearing::RangeBearingFactor,
+    Gps => gps::GpsFactor,
+    Compass => compass::CompassFactor,
+    Gyro => gyro::GyroFactor,
+    Range => range::RangeFactor,
+    Bearing => bearing::BearingFactor,
 }
 
 impl FactorKind {
-    pub const ALL: [FactorKind; 11] = [
-        FactorKind::Between,
-        FactorKind::Point,
-        FactorKind::PosePrior,
-        FactorKind::LandmarkPrior,
-        FactorKind::Odometry,
-        FactorKind::RangeBearing,
-        FactorKind::Gps,
-        FactorKind::Compass,
-        FactorKind::Gyro,
-        FactorKind::Range,
-        FactorKind::Bearing,
-    ];
-    pub fn name(&self) -> &'static str {
-        match self {
-            FactorKind::Between => "between",
-            FactorKind::Point => "point",
-            FactorKind::PosePrior => "pose-prior",
-            FactorKind::LandmarkPrior => "landmark-prior",
-            FactorKind::Odometry => "odometry",
-            FactorKind::RangeBearing => "range-bearing",
-            FactorKind::Gps => "gps",
-            FactorKind::Compass => "compass",
-            FactorKind::Gyro => "gyro",
-            FactorKind::Range => "range",
-            FactorKind::Bearing => "bearing",
-        }
-    }
     pub fn parse(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.name() == s)
     }
 }
 
-/// A measurement in the graph.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Factor {
-    Between(BetweenFactor),
-    Point(PointFactor),
-    PosePrior(PosePriorFactor),
-    LandmarkPrior(LandmarkPriorFactor),
-    Odometry(OdometryFactor),
-    RangeBearing(RangeBearingFactor),
-    Gps(GpsFactor),
-    Compass(CompassFactor),
-    Gyro(GyroFactor),
-    Range(RangeFactor),
-    Bearing(BearingFactor),
-}
-
-macro_rules! dispatch {
-    ($self:ident, $f:ident => $e:expr) => {
-        match $self {
-            Factor::Between($f) => $e,
-            Factor::Point($f) => $e,
-            Factor::PosePrior($f) => $e,
-            Factor::LandmarkPrior($f) => $e,
-            Factor::Odometry($f) => $e,
-            Factor::RangeBearing($f) => $e,
-            Factor::Gps($f) => $e,
-            Factor::Compass($f) => $e,
-            Factor::Gyro($f) => $e,
-            Factor::Range($f) => $e,
-            Factor::Bearing($f) => $e,
-        }
-    };
-}
-
 impl Factor {
-    pub fn kind(&self) -> FactorKind {
-        match self {
-            Factor::Between(_) => FactorKind::Between,
-            Factor::Point(_) => FactorKind::Point,
-            Factor::PosePrior(_) => FactorKind::PosePrior,
-            Factor::LandmarkPrior(_) => FactorKind::LandmarkPrior,
-            Factor::Odometry(_) => FactorKind::Odometry,
-            Factor::RangeBearing(_) => FactorKind::RangeBearing,
-            Factor::Gps(_) => FactorKind::Gps,
-            Factor::Compass(_) => FactorKind::Compass,
-            Factor::Gyro(_) => FactorKind::Gyro,
-            Factor::Range(_) => FactorKind::Range,
-            Factor::Bearing(_) => FactorKind::Bearing,
-        }
-    }
-    /// The variables this factor touches (one to three).
-    pub fn vars(&self) -> Vec<Var> {
-        let (p, l) = (Var::Pose, Var::Landmark);
-        match self {
-            Factor::Between(f) => vec![p(f.i), p(f.j)],
-            Factor::Point(f) => vec![p(f.pose), l(f.landmark)],
-            Factor::PosePrior(f) => vec![p(f.pose)],
-            Factor::LandmarkPrior(f) => vec![l(f.landmark)],
-            Factor::Odometry(f) => vec![p(f.i), p(f.j)],
-            Factor::RangeBearing(f) => vec![p(f.pose), l(f.landmark)],
-            Factor::Gps(f) => vec![p(f.pose)],
-            Factor::Compass(f) => vec![p(f.pose)],
-            Factor::Gyro(f) => vec![p(f.i), p(f.j)],
-            Factor::Range(f) => f.vars(),
-            Factor::Bearing(f) => vec![p(f.pose), l(f.landmark)],
-        }
-    }
-    pub fn information(&self) -> &Information {
-        dispatch!(self, f => &f.information)
-    }
-    pub fn information_mut(&mut self) -> &mut Information {
-        dispatch!(self, f => &mut f.information)
-    }
-    /// Residual and Jacobians at `values`.
-    #[inline]
-    pub fn linearize(&self, values: &Values) -> Linearized {
-        dispatch!(self, f => f.linearize(values))
-    }
-    /// Residual only (cheaper than [`Factor::linearize`] where a model has a cheaper path).
-    #[inline]
-    pub fn residual(&self, values: &Values) -> [f64; 3] {
-        dispatch!(self, f => f.residual(values))
-    }
     /// Unweighted χ² contribution `eᵀΩe`.
     #[inline]
     pub fn chi2(&self, values: &Values) -> f64 {

@@ -11,7 +11,8 @@
 //! poses is `e = xⱼ − g(u, xᵢ)` (heading normalised), with `∂e/∂xᵢ = −G` and `∂e/∂xⱼ = I`: exactly the
 //! `[−G I]ᵀ R⁻¹ [−G I]` block that Thrun's `GraphSLAM_linearize` adds to Ω.
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, PoseHint};
 use crate::geometry::{Pose2, normalize_angle};
 use crate::graph::Values;
 use serde::{Deserialize, Serialize};
@@ -39,14 +40,69 @@ pub struct OdometryFactor {
     pub information: Information,
 }
 
-impl OdometryFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for OdometryFactor {
+    const NAME: &'static str = "odometry";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "GRAPHSLAM_CONTROL",
+            &["i", "j", "ds", "dtheta", "I11", "I12", "I13", "I22", "I23", "I33"],
+            &[VarKind::Pose, VarKind::Pose],
+            3,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Pose(self.i), Var::Pose(self.j)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.i = vars[0];
+        self.j = vars[1];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        Ok(Self {
+            i: vars[0],
+            j: vars[1],
+            control: Control {
+                ds: nums[0],
+                dtheta: nums[1],
+            },
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        nums.extend([self.control.ds, self.control.dtheta]);
+        0
+    }
+    fn pose_hint(&self) -> PoseHint {
+        PoseHint::Link(self.i, self.j)
+    }
+    /// `Xⱼ = g(u, Xᵢ)`; backwards `θᵢ = θⱼ − Δθ`, `tᵢ = tⱼ − Δs (cos θᵢ, sin θᵢ)`.
+    fn propagate(&self, from: usize, x: &Pose2) -> Option<(usize, Pose2)> {
+        if from == self.i {
+            return Some((self.j, self.control.apply(x)));
+        }
+        let th = x.theta - self.control.dtheta;
+        let (s, c) = th.sin_cos();
+        let ds = self.control.ds;
+        Some((self.i, Pose2::new(x.x - ds * c, x.y - ds * s, th)))
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let g = self.control.apply(&v.poses[self.i]);
         let xj = &v.poses[self.j];
         [xj.x - g.x, xj.y - g.y, normalize_angle(xj.theta - g.theta)]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let (s, c) = v.poses[self.i].theta.sin_cos();
         let ds = self.control.ds;
         let ji = [[-1.0, 0.0, ds * s], [0.0, -1.0, -ds * c], [0.0, 0.0, -1.0]];

@@ -7,7 +7,8 @@
 //! ∂e/∂t = −Rᵀ    ∂e/∂θ = dRᵀ/dθ (l − t)    ∂e/∂l = Rᵀ
 //! ```
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, LandmarkHint};
 use crate::geometry::Point2;
 use crate::graph::Values;
 
@@ -19,13 +20,56 @@ pub struct PointFactor {
     pub information: Information,
 }
 
-impl PointFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for PointFactor {
+    const NAME: &'static str = "point";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "EDGE_SE2_XY",
+            &["pose", "landmark", "x", "y", "I11", "I12", "I22"],
+            &[VarKind::Pose, VarKind::Landmark],
+            2,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Pose(self.pose), Var::Landmark(self.landmark)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.pose = vars[0];
+        self.landmark = vars[1];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        Ok(Self {
+            pose: vars[0],
+            landmark: vars[1],
+            measurement: Point2::new(nums[0], nums[1]),
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        nums.extend([self.measurement.x, self.measurement.y]);
+        0
+    }
+    fn landmark_hint(&self, v: &Values) -> Option<(usize, LandmarkHint)> {
+        let at = v.poses[self.pose].transform_point(&self.measurement);
+        Some((self.landmark, LandmarkHint::At(at)))
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let p = v.poses[self.pose].inverse_transform_point(&v.landmarks[self.landmark]);
         [p.x - self.measurement.x, p.y - self.measurement.y, 0.0]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let x = &v.poses[self.pose];
         let l = &v.landmarks[self.landmark];
         let (s, c) = x.theta.sin_cos();

@@ -7,7 +7,8 @@
 //! ∂e_t/∂t = R_zᵀ            ∂e_θ/∂θ = 1
 //! ```
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, PoseHint};
 use crate::geometry::{Pose2, normalize_angle};
 use crate::graph::Values;
 
@@ -18,8 +19,55 @@ pub struct PosePriorFactor {
     pub information: Information,
 }
 
-impl PosePriorFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for PosePriorFactor {
+    const NAME: &'static str = "pose-prior";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "EDGE_PRIOR_SE2",
+            &["pose", "x", "y", "theta", "I11", "I12", "I13", "I22", "I23", "I33"],
+            &[VarKind::Pose],
+            3,
+        ),
+        layout(
+            "EDGE_SE2_PRIOR",
+            &["pose", "x", "y", "theta", "I11", "I12", "I13", "I22", "I23", "I33"],
+            &[VarKind::Pose],
+            3,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Pose(self.pose)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.pose = vars[0];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        Ok(Self {
+            pose: vars[0],
+            measurement: Pose2::new(nums[0], nums[1], nums[2]),
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        let z = &self.measurement;
+        nums.extend([z.x, z.y, z.theta]);
+        0
+    }
+    fn pose_hint(&self) -> PoseHint {
+        PoseHint::Prior(self.pose, self.measurement)
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let x = &v.poses[self.pose];
         let z = &self.measurement;
         let (s, c) = z.theta.sin_cos();
@@ -31,7 +79,7 @@ impl PosePriorFactor {
         ]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let (s, c) = self.measurement.theta.sin_cos();
         let j = [[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]];
         Linearized::unary(3, self.residual(v), Var::Pose(self.pose), j)

@@ -13,7 +13,8 @@
 //! not collinear (initialised by trilateration). Offset and scale are separable from the map only when ranges
 //! of different lengths are seen.
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, LandmarkHint, Linearized, Model, Var, VarKind, VarList};
 use crate::graph::Values;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -36,22 +37,114 @@ impl RangeFactor {
         (dx, dy, dx.hypot(dy).max(1e-12))
     }
 
-    /// The variables, in the order of [`RangeFactor::linearize`]'s Jacobians.
-    pub fn vars(&self) -> Vec<Var> {
-        let mut v = vec![Var::Pose(self.pose), Var::Landmark(self.landmark)];
-        v.extend(self.bias.map(Var::Bias));
-        v.extend(self.scale.map(Var::Bias));
-        v
+}
+
+const PL: &[VarKind] = &[VarKind::Pose, VarKind::Landmark];
+const PLB: &[VarKind] = &[VarKind::Pose, VarKind::Landmark, VarKind::Bias];
+const PLBB: &[VarKind] = &[VarKind::Pose, VarKind::Landmark, VarKind::Bias, VarKind::Bias];
+
+impl Model for RangeFactor {
+    const NAME: &'static str = "range";
+    /// Plain, with an offset variable, with a scale variable, with both (in that field order).
+    const G2O: &'static [G2oLayout] = &[
+        layout("GRAPHSLAM_RANGE", &["pose", "landmark", "range", "I11"], PL, 1),
+        layout(
+            "GRAPHSLAM_RANGE_BIASED",
+            &["pose", "landmark", "bias", "range", "I11"],
+            PLB,
+            1,
+        ),
+        layout(
+            "GRAPHSLAM_RANGE_SCALED",
+            &["pose", "landmark", "scale", "range", "I11"],
+            PLB,
+            1,
+        ),
+        layout(
+            "GRAPHSLAM_RANGE_AFFINE",
+            &["pose", "landmark", "bias", "scale", "range", "I11"],
+            PLBB,
+            1,
+        ),
+    ];
+
+    /// Pose, landmark, then the offset and the scale variables when estimated.
+    fn vars(&self) -> VarList {
+        let mut v = [Var::Pose(self.pose); super::MAX_VARS];
+        v[1] = Var::Landmark(self.landmark);
+        let mut n = 2;
+        for k in [self.bias, self.scale].into_iter().flatten() {
+            v[n] = Var::Bias(k);
+            n += 1;
+        }
+        VarList::new(&v[..n])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.pose = vars[0];
+        self.landmark = vars[1];
+        let mut rest = vars[2..].iter().copied();
+        if self.bias.is_some() {
+            self.bias = rest.next();
+        }
+        if self.scale.is_some() {
+            self.scale = rest.next();
+        }
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        let (bias, scale) = match layout {
+            0 => (None, None),
+            1 => (Some(vars[2]), None),
+            2 => (None, Some(vars[2])),
+            _ => (Some(vars[2]), Some(vars[3])),
+        };
+        Ok(Self {
+            pose: vars[0],
+            landmark: vars[1],
+            bias,
+            scale,
+            range: nums[0],
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        nums.push(self.range);
+        match (self.bias, self.scale) {
+            (None, None) => 0,
+            (Some(_), None) => 1,
+            (None, Some(_)) => 2,
+            (Some(_), Some(_)) => 3,
+        }
+    }
+    /// A circle about the pose, its radius the range less the offset's current value.
+    fn landmark_hint(&self, v: &Values) -> Option<(usize, LandmarkHint)> {
+        let x = &v.poses[self.pose];
+        let bias = self.bias.and_then(|k| v.biases.get(k)).copied();
+        let circle = LandmarkHint::Circle {
+            centre: x.translation(),
+            radius: self.range - bias.unwrap_or(0.0),
+        };
+        Some((self.landmark, circle))
     }
 
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let (_, _, r) = self.delta(v);
         let b = self.bias.map_or(0.0, |k| v.biases[k]);
         let s = self.scale.map_or(1.0, |k| v.biases[k]);
         [s * r + b - self.range, 0.0, 0.0]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let (dx, dy, r) = self.delta(v);
         let s = self.scale.map_or(1.0, |k| v.biases[k]);
         let z = [[0.0; 3]; 3];

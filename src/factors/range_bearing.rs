@@ -10,7 +10,8 @@
 //!
 //! with measurement noise covariance `Q = diag(σ_r², σ_b²)`, information `Q⁻¹`.
 
-use super::{Information, Linearized, Var};
+use super::model::{FieldError, layout};
+use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, LandmarkHint};
 use crate::geometry::{Point2, Pose2, normalize_angle};
 use crate::graph::Values;
 
@@ -35,13 +36,61 @@ pub fn invert(x: &Pose2, range: f64, bearing: f64) -> Point2 {
     Point2::new(x.x + range * a.cos(), x.y + range * a.sin())
 }
 
-impl RangeBearingFactor {
-    pub fn residual(&self, v: &Values) -> [f64; 3] {
+impl Model for RangeBearingFactor {
+    const NAME: &'static str = "range-bearing";
+    const G2O: &'static [G2oLayout] = &[layout(
+            "GRAPHSLAM_RANGE_BEARING",
+            &["pose", "landmark", "range", "bearing", "I11", "I12", "I22"],
+            &[VarKind::Pose, VarKind::Landmark],
+            2,
+        )];
+
+    fn vars(&self) -> VarList {
+        VarList::new(&[Var::Pose(self.pose), Var::Landmark(self.landmark)])
+    }
+    fn set_vars(&mut self, vars: &[usize]) {
+        self.pose = vars[0];
+        self.landmark = vars[1];
+    }
+    fn information(&self) -> &Information {
+        &self.information
+    }
+    fn information_mut(&mut self) -> &mut Information {
+        &mut self.information
+    }
+    fn from_g2o(
+        _layout: usize,
+        vars: &[usize],
+        nums: &[f64],
+        information: Information,
+    ) -> Result<Self, FieldError> {
+        let (range, bearing) = (nums[0], nums[1]);
+        if range < 0.0 {
+            return Err(("range", format!("range {range} is negative")));
+        }
+        Ok(Self {
+            pose: vars[0],
+            landmark: vars[1],
+            range,
+            bearing,
+            information,
+        })
+    }
+    fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
+        nums.extend([self.range, self.bearing]);
+        0
+    }
+    fn landmark_hint(&self, v: &Values) -> Option<(usize, LandmarkHint)> {
+        let at = invert(&v.poses[self.pose], self.range, self.bearing);
+        Some((self.landmark, LandmarkHint::At(at)))
+    }
+
+    fn residual(&self, v: &Values) -> [f64; 3] {
         let (r, b) = predict(&v.poses[self.pose], &v.landmarks[self.landmark]);
         [r - self.range, normalize_angle(b - self.bearing), 0.0]
     }
 
-    pub fn linearize(&self, v: &Values) -> Linearized {
+    fn linearize(&self, v: &Values) -> Linearized {
         let x = &v.poses[self.pose];
         let m = &v.landmarks[self.landmark];
         let (dx, dy) = (m.x - x.x, m.y - x.y);

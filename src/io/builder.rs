@@ -529,7 +529,7 @@ impl<'a> Builder<'a> {
         if implied {
             let known_poses = vec![false; problem.num_poses()];
             let known_landmarks = vec![false; problem.num_landmarks()];
-            crate::solve::init::initialize_missing(&mut problem, &known_poses, &known_landmarks).map_err(|e| {
+            crate::init::initialize_missing(&mut problem, &known_poses, &known_landmarks).map_err(|e| {
                 ReadError::new(
                     file,
                     0,

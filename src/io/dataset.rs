@@ -24,14 +24,14 @@ pub(crate) fn covariance_error(e: NoiseError, order: &str) -> String {
     format!("{what}; entries are {order}")
 }
 
-/// [`crate::solve::init::initialize_missing`], its failure as a [`ReadError`] about `file`.
+/// [`crate::init::initialize_missing`], its failure as a [`ReadError`] about `file`.
 pub(crate) fn initialize(
     problem: &mut Problem,
     known_poses: &[bool],
     known_landmarks: &[bool],
     file: &Path,
 ) -> Result<(), ReadError> {
-    crate::solve::init::initialize_missing(problem, known_poses, known_landmarks)
+    crate::init::initialize_missing(problem, known_poses, known_landmarks)
         .map_err(|e| ReadError::new(file, 0, "", format!("initial values: {e}")))
 }
 

@@ -13,7 +13,7 @@
 //! get indices in ascending id order, landmarks likewise, so the same file always gives the same [`Problem`];
 //! `pose_ids`/`landmark_ids` keep the file's ids. When a file declares at least one vertex, every edge must name
 //! declared vertices. When it declares none, the edges imply the vertices (their kinds follow from the edge
-//! types) and the initial estimate comes from [`crate::solve::init::initialize_missing`]. GTSAM files and the
+//! types) and the initial estimate comes from [`crate::init::initialize_missing`]. GTSAM files and the
 //! data sets keep poses and landmarks in separate id spaces (landmark 5 and pose 5 are different variables).
 //!
 //! The data-set readers turn logs into a graph: a pose per odometry step or sighting time, relative-pose

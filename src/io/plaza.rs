@@ -25,7 +25,7 @@
 //!   each starting at 0: `z = ‖m − t‖ + b + η`; with [`ReadOptions::estimate_range_scale`] one scale variable
 //!   too, starting at 1: `z = s·‖m − t‖ + b + η`;
 //! - beacons (landmarks, ids from TD) placed by trilateration from the dead-reckoned poses
-//!   ([`crate::solve::init`]);
+//!   ([`crate::init`]);
 //! - truth: each pose's GT interpolated at its time (GT rows share the DR times), beacons from TL.
 //!
 //! The GT and TL files are optional (GTSAM ships only DR and TD); DR and TD are required. A beacon that TD

@@ -16,7 +16,6 @@
 pub mod dogleg;
 pub mod gauss_newton;
 pub mod graphslam;
-pub mod init;
 pub mod levenberg_marquardt;
 pub mod linear_system;
 

@@ -14,7 +14,7 @@
 //! value from the first edge (in BFS order) that reaches it, so the result is deterministic.
 //!
 //! Landmarks: from their first observation in factor order: a point `z` seen from `X` gives `X · z`, a
-//! range-bearing sighting gives [`range_bearing::invert`], a landmark prior gives its measurement. A landmark
+//! range-bearing sighting gives [`crate::factors::range_bearing::invert`], a landmark prior gives its measurement. A landmark
 //! with none of these is placed by least squares from all its bearings (intersecting the lines of sight, two
 //! or more not parallel) or else all its ranges (intersecting the circles, linearised; three or more poses
 //! not collinear), each range corrected by the current value of its bias variable.
@@ -23,7 +23,7 @@
 
 use std::collections::VecDeque;
 
-use crate::factors::{Factor, Var, range_bearing};
+use crate::factors::{LandmarkHint, PoseHint, Var};
 use crate::geometry::{Point2, Pose2};
 use crate::graph::Problem;
 
@@ -64,44 +64,52 @@ pub fn initialize_missing(
     known_poses: &[bool],
     known_landmarks: &[bool],
 ) -> Result<(), InitError> {
-    let (n, m) = (problem.num_poses(), problem.num_landmarks());
-    if known_poses.len() != n {
-        return Err(InitError::LengthMismatch {
-            what: "known_poses",
-            got: known_poses.len(),
-            expected: n,
-        });
-    }
-    if known_landmarks.len() != m {
-        return Err(InitError::LengthMismatch {
-            what: "known_landmarks",
-            got: known_landmarks.len(),
-            expected: m,
-        });
-    }
+    check_len("known_poses", known_poses.len(), problem.num_poses())?;
+    check_len(
+        "known_landmarks",
+        known_landmarks.len(),
+        problem.num_landmarks(),
+    )?;
+    initialize_poses(problem, known_poses)?;
+    initialize_landmarks(problem, known_landmarks)
+}
 
-    // Relative pose edges at each pose, in factor order.
+fn check_len(what: &'static str, got: usize, expected: usize) -> Result<(), InitError> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(InitError::LengthMismatch {
+            what,
+            got,
+            expected,
+        })
+    }
+}
+
+/// The relative pose factors at each pose (in factor order) and the first pose prior of each pose.
+fn pose_links(problem: &Problem) -> (Vec<Vec<usize>>, Vec<Option<Pose2>>) {
+    let n = problem.num_poses();
     let mut adjacent: Vec<Vec<usize>> = vec![Vec::new(); n];
-    // First pose prior of each pose.
     let mut prior: Vec<Option<Pose2>> = vec![None; n];
     for (k, f) in problem.factors.iter().enumerate() {
-        match f {
-            Factor::Between(e) if e.i < n && e.j < n => {
-                adjacent[e.i].push(k);
-                adjacent[e.j].push(k);
+        match f.pose_hint() {
+            PoseHint::Link(i, j) if i < n && j < n => {
+                adjacent[i].push(k);
+                adjacent[j].push(k);
             }
-            Factor::Odometry(e) if e.i < n && e.j < n => {
-                adjacent[e.i].push(k);
-                adjacent[e.j].push(k);
-            }
-            Factor::PosePrior(e) if e.pose < n && prior[e.pose].is_none() => {
-                prior[e.pose] = Some(e.measurement)
-            }
+            PoseHint::Prior(i, z) if i < n && prior[i].is_none() => prior[i] = Some(z),
             _ => {}
         }
     }
+    (adjacent, prior)
+}
 
-    let mut done = known_poses.to_vec();
+/// Poses: the breadth-first spanning tree from the known poses (fixed first), then from pose priors of the
+/// parts it does not reach.
+fn initialize_poses(problem: &mut Problem, known: &[bool]) -> Result<(), InitError> {
+    let n = problem.num_poses();
+    let (adjacent, prior) = pose_links(problem);
+    let mut done = known.to_vec();
     let mut queue: VecDeque<usize> = VecDeque::new();
     let fixed = |i: usize| problem.fixed.get(i).copied().unwrap_or(false);
     queue.extend((0..n).filter(|&i| done[i] && fixed(i)));
@@ -114,114 +122,93 @@ pub fn initialize_missing(
     }
     let mut next_unreached = 0;
     loop {
-        while let Some(a) = queue.pop_front() {
-            let xa = problem.initial.poses[a];
-            for &k in &adjacent[a] {
-                let (b, xb) = match &problem.factors[k] {
-                    Factor::Between(e) if e.i == a => (e.j, xa.compose(&e.measurement)),
-                    Factor::Between(e) => (e.i, xa.compose(&e.measurement.inverse())),
-                    Factor::Odometry(e) if e.i == a => (e.j, e.control.apply(&xa)),
-                    Factor::Odometry(e) => {
-                        let th = xa.theta - e.control.dtheta;
-                        let (s, c) = th.sin_cos();
-                        (
-                            e.i,
-                            Pose2::new(xa.x - e.control.ds * c, xa.y - e.control.ds * s, th),
-                        )
-                    }
-                    _ => continue,
-                };
-                if !done[b] {
-                    problem.initial.poses[b] = xb;
-                    done[b] = true;
-                    queue.push_back(b);
-                }
-            }
-        }
+        grow_tree(problem, &adjacent, &mut done, &mut queue);
         // A component the tree did not reach: start it from its pose prior, or give up.
         while next_unreached < n && done[next_unreached] {
             next_unreached += 1;
         }
         if next_unreached == n {
-            break;
+            return Ok(());
         }
-        match (next_unreached..n).find(|&i| !done[i] && prior[i].is_some()) {
-            Some(i) => {
-                problem.initial.poses[i] = prior[i].unwrap_or_else(Pose2::identity);
-                done[i] = true;
-                queue.push_back(i);
-            }
-            None => {
-                let var = Var::Pose(next_unreached);
-                return Err(InitError::UnreachablePose {
-                    var,
-                    name: problem.describe(var),
-                });
-            }
-        }
-    }
-
-    let mut lm_done = known_landmarks.to_vec();
-    for f in &problem.factors {
-        let (j, p) = match f {
-            Factor::Point(e) if e.landmark < m && !lm_done[e.landmark] => (
-                e.landmark,
-                problem.initial.poses[e.pose].transform_point(&e.measurement),
-            ),
-            Factor::RangeBearing(e) if e.landmark < m && !lm_done[e.landmark] => (
-                e.landmark,
-                range_bearing::invert(&problem.initial.poses[e.pose], e.range, e.bearing),
-            ),
-            Factor::LandmarkPrior(e) if e.landmark < m && !lm_done[e.landmark] => {
-                (e.landmark, e.measurement)
-            }
-            _ => continue,
+        let Some(i) = (next_unreached..n).find(|&i| !done[i] && prior[i].is_some()) else {
+            let var = Var::Pose(next_unreached);
+            return Err(InitError::UnreachablePose {
+                var,
+                name: problem.describe(var),
+            });
         };
-        problem.initial.landmarks[j] = p;
-        lm_done[j] = true;
+        problem.initial.poses[i] = prior[i].unwrap_or_else(Pose2::identity);
+        done[i] = true;
+        queue.push_back(i);
     }
-    // Landmarks seen only by bearings or ranges: intersect all of their lines of sight, or circles.
-    let mut bearings: Vec<Vec<(Point2, f64)>> = vec![Vec::new(); m];
-    let mut ranges: Vec<Vec<(Point2, f64)>> = vec![Vec::new(); m];
-    for f in &problem.factors {
-        match f {
-            Factor::Bearing(e) if e.landmark < m && !lm_done[e.landmark] => {
-                let x = &problem.initial.poses[e.pose];
-                bearings[e.landmark].push((x.translation(), x.theta + e.bearing));
+}
+
+/// Breadth-first: each pose takes its value from the first link (in queue order) that reaches it.
+fn grow_tree(
+    problem: &mut Problem,
+    adjacent: &[Vec<usize>],
+    done: &mut [bool],
+    queue: &mut VecDeque<usize>,
+) {
+    while let Some(a) = queue.pop_front() {
+        let xa = problem.initial.poses[a];
+        for &k in &adjacent[a] {
+            let Some((b, xb)) = problem.factors[k].propagate(a, &xa) else {
+                continue;
+            };
+            if !done[b] {
+                problem.initial.poses[b] = xb;
+                done[b] = true;
+                queue.push_back(b);
             }
-            Factor::Range(e) if e.landmark < m && !lm_done[e.landmark] => {
-                let x = &problem.initial.poses[e.pose];
-                let bias = e.bias.and_then(|k| problem.initial.biases.get(k)).copied();
-                ranges[e.landmark].push((x.translation(), e.range - bias.unwrap_or(0.0)));
+        }
+    }
+}
+
+/// Landmarks: from their first placing observation, else by intersecting all their lines of sight or circles.
+fn initialize_landmarks(problem: &mut Problem, known: &[bool]) -> Result<(), InitError> {
+    let m = problem.num_landmarks();
+    let mut done = known.to_vec();
+    let mut lines: Vec<Vec<(Point2, f64)>> = vec![Vec::new(); m];
+    let mut circles: Vec<Vec<(Point2, f64)>> = vec![Vec::new(); m];
+    for f in &problem.factors {
+        match f.landmark_hint(&problem.initial) {
+            Some((j, LandmarkHint::At(p))) if j < m && !done[j] => {
+                problem.initial.landmarks[j] = p;
+                done[j] = true;
+            }
+            Some((j, LandmarkHint::Line { origin, angle })) if j < m => {
+                lines[j].push((origin, angle))
+            }
+            Some((j, LandmarkHint::Circle { centre, radius })) if j < m => {
+                circles[j].push((centre, radius))
             }
             _ => {}
         }
     }
-    for j in 0..m {
-        if lm_done[j] {
-            continue;
-        }
-        let placed = triangulate(&bearings[j]).or_else(|| trilaterate(&ranges[j]));
-        match placed {
+    for j in (0..m).filter(|&j| !done[j]) {
+        match triangulate(&lines[j]).or_else(|| trilaterate(&circles[j])) {
             Some(p) => problem.initial.landmarks[j] = p,
-            None => {
-                let var = Var::Landmark(j);
-                let name = problem.describe(var);
-                let (nb, nr) = (bearings[j].len(), ranges[j].len());
-                return Err(if nb + nr == 0 {
-                    InitError::UnreachableLandmark { var, name }
-                } else {
-                    InitError::Underdetermined {
-                        var,
-                        name,
-                        bearings: nb,
-                        ranges: nr,
-                    }
-                });
-            }
+            None => return Err(unplaced(problem, j, lines[j].len(), circles[j].len())),
         }
     }
     Ok(())
+}
+
+/// Why landmark `j` could not be placed.
+fn unplaced(problem: &Problem, j: usize, bearings: usize, ranges: usize) -> InitError {
+    let var = Var::Landmark(j);
+    let name = problem.describe(var);
+    if bearings + ranges == 0 {
+        InitError::UnreachableLandmark { var, name }
+    } else {
+        InitError::Underdetermined {
+            var,
+            name,
+            bearings,
+            ranges,
+        }
+    }
 }
 
 /// Solve the 2×2 normal equations `A m = c`; `None` when `A` is (nearly) singular relative to its size.
@@ -284,8 +271,9 @@ fn trilaterate(circles: &[(Point2, f64)]) -> Option<Point2> {
 mod tests {
     use super::*;
     use crate::factors::odometry::Control;
+    use crate::factors::range_bearing;
     use crate::factors::{
-        BetweenFactor, Information, LandmarkPriorFactor, OdometryFactor, PointFactor,
+        BetweenFactor, Factor, Information, LandmarkPriorFactor, OdometryFactor, PointFactor,
         PosePriorFactor, RangeBearingFactor,
     };
     use crate::geometry::normalize_angle;
