@@ -72,11 +72,42 @@ pub struct LabNoise {
     pub measurement: [f64; 2],
 }
 
+/// Where something was read: a file of [`Origin::files`] and a 1-based line (0: not from one line).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Source {
+    pub file: u32,
+    pub line: u32,
+}
+
+/// Where a problem's factors and variables were read (empty for a simulated problem).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Origin {
+    pub files: Vec<std::path::PathBuf>,
+    /// Parallel to [`Problem::factors`].
+    pub factors: Vec<Source>,
+    /// The vertex line of each pose, or the first line that named it.
+    pub poses: Vec<Source>,
+    pub landmarks: Vec<Source>,
+}
+
+impl Origin {
+    /// `file:line` of a source, `None` when the problem was not read from a file.
+    pub fn place(&self, src: Source) -> Option<String> {
+        let file = self.files.get(src.file as usize)?;
+        Some(match src.line {
+            0 => file.display().to_string(),
+            line => format!("{}:{line}", file.display()),
+        })
+    }
+}
+
 /// A factor graph with its initial estimate.
 #[derive(Debug, Clone, Default)]
 pub struct Problem {
     /// A short name for reports (the file stem or world name).
     pub name: String,
+    /// Where each factor and variable was read.
+    pub origin: Origin,
     pub initial: Values,
     /// The id each pose had in its file.
     pub pose_ids: Vec<i64>,
@@ -129,6 +160,21 @@ impl Problem {
                 Some(name) => format!("bias {k} ({name})"),
                 None => format!("bias {k}"),
             },
+        }
+    }
+    /// A readable name for factor `index`: its kind and, when read from a file, `file:line`.
+    pub fn describe_factor(&self, index: usize) -> String {
+        let Some(f) = self.factors.get(index) else {
+            return format!("factor {index}");
+        };
+        let place = self
+            .origin
+            .factors
+            .get(index)
+            .and_then(|&s| self.origin.place(s));
+        match place {
+            Some(p) => format!("factor {index} ({}, {p})", f.kind().name()),
+            None => format!("factor {index} ({})", f.kind().name()),
         }
     }
     /// Checks that every factor refers to existing variables and the estimate is finite.

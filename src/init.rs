@@ -58,6 +58,18 @@ pub enum InitError {
     },
 }
 
+impl InitError {
+    /// The variable that could not be initialised.
+    pub fn var(&self) -> Option<Var> {
+        match self {
+            InitError::LengthMismatch { .. } => None,
+            InitError::UnreachablePose { var, .. }
+            | InitError::UnreachableLandmark { var, .. }
+            | InitError::Underdetermined { var, .. } => Some(*var),
+        }
+    }
+}
+
 /// Fill in every pose and landmark not marked known, from the known ones and the factors.
 pub fn initialize_missing(
     problem: &mut Problem,
@@ -301,6 +313,7 @@ mod tests {
     fn problem(poses: usize, landmarks: usize, factors: Vec<Factor>) -> Problem {
         Problem {
             name: "t".into(),
+            origin: Default::default(),
             initial: Values {
                 poses: vec![Pose2::identity(); poses],
                 landmarks: vec![Point2::default(); landmarks],

@@ -389,7 +389,8 @@ fn other_sensor_tags() {
 fn implied_vertices_that_cannot_be_initialised() {
     // No vertex lines and two unconnected pairs: pose 2 cannot be placed relative to pose 0.
     let text = format!("EDGE_SE2 0 1 1 0 0 {INFO6}\nEDGE_SE2 2 3 1 0 0 {INFO6}\n");
-    let e = g2o_error(&text, 0, "", "cannot initialise pose 2 (id 2)");
+    // The error cites the line that first names the pose.
+    let e = g2o_error(&text, 2, "i", "cannot initialise pose 2 (id 2)");
     assert!(e.message.contains("no vertex lines"), "{e}");
 }
 
@@ -499,10 +500,11 @@ fn every_kind() -> Problem {
     let third = 1.0 / 3.0;
     let poses = vec![
         Pose2::new(0.0, -0.0, 0.1),
+        // Awkward floats within the readers' physical bound (docs/FORMAT.md): tiny, long, irrational.
         Pose2::new(1e-300, 123456789.12345679, std::f64::consts::PI),
-        Pose2::new(-2.5e17, third, -3.0),
+        Pose2::new(-2.5e8 - third, third, -3.0),
     ];
-    let landmarks = vec![Point2::new(0.1 + 0.2, -7.0), Point2::new(5e-324, 1e300)];
+    let landmarks = vec![Point2::new(0.1 + 0.2, -7.0), Point2::new(5e-324, -1e9)];
     let a = info3([3.0 + third, 0.1, -0.2, 2.0, 0.05, 7.0]);
     let factors = vec![
         Factor::Between(BetweenFactor {
@@ -607,6 +609,7 @@ fn every_kind() -> Problem {
     ];
     Problem {
         name: "every_kind".into(),
+        origin: Default::default(),
         initial: Values {
             poses: poses.clone(),
             landmarks: landmarks.clone(),

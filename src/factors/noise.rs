@@ -59,6 +59,14 @@ impl Information {
     pub fn from_upper2(v: [f64; 3]) -> Result<Self, NoiseError> {
         Self::new(2, [[v[0], v[1], 0.0], [v[1], v[2], 0.0], [0.0; 3]])
     }
+    /// `dim`×`dim` from its upper triangle row by row (`v` has `dim(dim+1)/2` entries).
+    pub fn from_upper(dim: usize, v: &[f64]) -> Result<Self, NoiseError> {
+        match dim {
+            1 => Self::new(1, [[v[0], 0.0, 0.0], [0.0; 3], [0.0; 3]]),
+            2 => Self::from_upper2([v[0], v[1], v[2]]),
+            _ => Self::from_upper3([v[0], v[1], v[2], v[3], v[4], v[5]]),
+        }
+    }
     /// 1×1 information `1/σ²`.
     pub fn scalar(sigma: f64) -> Result<Self, NoiseError> {
         Self::from_sigmas(&[sigma])

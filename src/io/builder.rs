@@ -1,129 +1,105 @@
-//! From records to a [`Problem`]: vertex declarations and edges keyed by file ids, checked (duplicates,
-//! undeclared ids, kinds), mapped to dense indices in ascending id order, and missing vertices initialised.
+//! From what a reader parsed to a [`Problem`]: every reader goes through here. Variables are named by file ids
+//! and get a slot when first named; factors are stored as they will be solved, with slots as their variable
+//! indices. [`Builder::finish`] checks every reference (declared, of the right kind, not a duplicate), gives each
+//! kind dense indices in ascending id order, and initialises the variables no line gave a value.
 
 use super::*;
+use crate::factors::{MAX_VARS, PoseHint, VarKind, VarList};
+use crate::graph::{Origin, Source};
 
-/// The kind of a vertex.
+/// Whether poses and landmarks share one id space (g2o, TORO) or each kind has its own (GTSAM, data sets).
+/// Biases always have their own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum VertexKind {
-    Pose,
-    Landmark,
+pub(crate) enum IdSpace {
+    Shared,
+    Separate,
 }
 
-impl VertexKind {
-    fn name(self) -> &'static str {
-        match self {
-            VertexKind::Pose => "pose",
-            VertexKind::Landmark => "landmark",
-        }
-    }
+/// Which variables may lack a vertex line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Implied {
+    /// None, unless the file has no vertex lines at all (then the edges imply them all).
+    WhenNoVertices,
+    /// Any (GTSAM: poses without `VERTEX2`; the data sets: every landmark).
+    Always,
 }
 
-/// A vertex id named by an edge, with the field that named it.
+/// A place in the input: a source plus the field and tag that named something there.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct EndRef {
-    pub id: i64,
+pub(crate) struct At {
+    pub src: Source,
     pub field: &'static str,
+    pub tag: &'static str,
 }
 
-/// A measurement as read, before ids are mapped to indices.
-#[derive(Debug, Clone)]
-pub(crate) enum Measurement {
-    Between(Pose2),
-    Point(Point2),
-    PosePrior(Pose2),
-    LandmarkPrior(Point2),
-    Odometry(Control),
-    RangeBearing {
-        range: f64,
-        bearing: f64,
-    },
-    Gps(Point2),
-    Compass(f64),
-    Gyro {
-        rate: f64,
-        dt: f64,
-    },
-    /// A range, with the offset and scale variables it includes if any.
-    Range {
-        range: f64,
-        bias: Option<EndRef>,
-        scale: Option<EndRef>,
-    },
-    Bearing(f64),
-}
-
-impl Measurement {
-    /// The kinds of the first and (for binary factors) second vertex.
-    fn kinds(&self) -> (VertexKind, Option<VertexKind>) {
-        use VertexKind::*;
-        match self {
-            Measurement::Between(_) | Measurement::Odometry(_) | Measurement::Gyro { .. } => {
-                (Pose, Some(Pose))
-            }
-            Measurement::Point(_)
-            | Measurement::RangeBearing { .. }
-            | Measurement::Range { .. }
-            | Measurement::Bearing(_) => (Pose, Some(Landmark)),
-            Measurement::PosePrior(_) | Measurement::Gps(_) | Measurement::Compass(_) => {
-                (Pose, None)
-            }
-            Measurement::LandmarkPrior(_) => (Landmark, None),
+impl At {
+    /// Line `line` of file `file` (indices of [`Builder::add_file`]).
+    pub fn new(file: u32, line: usize, field: &'static str, tag: &'static str) -> Self {
+        Self {
+            src: Source {
+                file,
+                line: line as u32,
+            },
+            field,
+            tag,
         }
     }
 }
 
-struct RawEdge {
-    line: usize,
-    tag: String,
-    a: EndRef,
-    b: Option<EndRef>,
-    m: Measurement,
-    info: Information,
+/// One variable as named by the file.
+struct Slot {
+    id: i64,
+    kind: VarKind,
+    value: [f64; 3],
+    /// The vertex line that declared it, if any.
+    declared: Option<At>,
+    /// The first line that named it.
+    first: At,
 }
 
-struct Decl {
-    kind: VertexKind,
-    line: usize,
-    tag: String,
+/// A reference resolved at the end (FIX, truth lines): the variable must exist by then.
+struct Pending {
+    at: At,
+    kind: VarKind,
+    id: i64,
+    truth: Option<[f64; 3]>,
 }
 
 /// Collects what a reader parsed and turns it into a [`Problem`], checking ids and kinds.
-pub(crate) struct Builder<'a> {
-    file: &'a Path,
+pub(crate) struct Builder {
+    files: Vec<PathBuf>,
+    space: IdSpace,
+    implied: Implied,
     /// How error messages name this format's vertex lines, e.g. "VERTEX_SE2 or VERTEX_XY".
     vertex_tags: &'static str,
-    decls: HashMap<i64, Decl>,
-    poses: Vec<(i64, Pose2)>,
-    landmarks: Vec<(i64, Point2)>,
-    edges: Vec<RawEdge>,
-    fix: Vec<(usize, EndRef)>,
-    truth_poses: Vec<(usize, EndRef, Pose2)>,
-    truth_landmarks: Vec<(usize, EndRef, Point2)>,
-    lab_noise: Option<LabNoise>,
-    lab_noise_line: usize,
-    /// Sensor biases: their own id space, declared by `GRAPHSLAM_BIAS` (id → line).
-    bias_decls: HashMap<i64, usize>,
-    biases: Vec<(i64, f64, String)>,
+    slots: Vec<Slot>,
+    index: HashMap<(VarKind, i64), u32>,
+    bias_names: HashMap<u32, String>,
+    factors: Vec<Factor>,
+    sources: Vec<Source>,
+    pending: Vec<Pending>,
+    has_truth: bool,
+    name: Option<String>,
+    lab_noise: Option<(LabNoise, usize)>,
     pub report: ReadReport,
 }
 
-impl<'a> Builder<'a> {
-    pub fn new(file: &'a Path, format: Format, vertex_tags: &'static str) -> Self {
+impl Builder {
+    pub fn new(file: &Path, format: Format, vertex_tags: &'static str) -> Self {
         Self {
-            file,
+            files: vec![file.to_path_buf()],
+            space: IdSpace::Shared,
+            implied: Implied::WhenNoVertices,
             vertex_tags,
-            decls: HashMap::new(),
-            poses: Vec::new(),
-            landmarks: Vec::new(),
-            edges: Vec::new(),
-            fix: Vec::new(),
-            truth_poses: Vec::new(),
-            truth_landmarks: Vec::new(),
+            slots: Vec::new(),
+            index: HashMap::new(),
+            bias_names: HashMap::new(),
+            factors: Vec::new(),
+            sources: Vec::new(),
+            pending: Vec::new(),
+            has_truth: false,
+            name: None,
             lab_noise: None,
-            lab_noise_line: 0,
-            bias_decls: HashMap::new(),
-            biases: Vec::new(),
             report: ReadReport {
                 format,
                 ..Default::default()
@@ -131,135 +107,169 @@ impl<'a> Builder<'a> {
         }
     }
 
-    fn declare(
-        &mut self,
-        rec: &Record,
-        field: &str,
-        id: i64,
-        kind: VertexKind,
-    ) -> Result<(), ReadError> {
-        if let Some(d) = self.decls.get(&id) {
-            let msg = if d.kind == kind {
-                format!(
-                    "duplicate id {id}: already declared as a {} by {} on line {}",
-                    d.kind.name(),
-                    d.tag,
-                    d.line
-                )
-            } else {
-                format!(
-                    "id {id} is already a {} ({} on line {}): poses and landmarks share one id space",
-                    d.kind.name(),
-                    d.tag,
-                    d.line
-                )
-            };
-            return Err(rec.err(field, msg));
-        }
-        self.decls.insert(
-            id,
-            Decl {
+    /// Separate id spaces per kind, and variables that need no vertex line (GTSAM, the data sets).
+    pub fn separate(mut self) -> Self {
+        self.space = IdSpace::Separate;
+        self.implied = Implied::Always;
+        self
+    }
+
+    /// [`Problem::name`], when not the first file's stem.
+    pub fn named(mut self, name: String) -> Self {
+        self.name = Some(name);
+        self
+    }
+
+    /// Whether variable `(kind, id)` has been named.
+    pub fn has(&self, kind: VarKind, id: i64) -> bool {
+        self.index.contains_key(&(kind, id))
+    }
+
+    pub fn is_shared(&self) -> bool {
+        self.space == IdSpace::Shared
+    }
+
+    /// Another file of a multi-file set; its index goes into [`Source::file`].
+    pub fn add_file(&mut self, path: &Path) -> u32 {
+        self.files.push(path.to_path_buf());
+        (self.files.len() - 1) as u32
+    }
+
+    pub fn file(&self, src: Source) -> &Path {
+        &self.files[src.file as usize]
+    }
+
+    fn error(&self, at: At, message: String) -> ReadError {
+        ReadError::new(self.file(at.src), at.src.line as usize, at.field, message)
+    }
+
+    /// The slot of `(kind, id)`, created on first use.
+    pub fn slot(&mut self, kind: VarKind, id: i64, at: At) -> usize {
+        let next = self.slots.len() as u32;
+        let k = *self.index.entry((kind, id)).or_insert(next);
+        if k == next {
+            self.slots.push(Slot {
+                id,
                 kind,
-                line: rec.line,
-                tag: rec.tag.to_string(),
-            },
-        );
-        Ok(())
+                value: [0.0; 3],
+                declared: None,
+                first: at,
+            });
+        }
+        k as usize
     }
 
-    pub fn pose_vertex(
-        &mut self,
-        rec: &Record,
-        id_field: usize,
-        pose: Pose2,
-    ) -> Result<(), ReadError> {
-        let id = rec.id(id_field)?;
-        self.declare(rec, rec.names[id_field], id, VertexKind::Pose)?;
-        self.poses.push((id, pose));
-        Ok(())
+    /// The slot of the other kind sharing this id space, if any.
+    fn other(&self, kind: VarKind, id: i64) -> Option<&Slot> {
+        let other = match (self.space, kind) {
+            (IdSpace::Shared, VarKind::Pose) => VarKind::Landmark,
+            (IdSpace::Shared, VarKind::Landmark) => VarKind::Pose,
+            _ => return None,
+        };
+        self.index
+            .get(&(other, id))
+            .map(|&k| &self.slots[k as usize])
     }
 
-    pub fn landmark_vertex(
+    /// A vertex line: variable `(kind, id)` with its value.
+    pub fn vertex(
         &mut self,
-        rec: &Record,
-        id_field: usize,
-        p: Point2,
-    ) -> Result<(), ReadError> {
-        let id = rec.id(id_field)?;
-        self.declare(rec, rec.names[id_field], id, VertexKind::Landmark)?;
-        self.landmarks.push((id, p));
-        Ok(())
-    }
-
-    pub fn edge(
-        &mut self,
-        rec: &Record,
-        a: EndRef,
-        b: Option<EndRef>,
-        m: Measurement,
-        info: Information,
-    ) -> Result<(), ReadError> {
-        if let Some(b) = b
-            && b.id == a.id
+        kind: VarKind,
+        id: i64,
+        value: [f64; 3],
+        at: At,
+    ) -> Result<usize, ReadError> {
+        if let Some(d) = self
+            .index
+            .get(&(kind, id))
+            .and_then(|&k| self.slots[k as usize].declared)
         {
-            return Err(rec.err(b.field, format!("edge from vertex {} to itself", a.id)));
+            return Err(self.error(at, self.duplicate(kind, id, d)));
         }
-        self.edges.push(RawEdge {
-            line: rec.line,
-            tag: rec.tag.to_string(),
-            a,
-            b,
-            m,
-            info,
+        if let Some(d) = self
+            .other(kind, id)
+            .and_then(|s| s.declared.map(|d| (s.kind, d)))
+        {
+            let msg = format!(
+                "id {id} is already a {} ({} on line {}): poses and landmarks share one id space",
+                d.0.name(),
+                d.1.tag,
+                d.1.src.line
+            );
+            return Err(self.error(at, msg));
+        }
+        let k = self.slot(kind, id, at);
+        self.slots[k].declared = Some(at);
+        self.slots[k].value = value;
+        Ok(k)
+    }
+
+    /// A pose with its value (a data set's pose per step).
+    pub fn pose(&mut self, id: i64, p: Pose2, at: At) -> Result<usize, ReadError> {
+        self.vertex(VarKind::Pose, id, [p.x, p.y, p.theta], at)
+    }
+
+    fn duplicate(&self, kind: VarKind, id: i64, d: At) -> String {
+        match (self.space, kind) {
+            (IdSpace::Shared, VarKind::Pose | VarKind::Landmark) => format!(
+                "duplicate id {id}: already declared as a {} by {} on line {}",
+                kind.name(),
+                d.tag,
+                d.src.line
+            ),
+            _ => format!(
+                "duplicate {} id {id}: already declared on line {}",
+                kind.name(),
+                d.src.line
+            ),
+        }
+    }
+
+    /// A bias variable: its id (own id space), initial value and name.
+    pub fn bias(&mut self, id: i64, value: f64, name: String, at: At) -> Result<(), ReadError> {
+        let k = self.vertex(VarKind::Bias, id, [value, 0.0, 0.0], at)?;
+        self.bias_names.insert(k as u32, name);
+        Ok(())
+    }
+
+    /// A factor whose variable indices are slots (from [`Builder::slot`]).
+    pub fn factor(&mut self, f: Factor, src: Source) {
+        self.factors.push(f);
+        self.sources.push(src);
+    }
+
+    /// Resolve a pose by id at the end and hold it fixed.
+    pub fn fix(&mut self, id: i64, at: At) {
+        self.pending.push(Pending {
+            at,
+            kind: VarKind::Pose,
+            id,
+            truth: None,
         });
-        Ok(())
     }
 
-    /// A sensor bias variable: its id (own id space), initial value and name.
-    pub fn bias(
-        &mut self,
-        rec: &Record,
-        e: EndRef,
-        value: f64,
-        name: String,
-    ) -> Result<(), ReadError> {
-        if let Some(line) = self.bias_decls.insert(e.id, rec.line) {
-            return Err(rec.err(
-                e.field,
-                format!(
-                    "duplicate bias id {}: already declared on line {line}",
-                    e.id
-                ),
-            ));
+    /// The true value of variable `(kind, id)`, resolved at the end.
+    pub fn truth(&mut self, kind: VarKind, id: i64, value: [f64; 3], at: At) {
+        self.has_truth = true;
+        self.pending.push(Pending {
+            at,
+            kind,
+            id,
+            truth: Some(value),
+        });
+    }
+
+    /// The problem has ground truth even when no variable has a true value.
+    pub fn expect_truth(&mut self) {
+        self.has_truth = true;
+    }
+
+    pub fn lab_noise(&mut self, noise: LabNoise, at: At) -> Result<(), ReadError> {
+        if let Some((_, line)) = self.lab_noise {
+            let msg = format!("a second {} line (the first is on line {line})", at.tag);
+            return Err(self.error(at, msg));
         }
-        self.biases.push((e.id, value, name));
-        Ok(())
-    }
-
-    pub fn fix(&mut self, rec: &Record, e: EndRef) {
-        self.fix.push((rec.line, e));
-    }
-
-    pub fn truth_pose(&mut self, rec: &Record, e: EndRef, p: Pose2) {
-        self.truth_poses.push((rec.line, e, p));
-    }
-
-    pub fn truth_landmark(&mut self, rec: &Record, e: EndRef, p: Point2) {
-        self.truth_landmarks.push((rec.line, e, p));
-    }
-
-    pub fn lab_noise(&mut self, rec: &Record, noise: LabNoise) -> Result<(), ReadError> {
-        if self.lab_noise.is_some() {
-            return Err(rec.err(
-                "tag",
-                format!(
-                    "a second {} line (the first is on line {})",
-                    rec.tag, self.lab_noise_line
-                ),
-            ));
-        }
-        self.lab_noise = Some(noise);
-        self.lab_noise_line = rec.line;
+        self.lab_noise = Some((noise, at.src.line as usize));
         Ok(())
     }
 
@@ -272,7 +282,7 @@ impl<'a> Builder<'a> {
         message: String,
     ) -> Result<(), ReadError> {
         if !opts.skip_unknown {
-            return Err(ReadError::new(self.file, line, "tag", message));
+            return Err(ReadError::new(&self.files[0], line, "tag", message));
         }
         match self.report.skipped.iter_mut().find(|s| s.tag == tag) {
             Some(s) => s.count += 1,
@@ -285,306 +295,323 @@ impl<'a> Builder<'a> {
         Ok(())
     }
 
-    /// Map ids to indices, check every reference, and build the problem (initialising implied vertices).
+    /// Check every reference, map slots to dense indices, and build the problem (initialising implied
+    /// variables).
     pub fn finish(mut self) -> Result<(Problem, ReadReport), ReadError> {
-        let file = self.file;
-        if self.decls.is_empty() && self.edges.is_empty() {
+        if self.slots.is_empty() && self.factors.is_empty() {
             return Err(ReadError::new(
-                file,
+                &self.files[0],
                 0,
                 "",
                 "file is empty: no vertices and no edges",
             ));
         }
-        let implied = self.decls.is_empty();
-        if implied {
-            self.imply_vertices()?;
-        }
-        let implied_biases = self.bias_decls.is_empty();
-        if implied_biases {
-            for e in &self.edges {
-                if let Measurement::Range { bias, scale, .. } = &e.m {
-                    // An implied offset starts at 0, an implied scale at 1.
-                    for (r, start) in [(bias, 0.0), (scale, 1.0)] {
-                        if let Some(r) = r
-                            && self.bias_decls.insert(r.id, e.line).is_none()
-                        {
-                            self.biases.push((r.id, start, String::new()));
-                        }
-                    }
-                }
-            }
-        }
-        self.poses.sort_by_key(|(id, _)| *id);
-        self.landmarks.sort_by_key(|(id, _)| *id);
-        self.biases.sort_by_key(|(id, _, _)| *id);
-        let bias_index: HashMap<i64, usize> = self
-            .biases
+        let no_vertices = !self
+            .slots
             .iter()
-            .enumerate()
-            .map(|(k, (id, _, _))| (*id, k))
-            .collect();
-        let pose_index: HashMap<i64, usize> = self
-            .poses
-            .iter()
-            .enumerate()
-            .map(|(i, (id, _))| (*id, i))
-            .collect();
-        let lm_index: HashMap<i64, usize> = self
-            .landmarks
-            .iter()
-            .enumerate()
-            .map(|(i, (id, _))| (*id, i))
-            .collect();
-
-        // Resolve one reference to an index of the wanted kind, or say precisely what is wrong with it.
-        let resolve =
-            |line: usize, tag: &str, e: EndRef, want: VertexKind| -> Result<usize, ReadError> {
-                let (own, other) = match want {
-                    VertexKind::Pose => (&pose_index, &lm_index),
-                    VertexKind::Landmark => (&lm_index, &pose_index),
-                };
-                if let Some(&i) = own.get(&e.id) {
-                    return Ok(i);
-                }
-                let msg = if other.contains_key(&e.id) {
-                    let d = &self.decls[&e.id];
-                    format!(
-                        "vertex {} is a {} ({} on line {}), but field '{}' of {tag} needs a {}",
-                        e.id,
-                        d.kind.name(),
-                        d.tag,
-                        d.line,
-                        e.field,
-                        want.name()
-                    )
-                } else if implied {
-                    format!(
-                        "{tag} refers to vertex {}, which no edge of the file implies",
-                        e.id
-                    )
-                } else {
-                    format!(
-                        "{tag} refers to vertex {}, which no {} line declares",
-                        e.id, self.vertex_tags
-                    )
-                };
-                Err(ReadError::new(file, line, e.field, msg))
-            };
-
-        let mut factors = Vec::with_capacity(self.edges.len());
-        for e in &self.edges {
-            let (ka, kb) = e.m.kinds();
-            let a = resolve(e.line, &e.tag, e.a, ka)?;
-            let b = match (e.b, kb) {
-                (Some(r), Some(k)) => resolve(e.line, &e.tag, r, k)?,
-                _ => a,
-            };
-            let information = e.info;
-            factors.push(match &e.m {
-                Measurement::Between(z) => Factor::Between(BetweenFactor {
-                    i: a,
-                    j: b,
-                    measurement: *z,
-                    information,
-                }),
-                Measurement::Point(z) => Factor::Point(PointFactor {
-                    pose: a,
-                    landmark: b,
-                    measurement: *z,
-                    information,
-                }),
-                Measurement::PosePrior(z) => Factor::PosePrior(PosePriorFactor {
-                    pose: a,
-                    measurement: *z,
-                    information,
-                }),
-                Measurement::LandmarkPrior(z) => Factor::LandmarkPrior(LandmarkPriorFactor {
-                    landmark: a,
-                    measurement: *z,
-                    information,
-                }),
-                Measurement::Odometry(u) => Factor::Odometry(OdometryFactor {
-                    i: a,
-                    j: b,
-                    control: *u,
-                    information,
-                }),
-                Measurement::RangeBearing { range, bearing } => {
-                    Factor::RangeBearing(RangeBearingFactor {
-                        pose: a,
-                        landmark: b,
-                        range: *range,
-                        bearing: *bearing,
-                        information,
-                    })
-                }
-                Measurement::Gps(z) => Factor::Gps(GpsFactor {
-                    pose: a,
-                    measurement: *z,
-                    information,
-                }),
-                Measurement::Compass(z) => Factor::Compass(CompassFactor {
-                    pose: a,
-                    measurement: *z,
-                    information,
-                }),
-                Measurement::Gyro { rate, dt } => Factor::Gyro(GyroFactor {
-                    i: a,
-                    j: b,
-                    rate: *rate,
-                    dt: *dt,
-                    information,
-                }),
-                Measurement::Range { range, bias, scale } => {
-                    let resolve = |r: &Option<EndRef>| -> Result<Option<usize>, ReadError> {
-                        let Some(r) = r else { return Ok(None) };
-                        match bias_index.get(&r.id) {
-                            Some(&k) => Ok(Some(k)),
-                            None => Err(ReadError::new(
-                                file,
-                                e.line,
-                                r.field,
-                                format!(
-                                    "{} refers to bias {}, which no GRAPHSLAM_BIAS line declares",
-                                    e.tag, r.id
-                                ),
-                            )),
-                        }
-                    };
-                    Factor::Range(RangeFactor {
-                        pose: a,
-                        landmark: b,
-                        bias: resolve(bias)?,
-                        scale: resolve(scale)?,
-                        range: *range,
-                        information,
-                    })
-                }
-                Measurement::Bearing(z) => Factor::Bearing(BearingFactor {
-                    pose: a,
-                    landmark: b,
-                    bearing: *z,
-                    information,
-                }),
-            });
-        }
-
-        let mut fixed = vec![false; self.poses.len()];
-        for (line, e) in &self.fix {
-            fixed[resolve(*line, "FIX", *e, VertexKind::Pose)?] = true;
-        }
-
-        let truth = if self.truth_poses.is_empty() && self.truth_landmarks.is_empty() {
-            None
-        } else {
-            let mut t = GroundTruth {
-                poses: vec![None; self.poses.len()],
-                landmarks: vec![None; self.landmarks.len()],
-            };
-            for (line, e, p) in &self.truth_poses {
-                let i = resolve(*line, "GRAPHSLAM_TRUTH_SE2", *e, VertexKind::Pose)?;
-                if t.poses[i].replace(*p).is_some() {
-                    return Err(ReadError::new(
-                        file,
-                        *line,
-                        e.field,
-                        format!("second truth line for pose {}", e.id),
-                    ));
-                }
+            .any(|s| s.declared.is_some() && s.kind != VarKind::Bias);
+        self.check_slots(no_vertices)?;
+        let (order, dense) = self.dense_indices();
+        for f in &mut self.factors {
+            let vars: VarList = f.vars();
+            let mut idx = [0usize; MAX_VARS];
+            for (o, v) in idx.iter_mut().zip(vars) {
+                *o = dense[v.index()];
             }
-            for (line, e, p) in &self.truth_landmarks {
-                let j = resolve(*line, "GRAPHSLAM_TRUTH_XY", *e, VertexKind::Landmark)?;
-                if t.landmarks[j].replace(*p).is_some() {
-                    return Err(ReadError::new(
-                        file,
-                        *line,
-                        e.field,
-                        format!("second truth line for landmark {}", e.id),
-                    ));
-                }
-            }
-            Some(t)
-        };
-
-        let name = file
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let mut problem = Problem {
-            name,
-            initial: Values {
-                poses: self.poses.iter().map(|(_, p)| *p).collect(),
-                landmarks: self.landmarks.iter().map(|(_, p)| *p).collect(),
-                biases: self.biases.iter().map(|(_, b, _)| *b).collect(),
-            },
-            pose_ids: self.poses.iter().map(|(id, _)| *id).collect(),
-            landmark_ids: self.landmarks.iter().map(|(id, _)| *id).collect(),
-            bias_names: self.biases.iter().map(|(_, _, n)| n.clone()).collect(),
-            fixed,
-            factors,
-            truth,
-            lab_noise: self.lab_noise,
-        };
-        if implied {
-            let known_poses = vec![false; problem.num_poses()];
-            let known_landmarks = vec![false; problem.num_landmarks()];
-            crate::init::initialize_missing(&mut problem, &known_poses, &known_landmarks).map_err(|e| {
-                ReadError::new(
-                    file,
-                    0,
-                    "",
-                    format!("the file has no vertex lines, so initial values come from its edges, but {e}"),
-                )
-            })?;
-            self.report.implied_vertices = true;
+            f.set_vars(&idx[..vars.len()]);
+        }
+        let (fixed, truth) = self.resolve_pending(&dense, &order)?;
+        let known = self.known(&order);
+        let mut problem = self.problem(&order, fixed, truth);
+        if known.iter().flatten().any(|k| !k) {
+            self.initialize(&mut problem, &known, &order, no_vertices)?;
         }
         Ok((problem, self.report))
     }
 
-    /// No vertex lines: every id an edge names becomes a vertex of the kind that edge needs.
-    fn imply_vertices(&mut self) -> Result<(), ReadError> {
-        for e in &self.edges {
-            let (ka, kb) = e.m.kinds();
-            let ends = [(Some(e.a), Some(ka)), (e.b, kb)];
-            for (r, k) in ends {
-                let (Some(r), Some(k)) = (r, k) else { continue };
-                match self.decls.get(&r.id) {
-                    Some(d) if d.kind != k => {
-                        return Err(ReadError::new(
-                            self.file,
-                            e.line,
-                            r.field,
-                            format!(
-                                "vertex {} is used as a {} on line {} ({}) and as a {} here: poses and landmarks \
-                                 share one id space",
-                                r.id,
-                                d.kind.name(),
-                                d.line,
-                                d.tag,
-                                k.name()
-                            ),
-                        ));
-                    }
-                    Some(_) => {}
-                    None => {
-                        self.decls.insert(
-                            r.id,
-                            Decl {
-                                kind: k,
-                                line: e.line,
-                                tag: e.tag.clone(),
-                            },
-                        );
-                        // Placeholders: initialize_missing overwrites every one of them.
-                        match k {
-                            VertexKind::Pose => self.poses.push((r.id, Pose2::identity())),
-                            VertexKind::Landmark => self.landmarks.push((r.id, Point2::default())),
-                        }
-                    }
+    /// Every slot declared where that is required, of one kind per id in a shared space, and placeable.
+    fn check_slots(&self, no_vertices: bool) -> Result<(), ReadError> {
+        let any_bias = self
+            .slots
+            .iter()
+            .any(|s| s.kind == VarKind::Bias && s.declared.is_some());
+        for (k, s) in self.slots.iter().enumerate() {
+            if s.declared.is_some() {
+                continue;
+            }
+            if let Some(o) = self.other(s.kind, s.id) {
+                // Two references of different kinds: the later one is at fault.
+                let o_later = o.declared.is_none() && self.index[&(o.kind, o.id)] as usize > k;
+                if !o_later {
+                    return Err(self.error(s.first, self.kind_conflict(s, o)));
                 }
             }
+            let strict = match s.kind {
+                VarKind::Bias => any_bias,
+                _ => self.implied == Implied::WhenNoVertices && !no_vertices,
+            };
+            if strict {
+                return Err(self.error(s.first, self.undeclared(s)));
+            }
         }
-        Ok(())
+        self.check_placeable()
+    }
+
+    fn kind_conflict(&self, s: &Slot, o: &Slot) -> String {
+        match o.declared {
+            Some(d) => format!(
+                "vertex {} is a {} ({} on line {}), but field '{}' of {} needs a {}",
+                s.id,
+                o.kind.name(),
+                d.tag,
+                d.src.line,
+                s.first.field,
+                s.first.tag,
+                s.kind.name()
+            ),
+            None => format!(
+                "vertex {} is used as a {} on line {} ({}) and as a {} on line {}: poses and landmarks share one \
+                 id space",
+                s.id,
+                o.kind.name(),
+                o.first.src.line,
+                o.first.tag,
+                s.kind.name(),
+                s.first.src.line
+            ),
+        }
+    }
+
+    fn undeclared(&self, s: &Slot) -> String {
+        match s.kind {
+            VarKind::Bias => format!(
+                "{} refers to bias {}, which no GRAPHSLAM_BIAS line declares",
+                s.first.tag, s.id
+            ),
+            _ => format!(
+                "{} refers to vertex {}, which no {} line declares",
+                s.first.tag, s.id, self.vertex_tags
+            ),
+        }
+    }
+
+    /// A pose without a vertex line that no relative pose measurement links and no prior places.
+    fn check_placeable(&self) -> Result<(), ReadError> {
+        let mut placed = vec![false; self.slots.len()];
+        for f in &self.factors {
+            match f.pose_hint() {
+                PoseHint::Link(i, j) => {
+                    placed[i] = true;
+                    placed[j] = true;
+                }
+                PoseHint::Prior(i, _) => placed[i] = true,
+                PoseHint::None => {}
+            }
+        }
+        let lonely = self
+            .slots
+            .iter()
+            .enumerate()
+            .find(|(k, s)| s.kind == VarKind::Pose && s.declared.is_none() && !placed[*k]);
+        match lonely {
+            Some((_, s)) => Err(self.error(
+                s.first,
+                format!(
+                    "pose {} has no {} line and no relative pose measurement links it to another pose, so it \
+                     cannot be placed",
+                    s.id, self.vertex_tags
+                ),
+            )),
+            None => Ok(()),
+        }
+    }
+
+    /// Slots of each kind in ascending id order (`order[kind]`), and each slot's index within its kind.
+    fn dense_indices(&self) -> ([Vec<usize>; 3], Vec<usize>) {
+        let mut order: [Vec<usize>; 3] = Default::default();
+        for (k, s) in self.slots.iter().enumerate() {
+            order[s.kind as usize].push(k);
+        }
+        let mut dense = vec![0; self.slots.len()];
+        for o in &mut order {
+            o.sort_by_key(|&k| self.slots[k].id);
+            for (i, &k) in o.iter().enumerate() {
+                dense[k] = i;
+            }
+        }
+        (order, dense)
+    }
+
+    /// The fixed poses and the ground truth, from the FIX and truth references.
+    fn resolve_pending(
+        &self,
+        dense: &[usize],
+        order: &[Vec<usize>; 3],
+    ) -> Result<(Vec<bool>, Option<GroundTruth>), ReadError> {
+        let mut fixed = vec![false; order[0].len()];
+        let mut truth = GroundTruth {
+            poses: vec![None; order[0].len()],
+            landmarks: vec![None; order[1].len()],
+        };
+        for p in &self.pending {
+            let Some(&k) = self.index.get(&(p.kind, p.id)) else {
+                return Err(self.error(p.at, self.unresolved(p)));
+            };
+            let (i, v) = (dense[k as usize], p.truth);
+            let dup = match (p.kind, v) {
+                (_, None) => {
+                    fixed[i] = true;
+                    false
+                }
+                (VarKind::Pose, Some(v)) => truth.poses[i]
+                    .replace(Pose2::new(v[0], v[1], v[2]))
+                    .is_some(),
+                (_, Some(v)) => truth.landmarks[i]
+                    .replace(Point2::new(v[0], v[1]))
+                    .is_some(),
+            };
+            if dup {
+                let msg = format!("second truth line for {} {}", p.kind.name(), p.id);
+                return Err(self.error(p.at, msg));
+            }
+        }
+        Ok((fixed, self.has_truth.then_some(truth)))
+    }
+
+    fn unresolved(&self, p: &Pending) -> String {
+        if let Some(o) = self.other(p.kind, p.id) {
+            let (tag, line) = o
+                .declared
+                .map_or((o.first.tag, o.first.src.line), |d| (d.tag, d.src.line));
+            return format!(
+                "vertex {} is a {} ({tag} on line {line}), but field '{}' of {} needs a {}",
+                p.id,
+                o.kind.name(),
+                p.at.field,
+                p.at.tag,
+                p.kind.name()
+            );
+        }
+        if self.slots.iter().all(|s| s.declared.is_none()) {
+            format!(
+                "{} refers to vertex {}, which no edge of the file implies",
+                p.at.tag, p.id
+            )
+        } else {
+            format!(
+                "{} refers to vertex {}, which no {} line declares",
+                p.at.tag, p.id, self.vertex_tags
+            )
+        }
+    }
+
+    /// Which poses and landmarks have a value from the file.
+    fn known(&self, order: &[Vec<usize>; 3]) -> [Vec<bool>; 2] {
+        let known = |o: &Vec<usize>| {
+            o.iter()
+                .map(|&k| self.slots[k].declared.is_some())
+                .collect::<Vec<bool>>()
+        };
+        [known(&order[0]), known(&order[1])]
+    }
+
+    fn problem(
+        &mut self,
+        order: &[Vec<usize>; 3],
+        fixed: Vec<bool>,
+        truth: Option<GroundTruth>,
+    ) -> Problem {
+        let slots = &self.slots;
+        let ids = |o: &Vec<usize>| o.iter().map(|&k| slots[k].id).collect::<Vec<i64>>();
+        let at = |o: &Vec<usize>| {
+            o.iter()
+                .map(|&k| slots[k].declared.unwrap_or(slots[k].first).src)
+                .collect::<Vec<Source>>()
+        };
+        let initial = Values {
+            poses: order[0]
+                .iter()
+                .map(|&k| {
+                    let v = slots[k].value;
+                    Pose2::new(v[0], v[1], v[2])
+                })
+                .collect(),
+            landmarks: order[1]
+                .iter()
+                .map(|&k| Point2::new(slots[k].value[0], slots[k].value[1]))
+                .collect(),
+            biases: order[2].iter().map(|&k| self.bias_start(k)).collect(),
+        };
+        let bias_names = order[2]
+            .iter()
+            .map(|&k| self.bias_names.remove(&(k as u32)).unwrap_or_default())
+            .collect();
+        Problem {
+            name: self
+                .name
+                .take()
+                .unwrap_or_else(|| super::file_stem(&self.files[0])),
+            origin: Origin {
+                files: self.files.clone(),
+                factors: std::mem::take(&mut self.sources),
+                poses: at(&order[0]),
+                landmarks: at(&order[1]),
+            },
+            initial,
+            pose_ids: ids(&order[0]),
+            landmark_ids: ids(&order[1]),
+            bias_names,
+            fixed,
+            factors: std::mem::take(&mut self.factors),
+            truth,
+            lab_noise: self.lab_noise.map(|(n, _)| n),
+        }
+    }
+
+    /// A declared bias starts at its value; an implied offset at 0, an implied scale at 1.
+    fn bias_start(&self, k: usize) -> f64 {
+        let s = &self.slots[k];
+        match s.declared {
+            Some(_) => s.value[0],
+            None if s.first.field == "scale" => 1.0,
+            None => 0.0,
+        }
+    }
+
+    /// Initial values for the variables no line gave, its failure citing the line that first named the
+    /// variable at fault.
+    fn initialize(
+        &mut self,
+        problem: &mut Problem,
+        known: &[Vec<bool>; 2],
+        order: &[Vec<usize>; 3],
+        no_vertices: bool,
+    ) -> Result<(), ReadError> {
+        if no_vertices {
+            self.report.implied_vertices = true;
+        } else if self.implied == Implied::Always {
+            let missing = known[0].iter().filter(|k| !**k).count();
+            if missing > 0 {
+                self.report.notes.push(format!(
+                    "{missing} pose(s) have no {} line: initialised by composing the edges from the others",
+                    self.vertex_tags
+                ));
+            }
+        }
+        crate::init::initialize_missing(problem, &known[0], &known[1]).map_err(|e| {
+            let at = e
+                .var()
+                .map(|v| self.slots[order[v.kind() as usize][v.index()]].first);
+            let prefix = if no_vertices {
+                "the file has no vertex lines, so initial values come from its edges, but "
+            } else {
+                "initial values: "
+            };
+            let msg = format!("{prefix}{e}");
+            match at {
+                Some(at) => self.error(at, msg),
+                None => ReadError::new(&self.files[0], 0, "", msg),
+            }
+        })
     }
 }

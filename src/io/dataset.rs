@@ -24,17 +24,6 @@ pub(crate) fn covariance_error(e: NoiseError, order: &str) -> String {
     format!("{what}; entries are {order}")
 }
 
-/// [`crate::init::initialize_missing`], its failure as a [`ReadError`] about `file`.
-pub(crate) fn initialize(
-    problem: &mut Problem,
-    known_poses: &[bool],
-    known_landmarks: &[bool],
-    file: &Path,
-) -> Result<(), ReadError> {
-    crate::init::initialize_missing(problem, known_poses, known_landmarks)
-        .map_err(|e| ReadError::new(file, 0, "", format!("initial values: {e}")))
-}
-
 /// A file beside `path` (in the same folder).
 pub(crate) fn sibling(path: &Path, name: &str) -> PathBuf {
     match path.parent() {
@@ -52,7 +41,8 @@ pub(crate) fn csv_rows<'t>(
 ) -> Result<Vec<(usize, Vec<&'t str>)>, ReadError> {
     let mut rows = Vec::new();
     let mut header_seen = false;
-    for (n, line) in text.lines().enumerate() {
+    for (n, line) in super::lines(text) {
+        let n = n - 1;
         let line = line.trim();
         if line.is_empty() {
             continue;
@@ -111,6 +101,8 @@ pub(crate) fn check_time_order(
 pub(crate) struct Track {
     pub times: Vec<f64>,
     pub poses: Vec<Pose2>,
+    /// The line of each sample.
+    pub lines: Vec<usize>,
 }
 
 impl Track {
@@ -154,6 +146,7 @@ pub(crate) fn read_pose_track(
         check_time_order(&r, "time", t, track.times.last().copied())?;
         track.times.push(t);
         track.poses.push(Pose2::new(x, y, th));
+        track.lines.push(ln);
     }
     if track.times.is_empty() {
         return Err(ReadError::new(path, 0, "", "file has a header but no rows"));

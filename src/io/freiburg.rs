@@ -21,13 +21,16 @@
 //! `world.dat` is optional; when present, a sighting of an id it does not list is an error. Ranges may be
 //! slightly negative (the simulator adds unclipped Gaussian noise) and are kept as they are.
 
-use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use super::{Format, ReadError, ReadOptions, ReadReport, Record, first_token, read_text, sibling};
-use crate::factors::{BetweenFactor, Factor, Information, RangeBearingFactor};
+use super::{
+    At, Builder, Format, ReadError, ReadOptions, ReadReport, Record, first_token, read_text,
+    sibling,
+};
+use crate::factors::{BetweenFactor, Factor, Information, RangeBearingFactor, VarKind};
 use crate::geometry::{Point2, Pose2};
-use crate::graph::{GroundTruth, Problem, Values};
+use crate::graph::Problem;
 
 pub const SENSOR_FILE: &str = "sensor_data.dat";
 pub const WORLD_FILE: &str = "world.dat";
@@ -47,6 +50,21 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<Problem, ReadError> {
     read_with_report(path, opts).map(|(p, _)| p)
 }
 
+/// The information of a step and of a sighting, from the options or the defaults.
+fn noise(opts: &ReadOptions, sensor: &Path) -> Result<(Information, Information), ReadError> {
+    let sig = opts.odometry_sigmas.unwrap_or(ODOMETRY_SIGMAS);
+    let sig_err = |e: crate::factors::noise::NoiseError, what: &str| {
+        ReadError::new(sensor, 0, "", format!("{what} standard deviations: {e}"))
+    };
+    let odo = Information::from_sigmas(&sig).map_err(|e| sig_err(e, "odometry"))?;
+    let rb = Information::from_sigmas(&[
+        opts.range_sigma.unwrap_or(RANGE_SIGMA),
+        opts.bearing_sigma.unwrap_or(BEARING_SIGMA),
+    ])
+    .map_err(|e| sig_err(e, "range and bearing"))?;
+    Ok((odo, rb))
+}
+
 /// Read the course data, also reporting a missing `world.dat`.
 pub fn read_with_report(
     path: &Path,
@@ -58,82 +76,66 @@ pub fn read_with_report(
         path.to_path_buf()
     };
     let world_path = sibling(&sensor, WORLD_FILE);
-    let mut report = ReadReport {
-        format: Format::Freiburg,
-        ..Default::default()
-    };
+    let mut b = Builder::new(&sensor, Format::Freiburg, "ODOMETRY").separate();
     let world = if world_path.is_file() {
+        b.add_file(&world_path);
+        b.expect_truth();
         Some(read_world(&world_path)?)
     } else {
-        report.notes.push(format!(
+        b.report.notes.push(format!(
             "no {WORLD_FILE} beside {}: landmarks have no truth",
             sensor.display()
         ));
         None
     };
     let text = read_text(&sensor)?;
-
-    let sig = opts.odometry_sigmas.unwrap_or(ODOMETRY_SIGMAS);
-    let sig_err = |e: crate::factors::noise::NoiseError, what: &str| {
-        ReadError::new(&sensor, 0, "", format!("{what} standard deviations: {e}"))
-    };
-    let odo_info = Information::from_sigmas(&sig).map_err(|e| sig_err(e, "odometry"))?;
-    let rb_info = Information::from_sigmas(&[
-        opts.range_sigma.unwrap_or(RANGE_SIGMA),
-        opts.bearing_sigma.unwrap_or(BEARING_SIGMA),
-    ])
-    .map_err(|e| sig_err(e, "range and bearing"))?;
-
-    let mut poses = vec![Pose2::identity()];
-    let mut factors = Vec::new();
-    // (line, pose, id, range, bearing)
-    let mut sightings: Vec<(usize, usize, i64, f64, f64)> = Vec::new();
-    for (n, line) in text.lines().enumerate() {
-        let ln = n + 1;
+    let (odo_info, rb_info) = noise(opts, &sensor)?;
+    // Pose 0 at the origin, held fixed; a pose per step; sightings after the steps, in file order.
+    let mut pose = Pose2::identity();
+    let mut k = b.pose(0, pose, At::new(0, 0, "", "start"))?;
+    b.fix(0, At::new(0, 0, "", "start"));
+    let mut sightings = Vec::new();
+    let mut any = false;
+    for (ln, line) in super::lines(&text) {
         let Some(tag) = first_token(line) else {
             continue;
         };
+        any = true;
         match tag {
             "ODOMETRY" => {
                 let r = Record::fixed(&sensor, ln, line, ODOMETRY)?;
-                let [r1, t, r2] = r.nums(0)?;
+                let [r1, t, r2] = r.coordinates(0)?;
                 let z = Pose2::new(t * r1.cos(), t * r1.sin(), r1 + r2);
-                let k = poses.len() - 1;
-                poses.push(poses[k].compose(&z));
-                factors.push(Factor::Between(BetweenFactor {
+                pose = pose.compose(&z);
+                let j = b.pose(k as i64 + 1, pose, At::new(0, ln, "", "ODOMETRY"))?;
+                let f = Factor::Between(BetweenFactor {
                     i: k,
-                    j: k + 1,
+                    j,
                     measurement: z,
                     information: odo_info,
-                }));
+                });
+                b.factor(f, At::new(0, ln, "", "ODOMETRY").src);
+                k = j;
             }
-            "SENSOR" => {
-                let r = Record::fixed(&sensor, ln, line, SENSOR)?;
-                let id = r.id(0)?;
-                // The simulator adds Gaussian noise to the true range without clipping: where the robot
-                // passes over a landmark the range can be slightly negative (line 1541: −0.035 m). The
-                // residual ‖m − t‖ − z treats it as the noisy measurement it is.
-                let [range, bearing] = r.nums(1)?;
-                if let Some(w) = &world
-                    && !w.contains_key(&id)
-                {
-                    return Err(r.err("id", format!("landmark {id} is not listed in {WORLD_FILE}")));
-                }
-                sightings.push((ln, poses.len() - 1, id, range, bearing));
-            }
+            "SENSOR" => sightings.push(sighting(
+                &Record::fixed(&sensor, ln, line, SENSOR)?,
+                k,
+                world.as_ref(),
+            )?),
             _ => {
                 return Err(ReadError::new(
                     &sensor,
                     ln,
                     "tag",
                     format!(
-                        "unknown tag '{tag}': the course's sensor data has only ODOMETRY r1 t r2 and SENSOR id range bearing lines"
+                        "unknown tag '{}': the course's sensor data has only ODOMETRY r1 t r2 and SENSOR id range bearing lines",
+                        super::clip(tag)
                     ),
                 ));
             }
         }
     }
-    if factors.is_empty() && sightings.is_empty() {
+    if !any {
         return Err(ReadError::new(
             &sensor,
             0,
@@ -141,62 +143,62 @@ pub fn read_with_report(
             "file is empty: no ODOMETRY and no SENSOR lines",
         ));
     }
-    let ids: Vec<i64> = sightings
-        .iter()
-        .map(|s| s.2)
-        .collect::<BTreeSet<_>>()
-        .into_iter()
-        .collect();
-    let index: HashMap<i64, usize> = ids.iter().enumerate().map(|(k, &id)| (id, k)).collect();
-    for &(_, pose, id, range, bearing) in &sightings {
-        factors.push(Factor::RangeBearing(RangeBearingFactor {
+    for (ln, pose, id, range, bearing) in sightings {
+        let landmark = b.slot(VarKind::Landmark, id, At::new(0, ln, "id", "SENSOR"));
+        let f = Factor::RangeBearing(RangeBearingFactor {
             pose,
-            landmark: index[&id],
+            landmark,
             range,
             bearing,
             information: rb_info,
-        }));
+        });
+        b.factor(f, At::new(0, ln, "", "SENSOR").src);
     }
-    let n = poses.len();
-    let truth = world.as_ref().map(|w| GroundTruth {
-        poses: vec![None; n],
-        landmarks: ids.iter().map(|id| w.get(id).copied()).collect(),
-    });
-    let mut fixed = vec![false; n];
-    fixed[0] = true;
-    let mut problem = Problem {
-        name: super::file_stem(&sensor),
-        initial: Values {
-            poses,
-            landmarks: vec![Point2::default(); ids.len()],
-            biases: Vec::new(),
-        },
-        pose_ids: (0..n as i64).collect(),
-        landmark_ids: ids,
-        bias_names: Vec::new(),
-        fixed,
-        factors,
-        truth,
-        lab_noise: None,
-    };
-    let known_lm = vec![false; problem.num_landmarks()];
-    super::initialize(&mut problem, &vec![true; n], &known_lm, &sensor)?;
-    Ok((problem, report))
+    for (id, p) in world.iter().flatten() {
+        if b.has(VarKind::Landmark, *id) {
+            b.truth(
+                VarKind::Landmark,
+                *id,
+                [p.x, p.y, 0.0],
+                At::new(1, 0, "id", WORLD_FILE),
+            );
+        }
+    }
+    b.finish()
+}
+
+/// A `SENSOR id range bearing` line after pose `pose`: (line, pose, id, range, bearing).
+fn sighting(
+    r: &Record,
+    pose: usize,
+    world: Option<&BTreeMap<i64, Point2>>,
+) -> Result<(usize, usize, i64, f64, f64), ReadError> {
+    let id = r.id(0)?;
+    // The simulator adds Gaussian noise to the true range without clipping: where the robot passes over a
+    // landmark the range can be slightly negative (line 1541: −0.035 m). The residual ‖m − t‖ − z treats it as
+    // the noisy measurement it is.
+    let [range, bearing] = r.coordinates(1)?;
+    if let Some(w) = world
+        && !w.contains_key(&id)
+    {
+        return Err(r.err("id", format!("landmark {id} is not listed in {WORLD_FILE}")));
+    }
+    Ok((r.line, pose, id, range, bearing))
 }
 
 fn read_world(path: &Path) -> Result<BTreeMap<i64, Point2>, ReadError> {
     let text = read_text(path)?;
     let mut out = BTreeMap::new();
     let mut lines: HashMap<i64, usize> = HashMap::new();
-    for (n, line) in text.lines().enumerate() {
+    for (n, line) in super::lines(&text) {
         let fields: Vec<&str> = line.split_whitespace().collect();
         if fields.is_empty() || fields[0].starts_with('#') {
             continue;
         }
-        let r = Record::with_fields(path, n + 1, "a landmark row", fields, WORLD)?;
+        let r = Record::with_fields(path, n, "a landmark row", fields, WORLD)?;
         let id = r.id(0)?;
-        let [x, y] = r.nums(1)?;
-        if let Some(first) = lines.insert(id, n + 1) {
+        let [x, y] = r.coordinates(1)?;
+        if let Some(first) = lines.insert(id, n) {
             return Err(r.err(
                 "id",
                 format!("landmark {id} is listed twice (first on line {first})"),

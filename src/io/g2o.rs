@@ -35,30 +35,14 @@ use std::io::Write;
 use std::path::Path;
 
 use super::{
-    Builder, Format, Measurement, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
+    At, Builder, Format, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
     read_text, write_ids, write_line,
 };
-use crate::factors::odometry::Control;
-use crate::factors::{Factor, Information};
-use crate::geometry::{Point2, Pose2};
-use crate::graph::{LabNoise, Problem, Values};
+use crate::factors::{Factor, FactorKind, G2oLayout, Information, MAX_VARS, Var, VarKind};
+use crate::graph::{LabNoise, Problem, Source, Values};
 
 const VERTEX_SE2: &[&str] = &["id", "x", "y", "theta"];
 const VERTEX_XY: &[&str] = &["id", "x", "y"];
-const EDGE_SE2: &[&str] = &[
-    "i", "j", "dx", "dy", "dtheta", "I11", "I12", "I13", "I22", "I23", "I33",
-];
-const EDGE_SE2_XY: &[&str] = &["pose", "landmark", "x", "y", "I11", "I12", "I22"];
-const EDGE_PRIOR_SE2: &[&str] = &[
-    "pose", "x", "y", "theta", "I11", "I12", "I13", "I22", "I23", "I33",
-];
-const EDGE_PRIOR_XY: &[&str] = &["landmark", "x", "y", "I11", "I12", "I22"];
-const CONTROL: &[&str] = &[
-    "i", "j", "ds", "dtheta", "I11", "I12", "I13", "I22", "I23", "I33",
-];
-const RANGE_BEARING: &[&str] = &["pose", "landmark", "range", "bearing", "I11", "I12", "I22"];
-const TRUTH_SE2: &[&str] = &["id", "x", "y", "theta"];
-const TRUTH_XY: &[&str] = &["id", "x", "y"];
 const LAB_NOISE: &[&str] = &[
     "sigma_x",
     "sigma_y",
@@ -67,53 +51,37 @@ const LAB_NOISE: &[&str] = &[
     "sigma_bearing",
 ];
 
-const GPS: &[&str] = &["pose", "x", "y", "I11", "I12", "I22"];
-const BEARING: &[&str] = &["pose", "landmark", "bearing", "I11"];
-const COMPASS: &[&str] = &["pose", "theta", "I11"];
-const GYRO: &[&str] = &["i", "j", "rate", "dt", "I11"];
-const RANGE: &[&str] = &["pose", "landmark", "range", "I11"];
-const RANGE_BIASED: &[&str] = &["pose", "landmark", "bias", "range", "I11"];
-const RANGE_SCALED: &[&str] = &["pose", "landmark", "scale", "range", "I11"];
-const RANGE_AFFINE: &[&str] = &["pose", "landmark", "bias", "scale", "range", "I11"];
-
-const INFO3: &str = "I11 I12 I13 I22 I23 I33, the upper triangle row by row";
-const INFO2: &str = "I11 I12 I22";
-const INFO1: &str = "I11";
-
-/// A 1×1 information matrix.
-fn info1(v: f64) -> Result<Information, crate::factors::noise::NoiseError> {
-    Information::new(1, [[v, 0.0, 0.0], [0.0; 3], [0.0; 3]])
-}
-
-/// Every tag this reader understands.
-pub const TAGS: &[&str] = &[
+/// The tags that are not a factor kind's (those come from [`FactorKind::g2o_layouts`]).
+const OTHER_TAGS: &[&str] = &[
     "VERTEX_SE2",
     "VERTEX_XY",
-    "EDGE_SE2",
-    "EDGE_SE2_XY",
-    "EDGE_PRIOR_SE2",
-    "EDGE_SE2_PRIOR",
-    "EDGE_PRIOR_XY",
     "FIX",
-    "EDGE_PRIOR_SE2_XY",
-    "EDGE_BEARING_SE2_XY",
-    "GRAPHSLAM_CONTROL",
-    "GRAPHSLAM_RANGE_BEARING",
-    "GRAPHSLAM_COMPASS",
-    "GRAPHSLAM_GYRO",
-    "GRAPHSLAM_RANGE",
-    "GRAPHSLAM_RANGE_BIASED",
-    "GRAPHSLAM_RANGE_SCALED",
-    "GRAPHSLAM_RANGE_AFFINE",
     "GRAPHSLAM_BIAS",
     "GRAPHSLAM_TRUTH_SE2",
     "GRAPHSLAM_TRUTH_XY",
     "GRAPHSLAM_LAB_NOISE",
 ];
 
+/// The factor kind and layout a tag is read as.
+fn factor_layout(tag: &str) -> Option<(FactorKind, usize)> {
+    FactorKind::ALL.into_iter().find_map(|kind| {
+        let k = kind.g2o_layouts().iter().position(|l| l.tag == tag)?;
+        Some((kind, k))
+    })
+}
+
+/// Every tag this reader understands.
+pub fn tags() -> Vec<&'static str> {
+    let mut t: Vec<&'static str> = OTHER_TAGS.to_vec();
+    for kind in FactorKind::ALL {
+        t.extend(kind.g2o_layouts().iter().map(|l| l.tag));
+    }
+    t
+}
+
 /// Whether `tag` is one this reader understands.
 pub fn is_known_tag(tag: &str) -> bool {
-    TAGS.contains(&tag)
+    OTHER_TAGS.contains(&tag) || factor_layout(tag).is_some()
 }
 
 /// Read a g2o file.
@@ -136,248 +104,199 @@ pub fn parse_str(
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
     let mut b = Builder::new(file, Format::G2o, "VERTEX_SE2 or VERTEX_XY");
-    for (n, line) in text.lines().enumerate() {
-        let ln = n + 1;
+    for (n, line) in super::lines(text) {
         let Some(tag) = first_token(line) else {
             continue;
         };
+        let r = |names| Record::fixed(file, n, line, names);
         match tag {
-            "VERTEX_SE2" => {
-                let r = Record::fixed(file, ln, line, VERTEX_SE2)?;
-                let [x, y, t] = r.nums(1)?;
-                b.pose_vertex(&r, 0, Pose2::new(x, y, t))?;
-            }
-            "VERTEX_XY" => {
-                let r = Record::fixed(file, ln, line, VERTEX_XY)?;
-                let [x, y] = r.nums(1)?;
-                b.landmark_vertex(&r, 0, Point2::new(x, y))?;
-            }
-            "EDGE_SE2" => {
-                let r = Record::fixed(file, ln, line, EDGE_SE2)?;
-                let (i, j) = (r.end(0)?, r.end(1)?);
-                let [dx, dy, dt] = r.nums(2)?;
-                let info = r.info(Information::from_upper3(r.nums(5)?), INFO3)?;
-                b.edge(
-                    &r,
-                    i,
-                    Some(j),
-                    Measurement::Between(Pose2::new(dx, dy, dt)),
-                    info,
-                )?;
-            }
-            "EDGE_SE2_XY" => {
-                let r = Record::fixed(file, ln, line, EDGE_SE2_XY)?;
-                let (p, l) = (r.end(0)?, r.end(1)?);
-                let [x, y] = r.nums(2)?;
-                let info = r.info(Information::from_upper2(r.nums(4)?), INFO2)?;
-                b.edge(&r, p, Some(l), Measurement::Point(Point2::new(x, y)), info)?;
-            }
-            "EDGE_PRIOR_SE2" | "EDGE_SE2_PRIOR" => {
-                let r = Record::fixed(file, ln, line, EDGE_PRIOR_SE2)?;
-                let p = r.end(0)?;
-                let [x, y, t] = r.nums(1)?;
-                let info = r.info(Information::from_upper3(r.nums(4)?), INFO3)?;
-                b.edge(
-                    &r,
-                    p,
-                    None,
-                    Measurement::PosePrior(Pose2::new(x, y, t)),
-                    info,
-                )?;
-            }
-            "EDGE_PRIOR_XY" => {
-                let r = Record::fixed(file, ln, line, EDGE_PRIOR_XY)?;
-                let l = r.end(0)?;
-                let [x, y] = r.nums(1)?;
-                let info = r.info(Information::from_upper2(r.nums(3)?), INFO2)?;
-                b.edge(
-                    &r,
-                    l,
-                    None,
-                    Measurement::LandmarkPrior(Point2::new(x, y)),
-                    info,
-                )?;
-            }
-            "FIX" => {
-                // Any number of ids: checked here rather than against a fixed field list.
-                let fields: Vec<&str> = line.split_whitespace().skip(1).collect();
-                let r = Record {
-                    file,
-                    line: ln,
-                    tag,
-                    fields: fields.clone(),
-                    names: &[],
-                };
-                if fields.is_empty() {
-                    return Err(r.err("id", "truncated line: FIX names at least one vertex id"));
+            "VERTEX_SE2" => vertex(&mut b, &r(VERTEX_SE2)?, VarKind::Pose, "VERTEX_SE2")?,
+            "VERTEX_XY" => vertex(&mut b, &r(VERTEX_XY)?, VarKind::Landmark, "VERTEX_XY")?,
+            "FIX" => fix(&mut b, file, n, line)?,
+            "GRAPHSLAM_BIAS" => bias(&mut b, file, n, line)?,
+            "GRAPHSLAM_TRUTH_SE2" => truth(
+                &mut b,
+                &r(VERTEX_SE2)?,
+                VarKind::Pose,
+                "GRAPHSLAM_TRUTH_SE2",
+            )?,
+            "GRAPHSLAM_TRUTH_XY" => truth(
+                &mut b,
+                &r(VERTEX_XY)?,
+                VarKind::Landmark,
+                "GRAPHSLAM_TRUTH_XY",
+            )?,
+            "GRAPHSLAM_LAB_NOISE" => lab_noise(&mut b, &r(LAB_NOISE)?)?,
+            _ => match factor_layout(tag) {
+                Some((kind, k)) => {
+                    let layout = &kind.g2o_layouts()[k];
+                    factor(&mut b, &r(layout.fields)?, kind, k, layout)?
                 }
-                for s in fields {
-                    let id = s
-                        .parse::<i64>()
-                        .map_err(|_| r.err("id", format!("'{s}' is not an integer vertex id")))?;
-                    b.fix(&r, super::EndRef { id, field: "id" });
-                }
-            }
-            "GRAPHSLAM_CONTROL" => {
-                let r = Record::fixed(file, ln, line, CONTROL)?;
-                let (i, j) = (r.end(0)?, r.end(1)?);
-                let [ds, dtheta] = r.nums(2)?;
-                let info = r.info(Information::from_upper3(r.nums(4)?), INFO3)?;
-                b.edge(
-                    &r,
-                    i,
-                    Some(j),
-                    Measurement::Odometry(Control { ds, dtheta }),
-                    info,
-                )?;
-            }
-            "GRAPHSLAM_RANGE_BEARING" => {
-                let r = Record::fixed(file, ln, line, RANGE_BEARING)?;
-                let (p, l) = (r.end(0)?, r.end(1)?);
-                let [range, bearing] = r.nums(2)?;
-                if range < 0.0 {
-                    return Err(r.err("range", format!("range {range} is negative")));
-                }
-                let info = r.info(Information::from_upper2(r.nums(4)?), INFO2)?;
-                b.edge(
-                    &r,
-                    p,
-                    Some(l),
-                    Measurement::RangeBearing { range, bearing },
-                    info,
-                )?;
-            }
-            "GRAPHSLAM_TRUTH_SE2" => {
-                let r = Record::fixed(file, ln, line, TRUTH_SE2)?;
-                let e = r.end(0)?;
-                let [x, y, t] = r.nums(1)?;
-                b.truth_pose(&r, e, Pose2::new(x, y, t));
-            }
-            "GRAPHSLAM_TRUTH_XY" => {
-                let r = Record::fixed(file, ln, line, TRUTH_XY)?;
-                let e = r.end(0)?;
-                let [x, y] = r.nums(1)?;
-                b.truth_landmark(&r, e, Point2::new(x, y));
-            }
-            "GRAPHSLAM_LAB_NOISE" => {
-                let r = Record::fixed(file, ln, line, LAB_NOISE)?;
-                let s: [f64; 5] = r.nums(0)?;
-                if let Some(k) = s.iter().position(|&v| v < 0.0) {
-                    return Err(r.err(
-                        LAB_NOISE[k],
-                        format!("standard deviation {} is negative", s[k]),
-                    ));
-                }
-                b.lab_noise(
-                    &r,
-                    LabNoise {
-                        motion: [s[0], s[1], s[2]],
-                        measurement: [s[3], s[4]],
-                    },
-                )?;
-            }
-            "EDGE_PRIOR_SE2_XY" => {
-                let r = Record::fixed(file, ln, line, GPS)?;
-                let p = r.end(0)?;
-                let [x, y] = r.nums(1)?;
-                let info = r.info(Information::from_upper2(r.nums(3)?), INFO2)?;
-                b.edge(&r, p, None, Measurement::Gps(Point2::new(x, y)), info)?;
-            }
-            "EDGE_BEARING_SE2_XY" => {
-                let r = Record::fixed(file, ln, line, BEARING)?;
-                let (p, l) = (r.end(0)?, r.end(1)?);
-                let z = r.num(2)?;
-                let info = r.info(info1(r.num(3)?), INFO1)?;
-                b.edge(&r, p, Some(l), Measurement::Bearing(z), info)?;
-            }
-            "GRAPHSLAM_COMPASS" => {
-                let r = Record::fixed(file, ln, line, COMPASS)?;
-                let p = r.end(0)?;
-                let z = r.num(1)?;
-                let info = r.info(info1(r.num(2)?), INFO1)?;
-                b.edge(&r, p, None, Measurement::Compass(z), info)?;
-            }
-            "GRAPHSLAM_GYRO" => {
-                let r = Record::fixed(file, ln, line, GYRO)?;
-                let (i, j) = (r.end(0)?, r.end(1)?);
-                let [rate, dt] = r.nums(2)?;
-                if dt <= 0.0 {
-                    return Err(r.err("dt", format!("time step {dt} is not positive")));
-                }
-                let info = r.info(info1(r.num(4)?), INFO1)?;
-                b.edge(&r, i, Some(j), Measurement::Gyro { rate, dt }, info)?;
-            }
-            "GRAPHSLAM_RANGE"
-            | "GRAPHSLAM_RANGE_BIASED"
-            | "GRAPHSLAM_RANGE_SCALED"
-            | "GRAPHSLAM_RANGE_AFFINE" => {
-                // Which calibration variables the tag names, in field order after pose and landmark.
-                let (names, has_bias, has_scale) = match tag {
-                    "GRAPHSLAM_RANGE" => (RANGE, false, false),
-                    "GRAPHSLAM_RANGE_BIASED" => (RANGE_BIASED, true, false),
-                    "GRAPHSLAM_RANGE_SCALED" => (RANGE_SCALED, false, true),
-                    _ => (RANGE_AFFINE, true, true),
-                };
-                let r = Record::fixed(file, ln, line, names)?;
-                let (p, l) = (r.end(0)?, r.end(1)?);
-                let mut k = 2;
-                let mut next = |present: bool| -> Result<Option<super::EndRef>, ReadError> {
-                    if !present {
-                        return Ok(None);
-                    }
-                    k += 1;
-                    r.end(k - 1).map(Some)
-                };
-                let bias = next(has_bias)?;
-                let scale = next(has_scale)?;
-                let range = r.num(k)?;
-                let info = r.info(info1(r.num(k + 1)?), INFO1)?;
-                b.edge(
-                    &r,
-                    p,
-                    Some(l),
-                    Measurement::Range { range, bias, scale },
-                    info,
-                )?;
-            }
-            "GRAPHSLAM_BIAS" => {
-                // id value [name …]: the name is the rest of the line, its words joined by single spaces.
-                let words: Vec<&str> = line.split_whitespace().skip(1).collect();
-                let n = words.len().min(2);
-                let r = Record {
-                    file,
-                    line: ln,
-                    tag,
-                    fields: words[..n].to_vec(),
-                    names: &["id", "value"],
-                };
-                if n < 2 {
-                    let missing = r.names[n];
-                    return Err(r.err(
-                        missing,
-                        format!("truncated line: field '{missing}' is missing (GRAPHSLAM_BIAS has fields id value [name …])"),
-                    ));
-                }
-                let e = r.end(0)?;
-                let value = r.num(1)?;
-                b.bias(&r, e, value, words[2..].join(" "))?;
-            }
-            _ => {
-                let hint = if super::toro::is_known_tag(tag) {
-                    " (a TORO tag: read the file with --format toro)"
-                } else {
-                    ""
-                };
-                let msg = format!(
-                    "unknown tag '{tag}'{hint}; use --skip-unknown to skip tags we do not model (the g2o reader \
-                     knows {})",
-                    TAGS.join(", ")
-                );
-                b.unknown(opts, ln, tag, msg)?;
-            }
+                None => unknown(&mut b, opts, n, tag)?,
+            },
         }
     }
     b.finish()
+}
+
+fn at(r: &Record, field: &'static str, tag: &'static str) -> At {
+    At {
+        src: Source {
+            file: 0,
+            line: r.line as u32,
+        },
+        field,
+        tag,
+    }
+}
+
+/// `VERTEX_SE2 id x y θ` or `VERTEX_XY id x y`.
+fn vertex(b: &mut Builder, r: &Record, kind: VarKind, tag: &'static str) -> Result<(), ReadError> {
+    let id = r.id(0)?;
+    let mut v = [0.0; 3];
+    for (k, x) in v.iter_mut().enumerate().take(r.names.len() - 1) {
+        *x = r.coordinate(k + 1)?;
+    }
+    b.vertex(kind, id, v, at(r, "id", tag)).map(|_| ())
+}
+
+/// `GRAPHSLAM_TRUTH_SE2 id x y θ` or `GRAPHSLAM_TRUTH_XY id x y`.
+fn truth(b: &mut Builder, r: &Record, kind: VarKind, tag: &'static str) -> Result<(), ReadError> {
+    let id = r.id(0)?;
+    let mut v = [0.0; 3];
+    for (k, x) in v.iter_mut().enumerate().take(r.names.len() - 1) {
+        *x = r.coordinate(k + 1)?;
+    }
+    b.truth(kind, id, v, at(r, "id", tag));
+    Ok(())
+}
+
+/// A factor line: ids (slots of the kinds the layout names), measurement, information.
+fn factor(
+    b: &mut Builder,
+    r: &Record,
+    kind: FactorKind,
+    k: usize,
+    layout: &'static G2oLayout,
+) -> Result<(), ReadError> {
+    let n_ids = layout.ids.len();
+    let mut ids = [0i64; MAX_VARS];
+    for (i, id) in ids.iter_mut().enumerate().take(n_ids) {
+        *id = r.id(i)?;
+    }
+    // Two poses, or a pose and a landmark, named by one id: an edge from a vertex to itself.
+    if n_ids >= 2 && layout.ids[1] != VarKind::Bias && ids[0] == ids[1] {
+        let msg = format!("edge from vertex {} to itself", ids[0]);
+        return Err(r.err(layout.fields[1], msg));
+    }
+    let mut vars = [0usize; MAX_VARS];
+    for i in 0..n_ids {
+        vars[i] = b.slot(layout.ids[i], ids[i], at(r, layout.fields[i], layout.tag));
+    }
+    let m = layout.measurement_len();
+    let mut nums = [0.0; 3];
+    for (i, x) in nums.iter_mut().enumerate().take(m) {
+        *x = r.coordinate(n_ids + i)?;
+    }
+    let info = information(r, n_ids + m, layout.info_dim)?;
+    let f = kind
+        .from_g2o(k, &vars[..n_ids], &nums[..m], info)
+        .map_err(|(field, msg)| r.err(field, msg))?;
+    b.factor(f, at(r, "", layout.tag).src);
+    Ok(())
+}
+
+/// The information's upper triangle from field `first` on.
+fn information(r: &Record, first: usize, dim: usize) -> Result<Information, ReadError> {
+    let mut v = [0.0; 6];
+    for (i, x) in v.iter_mut().enumerate().take(dim * (dim + 1) / 2) {
+        *x = r.information_entry(first + i)?;
+    }
+    let order = match dim {
+        1 => "I11",
+        2 => "I11 I12 I22",
+        _ => "I11 I12 I13 I22 I23 I33, the upper triangle row by row",
+    };
+    r.info(Information::from_upper(dim, &v), order)
+}
+
+/// `FIX id [id …]`: any number of ids.
+fn fix(b: &mut Builder, file: &Path, ln: usize, line: &str) -> Result<(), ReadError> {
+    let fields: Vec<&str> = line.split_whitespace().skip(1).collect();
+    let r = Record {
+        file,
+        line: ln,
+        fields: fields.clone(),
+        names: &[],
+    };
+    if fields.is_empty() {
+        return Err(r.err("id", "truncated line: FIX names at least one vertex id"));
+    }
+    for s in fields {
+        let id = s.parse::<i64>().map_err(|_| {
+            let s = super::clip(s);
+            r.err("id", format!("'{s}' is not an integer vertex id"))
+        })?;
+        b.fix(id, at(&r, "id", "FIX"));
+    }
+    Ok(())
+}
+
+/// `GRAPHSLAM_BIAS id value [name …]`: the name is the rest of the line, its words joined by single spaces.
+fn bias(b: &mut Builder, file: &Path, ln: usize, line: &str) -> Result<(), ReadError> {
+    let words: Vec<&str> = line.split_whitespace().skip(1).collect();
+    let n = words.len().min(2);
+    let r = Record {
+        file,
+        line: ln,
+        fields: words[..n].to_vec(),
+        names: &["id", "value"],
+    };
+    if n < 2 {
+        let missing = r.names[n];
+        return Err(r.err(
+            missing,
+            format!("truncated line: field '{missing}' is missing (GRAPHSLAM_BIAS has fields id value [name …])"),
+        ));
+    }
+    let id = r.id(0)?;
+    let value = r.coordinate(1)?;
+    b.bias(
+        id,
+        value,
+        words[2..].join(" "),
+        at(&r, "id", "GRAPHSLAM_BIAS"),
+    )
+}
+
+/// `GRAPHSLAM_LAB_NOISE σx σy σθ σrange σbearing`.
+fn lab_noise(b: &mut Builder, r: &Record) -> Result<(), ReadError> {
+    let s: [f64; 5] = r.nums(0)?;
+    if let Some(k) = s.iter().position(|&v| v < 0.0) {
+        return Err(r.err(
+            LAB_NOISE[k],
+            format!("standard deviation {} is negative", s[k]),
+        ));
+    }
+    let noise = LabNoise {
+        motion: [s[0], s[1], s[2]],
+        measurement: [s[3], s[4]],
+    };
+    b.lab_noise(noise, at(r, "tag", "GRAPHSLAM_LAB_NOISE"))
+}
+
+fn unknown(b: &mut Builder, opts: &ReadOptions, ln: usize, tag: &str) -> Result<(), ReadError> {
+    let hint = if super::toro::is_known_tag(tag) {
+        " (a TORO tag: read the file with --format toro)"
+    } else {
+        ""
+    };
+    let msg = format!(
+        "unknown tag '{}'{hint}; use --skip-unknown to skip tags we do not model (the g2o reader knows {})",
+        super::clip(tag),
+        tags().join(", ")
+    );
+    b.unknown(opts, ln, tag, msg)
 }
 
 /// The upper triangle of a factor's information, checked to have the dimension its tag needs.
@@ -407,11 +326,37 @@ pub(crate) fn check_writable(problem: &Problem, values: &Values) -> std::io::Res
 pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io::Result<()> {
     check_writable(problem, values)?;
     let (pid, lid) = write_ids(problem);
+    write_vertices(&mut w, problem, values, &pid, &lid)?;
+    let mut nums = Vec::with_capacity(12);
+    let mut ids = Vec::with_capacity(MAX_VARS);
+    for f in &problem.factors {
+        nums.clear();
+        let layout = &f.kind().g2o_layouts()[f.to_g2o(&mut nums)];
+        nums.extend(upper(f, layout.info_dim)?);
+        ids.clear();
+        ids.extend(f.vars().into_iter().map(|v| match v {
+            Var::Pose(i) => pid[i],
+            Var::Landmark(j) => lid[j],
+            Var::Bias(k) => k as i64,
+        }));
+        write_line(&mut w, layout.tag, &ids, &nums)?;
+    }
+    write_truth(&mut w, problem, &pid, &lid)
+}
+
+/// Vertices, biases and the `FIX` line.
+fn write_vertices<W: Write>(
+    w: &mut W,
+    problem: &Problem,
+    values: &Values,
+    pid: &[i64],
+    lid: &[i64],
+) -> std::io::Result<()> {
     for (i, p) in values.poses.iter().enumerate() {
-        write_line(&mut w, "VERTEX_SE2", &[pid[i]], &[p.x, p.y, p.theta])?;
+        write_line(w, "VERTEX_SE2", &[pid[i]], &[p.x, p.y, p.theta])?;
     }
     for (j, l) in values.landmarks.iter().enumerate() {
-        write_line(&mut w, "VERTEX_XY", &[lid[j]], &[l.x, l.y])?;
+        write_line(w, "VERTEX_XY", &[lid[j]], &[l.x, l.y])?;
     }
     for (k, b) in values.biases.iter().enumerate() {
         // The name goes last, its words joined by single spaces (a line break would end the line).
@@ -432,91 +377,18 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
         .map(|(i, _)| pid[i])
         .collect();
     if !fixed.is_empty() {
-        write_line(&mut w, "FIX", &fixed, &[])?;
+        write_line(w, "FIX", &fixed, &[])?;
     }
-    for f in &problem.factors {
-        match f {
-            Factor::Between(e) => {
-                let z = &e.measurement;
-                let nums = [&[z.x, z.y, z.theta][..], &upper(f, 3)?].concat();
-                write_line(&mut w, "EDGE_SE2", &[pid[e.i], pid[e.j]], &nums)?;
-            }
-            Factor::Point(e) => {
-                let z = &e.measurement;
-                let nums = [&[z.x, z.y][..], &upper(f, 2)?].concat();
-                write_line(
-                    &mut w,
-                    "EDGE_SE2_XY",
-                    &[pid[e.pose], lid[e.landmark]],
-                    &nums,
-                )?;
-            }
-            Factor::PosePrior(e) => {
-                let z = &e.measurement;
-                let nums = [&[z.x, z.y, z.theta][..], &upper(f, 3)?].concat();
-                write_line(&mut w, "EDGE_PRIOR_SE2", &[pid[e.pose]], &nums)?;
-            }
-            Factor::LandmarkPrior(e) => {
-                let z = &e.measurement;
-                let nums = [&[z.x, z.y][..], &upper(f, 2)?].concat();
-                write_line(&mut w, "EDGE_PRIOR_XY", &[lid[e.landmark]], &nums)?;
-            }
-            Factor::Odometry(e) => {
-                let nums = [&[e.control.ds, e.control.dtheta][..], &upper(f, 3)?].concat();
-                write_line(&mut w, "GRAPHSLAM_CONTROL", &[pid[e.i], pid[e.j]], &nums)?;
-            }
-            Factor::RangeBearing(e) => {
-                let nums = [&[e.range, e.bearing][..], &upper(f, 2)?].concat();
-                write_line(
-                    &mut w,
-                    "GRAPHSLAM_RANGE_BEARING",
-                    &[pid[e.pose], lid[e.landmark]],
-                    &nums,
-                )?;
-            }
-            Factor::Gps(e) => {
-                let z = &e.measurement;
-                let nums = [&[z.x, z.y][..], &upper(f, 2)?].concat();
-                write_line(&mut w, "EDGE_PRIOR_SE2_XY", &[pid[e.pose]], &nums)?;
-            }
-            Factor::Compass(e) => {
-                let nums = [&[e.measurement][..], &upper(f, 1)?].concat();
-                write_line(&mut w, "GRAPHSLAM_COMPASS", &[pid[e.pose]], &nums)?;
-            }
-            Factor::Gyro(e) => {
-                let nums = [&[e.rate, e.dt][..], &upper(f, 1)?].concat();
-                write_line(&mut w, "GRAPHSLAM_GYRO", &[pid[e.i], pid[e.j]], &nums)?;
-            }
-            Factor::Range(e) => {
-                let nums = [&[e.range][..], &upper(f, 1)?].concat();
-                let (p, l) = (pid[e.pose], lid[e.landmark]);
-                match (e.bias, e.scale) {
-                    (None, None) => write_line(&mut w, "GRAPHSLAM_RANGE", &[p, l], &nums)?,
-                    (Some(k), None) => {
-                        write_line(&mut w, "GRAPHSLAM_RANGE_BIASED", &[p, l, k as i64], &nums)?
-                    }
-                    (None, Some(s)) => {
-                        write_line(&mut w, "GRAPHSLAM_RANGE_SCALED", &[p, l, s as i64], &nums)?
-                    }
-                    (Some(k), Some(s)) => write_line(
-                        &mut w,
-                        "GRAPHSLAM_RANGE_AFFINE",
-                        &[p, l, k as i64, s as i64],
-                        &nums,
-                    )?,
-                }
-            }
-            Factor::Bearing(e) => {
-                let nums = [&[e.bearing][..], &upper(f, 1)?].concat();
-                write_line(
-                    &mut w,
-                    "EDGE_BEARING_SE2_XY",
-                    &[pid[e.pose], lid[e.landmark]],
-                    &nums,
-                )?;
-            }
-        }
-    }
+    Ok(())
+}
+
+/// Ground truth and lab noise.
+fn write_truth<W: Write>(
+    mut w: W,
+    problem: &Problem,
+    pid: &[i64],
+    lid: &[i64],
+) -> std::io::Result<()> {
     if let Some(t) = &problem.truth {
         for (i, p) in t.poses.iter().take(pid.len()).enumerate() {
             if let Some(p) = p {

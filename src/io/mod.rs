@@ -43,12 +43,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::factors::noise::NoiseError;
-use crate::factors::odometry::Control;
-use crate::factors::{
-    BearingFactor, BetweenFactor, CompassFactor, Factor, GpsFactor, GyroFactor, Information,
-    LandmarkPriorFactor, OdometryFactor, PointFactor, PosePriorFactor, RangeBearingFactor,
-    RangeFactor,
-};
+use crate::factors::{Factor, Information};
 use crate::geometry::{Point2, Pose2};
 use crate::graph::{GroundTruth, LabNoise, Problem, Values};
 

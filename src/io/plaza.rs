@@ -47,12 +47,12 @@ use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
 use super::{
-    Format, RangeBias, ReadError, ReadOptions, ReadReport, Record, check_time_order, csv_rows,
-    file_stem, read_pose_track, read_text, sibling,
+    At, Builder, Format, RangeBias, ReadError, ReadOptions, ReadReport, Record, Track,
+    check_time_order, csv_rows, file_stem, read_pose_track, read_text, sibling,
 };
-use crate::factors::{BetweenFactor, Factor, Information, PosePriorFactor, RangeFactor};
+use crate::factors::{BetweenFactor, Factor, Information, PosePriorFactor, RangeFactor, VarKind};
 use crate::geometry::{Point2, Pose2};
-use crate::graph::{GroundTruth, Problem, Values};
+use crate::graph::Problem;
 
 /// Default odometry standard deviations per step.
 pub const ODOMETRY_SIGMAS: [f64; 3] = [0.02, 0.02, 0.002];
@@ -147,16 +147,17 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<Problem, ReadError> {
     read_with_report(path, opts).map(|(p, _)| p)
 }
 
-/// Read a Plaza set, also reporting what was left out or missing.
-pub fn read_with_report(
-    path: &Path,
-    opts: &ReadOptions,
-) -> Result<(Problem, ReadReport), ReadError> {
-    let [dr_path, td_path, gt_path, tl_path] = files(path)?;
-    let mut report = ReadReport {
-        format: Format::Plaza,
-        ..Default::default()
-    };
+/// The files of a set, read.
+struct Set {
+    odometry: Vec<(usize, f64, f64, f64)>,
+    ranges: Vec<RangeRow>,
+    gt: Option<Track>,
+    tl: Option<BTreeMap<i64, Point2>>,
+}
+
+/// Read the four files (GT and TL optional, noted when missing); the builder learns which files it has.
+fn read_set(paths: &[PathBuf; 4], b: &mut Builder) -> Result<Set, ReadError> {
+    let [dr_path, td_path, gt_path, tl_path] = paths;
     let missing = |p: &Path, what: &str| {
         ReadError::new(
             p,
@@ -166,94 +167,42 @@ pub fn read_with_report(
         )
     };
     if !dr_path.is_file() {
-        return Err(missing(&dr_path, "odometry (_DR.txt)"));
+        return Err(missing(dr_path, "odometry (_DR.txt)"));
     }
     if !td_path.is_file() {
-        return Err(missing(&td_path, "range (_TD.txt)"));
+        return Err(missing(td_path, "range (_TD.txt)"));
     }
-    let odometry = read_dr(&dr_path)?;
-    let ranges = read_td(&td_path)?;
+    let odometry = read_dr(dr_path)?;
+    let ranges = read_td(td_path)?;
+    b.add_file(td_path);
     let gt = if gt_path.is_file() {
-        Some(read_pose_track(&gt_path, GT)?)
+        b.add_file(gt_path);
+        Some(read_pose_track(gt_path, GT)?)
     } else {
-        report.notes.push(format!(
+        b.report.notes.push(format!(
             "no ground-truth file {}: the start pose is the identity and poses have no truth",
             gt_path.display()
         ));
         None
     };
     let tl = if tl_path.is_file() {
-        Some(read_tl(&tl_path)?)
+        b.add_file(tl_path);
+        Some(read_tl(tl_path)?)
     } else {
-        report.notes.push(format!(
+        b.report.notes.push(format!(
             "no beacon file {}: beacons have no truth",
             tl_path.display()
         ));
         None
     };
-
-    let sig = opts.odometry_sigmas.unwrap_or(ODOMETRY_SIGMAS);
-    let odo_info = Information::from_sigmas(&sig).map_err(|e| {
-        ReadError::new(
-            &dr_path,
-            0,
-            "",
-            format!("odometry standard deviations: {e}"),
-        )
-    })?;
-    let range_sigma = opts.range_sigma.unwrap_or(RANGE_SIGMA);
-    let range_info = Information::scalar(range_sigma)
-        .map_err(|e| ReadError::new(&td_path, 0, "", format!("range standard deviation: {e}")))?;
-    let scale = opts.range_scale.unwrap_or(1.0);
-    if !(scale.is_finite() && scale > 0.0) {
-        return Err(ReadError::new(
-            &td_path,
-            0,
-            "",
-            format!("range scale {scale} is not positive and finite"),
-        ));
+    if gt.is_some() || tl.is_some() {
+        b.expect_truth();
     }
-
-    // Poses: the start, then one per odometry row.
-    let start = gt.as_ref().and_then(|g| g.poses.first().copied());
-    let t0 = match &gt {
-        Some(g) => g.times[0],
-        None => odometry[0].1,
-    };
-    let mut times = Vec::with_capacity(odometry.len() + 1);
-    let mut poses = Vec::with_capacity(odometry.len() + 1);
-    times.push(t0);
-    poses.push(start.unwrap_or_else(Pose2::identity));
-    let mut factors = Vec::with_capacity(odometry.len() + ranges.len() + 1);
-    factors.push(Factor::PosePrior(PosePriorFactor {
-        pose: 0,
-        measurement: poses[0],
-        information: START_INFORMATION,
-    }));
-    for (k, &(_, t, ds, dth)) in odometry.iter().enumerate() {
-        let z = Pose2::new(ds, 0.0, dth);
-        poses.push(poses[k].compose(&z));
-        times.push(t);
-        factors.push(Factor::Between(BetweenFactor {
-            i: k,
-            j: k + 1,
-            measurement: z,
-            information: odo_info,
-        }));
-    }
-
-    // Beacons in ascending id order; with TL, each must be listed there.
-    let beacon_ids: Vec<i64> = ranges
-        .iter()
-        .map(|r| r.beacon)
-        .collect::<BTreeSet<_>>()
-        .into_iter()
-        .collect();
     if let Some(tl) = &tl
         && let Some(r) = ranges.iter().find(|r| !tl.contains_key(&r.beacon))
     {
         return Err(ReadError::new(
-            &td_path,
+            td_path,
             r.line,
             "beacon_id",
             format!(
@@ -263,95 +212,179 @@ pub fn read_with_report(
             ),
         ));
     }
-    let beacon_index: HashMap<i64, usize> = beacon_ids
-        .iter()
-        .enumerate()
-        .map(|(k, &id)| (id, k))
-        .collect();
-    let (mut biases, mut bias_names): (Vec<f64>, Vec<String>) = match opts.range_bias {
-        RangeBias::None => (vec![], vec![]),
-        RangeBias::Shared => (vec![0.0], vec!["range bias (all beacons)".to_string()]),
-        RangeBias::PerBeacon => (
-            vec![0.0; beacon_ids.len()],
-            beacon_ids
-                .iter()
-                .map(|id| format!("range bias of beacon {id}"))
-                .collect(),
-        ),
-    };
-    // One scale shared by every range (the ranging hardware's clock or speed-of-light calibration), after the
-    // offsets, starting at 1.
-    let scale_var = opts.estimate_range_scale.then(|| {
-        biases.push(1.0);
-        bias_names.push("range scale (all beacons)".to_string());
-        biases.len() - 1
-    });
+    Ok(Set {
+        odometry,
+        ranges,
+        gt,
+        tl,
+    })
+}
+
+/// The information of a step and of a range, and the range scale, from the options or the defaults.
+fn noise(
+    opts: &ReadOptions,
+    paths: &[PathBuf; 4],
+) -> Result<(Information, Information, f64), ReadError> {
+    let sig = opts.odometry_sigmas.unwrap_or(ODOMETRY_SIGMAS);
+    let odo_info = Information::from_sigmas(&sig).map_err(|e| {
+        ReadError::new(
+            &paths[0],
+            0,
+            "",
+            format!("odometry standard deviations: {e}"),
+        )
+    })?;
+    let range_sigma = opts.range_sigma.unwrap_or(RANGE_SIGMA);
+    let range_info = Information::scalar(range_sigma)
+        .map_err(|e| ReadError::new(&paths[1], 0, "", format!("range standard deviation: {e}")))?;
+    let scale = opts.range_scale.unwrap_or(1.0);
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(ReadError::new(
+            &paths[1],
+            0,
+            "",
+            format!("range scale {scale} is not positive and finite"),
+        ));
+    }
+    Ok((odo_info, range_info, scale))
+}
+
+/// Read a Plaza set, also reporting what was left out or missing.
+pub fn read_with_report(
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Problem, ReadReport), ReadError> {
+    let paths = files(path)?;
+    let stem = file_stem(&paths[0]);
+    let name = stem.strip_suffix("_DR").map(str::to_string).unwrap_or(stem);
+    let mut b = Builder::new(&paths[0], Format::Plaza, "_DR.txt row")
+        .separate()
+        .named(name);
+    b.report.format = Format::Plaza;
+    let set = read_set(&paths, &mut b)?;
+    let (odo_info, range_info, scale) = noise(opts, &paths)?;
+    let times = poses(&mut b, &set, odo_info)?;
+    let calibration = calibration(&mut b, &set, opts)?;
     let mut outside = 0;
-    let last = times[times.len() - 1];
-    for r in &ranges {
+    let (t0, last) = (times[0], times[times.len() - 1]);
+    for r in &set.ranges {
         if r.time < t0 - 1.0 || r.time > last + 1.0 {
             outside += 1;
             continue;
         }
-        let landmark = beacon_index[&r.beacon];
+        let at = |field| At::new(1, r.line, field, "_TD.txt row");
+        let landmark = b.slot(VarKind::Landmark, r.beacon, at("beacon_id"));
         let bias = match opts.range_bias {
             RangeBias::None => None,
             RangeBias::Shared => Some(0),
-            RangeBias::PerBeacon => Some(landmark),
+            RangeBias::PerBeacon => Some(r.beacon),
         };
-        factors.push(Factor::Range(RangeFactor {
+        let f = Factor::Range(RangeFactor {
             pose: nearest(&times, r.time),
             landmark,
-            bias,
-            scale: scale_var,
+            bias: bias.map(|id| b.slot(VarKind::Bias, id, at("beacon_id"))),
+            scale: calibration.map(|id| b.slot(VarKind::Bias, id, at("range"))),
             range: r.range / scale,
             information: range_info,
-        }));
+        });
+        b.factor(f, at("").src);
     }
     if outside > 0 {
-        report.notes.push(format!(
+        b.report.notes.push(format!(
             "{outside} range(s) more than 1 s outside the odometry's time span were left out"
         ));
     }
+    truth(&mut b, &set, &times);
+    b.finish()
+}
 
-    let truth = if gt.is_some() || tl.is_some() {
-        Some(GroundTruth {
-            poses: match &gt {
-                // GT rows share the DR times; allow for a missing row or two.
-                Some(g) => times.iter().map(|&t| g.at(t, 1.0)).collect(),
-                None => vec![None; poses.len()],
-            },
-            landmarks: beacon_ids
-                .iter()
-                .map(|id| tl.as_ref().and_then(|tl| tl.get(id).copied()))
-                .collect(),
-        })
-    } else {
-        None
+/// Pose 0 at the true start (or the identity) with its prior, then a pose per odometry row; their times.
+fn poses(b: &mut Builder, set: &Set, odo_info: Information) -> Result<Vec<f64>, ReadError> {
+    let start = set.gt.as_ref().and_then(|g| g.poses.first().copied());
+    let (t0, start_at) = match &set.gt {
+        Some(g) => (g.times[0], At::new(2, g.lines[0], "", "_GT.csv row")),
+        None => (set.odometry[0].1, At::new(0, 0, "", "start")),
     };
+    let mut times = Vec::with_capacity(set.odometry.len() + 1);
+    times.push(t0);
+    let mut pose = start.unwrap_or_else(Pose2::identity);
+    b.pose(0, pose, start_at)?;
+    let prior = Factor::PosePrior(PosePriorFactor {
+        pose: 0,
+        measurement: pose,
+        information: START_INFORMATION,
+    });
+    b.factor(prior, start_at.src);
+    for (k, &(ln, t, ds, dth)) in set.odometry.iter().enumerate() {
+        let z = Pose2::new(ds, 0.0, dth);
+        pose = pose.compose(&z);
+        times.push(t);
+        let at = At::new(0, ln, "", "_DR.txt row");
+        let j = b.pose(k as i64 + 1, pose, at)?;
+        let f = Factor::Between(BetweenFactor {
+            i: k,
+            j,
+            measurement: z,
+            information: odo_info,
+        });
+        b.factor(f, at.src);
+    }
+    Ok(times)
+}
 
-    let n = poses.len();
-    let mut problem = Problem {
-        name: file_stem(&dr_path)
-            .strip_suffix("_DR")
-            .map(str::to_string)
-            .unwrap_or_else(|| file_stem(&dr_path)),
-        initial: Values {
-            poses,
-            landmarks: vec![Point2::default(); beacon_ids.len()],
-            biases,
-        },
-        pose_ids: (0..n as i64).collect(),
-        landmark_ids: beacon_ids,
-        bias_names,
-        fixed: vec![false; n],
-        factors,
-        truth,
-        lab_noise: None,
-    };
-    let known_lm = vec![false; problem.num_landmarks()];
-    super::initialize(&mut problem, &vec![true; n], &known_lm, &td_path)?;
-    Ok((problem, report))
+/// The range offsets (ids: 0 shared, or the beacon ids) and the scale's id, declared in ascending id order.
+fn calibration(b: &mut Builder, set: &Set, opts: &ReadOptions) -> Result<Option<i64>, ReadError> {
+    let at = At::new(1, 0, "", "_TD.txt");
+    let beacons: BTreeSet<i64> = set.ranges.iter().map(|r| r.beacon).collect();
+    let mut next = 0;
+    match opts.range_bias {
+        RangeBias::None => {}
+        RangeBias::Shared => {
+            b.bias(0, 0.0, "range bias (all beacons)".to_string(), at)?;
+            next = 1;
+        }
+        RangeBias::PerBeacon => {
+            for &id in &beacons {
+                b.bias(id, 0.0, format!("range bias of beacon {id}"), at)?;
+                next = id + 1;
+            }
+        }
+    }
+    // One scale shared by every range (the ranging hardware's clock or speed-of-light calibration), after the
+    // offsets, starting at 1.
+    if !opts.estimate_range_scale {
+        return Ok(None);
+    }
+    b.bias(next, 1.0, "range scale (all beacons)".to_string(), at)?;
+    Ok(Some(next))
+}
+
+/// Each pose's GT interpolated at its time (GT rows share the DR times; allow for a missing row or two), and
+/// the beacons from TL.
+fn truth(b: &mut Builder, set: &Set, times: &[f64]) {
+    if let Some(g) = &set.gt {
+        for (k, &t) in times.iter().enumerate() {
+            if let Some(p) = g.at(t, 1.0) {
+                b.truth(
+                    VarKind::Pose,
+                    k as i64,
+                    [p.x, p.y, p.theta],
+                    At::new(2, 0, "", "_GT.csv"),
+                );
+            }
+        }
+    }
+    let file = if set.gt.is_some() { 3 } else { 2 };
+    for (id, p) in set.tl.iter().flatten() {
+        if b.has(VarKind::Landmark, *id) {
+            b.truth(
+                VarKind::Landmark,
+                *id,
+                [p.x, p.y, 0.0],
+                At::new(file, 0, "id", "_TL.csv"),
+            );
+        }
+    }
 }
 
 /// The index of the time nearest `t` in the sorted `times`.
@@ -368,9 +401,9 @@ fn nearest(times: &[f64], t: f64) -> usize {
 
 /// Whitespace-separated number rows (DR, TD): line number and fields.
 fn number_rows(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
-    text.lines().enumerate().filter_map(|(n, l)| {
+    super::lines(text).filter_map(|(n, l)| {
         let f: Vec<&str> = l.split_whitespace().collect();
-        (!f.is_empty() && !f[0].starts_with('#')).then_some((n + 1, f))
+        (!f.is_empty() && !f[0].starts_with('#')).then_some((n, f))
     })
 }
 

@@ -14,6 +14,43 @@ pub(crate) fn read_text(path: &Path) -> Result<String, ReadError> {
     })
 }
 
+/// The largest magnitude a coordinate or measurement may have (m, rad, s): 10⁹ m is beyond the Moon, far
+/// beyond any map a 2D graph models, and keeps every product a solver forms finite (docs/FORMAT.md).
+pub const MAX_COORDINATE: f64 = 1e9;
+/// The largest magnitude an information-matrix entry may have: σ = 1 µm (or µrad) gives 10¹².
+pub const MAX_INFORMATION: f64 = 1e12;
+/// How many characters of a field an error message quotes.
+const QUOTE_CHARS: usize = 80;
+
+/// `s` as quoted in an error message: at most [`QUOTE_CHARS`] characters, then an ellipsis.
+pub(crate) fn clip(s: &str) -> std::borrow::Cow<'_, str> {
+    match s.char_indices().nth(QUOTE_CHARS) {
+        None => s.into(),
+        Some((end, _)) => format!("{}… ({} bytes)", &s[..end], s.len()).into(),
+    }
+}
+
+/// The lines of `text` with their 1-based numbers; `\n`, `\r\n` and a lone `\r` each end a line.
+pub(crate) fn lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    let mut rest = text;
+    let mut n = 0;
+    std::iter::from_fn(move || {
+        if rest.is_empty() {
+            return None;
+        }
+        n += 1;
+        let end = rest.find(['\n', '\r']).unwrap_or(rest.len());
+        let line = &rest[..end];
+        let skip = match rest.as_bytes().get(end) {
+            Some(b'\r') if rest.as_bytes().get(end + 1) == Some(&b'\n') => 2,
+            Some(_) => 1,
+            None => 0,
+        };
+        rest = &rest[end + skip..];
+        Some((n, line))
+    })
+}
+
 /// The tag of a line, `None` for blank and comment lines.
 pub(crate) fn first_token(line: &str) -> Option<&str> {
     let t = line.split_whitespace().next()?;
@@ -24,7 +61,6 @@ pub(crate) fn first_token(line: &str) -> Option<&str> {
 pub(crate) struct Record<'a> {
     pub file: &'a Path,
     pub line: usize,
-    pub tag: &'a str,
     pub fields: Vec<&'a str>,
     pub names: &'static [&'static str],
 }
@@ -54,7 +90,6 @@ impl<'a> Record<'a> {
         let rec = Record {
             file,
             line,
-            tag,
             fields,
             names,
         };
@@ -77,7 +112,7 @@ impl<'a> Record<'a> {
                 format!(
                     "extra field {} ('{}'): {tag} has {} fields ({}), this line has {}",
                     k + 1,
-                    rec.fields[k],
+                    clip(rec.fields[k]),
                     names.len(),
                     names.join(" "),
                     rec.fields.len()
@@ -101,14 +136,47 @@ impl<'a> Record<'a> {
     /// Field `k` as a finite number.
     pub fn num(&self, k: usize) -> Result<f64, ReadError> {
         let s = self.fields[k];
+        let q = clip(s);
         match s.parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(v),
             Ok(_) => Err(self.err(
                 self.name(k),
-                format!("'{s}' is not a finite number (NaN and infinity are refused)"),
+                format!("'{q}' is not a finite number (NaN and infinity are refused)"),
             )),
-            Err(_) => Err(self.err(self.name(k), format!("'{s}' is not a number"))),
+            Err(_) => Err(self.err(self.name(k), format!("'{q}' is not a number"))),
         }
+    }
+
+    /// Field `k` as a coordinate or measurement: finite and at most [`MAX_COORDINATE`] in magnitude.
+    pub fn coordinate(&self, k: usize) -> Result<f64, ReadError> {
+        self.bounded(k, MAX_COORDINATE, "coordinates and measurements")
+    }
+
+    /// Field `k` as an information-matrix entry: at most [`MAX_INFORMATION`] in magnitude.
+    pub fn information_entry(&self, k: usize) -> Result<f64, ReadError> {
+        self.bounded(k, MAX_INFORMATION, "information entries")
+    }
+
+    fn bounded(&self, k: usize, bound: f64, what: &str) -> Result<f64, ReadError> {
+        let v = self.num(k)?;
+        if v.abs() > bound {
+            return Err(self.err(
+                self.name(k),
+                format!(
+                    "{v:e} is beyond the physical bound ±{bound:e} for {what} (docs/FORMAT.md)"
+                ),
+            ));
+        }
+        Ok(v)
+    }
+
+    /// `N` coordinates starting at field `k`.
+    pub fn coordinates<const N: usize>(&self, k: usize) -> Result<[f64; N], ReadError> {
+        let mut out = [0.0; N];
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.coordinate(k + i)?;
+        }
+        Ok(out)
     }
 
     /// `N` numbers starting at field `k`.
@@ -123,8 +191,10 @@ impl<'a> Record<'a> {
     /// Field `k` as an integer vertex id.
     pub fn id(&self, k: usize) -> Result<i64, ReadError> {
         let s = self.fields[k];
-        s.parse::<i64>()
-            .map_err(|_| self.err(self.name(k), format!("'{s}' is not an integer vertex id")))
+        s.parse::<i64>().map_err(|_| {
+            let q = clip(s);
+            self.err(self.name(k), format!("'{q}' is not an integer vertex id"))
+        })
     }
 
     /// Field `k` as an integer id that the file may write as a float (`5.0000000000000000e+000`).
@@ -135,17 +205,24 @@ impl<'a> Record<'a> {
         }
         match s.parse::<f64>() {
             Ok(v) if v.is_finite() && v.fract() == 0.0 && v.abs() < 9.0e15 => Ok(v as i64),
-            Ok(_) => Err(self.err(self.name(k), format!("'{s}' is not an integer id"))),
-            Err(_) => Err(self.err(self.name(k), format!("'{s}' is not an integer id"))),
+            _ => Err(self.err(self.name(k), format!("'{}' is not an integer id", clip(s)))),
         }
     }
 
-    /// An endpoint reference: the id in field `k`, remembered with its field name for later errors.
-    pub fn end(&self, k: usize) -> Result<EndRef, ReadError> {
-        Ok(EndRef {
-            id: self.id(k)?,
-            field: self.names.get(k).copied().unwrap_or("id"),
-        })
+    /// An information matrix computed from the line (e.g. a covariance's inverse), checked against
+    /// [`MAX_INFORMATION`].
+    pub fn bounded_info(&self, info: Information, field: &str) -> Result<Information, ReadError> {
+        let big = info.m.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        if big > MAX_INFORMATION {
+            return Err(self.err(
+                field,
+                format!(
+                    "the information (inverse covariance) has an entry {big:e}, beyond the physical bound \
+                     ±{MAX_INFORMATION:e} (docs/FORMAT.md)"
+                ),
+            ));
+        }
+        Ok(info)
     }
 
     /// Wrap an information-matrix error; `order` says which entries the file gave, in which order.

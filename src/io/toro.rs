@@ -24,12 +24,12 @@ use std::io::Write;
 use std::path::Path;
 
 use super::{
-    Builder, Format, Measurement, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
+    At, Builder, Format, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
     read_text, write_ids, write_line,
 };
-use crate::factors::{Factor, Information};
+use crate::factors::{BetweenFactor, Factor, Information, VarKind};
 use crate::geometry::Pose2;
-use crate::graph::{Problem, Values};
+use crate::graph::{Problem, Source, Values};
 
 const VERTEX2: &[&str] = &["id", "x", "y", "theta"];
 const EDGE2: &[&str] = &[
@@ -65,62 +65,105 @@ pub fn parse_str(
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
     let mut b = Builder::new(file, Format::Toro, "VERTEX2");
-    for (n, line) in text.lines().enumerate() {
-        let ln = n + 1;
+    for (ln, line) in super::lines(text) {
         let Some(tag) = first_token(line) else {
             continue;
         };
         match tag {
-            "VERTEX2" => {
-                let r = Record::fixed(file, ln, line, VERTEX2)?;
-                let [x, y, t] = r.nums(1)?;
-                b.pose_vertex(&r, 0, Pose2::new(x, y, t))?;
-            }
-            "EDGE2" => {
-                let r = Record::fixed(file, ln, line, EDGE2)?;
-                let (i, j) = (r.end(0)?, r.end(1)?);
-                let [dx, dy, dt] = r.nums(2)?;
-                let [i11, i12, i22, i33, i13, i23] = r.nums(5)?;
-                let info = r.info(
-                    Information::from_upper3([i11, i12, i13, i22, i23, i33]),
-                    "I11 I12 I22 I33 I13 I23, TORO's order",
-                )?;
-                b.edge(
-                    &r,
-                    i,
-                    Some(j),
-                    Measurement::Between(Pose2::new(dx, dy, dt)),
-                    info,
-                )?;
-            }
+            "VERTEX2" => vertex2(&mut b, &Record::fixed(file, ln, line, VERTEX2)?, "VERTEX2")?,
+            "EDGE2" => edge2(&mut b, &Record::fixed(file, ln, line, EDGE2)?)?,
             "EQUIV" => {
                 let r = Record::fixed(file, ln, line, EQUIV)?;
                 r.id(0)?;
                 r.id(1)?;
                 b.report.ignored_equiv += 1;
             }
-            _ => {
-                let msg = if tag == "BR" {
-                    "tag 'BR' is GTSAM's bearing-range extension of the TORO format: read the file with \
-                     --format gtsam, or use --skip-unknown to skip these lines"
-                        .to_string()
-                } else {
-                    let hint = if super::g2o::is_known_tag(tag) {
-                        " (a g2o tag: read the file with --format g2o)"
-                    } else {
-                        ""
-                    };
-                    format!(
-                        "unknown tag '{tag}'{hint}; use --skip-unknown to skip tags we do not model (the TORO \
-                         reader knows {})",
-                        TAGS.join(", ")
-                    )
-                };
-                b.unknown(opts, ln, tag, msg)?;
-            }
+            _ => unknown(&mut b, opts, ln, tag)?,
         }
     }
     b.finish()
+}
+
+pub(crate) fn at(r: &Record, field: &'static str, tag: &'static str) -> At {
+    At {
+        src: Source {
+            file: 0,
+            line: r.line as u32,
+        },
+        field,
+        tag,
+    }
+}
+
+/// `VERTEX2 id x y θ` (also GTSAM's).
+pub(crate) fn vertex2(b: &mut Builder, r: &Record, tag: &'static str) -> Result<(), ReadError> {
+    let id = r.id(0)?;
+    let [x, y, t] = r.coordinates(1)?;
+    b.vertex(VarKind::Pose, id, [x, y, t], at(r, "id", tag))
+        .map(|_| ())
+}
+
+/// A relative pose edge between the poses of fields 0 and 1 (also GTSAM's): slots, checked not to be one pose.
+pub(crate) fn pose_pair(
+    b: &mut Builder,
+    r: &Record,
+    tag: &'static str,
+) -> Result<(usize, usize), ReadError> {
+    let (i, j) = (r.id(0)?, r.id(1)?);
+    if i == j {
+        let what = if tag == "EDGE2" && b.is_shared() {
+            "vertex"
+        } else {
+            "pose"
+        };
+        return Err(r.err("j", format!("edge from {what} {i} to itself")));
+    }
+    let a = b.slot(VarKind::Pose, i, at(r, "i", tag));
+    Ok((a, b.slot(VarKind::Pose, j, at(r, "j", tag))))
+}
+
+/// `EDGE2 i j dx dy dθ I11 I12 I22 I33 I13 I23`.
+fn edge2(b: &mut Builder, r: &Record) -> Result<(), ReadError> {
+    let (i, j) = pose_pair(b, r, "EDGE2")?;
+    let [dx, dy, dt] = r.coordinates(2)?;
+    let mut v = [0.0; 6];
+    for (k, x) in v.iter_mut().enumerate() {
+        *x = r.information_entry(5 + k)?;
+    }
+    let [i11, i12, i22, i33, i13, i23] = v;
+    let information = r.info(
+        Information::from_upper3([i11, i12, i13, i22, i23, i33]),
+        "I11 I12 I22 I33 I13 I23, TORO's order",
+    )?;
+    let f = Factor::Between(BetweenFactor {
+        i,
+        j,
+        measurement: Pose2::new(dx, dy, dt),
+        information,
+    });
+    b.factor(f, at(r, "", "EDGE2").src);
+    Ok(())
+}
+
+fn unknown(b: &mut Builder, opts: &ReadOptions, ln: usize, tag: &str) -> Result<(), ReadError> {
+    let msg = if tag == "BR" {
+        "tag 'BR' is GTSAM's bearing-range extension of the TORO format: read the file with \
+         --format gtsam, or use --skip-unknown to skip these lines"
+            .to_string()
+    } else {
+        let hint = if super::g2o::is_known_tag(tag) {
+            " (a g2o tag: read the file with --format g2o)"
+        } else {
+            ""
+        };
+        format!(
+            "unknown tag '{}'{hint}; use --skip-unknown to skip tags we do not model (the TORO \
+             reader knows {})",
+            super::clip(tag),
+            TAGS.join(", ")
+        )
+    };
+    b.unknown(opts, ln, tag, msg)
 }
 
 /// Write `problem` in TORO format with `values` as the vertex estimates. TORO has only poses and relative

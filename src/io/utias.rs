@@ -43,12 +43,14 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use super::{
-    Format, ReadError, ReadOptions, ReadReport, Record, check_time_order, csv_rows,
-    read_pose_track, read_text, sibling,
+    At, Builder, Format, ReadError, ReadOptions, ReadReport, Record, Track, check_time_order,
+    csv_rows, read_pose_track, read_text, sibling,
 };
-use crate::factors::{BetweenFactor, Factor, Information, PosePriorFactor, RangeBearingFactor};
+use crate::factors::{
+    BetweenFactor, Factor, Information, PosePriorFactor, RangeBearingFactor, VarKind,
+};
 use crate::geometry::{Point2, Pose2};
-use crate::graph::{GroundTruth, Problem, Values};
+use crate::graph::Problem;
 
 pub const ODOMETRY_FILE: &str = "Odometry.csv";
 pub const MEASUREMENT_FILE: &str = "Measurement.csv";
@@ -114,6 +116,7 @@ struct Command {
     time: f64,
     v: f64,
     w: f64,
+    line: usize,
 }
 
 struct Sighting {
@@ -121,19 +124,20 @@ struct Sighting {
     subject: i64,
     range: f64,
     bearing: f64,
+    line: usize,
 }
 
-/// Read a UTIAS MRCLAM robot, also reporting what was left out or missing.
-pub fn read_with_report(
-    path: &Path,
-    opts: &ReadOptions,
-) -> Result<(Problem, ReadReport), ReadError> {
-    let dir = folder(path)?;
+/// The files of a robot, read.
+struct Set {
+    commands: Vec<Command>,
+    sightings: Vec<Sighting>,
+    gt: Option<Track>,
+    lm_truth: Option<BTreeMap<i64, Point2>>,
+}
+
+/// Read the files (ground truth optional, noted when missing); the builder learns which files it has.
+fn read_set(dir: &Path, b: &mut Builder) -> Result<Set, ReadError> {
     let file = |name: &str| dir.join(name);
-    let mut report = ReadReport {
-        format: Format::Utias,
-        ..Default::default()
-    };
     for name in [ODOMETRY_FILE, MEASUREMENT_FILE, BARCODES_FILE] {
         if !file(name).is_file() {
             return Err(ReadError::new(
@@ -149,28 +153,55 @@ pub fn read_with_report(
     let commands = read_odometry(&file(ODOMETRY_FILE))?;
     let barcodes = read_barcodes(&file(BARCODES_FILE))?;
     let (sightings, others) = read_measurements(&file(MEASUREMENT_FILE), &barcodes)?;
+    b.add_file(&file(MEASUREMENT_FILE));
     if others > 0 {
-        report.notes.push(format!(
+        b.report.notes.push(format!(
             "{others} sighting(s) of robots (subjects 1-5) were left out; only landmarks 6-20 are mapped"
         ));
     }
     let gt = if file(GROUNDTRUTH_FILE).is_file() {
+        b.add_file(&file(GROUNDTRUTH_FILE));
         Some(read_pose_track(&file(GROUNDTRUTH_FILE), GROUNDTRUTH)?)
     } else {
-        report.notes.push(format!(
+        b.report.notes.push(format!(
             "no {GROUNDTRUTH_FILE}: the start pose is the identity and poses have no truth"
         ));
         None
     };
     let lm_truth = if file(LANDMARK_FILE).is_file() {
+        b.add_file(&file(LANDMARK_FILE));
         Some(read_landmarks(&file(LANDMARK_FILE))?)
     } else {
-        report
+        b.report
             .notes
             .push(format!("no {LANDMARK_FILE}: landmarks have no truth"));
         None
     };
+    if gt.is_some() || lm_truth.is_some() {
+        b.expect_truth();
+    }
+    Ok(Set {
+        commands,
+        sightings,
+        gt,
+        lm_truth,
+    })
+}
 
+/// Read a UTIAS MRCLAM robot, also reporting what was left out or missing.
+pub fn read_with_report(
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Problem, ReadReport), ReadError> {
+    let dir = folder(path)?;
+    let name = dir
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "utias".into());
+    let mut b = Builder::new(&dir.join(ODOMETRY_FILE), Format::Utias, "pose")
+        .separate()
+        .named(name);
+    let set = read_set(&dir, &mut b)?;
     let sig = opts.odometry_sigmas.unwrap_or(ODOMETRY_SIGMAS);
     let sig_err = |e: crate::factors::noise::NoiseError, what: &str| {
         ReadError::new(&dir, 0, "", format!("{what} standard deviations: {e}"))
@@ -181,14 +212,33 @@ pub fn read_with_report(
         opts.bearing_sigma.unwrap_or(BEARING_SIGMA),
     ])
     .map_err(|e| sig_err(e, "range and bearing"))?;
+    let times = pose_times(&set);
+    poses(&mut b, &set, &times, sig).map_err(|e| sig_err(e, "odometry"))?;
+    for s in &set.sightings {
+        let at = |field| At::new(1, s.line, field, "Measurement.csv row");
+        let pose = times.partition_point(|&t| t < s.time).min(times.len() - 1);
+        let f = Factor::RangeBearing(RangeBearingFactor {
+            pose,
+            landmark: b.slot(VarKind::Landmark, s.subject, at("subject_nb")),
+            range: s.range,
+            bearing: s.bearing,
+            information: rb_info,
+        });
+        b.factor(f, at("").src);
+    }
+    truth(&mut b, &set, &times);
+    b.finish()
+}
 
-    // Pose times: the start, each sighting time after it, the end of the odometry.
-    let t0 = match &gt {
+/// Pose times: the start, each sighting time after it, the end of the odometry.
+fn pose_times(set: &Set) -> Vec<f64> {
+    let commands = &set.commands;
+    let t0 = match &set.gt {
         Some(g) => commands[0].time.max(g.times[0]),
         None => commands[0].time,
     };
     let mut times = vec![t0];
-    for s in &sightings {
+    for s in &set.sightings {
         if s.time > times[times.len() - 1] {
             times.push(s.time);
         }
@@ -197,88 +247,78 @@ pub fn read_with_report(
     if t_end > times[times.len() - 1] {
         times.push(t_end);
     }
+    times
+}
 
-    let start = gt.as_ref().and_then(|g| g.at(t0, 1.0));
-    if gt.is_some() && start.is_none() {
-        report.notes.push(
+/// The start pose with its prior, then a pose per time, each from the odometry integrated since the last.
+fn poses(
+    b: &mut Builder,
+    set: &Set,
+    times: &[f64],
+    sig: [f64; 3],
+) -> Result<(), crate::factors::noise::NoiseError> {
+    let start = set.gt.as_ref().and_then(|g| g.at(times[0], 1.0));
+    if set.gt.is_some() && start.is_none() {
+        b.report.notes.push(
             "the ground truth has no pose at the start time: the start pose is the identity".into(),
         );
     }
-    let mut poses = vec![start.unwrap_or_else(Pose2::identity)];
-    let mut factors = vec![Factor::PosePrior(PosePriorFactor {
+    let start_at = At::new(0, set.commands[0].line, "", "Odometry.csv row");
+    let mut pose = start.unwrap_or_else(Pose2::identity);
+    // Every pose is new, so no id is declared twice.
+    let _ = b.pose(0, pose, start_at);
+    let prior = Factor::PosePrior(PosePriorFactor {
         pose: 0,
-        measurement: poses[0],
+        measurement: pose,
         information: START_INFORMATION,
-    })];
+    });
+    b.factor(prior, start_at.src);
     for k in 1..times.len() {
         let (ta, tb) = (times[k - 1], times[k]);
-        let z = integrate(&commands, ta, tb);
+        let z = integrate(&set.commands, ta, tb);
         let dt = (tb - ta).max(MIN_INTERVAL);
-        let information = Information::from_sigmas(&sig.map(|s| s * dt.sqrt()))
-            .map_err(|e| sig_err(e, "odometry"))?;
-        poses.push(poses[k - 1].compose(&z));
-        factors.push(Factor::Between(BetweenFactor {
+        let information = Information::from_sigmas(&sig.map(|s| s * dt.sqrt()))?;
+        // The command in force at the interval's end.
+        let c = set.commands.partition_point(|c| c.time <= tb).max(1) - 1;
+        let at = At::new(0, set.commands[c].line, "", "Odometry.csv row");
+        pose = pose.compose(&z);
+        let _ = b.pose(k as i64, pose, at);
+        let f = Factor::Between(BetweenFactor {
             i: k - 1,
             j: k,
             measurement: z,
             information,
-        }));
+        });
+        b.factor(f, at.src);
     }
+    Ok(())
+}
 
-    // Landmarks in ascending subject order.
-    let mut subjects: Vec<i64> = sightings.iter().map(|s| s.subject).collect();
-    subjects.sort_unstable();
-    subjects.dedup();
-    let lm_index: HashMap<i64, usize> = subjects.iter().enumerate().map(|(k, &s)| (s, k)).collect();
-    for s in &sightings {
-        let pose = times.partition_point(|&t| t < s.time).min(times.len() - 1);
-        factors.push(Factor::RangeBearing(RangeBearingFactor {
-            pose,
-            landmark: lm_index[&s.subject],
-            range: s.range,
-            bearing: s.bearing,
-            information: rb_info,
-        }));
+/// The Vicon pose interpolated at each pose time, and the landmarks' true positions.
+fn truth(b: &mut Builder, set: &Set, times: &[f64]) {
+    if let Some(g) = &set.gt {
+        for (k, &t) in times.iter().enumerate() {
+            if let Some(p) = g.at(t, 1.0) {
+                b.truth(
+                    VarKind::Pose,
+                    k as i64,
+                    [p.x, p.y, p.theta],
+                    At::new(2, 0, "", "Groundtruth.csv"),
+                );
+            }
+        }
     }
-
-    let truth = (gt.is_some() || lm_truth.is_some()).then(|| GroundTruth {
-        poses: match &gt {
-            Some(g) => times.iter().map(|&t| g.at(t, 1.0)).collect(),
-            None => vec![None; times.len()],
-        },
-        landmarks: subjects
-            .iter()
-            .map(|s| lm_truth.as_ref().and_then(|m| m.get(s).copied()))
-            .collect(),
-    });
-    let n = poses.len();
-    let name = dir
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "utias".into());
-    let mut problem = Problem {
-        name,
-        initial: Values {
-            poses,
-            landmarks: vec![Point2::default(); subjects.len()],
-            biases: Vec::new(),
-        },
-        pose_ids: (0..n as i64).collect(),
-        landmark_ids: subjects,
-        bias_names: Vec::new(),
-        fixed: vec![false; n],
-        factors,
-        truth,
-        lab_noise: None,
-    };
-    let known_lm = vec![false; problem.num_landmarks()];
-    super::initialize(
-        &mut problem,
-        &vec![true; n],
-        &known_lm,
-        &file(MEASUREMENT_FILE),
-    )?;
-    Ok((problem, report))
+    let file = if set.gt.is_some() { 3 } else { 2 };
+    for (id, p) in set.lm_truth.iter().flatten() {
+        if b.has(VarKind::Landmark, *id) {
+            b.truth(
+                VarKind::Landmark,
+                *id,
+                [p.x, p.y, 0.0],
+                At::new(file, 0, "subject_nb", "Landmark_Groundtruth.csv"),
+            );
+        }
+    }
 }
 
 /// The motion from `ta` to `tb` (`ta ≤ tb`): each command holds until the next one's time; before the first
@@ -317,7 +357,12 @@ fn read_odometry(path: &Path) -> Result<Vec<Command>, ReadError> {
         let r = Record::with_fields(path, ln, "an odometry row", fields, ODOMETRY)?;
         let [time, v, w] = r.nums(0)?;
         check_time_order(&r, "time", time, out.last().map(|c| c.time))?;
-        out.push(Command { time, v, w });
+        out.push(Command {
+            time,
+            v,
+            w,
+            line: ln,
+        });
     }
     if out.is_empty() {
         return Err(ReadError::new(path, 0, "", "file has a header but no rows"));
@@ -379,6 +424,7 @@ fn read_measurements(
             subject,
             range,
             bearing,
+            line: ln,
         });
     }
     Ok((out, others))
@@ -435,7 +481,12 @@ mod tests {
 
     #[test]
     fn integration_splits_commands_at_the_interval_ends() {
-        let c = |time, v, w| Command { time, v, w };
+        let c = |time, v, w| Command {
+            time,
+            v,
+            w,
+            line: 0,
+        };
         let cmds = [c(1.0, 1.0, 0.0), c(2.0, 0.0, 1.0), c(3.0, 2.0, 0.0)];
         // Before the first command: standing still.
         close(integrate(&cmds, 0.0, 1.0), Pose2::identity());

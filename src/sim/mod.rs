@@ -470,6 +470,7 @@ pub fn try_simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError
     let n = truth.len();
     Ok(Problem {
         name: world.name().to_owned(),
+        origin: Default::default(),
         initial: Values {
             poses: initial_poses,
             landmarks: initial_landmarks,

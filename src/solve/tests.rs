@@ -84,6 +84,7 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
     };
     let problem = Problem {
         name: "ring".into(),
+        origin: Default::default(),
         initial,
         pose_ids: (0..n as i64).collect(),
         landmark_ids: (100..108).collect(),

@@ -49,9 +49,18 @@ pub fn assert_same_problem(a: &Problem, b: &Problem) {
     }
     assert_eq!(a.truth, b.truth, "truth");
     assert_eq!(a.lab_noise, b.lab_noise, "lab noise");
+    // Where a problem was read is not part of its content.
+    let (a, b) = (&without_origin(a), &without_origin(b));
     assert_eq!(
         format!("{a:?}"),
         format!("{b:?}"),
         "problems differ in some bit"
     );
+}
+
+fn without_origin(p: &graphslam::Problem) -> graphslam::Problem {
+    graphslam::Problem {
+        origin: Default::default(),
+        ..p.clone()
+    }
 }
