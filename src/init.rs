@@ -98,29 +98,64 @@ fn check_len(what: &'static str, got: usize, expected: usize) -> Result<(), Init
     }
 }
 
-/// The relative pose factors at each pose (in factor order) and the first pose prior of each pose.
-fn pose_links(problem: &Problem) -> (Vec<Vec<usize>>, Vec<Option<Pose2>>) {
-    let n = problem.num_poses();
-    let mut adjacent: Vec<Vec<usize>> = vec![Vec::new(); n];
-    let mut prior: Vec<Option<Pose2>> = vec![None; n];
-    for (k, f) in problem.factors.iter().enumerate() {
-        match f.pose_hint() {
-            PoseHint::Link(i, j) if i < n && j < n => {
-                adjacent[i].push(k);
-                adjacent[j].push(k);
+/// The relative pose factors at each pose, in factor order, as compressed rows: those of pose `i` are
+/// `factors[start[i]..start[i + 1]]` (a few bytes per pose and factor, however large the graph).
+struct Links {
+    start: Vec<usize>,
+    factors: Vec<u32>,
+}
+
+impl Links {
+    fn new(problem: &Problem) -> Self {
+        let n = problem.num_poses();
+        let ends = |k: usize| match problem.factors[k].pose_hint() {
+            PoseHint::Link(i, j) if i < n && j < n => Some((i, j)),
+            _ => None,
+        };
+        let mut start = vec![0usize; n + 1];
+        for (i, j) in (0..problem.factors.len()).filter_map(ends) {
+            start[i + 1] += 1;
+            start[j + 1] += 1;
+        }
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        let mut next = start.clone();
+        let mut factors = vec![0u32; start[n]];
+        for k in 0..problem.factors.len() {
+            if let Some((i, j)) = ends(k) {
+                for v in [i, j] {
+                    factors[next[v]] = k as u32;
+                    next[v] += 1;
+                }
             }
-            PoseHint::Prior(i, z) if i < n && prior[i].is_none() => prior[i] = Some(z),
-            _ => {}
+        }
+        Self { start, factors }
+    }
+    fn at(&self, i: usize) -> &[u32] {
+        &self.factors[self.start[i]..self.start[i + 1]]
+    }
+}
+
+/// The first pose prior of each pose.
+fn priors(problem: &Problem) -> Vec<Option<Pose2>> {
+    let mut prior: Vec<Option<Pose2>> = vec![None; problem.num_poses()];
+    for f in &problem.factors {
+        if let PoseHint::Prior(i, z) = f.pose_hint()
+            && i < prior.len()
+            && prior[i].is_none()
+        {
+            prior[i] = Some(z);
         }
     }
-    (adjacent, prior)
+    prior
 }
 
 /// Poses: the breadth-first spanning tree from the known poses (fixed first), then from pose priors of the
 /// parts it does not reach.
 fn initialize_poses(problem: &mut Problem, known: &[bool]) -> Result<(), InitError> {
     let n = problem.num_poses();
-    let (adjacent, prior) = pose_links(problem);
+    let (links, prior) = (Links::new(problem), priors(problem));
     let mut done = known.to_vec();
     let mut queue: VecDeque<usize> = VecDeque::new();
     let fixed = |i: usize| problem.fixed.get(i).copied().unwrap_or(false);
@@ -134,7 +169,7 @@ fn initialize_poses(problem: &mut Problem, known: &[bool]) -> Result<(), InitErr
     }
     let mut next_unreached = 0;
     loop {
-        grow_tree(problem, &adjacent, &mut done, &mut queue);
+        grow_tree(problem, &links, &mut done, &mut queue);
         // A component the tree did not reach: start it from its pose prior, or give up.
         while next_unreached < n && done[next_unreached] {
             next_unreached += 1;
@@ -156,16 +191,11 @@ fn initialize_poses(problem: &mut Problem, known: &[bool]) -> Result<(), InitErr
 }
 
 /// Breadth-first: each pose takes its value from the first link (in queue order) that reaches it.
-fn grow_tree(
-    problem: &mut Problem,
-    adjacent: &[Vec<usize>],
-    done: &mut [bool],
-    queue: &mut VecDeque<usize>,
-) {
+fn grow_tree(problem: &mut Problem, links: &Links, done: &mut [bool], queue: &mut VecDeque<usize>) {
     while let Some(a) = queue.pop_front() {
         let xa = problem.initial.poses[a];
-        for &k in &adjacent[a] {
-            let Some((b, xb)) = problem.factors[k].propagate(a, &xa) else {
+        for &k in links.at(a) {
+            let Some((b, xb)) = problem.factors[k as usize].propagate(a, &xa) else {
                 continue;
             };
             if !done[b] {

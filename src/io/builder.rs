@@ -321,10 +321,18 @@ impl Builder {
             f.set_vars(&idx[..vars.len()]);
         }
         let (fixed, truth) = self.resolve_pending(&dense, &order)?;
+        drop(dense);
         let known = self.known(&order);
         let mut problem = self.problem(&order, fixed, truth);
         if known.iter().flatten().any(|k| !k) {
-            self.initialize(&mut problem, &known, &order, no_vertices)?;
+            // Only where each variable was first named is still needed (for an error).
+            self.index = HashMap::new();
+            let first: Vec<Vec<At>> = order
+                .iter()
+                .map(|o| o.iter().map(|&k| self.slots[k].first).collect())
+                .collect();
+            self.slots = Vec::new();
+            self.initialize(&mut problem, &known, &first, no_vertices)?;
         }
         Ok((problem, self.report))
     }
@@ -584,7 +592,7 @@ impl Builder {
         &mut self,
         problem: &mut Problem,
         known: &[Vec<bool>; 2],
-        order: &[Vec<usize>; 3],
+        first: &[Vec<At>],
         no_vertices: bool,
     ) -> Result<(), ReadError> {
         if no_vertices {
@@ -599,9 +607,7 @@ impl Builder {
             }
         }
         crate::init::initialize_missing(problem, &known[0], &known[1]).map_err(|e| {
-            let at = e
-                .var()
-                .map(|v| self.slots[order[v.kind() as usize][v.index()]].first);
+            let at = e.var().map(|v| first[v.kind() as usize][v.index()]);
             let prefix = if no_vertices {
                 "the file has no vertex lines, so initial values come from its edges, but "
             } else {

@@ -35,8 +35,8 @@ use std::io::Write;
 use std::path::Path;
 
 use super::{
-    At, Builder, Format, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
-    read_text, write_ids, write_line,
+    At, Builder, Format, Lines, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
+    write_ids, write_line,
 };
 use crate::factors::{Factor, FactorKind, G2oLayout, Information, MAX_VARS, Var, VarKind};
 use crate::graph::{LabNoise, Problem, Source, Values};
@@ -94,7 +94,7 @@ pub fn read_with_report(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
-    parse_str(&read_text(path)?, path, opts)
+    parse(&mut Lines::new(super::open(path)?, path), path, opts)
 }
 
 /// Parse g2o text; `file` names it in errors and gives [`Problem::name`] (its stem).
@@ -103,40 +103,65 @@ pub fn parse_str(
     file: &Path,
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
+    parse(&mut Lines::new(text.as_bytes(), file), file, opts)
+}
+
+/// Parse g2o lines, one small function per tag.
+pub(crate) fn parse<R: std::io::BufRead>(
+    lines: &mut Lines<R>,
+    file: &Path,
+    opts: &ReadOptions,
+) -> Result<(Problem, ReadReport), ReadError> {
     let mut b = Builder::new(file, Format::G2o, "VERTEX_SE2 or VERTEX_XY");
-    for (n, line) in super::lines(text) {
+    while let Some((n, line)) = lines.next_line()? {
         let Some(tag) = first_token(line) else {
             continue;
         };
-        let r = |names| Record::fixed(file, n, line, names);
-        match tag {
-            "VERTEX_SE2" => vertex(&mut b, &r(VERTEX_SE2)?, VarKind::Pose, "VERTEX_SE2")?,
-            "VERTEX_XY" => vertex(&mut b, &r(VERTEX_XY)?, VarKind::Landmark, "VERTEX_XY")?,
-            "FIX" => fix(&mut b, file, n, line)?,
-            "GRAPHSLAM_BIAS" => bias(&mut b, file, n, line)?,
-            "GRAPHSLAM_TRUTH_SE2" => truth(
-                &mut b,
-                &r(VERTEX_SE2)?,
-                VarKind::Pose,
-                "GRAPHSLAM_TRUTH_SE2",
-            )?,
-            "GRAPHSLAM_TRUTH_XY" => truth(
-                &mut b,
-                &r(VERTEX_XY)?,
-                VarKind::Landmark,
-                "GRAPHSLAM_TRUTH_XY",
-            )?,
-            "GRAPHSLAM_LAB_NOISE" => lab_noise(&mut b, &r(LAB_NOISE)?)?,
-            _ => match factor_layout(tag) {
-                Some((kind, k)) => {
-                    let layout = &kind.g2o_layouts()[k];
-                    factor(&mut b, &r(layout.fields)?, kind, k, layout)?
-                }
-                None => unknown(&mut b, opts, n, tag)?,
+        parse_line(
+            &mut b,
+            opts,
+            &Line {
+                file,
+                n,
+                text: line,
             },
-        }
+            tag,
+        )?;
     }
     b.finish()
+}
+
+/// One line of a file.
+pub(crate) struct Line<'a> {
+    pub file: &'a Path,
+    pub n: usize,
+    pub text: &'a str,
+}
+
+impl<'a> Line<'a> {
+    pub fn record(&self, names: &'static [&'static str]) -> Result<Record<'a>, ReadError> {
+        Record::fixed(self.file, self.n, self.text, names)
+    }
+}
+
+fn parse_line(b: &mut Builder, opts: &ReadOptions, l: &Line, tag: &str) -> Result<(), ReadError> {
+    use VarKind::{Landmark, Pose};
+    match tag {
+        "VERTEX_SE2" => vertex(b, &l.record(VERTEX_SE2)?, Pose, "VERTEX_SE2"),
+        "VERTEX_XY" => vertex(b, &l.record(VERTEX_XY)?, Landmark, "VERTEX_XY"),
+        "FIX" => fix(b, l.file, l.n, l.text),
+        "GRAPHSLAM_BIAS" => bias(b, l.file, l.n, l.text),
+        "GRAPHSLAM_TRUTH_SE2" => truth(b, &l.record(VERTEX_SE2)?, Pose, "GRAPHSLAM_TRUTH_SE2"),
+        "GRAPHSLAM_TRUTH_XY" => truth(b, &l.record(VERTEX_XY)?, Landmark, "GRAPHSLAM_TRUTH_XY"),
+        "GRAPHSLAM_LAB_NOISE" => lab_noise(b, &l.record(LAB_NOISE)?),
+        _ => match factor_layout(tag) {
+            Some((kind, k)) => {
+                let layout = &kind.g2o_layouts()[k];
+                factor(b, &l.record(layout.fields)?, kind, k, layout)
+            }
+            None => unknown(b, opts, l.n, tag),
+        },
+    }
 }
 
 fn at(r: &Record, field: &'static str, tag: &'static str) -> At {

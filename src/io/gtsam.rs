@@ -37,7 +37,7 @@
 use std::path::Path;
 
 use super::toro::{at, pose_pair, vertex2};
-use super::{Builder, Format, ReadError, ReadOptions, ReadReport, Record, first_token, read_text};
+use super::{Builder, Format, Lines, ReadError, ReadOptions, ReadReport, Record, first_token};
 use crate::factors::{
     BetweenFactor, Factor, Information, PointFactor, RangeBearingFactor, VarKind,
 };
@@ -80,7 +80,7 @@ pub fn read_with_report(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
-    parse_str(&read_text(path)?, path, opts)
+    parse(&mut Lines::new(super::open(path)?, path), path, opts)
 }
 
 /// Parse GTSAM text; `file` names it in errors and gives [`Problem::name`] (its stem).
@@ -89,8 +89,17 @@ pub fn parse_str(
     file: &Path,
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
+    parse(&mut Lines::new(text.as_bytes(), file), file, opts)
+}
+
+/// Parse lines, one small function per tag.
+pub(crate) fn parse<R: std::io::BufRead>(
+    lines: &mut Lines<R>,
+    file: &Path,
+    opts: &ReadOptions,
+) -> Result<(Problem, ReadReport), ReadError> {
     let mut b = Builder::new(file, Format::Gtsam, "VERTEX2").separate();
-    for (ln, line) in super::lines(text) {
+    while let Some((ln, line)) = lines.next_line()? {
         let Some(tag) = first_token(line) else {
             continue;
         };

@@ -295,22 +295,45 @@ pub fn read_path_with_report(
     format: Format,
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
-    let (format, text) = match format {
+    let (format, replay) = match format {
         Format::Auto => detect(path)?,
         f => (f, None),
     };
-    let text_or_read = |text: Option<String>| match text {
-        Some(t) => Ok(t),
-        None => read_text(path),
-    };
-    match format {
-        Format::Toro => toro::parse_str(&text_or_read(text)?, path, opts),
-        Format::Gtsam => gtsam::parse_str(&text_or_read(text)?, path, opts),
-        Format::Plaza => plaza::read_with_report(path, opts),
-        Format::Utias => utias::read_with_report(path, opts),
-        Format::Freiburg => freiburg::read_with_report(path, opts),
-        Format::G2o | Format::Auto => g2o::parse_str(&text_or_read(text)?, path, opts),
+    match (format, replay) {
+        (Format::Plaza, _) => plaza::read_with_report(path, opts),
+        (Format::Utias, _) => utias::read_with_report(path, opts),
+        (Format::Freiburg, _) => freiburg::read_with_report(path, opts),
+        (f, Some(r)) => {
+            let reader = std::io::Read::chain(std::io::Cursor::new(r.head.into_bytes()), r.rest);
+            parse_graph(
+                f,
+                &mut Lines::new(std::io::BufReader::new(reader), path),
+                path,
+                opts,
+            )
+        }
+        (f, None) => parse_graph(f, &mut Lines::new(open(path)?, path), path, opts),
     }
+}
+
+/// A line-based graph format from streamed lines.
+fn parse_graph<R: std::io::BufRead>(
+    format: Format,
+    lines: &mut Lines<R>,
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Problem, ReadReport), ReadError> {
+    match format {
+        Format::Toro => toro::parse(lines, path, opts),
+        Format::Gtsam => gtsam::parse(lines, path, opts),
+        _ => g2o::parse(lines, path, opts),
+    }
+}
+
+/// What detection read from a stream (a pipe cannot be read twice): its lines, and the reader after them.
+struct Replay {
+    head: String,
+    rest: std::io::BufReader<std::fs::File>,
 }
 
 /// The format of a path:
@@ -325,8 +348,8 @@ pub fn detect_format(path: &Path) -> Result<Format, ReadError> {
     detect(path).map(|(f, _)| f)
 }
 
-/// [`detect_format`], also returning the file's text when it had to read it.
-fn detect(path: &Path) -> Result<(Format, Option<String>), ReadError> {
+/// [`detect_format`], also returning what it read when `path` is a stream rather than a file.
+fn detect(path: &Path) -> Result<(Format, Option<Replay>), ReadError> {
     if path.is_dir() {
         return detect_folder(path).map(|f| (f, None));
     }
@@ -336,17 +359,89 @@ fn detect(path: &Path) -> Result<(Format, Option<String>), ReadError> {
     if Format::from_extension(path) == Some(Format::G2o) {
         return Ok((Format::G2o, None));
     }
-    let text = read_text(path)?;
-    let f = if Format::from_extension(path) == Some(Format::Toro) {
-        if has_tag(&text, "BR") {
-            Format::Gtsam
-        } else {
-            Format::Toro
+    let toro_ext = Format::from_extension(path) == Some(Format::Toro);
+    let mut lines = Lines::new(open(path)?, path);
+    let mut head = (!path.is_file()).then(String::new);
+    let scan = scan(&mut lines, toro_ext, head.as_mut())?;
+    let f = decide(scan, toro_ext, path)?;
+    let replay = head.map(|head| Replay {
+        head,
+        rest: lines.into_inner(),
+    });
+    Ok((f, replay))
+}
+
+/// What [`scan`] found: the first tag (its line, the tag, its number of fields) and whether a `BR` line was
+/// seen.
+type Scan = (Option<(usize, String, usize)>, bool);
+
+/// The first tag and whether a `BR` line was seen. Reads only as far
+/// as needed: to the first tag, or on through the file while TORO and GTSAM are both possible. `keep` collects
+/// the lines read.
+fn scan<R: std::io::BufRead>(
+    lines: &mut Lines<R>,
+    toro_ext: bool,
+    mut keep: Option<&mut String>,
+) -> Result<Scan, ReadError> {
+    let (mut first, mut br) = (None, false);
+    while let Some((n, line)) = lines.next_line()? {
+        if let Some(k) = keep.as_deref_mut() {
+            k.push_str(line);
+            k.push('\n');
         }
-    } else {
-        detect_from_text(&text, path)?
+        let Some(tag) = first_token(line) else {
+            continue;
+        };
+        br |= tag == "BR";
+        let f =
+            first.get_or_insert_with(|| (n, tag.to_string(), line.split_whitespace().count() - 1));
+        if br || !(toro_ext || toro::is_known_tag(&f.1)) {
+            break;
+        }
+    }
+    Ok((first, br))
+}
+
+/// The format from what [`scan`] found.
+fn decide(
+    (first, br): Scan,
+    toro_ext: bool,
+    file: &Path,
+) -> Result<Format, ReadError> {
+    if toro_ext {
+        return Ok(if br { Format::Gtsam } else { Format::Toro });
+    }
+    let Some((n, tag, fields)) = first else {
+        return Err(ReadError::new(
+            file,
+            0,
+            "",
+            "file is empty: no vertices and no edges",
+        ));
     };
-    Ok((f, Some(text)))
+    if g2o::is_known_tag(&tag) {
+        return Ok(Format::G2o);
+    }
+    if toro::is_known_tag(&tag) {
+        return Ok(if br { Format::Gtsam } else { Format::Toro });
+    }
+    // GTSAM's ODOMETRY has 11 fields, the Freiburg course's 3.
+    match tag.as_str() {
+        "ODOMETRY" if fields == 3 => Ok(Format::Freiburg),
+        "SENSOR" => Ok(Format::Freiburg),
+        "ODOMETRY" | "LANDMARK" | "BR" => Ok(Format::Gtsam),
+        _ => Err(ReadError::new(
+            file,
+            n,
+            "tag",
+            format!(
+                "cannot tell the format from the first tag '{}' (not a g2o, TORO, GTSAM or Freiburg tag); \
+                 name it with --format ({})",
+                clip(&tag),
+                Format::NAMES[1..].join(", ")
+            ),
+        )),
+    }
 }
 
 /// A data-set file recognised by its name.
@@ -388,51 +483,10 @@ fn detect_folder(dir: &Path) -> Result<Format, ReadError> {
     ))
 }
 
-/// Whether some line of `text` has tag `tag`.
-fn has_tag(text: &str, tag: &str) -> bool {
-    text.lines().any(|l| first_token(l) == Some(tag))
-}
-
+#[cfg(test)]
 fn detect_from_text(text: &str, file: &Path) -> Result<Format, ReadError> {
-    for (n, line) in text.lines().enumerate() {
-        let Some(tag) = first_token(line) else {
-            continue;
-        };
-        if g2o::is_known_tag(tag) {
-            return Ok(Format::G2o);
-        }
-        if toro::is_known_tag(tag) {
-            return Ok(if has_tag(text, "BR") {
-                Format::Gtsam
-            } else {
-                Format::Toro
-            });
-        }
-        // GTSAM's ODOMETRY has 11 fields, the Freiburg course's 3.
-        let fields = line.split_whitespace().count() - 1;
-        match tag {
-            "ODOMETRY" if fields == 3 => return Ok(Format::Freiburg),
-            "SENSOR" => return Ok(Format::Freiburg),
-            "ODOMETRY" | "LANDMARK" | "BR" => return Ok(Format::Gtsam),
-            _ => {}
-        }
-        return Err(ReadError::new(
-            file,
-            n + 1,
-            "tag",
-            format!(
-                "cannot tell the format from the first tag '{tag}' (not a g2o, TORO, GTSAM or Freiburg tag); \
-                 name it with --format ({})",
-                Format::NAMES[1..].join(", ")
-            ),
-        ));
-    }
-    Err(ReadError::new(
-        file,
-        0,
-        "",
-        "file is empty: no vertices and no edges",
-    ))
+    let found = scan(&mut Lines::new(text.as_bytes(), file), false, None)?;
+    decide(found, false, file)
 }
 
 /// Write `problem` with `values` as the vertex estimates: TORO for a `.graph` extension, else g2o.

@@ -1,17 +1,123 @@
 //! Reading lines: the whole file as text, a line's tag, and a [`Record`] of named fields that parses numbers
 //! and ids and turns every failure into a [`ReadError`] naming file, line and field.
 
+use std::io::BufRead;
+
 use super::*;
 
-/// The whole file as text; a non-UTF-8 byte is an error naming its line.
-pub(crate) fn read_text(path: &Path) -> Result<String, ReadError> {
-    let bytes = std::fs::read(path)
+/// The longest line a reader accepts (bytes, without its line break).
+pub const MAX_LINE: usize = 1 << 20;
+
+/// Lines streamed from a reader: `\n`, `\r\n` and a lone `\r` end a line; a line longer than [`MAX_LINE`]
+/// or not valid UTF-8 is an error naming its number. Memory stays at one line, whatever the input's size.
+pub(crate) struct Lines<'p, R> {
+    reader: R,
+    file: &'p Path,
+    buf: Vec<u8>,
+    line: usize,
+    /// The last line ended with `\r`: a `\n` right after it belongs to that break.
+    after_cr: bool,
+    done: bool,
+}
+
+impl<'p, R: BufRead> Lines<'p, R> {
+    pub fn new(reader: R, file: &'p Path) -> Self {
+        Self {
+            reader,
+            file,
+            buf: Vec::new(),
+            line: 0,
+            after_cr: false,
+            done: false,
+        }
+    }
+
+    /// The reader, positioned after the last line returned.
+    pub fn into_inner(self) -> R {
+        self.reader
+    }
+
+    /// The next line and its 1-based number, `None` at the end.
+    pub fn next_line(&mut self) -> Result<Option<(usize, &str)>, ReadError> {
+        if self.done {
+            return Ok(None);
+        }
+        self.buf.clear();
+        let ended = self.fill_line()?;
+        if !ended && self.buf.is_empty() {
+            self.done = true;
+            return Ok(None);
+        }
+        self.line += 1;
+        let (file, line) = (self.file, self.line);
+        std::str::from_utf8(&self.buf)
+            .map(|s| Some((line, s)))
+            .map_err(|_| ReadError::new(file, line, "", "line is not valid UTF-8 text"))
+    }
+
+    /// Append the next line's bytes to `buf`; whether a line break ended it.
+    fn fill_line(&mut self) -> Result<bool, ReadError> {
+        loop {
+            let line = self.line + 1;
+            let chunk = match self.reader.fill_buf() {
+                Ok(c) => c,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    return Err(ReadError::new(
+                        self.file,
+                        line,
+                        "",
+                        format!("cannot read file: {e}"),
+                    ));
+                }
+            };
+            if chunk.is_empty() {
+                return Ok(false);
+            }
+            let skip = usize::from(self.after_cr && chunk[0] == b'\n');
+            self.after_cr = false;
+            let rest = &chunk[skip..];
+            let end = rest.iter().position(|&c| c == b'\n' || c == b'\r');
+            let take = end.unwrap_or(rest.len());
+            if self.buf.len() + take > MAX_LINE {
+                return Err(ReadError::new(
+                    self.file,
+                    line,
+                    "",
+                    format!(
+                        "line is longer than {} MiB, the longest line graphslam reads",
+                        MAX_LINE >> 20
+                    ),
+                ));
+            }
+            self.buf.extend_from_slice(&rest[..take]);
+            if let Some(e) = end {
+                self.after_cr = rest[e] == b'\r';
+                self.reader.consume(skip + e + 1);
+                return Ok(true);
+            }
+            let n = skip + take;
+            self.reader.consume(n);
+        }
+    }
+}
+
+/// Open `path` for streaming.
+pub(crate) fn open(path: &Path) -> Result<std::io::BufReader<std::fs::File>, ReadError> {
+    let f = std::fs::File::open(path)
         .map_err(|e| ReadError::new(path, 0, "", format!("cannot read file: {e}")))?;
-    String::from_utf8(bytes).map_err(|e| {
-        let upto = e.utf8_error().valid_up_to();
-        let line = e.as_bytes()[..upto].iter().filter(|&&b| b == b'\n').count() + 1;
-        ReadError::new(path, line, "", "line is not valid UTF-8 text")
-    })
+    Ok(std::io::BufReader::with_capacity(1 << 16, f))
+}
+
+/// The whole (small, companion) file as text, its lines checked as [`Lines`] checks them and joined by `\n`.
+pub(crate) fn read_text(path: &Path) -> Result<String, ReadError> {
+    let mut lines = Lines::new(open(path)?, path);
+    let mut text = String::new();
+    while let Some((_, line)) = lines.next_line()? {
+        text.push_str(line);
+        text.push('\n');
+    }
+    Ok(text)
 }
 
 /// The largest magnitude a coordinate or measurement may have (m, rad, s): 10⁹ m is beyond the Moon, far

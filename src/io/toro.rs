@@ -24,8 +24,8 @@ use std::io::Write;
 use std::path::Path;
 
 use super::{
-    At, Builder, Format, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
-    read_text, write_ids, write_line,
+    At, Builder, Format, Lines, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
+    write_ids, write_line,
 };
 use crate::factors::{BetweenFactor, Factor, Information, VarKind};
 use crate::geometry::Pose2;
@@ -55,7 +55,7 @@ pub fn read_with_report(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
-    parse_str(&read_text(path)?, path, opts)
+    parse(&mut Lines::new(super::open(path)?, path), path, opts)
 }
 
 /// Parse TORO text; `file` names it in errors and gives [`Problem::name`] (its stem).
@@ -64,8 +64,17 @@ pub fn parse_str(
     file: &Path,
     opts: &ReadOptions,
 ) -> Result<(Problem, ReadReport), ReadError> {
+    parse(&mut Lines::new(text.as_bytes(), file), file, opts)
+}
+
+/// Parse lines, one small function per tag.
+pub(crate) fn parse<R: std::io::BufRead>(
+    lines: &mut Lines<R>,
+    file: &Path,
+    opts: &ReadOptions,
+) -> Result<(Problem, ReadReport), ReadError> {
     let mut b = Builder::new(file, Format::Toro, "VERTEX2");
-    for (ln, line) in super::lines(text) {
+    while let Some((ln, line)) = lines.next_line()? {
         let Some(tag) = first_token(line) else {
             continue;
         };
