@@ -21,7 +21,9 @@
 //! - [`factors`]: measurement models, one per file, with their math and Jacobian tests.
 //! - [`graph`]: the [`graph::Problem`] (variables, factors, initial estimate, ground truth).
 //! - [`solve`]: the linear system and the optimizers (Gauss-Newton, Levenberg-Marquardt, GraphSLAM).
-//! - [`io`]: readers and writers (g2o, TORO, the lab's format).
+//! - [`io`]: readers (g2o with the lab's extension tags, TORO, GTSAM's text format, and the data sets Plaza,
+//!   UTIAS MRCLAM and the Freiburg course) and writers (g2o, TORO), all through one builder.
+//! - [`init`]: initial values for the variables a file does not give (used by io).
 //! - [`sim`]: the lab's simulated worlds.
 //! - [`lab`]: the lab's runs (simulate, solve, evaluate, draw): what `graphslam demo` does.
 //! - [`eval`]: error metrics against ground truth.

@@ -866,3 +866,178 @@ fn simulation_pose_landmark_without_vertices() {
     assert_eq!(p.factors, full.factors);
     assert_all_finite(&p);
 }
+
+#[test]
+fn lines_are_capped_and_quoted_fields_clipped() {
+    // A line over 1 MiB is an error naming it, whatever follows.
+    let long = format!("{V01}VERTEX_SE2 2 {} 0 0\n", "1".repeat(2 << 20));
+    g2o_error(&long, 3, "", "longer than 1 MiB");
+    // A 100 kB token is quoted by its first 80 characters only.
+    let token = "x".repeat(100_000);
+    let e = g2o_error(
+        &format!("{V01}VERTEX_SE2 2 {token} 0 0\n"),
+        3,
+        "x",
+        "is not a number",
+    );
+    assert!(e.to_string().len() < 300, "{} bytes", e.to_string().len());
+    assert!(
+        e.message
+            .contains(&format!("{}… (100000 bytes)", "x".repeat(80))),
+        "{e}"
+    );
+    let e = g2o_error(&format!("{token}\n"), 1, "tag", "unknown tag");
+    assert!(e.message.len() < 2000, "{} bytes", e.message.len());
+}
+
+#[test]
+fn dev_zero_is_refused_at_its_first_line() {
+    let zero = Path::new("/dev/zero");
+    if !zero.exists() {
+        return;
+    }
+    let t = std::time::Instant::now();
+    let e = io::read_path(zero, Format::Auto, &STRICT).unwrap_err();
+    assert_eq!(e.line, 1, "{e}");
+    assert!(e.message.contains("1 MiB"), "{e}");
+    assert!(t.elapsed().as_secs_f64() < 5.0, "{:?}", t.elapsed());
+}
+
+#[test]
+fn cr_only_line_endings_break_lines() {
+    let lf = format!("{V01}EDGE_SE2 0 1 1.5 0 0.1 {INFO6}\n");
+    let (a, _) = read_text("lf.g2o", &lf, &STRICT).unwrap();
+    for ending in ["\r", "\r\n"] {
+        let (b, _) = read_text("cr.g2o", &lf.replace('\n', ending), &STRICT).unwrap();
+        assert_eq!((b.num_poses(), b.factors.len()), (2, 1));
+        assert_eq!(a.chi2(&a.initial), b.chi2(&b.initial));
+        assert_eq!(b.origin.factors[0].line, 3, "{ending:?}");
+    }
+    // An error after CR-only lines names the right line.
+    g2o_error(
+        &format!("{V01}VERTEX_SE2 2 nan 0 0\n").replace('\n', "\r"),
+        3,
+        "x",
+        "finite",
+    );
+}
+
+#[test]
+fn magnitudes_beyond_the_physical_bounds_are_errors() {
+    g2o_error(
+        "VERTEX_SE2 0 1e160 0 0\n",
+        1,
+        "x",
+        "beyond the physical bound",
+    );
+    g2o_error(
+        &format!("{V01}EDGE_SE2 0 1 1e308 0 0 {INFO6}\n"),
+        3,
+        "dx",
+        "beyond",
+    );
+    g2o_error(
+        &format!("{V01}EDGE_SE2 0 1 1 0 0 1e200 0 0 1 0 1\n"),
+        3,
+        "I11",
+        "beyond",
+    );
+    expect_error(
+        "t.graph",
+        "VERTEX2 0 0 0 0\nVERTEX2 1 2e9 0 0\n",
+        &STRICT,
+        2,
+        "x",
+        "beyond",
+    );
+    // A GTSAM covariance whose inverse is beyond the information bound.
+    let tiny = "ODOMETRY 0 1 1 0 0 1e-13 0 0 1e-4 0 1e-4\n";
+    let e = expect_error(
+        "v.txt",
+        tiny,
+        &STRICT,
+        1,
+        "covariance",
+        "beyond the physical bound",
+    );
+    assert!(e.message.contains("1e13"), "{e}");
+    // The bounds themselves are accepted.
+    read_text("ok.g2o", "VERTEX_SE2 0 1e9 -1e9 0\n", &STRICT).unwrap();
+}
+
+#[test]
+fn factors_keep_their_file_and_line() {
+    let text = format!(
+        "# c\n{V01}\nEDGE_SE2 0 1 1 0 0 {INFO6}\nVERTEX_XY 5 1 1\nEDGE_SE2_XY 1 5 0 1 1 0 1\n"
+    );
+    let (p, _) = read_text("src.g2o", &text, &STRICT).unwrap();
+    let lines: Vec<u32> = p.origin.factors.iter().map(|s| s.line).collect();
+    assert_eq!(lines, [5, 7]);
+    assert_eq!(
+        p.origin.poses.iter().map(|s| s.line).collect::<Vec<_>>(),
+        [2, 3]
+    );
+    let d = p.describe_factor(1);
+    assert!(
+        d.starts_with("factor 1 (point, ") && d.ends_with("src.g2o:7)"),
+        "{d}"
+    );
+    // Separate id spaces (GTSAM): landmark 0 and pose 0 are different variables, each with its line.
+    let (g, _) = read_text(
+        "g.txt",
+        "ODOMETRY 0 1 1 0 0 0.01 0 0 0.01 0 0.01\nBR 1 0 0.5 3 0.03 0.1\n",
+        &STRICT,
+    )
+    .unwrap();
+    assert_eq!((g.num_poses(), g.num_landmarks()), (2, 1));
+    assert!(
+        g.describe_factor(1).ends_with("g.txt:2)"),
+        "{}",
+        g.describe_factor(1)
+    );
+    // A variable that cannot be initialised is cited at the line that first names it.
+    let text = format!(
+        "EDGE_SE2 0 1 1 0 0 {INFO6}\nEDGE_SE2_XY 1 9 1 0 1 0 1\nEDGE_BEARING_SE2_XY 0 8 0.1 1\n"
+    );
+    let e = g2o_error(&text, 3, "landmark", "cannot initialise landmark 0 (id 8)");
+    assert!(e.message.contains("1 bearing(s)"), "{e}");
+}
+
+#[test]
+fn a_multi_file_set_cites_file_and_row() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("sensor_data.dat"),
+        "ODOMETRY 0.1 1 0\nSENSOR 1 2 0.1\nODOMETRY 0 1 0\nSENSOR 2 3 -0.2\nSENSOR 1 1 0.5\n",
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("world.dat"), "1 3 0\n2 4 1\n").unwrap();
+    let p = io::read_path(dir.path(), Format::Auto, &STRICT).unwrap();
+    assert_eq!(
+        (p.num_poses(), p.num_landmarks(), p.factors.len()),
+        (3, 2, 5)
+    );
+    let d: Vec<String> = (0..5).map(|k| p.describe_factor(k)).collect();
+    assert!(
+        d[1].contains("between") && d[1].ends_with("sensor_data.dat:3)"),
+        "{d:?}"
+    );
+    assert!(
+        d[3].contains("range-bearing") && d[3].ends_with("sensor_data.dat:4)"),
+        "{d:?}"
+    );
+    let truth = p.truth.as_ref().unwrap();
+    assert_eq!(
+        truth.landmarks,
+        [Some(Point2::new(3.0, 0.0)), Some(Point2::new(4.0, 1.0))]
+    );
+    assert_eq!(p.origin.files.len(), 2);
+}
+
+#[test]
+fn per_factor_memory_stays_small() {
+    // What a pose-graph edge costs while read: the factor, where it came from, and (per pose) a slot in the
+    // builder; docs/FORMAT.md states the measured bytes per factor.
+    assert!(std::mem::size_of::<Factor>() <= 136);
+    assert_eq!(std::mem::size_of::<graphslam::graph::Source>(), 8);
+}

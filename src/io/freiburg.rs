@@ -90,59 +90,7 @@ pub fn read_with_report(
     };
     let text = read_text(&sensor)?;
     let (odo_info, rb_info) = noise(opts, &sensor)?;
-    // Pose 0 at the origin, held fixed; a pose per step; sightings after the steps, in file order.
-    let mut pose = Pose2::identity();
-    let mut k = b.pose(0, pose, At::new(0, 0, "", "start"))?;
-    b.fix(0, At::new(0, 0, "", "start"));
-    let mut sightings = Vec::new();
-    let mut any = false;
-    for (ln, line) in super::lines(&text) {
-        let Some(tag) = first_token(line) else {
-            continue;
-        };
-        any = true;
-        match tag {
-            "ODOMETRY" => {
-                let r = Record::fixed(&sensor, ln, line, ODOMETRY)?;
-                let [r1, t, r2] = r.coordinates(0)?;
-                let z = Pose2::new(t * r1.cos(), t * r1.sin(), r1 + r2);
-                pose = pose.compose(&z);
-                let j = b.pose(k as i64 + 1, pose, At::new(0, ln, "", "ODOMETRY"))?;
-                let f = Factor::Between(BetweenFactor {
-                    i: k,
-                    j,
-                    measurement: z,
-                    information: odo_info,
-                });
-                b.factor(f, At::new(0, ln, "", "ODOMETRY").src);
-                k = j;
-            }
-            "SENSOR" => sightings.push(sighting(
-                &Record::fixed(&sensor, ln, line, SENSOR)?,
-                k,
-                world.as_ref(),
-            )?),
-            _ => {
-                return Err(ReadError::new(
-                    &sensor,
-                    ln,
-                    "tag",
-                    format!(
-                        "unknown tag '{}': the course's sensor data has only ODOMETRY r1 t r2 and SENSOR id range bearing lines",
-                        super::clip(tag)
-                    ),
-                ));
-            }
-        }
-    }
-    if !any {
-        return Err(ReadError::new(
-            &sensor,
-            0,
-            "",
-            "file is empty: no ODOMETRY and no SENSOR lines",
-        ));
-    }
+    let sightings = steps(&mut b, &sensor, &text, odo_info, world.as_ref())?;
     for (ln, pose, id, range, bearing) in sightings {
         let landmark = b.slot(VarKind::Landmark, id, At::new(0, ln, "id", "SENSOR"));
         let f = Factor::RangeBearing(RangeBearingFactor {
@@ -167,12 +115,73 @@ pub fn read_with_report(
     b.finish()
 }
 
+/// A `SENSOR` line as read: (line, pose, landmark id, range, bearing).
+type Sighting = (usize, usize, i64, f64, f64);
+
+/// Pose 0 at the origin, held fixed, and a pose per `ODOMETRY` step; the sightings, to be added after the
+/// steps in file order.
+fn steps(
+    b: &mut Builder,
+    sensor: &Path,
+    text: &str,
+    odo_info: Information,
+    world: Option<&BTreeMap<i64, Point2>>,
+) -> Result<Vec<Sighting>, ReadError> {
+    let mut pose = Pose2::identity();
+    let mut k = b.pose(0, pose, At::new(0, 0, "", "start"))?;
+    b.fix(0, At::new(0, 0, "", "start"));
+    let mut sightings = Vec::new();
+    let mut any = false;
+    for (ln, line) in super::lines(text) {
+        let Some(tag) = first_token(line) else {
+            continue;
+        };
+        any = true;
+        match tag {
+            "ODOMETRY" => {
+                let r = Record::fixed(sensor, ln, line, ODOMETRY)?;
+                let [r1, t, r2] = r.coordinates(0)?;
+                let z = Pose2::new(t * r1.cos(), t * r1.sin(), r1 + r2);
+                pose = pose.compose(&z);
+                let at = At::new(0, ln, "", "ODOMETRY");
+                let j = b.pose(k as i64 + 1, pose, at)?;
+                let f = Factor::Between(BetweenFactor {
+                    i: k,
+                    j,
+                    measurement: z,
+                    information: odo_info,
+                });
+                b.factor(f, at.src);
+                k = j;
+            }
+            "SENSOR" => sightings.push(sighting(
+                &Record::fixed(sensor, ln, line, SENSOR)?,
+                k,
+                world,
+            )?),
+            _ => {
+                let msg = format!(
+                    "unknown tag '{}': the course's sensor data has only ODOMETRY r1 t r2 and SENSOR id range \
+                     bearing lines",
+                    super::clip(tag)
+                );
+                return Err(ReadError::new(sensor, ln, "tag", msg));
+            }
+        }
+    }
+    if !any {
+        let msg = "file is empty: no ODOMETRY and no SENSOR lines";
+        return Err(ReadError::new(sensor, 0, "", msg));
+    }
+    Ok(sightings)
+}
+
 /// A `SENSOR id range bearing` line after pose `pose`: (line, pose, id, range, bearing).
 fn sighting(
     r: &Record,
     pose: usize,
     world: Option<&BTreeMap<i64, Point2>>,
-) -> Result<(usize, usize, i64, f64, f64), ReadError> {
+) -> Result<Sighting, ReadError> {
     let id = r.id(0)?;
     // The simulator adds Gaussian noise to the true range without clipping: where the robot passes over a
     // landmark the range can be slightly negative (line 1541: −0.035 m). The residual ‖m − t‖ − z treats it as

@@ -403,11 +403,7 @@ fn scan<R: std::io::BufRead>(
 }
 
 /// The format from what [`scan`] found.
-fn decide(
-    (first, br): Scan,
-    toro_ext: bool,
-    file: &Path,
-) -> Result<Format, ReadError> {
+fn decide((first, br): Scan, toro_ext: bool, file: &Path) -> Result<Format, ReadError> {
     if toro_ext {
         return Ok(if br { Format::Gtsam } else { Format::Toro });
     }

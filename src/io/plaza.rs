@@ -32,16 +32,10 @@
 //! ranges but TL (when present) does not list is an error. TD is not in time order everywhere (Plaza1 jumps
 //! back 64 s at line 1989); each range is attached by its own time.
 //!
-//! Noise, from Plaza1 against its ground truth: per step, the odometry's distance is off by 0.015 m (std)
-//! and its sideways motion by 0.014 m, while GT's heading changes equal the odometry's exactly (GT's heading
-//! comes from the robot, not from the GPS), hence the small default `σθ`. GTSAM's example uses
-//! `σ = (0.05, 0.01, 0.1)`: with its loose heading the ranges bend the path, and the estimate is no better
-//! than dead reckoning. The ranges are not offset by a constant: measured ≈ 1.069 × true + 0.03 m (robust
-//! line fit; the residuals then have MAD 0.36 m and none beyond 3 m), so the median offset of +2.85 m is a
-//! 7 % scale error. A constant bias variable ([`RangeBias`]) cannot absorb a scale, so with
-//! [`RangeBias::Shared`] it settles near −0.7 m while the beacons move outwards; estimating the scale
-//! ([`ReadOptions::estimate_range_scale`]) or giving a known one ([`ReadOptions::range_scale`]) removes the
-//! error.
+//! Noise (measured on Plaza1 against its ground truth; figures in docs/FORMAT.md): the odometry's heading
+//! changes match GT's, hence the small default `σθ`; the ranges carry a scale error, not a constant offset, so
+//! a bias variable ([`RangeBias`]) alone cannot absorb it, while estimating the scale
+//! ([`ReadOptions::estimate_range_scale`]) or giving a known one ([`ReadOptions::range_scale`]) removes it.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};

@@ -12,9 +12,8 @@
 //!
 //! `EQUIV i j` says vertices `i` and `j` are the same place. TORO reads these lines only in a separate, optional
 //! pass that collapses the edge between the two vertices, merging them; its ordinary loader, like g2o's, skips
-//! them. We ignore them too (counted in [`ReadReport::ignored_equiv`]): on `w100.graph` ignoring them gives
-//! the initial χ² 76.9527 that g2o reports (76.953), whereas merging the vertices gives 18.34 and adding a
-//! zero-motion identity-information edge per line gives 94.45.
+//! them. We ignore them too (counted in [`ReadReport::ignored_equiv`]): only that reproduces the initial χ²
+//! g2o reports on `w100.graph` (docs/FORMAT.md compares the alternatives).
 //!
 //! `BR pose landmark bearing range σ_b σ_r` lines (GTSAM's bearing-range extension of this format) are read by
 //! [`super::gtsam`] (auto-detection picks it for a `.graph` file with `BR` lines); read as TORO they are an

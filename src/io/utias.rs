@@ -29,9 +29,8 @@
 //! - each sighting a [`Factor::RangeBearing`] with `σ_r = 0.15 m`, `σ_b = 0.02 rad` by default
 //!   ([`ReadOptions::range_sigma`], [`ReadOptions::bearing_sigma`]);
 //!
-//! The default sigmas are the RMS residuals of MRCLAM1 at its ground truth (per √s for the odometry: x 0.007,
-//! y 0.002, θ 0.047; range 0.14 m, bearing 0.015 rad, rounded up). About 5 % of the ranges are more than 3σ
-//! off, so a robust kernel helps (`all:huber:1`).
+//! The default sigmas are the RMS residuals of MRCLAM1 at its ground truth, rounded up (figures in
+//! docs/FORMAT.md); a few per cent of the ranges are outliers, so a robust kernel helps (`all:huber:1`).
 //! - landmarks (ids: subject numbers) from their first sighting;
 //! - truth: the Vicon pose interpolated at each pose time (`None` where the Vicon samples around it are more
 //!   than 1 s apart), landmarks from Landmark_Groundtruth.csv.
