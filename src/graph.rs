@@ -63,11 +63,42 @@ impl GroundTruth {
     }
 }
 
+/// Where something was read: a file of [`Origin::files`] and a 1-based line (0: not from one line).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Source {
+    pub file: u32,
+    pub line: u32,
+}
+
+/// Where a problem's factors and variables were read (empty for a simulated problem).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Origin {
+    pub files: Vec<std::path::PathBuf>,
+    /// Parallel to [`Problem::factors`].
+    pub factors: Vec<Source>,
+    /// The vertex line of each pose, or the first line that named it.
+    pub poses: Vec<Source>,
+    pub landmarks: Vec<Source>,
+}
+
+impl Origin {
+    /// `file:line` of a source, `None` when the problem was not read from a file.
+    pub fn place(&self, src: Source) -> Option<String> {
+        let file = self.files.get(src.file as usize)?;
+        Some(match src.line {
+            0 => file.display().to_string(),
+            line => format!("{}:{line}", file.display()),
+        })
+    }
+}
+
 /// A factor graph with its initial estimate.
 #[derive(Debug, Clone, Default)]
 pub struct Problem {
     /// A short name for reports (the file stem or world name).
     pub name: String,
+    /// Where each factor and variable was read.
+    pub origin: Origin,
     pub initial: Values,
     /// The id each pose had in its file.
     pub pose_ids: Vec<i64>,
@@ -120,15 +151,21 @@ impl Problem {
             },
         }
     }
-    /// A factor for messages: its index, kind and variables, e.g. `factor 17 (between: pose 3 (id 3) → pose
-    /// 4 (id 4))`.
+    /// A readable name for factor `index`: its kind and, when read from a file, `file:line`.
     pub fn describe_factor(&self, index: usize) -> String {
-        match self.factors.get(index) {
-            Some(f) => {
-                let vars: Vec<String> = f.vars().into_iter().map(|v| self.describe(v)).collect();
-                format!("factor {index} ({}: {})", f.kind().name(), vars.join(" → "))
-            }
-            None => format!("factor {index}"),
+        let Some(f) = self.factors.get(index) else {
+            return format!("factor {index}");
+        };
+        let vars: Vec<String> = f.vars().iter().map(|&v| self.describe(v)).collect();
+        let place = self
+            .origin
+            .factors
+            .get(index)
+            .and_then(|&s| self.origin.place(s));
+        let what = format!("{}: {}", f.kind().name(), vars.join(" → "));
+        match place {
+            Some(p) => format!("factor {index} ({what}, {p})"),
+            None => format!("factor {index} ({what})"),
         }
     }
     /// Checks that every factor refers to existing variables and the estimate is finite.

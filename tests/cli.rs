@@ -673,6 +673,7 @@ fn a_killed_write_leaves_the_old_file_intact() {
 #[test]
 fn figures_of_a_huge_ground_truth_finish() {
     let dir = temp_dir("huge-truth");
+    // Beyond the readers' physical bound (1e9): refused at its line, at once.
     let f = write(
         &dir,
         "huge.g2o",
@@ -681,19 +682,37 @@ fn figures_of_a_huge_ground_truth_finish() {
         ),
     );
     let figs = dir.join("figs");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_graphslam"))
-        .args([
-            "solve",
-            f.to_str().unwrap(),
-            "--figures",
-            figs.to_str().unwrap(),
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let status = wait_or_kill(&mut child, 60, "solve --figures with a truth at 1.7e308");
-    assert!(status.success());
-    let map = figs.join("huge-map.png");
+    let run = |file: &Path| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_graphslam"))
+            .args([
+                "solve",
+                file.to_str().unwrap(),
+                "--figures",
+                figs.to_str().unwrap(),
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let status = wait_or_kill(&mut child, 60, "solve --figures with a far ground truth");
+        let mut err = String::new();
+        std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+        (status, err)
+    };
+    let (status, err) = run(&f);
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("huge.g2o:") && err.contains("1.7e308"),
+        "{err}"
+    );
+    // Inside the bound, a truth 9e8 m away is drawn, and the figures finish.
+    let g = write(
+        &dir,
+        "far.g2o",
+        &format!("{TWO_POSES}GRAPHSLAM_TRUTH_SE2 0 0 0 0\nGRAPHSLAM_TRUTH_SE2 1 9e8 -9e8 0\n"),
+    );
+    let (status, err) = run(&g);
+    assert!(status.success(), "{err}");
+    let map = figs.join("far-map.png");
     assert!(std::fs::metadata(&map).map(|m| m.len()).unwrap_or(0) > 10_000);
 }

@@ -61,34 +61,32 @@ fn loop_of_six(far: Option<usize>, heavy: Option<usize>) -> String {
 
 const METHODS: [&str; 4] = ["levenberg-marquardt", "dogleg", "gauss-newton", "graphslam"];
 
+// A vertex at 1e308 or an information of 1e200 no longer reaches the solver: the readers refuse magnitudes
+// beyond their physical bounds at the line (the solver's own NonFinite and BadlyScaled errors, for problems
+// built in code, are tested in src/solve/tests.rs). Under every method the exit is 1 with file:line and
+// field, never "converged".
+
 #[test]
-fn a_vertex_at_1e308_is_a_non_finite_error_under_every_method() {
+fn a_vertex_at_1e308_is_refused_at_its_line_under_every_method() {
     let good = write("loop.g2o", &loop_of_six(None, None));
     let far = write("far.g2o", &loop_of_six(Some(3), None));
     for method in METHODS {
         converges(&solve(&good, &["--algorithm", method]), method);
         let msg = error_of(&solve(&far, &["--algorithm", method]), method);
         assert!(
-            msg.starts_with("error: numerical breakdown: the chi2 of factor ")
-                && msg.contains("pose 3 (id 3)")
-                && msg.contains("is not finite at the initial estimate"),
+            msg.contains("far.g2o:4: field 'x'") && msg.contains("physical bound"),
             "{method}: {msg}"
         );
     }
 }
 
 #[test]
-fn an_information_of_1e200_is_badly_scaled_not_a_missing_constraint() {
+fn an_information_of_1e200_is_refused_at_its_line_not_a_missing_constraint() {
     let heavy = write("heavy.g2o", &loop_of_six(None, Some(2)));
     for method in METHODS {
         let msg = error_of(&solve(&heavy, &["--algorithm", method]), method);
         assert!(
-            msg.starts_with("error: numerical breakdown at pose "),
-            "{method}: {msg}"
-        );
-        assert!(
-            msg.contains("heaviest factor 2 (between: pose 2 (id 2) → pose 3 (id 3))")
-                && msg.contains("largest information 1.000e200"),
+            msg.contains("heavy.g2o:9: field 'I11'") && msg.contains("physical bound"),
             "{method}: {msg}"
         );
         assert!(!msg.contains("is not constrained"), "{method}: {msg}");

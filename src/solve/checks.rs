@@ -180,7 +180,7 @@ pub fn check_rotation_freedom(problem: &Problem, fixed: &[bool]) -> Result<Rigid
         rigid[i] |= f;
     }
     for (k, f) in problem.factors.iter().enumerate() {
-        match (f.kind(), f.vars().as_slice()) {
+        match (f.kind(), &f.vars()[..]) {
             (_, &[Var::Pose(a), Var::Pose(b)]) => {
                 let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
                 parent[ra] = rb;

@@ -335,7 +335,7 @@ pub fn chordal(problem: &Problem, values: &Values) -> Result<Values, SolveError>
     };
     let known_poses = vec![true; placed.num_poses()];
     let known_landmarks = vec![false; placed.num_landmarks()];
-    super::init::initialize_missing(&mut placed, &known_poses, &known_landmarks)
+    crate::init::initialize_missing(&mut placed, &known_poses, &known_landmarks)
         .map_err(|e| SolveError::LinearAlgebra(format!("chordal initialisation: {e}")))?;
     Ok(placed.initial)
 }
@@ -381,7 +381,7 @@ pub fn initial_estimate(problem: &Problem, method: InitMethod) -> Result<Values,
             let mut placed = problem.clone();
             let known_poses = problem.gauge();
             let known_landmarks = vec![false; problem.num_landmarks()];
-            super::init::initialize_missing(&mut placed, &known_poses, &known_landmarks).map_err(
+            crate::init::initialize_missing(&mut placed, &known_poses, &known_landmarks).map_err(
                 |e| SolveError::LinearAlgebra(format!("spanning-tree initialisation: {e}")),
             )?;
             Ok(placed.initial)

@@ -26,7 +26,6 @@ pub mod dogleg;
 pub mod driver;
 pub mod gauss_newton;
 pub mod graphslam;
-pub mod init;
 pub mod levenberg_marquardt;
 pub mod linear_solver;
 pub mod linear_system;

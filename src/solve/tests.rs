@@ -84,6 +84,7 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
     };
     let problem = Problem {
         name: "ring".into(),
+        origin: Default::default(),
         initial,
         pose_ids: (0..n as i64).collect(),
         landmark_ids: (100..108).collect(),
@@ -524,6 +525,7 @@ fn two_chains_through_one_landmark() -> Problem {
     let offset = |k: usize| 0.05 * (k as f64).sin();
     Problem {
         name: "two chains".into(),
+        origin: Default::default(),
         initial: Values {
             poses: poses
                 .iter()
@@ -839,6 +841,7 @@ fn chain_held_by_two_landmark_priors(a: Point2, b: Point2) -> Problem {
     }
     Problem {
         name: "chain held by two landmark priors".into(),
+        origin: Default::default(),
         initial: Values {
             poses,
             landmarks,
