@@ -74,22 +74,30 @@ fn plaza_with_a_turned_truth_heading_is_reanchored() {
         .collect();
     std::fs::write(dir.path().join("Plaza1_GT.csv"), turned.join("\n")).unwrap();
 
-    let mut p = io::read_path(dir.path(), Format::Plaza, &PLAZA_OPTS).unwrap();
+    // The reader checks the anchor against the truth's own direction of travel and turns it back.
+    let (p, report) = io::read_path_with_report(dir.path(), Format::Plaza, &PLAZA_OPTS).unwrap();
+    let note = report
+        .warnings()
+        .into_iter()
+        .find(|w| w.contains("disagrees by -2.9"));
+    assert!(note.is_some(), "{:?}", report.warnings());
     let c = anchor::check(&p, DEFAULT_METRES).unwrap();
-    assert!((c.disagreement + 3.0).abs() < 0.1, "{c:?}");
+    assert!(!c.disagrees(DEFAULT_TOLERANCE), "after re-anchoring: {c:?}");
     let (raw, ate) = errors(&p);
-    assert!(
-        raw > 20.0 && ate < 0.3,
-        "as read: raw RMSE {raw}, ATE {ate}"
-    );
-    let note = anchor::reanchor_if_turned(&mut p, DEFAULT_METRES, DEFAULT_TOLERANCE).unwrap();
-    assert!(note.contains("disagrees by -2.9"), "{note}");
-    let (raw2, ate2) = errors(&p);
     eprintln!(
-        "turned truth heading: as read raw RMSE {raw:.3} m, ATE {ate:.3} m; re-anchored raw RMSE {raw2:.3} m, ATE {ate2:.3} m"
+        "turned truth heading, re-anchored by the reader: raw RMSE {raw:.3} m, ATE {ate:.3} m"
     );
     assert!(
-        raw2 < 3.0 && ate2 < 0.3,
-        "re-anchored: raw RMSE {raw2}, ATE {ate2}"
+        raw < 3.0 && ate < 0.3,
+        "re-anchored: raw RMSE {raw}, ATE {ate}"
+    );
+    // Without the reader's check (the same problem turned back by the 3 rad), the raw error is tens of
+    // metres while the aligned one is as small: only the frame is wrong.
+    let mut turned = p.clone();
+    anchor::reanchor(&mut turned, -3.0);
+    let (raw_turned, ate_turned) = errors(&turned);
+    assert!(
+        raw_turned > 20.0 && ate_turned < 0.3,
+        "turned: raw RMSE {raw_turned}, ATE {ate_turned}"
     );
 }

@@ -242,11 +242,13 @@ fn plaza_beats_dead_reckoning_and_gtsam() {
     let (_, ate_dr, _) = pose_errors(&p.initial, &t);
     let s = solve_with(&p, &["range:cauchy:1"]);
     assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
-    let (_, ate, _) = pose_errors(&s.values, &t);
+    let (raw, ate, _) = pose_errors(&s.values, &t);
     assert!(
         ate < 1.2 && ate < ate_dr && ate < 1.96,
         "ATE {ate} (dead reckoning {ate_dr})"
     );
+    // The raw error, in the anchor's frame, is what a user without ground truth gets (measured 2.08 m).
+    assert!(raw < 2.5, "raw position RMSE {raw}");
     let bias = s.values.biases[0];
     assert!((-1.0..-0.4).contains(&bias), "shared bias {bias}");
 
@@ -295,11 +297,13 @@ fn plaza_estimates_the_range_scale() {
     let (offset, scale) = (s.values.biases[0], s.values.biases[1]);
     assert!((1.05..1.08).contains(&scale), "range scale {scale}");
     assert!(offset.abs() < 0.2, "range offset {offset}");
-    let (_, ate, _) = pose_errors(&s.values, &t);
+    let (raw, ate, _) = pose_errors(&s.values, &t);
     assert!(
         ate < 0.25 && ate < ate_dr / 5.0,
         "ATE {ate} (dead reckoning {ate_dr})"
     );
+    // Raw (unaligned) error: the map is not turned against its truth (measured 0.357 m).
+    assert!(raw < 0.5, "raw position RMSE {raw}");
 }
 
 // ---------------------------------------------------------------------------------------------------------

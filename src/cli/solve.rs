@@ -344,8 +344,16 @@ fn table(r: &SolveReport) -> String {
     if let (Some(me), Some(mae), Some(ate)) = (r.mean_error, r.mae, r.ate) {
         let _ = writeln!(
             s,
-            "vs ground truth: mean error [{:.4}, {:.4}, {:.4}], MAE [{:.4}, {:.4}, {:.4}] (m, m, rad), ATE {:.4} m",
-            me[0], me[1], me[2], mae[0], mae[1], mae[2], ate
+            "vs ground truth: mean error [{:.4}, {:.4}, {:.4}], MAE [{:.4}, {:.4}, {:.4}] (m, m, rad), ATE {:.4} m \
+             (aligned), position RMSE {:.4} m (raw, in the anchor's frame)",
+            me[0],
+            me[1],
+            me[2],
+            mae[0],
+            mae[1],
+            mae[2],
+            ate,
+            r.rmse_position.unwrap_or(f64::NAN)
         );
         if let Some(dr) = r.dead_reckoning_ate {
             let _ = writeln!(s, "initial estimate ATE {dr:.4} m");

@@ -289,7 +289,17 @@ pub fn read_with_report(
         ));
     }
     truth(&mut b, &set, &times);
-    b.finish()
+    let (mut problem, mut report) = b.finish()?;
+    // The anchor takes the ground truth's first heading; a log whose heading convention disagrees with its
+    // own direction of travel would turn the whole map (see io::anchor).
+    if let Some(note) = super::anchor::reanchor_if_turned(
+        &mut problem,
+        super::anchor::DEFAULT_METRES,
+        super::anchor::DEFAULT_TOLERANCE,
+    ) {
+        report.notes.push(note);
+    }
+    Ok((problem, report))
 }
 
 /// Pose 0 at the true start (or the identity) with its prior, then a pose per odometry row; their times.
