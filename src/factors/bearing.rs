@@ -39,12 +39,6 @@ impl Model for BearingFactor {
         self.pose = vars[0];
         self.landmark = vars[1];
     }
-    fn information(&self) -> &Information {
-        &self.information
-    }
-    fn information_mut(&mut self) -> &mut Information {
-        &mut self.information
-    }
     fn from_g2o(
         _layout: usize,
         vars: &[usize],

@@ -43,12 +43,6 @@ impl Model for BetweenFactor {
         self.i = vars[0];
         self.j = vars[1];
     }
-    fn information(&self) -> &Information {
-        &self.information
-    }
-    fn information_mut(&mut self) -> &mut Information {
-        &mut self.information
-    }
     fn from_g2o(
         _layout: usize,
         vars: &[usize],

@@ -31,12 +31,6 @@ impl Model for GpsFactor {
     fn set_vars(&mut self, vars: &[usize]) {
         self.pose = vars[0];
     }
-    fn information(&self) -> &Information {
-        &self.information
-    }
-    fn information_mut(&mut self) -> &mut Information {
-        &mut self.information
-    }
     fn from_g2o(
         _layout: usize,
         vars: &[usize],

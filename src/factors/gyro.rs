@@ -40,12 +40,6 @@ impl Model for GyroFactor {
         self.i = vars[0];
         self.j = vars[1];
     }
-    fn information(&self) -> &Information {
-        &self.information
-    }
-    fn information_mut(&mut self) -> &mut Information {
-        &mut self.information
-    }
     fn from_g2o(
         _layout: usize,
         vars: &[usize],

@@ -131,10 +131,10 @@ macro_rules! factor_kinds {
                 match self { $(Factor::$kind(f) => f.set_vars(vars),)+ }
             }
             pub fn information(&self) -> &Information {
-                match self { $(Factor::$kind(f) => f.information(),)+ }
+                match self { $(Factor::$kind(f) => &f.information,)+ }
             }
             pub fn information_mut(&mut self) -> &mut Information {
-                match self { $(Factor::$kind(f) => f.information_mut(),)+ }
+                match self { $(Factor::$kind(f) => &mut f.information,)+ }
             }
             /// Residual and Jacobians at `values`.
             #[inline]

@@ -122,6 +122,8 @@ pub enum LandmarkHint {
 pub type FieldError = (&'static str, String);
 
 /// A factor kind: its measurement model and everything the readers, writers and initialiser need to know.
+/// Its struct also has a public field `information: Information` (Ω), which [`crate::factors::Factor`]
+/// reaches directly.
 pub trait Model: Sized {
     /// The name used on the command line and in reports.
     const NAME: &'static str;
@@ -132,8 +134,6 @@ pub trait Model: Sized {
     fn vars(&self) -> VarList;
     /// Replace the variable indices, in [`Model::vars`] order.
     fn set_vars(&mut self, vars: &[usize]);
-    fn information(&self) -> &Information;
-    fn information_mut(&mut self) -> &mut Information;
     /// Residual `e` at `v` (unused rows zero).
     fn residual(&self, v: &Values) -> [f64; 3];
     /// Residual and Jacobians at `v`.

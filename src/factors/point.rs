@@ -36,12 +36,6 @@ impl Model for PointFactor {
         self.pose = vars[0];
         self.landmark = vars[1];
     }
-    fn information(&self) -> &Information {
-        &self.information
-    }
-    fn information_mut(&mut self) -> &mut Information {
-        &mut self.information
-    }
     fn from_g2o(
         _layout: usize,
         vars: &[usize],

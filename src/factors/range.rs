@@ -90,12 +90,6 @@ impl Model for RangeFactor {
             self.scale = rest.next();
         }
     }
-    fn information(&self) -> &Information {
-        &self.information
-    }
-    fn information_mut(&mut self) -> &mut Information {
-        &mut self.information
-    }
     fn from_g2o(
         layout: usize,
         vars: &[usize],
