@@ -277,6 +277,17 @@ impl fmt::Display for RobustKernel {
     }
 }
 
+/// The noise GraphSLAM assumes for a lab world (standard deviations): `R` of the odometry factors and `Q` of the
+/// range-bearing sightings. Files of the lab's format carry it in their `GRAPHSLAM_LAB_NOISE` line
+/// (`io::ReadReport::lab_noise`); `lab::NoiseOverride` puts new values on a problem.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabNoise {
+    /// Motion noise σx, σy, σθ of `R`.
+    pub motion: [f64; 3],
+    /// Measurement noise σ_range, σ_bearing of `Q`.
+    pub measurement: [f64; 2],
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

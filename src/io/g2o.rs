@@ -40,7 +40,7 @@ use super::{
 };
 use crate::factors::{Factor, FactorKind, G2oLayout, Information, MAX_VARS, Var, VarKind};
 use crate::graph::{Problem, Source, Values};
-use crate::sim::LabNoise;
+use crate::factors::noise::LabNoise;
 
 const VERTEX_SE2: &[&str] = &["id", "x", "y", "theta"];
 const VERTEX_XY: &[&str] = &["id", "x", "y"];

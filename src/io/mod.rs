@@ -47,7 +47,7 @@ use crate::factors::noise::NoiseError;
 use crate::factors::{Factor, Information};
 use crate::geometry::{Point2, Pose2};
 use crate::graph::{GroundTruth, Problem, Values};
-use crate::sim::LabNoise;
+use crate::factors::noise::LabNoise;
 
 /// What went wrong, and where.
 #[derive(Debug, Clone, PartialEq)]

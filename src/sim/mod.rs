@@ -109,16 +109,7 @@ impl Sensor {
     }
 }
 
-/// The noise GraphSLAM assumes for a lab world (standard deviations): `R` of the odometry factors and `Q` of the
-/// range-bearing sightings. Files of the lab's format carry it in their `GRAPHSLAM_LAB_NOISE` line
-/// ([`crate::io::ReadReport::lab_noise`]); [`crate::lab::NoiseOverride`] puts new values on a problem.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LabNoise {
-    /// Motion noise σx, σy, σθ of `R`.
-    pub motion: [f64; 3],
-    /// Measurement noise σ_range, σ_bearing of `Q`.
-    pub measurement: [f64; 2],
-}
+pub use crate::factors::noise::LabNoise;
 
 /// The standard deviations the simulator and the CLI accept (m, rad or m/s, rad/s): small enough that σ² and
 /// 1/σ² stay normal floating-point numbers with room for sums of many factors.
