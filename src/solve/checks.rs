@@ -1,6 +1,6 @@
 //! Checks that keep a result honest: structure before solving (every part anchored, no part free to turn
 //! about a single landmark), finiteness at every step, and the rank of the undamped system at the end
-//! unless the structure proves it ([`Rigidity`]).
+//! unless the structure proves it ([`rank_proven`]).
 //!
 //! A damped method (Levenberg-Marquardt, dogleg's short steps) converges on a rank-deficient problem to one
 //! of infinitely many answers and calls it converged; a coordinate or information near the limits of double
@@ -11,7 +11,7 @@ use super::RobustConfig;
 use super::SolveError;
 use super::driver::Linearization;
 use super::linear_system::LinearSystem;
-use crate::factors::{Factor, FactorKind, RobustKernel, Var};
+use crate::factors::{BetweenFactor, Factor, FactorKind, OdometryFactor, Var};
 use crate::graph::{Problem, Values};
 
 /// Every variable must be linked, through factors, to a held pose or to a factor on one variable (a prior, a
@@ -94,8 +94,9 @@ fn find(p: &mut [usize], mut x: usize) -> usize {
     x
 }
 
-/// Factor kinds whose rigidity the structural test below understands: pose-pose links fix the relative pose,
-/// a point or range-bearing sighting fixes a landmark in the pose's frame, priors fix a pose or a landmark.
+/// Factor kinds whose rigidity [`check_rotation_freedom`] understands: pose-pose links fix the relative
+/// pose, a point or range-bearing sighting fixes a landmark in the pose's frame, priors fix a pose or a
+/// landmark.
 const RIGID_KINDS: [FactorKind; 6] = [
     FactorKind::Between,
     FactorKind::Odometry,
@@ -105,49 +106,119 @@ const RIGID_KINDS: [FactorKind; 6] = [
     FactorKind::LandmarkPrior,
 ];
 
-/// What the structural test proves about the rank of the undamped `Ω`.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Rigidity {
-    /// Every pose is tied to a held pose or a pose prior through pose-pose links, and every landmark to a
-    /// pose by a point or range-bearing sighting or to a prior, with plain least squares. Each such link's
-    /// Jacobian in the variable it ties is invertible at every estimate (a rotation; for range-bearing a
-    /// rotation scaled by the range), and every information matrix is positive definite, so `Ω` has full
-    /// rank wherever it is finite and the listed range-bearing factors see their landmark at a range above
-    /// zero. The numerical check is then redundant.
-    Proven { range_bearing: Vec<usize> },
-    /// The structure does not settle it (other factor kinds, biases, robust kernels, or a part fixed only
-    /// through two landmarks, which fails when they coincide): the numerical check must run.
-    Unproven,
+/// Whether the structure proves that the undamped `Ω` linearized at `values` has full rank, so the numerical
+/// check is redundant. `Ω = Σ JᵀWJ` is a sum of positive semi-definite terms, so a subset of the factors
+/// that gives full rank proves it for all of them; the subset used here:
+///
+/// - Between and odometry factors with a robust weight `ρ'` above zero at `values` join poses into rigid
+///   *clusters*: each one's Jacobian in its second pose is invertible, so a spanning tree leaves a cluster
+///   only the three degrees of freedom of a rigid motion. A kernel scales `Ω` by `ρ'`, so the rank is the
+///   same for every weight above zero; a weight of exactly zero (Tukey beyond its threshold) drops the factor.
+/// - A cluster is anchored by a held pose or a pose prior; by a compass (heading) with a GPS fix (position);
+///   or by two GPS fixes at distinct positions (position and, through the baseline, heading).
+/// - A landmark is fixed by a prior, a point sighting, or a range-bearing sighting at a range above zero
+///   (whose Jacobian in the landmark is then invertible), once every cluster is anchored.
+///
+/// Anything else (biases, a landmark seen only by range or bearing, a cluster held only through landmarks,
+/// which fails when they coincide) is not decided here: the numerical check runs. Gyro, range and bearing
+/// factors, and factors beyond those needed, can only add rank.
+pub fn rank_proven(
+    problem: &Problem,
+    fixed: &[bool],
+    values: &Values,
+    robust: &RobustConfig,
+) -> bool {
+    if !problem.initial.biases.is_empty() {
+        return false;
+    }
+    let np = problem.num_poses();
+    let weighs = |f: &Factor| robust.kernel(f.kind()).rho(f.chi2(values)).1 > 0.0;
+    let mut parent: Vec<usize> = (0..np).collect();
+    let mut anchors = Vec::new();
+    for f in problem.factors.iter().filter(|f| weighs(f)) {
+        match f {
+            Factor::Between(BetweenFactor { i, j, .. })
+            | Factor::Odometry(OdometryFactor { i, j, .. }) => {
+                let (ra, rb) = (find(&mut parent, *i), find(&mut parent, *j));
+                parent[ra] = rb;
+            }
+            Factor::PosePrior(g) => anchors.push((g.pose, Anchor::Held)),
+            Factor::Compass(g) => anchors.push((g.pose, Anchor::Heading)),
+            Factor::Gps(g) => anchors.push((g.pose, Anchor::Position)),
+            _ => {}
+        }
+    }
+    anchors.extend((0..np).filter(|&p| fixed[p]).map(|p| (p, Anchor::Held)));
+    let mut clusters = vec![ClusterAnchor::default(); np];
+    for (p, anchor) in anchors {
+        let r = find(&mut parent, p);
+        clusters[r].add(anchor, &values.poses[p]);
+    }
+    if !(0..np).all(|p| clusters[find(&mut parent, p)].anchored()) {
+        return false;
+    }
+    landmarks_fixed(problem, values, &weighs)
 }
 
-impl Rigidity {
-    /// With robust kernels a factor's weight can fall to (near) zero, so the structure no longer proves rank.
-    pub fn under(self, robust: &RobustConfig) -> Self {
-        let reweighted = robust
-            .rules
-            .iter()
-            .any(|(_, k)| !matches!(k, RobustKernel::None));
-        if reweighted { Rigidity::Unproven } else { self }
+/// Every landmark has a weighed prior, point sighting, or range-bearing sighting at a range above zero.
+fn landmarks_fixed(problem: &Problem, values: &Values, weighs: &dyn Fn(&Factor) -> bool) -> bool {
+    let mut fixed = vec![false; problem.num_landmarks()];
+    for f in problem.factors.iter().filter(|f| weighs(f)) {
+        match f {
+            Factor::LandmarkPrior(g) => fixed[g.landmark] = true,
+            Factor::Point(g) => fixed[g.landmark] = true,
+            Factor::RangeBearing(g) => {
+                let (x, m) = (&values.poses[g.pose], &values.landmarks[g.landmark]);
+                fixed[g.landmark] |= apart((x.x, x.y), (m.x, m.y), 1e-9);
+            }
+            _ => {}
+        }
+    }
+    fixed.iter().all(|&f| f)
+}
+
+/// Whether two points are apart by more than `rel` times the size of their coordinates (at least 1).
+fn apart(a: (f64, f64), b: (f64, f64), rel: f64) -> bool {
+    let size = 1f64
+        .max(a.0.abs())
+        .max(a.1.abs())
+        .max(b.0.abs())
+        .max(b.1.abs());
+    (a.0 - b.0).hypot(a.1 - b.1) > rel * size
+}
+
+/// What a single-pose factor fixes of its cluster's rigid motion.
+#[derive(Clone, Copy)]
+enum Anchor {
+    Held,
+    Heading,
+    Position,
+}
+
+/// The anchors a cluster has collected so far.
+#[derive(Clone, Default)]
+struct ClusterAnchor {
+    held: bool,
+    heading: bool,
+    gps: Option<(f64, f64)>,
+    baseline: bool,
+}
+
+impl ClusterAnchor {
+    fn add(&mut self, anchor: Anchor, at: &crate::geometry::Pose2) {
+        match anchor {
+            Anchor::Held => self.held = true,
+            Anchor::Heading => self.heading = true,
+            // GPS fixes a pose's position; a second one at a distinct position fixes the heading too.
+            Anchor::Position => match self.gps {
+                None => self.gps = Some((at.x, at.y)),
+                Some(first) => self.baseline |= apart(first, (at.x, at.y), 1e-6),
+            },
+        }
     }
 
-    /// Whether the proof holds at `values`: every listed range-bearing sighting has a bearing (range clearly
-    /// above zero, relative to the coordinates' size).
-    pub fn holds_at(&self, problem: &Problem, values: &Values) -> bool {
-        let Rigidity::Proven { range_bearing } = self else {
-            return false;
-        };
-        range_bearing.iter().all(|&k| {
-            let Factor::RangeBearing(f) = &problem.factors[k] else {
-                return false;
-            };
-            let (x, m) = (&values.poses[f.pose], &values.landmarks[f.landmark]);
-            let size = 1f64
-                .max(x.x.abs())
-                .max(x.y.abs())
-                .max(m.x.abs())
-                .max(m.y.abs());
-            (m.x - x.x).hypot(m.y - x.y) > 1e-9 * size
-        })
+    fn anchored(&self) -> bool {
+        self.held || self.baseline || (self.heading && self.gps.is_some())
     }
 }
 
@@ -157,40 +228,35 @@ impl Rigidity {
 /// Poses linked by pose-pose factors form rigid *clusters*. Clusters holding a held pose or a pose prior, and
 /// landmarks with a prior, are fixed; a cluster that sights two fixed landmarks becomes fixed, and so do the
 /// landmarks it sights; repeated until nothing changes. A cluster left over sights at most one fixed
-/// landmark. Problems with other kinds (GPS, compass, ranges, bearings, biases) are left to the numerical
-/// check at the end, as the test cannot tell what those fix. When every cluster is fixed by its own anchor
-/// the rank is proven ([`Rigidity::Proven`]).
-pub fn check_rotation_freedom(problem: &Problem, fixed: &[bool]) -> Result<Rigidity, SolveError> {
+/// landmark. Problems with other kinds (GPS, compass, ranges, bearings, biases) are left to the checks at
+/// the end ([`rank_proven`], then the numerical one), as this test cannot tell what those fix.
+pub fn check_rotation_freedom(problem: &Problem, fixed: &[bool]) -> Result<(), SolveError> {
     if !problem.initial.biases.is_empty()
         || problem
             .factors
             .iter()
             .any(|f| !RIGID_KINDS.contains(&f.kind()))
     {
-        return Ok(Rigidity::Unproven);
+        return Ok(());
     }
     let (np, nl) = (problem.num_poses(), problem.num_landmarks());
     let mut parent: Vec<usize> = (0..np).collect();
     let mut sightings = Vec::new();
     let mut known = vec![false; nl];
     let mut covered = vec![false; nl];
-    let mut range_bearing = Vec::new();
     let mut rigid = vec![false; np];
     for (i, &f) in fixed.iter().enumerate() {
         rigid[i] |= f;
     }
-    for (k, f) in problem.factors.iter().enumerate() {
+    for f in &problem.factors {
         match (f.kind(), f.vars().as_slice()) {
             (_, &[Var::Pose(a), Var::Pose(b)]) => {
                 let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
                 parent[ra] = rb;
             }
-            (kind, &[Var::Pose(p), Var::Landmark(m)]) => {
+            (_, &[Var::Pose(p), Var::Landmark(m)]) => {
                 sightings.push((p, m));
                 covered[m] = true;
-                if kind == FactorKind::RangeBearing {
-                    range_bearing.push(k);
-                }
             }
             (_, &[Var::Pose(p)]) => rigid[p] = true,
             (_, &[Var::Landmark(m)]) => (known[m], covered[m]) = (true, true),
@@ -206,7 +272,7 @@ pub fn check_rotation_freedom(problem: &Problem, fixed: &[bool]) -> Result<Rigid
     }
     let anchored_alone = (0..np).all(|p| cluster_rigid[find(&mut parent, p)]);
     if anchored_alone && covered.iter().all(|&c| c) {
-        return Ok(Rigidity::Proven { range_bearing });
+        return Ok(());
     }
     let sightings: Vec<(usize, usize)> = sightings
         .into_iter()
@@ -230,7 +296,7 @@ pub fn check_rotation_freedom(problem: &Problem, fixed: &[bool]) -> Result<Rigid
             });
         }
     }
-    Ok(Rigidity::Unproven)
+    Ok(())
 }
 
 /// The fixed-point spread of [`check_rotation_freedom`] over `(cluster, landmark)` sightings. Returns, for each

@@ -20,8 +20,8 @@ pub struct Linearization<'a> {
     pub solver: Box<dyn SparseSolver>,
     /// `ξ = −b` at the current estimate.
     pub xi: Vec<f64>,
-    /// What the structure proves about the rank of `Ω` (decides whether the numerical check runs).
-    pub rigidity: checks::Rigidity,
+    /// The held poses (the gauge), for the structural rank proof at the end.
+    pub fixed: Vec<bool>,
 }
 
 impl Linearization<'_> {
@@ -106,8 +106,8 @@ pub fn run(
 }
 
 /// Damping (and a lucky rounding in Gauss-Newton) can hide a free direction: test the undamped system,
-/// unless the structure proves its rank ([`checks::Rigidity`]; pose graphs and point-landmark maps anchored
-/// by a held pose or prior cost nothing). The test uses the last linearization, the one the final step came
+/// unless the structure proves its rank at the final estimate ([`checks::rank_proven`]: anchored pose graphs
+/// and point-landmark maps, with any kernel, gyro or GPS, cost one pass over the factors). The test uses the last linearization, the one the final step came
 /// from, and the factorization the policy already holds when it is undamped (one solve); otherwise it
 /// costs one factorization of that `Ω`, and a linearization too when no iteration ran.
 fn final_rank(
@@ -117,7 +117,8 @@ fn final_rank(
     policy: &dyn StepPolicy,
     linearized: bool,
 ) -> Result<(), SolveError> {
-    if lin.rigidity.holds_at(lin.problem, values) {
+    let robust = &lin.options.robust;
+    if checks::rank_proven(lin.problem, &lin.fixed, values, robust) {
         return Ok(());
     }
     if !linearized {
@@ -141,7 +142,7 @@ fn setup<'a>(
 ) -> Result<Linearization<'a>, SolveError> {
     let gauge = problem.gauge();
     checks::check_anchored(problem, &gauge)?;
-    let rigidity = checks::check_rotation_freedom(problem, &gauge)?.under(&options.robust);
+    checks::check_rotation_freedom(problem, &gauge)?;
     let layout = super::linear_system::Layout::new(problem, &gauge, true);
     if layout.n == 0 {
         return Err(SolveError::Empty);
@@ -157,7 +158,7 @@ fn setup<'a>(
         sys,
         solver,
         xi,
-        rigidity,
+        fixed: gauge,
     })
 }
 

@@ -764,35 +764,39 @@ fn a_vertex_far_out_is_numerical_breakdown_not_a_missing_constraint() {
 
 #[test]
 fn the_structure_proves_the_rank_of_anchored_pose_graphs_and_landmark_maps() {
-    use checks::{Rigidity, check_rotation_freedom};
+    use checks::rank_proven;
+    let plain = RobustConfig::default();
     // Odometry, range-bearing sightings and a pose prior: proven, given the ranges are not zero.
     let (problem, _) = ring_world(0.0, 0.0);
-    let rigidity = check_rotation_freedom(&problem, &problem.gauge()).unwrap();
-    let Rigidity::Proven { range_bearing } = &rigidity else {
-        panic!("expected a proof, got {rigidity:?}");
-    };
-    let sightings = problem
+    let gauge = problem.gauge();
+    assert!(rank_proven(&problem, &gauge, &problem.initial, &plain));
+    // A landmark on top of the pose that sights it by range-bearing has no bearing: the proof fails there.
+    let k = problem
         .factors
         .iter()
-        .filter(|f| matches!(f, Factor::RangeBearing(_)))
-        .count();
-    assert_eq!(range_bearing.len(), sightings);
-    assert!(rigidity.holds_at(&problem, &problem.initial));
-    // A landmark on top of the pose that sights it by range-bearing has no bearing: the proof fails there.
-    let Factor::RangeBearing(f) = &problem.factors[range_bearing[0]] else {
+        .position(|f| matches!(f, Factor::RangeBearing(_)))
+        .unwrap();
+    let Factor::RangeBearing(f) = &problem.factors[k] else {
         unreachable!()
     };
     let mut on_top = problem.initial.clone();
     let x = on_top.poses[f.pose];
     on_top.landmarks[f.landmark] = Point2::new(x.x, x.y);
-    assert!(!rigidity.holds_at(&problem, &on_top));
-    // Robust kernels can weigh a factor down to nothing: no proof.
-    let robust = RobustConfig {
+    let only_sighting = problem
+        .factors
+        .iter()
+        .filter(|g| matches!(g, Factor::RangeBearing(r) if r.landmark == f.landmark))
+        .count()
+        == 1;
+    assert_eq!(
+        rank_proven(&problem, &gauge, &on_top, &plain),
+        !only_sighting
+    );
+    // A kernel keeps the proof while every weight is above zero; a gyro only adds rank.
+    let huber = RobustConfig {
         rules: vec![RobustConfig::parse_rule("all:huber:1").unwrap()],
     };
-    assert_eq!(rigidity.clone().under(&robust), Rigidity::Unproven);
-    assert_eq!(rigidity.clone().under(&RobustConfig::default()), rigidity);
-    // A kind outside the structural test (a gyro) leaves the rank to the numerical check.
+    assert!(rank_proven(&problem, &gauge, &problem.initial, &huber));
     let mut gyro = problem.clone();
     gyro.factors.push(Factor::Gyro(crate::factors::GyroFactor {
         i: 1,
@@ -801,10 +805,7 @@ fn the_structure_proves_the_rank_of_anchored_pose_graphs_and_landmark_maps() {
         dt: 1.0,
         information: Information::scalar(1.0).unwrap(),
     }));
-    assert_eq!(
-        check_rotation_freedom(&gyro, &gyro.gauge()).unwrap(),
-        Rigidity::Unproven
-    );
+    assert!(rank_proven(&gyro, &gauge, &gyro.initial, &huber));
 }
 
 /// Poses 0–2 (a chain) with no pose prior, sighting landmarks 0 and 1, which have priors at `a` and `b`.
@@ -857,10 +858,14 @@ fn chain_held_by_two_landmark_priors(a: Point2, b: Point2) -> Problem {
 fn a_part_held_only_by_two_landmarks_is_checked_numerically() {
     // Two distinct landmarks fix the chain: the structure accepts it without a proof, the solve converges.
     let apart = chain_held_by_two_landmark_priors(Point2::new(0.5, 2.0), Point2::new(1.5, -2.0));
-    assert_eq!(
-        checks::check_rotation_freedom(&apart, &apart.gauge()).unwrap(),
-        checks::Rigidity::Unproven
-    );
+    checks::check_rotation_freedom(&apart, &apart.gauge()).unwrap();
+    let plain = RobustConfig::default();
+    assert!(!checks::rank_proven(
+        &apart,
+        &apart.gauge(),
+        &apart.initial,
+        &plain
+    ));
     for (name, o) in singular_configurations() {
         let s = solve(&apart, &o).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(s.summary.converged, "{name}");
