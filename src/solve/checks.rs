@@ -478,10 +478,12 @@ pub fn diagnose(sys: &LinearSystem, problem: &Problem, err: SolveError) -> Solve
 }
 
 /// Largest amplification `‖D^½ Ω⁻¹ D^½ r‖∞ / ‖r‖∞` of the Jacobi-scaled undamped system that still counts
-/// as full rank. A well-posed graph's amplification grows with its size and conditioning but stays orders
-/// of magnitude below this; a free direction gives the reciprocal of the rounding error, above it (docs/
-/// has the figures measured on the data sets).
-const MAX_AMPLIFICATION: f64 = 1e12;
+/// as full rank. A free direction gives about the reciprocal of the rounding error (of order 10¹⁶, a few
+/// times 10¹⁵ at the least); a chain of N poses has a bending mode whose amplification grows about as N³ and
+/// stays below this up to about 10⁵ poses. Between the two, double precision cannot tell "free" from "very
+/// weakly constrained", and the message says so; the structural proof ([`rank_proven`]) spares most
+/// large problems the question.
+const MAX_AMPLIFICATION: f64 = 1e15;
 
 /// The numerical rank check: factorize the undamped `Ω` of the last linearization (damping can hide a free
 /// direction, and a singular `Ω` can round to a tiny positive pivot), then test it as
@@ -517,9 +519,17 @@ pub fn rank_of_factorization(lin: &mut Linearization) -> Result<(), SolveError> 
         return Ok(());
     }
     let (var, coordinate) = sys.layout.variable_of_scalar(at);
+    let variable = problem.describe(var);
     let err = SolveError::Singular {
-        variable: problem.describe(var),
+        variable: variable.clone(),
         coordinate,
     };
-    Err(diagnose(sys, problem, err))
+    Err(match diagnose(sys, problem, err) {
+        SolveError::Singular { .. } => SolveError::WeaklyConstrained {
+            variable,
+            coordinate,
+            amplification: y_max / r_max,
+        },
+        other => other,
+    })
 }

@@ -183,6 +183,16 @@ pub enum SolveError {
     )]
     Singular { variable: String, coordinate: usize },
     #[error(
+        "the linear system is numerically singular: {variable} is not constrained, or constrained too weakly \
+         for double precision (coordinate {coordinate}, amplification {amplification:.1e}); add a \
+         measurement or prior that fixes it"
+    )]
+    WeaklyConstrained {
+        variable: String,
+        coordinate: usize,
+        amplification: f64,
+    },
+    #[error(
         "{variable} (and {others} other variable(s) linked to it) is not connected to any fixed pose or prior: \
          nothing ties it to the rest of the map; add a measurement that links it, or a prior"
     )]

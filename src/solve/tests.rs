@@ -635,7 +635,8 @@ fn the_undamped_rank_check_finds_what_the_structural_test_cannot_read() {
     for (name, o) in singular_configurations() {
         let err = solve(&problem, &o).unwrap_err();
         match &err {
-            SolveError::Singular { variable, .. } => {
+            SolveError::Singular { variable, .. }
+            | SolveError::WeaklyConstrained { variable, .. } => {
                 let pose: usize = variable[5..].split(' ').next().unwrap().parse().unwrap();
                 assert!(
                     (5..10).contains(&pose) || variable.contains("id 101"),
@@ -875,8 +876,137 @@ fn a_part_held_only_by_two_landmarks_is_checked_numerically() {
     let together = chain_held_by_two_landmark_priors(Point2::new(0.5, 2.0), Point2::new(0.5, 2.0));
     for (name, o) in singular_configurations() {
         match solve(&together, &o) {
-            Err(SolveError::Singular { .. }) => {}
+            Err(SolveError::Singular { .. } | SolveError::WeaklyConstrained { .. }) => {}
             other => panic!("{name}: expected a singular system, got {other:?}"),
         }
     }
+}
+
+/// An odometry chain of `n` poses along x with unit information, held at pose 0 by a pose prior.
+fn long_chain(n: usize) -> Problem {
+    let info = Information::from_sigmas(&[1.0, 1.0, 1.0]).unwrap();
+    let poses: Vec<Pose2> = (0..n).map(|k| Pose2::new(k as f64, 0.0, 0.0)).collect();
+    let mut factors = vec![Factor::PosePrior(PosePriorFactor {
+        pose: 0,
+        measurement: poses[0],
+        information: info,
+    })];
+    factors.extend((1..n).map(|k| {
+        Factor::Between(BetweenFactor {
+            i: k - 1,
+            j: k,
+            measurement: Pose2::new(1.0, 0.0, 0.0),
+            information: info,
+        })
+    }));
+    Problem {
+        name: "long chain".into(),
+        initial: Values {
+            poses,
+            landmarks: vec![],
+            biases: vec![],
+        },
+        pose_ids: (0..n as i64).collect(),
+        landmark_ids: vec![],
+        bias_names: vec![],
+        fixed: vec![false; n],
+        factors,
+        truth: None,
+    }
+}
+
+#[test]
+fn a_long_chain_under_a_kernel_or_with_a_gyro_is_not_called_singular() {
+    // The bending mode of a 20 000-pose chain amplifies by about 4e12: the structure proves the rank, so no
+    // numerical threshold has to tell it from a free direction.
+    let mut problem = long_chain(20_000);
+    let huber = RobustConfig {
+        rules: vec![RobustConfig::parse_rule("all:huber:100").unwrap()],
+    };
+    for algorithm in [
+        Algorithm::LevenbergMarquardt,
+        Algorithm::GaussNewton,
+        Algorithm::Dogleg,
+    ] {
+        let o = Options {
+            robust: huber.clone(),
+            record_estimates: false,
+            ..opts(algorithm)
+        };
+        let s = solve(&problem, &o).unwrap_or_else(|e| panic!("{algorithm:?}: {e}"));
+        assert!(s.summary.converged, "{algorithm:?}");
+    }
+    problem
+        .factors
+        .push(Factor::Gyro(crate::factors::GyroFactor {
+            i: 19_997,
+            j: 19_998,
+            rate: 0.0,
+            dt: 1.0,
+            information: Information::scalar(1.0).unwrap(),
+        }));
+    let plain = RobustConfig::default();
+    assert!(checks::rank_proven(
+        &problem,
+        &problem.gauge(),
+        &problem.initial,
+        &plain
+    ));
+    let o = Options {
+        record_estimates: false,
+        ..opts(Algorithm::LevenbergMarquardt)
+    };
+    let s = solve(&problem, &o).unwrap();
+    assert!(s.summary.converged);
+}
+
+#[test]
+fn a_factor_weighed_to_zero_by_tukey_leaves_its_part_free_and_is_caught() {
+    // Link 4 → 5 claims a 50 m jump: beyond Tukey's threshold its weight is 0, and poses 5–9 hang free.
+    let mut problem = long_chain(10);
+    if let Factor::Between(f) = &mut problem.factors[5] {
+        assert_eq!((f.i, f.j), (4, 5));
+        f.measurement = Pose2::new(50.0, 0.0, 0.0);
+    }
+    let rule = |r: &str| RobustConfig {
+        rules: vec![RobustConfig::parse_rule(r).unwrap()],
+    };
+    let (tukey, huber) = (rule("all:tukey:3"), rule("all:huber:3"));
+    let gauge = problem.gauge();
+    assert!(!checks::rank_proven(
+        &problem,
+        &gauge,
+        &problem.initial,
+        &tukey
+    ));
+    assert!(checks::rank_proven(
+        &problem,
+        &gauge,
+        &problem.initial,
+        &huber
+    ));
+    for (name, o) in singular_configurations() {
+        let o = Options {
+            robust: tukey.clone(),
+            ..o
+        };
+        match solve(&problem, &o) {
+            Err(SolveError::Singular { variable, .. })
+            | Err(SolveError::WeaklyConstrained { variable, .. }) => {
+                let pose: usize = variable[5..].split(' ').next().unwrap().parse().unwrap();
+                assert!((5..10).contains(&pose), "{name}: {variable}");
+            }
+            other => panic!("{name}: expected a singular system, got {other:?}"),
+        }
+    }
+    // Under Huber the outlier still weighs: the same problem solves.
+    let s = solve(
+        &problem,
+        &Options {
+            robust: huber,
+            ..opts(Algorithm::LevenbergMarquardt)
+        },
+    )
+    .unwrap();
+    assert!(s.summary.converged);
 }
