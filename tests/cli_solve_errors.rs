@@ -149,3 +149,33 @@ fn two_chains_joined_by_one_landmark_name_the_free_rotation_under_lm() {
         );
     }
 }
+
+/// The reproducer of a false "singular": a 20 000-pose odometry chain under a kernel. Its weakest mode is
+/// badly conditioned but constrained, and the structure proves it so; a Tukey kernel that weighs the link
+/// 9999 → 10000 (a 1 km jump) to zero leaves the far half free, and that is caught.
+#[test]
+fn a_long_chain_under_a_kernel_solves_and_a_link_weighed_to_zero_is_singular() {
+    let chain = |jump: f64| {
+        let mut g = String::new();
+        for k in 0..20_000 {
+            g += &format!("VERTEX_SE2 {k} {k} 0 0\n");
+        }
+        for k in 1..20_000 {
+            let dx = if k == 10_000 { jump } else { 1.0 };
+            g += &format!("EDGE_SE2 {} {k} {dx} 0 0 1 0 0 1 0 1\n", k - 1);
+        }
+        g
+    };
+    let plain = write("long-chain.g2o", &chain(1.0));
+    converges(&solve(&plain, &["--robust", "all:huber:100"]), "huber");
+    let jump = write("long-chain-jump.g2o", &chain(1000.0));
+    converges(&solve(&jump, &["--robust", "all:huber:1"]), "huber, jump");
+    let err = error_of(&solve(&jump, &["--robust", "all:tukey:3"]), "tukey, jump");
+    let pose: usize = err
+        .split("singular: pose ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!((10_000..20_000).contains(&pose), "{err}");
+}
