@@ -11,7 +11,7 @@ use super::RobustConfig;
 use super::SolveError;
 use super::driver::Linearization;
 use super::linear_system::LinearSystem;
-use crate::factors::{BetweenFactor, Factor, FactorKind, OdometryFactor, Var};
+use crate::factors::{BetweenFactor, Factor, FactorKind, OdometryFactor, RobustKernel, Var};
 use crate::graph::{Problem, Values};
 
 /// Every variable must be linked, through factors, to a held pose or to a factor on one variable (a prior, a
@@ -132,7 +132,11 @@ pub fn rank_proven(
         return false;
     }
     let np = problem.num_poses();
-    let weighs = |f: &Factor| robust.kernel(f.kind()).rho(f.chi2(values)).1 > 0.0;
+    // Plain least squares weighs 1 everywhere: no χ² to evaluate.
+    let weighs = |f: &Factor| match robust.kernel(f.kind()) {
+        RobustKernel::None => true,
+        kernel => kernel.rho(f.chi2(values)).1 > 0.0,
+    };
     let mut parent: Vec<usize> = (0..np).collect();
     let mut anchors = Vec::new();
     for f in problem.factors.iter().filter(|f| weighs(f)) {
