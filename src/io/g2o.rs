@@ -38,9 +38,9 @@ use super::{
     At, Builder, Format, Lines, ReadError, ReadOptions, ReadReport, Record, first_token, invalid,
     write_ids, write_line,
 };
+use crate::factors::noise::LabNoise;
 use crate::factors::{Factor, FactorKind, G2oLayout, Information, MAX_VARS, Var, VarKind};
 use crate::graph::{Problem, Source, Values};
-use crate::factors::noise::LabNoise;
 
 const VERTEX_SE2: &[&str] = &["id", "x", "y", "theta"];
 const VERTEX_XY: &[&str] = &["id", "x", "y"];

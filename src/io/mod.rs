@@ -43,11 +43,11 @@ use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use crate::factors::noise::LabNoise;
 use crate::factors::noise::NoiseError;
 use crate::factors::{Factor, Information};
 use crate::geometry::{Point2, Pose2};
 use crate::graph::{GroundTruth, Problem, Values};
-use crate::factors::noise::LabNoise;
 
 /// What went wrong, and where.
 #[derive(Debug, Clone, PartialEq)]

@@ -637,7 +637,8 @@ fn the_undamped_rank_check_finds_what_the_structural_test_cannot_read() {
     for (name, o) in singular_configurations() {
         let err = solve(&problem, &o).unwrap_err();
         match &err {
-            SolveError::Singular { variable, .. } => {
+            SolveError::Singular { variable, .. }
+            | SolveError::WeaklyConstrained { variable, .. } => {
                 let pose: usize = variable[5..].split(' ').next().unwrap().parse().unwrap();
                 assert!(
                     (5..10).contains(&pose) || variable.contains("id 101"),
@@ -766,35 +767,39 @@ fn a_vertex_far_out_is_numerical_breakdown_not_a_missing_constraint() {
 
 #[test]
 fn the_structure_proves_the_rank_of_anchored_pose_graphs_and_landmark_maps() {
-    use checks::{Rigidity, check_rotation_freedom};
+    use checks::rank_proven;
+    let plain = RobustConfig::default();
     // Odometry, range-bearing sightings and a pose prior: proven, given the ranges are not zero.
     let (problem, _) = ring_world(0.0, 0.0);
-    let rigidity = check_rotation_freedom(&problem, &problem.gauge()).unwrap();
-    let Rigidity::Proven { range_bearing } = &rigidity else {
-        panic!("expected a proof, got {rigidity:?}");
-    };
-    let sightings = problem
+    let gauge = problem.gauge();
+    assert!(rank_proven(&problem, &gauge, &problem.initial, &plain));
+    // A landmark on top of the pose that sights it by range-bearing has no bearing: the proof fails there.
+    let k = problem
         .factors
         .iter()
-        .filter(|f| matches!(f, Factor::RangeBearing(_)))
-        .count();
-    assert_eq!(range_bearing.len(), sightings);
-    assert!(rigidity.holds_at(&problem, &problem.initial));
-    // A landmark on top of the pose that sights it by range-bearing has no bearing: the proof fails there.
-    let Factor::RangeBearing(f) = &problem.factors[range_bearing[0]] else {
+        .position(|f| matches!(f, Factor::RangeBearing(_)))
+        .unwrap();
+    let Factor::RangeBearing(f) = &problem.factors[k] else {
         unreachable!()
     };
     let mut on_top = problem.initial.clone();
     let x = on_top.poses[f.pose];
     on_top.landmarks[f.landmark] = Point2::new(x.x, x.y);
-    assert!(!rigidity.holds_at(&problem, &on_top));
-    // Robust kernels can weigh a factor down to nothing: no proof.
-    let robust = RobustConfig {
+    let only_sighting = problem
+        .factors
+        .iter()
+        .filter(|g| matches!(g, Factor::RangeBearing(r) if r.landmark == f.landmark))
+        .count()
+        == 1;
+    assert_eq!(
+        rank_proven(&problem, &gauge, &on_top, &plain),
+        !only_sighting
+    );
+    // A kernel keeps the proof while every weight is above zero; a gyro only adds rank.
+    let huber = RobustConfig {
         rules: vec![RobustConfig::parse_rule("all:huber:1").unwrap()],
     };
-    assert_eq!(rigidity.clone().under(&robust), Rigidity::Unproven);
-    assert_eq!(rigidity.clone().under(&RobustConfig::default()), rigidity);
-    // A kind outside the structural test (a gyro) leaves the rank to the numerical check.
+    assert!(rank_proven(&problem, &gauge, &problem.initial, &huber));
     let mut gyro = problem.clone();
     gyro.factors.push(Factor::Gyro(crate::factors::GyroFactor {
         i: 1,
@@ -803,10 +808,7 @@ fn the_structure_proves_the_rank_of_anchored_pose_graphs_and_landmark_maps() {
         dt: 1.0,
         information: Information::scalar(1.0).unwrap(),
     }));
-    assert_eq!(
-        check_rotation_freedom(&gyro, &gyro.gauge()).unwrap(),
-        Rigidity::Unproven
-    );
+    assert!(rank_proven(&gyro, &gauge, &gyro.initial, &huber));
 }
 
 /// Poses 0–2 (a chain) with no pose prior, sighting landmarks 0 and 1, which have priors at `a` and `b`.
@@ -860,10 +862,14 @@ fn chain_held_by_two_landmark_priors(a: Point2, b: Point2) -> Problem {
 fn a_part_held_only_by_two_landmarks_is_checked_numerically() {
     // Two distinct landmarks fix the chain: the structure accepts it without a proof, the solve converges.
     let apart = chain_held_by_two_landmark_priors(Point2::new(0.5, 2.0), Point2::new(1.5, -2.0));
-    assert_eq!(
-        checks::check_rotation_freedom(&apart, &apart.gauge()).unwrap(),
-        checks::Rigidity::Unproven
-    );
+    checks::check_rotation_freedom(&apart, &apart.gauge()).unwrap();
+    let plain = RobustConfig::default();
+    assert!(!checks::rank_proven(
+        &apart,
+        &apart.gauge(),
+        &apart.initial,
+        &plain
+    ));
     for (name, o) in singular_configurations() {
         let s = solve(&apart, &o).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(s.summary.converged, "{name}");
@@ -873,8 +879,138 @@ fn a_part_held_only_by_two_landmarks_is_checked_numerically() {
     let together = chain_held_by_two_landmark_priors(Point2::new(0.5, 2.0), Point2::new(0.5, 2.0));
     for (name, o) in singular_configurations() {
         match solve(&together, &o) {
-            Err(SolveError::Singular { .. }) => {}
+            Err(SolveError::Singular { .. } | SolveError::WeaklyConstrained { .. }) => {}
             other => panic!("{name}: expected a singular system, got {other:?}"),
         }
     }
+}
+
+/// An odometry chain of `n` poses along x with unit information, held at pose 0 by a pose prior.
+fn long_chain(n: usize) -> Problem {
+    let info = Information::from_sigmas(&[1.0, 1.0, 1.0]).unwrap();
+    let poses: Vec<Pose2> = (0..n).map(|k| Pose2::new(k as f64, 0.0, 0.0)).collect();
+    let mut factors = vec![Factor::PosePrior(PosePriorFactor {
+        pose: 0,
+        measurement: poses[0],
+        information: info,
+    })];
+    factors.extend((1..n).map(|k| {
+        Factor::Between(BetweenFactor {
+            i: k - 1,
+            j: k,
+            measurement: Pose2::new(1.0, 0.0, 0.0),
+            information: info,
+        })
+    }));
+    Problem {
+        name: "long chain".into(),
+        origin: Default::default(),
+        initial: Values {
+            poses,
+            landmarks: vec![],
+            biases: vec![],
+        },
+        pose_ids: (0..n as i64).collect(),
+        landmark_ids: vec![],
+        bias_names: vec![],
+        fixed: vec![false; n],
+        factors,
+        truth: None,
+    }
+}
+
+#[test]
+fn a_long_chain_under_a_kernel_or_with_a_gyro_is_not_called_singular() {
+    // The bending mode of a 20 000-pose chain amplifies by about 4e12: the structure proves the rank, so no
+    // numerical threshold has to tell it from a free direction.
+    let mut problem = long_chain(20_000);
+    let huber = RobustConfig {
+        rules: vec![RobustConfig::parse_rule("all:huber:100").unwrap()],
+    };
+    for algorithm in [
+        Algorithm::LevenbergMarquardt,
+        Algorithm::GaussNewton,
+        Algorithm::Dogleg,
+    ] {
+        let o = Options {
+            robust: huber.clone(),
+            record_estimates: false,
+            ..opts(algorithm)
+        };
+        let s = solve(&problem, &o).unwrap_or_else(|e| panic!("{algorithm:?}: {e}"));
+        assert!(s.summary.converged, "{algorithm:?}");
+    }
+    problem
+        .factors
+        .push(Factor::Gyro(crate::factors::GyroFactor {
+            i: 19_997,
+            j: 19_998,
+            rate: 0.0,
+            dt: 1.0,
+            information: Information::scalar(1.0).unwrap(),
+        }));
+    let plain = RobustConfig::default();
+    assert!(checks::rank_proven(
+        &problem,
+        &problem.gauge(),
+        &problem.initial,
+        &plain
+    ));
+    let o = Options {
+        record_estimates: false,
+        ..opts(Algorithm::LevenbergMarquardt)
+    };
+    let s = solve(&problem, &o).unwrap();
+    assert!(s.summary.converged);
+}
+
+#[test]
+fn a_factor_weighed_to_zero_by_tukey_leaves_its_part_free_and_is_caught() {
+    // Link 4 → 5 claims a 50 m jump: beyond Tukey's threshold its weight is 0, and poses 5–9 hang free.
+    let mut problem = long_chain(10);
+    if let Factor::Between(f) = &mut problem.factors[5] {
+        assert_eq!((f.i, f.j), (4, 5));
+        f.measurement = Pose2::new(50.0, 0.0, 0.0);
+    }
+    let rule = |r: &str| RobustConfig {
+        rules: vec![RobustConfig::parse_rule(r).unwrap()],
+    };
+    let (tukey, huber) = (rule("all:tukey:3"), rule("all:huber:3"));
+    let gauge = problem.gauge();
+    assert!(!checks::rank_proven(
+        &problem,
+        &gauge,
+        &problem.initial,
+        &tukey
+    ));
+    assert!(checks::rank_proven(
+        &problem,
+        &gauge,
+        &problem.initial,
+        &huber
+    ));
+    for (name, o) in singular_configurations() {
+        let o = Options {
+            robust: tukey.clone(),
+            ..o
+        };
+        match solve(&problem, &o) {
+            Err(SolveError::Singular { variable, .. })
+            | Err(SolveError::WeaklyConstrained { variable, .. }) => {
+                let pose: usize = variable[5..].split(' ').next().unwrap().parse().unwrap();
+                assert!((5..10).contains(&pose), "{name}: {variable}");
+            }
+            other => panic!("{name}: expected a singular system, got {other:?}"),
+        }
+    }
+    // Under Huber the outlier still weighs: the same problem solves.
+    let s = solve(
+        &problem,
+        &Options {
+            robust: huber,
+            ..opts(Algorithm::LevenbergMarquardt)
+        },
+    )
+    .unwrap();
+    assert!(s.summary.converged);
 }
