@@ -11,7 +11,7 @@
 //! invariant to the units of each variable, which matters when positions in metres and headings in radians
 //! carry information of very different sizes. λ₀ defaults to 1e-8, far below Ceres' 1e-4: from
 //! the good initial estimates that files usually give, the first steps are then nearly Gauss-Newton steps
-//! and the minimum is reached in fewer iterations (docs/ has the counts), while a bad first step costs only
+//! and the minimum is reached in fewer iterations (docs/DESIGN.md, decision 3, has the counts), while a bad first step costs only
 //! a few rejections, since ν doubles each time. [`LmDamping::Identity`] gives g2o's `λI` with
 //! λ₀ = τ·max diag(Ω), τ = 1e-5.
 //!
