@@ -134,8 +134,22 @@ impl Problem {
     pub fn num_landmarks(&self) -> usize {
         self.initial.landmarks.len()
     }
-    /// A readable name for a variable: `pose 17 (file id 1017)`.
+    /// A readable name for a variable and where it was read: `pose 17 (id 1017) at run.g2o:20`.
     pub fn describe(&self, var: Var) -> String {
+        let name = self.name(var);
+        // Where the variable was read: its vertex line, or the first line that named it.
+        let source = match var {
+            Var::Pose(i) => self.origin.poses.get(i),
+            Var::Landmark(j) => self.origin.landmarks.get(j),
+            Var::Bias(_) => None,
+        };
+        match source.and_then(|&s| self.origin.place(s)) {
+            Some(place) => format!("{name} at {place}"),
+            None => name,
+        }
+    }
+    /// A variable's name without its place: `pose 17 (id 1017)`.
+    fn name(&self, var: Var) -> String {
         match var {
             Var::Pose(i) => match self.pose_ids.get(i) {
                 Some(id) => format!("pose {i} (id {id})"),
@@ -156,7 +170,7 @@ impl Problem {
         let Some(f) = self.factors.get(index) else {
             return format!("factor {index}");
         };
-        let vars: Vec<String> = f.vars().iter().map(|&v| self.describe(v)).collect();
+        let vars: Vec<String> = f.vars().iter().map(|&v| self.name(v)).collect();
         let place = self
             .origin
             .factors
