@@ -146,7 +146,7 @@ fn setup<'a>(
     if layout.n == 0 {
         return Err(SolveError::Empty);
     }
-    let sys = LinearSystem::new(problem, layout);
+    let sys = LinearSystem::new(problem, layout)?;
     let t = Instant::now();
     let solver = analyse(options.effective_linear_solver(), &sys)?;
     lap(&mut rec.seconds_symbolic, t);

@@ -60,7 +60,7 @@ impl Reduction {
         let mut observers: Vec<BTreeSet<usize>> =
             vec![BTreeSet::new(); layout.block_var.len() - np];
         let mut pose_pairs_full = Vec::new();
-        for &(r, c) in full.omega.block_pairs() {
+        for (r, c) in full.omega.block_pairs() {
             if r >= np && c < np {
                 observers[r - np].insert(c);
             } else if r < np && r != c {

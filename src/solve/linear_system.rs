@@ -19,7 +19,6 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
-use std::collections::HashMap;
 
 const NONE: usize = usize::MAX;
 
@@ -112,115 +111,172 @@ impl Layout {
 }
 
 /// A symmetric block matrix with a fixed pattern, stored as the lower triangle of a scalar CSC matrix.
+///
+/// Indices are `u32` (faer's sparse Cholesky is generic over the index type): half the memory of `usize` for
+/// the pattern and for everything the symbolic factorization derives from it.
 #[derive(Debug, Clone)]
 pub struct BlockMatrix {
     pub n: usize,
-    col_ptr: Vec<usize>,
-    row_idx: Vec<usize>,
+    col_ptr: Vec<u32>,
+    row_idx: Vec<u32>,
     pub values: Vec<f64>,
-    /// Block pair `(row, col)`, `row ≥ col`, to its id.
-    pair_id: HashMap<(usize, usize), usize>,
+    /// Block pairs `(row, col)`, `row ≥ col`, by column block, rows ascending (the diagonal first): a pair's
+    /// id is its index here.
+    pair_blocks: Vec<(u32, u32)>,
+    /// Id of the first pair of each column block (one more entry at the end).
+    col_pairs: Vec<u32>,
     /// For each pair and each column of its column block: value index of the pair's first row there.
-    pair_start: Vec<[usize; 3]>,
-    pair_blocks: Vec<(usize, usize)>,
+    pair_start: Vec<[u32; 3]>,
     /// Value index of each scalar diagonal entry.
-    diag: Vec<usize>,
-    block_dim: Vec<usize>,
+    diag: Vec<u32>,
+    block_dim: Vec<u8>,
+}
+
+/// An index or count in the matrix's `u32` numbering, or the error that the system is too large for it.
+fn index32(v: usize) -> Result<u32, SolveError> {
+    u32::try_from(v).map_err(|_| {
+        SolveError::LinearAlgebra(format!(
+            "the linear system is too large: {v} entries exceed the 2³² that its indices hold"
+        ))
+    })
 }
 
 impl BlockMatrix {
     /// The pattern holding every diagonal block and the given off-diagonal block pairs (any order).
+    ///
+    /// Panics when the matrix has more than 2³² stored entries; [`BlockMatrix::try_new`] returns an error.
     pub fn new(
         block_dim: &[usize],
         offset: &[usize],
         pairs: impl IntoIterator<Item = (usize, usize)>,
     ) -> Self {
+        Self::try_new(block_dim, offset, pairs).expect("fewer than 2³² stored entries")
+    }
+
+    /// [`BlockMatrix::new`], or an error when the indices do not fit in `u32`.
+    pub fn try_new(
+        block_dim: &[usize],
+        offset: &[usize],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+    ) -> Result<Self, SolveError> {
         let nb = block_dim.len();
-        let mut rows_of_col: Vec<Vec<usize>> = (0..nb).map(|c| vec![c]).collect();
+        index32(nb)?;
+        // Off-diagonal pairs as (col, row), sorted: column-major order, rows ascending.
+        let mut off: Vec<(u32, u32)> = Vec::new();
         for (a, b) in pairs {
             let (r, c) = if a >= b { (a, b) } else { (b, a) };
             if r != c {
-                rows_of_col[c].push(r);
+                off.push((c as u32, r as u32));
             }
         }
+        off.sort_unstable();
+        off.dedup();
+        let mut pair_blocks = Vec::with_capacity(nb + off.len());
+        let mut col_pairs = Vec::with_capacity(nb + 1);
+        let mut k = 0;
+        for c in 0..nb as u32 {
+            col_pairs.push(index32(pair_blocks.len())?);
+            pair_blocks.push((c, c));
+            while k < off.len() && off[k].0 == c {
+                pair_blocks.push((off[k].1, c));
+                k += 1;
+            }
+        }
+        col_pairs.push(index32(pair_blocks.len())?);
+        drop(off);
+        let nnz: usize = pair_blocks
+            .iter()
+            .map(|&(r, c)| {
+                let (dr, dc) = (block_dim[r as usize], block_dim[c as usize]);
+                if r == c { dc * (dc + 1) / 2 } else { dr * dc }
+            })
+            .sum();
+        index32(nnz)?;
         let n: usize = block_dim.iter().sum();
         let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut row_idx = Vec::new();
-        let mut pair_id = HashMap::new();
-        let mut pair_start = Vec::new();
-        let mut pair_blocks = Vec::new();
+        let mut row_idx = Vec::with_capacity(nnz);
+        let mut pair_start = vec![[u32::MAX; 3]; pair_blocks.len()];
         let mut diag = vec![0; n];
         col_ptr.push(0);
         for c in 0..nb {
-            let rows = &mut rows_of_col[c];
-            rows.sort_unstable();
-            rows.dedup();
-            let first_pair = pair_start.len();
-            for &r in rows.iter() {
-                pair_id.insert((r, c), pair_start.len());
-                pair_start.push([NONE; 3]);
-                pair_blocks.push((r, c));
-            }
+            let pairs = col_pairs[c] as usize..col_pairs[c + 1] as usize;
             for j in 0..block_dim[c] {
-                for (k, &r) in rows.iter().enumerate() {
-                    pair_start[first_pair + k][j] = row_idx.len();
+                for p in pairs.clone() {
+                    let r = pair_blocks[p].0 as usize;
+                    pair_start[p][j] = row_idx.len() as u32;
                     let start = if r == c { offset[c] + j } else { offset[r] };
                     if r == c {
-                        diag[offset[c] + j] = row_idx.len();
+                        diag[offset[c] + j] = row_idx.len() as u32;
                     }
-                    row_idx.extend(start..offset[r] + block_dim[r]);
+                    row_idx.extend(start as u32..(offset[r] + block_dim[r]) as u32);
                 }
-                col_ptr.push(row_idx.len());
+                col_ptr.push(row_idx.len() as u32);
             }
         }
-        let values = vec![0.0; row_idx.len()];
-        Self {
+        let values = vec![0.0; nnz];
+        Ok(Self {
             n,
             col_ptr,
             row_idx,
             values,
-            pair_id,
-            pair_start,
             pair_blocks,
+            col_pairs,
+            pair_start,
             diag,
-            block_dim: block_dim.to_vec(),
-        }
+            block_dim: block_dim.iter().map(|&d| d as u8).collect(),
+        })
     }
 
     /// The id of block pair `(a, b)` (either order) and whether the stored block is the transpose of `(a, b)`.
     pub fn pair(&self, a: usize, b: usize) -> Option<(usize, bool)> {
-        if a >= b {
-            self.pair_id.get(&(a, b)).map(|&p| (p, false))
-        } else {
-            self.pair_id.get(&(b, a)).map(|&p| (p, true))
-        }
+        let (r, c, transposed) = if a >= b { (a, b, false) } else { (b, a, true) };
+        let first = *self.col_pairs.get(c)? as usize;
+        let last = self.col_pairs[c + 1] as usize;
+        let rows = &self.pair_blocks[first..last];
+        let k = rows.binary_search_by_key(&r, |&(r, _)| r as usize).ok()?;
+        Some((first + k, transposed))
     }
 
-    /// All stored block pairs `(row, col)` with `row ≥ col`.
-    pub fn block_pairs(&self) -> &[(usize, usize)] {
-        &self.pair_blocks
+    /// All stored block pairs `(row, col)` with `row ≥ col`, by column block.
+    pub fn block_pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.pair_blocks
+            .iter()
+            .map(|&(r, c)| (r as usize, c as usize))
+    }
+
+    /// The number of stored block pairs.
+    pub fn num_block_pairs(&self) -> usize {
+        self.pair_blocks.len()
     }
 
     pub fn zero(&mut self) {
         self.values.iter_mut().for_each(|v| *v = 0.0);
     }
 
+    /// The row and column dimensions of pair `p` and whether it is a diagonal block.
+    #[inline]
+    fn pair_dims(&self, p: usize) -> (usize, usize, bool) {
+        let (r, c) = self.pair_blocks[p];
+        let dr = self.block_dim[r as usize] as usize;
+        let dc = self.block_dim[c as usize] as usize;
+        (dr, dc, r == c)
+    }
+
     /// Add `m` (rows of block `a`, columns of block `b`) to block `(a, b)` of the symmetric matrix.
     #[inline]
     pub fn add_block(&mut self, pair: (usize, bool), m: &[[f64; 3]; 3]) {
         let (p, transposed) = pair;
-        let (r, c) = self.pair_blocks[p];
+        let (dr, dc, diagonal) = self.pair_dims(p);
         let starts = self.pair_start[p];
-        let (dr, dc) = (self.block_dim[r], self.block_dim[c]);
-        if r == c {
+        if diagonal {
             for j in 0..dc {
                 for i in j..dr {
-                    self.values[starts[j] + i - j] += m[i][j];
+                    self.values[starts[j] as usize + i - j] += m[i][j];
                 }
             }
         } else {
             for j in 0..dc {
-                let s = starts[j];
+                let s = starts[j] as usize;
                 for i in 0..dr {
                     self.values[s + i] += if transposed { m[j][i] } else { m[i][j] };
                 }
@@ -231,17 +287,16 @@ impl BlockMatrix {
     /// Block `(a, b)` as a dense 3×3 (rows of `a`).
     pub fn get_block(&self, pair: (usize, bool)) -> [[f64; 3]; 3] {
         let (p, transposed) = pair;
-        let (r, c) = self.pair_blocks[p];
+        let (dr, dc, diagonal) = self.pair_dims(p);
         let starts = self.pair_start[p];
-        let (dr, dc) = (self.block_dim[r], self.block_dim[c]);
         let mut m = [[0.0; 3]; 3];
         for j in 0..dc {
             for i in 0..dr {
-                let v = if r == c {
+                let v = if diagonal {
                     let (ii, jj) = if i >= j { (i, j) } else { (j, i) };
-                    self.values[self.pair_start[p][jj] + ii - jj]
+                    self.values[starts[jj] as usize + ii - jj]
                 } else {
-                    self.values[starts[j] + i]
+                    self.values[starts[j] as usize + i]
                 };
                 if transposed { m[j][i] = v } else { m[i][j] = v }
             }
@@ -251,21 +306,21 @@ impl BlockMatrix {
 
     /// The scalar diagonal.
     pub fn diagonal(&self) -> Vec<f64> {
-        self.diag.iter().map(|&d| self.values[d]).collect()
+        self.diag.iter().map(|&d| self.values[d as usize]).collect()
     }
 
     /// Set the scalar diagonal to `base[i] + lambda·scale[i]` (Levenberg-Marquardt damping; `scale` all ones
     /// is g2o's `λI`, the diagonal itself is Marquardt's scaling).
     pub fn set_damped_diagonal(&mut self, base: &[f64], lambda: f64, scale: &[f64]) {
         for ((&d, b), s) in self.diag.iter().zip(base).zip(scale) {
-            self.values[d] = b + lambda * s;
+            self.values[d as usize] = b + lambda * s;
         }
     }
 
     pub fn max_diagonal(&self) -> f64 {
         self.diag
             .iter()
-            .map(|&d| self.values[d])
+            .map(|&d| self.values[d as usize])
             .fold(0.0, f64::max)
     }
 
@@ -273,8 +328,8 @@ impl BlockMatrix {
     pub fn multiply(&self, x: &[f64], y: &mut [f64]) {
         y.iter_mut().for_each(|v| *v = 0.0);
         for j in 0..self.n {
-            for k in self.col_ptr[j]..self.col_ptr[j + 1] {
-                let i = self.row_idx[k];
+            for k in self.col_ptr[j] as usize..self.col_ptr[j + 1] as usize {
+                let i = self.row_idx[k] as usize;
                 let v = self.values[k];
                 y[i] += v * x[j];
                 if i != j {
@@ -284,11 +339,11 @@ impl BlockMatrix {
         }
     }
 
-    fn symbolic(&self) -> SymbolicSparseColMatRef<'_, usize> {
+    fn symbolic(&self) -> SymbolicSparseColMatRef<'_, u32> {
         SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx)
     }
 
-    fn as_faer(&self) -> SparseColMatRef<'_, usize, f64> {
+    fn as_faer(&self) -> SparseColMatRef<'_, u32, f64> {
         SparseColMatRef::new(self.symbolic(), &self.values)
     }
 }
@@ -296,7 +351,7 @@ impl BlockMatrix {
 /// Sparse Cholesky `Ω = LLᵀ` with the symbolic part (AMD ordering, elimination tree, supernodes) computed
 /// once and reused for every numeric factorization of the same pattern.
 pub struct Cholesky {
-    symbolic: SymbolicCholesky<usize>,
+    symbolic: SymbolicCholesky<u32>,
     l_values: Vec<f64>,
     buffer: MemBuffer,
     factored: bool,
@@ -344,7 +399,7 @@ impl Cholesky {
             }
             Err(DenseLltError::NonPositivePivot { index }) => {
                 let original = match self.symbolic.perm() {
-                    Some(p) => p.arrays().0[index.min(matrix.n - 1)],
+                    Some(p) => p.arrays().0[index.min(matrix.n - 1)] as usize,
                     None => index,
                 };
                 Err(original)
@@ -356,7 +411,7 @@ impl Cholesky {
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         debug_assert!(self.factored);
         let n = rhs.len();
-        let llt = faer::sparse::linalg::cholesky::LltRef::<'_, usize, f64>::new(
+        let llt = faer::sparse::linalg::cholesky::LltRef::<'_, u32, f64>::new(
             &self.symbolic,
             &self.l_values,
         );
@@ -365,76 +420,49 @@ impl Cholesky {
     }
 }
 
-/// Where each factor's contributions go.
-#[derive(Debug, Clone, Copy)]
-struct FactorSlot {
-    /// Block of each of the factor's variables (`NONE` when held fixed or absent).
-    block: [usize; MAX_VARS],
-    /// `pair[v][u]` (v ≤ u): the pair of `(block[v], block[u])`.
-    pair: [[(usize, bool); MAX_VARS]; MAX_VARS],
-}
-
 /// The linearized problem: `Ω` and `b = Σ JᵀWe` (so `ξ = −b`) over one layout.
 pub struct LinearSystem {
     pub layout: Layout,
     pub omega: BlockMatrix,
     pub b: Vec<f64>,
-    slots: Vec<FactorSlot>,
+    /// For each factor in turn, the pair id of each `(v, u)`, `v ≤ u`, of its free variables (in the order
+    /// [`accumulate`] visits them): where its `JᵀWJ` blocks go.
+    slots: Vec<u32>,
 }
 
 /// `ρ(s)` summed over all factors at `values`: the (robust) χ² that the optimizers minimise.
 pub fn robust_chi2(problem: &Problem, values: &Values, robust: &RobustConfig) -> f64 {
-    let kernels: Vec<_> = problem
-        .factors
-        .iter()
-        .map(|f| robust.kernel(f.kind()))
-        .collect();
     problem
         .factors
         .iter()
-        .zip(&kernels)
-        .map(|(f, k)| k.rho(f.chi2(values)).0)
+        .map(|f| robust.kernel(f.kind()).rho(f.chi2(values)).0)
         .sum()
 }
 
 impl LinearSystem {
     /// The pattern for `problem` over `layout`: one block pair per pair of free variables sharing a factor.
-    pub fn new(problem: &Problem, layout: Layout) -> Self {
-        let mut slots = Vec::with_capacity(problem.factors.len());
-        let mut pairs = Vec::new();
+    pub fn new(problem: &Problem, layout: Layout) -> Result<Self, SolveError> {
+        let omega = pattern(problem, &layout)?;
+        let mut slots = Vec::with_capacity(problem.factors.len() * 3);
         for f in &problem.factors {
-            let mut block = [NONE; MAX_VARS];
-            for (b, v) in block.iter_mut().zip(f.vars()) {
-                *b = layout.block(v).unwrap_or(NONE);
-            }
-            for v in 0..MAX_VARS {
-                for u in v + 1..MAX_VARS {
-                    if block[v] != NONE && block[u] != NONE {
-                        pairs.push((block[v], block[u]));
-                    }
-                }
-            }
-            let pair = [[(NONE, false); MAX_VARS]; MAX_VARS];
-            slots.push(FactorSlot { block, pair });
-        }
-        let dims: Vec<usize> = (0..layout.block_var.len()).map(|b| layout.dim(b)).collect();
-        let omega = BlockMatrix::new(&dims, &layout.offset, pairs);
-        for s in &mut slots {
+            let block = free_blocks(f, &layout);
             for v in 0..MAX_VARS {
                 for u in v..MAX_VARS {
-                    if s.block[v] != NONE && s.block[u] != NONE {
-                        s.pair[v][u] = omega.pair(s.block[v], s.block[u]).expect("pair registered");
+                    if block[v] != NONE && block[u] != NONE {
+                        let (p, _) = omega.pair(block[v], block[u]).expect("pair registered");
+                        slots.push(p as u32);
                     }
                 }
             }
         }
+        slots.shrink_to_fit();
         let b = vec![0.0; layout.n];
-        Self {
+        Ok(Self {
             layout,
             omega,
             b,
             slots,
-        }
+        })
     }
 
     /// Linearize every factor at `values` into `Ω` and `b`. Returns the robust χ² at `values`.
@@ -442,17 +470,20 @@ impl LinearSystem {
         self.omega.zero();
         self.b.iter_mut().for_each(|v| *v = 0.0);
         let mut chi2 = 0.0;
-        for (f, slot) in problem.factors.iter().zip(&self.slots) {
+        let mut slot = 0;
+        for f in &problem.factors {
             let lin = f.linearize(values);
-            chi2 += accumulate(
+            let (rho, used) = accumulate(
                 f,
                 &lin,
-                slot,
+                &self.slots[slot..],
                 robust,
                 &self.layout,
                 &mut self.omega,
                 &mut self.b,
             );
+            chi2 += rho;
+            slot += used;
         }
         chi2
     }
@@ -510,9 +541,9 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
     let layout = Layout::new(problem, &[], true);
     let np = layout.num_pose_blocks;
     let nl = layout.block_var.len() - np;
-    let sys = LinearSystem::new(problem, layout);
-    let mut blocks = Vec::with_capacity(2 * sys.omega.block_pairs().len());
-    for &(r, c) in sys.omega.block_pairs() {
+    let omega = pattern(problem, &layout).expect("fewer than 2³² stored entries");
+    let mut blocks = Vec::with_capacity(2 * omega.num_block_pairs());
+    for (r, c) in omega.block_pairs() {
         blocks.push((r, c));
         if r != c {
             blocks.push((c, r));
@@ -521,25 +552,55 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
     (np, nl, blocks)
 }
 
-/// Add one linearized factor's `JᵀWJ` and `JᵀWe` (W = ρ'·Ω). Returns its ρ(eᵀΩe).
+/// `Ω`'s pattern over `layout`: every diagonal block and one block pair per pair of free variables sharing
+/// a factor (streamed from the factors, never collected).
+fn pattern(problem: &Problem, layout: &Layout) -> Result<BlockMatrix, SolveError> {
+    let pairs = problem.factors.iter().flat_map(|f| {
+        let block = free_blocks(f, layout);
+        (0..MAX_VARS).flat_map(move |v| {
+            (v + 1..MAX_VARS)
+                .filter(move |&u| block[v] != NONE && block[u] != NONE)
+                .map(move |u| (block[v], block[u]))
+        })
+    });
+    let dims: Vec<usize> = (0..layout.block_var.len()).map(|b| layout.dim(b)).collect();
+    BlockMatrix::try_new(&dims, &layout.offset, pairs)
+}
+
+/// The block of each of `f`'s variables in `layout` (`NONE` when held fixed, absent, or past its last).
+#[inline]
+fn free_blocks(f: &Factor, layout: &Layout) -> [usize; MAX_VARS] {
+    let mut block = [NONE; MAX_VARS];
+    for (b, v) in block.iter_mut().zip(f.vars()) {
+        *b = layout.block(v).unwrap_or(NONE);
+    }
+    block
+}
+
+/// Add one linearized factor's `JᵀWJ` and `JᵀWe` (W = ρ'·Ω), its blocks going to the pairs at the head of
+/// `slot`. Returns its ρ(eᵀΩe) and how many of `slot`'s pairs it used.
 #[inline]
 fn accumulate(
     f: &Factor,
     lin: &Linearized,
-    slot: &FactorSlot,
+    slot: &[u32],
     robust: &RobustConfig,
     layout: &Layout,
     omega: &mut BlockMatrix,
     b: &mut [f64],
-) -> f64 {
+) -> (f64, usize) {
     let info = f.information();
+    let mut block = [NONE; MAX_VARS];
+    for (b, v) in block.iter_mut().zip(&lin.vars[..lin.nvars]) {
+        *b = layout.block(*v).unwrap_or(NONE);
+    }
     let d = lin.dim;
     let s = info.mahalanobis2(&lin.e);
     let (rho, w) = robust.kernel(f.kind()).rho(s);
     // JᵀW for each variable: (var dim × d)
     let mut jtw = [[[0.0; 3]; 3]; MAX_VARS];
     for v in 0..lin.nvars {
-        if slot.block[v] == NONE {
+        if block[v] == NONE {
             continue;
         }
         let dv = lin.vars[v].dim();
@@ -553,7 +614,7 @@ fn accumulate(
             }
         }
         // b_v += JᵀW e
-        let o = layout.offset[slot.block[v]];
+        let o = layout.offset[block[v]];
         for c in 0..dv {
             let mut t = 0.0;
             for k in 0..d {
@@ -562,12 +623,13 @@ fn accumulate(
             b[o + c] += t;
         }
     }
+    let mut used = 0;
     for v in 0..lin.nvars {
-        if slot.block[v] == NONE {
+        if block[v] == NONE {
             continue;
         }
         for u in v..lin.nvars {
-            if slot.block[u] == NONE {
+            if block[u] == NONE {
                 continue;
             }
             // H_vu = (JᵀW)_v J_u
@@ -582,10 +644,12 @@ fn accumulate(
                     h[i][j] = t;
                 }
             }
-            omega.add_block(slot.pair[v][u], &h);
+            // The stored block is (max, min): transposed when v's block comes first.
+            omega.add_block((slot[used] as usize, block[v] < block[u]), &h);
+            used += 1;
         }
     }
-    rho
+    (rho, used)
 }
 
 #[cfg(test)]
