@@ -231,7 +231,7 @@ impl BlockMatrix {
     pub fn pair(&self, a: usize, b: usize) -> Option<(usize, bool)> {
         let (r, c, transposed) = if a >= b { (a, b, false) } else { (b, a, true) };
         let first = *self.col_pairs.get(c)? as usize;
-        let last = self.col_pairs[c + 1] as usize;
+        let last = *self.col_pairs.get(c + 1)? as usize;
         let rows = &self.pair_blocks[first..last];
         let k = rows.binary_search_by_key(&r, |&(r, _)| r as usize).ok()?;
         Some((first + k, transposed))
@@ -701,6 +701,30 @@ mod tests {
             let want: f64 = (0..8).map(|j| dense[i][j] * x[j]).sum();
             assert!((want - y[i]).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn pattern_dedups_pairs_and_finds_them_in_either_order() {
+        let dims = [3, 2, 3, 1];
+        let offs = [0, 3, 5, 8];
+        // Duplicates, both orientations, and a diagonal pair, which adds nothing.
+        let m = BlockMatrix::new(
+            &dims,
+            &offs,
+            [(2, 0), (0, 2), (3, 1), (1, 3), (2, 2), (3, 0)],
+        );
+        let pairs: Vec<_> = m.block_pairs().collect();
+        assert_eq!(
+            pairs,
+            [(0, 0), (2, 0), (3, 0), (1, 1), (3, 1), (2, 2), (3, 3)]
+        );
+        assert_eq!(m.pair(0, 2), Some((1, true)));
+        assert_eq!(m.pair(2, 0), Some((1, false)));
+        assert_eq!(m.pair(3, 1), Some((4, false)));
+        assert_eq!(m.pair(1, 2), None);
+        assert_eq!(m.pair(4, 4), None);
+        // Lower triangle: 6 + 3 + 6 + 1 diagonal entries, 9 + 3 + 2 off the diagonal.
+        assert_eq!(m.values.len(), 16 + 14);
     }
 
     #[test]
