@@ -139,10 +139,13 @@ fn two_chains_joined_by_one_landmark_name_the_free_rotation_under_lm() {
     for (case, args) in cases {
         converges(&solve(&held, args), case);
         let msg = error_of(&solve(&free, args), case);
+        // The file first, then the variables with the lines they were read from.
         assert!(
-            msg.starts_with(
-                "error: the linear system is singular: pose 5 (id 5) (and 4 other pose(s)"
-            ) && msg.contains("can turn about landmark 0 (id 100)"),
+            msg.starts_with("error: ")
+                && msg.contains("two_chains.g2o: the linear system is singular: pose 5 (id 5) at ")
+                && msg.contains("two_chains.g2o:6 (and 4 other pose(s)")
+                && msg.contains("can turn about landmark 0 (id 100) at ")
+                && msg.contains("two_chains.g2o:11,"),
             "{case}: {msg}"
         );
     }
@@ -176,4 +179,34 @@ fn a_long_chain_under_a_kernel_solves_and_a_link_weighed_to_zero_is_singular() {
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("{err}"));
     assert!((10_000..20_000).contains(&pose), "{err}");
+}
+
+#[test]
+fn structural_errors_name_the_file_and_the_variables_line() {
+    // Two poses tied to nothing that is held: the message cites where pose 2 was read.
+    let g = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nVERTEX_SE2 2 5 0 0\nVERTEX_SE2 3 6 0 0\n\
+             EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\nEDGE_SE2 2 3 1 0 0 1 0 0 1 0 1\n";
+    let f = write("disconnected.g2o", g);
+    let msg = error_of(&solve(&f, &[]), "disconnected");
+    assert!(
+        msg.contains("disconnected.g2o: pose 2 (id 2) at ")
+            && msg.contains("disconnected.g2o:3 (and 1 other"),
+        "{msg}"
+    );
+    // Nothing to solve: the file is named.
+    let f = write("all_fixed.g2o", "VERTEX_SE2 0 0 0 0\nFIX 0\n");
+    let msg = error_of(&solve(&f, &[]), "all fixed");
+    assert!(
+        msg.contains("all_fixed.g2o: the problem has no free variables"),
+        "{msg}"
+    );
+    // A landmark seen by one bearing: named with its vertex line.
+    let g = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nVERTEX_XY 5 1 1\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n\
+             EDGE_BEARING_SE2_XY 1 5 0.5 1\n";
+    let f = write("one_bearing.g2o", g);
+    let msg = error_of(&solve(&f, &[]), "one bearing");
+    assert!(
+        msg.contains("landmark 0 (id 5) at ") && msg.contains("one_bearing.g2o:3"),
+        "{msg}"
+    );
 }

@@ -481,6 +481,21 @@ fn utias_small_set_reads() {
 #[test]
 fn utias_errors_name_file_line_and_field() {
     let cases: &[(&str, &str, usize, &str, &str)] = &[
+        // A velocity of -1e308 integrates to a non-finite pose: refused at its row, by the physical bound.
+        (
+            "Odometry.csv",
+            "time,forward_velocity,angular_velocity\n100.0,0.0,0.0\n100.5,-1e308,0.0\n101.5,0.0,0.5\n",
+            3,
+            "forward_velocity",
+            "physical bound",
+        ),
+        (
+            "Measurement.csv",
+            "time,subject_nb,range,bearing\n100.7,72,2e9,0.3\n",
+            2,
+            "range",
+            "physical bound",
+        ),
         (
             "Odometry.csv",
             "time,forward_velocity,angular_velocity\n100.0,0.0\n",

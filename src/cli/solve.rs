@@ -271,12 +271,14 @@ pub fn run(args: SolveArgs) -> CliResult {
     }
     .apply(&mut problem, read_report.lab_noise)?;
     if args.init != InitMethod::File {
-        problem.initial = chordal::initial_estimate(&problem, args.init).map_err(|e| at_file(&args.file, e))?;
+        problem.initial =
+            chordal::initial_estimate(&problem, args.init).map_err(|e| at_file(&args.file, e))?;
     }
     let record = args.figures.is_some() && problem.truth.is_some();
     // A solver error names its variable or factor (with its line where the problem was read); the file
     // comes first, as in a reader's errors.
-    let solution = solve::solve(&problem, &options(&args, record)).map_err(|e| at_file(&args.file, e))?;
+    let solution =
+        solve::solve(&problem, &options(&args, record)).map_err(|e| at_file(&args.file, e))?;
     if let Some(out) = &args.output {
         io::write_path_with_noise(out, &problem, &solution.values, noise.as_ref())
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;

@@ -142,7 +142,8 @@ pub(crate) fn read_pose_track(
     let mut track = Track::default();
     for (ln, fields) in csv_rows(&text, path, header)? {
         let r = Record::with_fields(path, ln, "a ground-truth row", fields, header)?;
-        let [t, x, y, th] = r.nums(0)?;
+        let t = r.num(0)?;
+        let [x, y, th] = [r.coordinate(1)?, r.coordinate(2)?, r.coordinate(3)?];
         check_time_order(&r, "time", t, track.times.last().copied())?;
         track.times.push(t);
         track.poses.push(Pose2::new(x, y, th));

@@ -418,7 +418,8 @@ fn read_dr(path: &Path) -> Result<Vec<(usize, f64, f64, f64)>, ReadError> {
     let mut prev = None;
     for (ln, fields) in number_rows(&text) {
         let r = Record::with_fields(path, ln, "an odometry row", fields, DR)?;
-        let [t, ds, dth] = r.nums(0)?;
+        let t = r.num(0)?;
+        let (ds, dth) = (r.coordinate(1)?, r.coordinate(2)?);
         check_time_order(&r, "time", t, prev)?;
         prev = Some(t);
         out.push((ln, t, ds, dth));
@@ -451,7 +452,7 @@ fn read_td(path: &Path) -> Result<Vec<RangeRow>, ReadError> {
         let time = r.num(0)?;
         r.int_id(1)?;
         let beacon = r.int_id(2)?;
-        let range = r.num(3)?;
+        let range = r.coordinate(3)?;
         if range < 0.0 {
             return Err(r.err("range", format!("range {range} is negative")));
         }
@@ -480,7 +481,7 @@ fn read_tl(path: &Path) -> Result<BTreeMap<i64, Point2>, ReadError> {
     for (ln, fields) in csv_rows(&text, path, TL)? {
         let r = Record::with_fields(path, ln, "a beacon row", fields, TL)?;
         let id = r.int_id(0)?;
-        let [x, y] = r.nums(1)?;
+        let [x, y] = [r.coordinate(1)?, r.coordinate(2)?];
         if let Some(first) = lines.insert(id, ln) {
             return Err(r.err(
                 "id",

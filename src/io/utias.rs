@@ -354,7 +354,8 @@ fn read_odometry(path: &Path) -> Result<Vec<Command>, ReadError> {
     let mut out: Vec<Command> = Vec::new();
     for (ln, fields) in csv_rows(&text, path, ODOMETRY)? {
         let r = Record::with_fields(path, ln, "an odometry row", fields, ODOMETRY)?;
-        let [time, v, w] = r.nums(0)?;
+        let time = r.num(0)?;
+        let (v, w) = (r.coordinate(1)?, r.coordinate(2)?);
         check_time_order(&r, "time", time, out.last().map(|c| c.time))?;
         out.push(Command {
             time,
@@ -404,7 +405,7 @@ fn read_measurements(
         check_time_order(&r, "time", time, prev)?;
         prev = Some(time);
         let barcode = r.int_id(1)?;
-        let [range, bearing] = r.nums(2)?;
+        let (range, bearing) = (r.coordinate(2)?, r.coordinate(3)?);
         if range < 0.0 {
             return Err(r.err("range", format!("range {range} is negative")));
         }
@@ -436,7 +437,12 @@ fn read_landmarks(path: &Path) -> Result<BTreeMap<i64, Point2>, ReadError> {
     for (ln, fields) in csv_rows(&text, path, LANDMARKS)? {
         let r = Record::with_fields(path, ln, "a landmark row", fields, LANDMARKS)?;
         let subject = r.int_id(0)?;
-        let [x, y, sx, sy] = r.nums(1)?;
+        let [x, y, sx, sy] = [
+            r.coordinate(1)?,
+            r.coordinate(2)?,
+            r.coordinate(3)?,
+            r.coordinate(4)?,
+        ];
         for (k, s) in [(3, sx), (4, sy)] {
             if s < 0.0 {
                 return Err(r.err(LANDMARKS[k], format!("standard deviation {s} is negative")));
