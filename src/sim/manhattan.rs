@@ -16,8 +16,10 @@
 //! - **Gauge**: pose 0 is held fixed at the origin.
 //!
 //! The side of the square defaults to `⌈√(N / 3)⌉` cells, so each cell is visited about three times and most
-//! poses after the first sweep stand on visited cells; with the default closure probability of 0.5 there are
-//! about 1.4–1.5 factors per pose, like M3500 (5453 edges for 3500 poses) and city10000 (20 687 for 10 000).
+//! poses after the first sweep stand on visited cells; with the default closure probability of 0.5 the graph
+//! has a loop closure for roughly every third pose, sparser than Olson's M3500 (one for about every second
+//! pose) or city10000 (about one per pose); raise the probability for denser graphs. The counts per size are in
+//! docs/BENCHMARKS.md.
 //!
 //! One `ChaCha8Rng` seeded with [`ManhattanOptions::seed`] draws, step by step, the turn, the odometry noise,
 //! the closure decision, the closure's partner and its noise: the same seed gives the same graph bit for bit.
