@@ -152,16 +152,9 @@ fn parse_scale(s: &str) -> Result<f64, String> {
     in_range(parse_number(s)?, &(1e-6..=1e6), "the range scale")
 }
 
-/// A robust kernel rule whose parameter (a threshold on the whitened error) is in [1e-6, 1e6].
+/// A robust kernel rule; the library refuses a parameter outside `factors::noise::KERNEL_PARAMETER_RANGE`.
 fn parse_robust(s: &str) -> Result<(Option<FactorKind>, RobustKernel), String> {
-    let (kind, kernel) = RobustConfig::parse_rule(s)?;
-    match kernel {
-        RobustKernel::None => {}
-        RobustKernel::Huber(c) | RobustKernel::Cauchy(c) | RobustKernel::Tukey(c) => {
-            in_range(c, &(1e-6..=1e6), "the kernel parameter")?;
-        }
-    }
-    Ok((kind, kernel))
+    RobustConfig::parse_rule(s)
 }
 
 fn parse_init(s: &str) -> Result<InitMethod, String> {

@@ -247,9 +247,11 @@ impl RobustKernel {
             match param {
                 None => Ok(default),
                 Some(p) => match p.trim().parse::<f64>() {
-                    Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+                    Ok(v) if KERNEL_PARAMETER_RANGE.contains(&v) => Ok(v),
                     _ => Err(format!(
-                        "kernel parameter must be a positive number, got '{p}'"
+                        "kernel parameter must be a number in [{:e}, {:e}], got '{p}'",
+                        KERNEL_PARAMETER_RANGE.start(),
+                        KERNEL_PARAMETER_RANGE.end()
                     )),
                 },
             }
@@ -265,6 +267,10 @@ impl RobustKernel {
         }
     }
 }
+
+/// The kernel thresholds accepted (in units of the whitened residual): below 1e-6 every residual would be an
+/// outlier, above 1e6 none; both ends keep ρ and its weight normal floating-point numbers.
+pub const KERNEL_PARAMETER_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e6;
 
 impl fmt::Display for RobustKernel {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -291,6 +297,27 @@ pub struct LabNoise {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kernel_parameters_outside_their_range_are_refused() {
+        assert_eq!(
+            RobustKernel::parse("cauchy:1"),
+            Ok(RobustKernel::Cauchy(1.0))
+        );
+        assert_eq!(RobustKernel::parse("huber"), Ok(RobustKernel::Huber(1.345)));
+        for bad in [
+            "tukey:1e-320",
+            "huber:1e7",
+            "cauchy:0",
+            "huber:-1",
+            "tukey:nan",
+            "huber:inf",
+            "huber:x",
+        ] {
+            let e = RobustKernel::parse(bad).unwrap_err();
+            assert!(e.contains("[1e-6, 1e6]"), "{bad}: {e}");
+        }
+    }
 
     #[test]
     fn rejects_indefinite_and_nan() {
