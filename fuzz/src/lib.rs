@@ -16,13 +16,17 @@ use std::path::{Path, PathBuf};
 
 use graphslam::factors::noise::RobustKernel;
 use graphslam::io::{self, Format, RangeBias, ReadOptions};
-use graphslam::solve::{self, Algorithm, LmDamping, Options, RobustConfig};
+use graphslam::solve::{
+    self, Algorithm, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
+};
 
 /// Separates the files of a multi-file set in one input.
 pub const SEPARATOR: u8 = 0;
 
 /// The targets, by name (the names of the binaries in `fuzz_targets/`).
-pub const TARGETS: &[&str] = &["g2o", "toro", "gtsam", "plaza", "utias", "freiburg", "solve"];
+pub const TARGETS: &[&str] = &[
+    "g2o", "toro", "gtsam", "plaza", "utias", "freiburg", "solve",
+];
 
 /// Run target `name` on `data`. Panics (by design) when the library panics.
 pub fn run(name: &str, data: &[u8]) {
@@ -47,7 +51,11 @@ pub fn g2o(data: &[u8]) {
 }
 
 pub fn toro(data: &[u8]) {
-    let _ = io::toro::parse_str(&text(data), Path::new("fuzz.graph"), &ReadOptions::default());
+    let _ = io::toro::parse_str(
+        &text(data),
+        Path::new("fuzz.graph"),
+        &ReadOptions::default(),
+    );
 }
 
 pub fn gtsam(data: &[u8]) {
@@ -155,7 +163,7 @@ pub const SOLVE_MAX_FACTORS: usize = 256;
 pub const SOLVE_ITERATIONS: usize = 8;
 
 /// Solver options from one byte: bits 0–1 the robust kernel for all factors (none, Huber, Cauchy, Tukey),
-/// bit 2 identity LM damping, bit 3 `refine`.
+/// bit 2 identity LM damping, bit 3 `refine`, bit 4 the Schur linear solver.
 pub fn solve_options(b: u8, algorithm: Algorithm) -> Options {
     let kernel = match b & 3 {
         1 => Some(RobustKernel::Huber(1.0)),
@@ -163,19 +171,27 @@ pub fn solve_options(b: u8, algorithm: Algorithm) -> Options {
         3 => Some(RobustKernel::Tukey(4.685)),
         _ => None,
     };
+    let base = Options::for_algorithm(algorithm);
     Options {
-        algorithm,
         max_iterations: SOLVE_ITERATIONS,
         robust: RobustConfig {
             rules: kernel.map(|k| vec![(None, k)]).unwrap_or_default(),
         },
-        lm_damping: if b & 4 != 0 {
-            LmDamping::Identity
+        lm: LmOptions {
+            damping: if b & 4 != 0 {
+                LmDamping::Identity
+            } else {
+                LmDamping::Marquardt
+            },
+            ..base.lm.clone()
+        },
+        linear_solver: if b & 16 != 0 {
+            LinearSolver::Schur
         } else {
-            LmDamping::Marquardt
+            base.linear_solver
         },
         refine: b & 8 != 0,
-        ..Options::default()
+        ..base
     }
 }
 
