@@ -4,7 +4,8 @@
 #   TARGET: g2o toro gtsam plaza utias freiburg solve
 #   --keep-going: libFuzzer's fork mode, which records every crash, hang (>10 s) and OOM in
 #                 fuzz/artifacts/TARGET/ and goes on (for long runs); without it the run stops at the first.
-# Runs at the lowest priority on one core. Builds the target and its seed corpus first when missing.
+# Runs at the lowest priority on one core. Rebuilds the target first (incremental), and makes its seed corpus
+# when missing.
 # Exit status: 0 without crashes, 1 when a crash (panic, abort, hang, OOM) was found.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -17,7 +18,8 @@ if [ "${1:-}" = "--keep-going" ]; then
     shift
 fi
 bin="$here/target/release/$target"
-[ -x "$bin" ] || "$here/build.sh" "$target"
+# Always (re)build: cargo is incremental, and a binary left from older code would fuzz that code instead.
+"$here/build.sh" "$target"
 [ -d "$here/corpus/$target" ] || "$here/seeds.sh" "$target" >/dev/null
 art="$here/artifacts/$target"
 mkdir -p "$art"

@@ -241,6 +241,25 @@ const GT: &str = "time,x,y,theta\n9.8,0,0,0\n10.0,0,0,0\n10.2,1,0,0\n10.4,2,0,0.
                   10.8,3.7,1.0,1.0\n11.0,4.3,1.8,1.0\n";
 const TL: &str = "id,x,y\n5,4,-3\n6,-2,5\n";
 
+/// Found by the fuzzer (plaza target): a beacon id of i64::MAX overflowed the next calibration id.
+#[test]
+fn plaza_beacon_id_at_the_top_of_i64_is_an_error_not_an_overflow() {
+    let td = "10.21 2 9223372036854775807 5.1\n10.41 2 5 4.4\n10.62 2 5 3.8\n";
+    // Without a TL file (as in the fuzzer's input), so the id is not refused as unlisted first.
+    let set = Set::new(&[("P_DR.txt", DR), ("P_TD.txt", td), ("P_GT.csv", GT)]);
+    let opts = ReadOptions {
+        range_bias: RangeBias::PerBeacon,
+        estimate_range_scale: true,
+        ..ReadOptions::default()
+    };
+    let e = io::read_path(set.root(), Format::Plaza, &opts).unwrap_err();
+    assert_eq!((e.line, e.field.as_str()), (1, "beacon_id"), "{e}");
+    assert!(
+        e.file.ends_with("P_TD.txt") && e.message.contains("too large"),
+        "{e}"
+    );
+}
+
 fn plaza(files: &[(&str, &str)]) -> Set {
     let mut all = vec![
         ("P_DR.txt", DR),

@@ -258,7 +258,7 @@ pub fn read_with_report(
     let set = read_set(&paths, &mut b)?;
     let (odo_info, range_info, scale) = noise(opts, &paths)?;
     let times = poses(&mut b, &set, odo_info)?;
-    let calibration = calibration(&mut b, &set, opts)?;
+    let calibration = calibration(&mut b, &set, opts, &paths[1])?;
     let mut outside = 0;
     let (t0, last) = (times[0], times[times.len() - 1]);
     for r in &set.ranges {
@@ -337,7 +337,12 @@ fn poses(b: &mut Builder, set: &Set, odo_info: Information) -> Result<Vec<f64>, 
 }
 
 /// The range offsets (ids: 0 shared, or the beacon ids) and the scale's id, declared in ascending id order.
-fn calibration(b: &mut Builder, set: &Set, opts: &ReadOptions) -> Result<Option<i64>, ReadError> {
+fn calibration(
+    b: &mut Builder,
+    set: &Set,
+    opts: &ReadOptions,
+    td_path: &Path,
+) -> Result<Option<i64>, ReadError> {
     let at = At::new(1, 0, "", "_TD.txt");
     let beacons: BTreeSet<i64> = set.ranges.iter().map(|r| r.beacon).collect();
     let mut next = 0;
@@ -350,7 +355,20 @@ fn calibration(b: &mut Builder, set: &Set, opts: &ReadOptions) -> Result<Option<
         RangeBias::PerBeacon => {
             for &id in &beacons {
                 b.bias(id, 0.0, format!("range bias of beacon {id}"), at)?;
-                next = id + 1;
+                // The scale's id follows the largest beacon id; an id at the top of i64 leaves no room.
+                next = id.checked_add(1).ok_or_else(|| {
+                    let row = set
+                        .ranges
+                        .iter()
+                        .find(|r| r.beacon == id)
+                        .map_or(0, |r| r.line);
+                    ReadError::new(
+                        td_path,
+                        row,
+                        "beacon_id",
+                        format!("beacon id {id} is too large (at most {})", i64::MAX - 1),
+                    )
+                })?;
             }
         }
     }
