@@ -154,3 +154,31 @@ pub(crate) fn read_pose_track(
     }
     Ok(track)
 }
+
+/// Declare a data set's ground truth on the builder: each pose's track pose interpolated at its time (file 2
+/// of the set), and the true position of every landmark the problem has (file 3, or 2 without a track).
+pub(crate) fn declare_truth(
+    b: &mut super::builder::Builder,
+    track: Option<&Track>,
+    times: &[f64],
+    names: [&'static str; 3],
+    landmarks: Option<&std::collections::BTreeMap<i64, Point2>>,
+) {
+    let [track_file, landmark_field, landmark_file] = names;
+    use crate::factors::VarKind;
+    if let Some(g) = track {
+        for (k, &t) in times.iter().enumerate() {
+            if let Some(p) = g.at(t, 1.0) {
+                let at = super::builder::At::new(2, 0, "", track_file);
+                b.truth(VarKind::Pose, k as i64, [p.x, p.y, p.theta], at);
+            }
+        }
+    }
+    let file = if track.is_some() { 3 } else { 2 };
+    for (id, p) in landmarks.into_iter().flatten() {
+        if b.has(VarKind::Landmark, *id) {
+            let at = super::builder::At::new(file, 0, landmark_field, landmark_file);
+            b.truth(VarKind::Landmark, *id, [p.x, p.y, 0.0], at);
+        }
+    }
+}

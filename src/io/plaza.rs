@@ -384,29 +384,8 @@ fn calibration(
 /// Each pose's GT interpolated at its time (GT rows share the DR times; allow for a missing row or two), and
 /// the beacons from TL.
 fn truth(b: &mut Builder, set: &Set, times: &[f64]) {
-    if let Some(g) = &set.gt {
-        for (k, &t) in times.iter().enumerate() {
-            if let Some(p) = g.at(t, 1.0) {
-                b.truth(
-                    VarKind::Pose,
-                    k as i64,
-                    [p.x, p.y, p.theta],
-                    At::new(2, 0, "", "_GT.csv"),
-                );
-            }
-        }
-    }
-    let file = if set.gt.is_some() { 3 } else { 2 };
-    for (id, p) in set.tl.iter().flatten() {
-        if b.has(VarKind::Landmark, *id) {
-            b.truth(
-                VarKind::Landmark,
-                *id,
-                [p.x, p.y, 0.0],
-                At::new(file, 0, "id", "_TL.csv"),
-            );
-        }
-    }
+    let names = ["_GT.csv", "id", "_TL.csv"];
+    super::dataset::declare_truth(b, set.gt.as_ref(), times, names, set.tl.as_ref());
 }
 
 /// The index of the time nearest `t` in the sorted `times`.

@@ -295,29 +295,8 @@ fn poses(
 
 /// The Vicon pose interpolated at each pose time, and the landmarks' true positions.
 fn truth(b: &mut Builder, set: &Set, times: &[f64]) {
-    if let Some(g) = &set.gt {
-        for (k, &t) in times.iter().enumerate() {
-            if let Some(p) = g.at(t, 1.0) {
-                b.truth(
-                    VarKind::Pose,
-                    k as i64,
-                    [p.x, p.y, p.theta],
-                    At::new(2, 0, "", "Groundtruth.csv"),
-                );
-            }
-        }
-    }
-    let file = if set.gt.is_some() { 3 } else { 2 };
-    for (id, p) in set.lm_truth.iter().flatten() {
-        if b.has(VarKind::Landmark, *id) {
-            b.truth(
-                VarKind::Landmark,
-                *id,
-                [p.x, p.y, 0.0],
-                At::new(file, 0, "subject_nb", "Landmark_Groundtruth.csv"),
-            );
-        }
-    }
+    let names = ["Groundtruth.csv", "subject_nb", "Landmark_Groundtruth.csv"];
+    super::dataset::declare_truth(b, set.gt.as_ref(), times, names, set.lm_truth.as_ref());
 }
 
 /// The motion from `ta` to `tb` (`ta ≤ tb`): each command holds until the next one's time; before the first
