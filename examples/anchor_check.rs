@@ -12,7 +12,7 @@ use graphslam::eval::{align_rigid, pose_errors};
 use graphslam::factors::{Factor, RobustKernel};
 use graphslam::io::anchor::{self, DEFAULT_METRES, DEFAULT_TOLERANCE};
 use graphslam::io::{self, Format, RangeBias, ReadOptions};
-use graphslam::solve::{self, Options, RobustConfig};
+use graphslam::solve::{self, Options, RobustConfig, robust::Selector};
 use graphslam::{Point2, Problem};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -39,7 +39,8 @@ fn parse_args() -> Result<Args, String> {
                 let v = it.next().ok_or("--huber needs a value")?;
                 let d: f64 = v.parse().map_err(|_| format!("bad --huber {v}"))?;
                 solve.robust = RobustConfig {
-                    rules: vec![(None, RobustKernel::Huber(d))],
+                    rules: vec![(Selector::All, RobustKernel::Huber(d))],
+                    ..RobustConfig::default()
                 };
             }
             _ if path.is_none() => path = Some(PathBuf::from(a)),

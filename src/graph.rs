@@ -149,6 +149,19 @@ impl Problem {
         }
     }
     /// A variable's name without its place: `pose 17 (id 1017)`.
+    /// The id a file gives `var` (its index where the file gave none).
+    pub fn file_id(&self, var: Var) -> i64 {
+        let index = |i: usize| i64::try_from(i).unwrap_or(i64::MAX);
+        match var {
+            Var::Pose(i) => self.pose_ids.get(i).copied().unwrap_or_else(|| index(i)),
+            Var::Landmark(j) => self
+                .landmark_ids
+                .get(j)
+                .copied()
+                .unwrap_or_else(|| index(j)),
+            Var::Bias(k) => index(k),
+        }
+    }
     fn name(&self, var: Var) -> String {
         match var {
             Var::Pose(i) => match self.pose_ids.get(i) {

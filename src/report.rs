@@ -84,7 +84,81 @@ pub struct SolveReport {
     pub biases: Vec<BiasEstimate>,
     /// The figures written for this run ([`crate::plot::run_figures`]).
     pub figures: Vec<std::path::PathBuf>,
+    /// Symbolic analyses after the first (a robust solve re-analyses as outliers leave the pattern).
+    pub reanalyses: usize,
+    /// The robust solve's verdict on each factor it down-weighted; absent in plain least squares.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outliers: Option<OutlierReport>,
     pub trace: Vec<Iteration>,
+}
+
+/// A factor's final weight below this: it is listed as down-weighted.
+pub const DOWNWEIGHTED: f64 = 0.9;
+/// Below this: rejected (an outlier).
+pub const REJECTED: f64 = 0.1;
+
+/// What a robust solve made of its factors.
+#[derive(Debug, Clone, Serialize)]
+pub struct OutlierReport {
+    /// Factors whose final weight is below [`REJECTED`].
+    pub rejected: usize,
+    /// Factors whose final weight is below [`DOWNWEIGHTED`] (rejected ones included).
+    pub downweighted: usize,
+    /// Factors left out of the last factorizations (their weight had fallen to about zero).
+    pub pruned: usize,
+    /// Each down-weighted factor, in file order.
+    pub factors: Vec<OutlierEntry>,
+}
+
+/// One down-weighted factor.
+#[derive(Debug, Clone, Serialize)]
+pub struct OutlierEntry {
+    /// Index among the problem's factors.
+    pub factor: usize,
+    pub kind: &'static str,
+    /// File and line it was read from, where known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub place: Option<String>,
+    /// The file ids of its variables (poses, then landmarks), as the file names them.
+    pub ids: Vec<i64>,
+    /// Final weight: 1 is a full inlier, 0 is rejected.
+    pub weight: f64,
+    /// Its `eᵀΩe` at the final estimate.
+    pub chi2: f64,
+    pub rejected: bool,
+}
+
+impl OutlierReport {
+    /// The report of `weights` (one per factor) at `values`.
+    pub fn new(problem: &Problem, values: &Values, weights: &[f64], pruned: usize) -> Self {
+        let factors: Vec<OutlierEntry> = weights
+            .iter()
+            .enumerate()
+            .filter(|(_, w)| **w < DOWNWEIGHTED)
+            .map(|(k, &weight)| {
+                let f = &problem.factors[k];
+                OutlierEntry {
+                    factor: k,
+                    kind: f.kind().name(),
+                    place: problem
+                        .origin
+                        .factors
+                        .get(k)
+                        .and_then(|&s| problem.origin.place(s)),
+                    ids: f.vars().iter().map(|&v| problem.file_id(v)).collect(),
+                    weight,
+                    chi2: f.chi2(values),
+                    rejected: weight < REJECTED,
+                }
+            })
+            .collect();
+        Self {
+            rejected: factors.iter().filter(|e| e.rejected).count(),
+            downweighted: factors.len(),
+            pruned,
+            factors,
+        }
+    }
 }
 
 impl SolveReport {
@@ -123,6 +197,11 @@ impl SolveReport {
             landmark_error: landmark.map(|l| l.mean),
             biases: BiasEstimate::all(problem, &solution.values),
             figures: Vec::new(),
+            reanalyses: s.reanalyses,
+            outliers: solution
+                .weights
+                .as_ref()
+                .map(|w| OutlierReport::new(problem, &solution.values, w, solution.pruned)),
             trace: solution.trace.iterations.clone(),
         }
     }

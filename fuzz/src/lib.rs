@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use graphslam::factors::noise::RobustKernel;
 use graphslam::io::{self, Format, RangeBias, ReadOptions};
 use graphslam::solve::{
-    self, Algorithm, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
+    self, Algorithm, LinearSolver, LmDamping, LmOptions, Options, RobustConfig, robust::Selector,
 };
 
 /// Separates the files of a multi-file set in one input.
@@ -175,7 +175,10 @@ pub fn solve_options(b: u8, algorithm: Algorithm) -> Options {
     Options {
         max_iterations: SOLVE_ITERATIONS,
         robust: RobustConfig {
-            rules: kernel.map(|k| vec![(None, k)]).unwrap_or_default(),
+            rules: kernel
+                .map(|k| vec![(Selector::All, k)])
+                .unwrap_or_default(),
+            ..RobustConfig::default()
         },
         lm: LmOptions {
             damping: if b & 4 != 0 {

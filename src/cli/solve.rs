@@ -2,7 +2,6 @@
 
 use super::{CliResult, in_range, note, parse_number, parse_sigma, parse_sigmas, print_out};
 use clap::{Args, ValueEnum};
-use graphslam::factors::{FactorKind, RobustKernel};
 use graphslam::io::{self, Format, RangeBias, ReadOptions, ReadReport};
 use graphslam::lab::NoiseOverride;
 use graphslam::output::{self, Inputs};
@@ -97,12 +96,16 @@ pub struct SolveArgs {
     /// Levenberg-Marquardt damping: marquardt (λ·diag Ω, scale-free) or identity (λI, as g2o).
     #[arg(long, value_enum, default_value = "marquardt", help_heading = "Solver")]
     pub lm_damping: DampingArg,
-    /// Robust kernel per factor kind, KIND:KERNEL[:PARAM], repeatable: e.g. all:huber:1.345,
-    /// point:cauchy:1. Kinds: all, between, point, pose-prior, landmark-prior, odometry, range-bearing,
-    /// gps, compass, gyro, range, bearing. Kernels: none, huber, cauchy, tukey (parameter: threshold on the
-    /// whitened error √(eᵀΩe), in [1e-6, 1e6]).
+    /// Robust estimation, repeatable. `auto`: graduated non-convexity (TLS) on loop closures, sightings and
+    /// absolute signals, odometry known inliers, from a dynamic-covariance-scaling start (see the README).
+    /// `gnc[:tls|:gm][:C]`: graduated non-convexity on the same factors. `SEL:KERNEL[:PARAM]`: a kernel on
+    /// the factors SEL selects: all, loops (relative poses between non-consecutive poses), sightings, or a
+    /// kind (between, point, pose-prior, landmark-prior, odometry, range-bearing, gps, compass, gyro, range,
+    /// bearing). Kernels: none, huber, cauchy, tukey, gm (Geman-McClure) (parameter: threshold on the
+    /// whitened error √(eᵀΩe)), dcs (Φ, on eᵀΩe), switchable (switch-prior information Φ); all in
+    /// [1e-6, 1e6]. E.g. loops:dcs:1, all:huber:1.345.
     #[arg(long, value_parser = parse_robust, help_heading = "Solver")]
-    pub robust: Vec<(Option<FactorKind>, RobustKernel)>,
+    pub robust: Vec<String>,
     /// With --robust: then solve again without kernels from the robust estimate (reports the plain χ²).
     #[arg(long, help_heading = "Solver")]
     pub refine: bool,
@@ -152,9 +155,20 @@ fn parse_scale(s: &str) -> Result<f64, String> {
     in_range(parse_number(s)?, &(1e-6..=1e6), "the range scale")
 }
 
-/// A robust kernel rule; the library refuses a parameter outside `factors::noise::KERNEL_PARAMETER_RANGE`.
-fn parse_robust(s: &str) -> Result<(Option<FactorKind>, RobustKernel), String> {
-    RobustConfig::parse_rule(s)
+/// One `--robust` value, checked by the library's parser (which refuses a parameter outside
+/// `factors::noise::KERNEL_PARAMETER_RANGE`).
+fn parse_robust(s: &str) -> Result<String, String> {
+    RobustConfig::default().add(s)?;
+    Ok(s.to_string())
+}
+
+/// The robust configuration of all `--robust` values, in order.
+fn robust_config(values: &[String]) -> RobustConfig {
+    let mut config = RobustConfig::default();
+    for v in values {
+        config.add(v).expect("checked by parse_robust");
+    }
+    config
 }
 
 fn parse_init(s: &str) -> Result<InitMethod, String> {
@@ -223,9 +237,7 @@ fn options(args: &SolveArgs, record_estimates: bool) -> Options {
             },
             ..base.lm.clone()
         },
-        robust: RobustConfig {
-            rules: args.robust.clone(),
-        },
+        robust: robust_config(&args.robust),
         ..base
     }
 }
@@ -342,6 +354,14 @@ fn table(r: &SolveReport) -> String {
         r.seconds_factorize,
         r.seconds_total
     );
+    if let Some(o) = &r.outliers {
+        let _ = writeln!(
+            s,
+            "robust: {} factors rejected (weight < 0.1), {} down-weighted (weight < 0.9), {} pruned from the \
+             system; {} re-analyses",
+            o.rejected, o.downweighted, o.pruned, r.reanalyses
+        );
+    }
     if let (Some(me), Some(mae), Some(ate)) = (r.mean_error, r.mae, r.ate) {
         let _ = writeln!(
             s,

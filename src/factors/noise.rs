@@ -205,6 +205,20 @@ pub enum RobustKernel {
     Cauchy(f64),
     /// `ρ(s) = c²/3 (1 − (1 − s/c²)³)` for `s ≤ c²`, else `c²/3`: outliers get zero weight.
     Tukey(f64),
+    /// Geman-McClure: `ρ(s) = c² s / (c² + s)`, weight `c⁴ / (c² + s)²`. Bounded (→ c²) and smooth, it
+    /// keeps a small weight on every outlier. It is also what switchable constraints with a linear switch
+    /// and a switch prior of information `c²` reduce to once each switch is at its optimum (Sünderhauf &
+    /// Protzel 2012; Agarwal et al. 2013).
+    GemanMcClure(f64),
+    /// Dynamic covariance scaling (Agarwal et al., ICRA 2013) with `Φ` in units of `s` (not √s): each
+    /// factor's information is scaled by `w = min(1, 2Φ/(Φ + s))²`. `ρ` is the cost whose derivative is that
+    /// weight: `s` for `s ≤ Φ`, else `3Φ − 4Φ²/(Φ + s)`, so accepting a step by its cost and weighting by
+    /// `ρ'` agree (g2o reports `w·s` instead, which is not the integral of its weight).
+    Dcs(f64),
+    /// Switchable constraints (Sünderhauf & Protzel 2012) with switch-prior information `Φ`: the solver
+    /// estimates a switch per factor (`solve::robust`). Where no switch is at hand, `ρ` is the term with
+    /// the switch at its optimum, which is Geman-McClure with `c² = Φ`.
+    Switchable(f64),
 }
 
 impl RobustKernel {
@@ -236,9 +250,26 @@ impl RobustKernel {
                     (c2 / 3.0, 0.0)
                 }
             }
+            RobustKernel::GemanMcClure(c) => {
+                let c2 = c * c;
+                let a = c2 + s;
+                (c2 * s / a, c2 * c2 / (a * a))
+            }
+            RobustKernel::Dcs(phi) => {
+                if s <= phi {
+                    (s, 1.0)
+                } else {
+                    let a = phi + s;
+                    (3.0 * phi - 4.0 * phi * phi / a, 4.0 * phi * phi / (a * a))
+                }
+            }
+            RobustKernel::Switchable(phi) => {
+                let a = phi + s;
+                (phi * s / a, phi * phi / (a * a))
+            }
         }
     }
-    /// Parse `huber:1.345`, `cauchy:1`, `tukey:4.685`, `none`.
+    /// Parse `huber:1.345`, `cauchy:1`, `tukey:4.685`, `gm:1`, `dcs:1`, `switchable:1`, `none`.
     pub fn parse(s: &str) -> Result<Self, String> {
         let mut it = s.splitn(2, ':');
         let name = it.next().unwrap_or("").trim().to_ascii_lowercase();
@@ -261,8 +292,12 @@ impl RobustKernel {
             "huber" => Ok(RobustKernel::Huber(value(1.345)?)),
             "cauchy" => Ok(RobustKernel::Cauchy(value(1.0)?)),
             "tukey" => Ok(RobustKernel::Tukey(value(4.685)?)),
+            "gm" | "geman-mcclure" => Ok(RobustKernel::GemanMcClure(value(1.0)?)),
+            "dcs" => Ok(RobustKernel::Dcs(value(1.0)?)),
+            "switchable" | "sc" => Ok(RobustKernel::Switchable(value(1.0)?)),
             _ => Err(format!(
-                "unknown robust kernel '{name}' (expected none, huber, cauchy or tukey)"
+                "unknown robust kernel '{name}' (expected none, huber, cauchy, tukey, gm, dcs, \
+                 switchable or gnc)"
             )),
         }
     }
@@ -279,6 +314,9 @@ impl fmt::Display for RobustKernel {
             RobustKernel::Huber(d) => write!(f, "huber:{d}"),
             RobustKernel::Cauchy(c) => write!(f, "cauchy:{c}"),
             RobustKernel::Tukey(c) => write!(f, "tukey:{c}"),
+            RobustKernel::GemanMcClure(c) => write!(f, "gm:{c}"),
+            RobustKernel::Dcs(phi) => write!(f, "dcs:{phi}"),
+            RobustKernel::Switchable(phi) => write!(f, "switchable:{phi}"),
         }
     }
 }
@@ -345,6 +383,9 @@ mod tests {
             RobustKernel::Huber(1.3),
             RobustKernel::Cauchy(0.7),
             RobustKernel::Tukey(2.0),
+            RobustKernel::GemanMcClure(1.5),
+            RobustKernel::Dcs(2.0),
+            RobustKernel::Switchable(0.5),
         ] {
             for s in [0.1, 1.0, 3.0, 10.0] {
                 let h = 1e-6;

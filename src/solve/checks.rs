@@ -7,11 +7,11 @@
 //! precision makes χ² or `Ω` overflow. Both are errors here, naming the variable or factor, and numerical
 //! breakdown is told apart from a missing constraint.
 
-use super::RobustConfig;
 use super::SolveError;
 use super::driver::Linearization;
 use super::linear_system::LinearSystem;
-use crate::factors::{BetweenFactor, Factor, FactorKind, OdometryFactor, RobustKernel, Var};
+use super::robust::{self, FactorWeights, RobustConfig};
+use crate::factors::{BetweenFactor, Factor, FactorKind, OdometryFactor, Var};
 use crate::graph::{Problem, Values};
 
 /// Every variable must be linked, through factors, to a held pose or to a factor on one variable (a prior, a
@@ -127,19 +127,25 @@ pub fn rank_proven(
     fixed: &[bool],
     values: &Values,
     robust: &RobustConfig,
+    weights: &FactorWeights,
 ) -> bool {
     if !problem.initial.biases.is_empty() {
         return false;
     }
     let np = problem.num_poses();
     // Plain least squares weighs 1 everywhere: no χ² to evaluate.
-    let weighs = |f: &Factor| match robust.kernel(f.kind()) {
-        RobustKernel::None => true,
-        kernel => kernel.rho(f.chi2(values)).1 > 0.0,
+    let plain = robust.rules.is_empty() && weights.gnc.is_empty() && weights.warm.is_none();
+    let weighs = |k: usize, f: &Factor| {
+        plain || robust::term(robust, weights, k, f, f.chi2(values)).w_h > 0.0
     };
     let mut parent: Vec<usize> = (0..np).collect();
     let mut anchors = Vec::new();
-    for f in problem.factors.iter().filter(|f| weighs(f)) {
+    let weighing = problem
+        .factors
+        .iter()
+        .enumerate()
+        .filter(|(k, f)| weighs(*k, f));
+    for (_, f) in weighing {
         match f {
             Factor::Between(BetweenFactor { i, j, .. })
             | Factor::Odometry(OdometryFactor { i, j, .. }) => {
@@ -165,9 +171,18 @@ pub fn rank_proven(
 }
 
 /// Every landmark has a weighed prior, point sighting, or range-bearing sighting at a range above zero.
-fn landmarks_fixed(problem: &Problem, values: &Values, weighs: &dyn Fn(&Factor) -> bool) -> bool {
+fn landmarks_fixed(
+    problem: &Problem,
+    values: &Values,
+    weighs: &dyn Fn(usize, &Factor) -> bool,
+) -> bool {
     let mut fixed = vec![false; problem.num_landmarks()];
-    for f in problem.factors.iter().filter(|f| weighs(f)) {
+    let weighing = problem
+        .factors
+        .iter()
+        .enumerate()
+        .filter(|(k, f)| weighs(*k, f));
+    for (_, f) in weighing {
         match f {
             Factor::LandmarkPrior(g) => fixed[g.landmark] = true,
             Factor::Point(g) => fixed[g.landmark] = true,
@@ -349,17 +364,15 @@ fn spread_rigidity(
 pub fn finite_chi2(
     problem: &Problem,
     values: &Values,
-    robust: &RobustConfig,
+    (robust, weights): (&RobustConfig, &FactorWeights),
     chi2: f64,
     when: &str,
 ) -> Result<(), SolveError> {
     if chi2.is_finite() {
         return Ok(());
     }
-    let k = problem
-        .factors
-        .iter()
-        .position(|f| !robust.kernel(f.kind()).rho(f.chi2(values)).0.is_finite());
+    let k = (0..problem.factors.len())
+        .find(|&k| !robust::factor_cost(problem, robust, weights, k, values).is_finite());
     Err(non_finite(problem, "chi2", k, when))
 }
 

@@ -4,8 +4,9 @@
 //! whether a trial is accepted. Gauss-Newton, Levenberg-Marquardt and dogleg are one file each; a new method
 //! (a line search, a GNC outer schedule of kernels) is one more implementation of the trait.
 
-use super::linear_solver::{SparseSolver, analyse};
-use super::linear_system::{LinearSystem, robust_chi2};
+use super::linear_solver::{Deferred, SparseSolver, analyse};
+use super::linear_system::LinearSystem;
+use super::robust::{self, FactorWeights};
 use super::{
     Damping, Iteration, Options, Solution, SolveError, StopReason, Summary, Trace, checks,
 };
@@ -22,9 +23,15 @@ pub struct Linearization<'a> {
     pub xi: Vec<f64>,
     /// The held poses (the gauge), for the structural rank proof at the end.
     pub fixed: Vec<bool>,
+    /// The robust state beside the estimate: switch values and GNC weights.
+    pub weights: FactorWeights,
 }
 
 impl Linearization<'_> {
+    /// The robust cost at `values` under the current weights.
+    pub fn cost(&self, values: &Values) -> f64 {
+        robust::total_cost(self.problem, &self.options.robust, &self.weights, values)
+    }
     /// Factorize `Ω` as it stands and solve `Ω δ = ξ` (the Gauss-Newton step, when `Ω` is undamped).
     pub fn factorize_and_solve(&mut self) -> Result<Vec<f64>, SolveError> {
         self.solver.factorize(&self.sys, self.problem)?;
@@ -64,6 +71,20 @@ pub trait StepPolicy {
     fn holds_undamped_factorization(&self) -> bool {
         false
     }
+    /// Before each linearization: update per-factor weights at `values` (graduated non-convexity). Returns
+    /// whether they changed, so that the cost is re-evaluated.
+    fn reweight(&mut self, _lin: &mut Linearization, _values: &Values) -> bool {
+        false
+    }
+    /// A stopping test fired at `values`: whether the run may end now (a GNC schedule must finish first;
+    /// it may move to its next phase instead).
+    fn may_stop(&mut self, _lin: &mut Linearization, _values: &Values) -> bool {
+        true
+    }
+    /// A looser relative-decrease test for the present phase (a GNC warm start needs only to get close).
+    fn relative_decrease(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// Run `policy` on `problem` from its initial estimate.
@@ -76,20 +97,21 @@ pub fn run(
     let mut rec = Recorder::new(options, start);
     let mut lin = setup(problem, options, &mut rec)?;
     let mut values = problem.initial.clone();
-    let mut chi2 = robust_chi2(problem, &values, &options.robust);
-    checks::finite_chi2(
-        problem,
-        &values,
-        &options.robust,
-        chi2,
-        "at the initial estimate",
-    )?;
+    let mut chi2 = lin.cost(&values);
+    let robust = (&options.robust, &lin.weights);
+    checks::finite_chi2(problem, &values, robust, chi2, "at the initial estimate")?;
     rec.initial(chi2, &values);
     let mut stop = StopReason::MaxIterations;
     let mut linearized = false;
     for iteration in 1..=options.max_iterations {
         linearized = true;
+        if policy.reweight(&mut lin, &values) {
+            chi2 = lin.cost(&values);
+        }
         linearize(&mut lin, &values, &mut rec)?;
+        if refresh_pattern(&mut lin, &mut rec)? {
+            linearize(&mut lin, &values, &mut rec)?;
+        }
         let t = Instant::now();
         policy
             .prepare(&mut lin, iteration)
@@ -97,12 +119,39 @@ pub fn run(
         lap(&mut rec.seconds_factorize, t);
         let state = (&mut values, &mut chi2);
         if let Some(reason) = iterate(&mut lin, policy, &mut rec, state, iteration)? {
+            if reason.converged() && !policy.may_stop(&mut lin, &values) {
+                chi2 = lin.cost(&values);
+                continue;
+            }
             stop = reason;
             break;
         }
     }
     final_rank(&mut lin, &values, &mut rec, &*policy, linearized)?;
-    Ok(rec.finish(values, stop))
+    let weights = robust::final_weights(problem, &options.robust, &lin.weights, &values);
+    let mut solution = rec.finish(values, stop);
+    solution.weights = weights;
+    solution.pruned = lin.sys.pruned_count();
+    Ok(solution)
+}
+
+/// In a robust solve: factorize only the factors that weigh ([`LinearSystem::next_pattern`]). Rejected
+/// outliers leave the pattern, so the factorizations cost about what the clean problem's do (random false
+/// loop closures fill a Cholesky factor many times over); a factor whose weight comes back re-enters. Each
+/// change costs one symbolic analysis. Returns whether the pattern changed.
+fn refresh_pattern(lin: &mut Linearization, rec: &mut Recorder) -> Result<bool, SolveError> {
+    let Some(active) = lin.sys.next_pattern(lin.problem) else {
+        return Ok(false);
+    };
+    let t = Instant::now();
+    let layout = lin.sys.layout.clone();
+    let seen = lin.sys.take_weights_seen();
+    lin.sys = LinearSystem::with_factors(lin.problem, layout, active)?;
+    lin.sys.put_weights_seen(seen);
+    lin.solver = analyse(lin.options.effective_linear_solver(), &lin.sys)?;
+    rec.reanalyses += 1;
+    lap(&mut rec.seconds_symbolic, t);
+    Ok(true)
 }
 
 /// Damping (and a lucky rounding in Gauss-Newton) can hide a free direction: test the undamped system,
@@ -118,7 +167,7 @@ fn final_rank(
     linearized: bool,
 ) -> Result<(), SolveError> {
     let robust = &lin.options.robust;
-    if checks::rank_proven(lin.problem, &lin.fixed, values, robust) {
+    if checks::rank_proven(lin.problem, &lin.fixed, values, robust, &lin.weights) {
         return Ok(());
     }
     if !linearized {
@@ -149,7 +198,12 @@ fn setup<'a>(
     }
     let sys = LinearSystem::new(problem, layout)?;
     let t = Instant::now();
-    let solver = analyse(options.effective_linear_solver(), &sys)?;
+    let kind = options.effective_linear_solver();
+    let solver: Box<dyn SparseSolver> = if options.robust.is_plain() {
+        analyse(kind, &sys)?
+    } else {
+        Box::new(Deferred::new(kind))
+    };
     lap(&mut rec.seconds_symbolic, t);
     let xi = vec![0.0; sys.layout.n];
     Ok(Linearization {
@@ -159,6 +213,7 @@ fn setup<'a>(
         solver,
         xi,
         fixed: gauge,
+        weights: FactorWeights::new(problem, &options.robust),
     })
 }
 
@@ -169,7 +224,8 @@ fn linearize(
     rec: &mut Recorder,
 ) -> Result<(), SolveError> {
     let t = Instant::now();
-    lin.sys.linearize(lin.problem, values, &lin.options.robust);
+    lin.sys
+        .linearize(lin.problem, values, &lin.options.robust, &lin.weights);
     checks::finite_linearization(lin, values)?;
     lin.sys
         .check_diagonal_blocks(lin.problem)
@@ -206,11 +262,14 @@ fn iterate(
         checks::finite_step(lin, &delta, iteration)?;
         let mut trial = values.clone();
         lin.sys.layout.apply(&mut trial, &delta);
-        let chi2_new = robust_chi2(lin.problem, &trial, &lin.options.robust);
+        let switches = trial_switches(lin, values, &delta);
+        let before = switches.map(|s| std::mem::replace(&mut lin.weights.switches, s));
+        let chi2_new = lin.cost(&trial);
         match policy.judge(lin, &delta, *chi2, chi2_new) {
             Verdict::Accept => {
                 let when = format!("after iteration {iteration}");
-                checks::finite_chi2(lin.problem, &trial, &lin.options.robust, chi2_new, &when)?;
+                let robust = (&lin.options.robust, &lin.weights);
+                checks::finite_chi2(lin.problem, &trial, robust, chi2_new, &when)?;
                 *values = trial;
                 rec.push(
                     iteration,
@@ -220,13 +279,41 @@ fn iterate(
                     rejected,
                     values,
                 );
-                let test = rec.stop_test(*chi2, chi2_new, &delta);
+                let test = rec.stop_test(*chi2, chi2_new, &delta, policy.relative_decrease());
                 *chi2 = chi2_new;
                 return Ok(test);
             }
             Verdict::Reject => rejected += 1,
-            Verdict::GiveUp => return Ok(Some(StopReason::NoImprovement)),
+            Verdict::GiveUp => {
+                restore_switches(lin, before);
+                return Ok(Some(StopReason::NoImprovement));
+            }
         }
+        restore_switches(lin, before);
+    }
+}
+
+/// The switches after the step `delta` from `values` (none when no factor has a switch).
+fn trial_switches(lin: &Linearization, values: &Values, delta: &[f64]) -> Option<Vec<f64>> {
+    if lin.weights.switches.is_empty() {
+        return None;
+    }
+    let (problem, robust) = (lin.problem, &lin.options.robust);
+    let layout = &lin.sys.layout;
+    Some(robust::switch_step(
+        problem,
+        robust,
+        &lin.weights,
+        layout,
+        values,
+        delta,
+    ))
+}
+
+/// Put back the switches of a rejected trial.
+fn restore_switches(lin: &mut Linearization, before: Option<Vec<f64>>) {
+    if let Some(s) = before {
+        lin.weights.switches = s;
     }
 }
 
@@ -239,6 +326,7 @@ struct Recorder<'a> {
     seconds_symbolic: f64,
     seconds_linearize: f64,
     seconds_factorize: f64,
+    reanalyses: usize,
 }
 
 impl<'a> Recorder<'a> {
@@ -251,6 +339,7 @@ impl<'a> Recorder<'a> {
             seconds_symbolic: 0.0,
             seconds_linearize: 0.0,
             seconds_factorize: 0.0,
+            reanalyses: 0,
         }
     }
 
@@ -288,7 +377,16 @@ impl<'a> Recorder<'a> {
     }
 
     /// The stopping tests after an accepted step from `chi2_before` to `chi2_after` (both finite).
-    fn stop_test(&self, chi2_before: f64, chi2_after: f64, step: &[f64]) -> Option<StopReason> {
+    fn stop_test(
+        &self,
+        chi2_before: f64,
+        chi2_after: f64,
+        step: &[f64],
+        looser: Option<f64>,
+    ) -> Option<StopReason> {
+        let relative = looser.map_or(self.options.relative_decrease, |l| {
+            l.max(self.options.relative_decrease)
+        });
         let step_max = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         if let Some(tol) = self.options.state_tolerance {
             // The lab's rule is the only convergence test when it is asked for.
@@ -298,9 +396,7 @@ impl<'a> Recorder<'a> {
             return Some(StopReason::StepSize);
         }
         let decrease = chi2_before - chi2_after;
-        if decrease >= 0.0
-            && decrease <= self.options.relative_decrease * chi2_before.max(f64::MIN_POSITIVE)
-        {
+        if decrease >= 0.0 && decrease <= relative * chi2_before.max(f64::MIN_POSITIVE) {
             return Some(StopReason::RelativeDecrease);
         }
         None
@@ -323,6 +419,7 @@ impl<'a> Recorder<'a> {
             stop_reason,
             seconds_optimize: self.start.elapsed().as_secs_f64(),
             seconds_symbolic: self.seconds_symbolic,
+            reanalyses: self.reanalyses,
             seconds_linearize: self.seconds_linearize,
             seconds_factorize: self.seconds_factorize,
         };
@@ -330,6 +427,8 @@ impl<'a> Recorder<'a> {
             values,
             trace: self.trace,
             summary,
+            weights: None,
+            pruned: 0,
         }
     }
 }

@@ -28,6 +28,37 @@ pub fn analyse(
     })
 }
 
+/// A solver whose symbolic analysis waits for the first factorization: a robust solve first learns which
+/// factors weigh, and analyses only their pattern ([`super::driver`]).
+pub struct Deferred {
+    kind: LinearSolver,
+    inner: Option<Box<dyn SparseSolver>>,
+}
+
+impl Deferred {
+    pub fn new(kind: LinearSolver) -> Self {
+        Self { kind, inner: None }
+    }
+}
+
+impl SparseSolver for Deferred {
+    fn factorize(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError> {
+        let inner = match &mut self.inner {
+            Some(inner) => inner,
+            None => self.inner.insert(analyse(self.kind, sys)?),
+        };
+        inner.factorize(sys, problem)
+    }
+
+    fn solve(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64> {
+        match &mut self.inner {
+            Some(inner) => inner.solve(sys, rhs),
+            // Only reachable by solving before any factorization: there is no step to give.
+            None => vec![f64::NAN; rhs.len()],
+        }
+    }
+}
+
 /// Sparse Cholesky of the full system.
 struct FullCholesky(Cholesky);
 

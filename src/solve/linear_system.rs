@@ -9,7 +9,8 @@
 //! Every block pair's position in the value array is precomputed, so refilling `Ω` is a scatter with no
 //! search; faer's supernodal or simplicial Cholesky then refactors the numbers only.
 
-use super::{RobustConfig, SolveError};
+use super::SolveError;
+use super::robust::{self, FactorWeights, RobustConfig, Term};
 use crate::factors::{Factor, Linearized, MAX_VARS, Var};
 use crate::graph::{Problem, Values};
 use dyn_stack::{MemBuffer, MemStack};
@@ -425,26 +426,32 @@ pub struct LinearSystem {
     pub layout: Layout,
     pub omega: BlockMatrix,
     pub b: Vec<f64>,
-    /// For each factor in turn, the pair id of each `(v, u)`, `v ≤ u`, of its free variables (in the order
-    /// [`accumulate`] visits them): where its `JᵀWJ` blocks go.
+    /// For each active factor in turn, the pair id of each `(v, u)`, `v ≤ u`, of its free variables (in the
+    /// order [`accumulate`] visits them): where its `JᵀWJ` blocks go.
     slots: Vec<u32>,
-}
-
-/// `ρ(s)` summed over all factors at `values`: the (robust) χ² that the optimizers minimise.
-pub fn robust_chi2(problem: &Problem, values: &Values, robust: &RobustConfig) -> f64 {
-    problem
-        .factors
-        .iter()
-        .map(|f| robust.kernel(f.kind()).rho(f.chi2(values)).0)
-        .sum()
+    /// The factors in the system; empty: all. A pruned factor (a rejected outlier) is left out of the
+    /// pattern, so it costs nothing in the factorization.
+    active: Vec<bool>,
+    /// Per factor, its robust weight `w_h` at the last linearization (for the factors outside the system
+    /// too); empty in plain least squares.
+    weight_seen: Vec<f32>,
 }
 
 impl LinearSystem {
     /// The pattern for `problem` over `layout`: one block pair per pair of free variables sharing a factor.
     pub fn new(problem: &Problem, layout: Layout) -> Result<Self, SolveError> {
-        let omega = pattern(problem, &layout)?;
+        Self::with_factors(problem, layout, Vec::new())
+    }
+
+    /// The pattern of the factors marked in `active` only (empty: all).
+    pub fn with_factors(
+        problem: &Problem,
+        layout: Layout,
+        active: Vec<bool>,
+    ) -> Result<Self, SolveError> {
+        let omega = pattern(problem, &layout, &active)?;
         let mut slots = Vec::with_capacity(problem.factors.len() * 3);
-        for f in &problem.factors {
+        for (_, f) in active_factors(problem, &active) {
             let block = free_blocks(f, &layout);
             for v in 0..MAX_VARS {
                 for u in v..MAX_VARS {
@@ -462,22 +469,87 @@ impl LinearSystem {
             omega,
             b,
             slots,
+            active,
+            weight_seen: Vec::new(),
         })
     }
 
-    /// Linearize every factor at `values` into `Ω` and `b`. Returns the robust χ² at `values`.
-    pub fn linearize(&mut self, problem: &Problem, values: &Values, robust: &RobustConfig) -> f64 {
+    /// The factors a robust solve should factorize next: every factor whose weight at the last linearization
+    /// is at least [`WEIGHT_IN`], or that is in the system and still weighs [`WEIGHT_OUT`] or more, and for
+    /// each variable at least its heaviest factor (so that no variable loses all its factors). `None` when
+    /// the present pattern will do: no left-out factor came back, and fewer than 1 % of the factors could
+    /// leave. Factors below [`WEIGHT_IN`] change a step by about that fraction; the accept test still
+    /// counts their cost.
+    pub fn next_pattern(&self, problem: &Problem) -> Option<Vec<bool>> {
+        let w = &self.weight_seen;
+        if w.is_empty() {
+            return None;
+        }
+        let returning = (0..w.len()).any(|k| !self.is_active(k) && w[k] >= WEIGHT_IN);
+        let leaving = (0..w.len())
+            .filter(|&k| self.is_active(k) && w[k] < WEIGHT_OUT)
+            .count();
+        if !returning && (leaving == 0 || leaving * 100 < w.len()) {
+            return None;
+        }
+        let mut mask: Vec<bool> = (0..w.len())
+            .map(|k| w[k] >= WEIGHT_IN || (self.is_active(k) && w[k] >= WEIGHT_OUT))
+            .collect();
+        keep_every_variable(problem, &self.layout, w, &mut mask);
+        Some(mask)
+    }
+
+    /// The weights seen at the last linearization, to carry over to a rebuilt system.
+    pub fn take_weights_seen(&mut self) -> Vec<f32> {
+        std::mem::take(&mut self.weight_seen)
+    }
+    pub fn put_weights_seen(&mut self, w: Vec<f32>) {
+        self.weight_seen = w;
+    }
+
+    /// How many factors are left out of the system.
+    pub fn pruned_count(&self) -> usize {
+        self.active.iter().filter(|a| !**a).count()
+    }
+
+    /// Whether factor `k` is in the system.
+    pub fn is_active(&self, k: usize) -> bool {
+        self.active.get(k).copied().unwrap_or(true)
+    }
+
+    /// Linearize every active factor at `values` into `Ω` and `b`. Returns the robust cost at `values`.
+    pub fn linearize(
+        &mut self,
+        problem: &Problem,
+        values: &Values,
+        robust: &RobustConfig,
+        weights: &FactorWeights,
+    ) -> f64 {
         self.omega.zero();
         self.b.iter_mut().for_each(|v| *v = 0.0);
         let mut chi2 = 0.0;
         let mut slot = 0;
-        for f in &problem.factors {
+        if !robust.is_plain() {
+            self.weight_seen.resize(problem.factors.len(), 0.0);
+            for (k, f) in problem.factors.iter().enumerate() {
+                if !self.is_active(k) {
+                    let t = robust::term(robust, weights, k, f, f.chi2(values));
+                    self.weight_seen[k] = t.w_h as f32;
+                }
+            }
+        }
+        for (k, f) in active_factors(problem, &self.active) {
             let lin = f.linearize(values);
+            let s = f.information().mahalanobis2(&lin.e);
+            let t = robust::term(robust, weights, k, f, s);
+            if let Some(w) = self.weight_seen.get_mut(k) {
+                *w = t.w_h as f32;
+            }
             let (rho, used) = accumulate(
                 f,
                 &lin,
+                t,
                 &self.slots[slot..],
-                robust,
                 &self.layout,
                 &mut self.omega,
                 &mut self.b,
@@ -541,7 +613,7 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
     let layout = Layout::new(problem, &[], true);
     let np = layout.num_pose_blocks;
     let nl = layout.block_var.len() - np;
-    let omega = pattern(problem, &layout).expect("fewer than 2³² stored entries");
+    let omega = pattern(problem, &layout, &[]).expect("fewer than 2³² stored entries");
     let mut blocks = Vec::with_capacity(2 * omega.num_block_pairs());
     for (r, c) in omega.block_pairs() {
         blocks.push((r, c));
@@ -554,8 +626,8 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
 
 /// `Ω`'s pattern over `layout`: every diagonal block and one block pair per pair of free variables sharing
 /// a factor (streamed from the factors, never collected).
-fn pattern(problem: &Problem, layout: &Layout) -> Result<BlockMatrix, SolveError> {
-    let pairs = problem.factors.iter().flat_map(|f| {
+fn pattern(problem: &Problem, layout: &Layout, active: &[bool]) -> Result<BlockMatrix, SolveError> {
+    let pairs = active_factors(problem, active).flat_map(|(_, f)| {
         let block = free_blocks(f, layout);
         (0..MAX_VARS).flat_map(move |v| {
             (v + 1..MAX_VARS)
@@ -565,6 +637,44 @@ fn pattern(problem: &Problem, layout: &Layout) -> Result<BlockMatrix, SolveError
     });
     let dims: Vec<usize> = (0..layout.block_var.len()).map(|b| layout.dim(b)).collect();
     BlockMatrix::try_new(&dims, &layout.offset, pairs)
+}
+
+/// A factor outside the system comes back when its weight reaches this.
+pub const WEIGHT_IN: f32 = 1e-5;
+/// A factor in the system may leave when its weight falls below this.
+pub const WEIGHT_OUT: f32 = 1e-6;
+
+/// Mark in `mask` the heaviest factor of every free variable that has none marked.
+fn keep_every_variable(problem: &Problem, layout: &Layout, w: &[f32], mask: &mut [bool]) {
+    let nb = layout.block_var.len();
+    let mut has = vec![false; nb];
+    let mut best: Vec<Option<(f32, usize)>> = vec![None; nb];
+    for (k, f) in problem.factors.iter().enumerate() {
+        for v in f.vars() {
+            let Some(b) = layout.block(v) else { continue };
+            has[b] |= mask[k];
+            if best[b].is_none_or(|(bw, _)| w[k] > bw) {
+                best[b] = Some((w[k], k));
+            }
+        }
+    }
+    for b in 0..nb {
+        if let (false, Some((_, k))) = (has[b], best[b]) {
+            mask[k] = true;
+        }
+    }
+}
+
+/// The factors of `problem` marked in `active` (empty: all), with their indices.
+fn active_factors<'a>(
+    problem: &'a Problem,
+    active: &'a [bool],
+) -> impl Iterator<Item = (usize, &'a Factor)> + 'a {
+    problem
+        .factors
+        .iter()
+        .enumerate()
+        .filter(move |(k, _)| active.get(*k).copied().unwrap_or(true))
 }
 
 /// The block of each of `f`'s variables in `layout` (`NONE` when held fixed, absent, or past its last).
@@ -577,14 +687,15 @@ fn free_blocks(f: &Factor, layout: &Layout) -> [usize; MAX_VARS] {
     block
 }
 
-/// Add one linearized factor's `JᵀWJ` and `JᵀWe` (W = ρ'·Ω), its blocks going to the pairs at the head of
-/// `slot`. Returns its ρ(eᵀΩe) and how many of `slot`'s pairs it used.
+/// Add one linearized factor's `w_h·JᵀΩJ − rank1·g gᵀ` and `w_b·g` (`g = JᵀΩe`; the weights from its robust
+/// [`Term`]), its blocks going to the pairs at the head of `slot`. Returns its cost and how many of `slot`'s
+/// pairs it used.
 #[inline]
 fn accumulate(
     f: &Factor,
     lin: &Linearized,
+    t: Term,
     slot: &[u32],
-    robust: &RobustConfig,
     layout: &Layout,
     omega: &mut BlockMatrix,
     b: &mut [f64],
@@ -595,10 +706,10 @@ fn accumulate(
         *b = layout.block(*v).unwrap_or(NONE);
     }
     let d = lin.dim;
-    let s = info.mahalanobis2(&lin.e);
-    let (rho, w) = robust.kernel(f.kind()).rho(s);
-    // JᵀW for each variable: (var dim × d)
+    let w = t.w_h;
+    // JᵀW for each variable: (var dim × d), and g_v = (JᵀΩe)_v for the switch's rank-one term.
     let mut jtw = [[[0.0; 3]; 3]; MAX_VARS];
+    let mut g = [[0.0; 3]; MAX_VARS];
     for v in 0..lin.nvars {
         if block[v] == NONE {
             continue;
@@ -613,14 +724,19 @@ fn accumulate(
                 jtw[v][c][k] = w * t;
             }
         }
-        // b_v += JᵀW e
+        // b_v += w_b · JᵀΩe
         let o = layout.offset[block[v]];
         for c in 0..dv {
-            let mut t = 0.0;
-            for k in 0..d {
-                t += jtw[v][c][k] * lin.e[k];
+            let mut gc = 0.0;
+            for r in 0..d {
+                let mut ome = 0.0;
+                for k in 0..d {
+                    ome += info.m[r][k] * lin.e[k];
+                }
+                gc += lin.jac[v][r][c] * ome;
             }
-            b[o + c] += t;
+            g[v][c] = gc;
+            b[o + c] += t.w_b * gc;
         }
     }
     let mut used = 0;
@@ -635,13 +751,14 @@ fn accumulate(
             // H_vu = (JᵀW)_v J_u
             let (dv, du) = (lin.vars[v].dim(), lin.vars[u].dim());
             let mut h = [[0.0; 3]; 3];
+            let t_rank1 = t.rank1;
             for i in 0..dv {
                 for j in 0..du {
                     let mut t = 0.0;
                     for k in 0..d {
                         t += jtw[v][i][k] * lin.jac[u][k][j];
                     }
-                    h[i][j] = t;
+                    h[i][j] = t - t_rank1 * g[v][i] * g[u][j];
                 }
             }
             // The stored block is (max, min): transposed when v's block comes first.
@@ -649,7 +766,7 @@ fn accumulate(
             used += 1;
         }
     }
-    (rho, used)
+    (t.cost, used)
 }
 
 #[cfg(test)]

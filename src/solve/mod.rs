@@ -25,11 +25,13 @@ pub mod chordal;
 pub mod dogleg;
 pub mod driver;
 pub mod gauss_newton;
+pub mod gnc;
 pub mod graphslam;
 pub mod levenberg_marquardt;
 pub mod linear_solver;
 pub mod linear_system;
 mod options;
+pub mod robust;
 
 pub use options::{
     Algorithm, DoglegOptions, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
@@ -161,6 +163,8 @@ pub struct Summary {
     pub seconds_symbolic: f64,
     pub seconds_linearize: f64,
     pub seconds_factorize: f64,
+    /// Symbolic analyses after the first: robust solves re-analyse when outliers leave the pattern.
+    pub reanalyses: usize,
 }
 
 /// The solved estimate with its trace and summary.
@@ -169,6 +173,11 @@ pub struct Solution {
     pub values: Values,
     pub trace: Trace,
     pub summary: Summary,
+    /// Each factor's final robust weight (`ρ'`, a switch's `σ²`, a GNC weight); `None` without robust
+    /// estimation. What the outlier report reads.
+    pub weights: Option<Vec<f64>>,
+    /// Factors pruned from the system as outliers (their weight stayed zero).
+    pub pruned: usize,
 }
 
 /// Why a solve could not be carried out.
@@ -241,7 +250,7 @@ pub enum SolveError {
 pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
     problem.validate()?;
     let first = solve_pass(problem, options)?;
-    if !options.refine || options.robust.rules.is_empty() {
+    if !options.refine || options.robust.is_plain() {
         return Ok(first);
     }
     let refined_problem = Problem {
@@ -261,19 +270,24 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
 }
 
 fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    match options.algorithm {
-        Algorithm::GaussNewton | Algorithm::Graphslam => {
-            driver::run(problem, options, &mut gauss_newton::GaussNewton)
-        }
-        Algorithm::LevenbergMarquardt => {
-            let mut policy = levenberg_marquardt::Marquardt::new(&options.lm);
-            driver::run(problem, options, &mut policy)
-        }
-        Algorithm::Dogleg => {
-            let mut policy = dogleg::Dogleg::new(&options.dogleg);
-            driver::run(problem, options, &mut policy)
-        }
-    }
+    let method: Box<dyn driver::StepPolicy + '_> = match options.algorithm {
+        Algorithm::GaussNewton | Algorithm::Graphslam => Box::new(gauss_newton::GaussNewton),
+        Algorithm::LevenbergMarquardt => Box::new(levenberg_marquardt::Marquardt::new(&options.lm)),
+        Algorithm::Dogleg => Box::new(dogleg::Dogleg::new(&options.dogleg)),
+    };
+    let robust = &options.robust;
+    let mut policy: Box<dyn driver::StepPolicy + '_> = if robust.auto {
+        let gnc = robust::GncOptions {
+            from_convex: false,
+            ..robust.gnc.unwrap_or_default()
+        };
+        Box::new(gnc::Gnc::new(problem, gnc, true, method))
+    } else if let Some(gnc) = robust.gnc {
+        Box::new(gnc::Gnc::new(problem, gnc, false, method))
+    } else {
+        method
+    };
+    driver::run(problem, options, policy.as_mut())
 }
 
 /// The robust pass followed by the plain one: one trace (the plain pass's rows renumbered after the robust
@@ -281,6 +295,7 @@ fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
 /// final χ² and stop reason the plain pass's.
 fn join_passes(first: Solution, second: Solution) -> Solution {
     let (n, t) = (first.summary.iterations, first.summary.seconds_optimize);
+    let (first_weights, first_pruned) = (first.weights, first.pruned);
     let mut trace = first.trace;
     for mut it in second.trace.iterations {
         it.iteration += n;
@@ -296,6 +311,7 @@ fn join_passes(first: Solution, second: Solution) -> Solution {
         seconds_symbolic: a.seconds_symbolic + b.seconds_symbolic,
         seconds_linearize: a.seconds_linearize + b.seconds_linearize,
         seconds_factorize: a.seconds_factorize + b.seconds_factorize,
+        reanalyses: a.reanalyses + b.reanalyses,
         chi2_initial: a.chi2_initial,
         ..b
     };
@@ -303,6 +319,9 @@ fn join_passes(first: Solution, second: Solution) -> Solution {
         values: second.values,
         trace,
         summary,
+        // The first pass judged the outliers; the plain pass weighs everything 1.
+        weights: first_weights,
+        pruned: first_pruned,
     }
 }
 

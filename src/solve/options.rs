@@ -1,7 +1,7 @@
 //! What the optimizer is asked to do: the method, the linear solver, the stopping tests, and each method's
 //! own settings.
 
-use crate::factors::{FactorKind, RobustKernel};
+pub use super::robust::RobustConfig;
 use serde::Serialize;
 
 /// Which step the optimizer takes.
@@ -100,39 +100,6 @@ impl Default for DoglegOptions {
             max_trials: 20,
             min_radius: 1e-12,
         }
-    }
-}
-
-/// Robust kernels chosen per factor kind; a `None` kind applies to every kind not named otherwise.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct RobustConfig {
-    pub rules: Vec<(Option<FactorKind>, RobustKernel)>,
-}
-
-impl RobustConfig {
-    /// The kernel for a kind: its own rule if any, else the `all` rule, else none.
-    pub fn kernel(&self, kind: FactorKind) -> RobustKernel {
-        let own = self.rules.iter().rev().find(|(k, _)| *k == Some(kind));
-        let all = self.rules.iter().rev().find(|(k, _)| k.is_none());
-        own.or(all).map(|(_, r)| *r).unwrap_or(RobustKernel::None)
-    }
-    /// Parse `KIND:KERNEL[:PARAM]`, e.g. `all:huber:1.345` or `point:cauchy:1`.
-    pub fn parse_rule(s: &str) -> Result<(Option<FactorKind>, RobustKernel), String> {
-        let (kind, kernel) = s
-            .split_once(':')
-            .ok_or_else(|| format!("expected KIND:KERNEL[:PARAM], got '{s}'"))?;
-        let kind = if kind == "all" {
-            None
-        } else {
-            Some(FactorKind::parse(kind).ok_or_else(|| {
-                let names: Vec<_> = FactorKind::ALL.iter().map(|k| k.name()).collect();
-                format!(
-                    "unknown factor kind '{kind}' (expected all, {})",
-                    names.join(", ")
-                )
-            })?)
-        };
-        Ok((kind, RobustKernel::parse(kernel)?))
     }
 }
 

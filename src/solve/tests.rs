@@ -1,5 +1,6 @@
 //! Solver tests on small synthetic problems with known answers.
 
+use super::robust::FactorWeights;
 use super::*;
 use crate::factors::{
     BetweenFactor, Factor, Information, OdometryFactor, PosePriorFactor, RangeBearingFactor,
@@ -545,9 +546,7 @@ fn two_chains_through_one_landmark() -> Problem {
 }
 
 fn singular_configurations() -> Vec<(&'static str, Options)> {
-    let robust = RobustConfig {
-        rules: vec![RobustConfig::parse_rule("all:huber:1").unwrap()],
-    };
+    let robust = RobustConfig::parse("all:huber:1").unwrap();
     vec![
         ("LM", opts(Algorithm::LevenbergMarquardt)),
         (
@@ -654,9 +653,7 @@ fn the_undamped_rank_check_finds_what_the_structural_test_cannot_read() {
 fn an_overflowing_coordinate_is_an_error_naming_the_factor_never_converged() {
     let (mut problem, _) = ring_world(0.0, 0.0);
     problem.initial.poses[3].x = 1e308;
-    let robust = RobustConfig {
-        rules: vec![RobustConfig::parse_rule("all:cauchy:1").unwrap()],
-    };
+    let robust = RobustConfig::parse("all:cauchy:1").unwrap();
     for o in [
         opts(Algorithm::LevenbergMarquardt),
         opts(Algorithm::Dogleg),
@@ -772,7 +769,13 @@ fn the_structure_proves_the_rank_of_anchored_pose_graphs_and_landmark_maps() {
     // Odometry, range-bearing sightings and a pose prior: proven, given the ranges are not zero.
     let (problem, _) = ring_world(0.0, 0.0);
     let gauge = problem.gauge();
-    assert!(rank_proven(&problem, &gauge, &problem.initial, &plain));
+    assert!(rank_proven(
+        &problem,
+        &gauge,
+        &problem.initial,
+        &plain,
+        &FactorWeights::default()
+    ));
     // A landmark on top of the pose that sights it by range-bearing has no bearing: the proof fails there.
     let k = problem
         .factors
@@ -792,14 +795,18 @@ fn the_structure_proves_the_rank_of_anchored_pose_graphs_and_landmark_maps() {
         .count()
         == 1;
     assert_eq!(
-        rank_proven(&problem, &gauge, &on_top, &plain),
+        rank_proven(&problem, &gauge, &on_top, &plain, &FactorWeights::default()),
         !only_sighting
     );
     // A kernel keeps the proof while every weight is above zero; a gyro only adds rank.
-    let huber = RobustConfig {
-        rules: vec![RobustConfig::parse_rule("all:huber:1").unwrap()],
-    };
-    assert!(rank_proven(&problem, &gauge, &problem.initial, &huber));
+    let huber = RobustConfig::parse("all:huber:1").unwrap();
+    assert!(rank_proven(
+        &problem,
+        &gauge,
+        &problem.initial,
+        &huber,
+        &FactorWeights::default()
+    ));
     let mut gyro = problem.clone();
     gyro.factors.push(Factor::Gyro(crate::factors::GyroFactor {
         i: 1,
@@ -808,7 +815,13 @@ fn the_structure_proves_the_rank_of_anchored_pose_graphs_and_landmark_maps() {
         dt: 1.0,
         information: Information::scalar(1.0).unwrap(),
     }));
-    assert!(rank_proven(&gyro, &gauge, &gyro.initial, &huber));
+    assert!(rank_proven(
+        &gyro,
+        &gauge,
+        &gyro.initial,
+        &huber,
+        &FactorWeights::default()
+    ));
 }
 
 /// Poses 0–2 (a chain) with no pose prior, sighting landmarks 0 and 1, which have priors at `a` and `b`.
@@ -868,7 +881,8 @@ fn a_part_held_only_by_two_landmarks_is_checked_numerically() {
         &apart,
         &apart.gauge(),
         &apart.initial,
-        &plain
+        &plain,
+        &FactorWeights::default()
     ));
     for (name, o) in singular_configurations() {
         let s = solve(&apart, &o).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -924,9 +938,7 @@ fn a_long_chain_under_a_kernel_or_with_a_gyro_is_not_called_singular() {
     // The bending mode of a 20 000-pose chain amplifies by about 4e12: the structure proves the rank, so no
     // numerical threshold has to tell it from a free direction.
     let mut problem = long_chain(20_000);
-    let huber = RobustConfig {
-        rules: vec![RobustConfig::parse_rule("all:huber:100").unwrap()],
-    };
+    let huber = RobustConfig::parse("all:huber:100").unwrap();
     for algorithm in [
         Algorithm::LevenbergMarquardt,
         Algorithm::GaussNewton,
@@ -954,7 +966,8 @@ fn a_long_chain_under_a_kernel_or_with_a_gyro_is_not_called_singular() {
         &problem,
         &problem.gauge(),
         &problem.initial,
-        &plain
+        &plain,
+        &FactorWeights::default()
     ));
     let o = Options {
         record_estimates: false,
@@ -972,22 +985,22 @@ fn a_factor_weighed_to_zero_by_tukey_leaves_its_part_free_and_is_caught() {
         assert_eq!((f.i, f.j), (4, 5));
         f.measurement = Pose2::new(50.0, 0.0, 0.0);
     }
-    let rule = |r: &str| RobustConfig {
-        rules: vec![RobustConfig::parse_rule(r).unwrap()],
-    };
+    let rule = |r: &str| RobustConfig::parse(r).unwrap();
     let (tukey, huber) = (rule("all:tukey:3"), rule("all:huber:3"));
     let gauge = problem.gauge();
     assert!(!checks::rank_proven(
         &problem,
         &gauge,
         &problem.initial,
-        &tukey
+        &tukey,
+        &FactorWeights::default()
     ));
     assert!(checks::rank_proven(
         &problem,
         &gauge,
         &problem.initial,
-        &huber
+        &huber,
+        &FactorWeights::default()
     ));
     for (name, o) in singular_configurations() {
         let o = Options {

@@ -1,0 +1,240 @@
+//! Graduated non-convexity (Yang, Antonante, Tzoumas & Carlone, RA-L 2020) as a wrapper around any step
+//! policy, and `--robust auto` built on it.
+//!
+//! GNC minimises `Σ w_k s_k` over the estimate with the weights `w_k ∈ [0, 1]` of the *outlier-prone*
+//! factors ([`super::robust::outlier_prone`]: loop closures, sightings, GPS, compass) held fixed during a step
+//! and set in closed form between steps from a surrogate loss `ρ_μ` whose non-convexity grows with the
+//! schedule of μ. Known inliers (odometry, controls, priors, gyro) weigh 1 throughout. With `r = s / c̄²`
+//! (`c̄²` per factor: `χ²_d(0.999)` for a `d`-dimensional residual, or the user's threshold squared):
+//!
+//! - **TLS** (truncated least squares): `w = 1` for `r ≤ μ/(μ+1)`, `0` for `r ≥ (μ+1)/μ`, else
+//!   `√(μ(μ+1)/r) − μ`. μ starts at `1 / (2 r_max − 1)` (convex: every weight near 1) and grows by the
+//!   factor `mu_step` (1.4) per step. The schedule ends when every weight is 0 or 1 and the set of inliers
+//!   did not change in the last step; the weights are then frozen, so the last phase is plain least
+//!   squares over the inliers, and the outliers leave the factorized pattern.
+//! - **GM** (Geman-McClure): `w = (μ / (μ + r))²`, μ from `2 r_max` down by `mu_step` to 1, after which the
+//!   weights follow the residuals (iteratively reweighted Geman-McClure with `c̄`).
+//!
+//! One step of the inner method (Gauss-Newton, Levenberg-Marquardt or dogleg) is taken per μ, as in Yang
+//! et al.'s pose-graph experiments; the run may stop only after the schedule has ended. Once the run has
+//! converged with frozen TLS weights, the inliers are classified again at the final estimate (`r ≤ 1`) and, if
+//! that changes the set, the last phase is repeated (at most [`MAX_RECLASSIFY`] times).
+//!
+//! **`--robust auto`** starts TLS from a robust estimate instead of from the convex end: a warm phase with
+//! the Geman-McClure kernel, `c = 1` on √s, on the outlier-prone factors (weight `(1 + s)⁻²`: a strong
+//! downweighting that moves the map towards the consistent loop closures while the outliers weigh next to
+//! nothing and leave the factorized pattern), until χ² falls by less than 0.1 % in a step; then the TLS
+//! schedule from μ = 1, where the residuals are already separated.
+//! Measured on M3500, intel and city10000 with 10 % and 50 % false loop closures (docs/BENCHMARKS.md): the
+//! warm phase alone lands within centimetres of the clean optimum; plain GNC from the convex end costs tens
+//! of steps with every false edge in the factorization.
+
+use super::driver::{Linearization, Proposal, StepPolicy, Verdict};
+use super::robust::{GncLoss, GncOptions, outlier_prone};
+use super::{Damping, SolveError};
+use crate::factors::RobustKernel;
+use crate::graph::{Problem, Values};
+
+/// `--robust auto`'s warm phase: Geman-McClure with `c = 1` on the outlier-prone factors, until χ² falls by
+/// less than 0.1 % in a step.
+const WARM_KERNEL: RobustKernel = RobustKernel::GemanMcClure(1.0);
+const WARM_RELATIVE_DECREASE: f64 = 1e-3;
+
+/// How many times the final classification may send the run back to its last phase.
+pub const MAX_RECLASSIFY: usize = 3;
+
+/// `χ²_d(0.999)` for d = 1, 2, 3: the default inlier threshold `c̄²` per residual dimension.
+const CHI2_999: [f64; 3] = [10.828, 13.816, 16.266];
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// `--robust auto`'s reweighted Geman-McClure start.
+    Warm,
+    /// The μ schedule.
+    Schedule,
+    /// Schedule ended: TLS weights frozen, GM weights following the residuals at μ = 1.
+    Done,
+}
+
+/// GNC around an inner step policy.
+pub struct Gnc<'a> {
+    inner: Box<dyn StepPolicy + 'a>,
+    options: GncOptions,
+    /// `c̄²` of each outlier-prone factor; NaN for the known inliers.
+    c2: Vec<f64>,
+    mu: f64,
+    phase: Phase,
+    reclassified: usize,
+}
+
+impl<'a> Gnc<'a> {
+    /// GNC as `options` say, from the convex end or (`warm`) after `--robust auto`'s warm phase.
+    pub fn new(
+        problem: &Problem,
+        options: GncOptions,
+        warm: bool,
+        inner: Box<dyn StepPolicy + 'a>,
+    ) -> Self {
+        let c2 = problem
+            .factors
+            .iter()
+            .map(|f| {
+                if !outlier_prone(f) {
+                    return f64::NAN;
+                }
+                match options.threshold {
+                    Some(c) => c * c,
+                    None => CHI2_999[f.information().dim.clamp(1, 3) - 1],
+                }
+            })
+            .collect();
+        Self {
+            inner,
+            options,
+            c2,
+            mu: f64::NAN,
+            phase: if warm { Phase::Warm } else { Phase::Schedule },
+            reclassified: 0,
+        }
+    }
+
+    /// `r = s / c̄²` of every factor at `values` (NaN for known inliers).
+    fn ratios(&self, problem: &Problem, values: &Values) -> Vec<f64> {
+        problem
+            .factors
+            .iter()
+            .zip(&self.c2)
+            .map(|(f, c2)| {
+                if c2.is_nan() {
+                    f64::NAN
+                } else {
+                    f.chi2(values) / c2
+                }
+            })
+            .collect()
+    }
+
+    /// The weight of a factor at ratio `r` in the current phase.
+    fn weight(&self, r: f64) -> f64 {
+        if r.is_nan() {
+            return 1.0;
+        }
+        match (self.phase, self.options.loss) {
+            (Phase::Warm, _) => 1.0,
+            (_, GncLoss::Tls) => tls_weight(r, self.mu),
+            (_, GncLoss::GemanMcClure) => (self.mu / (self.mu + r)).powi(2),
+        }
+    }
+
+    /// Start μ from the largest ratio.
+    fn start_mu(&mut self, r: &[f64]) {
+        let r_max = r
+            .iter()
+            .copied()
+            .filter(|v| !v.is_nan())
+            .fold(0.0, f64::max);
+        self.mu = match (self.options.loss, self.phase, self.options.from_convex) {
+            (GncLoss::Tls, Phase::Warm, _) | (GncLoss::Tls, _, false) => 1.0,
+            (GncLoss::Tls, _, true) => 1.0 / (2.0 * r_max - 1.0).max(1e-12),
+            (GncLoss::GemanMcClure, _, _) => (2.0 * r_max).max(1.0),
+        };
+        if self.mu <= 0.0 || !self.mu.is_finite() {
+            self.mu = 1.0;
+        }
+    }
+}
+
+/// The TLS weight at ratio `r` and μ.
+fn tls_weight(r: f64, mu: f64) -> f64 {
+    if r <= mu / (mu + 1.0) {
+        1.0
+    } else if r >= (mu + 1.0) / mu {
+        0.0
+    } else {
+        ((mu * (mu + 1.0) / r).sqrt() - mu).clamp(0.0, 1.0)
+    }
+}
+
+impl StepPolicy for Gnc<'_> {
+    fn prepare(&mut self, lin: &mut Linearization, iteration: usize) -> Result<(), SolveError> {
+        self.inner.prepare(lin, iteration)
+    }
+    fn propose(&mut self, lin: &mut Linearization) -> Result<Proposal, SolveError> {
+        self.inner.propose(lin)
+    }
+    fn judge(&mut self, lin: &Linearization, delta: &[f64], chi2: f64, chi2_new: f64) -> Verdict {
+        self.inner.judge(lin, delta, chi2, chi2_new)
+    }
+    fn damping(&self) -> Option<Damping> {
+        self.inner.damping()
+    }
+    fn holds_undamped_factorization(&self) -> bool {
+        self.inner.holds_undamped_factorization()
+    }
+
+    fn relative_decrease(&self) -> Option<f64> {
+        (self.phase == Phase::Warm).then_some(WARM_RELATIVE_DECREASE)
+    }
+
+    fn reweight(&mut self, lin: &mut Linearization, values: &Values) -> bool {
+        if self.phase == Phase::Done && self.options.loss == GncLoss::Tls {
+            return false;
+        }
+        if self.phase == Phase::Warm {
+            let first = lin.weights.warm.is_none();
+            lin.weights.warm = Some(WARM_KERNEL);
+            return first;
+        }
+        lin.weights.warm = None;
+        let r = self.ratios(lin.problem, values);
+        if self.mu.is_nan() && self.phase == Phase::Schedule {
+            self.start_mu(&r);
+        }
+        let before = std::mem::take(&mut lin.weights.gnc);
+        let w: Vec<f64> = r.iter().map(|&r| self.weight(r)).collect();
+        if self.phase == Phase::Schedule {
+            let binary = w.iter().all(|&w| w == 0.0 || w == 1.0);
+            let same = before.len() == w.len()
+                && before
+                    .iter()
+                    .zip(&w)
+                    .all(|(a, b)| (*a >= 0.5) == (*b >= 0.5));
+            match self.options.loss {
+                GncLoss::Tls if binary && same => self.phase = Phase::Done,
+                GncLoss::Tls => self.mu *= self.options.mu_step,
+                GncLoss::GemanMcClure if self.mu <= 1.0 => self.phase = Phase::Done,
+                GncLoss::GemanMcClure => self.mu = (self.mu / self.options.mu_step).max(1.0),
+            }
+        }
+        let changed = before != w;
+        lin.weights.gnc = w;
+        changed
+    }
+
+    fn may_stop(&mut self, lin: &mut Linearization, values: &Values) -> bool {
+        match self.phase {
+            Phase::Warm => {
+                self.phase = Phase::Schedule;
+                false
+            }
+            Phase::Schedule => false,
+            Phase::Done => {
+                if self.options.loss != GncLoss::Tls || self.reclassified >= MAX_RECLASSIFY {
+                    return true;
+                }
+                // TLS at μ → ∞: inliers are the factors within their threshold at the final estimate.
+                let r = self.ratios(lin.problem, values);
+                let w: Vec<f64> = r
+                    .iter()
+                    .map(|&r| if r.is_nan() || r <= 1.0 { 1.0 } else { 0.0 })
+                    .collect();
+                if w == lin.weights.gnc {
+                    return true;
+                }
+                self.reclassified += 1;
+                lin.weights.gnc = w;
+                false
+            }
+        }
+    }
+}
