@@ -12,7 +12,8 @@ use crate::graph::Problem;
 use crate::plot::{self, PlotError};
 use crate::report::SolveReport;
 use crate::sim::{self, SimOptions, World};
-use crate::solve::{self, Algorithm, Options, Solution, SolveError};
+use crate::solve::covariance::Marginals;
+use crate::solve::{self, Algorithm, Options, RobustConfig, Solution, SolveError};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
@@ -339,12 +340,23 @@ impl LabReport {
 }
 
 /// The figures of a run ([`plot::run_figures`], named by the case's label), PNG and, with `svg`, SVG, in `dir`.
+/// The map has the 95 % ellipses of the marginals at the solution; when those cannot be had (a run that
+/// ended somewhere singular) it is drawn without them.
 pub fn write_figures(
     run: &LabRun,
     dir: &Path,
     svg: bool,
 ) -> Result<Vec<std::path::PathBuf>, PlotError> {
-    plot::run_figures(&run.problem, &run.solution, &run.case.label, dir, svg)
+    let marginals =
+        Marginals::all(&run.problem, &run.solution.values, &RobustConfig::default()).ok();
+    plot::run_figures(
+        &run.problem,
+        &run.solution,
+        &run.case.label,
+        dir,
+        svg,
+        marginals.as_ref(),
+    )
 }
 
 /// Run every case of [`demo_cases`] for `seed`, writing each run's figures to `dir` (which must exist).

@@ -9,6 +9,7 @@ use graphslam::output::{self, Inputs};
 use graphslam::plot;
 use graphslam::report::SolveReport;
 use graphslam::solve::chordal::{self, InitMethod};
+use graphslam::solve::covariance::{Marginals, TableFormat, write_marginals};
 use graphslam::solve::{
     self, Algorithm, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
 };
@@ -123,10 +124,14 @@ pub struct SolveArgs {
     /// Write figures here: the map, χ² (and error, with ground truth) per iteration, the pattern of Ω.
     #[arg(long, help_heading = "Output")]
     pub figures: Option<PathBuf>,
+    /// Write each pose's and landmark's marginal covariance at the solution here (.json or .csv; upper
+    /// triangle: xx, xy, xθ, yy, yθ, θθ of a pose, xx, xy, yy of a landmark; by selected inversion of Ω).
+    #[arg(long, value_parser = parse_covariances, help_heading = "Output")]
+    pub covariances: Option<PathBuf>,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
-    /// Allow -o and --figures to overwrite the input or files of its data set (still written atomically).
+    /// Allow -o, --figures and --covariances to overwrite the input or files of its data set (still written atomically).
     #[arg(long, help_heading = "Output")]
     pub force: bool,
 }
@@ -258,6 +263,9 @@ pub fn run(args: SolveArgs) -> CliResult {
     if let Some(dir) = &args.figures {
         output::check_target(&dir.join("figure.png"), &protect, args.force)?;
     }
+    if let Some(out) = &args.covariances {
+        output::check_target(out, &protect, args.force)?;
+    }
     let noise = NoiseOverride {
         motion: args.motion_noise,
         measurement: args.measurement_noise,
@@ -276,6 +284,7 @@ pub fn run(args: SolveArgs) -> CliResult {
         io::write_path_with_noise(out, &problem, &solution.values, noise.as_ref())
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     }
+    let marginals = covariances(&args, &problem, &solution)?;
     let mut figures = Vec::new();
     if let Some(dir) = &args.figures {
         std::fs::create_dir_all(dir)
@@ -285,7 +294,7 @@ pub fn run(args: SolveArgs) -> CliResult {
         } else {
             problem.name.as_str()
         };
-        figures = plot::run_figures(&problem, &solution, name, dir, false)?;
+        figures = plot::run_figures(&problem, &solution, name, dir, false, marginals.as_ref())?;
         for f in &figures {
             note(&format!("wrote {}", f.display()));
         }
@@ -298,6 +307,52 @@ pub fn run(args: SolveArgs) -> CliResult {
         print_out(&table(&report))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--covariances FILE.json|csv`: the file's format.
+fn parse_covariances(s: &str) -> Result<PathBuf, String> {
+    let path = PathBuf::from(s);
+    match TableFormat::from_path(&path) {
+        Some(_) => Ok(path),
+        None => Err(format!(
+            "'{s}': the covariance file must end in .json or .csv"
+        )),
+    }
+}
+
+/// The marginals at the solution, for `--covariances` (written here; an error fails the run) and the
+/// figures' ellipses (left out, with a warning, when they cannot be computed). The kernels weight them as
+/// they weighted the last pass (none after --refine).
+fn covariances(
+    args: &SolveArgs,
+    problem: &graphslam::Problem,
+    solution: &solve::Solution,
+) -> Result<Option<Marginals>, String> {
+    if args.covariances.is_none() && args.figures.is_none() {
+        return Ok(None);
+    }
+    let robust = match args.refine {
+        true => RobustConfig::default(),
+        false => options(args, false).robust,
+    };
+    let m = Marginals::all(problem, &solution.values, &robust);
+    let Some(out) = &args.covariances else {
+        if let Err(e) = &m {
+            note(&format!("warning: no uncertainty ellipses: {e}"));
+        }
+        return Ok(m.ok());
+    };
+    let m = m.map_err(|e| format!("{}: covariances: {e}", args.file.display()))?;
+    let format = TableFormat::from_path(out).expect("checked by the parser");
+    output::write_file(out, |w| write_marginals(w, problem, &m, format))
+        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    note(&format!(
+        "wrote {} ({} covariances in {:.3} s)",
+        out.display(),
+        m.entries.len(),
+        m.seconds
+    ));
+    Ok(Some(m))
 }
 
 /// The human-readable summary of a solve.

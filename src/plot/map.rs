@@ -2,10 +2,12 @@
 //!
 //! Layers, bottom to top: sightings (faint segments robot → landmark), the true path (thin dark grey), dead
 //! reckoning (dashed vermillion), the estimated path (blue), true landmarks (hollow black circles), estimated
-//! landmarks (green crosses). The legend sits in a strip right of the plot, so it never covers data.
+//! landmarks (green crosses), with the optional 95 % uncertainty ellipses (thin wine outlines) under the
+//! landmarks. The legend sits in a strip right of the plot, so it never covers data.
 
 use super::*;
 use crate::geometry::{Point2, Pose2};
+use crate::solve::covariance::CHI2_2DOF_95;
 use plotters::coord::types::RangedCoordf64;
 use plotters::element::{Drawable, PointCollection};
 use std::ops::Range;
@@ -21,6 +23,44 @@ pub struct MapLayers<'a> {
     pub estimate_landmarks: &'a [Point2],
     /// (robot position, sighted landmark position) segments, drawn faintly when given.
     pub sightings: Option<&'a [(Point2, Point2)]>,
+    /// 95 % uncertainty ellipses (from the marginal covariances), drawn thin when given.
+    pub ellipses: Option<&'a [Ellipse]>,
+}
+
+/// A 95 % uncertainty ellipse: the positions `p` with `(p − c)ᵀ Σ⁻¹ (p − c) ≤ 5.991` (the χ² quantile with 2
+/// degrees of freedom), for a position `c` with covariance `Σ`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ellipse {
+    pub centre: Point2,
+    pub covariance: [[f64; 2]; 2],
+    /// Of a pose (else of a landmark): only counted apart in the legend.
+    pub pose: bool,
+}
+
+impl Ellipse {
+    /// The outline, `n` points: `c + √5.991 · L (cos t, sin t)` with `L Lᵀ = Σ` (Cholesky); `None` when `Σ`
+    /// is not finite and positive definite.
+    pub fn outline(&self, n: usize) -> Option<Vec<(f64, f64)>> {
+        let [[a, b], [b2, c]] = self.covariance;
+        let b = 0.5 * (b + b2);
+        let l11 = a.sqrt();
+        let l21 = b / l11;
+        let l22 = (c - l21 * l21).sqrt();
+        if !(l11 > 0.0 && l22 > 0.0 && l11.is_finite() && l21.is_finite() && l22.is_finite()) {
+            return None;
+        }
+        let k = CHI2_2DOF_95.sqrt();
+        let (cx, cy) = (self.centre.x, self.centre.y);
+        Some(
+            (0..=n)
+                .map(|i| {
+                    let t = std::f64::consts::TAU * i as f64 / n as f64;
+                    let (u, v) = (t.cos(), t.sin());
+                    (cx + k * l11 * u, cy + k * (l21 * u + l22 * v))
+                })
+                .collect(),
+        )
+    }
 }
 
 /// Draw the map to `path` (`.png` or `.svg`). Non-finite coordinates, and those beyond 1e12 m, are
@@ -37,6 +77,10 @@ const SIDE_W: u32 = 250;
 
 const TRUTH_PATH: RGBColor = RGBColor(60, 60, 60);
 const SIGHTING: RGBColor = RGBColor(110, 110, 140);
+/// Wine, apart from every other layer's colour.
+const ELLIPSE: RGBColor = RGBColor(170, 51, 119);
+/// Points on each ellipse's outline.
+const ELLIPSE_POINTS: usize = 72;
 
 struct MapFigure<'a, 'b> {
     layers: &'b MapLayers<'a>,
@@ -178,7 +222,7 @@ impl Figure for MapFigure<'_, '_> {
         let (pw, ph) = plot_dims(&mut builder)?;
         let b = bounds(l);
         let (xr, yr) = equal_aspect(b.unwrap_or([-1.0, 1.0, -1.0, 1.0]), pw, ph);
-        let mut chart = builder.build_cartesian_2d(xr, yr)?;
+        let mut chart = builder.build_cartesian_2d(xr.clone(), yr.clone())?;
         // Label counts proportional to the axis lengths, so both axes get the same tick step.
         let longest = pw.max(ph).max(1) as f64;
         let fmt = |v: &f64| fmt_linear(*v);
@@ -200,6 +244,7 @@ impl Figure for MapFigure<'_, '_> {
         let mut legend: Vec<(u8, Swatch, String)> = vec![];
         let area = chart.plotting_area();
         self.draw_paths(area, &mut legend)?;
+        self.draw_ellipses(area, (&xr, &yr), &mut legend)?;
         self.draw_landmarks(area, &mut legend)?;
         if b.is_none() {
             centred_note(&area.strip_coord_spec(), "no data")?;
@@ -270,6 +315,31 @@ impl MapFigure<'_, '_> {
         Ok(())
     }
 
+    /// The 95 % ellipses, thin, cut where they leave the plot (plotters does not clip).
+    fn draw_ellipses<DB: DrawingBackend>(
+        &self,
+        area: &MapArea<DB>,
+        (xr, yr): (&Range<f64>, &Range<f64>),
+        legend: &mut Legend,
+    ) -> DrawResult<DB> {
+        let Some(ellipses) = self.layers.ellipses.filter(|e| !e.is_empty()) else {
+            return Ok(());
+        };
+        let style = ELLIPSE.stroke_width(1);
+        let inside = |&(x, y): &(f64, f64)| xr.contains(&x) && yr.contains(&y);
+        for outline in ellipses.iter().filter_map(|e| e.outline(ELLIPSE_POINTS)) {
+            for run in outline.split(|p| !inside(p)).filter(|r| r.len() > 1) {
+                area.draw(&PathElement::new(run.to_vec(), style))?;
+            }
+        }
+        legend.push((
+            6,
+            Swatch::Line(ELLIPSE.to_rgba(), 1),
+            "95 % ellipses".into(),
+        ));
+        Ok(())
+    }
+
     /// True landmarks (hollow circles) under the estimated ones (crosses).
     fn draw_landmarks<DB: DrawingBackend>(
         &self,
@@ -328,6 +398,14 @@ impl MapFigure<'_, '_> {
                 Some(t) => format!("{landmarks} ({} true)", t.len()),
                 None => landmarks,
             });
+            if let Some(e) = l.ellipses.filter(|e| !e.is_empty()) {
+                let poses = e.iter().filter(|e| e.pose).count();
+                lines.push(format!(
+                    "ellipses: {}, {}",
+                    plural(e.len() - poses, "landmark"),
+                    plural(poses, "pose")
+                ));
+            }
             lines.push("equal scale on x and y".to_string());
             let style = font(NOTE_SIZE).color(&GREY_TEXT);
             for (i, line) in lines.iter().enumerate() {
@@ -416,7 +494,89 @@ mod tests {
             estimate_poses: &w.est,
             estimate_landmarks: &w.lm_est,
             sightings: Some(&w.sightings),
+            ellipses: None,
         }
+    }
+
+    /// Ellipses for every landmark and every 10th pose: round ones around landmarks, long thin ones along
+    /// the path (one of them reaching out of the plot, to be cut).
+    fn ellipses_of(w: &World) -> Vec<Ellipse> {
+        let mut out: Vec<Ellipse> = w
+            .lm_est
+            .iter()
+            .map(|p| Ellipse {
+                centre: *p,
+                covariance: [[0.04, 0.01], [0.01, 0.09]],
+                pose: false,
+            })
+            .collect();
+        out.extend(w.est.iter().step_by(10).map(|p| Ellipse {
+            centre: p.translation(),
+            covariance: [[0.2, -0.15], [-0.15, 0.2]],
+            pose: true,
+        }));
+        out[0].covariance = [[400.0, 0.0], [0.0, 1.0]];
+        // Not positive definite: left out, not drawn as garbage.
+        out.push(Ellipse {
+            centre: Point2::new(0.0, 0.0),
+            covariance: [[1.0, 2.0], [2.0, 1.0]],
+            pose: false,
+        });
+        out
+    }
+
+    #[test]
+    fn ellipses_layer_draws_thin_outlines_with_a_legend_entry() {
+        let dir = temp_dir("map-ellipses");
+        let w = world(200, 24, 3);
+        let e = ellipses_of(&w);
+        let with = MapLayers {
+            ellipses: Some(&e),
+            ..layers(&w, "ellipses")
+        };
+        let (a, b) = (dir.join("with.png"), dir.join("without.png"));
+        map_figure(&with, &a).unwrap();
+        map_figure(&layers(&w, "ellipses"), &b).unwrap();
+        assert_png(&a, 20_000);
+        assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        let svg = dir.join("with.svg");
+        map_figure(&with, &svg).unwrap();
+        assert_svg(&svg, &["95 % ellipses", "ellipses: 25 landmarks, 20 poses"]);
+        let text = std::fs::read_to_string(&svg).unwrap();
+        let strokes = text.matches("stroke=\"#AA3377\"").count();
+        // 24 + 20 outlines, the wide one in two or more pieces, plus the legend's swatch; none for the
+        // indefinite one.
+        assert!((46..60).contains(&strokes), "{strokes}");
+        cleanup(&dir);
+    }
+
+    #[test]
+    fn ellipse_outline_is_the_95_percent_contour() {
+        let e = Ellipse {
+            centre: Point2::new(1.0, -2.0),
+            covariance: [[4.0, 1.2], [1.2, 1.0]],
+            pose: false,
+        };
+        let pts = e.outline(36).unwrap();
+        assert_eq!(pts.len(), 37);
+        assert!((pts[0].0 - pts[36].0).abs() < 1e-12 && (pts[0].1 - pts[36].1).abs() < 1e-12);
+        let det = 4.0 * 1.0 - 1.2 * 1.2;
+        for (x, y) in pts {
+            let (dx, dy) = (x - 1.0, y + 2.0);
+            // (d)ᵀ Σ⁻¹ d with Σ⁻¹ = [[1, −1.2], [−1.2, 4]] / det.
+            let m = (dx * dx * 1.0 - 2.0 * 1.2 * dx * dy + 4.0 * dy * dy) / det;
+            assert!((m - CHI2_2DOF_95).abs() < 1e-9, "{m}");
+        }
+        let flat = Ellipse {
+            covariance: [[1.0, 1.0], [1.0, 1.0]],
+            ..e
+        };
+        assert!(flat.outline(36).is_none());
+        let nan = Ellipse {
+            covariance: [[f64::NAN, 0.0], [0.0, 1.0]],
+            ..e
+        };
+        assert!(nan.outline(36).is_none());
     }
 
     #[test]

@@ -22,9 +22,9 @@ mod raster;
 mod run;
 mod trend;
 
-pub use map::{MapLayers, map_figure};
+pub use map::{Ellipse, MapLayers, map_figure};
 pub use omega::omega_figure;
-pub use run::run_figures;
+pub use run::{ellipses, run_figures};
 pub use trend::{TrendSeries, error_trend_figure};
 
 use plotters::coord::Shift;

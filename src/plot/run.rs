@@ -4,17 +4,48 @@
 
 use super::*;
 use crate::eval;
-use crate::graph::Problem;
+use crate::factors::Var;
+use crate::graph::{Problem, Values};
 use crate::solve::Solution;
+use crate::solve::covariance::Marginals;
+
+/// At most this many pose ellipses are drawn (at least half as many when there are that many poses).
+pub const MAX_POSE_ELLIPSES: usize = 60;
+
+/// The ellipses of the map: every landmark's and every k-th pose's (`k = ⌈poses / 60⌉`, so 30 to 60 of them
+/// on any path of 30 poses or more, the first pose included), from the `marginals` at `values`. Held poses
+/// (zero covariance) and variables without a marginal are left out.
+pub fn ellipses(values: &Values, marginals: &Marginals) -> Vec<Ellipse> {
+    let stride = values.poses.len().div_ceil(MAX_POSE_ELLIPSES).max(1);
+    let poses = values.poses.iter().enumerate().step_by(stride);
+    let poses = poses.filter_map(|(i, p)| {
+        let m = marginals.get(Var::Pose(i)).filter(|m| !m.held)?;
+        Some(Ellipse {
+            centre: p.translation(),
+            covariance: m.position(),
+            pose: true,
+        })
+    });
+    let landmarks = values.landmarks.iter().enumerate().filter_map(|(j, p)| {
+        Some(Ellipse {
+            centre: *p,
+            covariance: marginals.landmark(j)?,
+            pose: false,
+        })
+    });
+    poses.chain(landmarks).collect()
+}
 
 /// Write the figures of `solution` to `dir` as `NAME-map`, `NAME-error` and `NAME-omega`, PNG and, with `svg`,
-/// SVG too. Returns the paths written.
+/// SVG too; with `marginals` (at the solution), the map has the 95 % ellipses of [`ellipses`]. Returns the
+/// paths written.
 pub fn run_figures(
     problem: &Problem,
     solution: &Solution,
     name: &str,
     dir: &Path,
     svg: bool,
+    marginals: Option<&Marginals>,
 ) -> Result<Vec<PathBuf>, PlotError> {
     let truth = problem.truth.clone().unwrap_or_default();
     let truth_poses: Vec<_> = truth.poses.iter().flatten().copied().collect();
@@ -30,6 +61,7 @@ pub fn run_figures(
         s.algorithm.name(),
         s.iterations
     );
+    let ellipses = marginals.map(|m| ellipses(&solution.values, m));
     let layers = MapLayers {
         title: &map_title,
         truth_poses: (!truth_poses.is_empty()).then_some(&truth_poses[..]),
@@ -38,6 +70,7 @@ pub fn run_figures(
         estimate_poses: &solution.values.poses,
         estimate_landmarks: &solution.values.landmarks,
         sightings: None,
+        ellipses: ellipses.as_deref(),
     };
     let chi2: Vec<f64> = solution.trace.iterations.iter().map(|i| i.chi2).collect();
     let (pos, head) = eval::iterate_errors(&solution.trace.estimates, &truth.poses);

@@ -407,6 +407,13 @@ impl Cholesky {
         }
     }
 
+    /// The symbolic factorization (ordering, simplicial or supernodal structure) and the values of `L` from
+    /// the last successful [`Cholesky::factorize`]: what selected inversion ([`super::covariance`]) reads.
+    pub fn factor(&self) -> Option<(&SymbolicCholesky<u32>, &[f64])> {
+        self.factored
+            .then_some((&self.symbolic, &self.l_values[..]))
+    }
+
     /// Solve `Ω x = rhs` in place with the last factorization.
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         debug_assert!(self.factored);

@@ -22,6 +22,7 @@
 
 pub mod checks;
 pub mod chordal;
+pub mod covariance;
 pub mod dogleg;
 pub mod driver;
 pub mod gauss_newton;
