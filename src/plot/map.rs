@@ -2,8 +2,8 @@
 //!
 //! Layers, bottom to top: sightings (faint segments robot → landmark), the true path (thin dark grey), dead
 //! reckoning (dashed vermillion), the estimated path (blue), true landmarks (hollow black circles), estimated
-//! landmarks (green crosses), with the optional 95 % uncertainty ellipses (thin wine outlines) under the
-//! landmarks. The legend sits in a strip right of the plot, so it never covers data.
+//! landmarks (green crosses), then the optional 95 % uncertainty ellipses (thin wine outlines). The legend
+//! sits in a strip right of the plot, so it never covers data.
 
 use super::*;
 use crate::geometry::{Point2, Pose2};
@@ -244,8 +244,9 @@ impl Figure for MapFigure<'_, '_> {
         let mut legend: Vec<(u8, Swatch, String)> = vec![];
         let area = chart.plotting_area();
         self.draw_paths(area, &mut legend)?;
-        self.draw_ellipses(area, (&xr, &yr), &mut legend)?;
         self.draw_landmarks(area, &mut legend)?;
+        // Thin outlines over the markers: a landmark's ellipse is often smaller than its cross.
+        self.draw_ellipses(area, (&xr, &yr), &mut legend)?;
         if b.is_none() {
             centred_note(&area.strip_coord_spec(), "no data")?;
         }
