@@ -13,7 +13,7 @@ use crate::plot::{self, PlotError};
 use crate::report::SolveReport;
 use crate::sim::{self, SimOptions, World};
 use crate::solve::covariance::Marginals;
-use crate::solve::{self, Algorithm, Options, RobustConfig, Solution, SolveError};
+use crate::solve::{self, Algorithm, Options, Solution, SolveError};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
@@ -347,8 +347,12 @@ pub fn write_figures(
     dir: &Path,
     svg: bool,
 ) -> Result<Vec<std::path::PathBuf>, PlotError> {
-    let marginals =
-        Marginals::all(&run.problem, &run.solution.values, &RobustConfig::default()).ok();
+    let marginals = Marginals::all(
+        &run.problem,
+        &run.solution.values,
+        run.solution.weights.as_deref(),
+    )
+    .ok();
     plot::run_figures(
         &run.problem,
         &run.solution,

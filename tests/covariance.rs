@@ -9,6 +9,7 @@ use graphslam::io::{self, Format, ReadOptions};
 use graphslam::sim::{self, SimOptions, World};
 use graphslam::solve::covariance::{Marginals, marginals};
 use graphslam::solve::linear_system::{Layout, LinearSystem};
+use graphslam::solve::robust::FactorWeights;
 use graphslam::solve::{self, Options, RobustConfig, SolveError};
 use graphslam::{Problem, Values};
 use std::process::Command;
@@ -18,7 +19,7 @@ use std::process::Command;
 fn dense_inverse(problem: &Problem, values: &Values, robust: &RobustConfig) -> (Layout, Vec<f64>) {
     let layout = Layout::new(problem, &problem.gauge(), true);
     let mut sys = LinearSystem::new(problem, layout).unwrap();
-    sys.linearize(problem, values, robust);
+    sys.linearize(problem, values, robust, &FactorWeights::default());
     let n = sys.layout.n;
     // Ω column by column (Ω e_j), next to the identity: [Ω | I], row-major, width 2n.
     let mut a = vec![0.0; n * 2 * n];
@@ -108,7 +109,7 @@ fn lab(world: World) -> Problem {
 fn lab1_marginals_equal_dense_inverse() {
     let problem = lab(World::Lab1);
     let sol = solve::solve(&problem, &Options::default()).unwrap();
-    let m = Marginals::all(&problem, &sol.values, &RobustConfig::default()).unwrap();
+    let m = Marginals::all(&problem, &sol.values, None).unwrap();
     assert_eq!(
         m.entries.len(),
         problem.num_poses() + problem.num_landmarks()
@@ -132,7 +133,7 @@ fn lab1_marginals_equal_dense_inverse() {
 fn lab2_marginals_at_the_initial_estimate_equal_dense_inverse() {
     // Away from the optimum too: Ω is whatever the estimate linearizes to.
     let problem = lab(World::Lab2);
-    let m = Marginals::all(&problem, &problem.initial, &RobustConfig::default()).unwrap();
+    let m = Marginals::all(&problem, &problem.initial, None).unwrap();
     assert_matches_dense(&problem, &problem.initial, &m, 1e-9);
 }
 
@@ -140,21 +141,15 @@ fn lab2_marginals_at_the_initial_estimate_equal_dense_inverse() {
 fn selected_variables_and_order_are_kept() {
     let problem = lab(World::Lab1);
     let which = [Var::Landmark(3), Var::Pose(7), Var::Landmark(3)];
-    let some = marginals(&problem, &problem.initial, &which, &RobustConfig::default()).unwrap();
-    let all = Marginals::all(&problem, &problem.initial, &RobustConfig::default()).unwrap();
+    let some = marginals(&problem, &problem.initial, &which, None).unwrap();
+    let all = Marginals::all(&problem, &problem.initial, None).unwrap();
     assert_eq!(some.entries.len(), 3);
     assert_eq!(some.entries[0].var, Var::Landmark(3));
     assert_eq!(some.entries[1].var, Var::Pose(7));
     assert_eq!(some.landmark(3), all.landmark(3));
     assert_eq!(some.pose(7), all.pose(7));
     assert_eq!(some.pose(8), None);
-    let e = marginals(
-        &problem,
-        &problem.initial,
-        &[Var::Pose(10_000)],
-        &RobustConfig::default(),
-    )
-    .unwrap_err();
+    let e = marginals(&problem, &problem.initial, &[Var::Pose(10_000)], None).unwrap_err();
     assert!(e.to_string().contains("no such variable"), "{e}");
 }
 
@@ -162,11 +157,15 @@ fn selected_variables_and_order_are_kept() {
 fn robust_kernels_weight_the_information() {
     let problem = lab(World::Lab1);
     let sol = solve::solve(&problem, &Options::default()).unwrap();
-    let plain = Marginals::all(&problem, &sol.values, &RobustConfig::default()).unwrap();
-    let robust = RobustConfig {
-        rules: vec![(None, RobustConfig::parse_rule("all:huber:0.5").unwrap().1)],
+    let plain = Marginals::all(&problem, &sol.values, None).unwrap();
+    let options = Options {
+        robust: RobustConfig::parse("all:huber:0.5").unwrap(),
+        ..Options::default()
     };
-    let weighted = Marginals::all(&problem, &sol.values, &robust).unwrap();
+    let robust = solve::solve(&problem, &options).unwrap();
+    let weights = robust.weights.as_deref();
+    assert!(weights.is_some_and(|w| w.iter().any(|&w| w < 1.0)));
+    let weighted = Marginals::all(&problem, &sol.values, weights).unwrap();
     // Down-weighting can only lose information: no variance shrinks and some grow.
     let mut grew = 0;
     for (a, b) in plain.entries.iter().zip(&weighted.entries) {
@@ -186,7 +185,7 @@ fn pose_landmark_file_matches_dense_inverse() {
     let problem = io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap();
     assert!(problem.num_landmarks() > 0);
     let sol = solve::solve(&problem, &Options::default()).unwrap();
-    let m = Marginals::all(&problem, &sol.values, &RobustConfig::default()).unwrap();
+    let m = Marginals::all(&problem, &sol.values, None).unwrap();
     let worst = assert_matches_dense(&problem, &sol.values, &m, 1e-9);
     eprintln!("simulation-pose-landmark: worst relative difference {worst:e}");
     // No prior: the solver holds the first pose, which then has zero covariance.
@@ -213,7 +212,7 @@ fn unconstrained_landmark_is_singular_and_named() {
         range: 5.0,
         information: Information::new(1, [[4.0, 0.0, 0.0], [0.0; 3], [0.0; 3]]).unwrap(),
     }));
-    let e = Marginals::all(&problem, &problem.initial, &RobustConfig::default()).unwrap_err();
+    let e = Marginals::all(&problem, &problem.initial, None).unwrap_err();
     match &e {
         SolveError::Singular { variable, .. } => {
             assert!(variable.contains("id 777"), "{e}")
@@ -227,7 +226,7 @@ fn non_finite_estimate_is_an_error() {
     let problem = lab(World::Lab1);
     let mut v = problem.initial.clone();
     v.landmarks[2].x = f64::NAN;
-    let e = Marginals::all(&problem, &v, &RobustConfig::default()).unwrap_err();
+    let e = Marginals::all(&problem, &v, None).unwrap_err();
     assert!(matches!(e, SolveError::Problem(_)), "{e:?}");
 }
 
@@ -372,10 +371,15 @@ fn supernodal_factor_of_a_large_file_matches_column_solves() {
         .step_by(997)
         .map(Var::Pose)
         .collect();
-    let m = marginals(&problem, &sol.values, &which, &RobustConfig::default()).unwrap();
+    let m = marginals(&problem, &sol.values, &which, None).unwrap();
     let layout = Layout::new(&problem, &problem.gauge(), true);
     let mut sys = LinearSystem::new(&problem, layout).unwrap();
-    sys.linearize(&problem, &sol.values, &RobustConfig::default());
+    sys.linearize(
+        &problem,
+        &sol.values,
+        &RobustConfig::default(),
+        &FactorWeights::default(),
+    );
     let mut chol = Cholesky::new(&sys.omega).unwrap();
     chol.factorize(&sys.omega).unwrap();
     let n = sys.layout.n;

@@ -333,8 +333,8 @@ fn parse_covariances(s: &str) -> Result<PathBuf, String> {
 }
 
 /// The marginals at the solution, for `--covariances` (written here; an error fails the run) and the
-/// figures' ellipses (left out, with a warning, when they cannot be computed). The kernels weight them as
-/// they weighted the last pass (none after --refine).
+/// figures' ellipses (left out, with a warning, when they cannot be computed). Each factor counts with its
+/// final robust weight (1 after --refine).
 fn covariances(
     args: &SolveArgs,
     problem: &graphslam::Problem,
@@ -343,11 +343,9 @@ fn covariances(
     if args.covariances.is_none() && args.figures.is_none() {
         return Ok(None);
     }
-    let robust = match args.refine {
-        true => RobustConfig::default(),
-        false => options(args, false).robust,
-    };
-    let m = Marginals::all(problem, &solution.values, &robust);
+    // After --refine the last pass weighed every factor 1.
+    let weights = solution.weights.as_deref().filter(|_| !args.refine);
+    let m = Marginals::all(problem, &solution.values, weights);
     let Some(out) = &args.covariances else {
         if let Err(e) = &m {
             note(&format!("warning: no uncertainty ellipses: {e}"));

@@ -2,9 +2,9 @@
 //!
 //! At an estimate (normally the solution), the Gauss-Newton information matrix `Ω = Σ JᵀWJ` is the inverse
 //! of the Laplace approximation's covariance, `Σ = Ω⁻¹`. The gauge poses are held exactly as the solver holds
-//! them, so `Ω` is over the free variables only and a held pose has zero covariance. With robust kernels each
-//! factor's information is the kernel-weighted `W = ρ'(eᵀΩe)·Ω` at the estimate (the [`RobustConfig`] is a
-//! parameter): the covariance of the reweighted least-squares problem the robust solver ended in, the usual
+//! them, so `Ω` is over the free variables only and a held pose has zero covariance. After a robust solve each
+//! factor's information is scaled by its final weight (`ρ'` of its kernel, a switch's `σ²`, a GNC weight:
+//! [`super::Solution::weights`], a parameter), so rejected outliers count for nothing: the covariance of the reweighted least-squares problem the robust solver ended in, the usual
 //! (IRLS) approximation. Coordinates are those of the solver's update: `x, y, θ` of a pose and `x, y` of a
 //! landmark in the world frame (poses are updated additively).
 //!
@@ -41,6 +41,7 @@
 
 use super::checks;
 use super::linear_system::{Cholesky, Layout, LinearSystem};
+use super::robust::FactorWeights;
 use super::{RobustConfig, SolveError};
 use crate::factors::Var;
 use crate::graph::{Problem, Values};
@@ -101,13 +102,13 @@ impl Marginals {
     pub fn all(
         problem: &Problem,
         values: &Values,
-        robust: &RobustConfig,
+        weights: Option<&[f64]>,
     ) -> Result<Self, SolveError> {
         let which: Vec<Var> = (0..problem.num_poses())
             .map(Var::Pose)
             .chain((0..problem.num_landmarks()).map(Var::Landmark))
             .collect();
-        marginals(problem, values, &which, robust)
+        marginals(problem, values, &which, weights)
     }
     pub fn get(&self, var: Var) -> Option<&Marginal> {
         self.index.get(&var).map(|&k| &self.entries[k])
@@ -122,8 +123,8 @@ impl Marginals {
     }
 }
 
-/// The marginal covariance of each variable in `which` at `values`, with `robust`'s kernels weighting the
-/// factors (see the module documentation). Errors: an invalid problem or estimate, a part of the map not
+/// The marginal covariance of each variable in `which` at `values`, each factor's information scaled by its
+/// robust weight in `weights` (a solve's final weights, [`super::Solution::weights`]; `None`: all 1). Errors: an invalid problem or estimate, a part of the map not
 /// tied to the gauge ([`SolveError::Unanchored`], [`SolveError::FreeRotation`]), an unconstrained variable
 /// ([`SolveError::Singular`], naming it), a non-finite information matrix or covariance
 /// ([`SolveError::NonFinite`]), a variable the problem does not have ([`SolveError::LinearAlgebra`]).
@@ -131,7 +132,7 @@ pub fn marginals(
     problem: &Problem,
     values: &Values,
     which: &[Var],
-    robust: &RobustConfig,
+    weights: Option<&[f64]>,
 ) -> Result<Marginals, SolveError> {
     let t0 = Instant::now();
     problem.validate_values(values)?;
@@ -151,7 +152,11 @@ pub fn marginals(
         return Err(SolveError::Empty);
     }
     let mut sys = LinearSystem::new(problem, layout)?;
-    sys.linearize(problem, values, robust);
+    let scale = FactorWeights {
+        gnc: weights.map(<[f64]>::to_vec).unwrap_or_default(),
+        ..FactorWeights::default()
+    };
+    sys.linearize(problem, values, &RobustConfig::default(), &scale);
     if let Some(s) = sys.omega.diagonal().iter().position(|d| !d.is_finite()) {
         return Err(non_finite("information", problem, &sys, s));
     }
