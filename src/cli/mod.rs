@@ -1,6 +1,7 @@
 //! Subcommands and their flags.
 
 mod corrupt;
+mod inspect;
 mod lab;
 mod solve;
 
@@ -28,6 +29,11 @@ enum Command {
     /// Run the lab: lab1, lab2, lab3 (default and tuned) and the worlds with GPS, compass, gyro or ranges
     /// added; print the table, write the figures.
     Demo(lab::DemoArgs),
+    /// Draw the information matrix Ω as it fills: before and after the first loop closure, at the end, and
+    /// the reduced pose system after the landmarks are eliminated.
+    Omega(inspect::OmegaArgs),
+    /// Draw the problem as a factor graph, a Bayesian network or a Markov random field (DOT, SVG or PNG).
+    Graph(inspect::GraphArgs),
 }
 
 pub type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;
@@ -39,6 +45,8 @@ pub fn run() -> CliResult {
         Command::Simulate(args) => lab::simulate(args),
         Command::Demo(args) => lab::demo(args),
         Command::Corrupt(args) => corrupt::run(args),
+        Command::Omega(args) => inspect::omega(args),
+        Command::Graph(args) => inspect::graph(args),
     }
 }
 

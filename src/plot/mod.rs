@@ -16,14 +16,22 @@
 //! ≤ 0 on a log axis are drawn at the axis floor with a note. Empty inputs give a figure with a note, not an
 //! error.
 
+mod graph;
 mod map;
 mod omega;
 mod raster;
 mod run;
 mod trend;
 
+pub use graph::{
+    GraphDrawing, GraphEdge, GraphNode, NodeKind, Representation, graph_drawing, graph_figure,
+    write_dot,
+};
 pub use map::{MapLayers, map_figure};
-pub use omega::omega_figure;
+pub use omega::{
+    DEFAULT_LOOP_GAP, OmegaBlock, OmegaPicture, OmegaSequence, TimeOrder, first_loop_closure,
+    omega_figure, omega_fill_figure, omega_sequence,
+};
 pub use run::run_figures;
 pub use trend::{TrendSeries, error_trend_figure};
 
