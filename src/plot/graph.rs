@@ -499,7 +499,8 @@ fn repel(nodes: &[GraphNode], anchors: &[(f64, f64)], (w, h): (f64, f64)) -> Vec
 type LabelBox = (f64, f64, f64, f64);
 
 /// Greedy label placement: landmarks first, then the other variables in order; each label tries right, above,
-/// left and below its node and is kept at the first place that covers no kept label and no other variable.
+/// left and below its node and is kept at the first place inside the area that covers no kept label and no
+/// other variable.
 fn place_labels(nodes: &[GraphNode], pos: &[(f64, f64)]) -> Vec<(usize, LabelBox)> {
     let size = LABEL_SIZE as f64 * 0.8;
     let mut order: Vec<usize> = (0..nodes.len())
@@ -519,8 +520,13 @@ fn place_labels(nodes: &[GraphNode], pos: &[(f64, f64)]) -> Vec<(usize, LabelBox
             (x - r - w, y - size / 2.0),
             (x - w / 2.0, y + r),
         ];
+        let (aw, ah) = plot_size();
         let free = |b: &LabelBox| {
-            placed.iter().all(|(_, p)| !overlaps(b, p))
+            b.0 >= 0.0
+                && b.1 >= 0.0
+                && b.2 <= aw
+                && b.3 <= ah
+                && placed.iter().all(|(_, p)| !overlaps(b, p))
                 && vars.iter().all(|&j| {
                     let (px, py) = pos[j];
                     let rj = nodes[j].kind.radius();
@@ -712,14 +718,12 @@ fn draw_arrowhead<DB: DrawingBackend>(
     ))
 }
 
-/// The legend: node kinds, then one row per factor kind present, then the counts.
-fn draw_graph_legend<DB: DrawingBackend>(
-    side: &DrawingArea<DB, Shift>,
-    d: &GraphDrawing,
-) -> DrawResult<DB> {
-    const ROW: i32 = 28;
-    let text = font(LEGEND_SIZE).pos(Pos::new(HPos::Left, VPos::Center));
-    let mut rows: Vec<(Option<NodeKind>, Option<FactorKind>, String)> = vec![];
+/// A legend row: the node drawn as swatch (or, without one, a line or arrow of the factor kind) and its text.
+type LegendRow = (Option<NodeKind>, Option<FactorKind>, String);
+
+/// The legend's rows: the variable kinds present, then one row per factor kind.
+fn legend_rows(d: &GraphDrawing) -> Vec<LegendRow> {
+    let mut rows: Vec<LegendRow> = vec![];
     let has = |k: NodeKind| d.nodes.iter().any(|n| n.kind == k);
     for (k, label) in [
         (NodeKind::Pose, "pose x"),
@@ -758,6 +762,17 @@ fn draw_graph_legend<DB: DrawingBackend>(
             format!("{what}: {}", k.name()),
         ));
     }
+    rows
+}
+
+/// The legend: node kinds, then one row per factor kind present, then the counts.
+fn draw_graph_legend<DB: DrawingBackend>(
+    side: &DrawingArea<DB, Shift>,
+    d: &GraphDrawing,
+) -> DrawResult<DB> {
+    const ROW: i32 = 28;
+    let text = font(LEGEND_SIZE).pos(Pos::new(HPos::Left, VPos::Center));
+    let rows = legend_rows(d);
     let bottom = 12 + 10 + ROW * rows.len() as i32;
     side.draw(&Rectangle::new(
         [(4, 12), (LEGEND_W as i32 - 12, bottom)],

@@ -562,6 +562,41 @@ impl FillFigure<'_> {
         Ok(())
     }
 
+    /// Shade bars (log10 of the block's Frobenius norm) below `top`; returns the y of their scale labels.
+    fn draw_shade_bars<DB: DrawingBackend>(
+        &self,
+        side: &DrawingArea<DB, Shift>,
+        (lo, hi): (f64, f64),
+        top: i32,
+    ) -> Result<i32, DrawingAreaErrorKind<DB::ErrorType>> {
+        let p = self.picture;
+        // Shade bars: log10 of the block's Frobenius norm.
+        let style = font(NOTE_SIZE).color(&GREY_TEXT);
+        let y = top + 16;
+        side.draw_text("log10 ‖block‖ (Frobenius)", &style, (8, y))?;
+        let ramps: &[&[RGBColor; 2]] = if p.has_previous {
+            &[&OLD_RAMP, &NEW_RAMP]
+        } else {
+            &[&OLD_RAMP]
+        };
+        for (i, r) in ramps.iter().enumerate() {
+            let yy = y + 26 + 18 * i as i32;
+            for l in 0..SHADES {
+                let x0 = 10 + 20 * l as i32;
+                side.draw(&Rectangle::new(
+                    [(x0, yy), (x0 + 20, yy + 14)],
+                    ramp(r, l).filled(),
+                ))?;
+            }
+        }
+        let yy = y + 26 + 18 * ramps.len() as i32 + 4;
+        side.draw_text(&fmt_linear(lo), &style, (8, yy))?;
+        let hi_text = fmt_linear(hi);
+        let (w, _) = side.estimate_text_size(&hi_text, &style)?;
+        side.draw_text(&hi_text, &style, (210 - w as i32, yy))?;
+        Ok(yy)
+    }
+
     /// Legend, shade bars and counts in the side strip.
     fn draw_fill_side<DB: DrawingBackend>(
         &self,
@@ -604,30 +639,8 @@ impl FillFigure<'_> {
             ));
         }
         let bottom = vertical_legend(side, (4, 12), SIDE_W as i32 - 16, &legend)?;
-        // Shade bars: log10 of the block's Frobenius norm.
+        let yy = self.draw_shade_bars(side, (lo, hi), bottom)?;
         let style = font(NOTE_SIZE).color(&GREY_TEXT);
-        let y = bottom + 16;
-        side.draw_text("log10 ‖block‖ (Frobenius)", &style, (8, y))?;
-        let ramps: &[&[RGBColor; 2]] = if p.has_previous {
-            &[&OLD_RAMP, &NEW_RAMP]
-        } else {
-            &[&OLD_RAMP]
-        };
-        for (i, r) in ramps.iter().enumerate() {
-            let yy = y + 26 + 18 * i as i32;
-            for l in 0..SHADES {
-                let x0 = 10 + 20 * l as i32;
-                side.draw(&Rectangle::new(
-                    [(x0, yy), (x0 + 20, yy + 14)],
-                    ramp(r, l).filled(),
-                ))?;
-            }
-        }
-        let yy = y + 26 + 18 * ramps.len() as i32 + 4;
-        side.draw_text(&fmt_linear(lo), &style, (8, yy))?;
-        let hi_text = fmt_linear(hi);
-        let (w, _) = side.estimate_text_size(&hi_text, &style)?;
-        side.draw_text(&hi_text, &style, (210 - w as i32, yy))?;
         let mut lines = vec![
             format!("{}×{} blocks", p.present, p.present),
             format!("{} nonzero blocks", p.blocks.len()),
