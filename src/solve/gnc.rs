@@ -24,7 +24,10 @@
 //! the Geman-McClure kernel, `c = 1` on √s, on the outlier-prone factors (weight `(1 + s)⁻²`: a strong
 //! downweighting that moves the map towards the consistent loop closures while the outliers weigh next to
 //! nothing and leave the factorized pattern), until χ² falls by less than 0.1 % in a step; then the TLS
-//! schedule from μ = 1, where the residuals are already separated.
+//! schedule from μ = 1, where the residuals are already separated. When the warm estimate leaves more than
+//! half of the outlier-prone factors beyond their threshold, the start was too far for GM(1) (a long path
+//! with tight motion noise, where every sighting is far off at first): GNC-GM from the convex end runs
+//! next, then the TLS schedule.
 //! Measured on M3500, intel and city10000 with 10 % and 50 % false loop closures (docs/BENCHMARKS.md): the
 //! warm phase alone lands within centimetres of the clean optimum; plain GNC from the convex end costs tens
 //! of steps with every false edge in the factorization.
@@ -64,6 +67,10 @@ pub struct Gnc<'a> {
     c2: Vec<f64>,
     mu: f64,
     phase: Phase,
+    /// The loss of the schedule being run (auto's fallback runs GM, then TLS).
+    loss: GncLoss,
+    /// After the GM schedule, run TLS's (auto's fallback).
+    then_tls: bool,
     reclassified: usize,
 }
 
@@ -94,6 +101,8 @@ impl<'a> Gnc<'a> {
             c2,
             mu: f64::NAN,
             phase: if warm { Phase::Warm } else { Phase::Schedule },
+            loss: options.loss,
+            then_tls: false,
             reclassified: 0,
         }
     }
@@ -119,7 +128,7 @@ impl<'a> Gnc<'a> {
         if r.is_nan() {
             return 1.0;
         }
-        match (self.phase, self.options.loss) {
+        match (self.phase, self.loss) {
             (Phase::Warm, _) => 1.0,
             (_, GncLoss::Tls) => tls_weight(r, self.mu),
             (_, GncLoss::GemanMcClure) => (self.mu / (self.mu + r)).powi(2),
@@ -133,7 +142,7 @@ impl<'a> Gnc<'a> {
             .copied()
             .filter(|v| !v.is_nan())
             .fold(0.0, f64::max);
-        self.mu = match (self.options.loss, self.phase, self.options.from_convex) {
+        self.mu = match (self.loss, self.phase, self.options.from_convex) {
             (GncLoss::Tls, Phase::Warm, _) | (GncLoss::Tls, _, false) => 1.0,
             (GncLoss::Tls, _, true) => 1.0 / (2.0 * r_max - 1.0).max(1e-12),
             (GncLoss::GemanMcClure, _, _) => (2.0 * r_max).max(1.0),
@@ -177,7 +186,7 @@ impl StepPolicy for Gnc<'_> {
     }
 
     fn reweight(&mut self, lin: &mut Linearization, values: &Values) -> bool {
-        if self.phase == Phase::Done && self.options.loss == GncLoss::Tls {
+        if self.phase == Phase::Done && self.loss == GncLoss::Tls {
             return false;
         }
         if self.phase == Phase::Warm {
@@ -199,9 +208,12 @@ impl StepPolicy for Gnc<'_> {
                     .iter()
                     .zip(&w)
                     .all(|(a, b)| (*a >= 0.5) == (*b >= 0.5));
-            match self.options.loss {
+            match self.loss {
                 GncLoss::Tls if binary && same => self.phase = Phase::Done,
                 GncLoss::Tls => self.mu *= self.options.mu_step,
+                GncLoss::GemanMcClure if self.mu <= 1.0 && self.then_tls => {
+                    (self.loss, self.mu) = (GncLoss::Tls, 1.0);
+                }
                 GncLoss::GemanMcClure if self.mu <= 1.0 => self.phase = Phase::Done,
                 GncLoss::GemanMcClure => self.mu = (self.mu / self.options.mu_step).max(1.0),
             }
@@ -215,11 +227,20 @@ impl StepPolicy for Gnc<'_> {
         match self.phase {
             Phase::Warm => {
                 self.phase = Phase::Schedule;
+                // The warm start is kept when it explains most measurements; when it leaves more than
+                // half of the outlier-prone factors beyond their threshold, the start was too far for
+                // GM(1): run GNC-GM from the convex end first, then TLS.
+                let r = self.ratios(lin.problem, values);
+                let prone = r.iter().filter(|r| !r.is_nan()).count();
+                let beyond = r.iter().filter(|&&r| r > 1.0).count();
+                if 2 * beyond > prone {
+                    (self.loss, self.then_tls, self.mu) = (GncLoss::GemanMcClure, true, f64::NAN);
+                }
                 false
             }
             Phase::Schedule => false,
             Phase::Done => {
-                if self.options.loss != GncLoss::Tls || self.reclassified >= MAX_RECLASSIFY {
+                if self.loss != GncLoss::Tls || self.reclassified >= MAX_RECLASSIFY {
                     return true;
                 }
                 // TLS at μ → ∞: inliers are the factors within their threshold at the final estimate.
