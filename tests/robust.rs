@@ -125,3 +125,222 @@ fn robust_auto_survives_half_the_loop_closures_being_false() {
         }
     }
 }
+
+/// The new kernels on clean files (`loops:KERNEL`, LM and dogleg): the plain χ² at the robust estimate is
+/// the reference χ² raised by no more than the kernel's bias, and a plain pass after it (`refine`) reaches
+/// the reference to 1e-6. Measured bias (plain χ² at the robust estimate − reference; LM and dogleg agree to
+/// 0.01): intel (reference 359.996) gm:1 +8.36, dcs:1 +0.38, switchable:1 +8.36; M3500 (137.913) gm:1
+/// +0.515, dcs:1 +0.0000, switchable:1 +0.515. Geman-McClure and switchable constraints (whose closed form
+/// is Geman-McClure with c² = Φ = 1) down-weigh every loop closure, even a 1σ one, so the optimum moves a
+/// little; DCS keeps full weight for s ≤ Φ, and every M3500 loop closure is within that at the optimum.
+/// The bounds below are the measured bias with about 10 % margin.
+#[test]
+fn new_kernels_keep_the_clean_optimum_within_their_bias() {
+    // (file, reference χ², bias bounds of gm:1, dcs:1, switchable:1)
+    let cases = [
+        ("intel", 359.996, [9.2, 0.42, 9.2]),
+        ("M3500", 137.913, [0.57, 1e-4, 0.57]),
+    ];
+    for (name, reference_chi2, bounds) in cases {
+        let Some(clean) = g2o(name) else { return };
+        let reference = solve::solve(&clean, &Options::default())
+            .unwrap()
+            .summary
+            .chi2_final;
+        assert!(
+            (reference - reference_chi2).abs() < 1e-3,
+            "{name}: {reference}"
+        );
+        for algorithm in [Algorithm::LevenbergMarquardt, Algorithm::Dogleg] {
+            for (kernel, bound) in ["gm:1", "dcs:1", "switchable:1"].into_iter().zip(bounds) {
+                let s = solve_with(&clean, algorithm, &format!("loops:{kernel}"), true);
+                // The plain pass's first row: the plain χ² of the robust estimate.
+                let at_robust = s
+                    .trace
+                    .iterations
+                    .iter()
+                    .find(|i| i.pass == 2)
+                    .unwrap()
+                    .chi2;
+                eprintln!(
+                    "{name} {algorithm:?} {kernel}: χ² at the robust estimate {at_robust:.4} (bias {:+.4}), refined {:.6}",
+                    at_robust - reference,
+                    s.summary.chi2_final
+                );
+                let bias = at_robust - reference;
+                assert!(
+                    bias > -1e-6 * reference && bias <= bound,
+                    "{name} {kernel}: {bias}"
+                );
+                assert!(
+                    rel(s.summary.chi2_final, reference) < 1e-6,
+                    "{name} {kernel}"
+                );
+            }
+        }
+    }
+}
+
+fn graphslam(args: &[&str]) -> std::process::Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_graphslam"))
+        .args(args)
+        .output()
+        .unwrap();
+    out
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = graphslam(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("graphslam-robust-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn json_file(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The factor indices a sidecar `OUT.outliers.json` names.
+fn planted(sidecar: &Path) -> BTreeSet<u64> {
+    json_file(sidecar)["false_factors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["factor"].as_u64().unwrap())
+        .collect()
+}
+
+/// The factor indices `solve --json` reports rejected.
+fn reported(report: &serde_json::Value) -> BTreeSet<u64> {
+    report["outliers"]["factors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f["rejected"].as_bool().unwrap())
+        .map(|f| f["factor"].as_u64().unwrap())
+        .collect()
+}
+
+/// The outlier report of `solve --json --robust gnc` on a corrupted Manhattan world (600 poses, 20 % false
+/// loop closures; `--robust auto` from its odometry start rejects 217 factors here, 175 of them true loop
+/// closures, so the report is checked on GNC-TLS, which rejects exactly the planted 42): each entry names the file line it
+/// came from (an `EDGE_SE2` line between the entry's ids), its kind, weight and χ²; the rejected set is the
+/// planted one; the text summary counts them; a bad `--robust` value exits 2 with a message.
+#[test]
+fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
+    let dir = temp_dir("report");
+    let (clean, bad) = (dir.join("m.g2o"), dir.join("m-bad.g2o"));
+    let (clean_s, bad_s) = (clean.to_str().unwrap(), bad.to_str().unwrap());
+    ok(&[
+        "simulate",
+        "manhattan",
+        "--poses",
+        "600",
+        "--seed",
+        "2",
+        "--out",
+        clean_s,
+    ]);
+    ok(&[
+        "corrupt",
+        clean_s,
+        "--outliers",
+        "0.2",
+        "--seed",
+        "1",
+        "--out",
+        bad_s,
+    ]);
+    let false_factors = planted(&dir.join("m-bad.g2o.outliers.json"));
+    assert!(false_factors.len() >= 5, "{false_factors:?}");
+    let report: serde_json::Value =
+        serde_json::from_str(&ok(&["solve", bad_s, "--robust", "gnc", "--json"])).unwrap();
+    assert_eq!(reported(&report), false_factors);
+    let o = &report["outliers"];
+    assert_eq!(
+        o["rejected"].as_u64().unwrap() as usize,
+        false_factors.len()
+    );
+    let lines: Vec<String> = std::fs::read_to_string(&bad)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    for e in o["factors"].as_array().unwrap() {
+        assert_eq!(e["kind"], "between", "{e}");
+        let place = e["place"].as_str().unwrap();
+        let (file, line) = place.rsplit_once(':').unwrap();
+        assert!(file.ends_with("m-bad.g2o"), "{place}");
+        let text = &lines[line.parse::<usize>().unwrap() - 1];
+        let ids: Vec<String> = e["ids"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_i64().unwrap().to_string())
+            .collect();
+        let words: Vec<&str> = text.split_whitespace().collect();
+        assert_eq!(
+            words[..3],
+            ["EDGE_SE2", &ids[0], &ids[1]],
+            "{place}: {text}"
+        );
+        let (w, chi2) = (e["weight"].as_f64().unwrap(), e["chi2"].as_f64().unwrap());
+        assert!((0.0..REJECTED).contains(&w) && chi2 > 16.266, "{e}");
+    }
+    let text = ok(&["solve", bad_s, "--robust", "gnc"]);
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("robust: "))
+        .expect("robust line");
+    assert!(
+        line.starts_with(&format!("robust: {} factors rejected", false_factors.len())),
+        "{line}"
+    );
+    let out = graphslam(&["solve", bad_s, "--robust", "gnc:bogus"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unknown GNC loss 'bogus'"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The lab world lab1 with 5 % of its sightings given a wrong landmark id: `--robust auto` rejects at least
+/// 90 % of them (measured: 17 of 17, and nothing else).
+#[test]
+fn robust_auto_rejects_wrong_landmark_ids_in_a_lab_world() {
+    let dir = temp_dir("lab1");
+    let (clean, bad) = (dir.join("lab1.g2o"), dir.join("lab1-bad.g2o"));
+    let (clean_s, bad_s) = (clean.to_str().unwrap(), bad.to_str().unwrap());
+    ok(&["simulate", "lab1", "--out", clean_s]);
+    let args = [
+        "corrupt",
+        clean_s,
+        "--outliers",
+        "0.05",
+        "--kind",
+        "sightings",
+    ];
+    ok(&[&args[..], &["--seed", "1", "--out", bad_s]].concat());
+    let wrong = planted(&dir.join("lab1-bad.g2o.outliers.json"));
+    let report: serde_json::Value =
+        serde_json::from_str(&ok(&["solve", bad_s, "--robust", "auto", "--json"])).unwrap();
+    let out = reported(&report);
+    let hit = out.intersection(&wrong).count();
+    eprintln!(
+        "lab1: {hit} of {} wrong sightings rejected, {} rejected in all",
+        wrong.len(),
+        out.len()
+    );
+    assert!(wrong.len() >= 10);
+    assert!(10 * hit >= 9 * wrong.len(), "{hit} of {}", wrong.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
