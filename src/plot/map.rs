@@ -1,7 +1,8 @@
 //! The map: robot paths and landmarks in the world frame, metres on both axes at equal scale.
 //!
-//! Layers, bottom to top: sightings (faint segments robot → landmark), the true path (thin dark grey), dead
-//! reckoning (dashed vermillion), the estimated path (blue), true landmarks (hollow black circles), estimated
+//! Layers, bottom to top: sightings (faint segments robot → landmark), dead reckoning (dashed vermillion),
+//! the factors a robust solve rejected (thin red segments between their ends), the estimated path (blue), the
+//! true path (thin dark grey), true landmarks (hollow black circles), estimated
 //! landmarks (green crosses), then the optional 95 % uncertainty ellipses (thin wine outlines). The legend
 //! sits in a strip right of the plot, so it never covers data.
 
@@ -25,6 +26,9 @@ pub struct MapLayers<'a> {
     pub sightings: Option<&'a [(Point2, Point2)]>,
     /// 95 % uncertainty ellipses (from the marginal covariances), drawn thin when given.
     pub ellipses: Option<&'a [Ellipse]>,
+    /// The factors a robust solve rejected, as segments between their ends at the estimate (pose–pose for a
+    /// loop closure, pose–landmark for a sighting): thin red lines under the estimate, counted in the legend.
+    pub rejected: Option<&'a [(Point2, Point2)]>,
 }
 
 /// A 95 % uncertainty ellipse: the positions `p` with `(p − c)ᵀ Σ⁻¹ (p − c) ≤ 5.991` (the χ² quantile with 2
@@ -79,6 +83,8 @@ const TRUTH_PATH: RGBColor = RGBColor(60, 60, 60);
 const SIGHTING: RGBColor = RGBColor(110, 110, 140);
 /// Wine, apart from every other layer's colour.
 const ELLIPSE: RGBColor = RGBColor(170, 51, 119);
+/// Rejected factors: a red apart from the vermillion of dead reckoning.
+const REJECTED: RGBColor = RGBColor(220, 20, 60);
 /// Points on each ellipse's outline.
 const ELLIPSE_POINTS: usize = 72;
 
@@ -257,7 +263,27 @@ impl Figure for MapFigure<'_, '_> {
 type Legend = Vec<(u8, Swatch, String)>;
 
 impl MapFigure<'_, '_> {
-    /// Sightings, dead reckoning, the estimated and the true path, bottom to top.
+    /// The rejected factors' segments, thin, with their count in the legend.
+    fn draw_rejected<DB: DrawingBackend>(
+        &self,
+        area: &MapArea<DB>,
+        legend: &mut Legend,
+    ) -> DrawResult<DB> {
+        let Some(r) = self.layers.rejected.filter(|r| !r.is_empty()) else {
+            return Ok(());
+        };
+        let style = REJECTED.mix(0.7).stroke_width(1);
+        for (a, c) in r {
+            if let (Some(a), Some(c)) = (pxy(a), pxy(c)) {
+                area.draw(&PathElement::new(vec![a, c], style))?;
+            }
+        }
+        let label = format!("rejected ({})", r.len());
+        legend.push((5, Swatch::Line(REJECTED.mix(0.7), 1), label));
+        Ok(())
+    }
+
+    /// Sightings, dead reckoning, the rejected factors, the estimated and the true path, bottom to top.
     fn draw_paths<DB: DrawingBackend>(
         &self,
         area: &MapArea<DB>,
@@ -294,6 +320,7 @@ impl MapFigure<'_, '_> {
                 "dead reckoning".into(),
             ));
         }
+        self.draw_rejected(area, legend)?;
         if !l.estimate_poses.is_empty() {
             let style = BLUE_OI.stroke_width(2);
             draw_path(area, l.estimate_poses, BLUE_OI.to_rgba(), |run| {
@@ -496,7 +523,39 @@ mod tests {
             estimate_landmarks: &w.lm_est,
             sightings: Some(&w.sightings),
             ellipses: None,
+            rejected: None,
         }
+    }
+
+    #[test]
+    fn rejected_layer_draws_red_segments_with_a_count() {
+        let dir = temp_dir("map-rejected");
+        let w = world(200, 24, 4);
+        // Ten false loop closures across the circle and two wrong sightings.
+        let mut r: Vec<(Point2, Point2)> = (0..10)
+            .map(|k| (w.est[k * 7].translation(), w.est[100 + k * 9].translation()))
+            .collect();
+        r.push((w.est[3].translation(), w.lm_est[12]));
+        r.push((w.est[150].translation(), w.lm_est[1]));
+        let with = MapLayers {
+            rejected: Some(&r),
+            ..layers(&w, "rejected")
+        };
+        let (a, b) = (dir.join("with.png"), dir.join("without.png"));
+        map_figure(&with, &a).unwrap();
+        map_figure(&layers(&w, "rejected"), &b).unwrap();
+        assert_png(&a, 20_000);
+        assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        let svg = dir.join("with.svg");
+        map_figure(&with, &svg).unwrap();
+        assert_svg(&svg, &["rejected (12)"]);
+        let text = std::fs::read_to_string(&svg).unwrap();
+        // One segment per factor plus the legend's swatch; none without the layer.
+        assert_eq!(text.matches("stroke=\"#DC143C\"").count(), 13);
+        map_figure(&layers(&w, "rejected"), &svg).unwrap();
+        let plain = std::fs::read_to_string(&svg).unwrap();
+        assert!(!plain.contains("#DC143C") && !plain.contains("rejected ("));
+        cleanup(&dir);
     }
 
     /// Ellipses for every landmark and every 10th pose: round ones around landmarks, long thin ones along

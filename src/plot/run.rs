@@ -5,6 +5,7 @@
 use super::*;
 use crate::eval;
 use crate::factors::Var;
+use crate::geometry::Point2;
 use crate::graph::{Problem, Values};
 use crate::solve::Solution;
 use crate::solve::covariance::Marginals;
@@ -36,6 +37,35 @@ pub fn ellipses(values: &Values, marginals: &Marginals) -> Vec<Ellipse> {
     poses.chain(landmarks).collect()
 }
 
+/// The factors whose final robust weight is below [`crate::report::REJECTED`], as segments between their
+/// first two ends (poses and landmarks) at `values`; factors on a single variable (GPS, compass) have none.
+pub fn rejected_segments(
+    problem: &Problem,
+    values: &Values,
+    weights: &[f64],
+) -> Vec<(Point2, Point2)> {
+    let at = |v: &Var| match *v {
+        Var::Pose(i) => values.poses.get(i).map(|p| p.translation()),
+        Var::Landmark(j) => values.landmarks.get(j).copied(),
+        Var::Bias(_) => None,
+    };
+    problem
+        .factors
+        .iter()
+        .zip(weights)
+        .filter(|(_, w)| **w < crate::report::REJECTED)
+        .filter_map(|(f, _)| {
+            let mut ends = f
+                .vars()
+                .iter()
+                .filter_map(at)
+                .collect::<Vec<_>>()
+                .into_iter();
+            Some((ends.next()?, ends.next()?))
+        })
+        .collect()
+}
+
 /// Write the figures of `solution` to `dir` as `NAME-map`, `NAME-error` and `NAME-omega`, PNG and, with `svg`,
 /// SVG too; with `marginals` (at the solution), the map has the 95 % ellipses of [`ellipses`]. Returns the
 /// paths written.
@@ -62,6 +92,10 @@ pub fn run_figures(
         s.iterations
     );
     let ellipses = marginals.map(|m| ellipses(&solution.values, m));
+    let rejected = solution
+        .weights
+        .as_ref()
+        .map(|w| rejected_segments(problem, &solution.values, w));
     let layers = MapLayers {
         title: &map_title,
         truth_poses: (!truth_poses.is_empty()).then_some(&truth_poses[..]),
@@ -71,6 +105,7 @@ pub fn run_figures(
         estimate_landmarks: &solution.values.landmarks,
         sightings: None,
         ellipses: ellipses.as_deref(),
+        rejected: rejected.as_deref(),
     };
     let chi2: Vec<f64> = solution.trace.iterations.iter().map(|i| i.chi2).collect();
     let (pos, head) = eval::iterate_errors(&solution.trace.estimates, &truth.poses);
