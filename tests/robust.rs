@@ -182,11 +182,10 @@ fn new_kernels_keep_the_clean_optimum_within_their_bias() {
 }
 
 fn graphslam(args: &[&str]) -> std::process::Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_graphslam"))
+    Command::new(env!("CARGO_BIN_EXE_graphslam"))
         .args(args)
         .output()
-        .unwrap();
-    out
+        .unwrap()
 }
 
 fn ok(args: &[&str]) -> String {
