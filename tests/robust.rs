@@ -1,0 +1,345 @@
+//! Robust estimation on the shared data sets with planted outliers (`graphslam::corrupt`, seed 1): pattern
+//! refresh, `--robust auto` against the clean solve, the new kernels on clean files, and the outlier report
+//! and lab worlds through the binary.
+
+mod common;
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use graphslam::corrupt::{self, CorruptOptions, Corruption, OutlierKind};
+use graphslam::eval;
+use graphslam::io::{self, Format, ReadOptions};
+use graphslam::report::REJECTED;
+use graphslam::solve::{self, Algorithm, Options, RobustConfig, Solution};
+use graphslam::{Problem, Values};
+
+fn g2o(name: &str) -> Option<Problem> {
+    let path = common::dataset(&format!("g2o/{name}.g2o"))?;
+    Some(io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap())
+}
+
+fn false_loops(p: &Problem, fraction: f64) -> Corruption {
+    let opts = CorruptOptions {
+        fraction,
+        kind: OutlierKind::Loops,
+        seed: 1,
+    };
+    corrupt::corrupt(p, &opts).unwrap()
+}
+
+fn solve_with(p: &Problem, algorithm: Algorithm, robust: &str, refine: bool) -> Solution {
+    let options = Options {
+        algorithm,
+        robust: RobustConfig::parse(robust).unwrap(),
+        refine,
+        ..Options::default()
+    };
+    solve::solve(p, &options).unwrap()
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+/// ATE of `est` against `reference` (position RMSE after the best rigid alignment).
+fn ate(est: &Values, reference: &Values) -> f64 {
+    let truth: Vec<_> = reference.poses.iter().copied().map(Some).collect();
+    eval::pose_errors(&est.poses, &truth).unwrap().ate
+}
+
+/// The factors a solve rejected (final weight below `report::REJECTED`).
+fn rejected(s: &Solution) -> BTreeSet<usize> {
+    let w = s.weights.as_ref().expect("a robust solve has weights");
+    (0..w.len()).filter(|&k| w[k] < REJECTED).collect()
+}
+
+/// Pattern refresh: the false loop closures leave the factorized pattern (one re-analysis or a few, not
+/// one per iteration), and the estimate is the clean optimum: its χ² over the true factors, and the
+/// robust cost, equal the clean solve's χ² to 1e-6.
+#[test]
+fn rejected_loop_closures_leave_the_pattern_and_the_clean_optimum_is_reached() {
+    for name in ["intel", "M3500"] {
+        let Some(clean) = g2o(name) else { return };
+        let reference = solve::solve(&clean, &Options::default()).unwrap();
+        let c = false_loops(&clean, 0.1);
+        let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
+        let n = rejected(&s).len();
+        eprintln!(
+            "{name} 10 %: {} false, {n} rejected, {} pruned, {} re-analyses, χ² {} (clean {})",
+            c.false_factors.len(),
+            s.pruned,
+            s.summary.reanalyses,
+            s.summary.chi2_final,
+            reference.summary.chi2_final
+        );
+        assert!(s.summary.reanalyses > 0, "{name}");
+        assert!(s.summary.reanalyses < s.summary.iterations, "{name}");
+        assert!(
+            n > 0 && s.pruned <= n && 10 * s.pruned >= 9 * n,
+            "{name}: {} of {n}",
+            s.pruned
+        );
+        let chi2 = reference.summary.chi2_final;
+        assert!(
+            rel(s.summary.chi2_final, chi2) < 1e-6,
+            "{name}: {}",
+            s.summary.chi2_final
+        );
+        assert!(rel(clean.chi2(&s.values), chi2) < 1e-6, "{name}");
+    }
+}
+
+/// `--robust auto` on M3500 and intel with 10 % and 50 % false loop closures: the estimate is the clean
+/// solve's (ATE after rigid alignment below 0.05 m), at least 99 % of the false closures are rejected and at
+/// most 1 % of the true ones.
+#[test]
+fn robust_auto_survives_half_the_loop_closures_being_false() {
+    for name in ["M3500", "intel"] {
+        let Some(clean) = g2o(name) else { return };
+        let reference = solve::solve(&clean, &Options::default()).unwrap();
+        let true_loops: BTreeSet<usize> = (0..clean.factors.len())
+            .filter(|&k| corrupt::is_loop_closure(&clean.factors[k]))
+            .collect();
+        for fraction in [0.1, 0.5] {
+            let c = false_loops(&clean, fraction);
+            let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
+            let out = rejected(&s);
+            let planted: BTreeSet<usize> = c.false_factors.iter().copied().collect();
+            let hit = out.intersection(&planted).count();
+            let wrong = out.intersection(&true_loops).count();
+            let e = ate(&s.values, &reference.values);
+            eprintln!(
+                "{name} {fraction}: ATE {e:.2e} m, {hit}/{} false rejected, {wrong}/{} true rejected, {:.3} s",
+                planted.len(),
+                true_loops.len(),
+                s.summary.seconds_optimize
+            );
+            assert!(e < 0.05, "{name} {fraction}: ATE {e}");
+            assert!(100 * hit >= 99 * planted.len(), "{name} {fraction}: {hit}");
+            assert!(
+                100 * wrong <= true_loops.len(),
+                "{name} {fraction}: {wrong}"
+            );
+        }
+    }
+}
+
+/// The new kernels on clean files (`loops:KERNEL`, LM and dogleg): the plain χ² at the robust estimate is
+/// the reference χ² raised by no more than the kernel's bias, and a plain pass after it (`refine`) reaches
+/// the reference to 1e-6. Measured bias (plain χ² at the robust estimate − reference; LM and dogleg agree to
+/// 0.01): intel (reference 359.996) gm:1 +8.36, dcs:1 +0.38, switchable:1 +8.36; M3500 (137.913) gm:1
+/// +0.515, dcs:1 +0.0000, switchable:1 +0.515. Geman-McClure and switchable constraints (whose closed form
+/// is Geman-McClure with c² = Φ = 1) down-weigh every loop closure, even a 1σ one, so the optimum moves a
+/// little; DCS keeps full weight for s ≤ Φ, and every M3500 loop closure is within that at the optimum.
+/// The bounds below are the measured bias with about 10 % margin.
+#[test]
+fn new_kernels_keep_the_clean_optimum_within_their_bias() {
+    // (file, reference χ², bias bounds of gm:1, dcs:1, switchable:1)
+    let cases = [
+        ("intel", 359.996, [9.2, 0.42, 9.2]),
+        ("M3500", 137.913, [0.57, 1e-4, 0.57]),
+    ];
+    for (name, reference_chi2, bounds) in cases {
+        let Some(clean) = g2o(name) else { return };
+        let reference = solve::solve(&clean, &Options::default())
+            .unwrap()
+            .summary
+            .chi2_final;
+        assert!(
+            (reference - reference_chi2).abs() < 1e-3,
+            "{name}: {reference}"
+        );
+        for algorithm in [Algorithm::LevenbergMarquardt, Algorithm::Dogleg] {
+            for (kernel, bound) in ["gm:1", "dcs:1", "switchable:1"].into_iter().zip(bounds) {
+                let s = solve_with(&clean, algorithm, &format!("loops:{kernel}"), true);
+                // The plain pass's first row: the plain χ² of the robust estimate.
+                let at_robust = s
+                    .trace
+                    .iterations
+                    .iter()
+                    .find(|i| i.pass == 2)
+                    .unwrap()
+                    .chi2;
+                eprintln!(
+                    "{name} {algorithm:?} {kernel}: χ² at the robust estimate {at_robust:.4} (bias {:+.4}), refined {:.6}",
+                    at_robust - reference,
+                    s.summary.chi2_final
+                );
+                let bias = at_robust - reference;
+                assert!(
+                    bias > -1e-6 * reference && bias <= bound,
+                    "{name} {kernel}: {bias}"
+                );
+                assert!(
+                    rel(s.summary.chi2_final, reference) < 1e-6,
+                    "{name} {kernel}"
+                );
+            }
+        }
+    }
+}
+
+fn graphslam(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_graphslam"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = graphslam(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("graphslam-robust-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn json_file(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The factor indices a sidecar `OUT.outliers.json` names.
+fn planted(sidecar: &Path) -> BTreeSet<u64> {
+    json_file(sidecar)["false_factors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["factor"].as_u64().unwrap())
+        .collect()
+}
+
+/// The factor indices `solve --json` reports rejected.
+fn reported(report: &serde_json::Value) -> BTreeSet<u64> {
+    report["outliers"]["factors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f["rejected"].as_bool().unwrap())
+        .map(|f| f["factor"].as_u64().unwrap())
+        .collect()
+}
+
+/// The outlier report of `solve --json --robust gnc` on a corrupted Manhattan world (600 poses, 20 % false
+/// loop closures; `--robust auto` from its odometry start rejects 217 factors here, 175 of them true loop
+/// closures, so the report is checked on GNC-TLS, which rejects exactly the planted 42): each entry names the file line it
+/// came from (an `EDGE_SE2` line between the entry's ids), its kind, weight and χ²; the rejected set is the
+/// planted one; the text summary counts them; a bad `--robust` value exits 2 with a message.
+#[test]
+fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
+    let dir = temp_dir("report");
+    let (clean, bad) = (dir.join("m.g2o"), dir.join("m-bad.g2o"));
+    let (clean_s, bad_s) = (clean.to_str().unwrap(), bad.to_str().unwrap());
+    ok(&[
+        "simulate",
+        "manhattan",
+        "--poses",
+        "600",
+        "--seed",
+        "2",
+        "--out",
+        clean_s,
+    ]);
+    ok(&[
+        "corrupt",
+        clean_s,
+        "--outliers",
+        "0.2",
+        "--seed",
+        "1",
+        "--out",
+        bad_s,
+    ]);
+    let false_factors = planted(&dir.join("m-bad.g2o.outliers.json"));
+    assert!(false_factors.len() >= 5, "{false_factors:?}");
+    let report: serde_json::Value =
+        serde_json::from_str(&ok(&["solve", bad_s, "--robust", "gnc", "--json"])).unwrap();
+    assert_eq!(reported(&report), false_factors);
+    let o = &report["outliers"];
+    assert_eq!(
+        o["rejected"].as_u64().unwrap() as usize,
+        false_factors.len()
+    );
+    let lines: Vec<String> = std::fs::read_to_string(&bad)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    for e in o["factors"].as_array().unwrap() {
+        assert_eq!(e["kind"], "between", "{e}");
+        let place = e["place"].as_str().unwrap();
+        let (file, line) = place.rsplit_once(':').unwrap();
+        assert!(file.ends_with("m-bad.g2o"), "{place}");
+        let text = &lines[line.parse::<usize>().unwrap() - 1];
+        let ids: Vec<String> = e["ids"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_i64().unwrap().to_string())
+            .collect();
+        let words: Vec<&str> = text.split_whitespace().collect();
+        assert_eq!(
+            words[..3],
+            ["EDGE_SE2", &ids[0], &ids[1]],
+            "{place}: {text}"
+        );
+        let (w, chi2) = (e["weight"].as_f64().unwrap(), e["chi2"].as_f64().unwrap());
+        assert!((0.0..REJECTED).contains(&w) && chi2 > 16.266, "{e}");
+    }
+    let text = ok(&["solve", bad_s, "--robust", "gnc"]);
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("robust: "))
+        .expect("robust line");
+    assert!(
+        line.starts_with(&format!("robust: {} factors rejected", false_factors.len())),
+        "{line}"
+    );
+    let out = graphslam(&["solve", bad_s, "--robust", "gnc:bogus"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unknown GNC loss 'bogus'"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The lab world lab1 with 5 % of its sightings given a wrong landmark id: `--robust auto` rejects at least
+/// 90 % of them (measured: 17 of 17, and nothing else).
+#[test]
+fn robust_auto_rejects_wrong_landmark_ids_in_a_lab_world() {
+    let dir = temp_dir("lab1");
+    let (clean, bad) = (dir.join("lab1.g2o"), dir.join("lab1-bad.g2o"));
+    let (clean_s, bad_s) = (clean.to_str().unwrap(), bad.to_str().unwrap());
+    ok(&["simulate", "lab1", "--out", clean_s]);
+    let args = [
+        "corrupt",
+        clean_s,
+        "--outliers",
+        "0.05",
+        "--kind",
+        "sightings",
+    ];
+    ok(&[&args[..], &["--seed", "1", "--out", bad_s]].concat());
+    let wrong = planted(&dir.join("lab1-bad.g2o.outliers.json"));
+    let report: serde_json::Value =
+        serde_json::from_str(&ok(&["solve", bad_s, "--robust", "auto", "--json"])).unwrap();
+    let out = reported(&report);
+    let hit = out.intersection(&wrong).count();
+    eprintln!(
+        "lab1: {hit} of {} wrong sightings rejected, {} rejected in all",
+        wrong.len(),
+        out.len()
+    );
+    assert!(wrong.len() >= 10);
+    assert!(10 * hit >= 9 * wrong.len(), "{hit} of {}", wrong.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
