@@ -722,27 +722,20 @@ fn accumulate(
             continue;
         }
         let dv = lin.vars[v].dim();
-        for c in 0..dv {
-            for k in 0..d {
-                let mut t = 0.0;
-                for r in 0..d {
-                    t += lin.jac[v][r][c] * info.m[r][k];
-                }
-                jtw[v][c][k] = w * t;
-            }
-        }
-        // b_v += w_b · JᵀΩe
+        // (JᵀΩ)_v once: JᵀW = w_h·JᵀΩ and g_v = JᵀΩe both come from it.
         let o = layout.offset[block[v]];
         for c in 0..dv {
             let mut gc = 0.0;
-            for r in 0..d {
-                let mut ome = 0.0;
-                for k in 0..d {
-                    ome += info.m[r][k] * lin.e[k];
+            for k in 0..d {
+                let mut jo = 0.0;
+                for r in 0..d {
+                    jo += lin.jac[v][r][c] * info.m[r][k];
                 }
-                gc += lin.jac[v][r][c] * ome;
+                jtw[v][c][k] = w * jo;
+                gc += jo * lin.e[k];
             }
             g[v][c] = gc;
+            // b_v += w_b · JᵀΩe
             b[o + c] += t.w_b * gc;
         }
     }
