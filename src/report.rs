@@ -106,6 +106,9 @@ pub struct OutlierReport {
     pub downweighted: usize,
     /// Factors left out of the last factorizations (their weight had fallen to about zero).
     pub pruned: usize,
+    /// `--robust auto`'s two starts (the kept one first): warm kernel, TLS objective, whether abandoned.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub starts: Vec<crate::solve::RobustStart>,
     /// Each down-weighted factor, in file order.
     pub factors: Vec<OutlierEntry>,
 }
@@ -156,6 +159,7 @@ impl OutlierReport {
             rejected: factors.iter().filter(|e| e.rejected).count(),
             downweighted: factors.len(),
             pruned,
+            starts: Vec::new(),
             factors,
         }
     }
@@ -198,10 +202,10 @@ impl SolveReport {
             biases: BiasEstimate::all(problem, &solution.values),
             figures: Vec::new(),
             reanalyses: s.reanalyses,
-            outliers: solution
-                .weights
-                .as_ref()
-                .map(|w| OutlierReport::new(problem, &solution.values, w, solution.pruned)),
+            outliers: solution.weights.as_ref().map(|w| OutlierReport {
+                starts: solution.starts.clone(),
+                ..OutlierReport::new(problem, &solution.values, w, solution.pruned)
+            }),
             trace: solution.trace.iterations.clone(),
         }
     }

@@ -231,10 +231,11 @@ fn reported(report: &serde_json::Value) -> BTreeSet<u64> {
 }
 
 /// The outlier report of `solve --json --robust gnc` on a corrupted Manhattan world (600 poses, 20 % false
-/// loop closures; `--robust auto` from its odometry start rejects 217 factors here, 175 of them true loop
-/// closures, so the report is checked on GNC-TLS, which rejects exactly the planted 42): each entry names the file line it
-/// came from (an `EDGE_SE2` line between the entry's ids), its kind, weight and χ²; the rejected set is the
-/// planted one; the text summary counts them; a bad `--robust` value exits 2 with a message.
+/// loop closures): each entry names the file line it came from (an `EDGE_SE2` line between the entry's ids),
+/// its kind, weight and χ²; the rejected set is the planted one; the text summary counts them; a bad
+/// `--robust` value exits 2 with a message. `--robust auto` rejects the same set: here its Geman-McClure start
+/// alone rejects 217 factors, 175 of them true loop closures (the answer before auto had two starts), so the
+/// report must show the DCS start kept, with the lower TLS objective.
 #[test]
 fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
     let dir = temp_dir("report");
@@ -296,6 +297,15 @@ fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
         let (w, chi2) = (e["weight"].as_f64().unwrap(), e["chi2"].as_f64().unwrap());
         assert!((0.0..REJECTED).contains(&w) && chi2 > 16.266, "{e}");
     }
+    let auto: serde_json::Value =
+        serde_json::from_str(&ok(&["solve", bad_s, "--robust", "auto", "--json"])).unwrap();
+    assert_eq!(reported(&auto), false_factors);
+    let starts = auto["outliers"]["starts"].as_array().expect("starts");
+    assert_eq!(starts.len(), 2, "{starts:?}");
+    assert_eq!(starts[0]["kept"], true);
+    assert_eq!(starts[1]["kept"], false);
+    let objective = |k: usize| starts[k]["tls_objective"].as_f64().unwrap();
+    assert!(objective(0) <= objective(1), "{starts:?}");
     let text = ok(&["solve", bad_s, "--robust", "gnc"]);
     let line = text
         .lines()

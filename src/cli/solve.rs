@@ -414,6 +414,22 @@ fn table(r: &SolveReport) -> String {
              system; {} re-analyses",
             o.rejected, o.downweighted, o.pruned, r.reanalyses
         );
+        for st in &o.starts {
+            let _ = writeln!(
+                s,
+                "robust auto: start {}{}: TLS objective {:.6}, {} iterations, {:.3} s{}",
+                st.kernel,
+                if st.kept { " (kept)" } else { "" },
+                st.tls_objective,
+                st.iterations,
+                st.seconds,
+                if st.abandoned {
+                    " (abandoned: the other had finished lower)"
+                } else {
+                    ""
+                }
+            );
+        }
     }
     if let (Some(me), Some(mae), Some(ate)) = (r.mean_error, r.mae, r.ate) {
         let _ = writeln!(

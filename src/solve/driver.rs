@@ -81,6 +81,11 @@ pub trait StepPolicy {
     fn may_stop(&mut self, _lin: &mut Linearization, _values: &Values) -> bool {
         true
     }
+    /// Before each iteration: whether to give the run up (a `--robust auto` start that another start has
+    /// already beaten). The run then ends as if at its iteration limit.
+    fn abandon(&mut self, _lin: &Linearization, _values: &Values, _iteration: usize) -> bool {
+        false
+    }
     /// A looser relative-decrease test for the present phase (a GNC warm start needs only to get close).
     fn relative_decrease(&self) -> Option<f64> {
         None
@@ -104,6 +109,9 @@ pub fn run(
     let mut stop = StopReason::MaxIterations;
     let mut linearized = false;
     for iteration in 1..=options.max_iterations {
+        if policy.abandon(&lin, &values, iteration) {
+            break;
+        }
         linearized = true;
         if policy.reweight(&mut lin, &values) {
             chi2 = lin.cost(&values);
@@ -429,6 +437,7 @@ impl<'a> Recorder<'a> {
             summary,
             weights: None,
             pruned: 0,
+            starts: Vec::new(),
         }
     }
 }

@@ -20,17 +20,19 @@
 //! converged with frozen TLS weights, the inliers are classified again at the final estimate (`r ≤ 1`) and, if
 //! that changes the set, the last phase is repeated (at most [`MAX_RECLASSIFY`] times).
 //!
-//! **`--robust auto`** starts TLS from a robust estimate instead of from the convex end: a warm phase with
-//! the Geman-McClure kernel, `c = 1` on √s, on the outlier-prone factors (weight `(1 + s)⁻²`: a strong
-//! downweighting that moves the map towards the consistent loop closures while the outliers weigh next to
-//! nothing and leave the factorized pattern), until χ² falls by less than 0.1 % in a step; then the TLS
-//! schedule from μ = 1, where the residuals are already separated. When the warm estimate leaves more than
-//! half of the outlier-prone factors beyond their threshold, the start was too far for GM(1) (a long path
-//! with tight motion noise, where every sighting is far off at first): GNC-GM from the convex end runs
-//! next, then the TLS schedule.
-//! Measured on M3500, intel and city10000 with 10 % and 50 % false loop closures (docs/BENCHMARKS.md): the
-//! warm phase alone lands within centimetres of the clean optimum; plain GNC from the convex end costs tens
-//! of steps with every false edge in the factorization.
+//! **`--robust auto`** starts TLS from a robust estimate instead of from the convex end, and from two of
+//! them at once. A warm phase with a strongly down-weighting kernel on the outlier-prone factors moves the
+//! map towards the consistent loop closures while the outliers weigh next to nothing and leave the
+//! factorized pattern, until χ² falls by less than 0.1 % in a step; then the TLS schedule from μ = 1, where
+//! the residuals are already separated. The two warm kernels ([`WARM_KERNELS`]: Geman-McClure with `c = 1`
+//! on √s, weight `(1 + s)⁻²`; DCS with Φ = 1, weight `min(1, 4/(1 + s)²)`) run on two threads, and the
+//! answer with the lower TLS objective ([`tls_objective`]) is kept. Each alone settles in a wrong basin on
+//! some graphs (docs/BENCHMARKS.md: GM on city10000 with 50 % false closures, seed 2; DCS on M3500, 50 %,
+//! seed 2), and there the objective tells the basins apart: every true loop closure wrongly rejected costs
+//! its threshold. A start still above the other's final objective after twice its time is given up
+//! ([`Race`]). When a warm estimate leaves more than half of the outlier-prone factors beyond their
+//! threshold, the start was too far for the warm kernel (a long path with tight motion noise, where every
+//! sighting is far off at first): GNC-GM from the convex end runs next, then the TLS schedule.
 
 use super::driver::{Linearization, Proposal, StepPolicy, Verdict};
 use super::robust::{GncLoss, GncOptions, outlier_prone};
@@ -38,9 +40,11 @@ use super::{Damping, SolveError};
 use crate::factors::RobustKernel;
 use crate::graph::{Problem, Values};
 
-/// `--robust auto`'s warm phase: Geman-McClure with `c = 1` on the outlier-prone factors, until χ² falls by
-/// less than 0.1 % in a step.
-const WARM_KERNEL: RobustKernel = RobustKernel::GemanMcClure(1.0);
+/// `--robust auto`'s two warm starts, run side by side: Geman-McClure with `c = 1` on √s, and dynamic
+/// covariance scaling with Φ = 1 on s, each on the outlier-prone factors until χ² falls by less than 0.1 %
+/// in a step. The answer with the lower TLS objective ([`tls_objective`]) is kept.
+pub const WARM_KERNELS: [RobustKernel; 2] =
+    [RobustKernel::GemanMcClure(1.0), RobustKernel::Dcs(1.0)];
 const WARM_RELATIVE_DECREASE: f64 = 1e-3;
 
 /// How many times the final classification may send the run back to its last phase.
@@ -59,12 +63,47 @@ enum Phase {
     Done,
 }
 
+/// What `--robust auto`'s two starts share: when they started, and the TLS objective and time of the
+/// best one to finish.
+#[derive(Debug)]
+pub struct Race {
+    start: std::time::Instant,
+    finished: std::sync::Mutex<Option<(f64, f64)>>,
+}
+
+impl Default for Race {
+    fn default() -> Self {
+        Self {
+            start: std::time::Instant::now(),
+            finished: Default::default(),
+        }
+    }
+}
+
+impl Race {
+    /// A start finished now with TLS objective `objective`.
+    pub fn finish(&self, objective: f64) {
+        let seconds = self.start.elapsed().as_secs_f64();
+        let mut f = self.finished.lock().unwrap_or_else(|e| e.into_inner());
+        if f.is_none_or(|(o, _)| objective < o) {
+            *f = Some((objective, seconds));
+        }
+    }
+    fn finished(&self) -> Option<(f64, f64)> {
+        *self.finished.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
 /// GNC around an inner step policy.
 pub struct Gnc<'a> {
     inner: Box<dyn StepPolicy + 'a>,
+    /// `--robust auto`: the other start's result, to give up a run that has already lost.
+    race: Option<&'a Race>,
     options: GncOptions,
     /// `c̄²` of each outlier-prone factor; NaN for the known inliers.
     c2: Vec<f64>,
+    /// `--robust auto`'s warm kernel.
+    warm_kernel: RobustKernel,
     mu: f64,
     phase: Phase,
     /// The loss of the schedule being run (auto's fallback runs GM, then TLS).
@@ -72,39 +111,47 @@ pub struct Gnc<'a> {
     /// After the GM schedule, run TLS's (auto's fallback).
     then_tls: bool,
     reclassified: usize,
+    /// [`StepPolicy::abandon`] gave the run up.
+    abandoned: bool,
 }
 
 impl<'a> Gnc<'a> {
-    /// GNC as `options` say, from the convex end or (`warm`) after `--robust auto`'s warm phase.
+    /// GNC as `options` say, from the convex end, or (`warm: Some(kernel)`) after `--robust auto`'s warm
+    /// phase with that kernel.
     pub fn new(
         problem: &Problem,
         options: GncOptions,
-        warm: bool,
+        warm: Option<RobustKernel>,
         inner: Box<dyn StepPolicy + 'a>,
     ) -> Self {
-        let c2 = problem
-            .factors
-            .iter()
-            .map(|f| {
-                if !outlier_prone(f) {
-                    return f64::NAN;
-                }
-                match options.threshold {
-                    Some(c) => c * c,
-                    None => CHI2_999[f.information().dim.clamp(1, 3) - 1],
-                }
-            })
-            .collect();
         Self {
             inner,
+            race: None,
             options,
-            c2,
+            c2: thresholds(problem, &options),
+            warm_kernel: warm.unwrap_or(WARM_KERNELS[0]),
             mu: f64::NAN,
-            phase: if warm { Phase::Warm } else { Phase::Schedule },
+            phase: if warm.is_some() {
+                Phase::Warm
+            } else {
+                Phase::Schedule
+            },
             loss: options.loss,
             then_tls: false,
             reclassified: 0,
+            abandoned: false,
         }
+    }
+
+    /// Whether the run was given up for the other start's ([`StepPolicy::abandon`]).
+    pub fn abandoned(&self) -> bool {
+        self.abandoned
+    }
+
+    /// Share `race` with the other starts of `--robust auto`.
+    pub fn racing(mut self, race: &'a Race) -> Self {
+        self.race = Some(race);
+        self
     }
 
     /// `r = s / c̄²` of every factor at `values` (NaN for known inliers).
@@ -153,6 +200,42 @@ impl<'a> Gnc<'a> {
     }
 }
 
+/// `c̄²` of each outlier-prone factor of `problem` (`χ²_d(0.999)` or the user's threshold squared); NaN
+/// for the known inliers.
+fn thresholds(problem: &Problem, options: &GncOptions) -> Vec<f64> {
+    problem
+        .factors
+        .iter()
+        .map(|f| {
+            if !outlier_prone(f) {
+                return f64::NAN;
+            }
+            match options.threshold {
+                Some(c) => c * c,
+                None => CHI2_999[f.information().dim.clamp(1, 3) - 1],
+            }
+        })
+        .collect()
+}
+
+/// The objective GNC-TLS minimises, at `values`: `Σ s` over the known inliers plus `Σ min(s, c̄²)` over the
+/// outlier-prone factors (an outlier costs its threshold). What `--robust auto` compares its starts by.
+pub fn tls_objective(problem: &Problem, options: &GncOptions, values: &Values) -> f64 {
+    tls_objective_c2(problem, &thresholds(problem, options), values)
+}
+
+fn tls_objective_c2(problem: &Problem, c2: &[f64], values: &Values) -> f64 {
+    problem
+        .factors
+        .iter()
+        .zip(c2.iter().copied())
+        .map(|(f, c2)| {
+            let s = f.chi2(values);
+            if c2.is_nan() { s } else { s.min(c2) }
+        })
+        .sum()
+}
+
 /// The TLS weight at ratio `r` and μ.
 fn tls_weight(r: f64, mu: f64) -> f64 {
     if r <= mu / (mu + 1.0) {
@@ -181,6 +264,21 @@ impl StepPolicy for Gnc<'_> {
         self.inner.holds_undamped_factorization()
     }
 
+    /// A start is given up once the other has finished, this one has run twice as long, and its TLS
+    /// objective is still above the other's final one: measured, a start that has not caught up by then
+    /// sits in a worse basin (creeping for tens of iterations) or keeps many false edges in its pattern.
+    fn abandon(&mut self, lin: &Linearization, values: &Values, _iteration: usize) -> bool {
+        let Some(race) = self.race else {
+            return false;
+        };
+        let Some((objective, seconds)) = race.finished() else {
+            return false;
+        };
+        self.abandoned = race.start.elapsed().as_secs_f64() > 2.0 * seconds
+            && tls_objective_c2(lin.problem, &self.c2, values) > objective;
+        self.abandoned
+    }
+
     fn relative_decrease(&self) -> Option<f64> {
         (self.phase == Phase::Warm).then_some(WARM_RELATIVE_DECREASE)
     }
@@ -191,7 +289,7 @@ impl StepPolicy for Gnc<'_> {
         }
         if self.phase == Phase::Warm {
             let first = lin.weights.warm.is_none();
-            lin.weights.warm = Some(WARM_KERNEL);
+            lin.weights.warm = Some(self.warm_kernel);
             return first;
         }
         lin.weights.warm = None;

@@ -179,6 +179,23 @@ pub struct Solution {
     pub weights: Option<Vec<f64>>,
     /// Factors pruned from the system as outliers (their weight stayed zero).
     pub pruned: usize,
+    /// `--robust auto`'s starts, the kept one first; empty otherwise.
+    pub starts: Vec<RobustStart>,
+}
+
+/// One of `--robust auto`'s starts ([`gnc::WARM_KERNELS`]) and how it ended.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RobustStart {
+    /// Its warm kernel, as `--robust` writes it (`gm:1`, `dcs:1`).
+    pub kernel: String,
+    /// The TLS objective at its final estimate ([`gnc::tls_objective`]); lower is better.
+    pub tls_objective: f64,
+    pub iterations: usize,
+    pub seconds: f64,
+    /// Given up because the other start had already finished lower ([`driver::StepPolicy::abandon`]).
+    pub abandoned: bool,
+    /// The start whose estimate is the answer.
+    pub kept: bool,
 }
 
 /// Why a solve could not be carried out.
@@ -271,24 +288,82 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
 }
 
 fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let method: Box<dyn driver::StepPolicy + '_> = match options.algorithm {
+    let robust = &options.robust;
+    if robust.auto {
+        return solve_auto(problem, options);
+    }
+    let method = inner_method(options);
+    let mut policy: Box<dyn driver::StepPolicy + '_> = match robust.gnc {
+        Some(gnc) => Box::new(gnc::Gnc::new(problem, gnc, None, method)),
+        None => method,
+    };
+    driver::run(problem, options, policy.as_mut())
+}
+
+/// The optimizer `options` name, as a step policy.
+fn inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
+    match options.algorithm {
         Algorithm::GaussNewton | Algorithm::Graphslam => Box::new(gauss_newton::GaussNewton),
         Algorithm::LevenbergMarquardt => Box::new(levenberg_marquardt::Marquardt::new(&options.lm)),
         Algorithm::Dogleg => Box::new(dogleg::Dogleg::new(&options.dogleg)),
+    }
+}
+
+/// `--robust auto`: TLS after each of [`gnc::WARM_KERNELS`]' warm phases, the two runs side by side on two
+/// threads; the answer with the lower TLS objective is kept (ties: the first). One warm kernel alone settles
+/// in a wrong basin on some graphs (measured in docs/BENCHMARKS.md: Geman-McClure on one of eighteen
+/// corrupted files, DCS on another), and the objective tells the wrong basin from the right one: a true loop
+/// closure rejected costs its threshold.
+fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
+    let gnc = robust::GncOptions {
+        from_convex: false,
+        ..options.robust.gnc.unwrap_or_default()
     };
-    let robust = &options.robust;
-    let mut policy: Box<dyn driver::StepPolicy + '_> = if robust.auto {
-        let gnc = robust::GncOptions {
-            from_convex: false,
-            ..robust.gnc.unwrap_or_default()
+    let start = std::time::Instant::now();
+    let race = gnc::Race::default();
+    let run = |kernel| {
+        let mut policy =
+            gnc::Gnc::new(problem, gnc, Some(kernel), inner_method(options)).racing(&race);
+        let solution = driver::run(problem, options, &mut policy)?;
+        let objective = gnc::tls_objective(problem, &gnc, &solution.values);
+        let abandoned = policy.abandoned();
+        if !abandoned {
+            race.finish(objective);
+        }
+        let start = RobustStart {
+            kernel: kernel.to_string(),
+            tls_objective: objective,
+            iterations: solution.summary.iterations,
+            seconds: solution.summary.seconds_optimize,
+            abandoned,
+            kept: false,
         };
-        Box::new(gnc::Gnc::new(problem, gnc, true, method))
-    } else if let Some(gnc) = robust.gnc {
-        Box::new(gnc::Gnc::new(problem, gnc, false, method))
-    } else {
-        method
+        Ok::<_, SolveError>((solution, start))
     };
-    driver::run(problem, options, policy.as_mut())
+    let [a, b] = gnc::WARM_KERNELS;
+    let (first, second) = std::thread::scope(|scope| {
+        let other = scope.spawn(|| run(b));
+        let first = run(a);
+        (first, other.join())
+    });
+    let second = second.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+    let wall = start.elapsed().as_secs_f64();
+    let (mut best, mut starts) = match (first, second) {
+        (Ok((x, sx)), Ok((y, sy))) => {
+            if sy.tls_objective < sx.tls_objective {
+                (y, vec![sy, sx])
+            } else {
+                (x, vec![sx, sy])
+            }
+        }
+        (Ok((x, sx)), Err(_)) | (Err(_), Ok((x, sx))) => (x, vec![sx]),
+        (Err(e), Err(_)) => return Err(e),
+    };
+    starts[0].kept = true;
+    best.starts = starts;
+    // Both starts ran at once: the optimize time is the wall time of the pair.
+    best.summary.seconds_optimize = wall;
+    Ok(best)
 }
 
 /// The robust pass followed by the plain one: one trace (the plain pass's rows renumbered after the robust
@@ -297,6 +372,7 @@ fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
 fn join_passes(first: Solution, second: Solution) -> Solution {
     let (n, t) = (first.summary.iterations, first.summary.seconds_optimize);
     let (first_weights, first_pruned) = (first.weights, first.pruned);
+    let first_starts = first.starts;
     let mut trace = first.trace;
     for mut it in second.trace.iterations {
         it.iteration += n;
@@ -323,6 +399,7 @@ fn join_passes(first: Solution, second: Solution) -> Solution {
         // The first pass judged the outliers; the plain pass weighs everything 1.
         weights: first_weights,
         pruned: first_pruned,
+        starts: first_starts,
     }
 }
 

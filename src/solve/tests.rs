@@ -1322,7 +1322,7 @@ fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
     let gnc_options = options.robust.gnc.unwrap();
     let inner = Box::new(levenberg_marquardt::Marquardt::new(&options.lm));
     let mut watch = WatchGnc {
-        inner: gnc::Gnc::new(problem, gnc_options, false, inner),
+        inner: gnc::Gnc::new(problem, gnc_options, None, inner),
         seen: vec![],
     };
     let s = driver::run(problem, &options, &mut watch).unwrap();
