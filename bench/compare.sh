@@ -7,7 +7,8 @@
 # graphslam is faster), and the time per iteration (the tools stop on different tests, so their iteration
 # counts differ). Every tool times its optimizer in-process, one-time symbolic analysis included; loading
 # the file is excluded:
-#   graphslam  `graphslam solve FILE --json`, field seconds_optimize (LM, default options)
+#   graphslam  `graphslam solve FILE --init file --json`, field seconds_optimize (LM, default options, from the
+#              file's estimate as the other tools start: the default `--init auto` would start chordal)
 #   g2o        bench/reference/g2o_lm.py   (g2opy, LM, first pose fixed)
 #   gtsam      bench/reference/gtsam_lm.py (GTSAM LM, prior on the first pose; pose graphs only)
 #   factrs     bench/factrs-cmp            (factrs 0.3 LM via its own g2o loader; pose graphs only)
@@ -109,7 +110,7 @@ fi
 
 run_tool() { # tool file -> JSON on stdout (at most 15 minutes each)
     case "$1" in
-        graphslam) timeout 900 "$graphslam_bin" solve "$2" --json ;;
+        graphslam) timeout 900 "$graphslam_bin" solve "$2" --init file --json ;;
         g2o) timeout 900 "$py" "$repo/bench/reference/g2o_lm.py" "$2" ;;
         gtsam) timeout 900 "$py" "$repo/bench/reference/gtsam_lm.py" "$2" ;;
         factrs) timeout 900 "$factrs_bin" "$2" ;;

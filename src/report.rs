@@ -86,6 +86,8 @@ pub struct SolveReport {
     pub figures: Vec<std::path::PathBuf>,
     /// Symbolic analyses after the first (a robust solve re-analyses as outliers leave the pattern).
     pub reanalyses: usize,
+    /// Where the solve started (`--init`; `auto` resolves to the one it chose).
+    pub init: &'static str,
     /// The robust solve's verdict on each factor it down-weighted; absent in plain least squares.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub outliers: Option<OutlierReport>,
@@ -202,6 +204,7 @@ impl SolveReport {
             biases: BiasEstimate::all(problem, &solution.values),
             figures: Vec::new(),
             reanalyses: s.reanalyses,
+            init: "file",
             outliers: solution.weights.as_ref().map(|w| OutlierReport {
                 starts: solution.starts.clone(),
                 ..OutlierReport::new(problem, &solution.values, w, solution.pruned)

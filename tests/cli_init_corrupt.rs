@@ -54,8 +54,18 @@ fn chordal_starts_a_manhattan_world_near_its_optimum() {
         4000
     );
     assert!(text.lines().any(|l| l == "FIX 0"));
-    let plain = json(&file, &[]);
+    let plain = json(&file, &["--init", "file"]);
     let chordal = json(&file, &["--init", "chordal"]);
+    // The default (`--init auto`) takes the chordal start here: it has loop closures and a lower χ².
+    let auto = json(&file, &[]);
+    assert_eq!(auto["init"], "chordal", "{auto}");
+    assert_eq!(auto["chi2_initial"], chordal["chi2_initial"]);
+    assert_eq!(plain["init"], "file");
+    let robust = json(&file, &["--robust", "auto"]);
+    assert_eq!(
+        robust["init"], "file",
+        "a robust solve keeps the file's start"
+    );
     let tree = json(&file, &["--init", "spanning-tree"]);
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
     // The chordal start is already close to the optimum: its χ² is within a few percent of the final one,

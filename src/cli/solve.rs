@@ -110,10 +110,12 @@ pub struct SolveArgs {
     /// With --robust: then solve again without kernels from the robust estimate (reports the plain χ²).
     #[arg(long, help_heading = "Solver")]
     pub refine: bool,
-    /// Where to start: file (the file's estimate), spanning-tree (compose the relative-pose factors again
-    /// from the gauge), chordal (headings by the chordal relaxation, then positions; for long paths whose
-    /// composed odometry is far off). Landmarks follow from their first sightings.
-    #[arg(long, default_value = "file", value_parser = parse_init, help_heading = "Solver")]
+    /// Where to start: auto (with loop closures and no --robust, the lower-χ² of file and chordal; file
+    /// otherwise), file (the file's estimate), odometry (compose the consecutive relative poses only),
+    /// spanning-tree (compose the relative-pose factors again from the gauge), chordal (headings by the
+    /// chordal relaxation, then positions; for long paths whose composed odometry is far off). Landmarks
+    /// follow from their first sightings.
+    #[arg(long, default_value = "auto", value_parser = parse_init, help_heading = "Solver")]
     pub init: InitMethod,
     /// Override the motion noise R of control factors: σx,σy,σθ (m, m, rad).
     #[arg(long, value_parser = parse_sigmas::<3>, allow_hyphen_values = true, help_heading = "Noise (lab files)")]
@@ -283,10 +285,20 @@ pub fn run(args: SolveArgs) -> CliResult {
         measurement: args.measurement_noise,
     }
     .apply(&mut problem, read_report.lab_noise)?;
-    if args.init != InitMethod::File {
-        problem.initial =
-            chordal::initial_estimate(&problem, args.init).map_err(|e| at_file(&args.file, e))?;
-    }
+    let start = match args.init {
+        InitMethod::Auto => {
+            let (method, values) = chordal::auto_estimate(&problem, !args.robust.is_empty())
+                .map_err(|e| at_file(&args.file, e))?;
+            problem.initial = values;
+            method
+        }
+        InitMethod::File => InitMethod::File,
+        method => {
+            problem.initial =
+                chordal::initial_estimate(&problem, method).map_err(|e| at_file(&args.file, e))?;
+            method
+        }
+    };
     let record = args.figures.is_some() && problem.truth.is_some();
     // A solver error names its variable or factor (with its line where the problem was read); the file
     // comes first, as in a reader's errors.
@@ -313,6 +325,7 @@ pub fn run(args: SolveArgs) -> CliResult {
     }
     let mut report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     report.figures = figures;
+    report.init = start.name();
     if args.json {
         print_out(&format!("{}\n", serde_json::to_string(&report)?))?;
     } else {
@@ -398,9 +411,10 @@ fn table(r: &SolveReport) -> String {
     );
     let _ = writeln!(
         s,
-        "chi2 {:.6} -> {:.6}; optimize {:.4} s (symbolic {:.4}, linearize {:.4}, factorize+solve {:.4}); total {:.4} s",
+        "chi2 {:.6} -> {:.6} (start: {}); optimize {:.4} s (symbolic {:.4}, linearize {:.4}, factorize+solve {:.4}); total {:.4} s",
         r.chi2_initial,
         r.chi2_final,
+        r.init,
         r.seconds_optimize,
         r.seconds_symbolic,
         r.seconds_linearize,

@@ -25,7 +25,7 @@
 
 use super::SolveError;
 use super::linear_system::{BlockMatrix, Cholesky};
-use crate::factors::{Factor, Information};
+use crate::factors::{Factor, Information, PoseHint};
 use crate::geometry::{Pose2, normalize_angle};
 use crate::graph::{Problem, Values};
 use std::collections::BTreeMap;
@@ -344,27 +344,38 @@ pub fn chordal(problem: &Problem, values: &Values) -> Result<Values, SolveError>
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum InitMethod {
-    /// The estimate the file gives (its vertex lines; without them, the reader's spanning tree).
+    /// The lower-χ² of the file's estimate and the chordal one, where the problem has loop closures and the
+    /// solve is plain least squares; the file's estimate otherwise ([`auto_estimate`]).
     #[default]
+    Auto,
+    /// The estimate the file gives (its vertex lines; without them, the reader's spanning tree).
     File,
     /// Every pose composed again along a breadth-first spanning tree of the relative-pose factors from the
     /// gauge, landmarks from their first sightings.
     SpanningTree,
     /// [`chordal`]: headings by the chordal relaxation over every relative rotation, then positions.
     Chordal,
+    /// Dead reckoning: every pose composed along the relative-pose factors between consecutive poses only
+    /// (odometry, controls, `i → i+1` edges), from the gauge; loop closures are not used. Landmarks from
+    /// their first sightings.
+    Odometry,
 }
 
 impl InitMethod {
-    pub const ALL: [InitMethod; 3] = [
+    pub const ALL: [InitMethod; 5] = [
+        InitMethod::Auto,
         InitMethod::File,
         InitMethod::SpanningTree,
         InitMethod::Chordal,
+        InitMethod::Odometry,
     ];
     pub fn name(&self) -> &'static str {
         match self {
+            InitMethod::Auto => "auto",
             InitMethod::File => "file",
             InitMethod::SpanningTree => "spanning-tree",
             InitMethod::Chordal => "chordal",
+            InitMethod::Odometry => "odometry",
         }
     }
     pub fn parse(s: &str) -> Option<Self> {
@@ -372,11 +383,72 @@ impl InitMethod {
     }
 }
 
-/// The initial estimate `method` gives for `problem`.
+/// `--init auto`: the start a plain solve of `problem` should take, and which it is. With loop closures
+/// (relative poses between non-consecutive poses) the chordal estimate is computed and kept when its χ² is
+/// below the file's: measured on M3500, intel and city10000 it starts at χ² 176, 383 and 607 against the
+/// file's 2.6e6, 1.8e6 and 6.5e8, and reaches the same optimum in 3 iterations instead of 5–7; on a
+/// 10⁵-pose Manhattan world it reaches the optimum where the file's odometry start stays in a local minimum
+/// (docs/BENCHMARKS.md). A file that holds a good estimate (an earlier solve) keeps it. Without loop
+/// closures the chordal estimate is the composed odometry, and under a robust kernel (`robust`) the file's
+/// estimate is kept: the relaxation weighs every loop closure fully, so false ones bend it (measured: with
+/// 10–50 % false closures `--robust auto` from the chordal start rejects hundreds of true closures).
+pub fn auto_estimate(problem: &Problem, robust: bool) -> Result<(InitMethod, Values), SolveError> {
+    let loops = problem
+        .factors
+        .iter()
+        .any(|f| matches!(f.pose_hint(), PoseHint::Link(i, j) if i.abs_diff(j) != 1));
+    if robust || !loops {
+        return Ok((InitMethod::File, problem.initial.clone()));
+    }
+    // A relaxation that cannot be computed (nothing relative to relax) leaves the file's estimate.
+    let Ok(relaxed) = chordal(problem, &problem.initial) else {
+        return Ok((InitMethod::File, problem.initial.clone()));
+    };
+    if problem.chi2(&relaxed) < problem.chi2(&problem.initial) {
+        Ok((InitMethod::Chordal, relaxed))
+    } else {
+        Ok((InitMethod::File, problem.initial.clone()))
+    }
+}
+
+/// The initial estimate `method` gives for `problem` (`Auto` as for a plain solve).
 pub fn initial_estimate(problem: &Problem, method: InitMethod) -> Result<Values, SolveError> {
     match method {
+        InitMethod::Auto => auto_estimate(problem, false).map(|(_, v)| v),
         InitMethod::File => Ok(problem.initial.clone()),
         InitMethod::Chordal => chordal(problem, &problem.initial),
+        InitMethod::Odometry => {
+            // The spanning tree over the consecutive links alone, then the landmarks from every factor.
+            let consecutive = |f: &Factor| match f.pose_hint() {
+                PoseHint::Link(i, j) => i.abs_diff(j) == 1,
+                PoseHint::Prior(..) => true,
+                PoseHint::None => false,
+            };
+            let mut chain = Problem {
+                factors: problem
+                    .factors
+                    .iter()
+                    .filter(|f| consecutive(f))
+                    .cloned()
+                    .collect(),
+                ..problem.clone()
+            };
+            let known_landmarks = vec![true; problem.num_landmarks()];
+            crate::init::initialize_missing(&mut chain, &problem.gauge(), &known_landmarks)
+                .map_err(|e| SolveError::LinearAlgebra(format!("odometry initialisation: {e}")))?;
+            let mut placed = Problem {
+                initial: Values {
+                    poses: chain.initial.poses,
+                    ..problem.initial.clone()
+                },
+                ..problem.clone()
+            };
+            let known_poses = vec![true; problem.num_poses()];
+            let known_landmarks = vec![false; problem.num_landmarks()];
+            crate::init::initialize_missing(&mut placed, &known_poses, &known_landmarks)
+                .map_err(|e| SolveError::LinearAlgebra(format!("odometry initialisation: {e}")))?;
+            Ok(placed.initial)
+        }
         InitMethod::SpanningTree => {
             let mut placed = problem.clone();
             let known_poses = problem.gauge();
@@ -508,5 +580,30 @@ mod tests {
         );
         // Landmarks are placed from their first sighting, so they keep their count and order.
         assert_eq!(v.landmarks.len(), p.num_landmarks());
+    }
+
+    /// `--init odometry` composes the consecutive links only: on a Manhattan world (whose file start is the
+    /// composed odometry) it gives the file's start back, where the spanning tree, free to take loop
+    /// closures, does not.
+    #[test]
+    fn odometry_start_is_the_composed_chain() {
+        let p = manhattan(&ManhattanOptions {
+            poses: 800,
+            ..ManhattanOptions::default()
+        })
+        .unwrap();
+        let odo = initial_estimate(&p, InitMethod::Odometry).unwrap();
+        let tree = initial_estimate(&p, InitMethod::SpanningTree).unwrap();
+        let d = rms_position_error(&odo.poses, &p.initial.poses);
+        assert!(
+            d < 1e-9,
+            "odometry start differs from the composed chain by {d}"
+        );
+        assert!(rms_position_error(&tree.poses, &p.initial.poses) > 1e-3);
+        // Auto takes the chordal start here (loop closures, lower χ²), and the file's under a robust kernel.
+        let (m, v) = auto_estimate(&p, false).unwrap();
+        assert_eq!(m, InitMethod::Chordal);
+        assert!(p.chi2(&v) < p.chi2(&p.initial));
+        assert_eq!(auto_estimate(&p, true).unwrap().0, InitMethod::File);
     }
 }
