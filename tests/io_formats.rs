@@ -1045,3 +1045,64 @@ fn per_factor_memory_stays_small() {
     assert!(std::mem::size_of::<Factor>() <= 136);
     assert_eq!(std::mem::size_of::<graphslam::graph::Source>(), 8);
 }
+
+/// `--noise-format`: GTSAM's `w20000.txt` edges (`3.16228 0 0 3.16228 0 5`) are refused in TORO's order (not
+/// positive definite), read under `auto` as GTSAM reads them (a row-by-row covariance: information
+/// `diag(1/3.16228, 1/3.16228, 1/5)`), each explicit layout puts the numbers where it says, and a line that
+/// fits neither of GTSAM's patterns is an error under `auto` that names the rule, with its line.
+#[test]
+fn noise_formats_read_edge2_as_gtsam_does() {
+    use graphslam::factors::Factor;
+    use graphslam::io::noise_format::NoiseFormat;
+    let text = "EDGE2 0 1 1 0 0 3.16228 0 0 3.16228 0 5\nEDGE2 1 2 1 0 0 3.16228 0 0 3.16228 0 5\n";
+    expect_error("w.graph", text, &STRICT, 1, "information", "TORO's order");
+    let info = |format: NoiseFormat, text: &str| {
+        let opts = ReadOptions {
+            noise_format: Some(format),
+            ..ReadOptions::DEFAULT
+        };
+        let (p, _) = read_text("w.graph", text, &opts).unwrap();
+        match &p.factors[0] {
+            Factor::Between(b) => b.information.m,
+            f => panic!("{f:?}"),
+        }
+    };
+    let m = info(NoiseFormat::Auto, text);
+    let want = [1.0 / 3.16228, 1.0 / 3.16228, 1.0 / 5.0];
+    for k in 0..3 {
+        assert!((m[k][k] - want[k]).abs() < 1e-12, "{m:?}");
+    }
+    assert_eq!(info(NoiseFormat::Cov, text), m);
+    // The four layouts of one asymmetric set of numbers: (row, column) of v₂ and v₅.
+    let v = "EDGE2 0 1 1 0 0 4 0.1 5 6 0.2 0.3\n";
+    let toro = info(NoiseFormat::Toro, v);
+    assert_eq!(
+        (toro[0][0], toro[1][1], toro[2][2], toro[0][1], toro[0][2]),
+        (4.0, 5.0, 6.0, 0.1, 0.2)
+    );
+    let g2o = info(NoiseFormat::G2o, "EDGE2 0 1 1 0 0 4 0.1 0.2 5 0.3 6\n");
+    assert_eq!(g2o, toro);
+    let graph = info(NoiseFormat::Graph, v);
+    let cov = info(NoiseFormat::Cov, "EDGE2 0 1 1 0 0 4 0.1 0.2 5 0.3 6\n");
+    for r in 0..3 {
+        for c in 0..3 {
+            assert!((graph[r][c] - cov[r][c]).abs() < 1e-12);
+        }
+    }
+    // A graph-pattern line reads as a TORO-order covariance under auto: diag(1/4, 1/5, 1/6).
+    let auto = info(NoiseFormat::Auto, "EDGE2 0 1 1 0 0 4 0 5 6 0 0\n");
+    assert!((auto[0][0] - 0.25).abs() < 1e-12 && (auto[2][2] - 1.0 / 6.0).abs() < 1e-12);
+    let opts = ReadOptions {
+        noise_format: Some(NoiseFormat::Auto),
+        ..ReadOptions::DEFAULT
+    };
+    let ambiguous = "EDGE2 0 1 1 0 0 3.16228 0 0 3.16228 0 5\nEDGE2 1 2 1 0 0 1 0.1 1 1 0 0\n";
+    expect_error(
+        "w.graph",
+        ambiguous,
+        &opts,
+        2,
+        "information",
+        "GTSAM's rule",
+    );
+}

@@ -2,6 +2,7 @@
 
 use super::{CliResult, in_range, note, parse_number, parse_sigma, parse_sigmas, print_out};
 use clap::{Args, ValueEnum};
+use graphslam::io::noise_format::NoiseFormat;
 use graphslam::io::{self, Format, RangeBias, ReadOptions, ReadReport};
 use graphslam::lab::NoiseOverride;
 use graphslam::output::{self, Inputs};
@@ -52,6 +53,12 @@ pub struct SolveArgs {
     /// Skip lines whose tag graphslam does not model (counted and reported) instead of failing.
     #[arg(long, help_heading = "Input")]
     pub skip_unknown: bool,
+    /// Layout of the six noise numbers of EDGE2 / ODOMETRY lines, as GTSAM's load2D names them: toro
+    /// (information, TORO's order), graph (covariance, TORO's order), g2o (information, row by row), cov
+    /// (covariance, row by row), auto (GTSAM's guess from the zero pattern, line by line) [default: toro for
+    /// TORO files, graph/cov for GTSAM text]
+    #[arg(long, value_parser = parse_noise_format, help_heading = "Input")]
+    pub noise_format: Option<NoiseFormat>,
     /// Range-only data (Plaza): estimate a range offset: none, shared (one for the sensor) or per-beacon.
     #[arg(long, default_value = "none", value_parser = parse_range_bias, help_heading = "Real data sets")]
     pub range_bias: RangeBias,
@@ -178,6 +185,13 @@ fn robust_config(values: &[String]) -> RobustConfig {
     config
 }
 
+fn parse_noise_format(s: &str) -> Result<NoiseFormat, String> {
+    NoiseFormat::parse(s.trim()).ok_or_else(|| {
+        let names: Vec<_> = NoiseFormat::ALL.iter().map(|f| f.name()).collect();
+        format!("unknown noise format '{s}' (expected {})", names.join(", "))
+    })
+}
+
 fn parse_init(s: &str) -> Result<InitMethod, String> {
     InitMethod::parse(s.trim()).ok_or_else(|| {
         let names: Vec<_> = InitMethod::ALL.iter().map(|m| m.name()).collect();
@@ -263,6 +277,7 @@ pub fn run(args: SolveArgs) -> CliResult {
         bearing_sigma: args.bearing_sigma,
         range_scale: args.range_scale,
         estimate_range_scale: args.estimate_range_scale,
+        noise_format: args.noise_format,
     };
     let (mut problem, read_report) =
         io::read_path_with_report(&args.file, args.format, &read_opts)?;

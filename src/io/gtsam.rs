@@ -106,8 +106,8 @@ pub(crate) fn parse<R: std::io::BufRead>(
         let r = |names| Record::fixed(file, ln, line, names);
         match tag {
             "VERTEX2" => vertex2(&mut b, &r(VERTEX2)?, "VERTEX2")?,
-            "EDGE2" => edge(&mut b, &r(EDGE2)?, "EDGE2")?,
-            "ODOMETRY" => edge(&mut b, &r(ODOMETRY)?, "ODOMETRY")?,
+            "EDGE2" => edge(&mut b, &r(EDGE2)?, "EDGE2", opts)?,
+            "ODOMETRY" => edge(&mut b, &r(ODOMETRY)?, "ODOMETRY", opts)?,
             "EQUIV" => {
                 // As in TORO files: read and ignored (GTSAM's load2D skips them too).
                 let r = r(EQUIV)?;
@@ -124,20 +124,25 @@ pub(crate) fn parse<R: std::io::BufRead>(
 }
 
 /// `EDGE2` (covariance in TORO's order) or `ODOMETRY` (row by row): a relative pose, information `C⁻¹`.
-fn edge(b: &mut Builder, r: &Record, tag: &'static str) -> Result<(), ReadError> {
+fn edge(
+    b: &mut Builder,
+    r: &Record,
+    tag: &'static str,
+    opts: &ReadOptions,
+) -> Result<(), ReadError> {
     let (i, j) = pose_pair(b, r, tag)?;
     let [dx, dy, dt] = r.coordinates(2)?;
     let c: [f64; 6] = r.coordinates(5)?;
-    // Our upper-triangle order is C11 C12 C13 C22 C23 C33.
-    let (upper, order) = if tag == "EDGE2" {
-        (
+    let information = match opts.noise_format {
+        Some(format) => super::noise_format::information(r, c, format, "covariance")?,
+        // Our upper-triangle order is C11 C12 C13 C22 C23 C33.
+        None if tag == "EDGE2" => covariance3(
+            r,
             [c[0], c[1], c[4], c[2], c[5], c[3]],
             "C11 C12 C22 C33 C13 C23 (TORO's order) of a covariance",
-        )
-    } else {
-        (c, "C11 C12 C13 C22 C23 C33 (row by row) of a covariance")
+        )?,
+        None => covariance3(r, c, "C11 C12 C13 C22 C23 C33 (row by row) of a covariance")?,
     };
-    let information = covariance3(r, upper, order)?;
     let f = Factor::Between(BetweenFactor {
         i,
         j,

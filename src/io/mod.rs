@@ -24,6 +24,7 @@ pub mod anchor;
 pub mod freiburg;
 pub mod g2o;
 pub mod gtsam;
+pub mod noise_format;
 pub mod plaza;
 pub mod toro;
 pub mod utias;
@@ -208,6 +209,9 @@ pub struct ReadOptions {
     pub range_scale: Option<f64>,
     /// Plaza: estimate one range scale `s` as a variable (`z = s·r + b`), beside any offset of `range_bias`.
     pub estimate_range_scale: bool,
+    /// How the six noise numbers of `EDGE2` (TORO, GTSAM) and `ODOMETRY` lines are laid out
+    /// ([`noise_format`]); `None`: each reader's own (TORO information, GTSAM covariance).
+    pub noise_format: Option<noise_format::NoiseFormat>,
 }
 
 impl ReadOptions {
@@ -220,6 +224,7 @@ impl ReadOptions {
         bearing_sigma: None,
         range_scale: None,
         estimate_range_scale: false,
+        noise_format: None,
     };
 }
 

@@ -79,7 +79,7 @@ pub(crate) fn parse<R: std::io::BufRead>(
         };
         match tag {
             "VERTEX2" => vertex2(&mut b, &Record::fixed(file, ln, line, VERTEX2)?, "VERTEX2")?,
-            "EDGE2" => edge2(&mut b, &Record::fixed(file, ln, line, EDGE2)?)?,
+            "EDGE2" => edge2(&mut b, &Record::fixed(file, ln, line, EDGE2)?, opts)?,
             "EQUIV" => {
                 let r = Record::fixed(file, ln, line, EQUIV)?;
                 r.id(0)?;
@@ -130,8 +130,8 @@ pub(crate) fn pose_pair(
     Ok((a, b.slot(VarKind::Pose, j, at(r, "j", tag))))
 }
 
-/// `EDGE2 i j dx dy dθ I11 I12 I22 I33 I13 I23`.
-fn edge2(b: &mut Builder, r: &Record) -> Result<(), ReadError> {
+/// `EDGE2 i j dx dy dθ I11 I12 I22 I33 I13 I23` (or another layout, [`ReadOptions::noise_format`]).
+fn edge2(b: &mut Builder, r: &Record, opts: &ReadOptions) -> Result<(), ReadError> {
     let (i, j) = pose_pair(b, r, "EDGE2")?;
     let [dx, dy, dt] = r.coordinates(2)?;
     let mut v = [0.0; 6];
@@ -139,10 +139,13 @@ fn edge2(b: &mut Builder, r: &Record) -> Result<(), ReadError> {
         *x = r.information_entry(5 + k)?;
     }
     let [i11, i12, i22, i33, i13, i23] = v;
-    let information = r.info(
-        Information::from_upper3([i11, i12, i13, i22, i23, i33]),
-        "I11 I12 I22 I33 I13 I23, TORO's order",
-    )?;
+    let information = match opts.noise_format {
+        Some(format) => super::noise_format::information(r, v, format, "information")?,
+        None => r.info(
+            Information::from_upper3([i11, i12, i13, i22, i23, i33]),
+            "I11 I12 I22 I33 I13 I23, TORO's order",
+        )?,
+    };
     let f = Factor::Between(BetweenFactor {
         i,
         j,
