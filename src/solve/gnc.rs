@@ -29,8 +29,8 @@
 //! answer with the lower TLS objective ([`tls_objective`]) is kept. Each alone settles in a wrong basin on
 //! some graphs (docs/BENCHMARKS.md: GM on city10000 with 50 % false closures, seed 2; DCS on M3500, 50 %,
 //! seed 2), and there the objective tells the basins apart: every true loop closure wrongly rejected costs
-//! its threshold. A start still above the other's final objective after twice its time is given up
-//! ([`Race`]). When a warm estimate leaves more than half of the outlier-prone factors beyond their
+//! its threshold. A start still above the other's final objective after twice the other's work is given
+//! up ([`Race`]). When a warm estimate leaves more than half of the outlier-prone factors beyond their
 //! threshold, the start was too far for the warm kernel (a long path with tight motion noise, where every
 //! sighting is far off at first): GNC-GM from the convex end runs next, then the TLS schedule.
 
@@ -63,42 +63,77 @@ enum Phase {
     Done,
 }
 
-/// What `--robust auto`'s two starts share: when they started, and the TLS objective and time of the
-/// best one to finish.
-#[derive(Debug)]
+/// What `--robust auto`'s two starts share, to give up the one that has already lost, deterministically.
+///
+/// Work is counted in entries of the Cholesky factor per iteration (its fill: what makes a start with
+/// many false edges in its pattern slow), not in seconds, so that the same input always gives the same
+/// answer. Start `s` at work `W` is given up when the other finished with work below `W / 2` and a lower
+/// TLS objective than `s` has now. To know whether that holds, `s` waits until the other has finished or
+/// done at least `W / 2` itself; the waits cannot deadlock, as each asks for less than half of its own work.
+#[derive(Debug, Default)]
 pub struct Race {
-    start: std::time::Instant,
-    finished: std::sync::Mutex<Option<(f64, f64)>>,
+    state: std::sync::Mutex<[Progress; 2]>,
+    changed: std::sync::Condvar,
 }
 
-impl Default for Race {
-    fn default() -> Self {
-        Self {
-            start: std::time::Instant::now(),
-            finished: Default::default(),
-        }
-    }
+#[derive(Debug, Default, Clone, Copy)]
+struct Progress {
+    work: f64,
+    /// TLS objective and work at the end (objective ∞ when the start failed).
+    finished: Option<(f64, f64)>,
 }
 
 impl Race {
-    /// A start finished now with TLS objective `objective`.
-    pub fn finish(&self, objective: f64) {
-        let seconds = self.start.elapsed().as_secs_f64();
-        let mut f = self.finished.lock().unwrap_or_else(|e| e.into_inner());
-        if f.is_none_or(|(o, _)| objective < o) {
-            *f = Some((objective, seconds));
+    fn lock(&self) -> std::sync::MutexGuard<'_, [Progress; 2]> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Start `start` (0 or 1) ended with TLS objective `objective` (∞ when it failed). Every start must
+    /// end, or the other may wait for it: [`RaceEntry`] does this when dropped.
+    pub fn finish(&self, start: usize, objective: f64) {
+        let mut st = self.lock();
+        if st[start].finished.is_none() {
+            st[start].finished = Some((objective, st[start].work));
+        }
+        self.changed.notify_all();
+    }
+
+    /// Start `start` has done `work` in all: the other's result if it finished with less than half of that.
+    fn beaten_by(&self, start: usize, work: f64) -> Option<f64> {
+        let other = 1 - start;
+        let mut st = self.lock();
+        st[start].work = work;
+        self.changed.notify_all();
+        while st[other].finished.is_none() && st[other].work < work / 2.0 {
+            st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
+        }
+        match st[other].finished {
+            Some((objective, w)) if w < work / 2.0 => Some(objective),
+            _ => None,
         }
     }
-    fn finished(&self) -> Option<(f64, f64)> {
-        *self.finished.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A start's place in a [`Race`]; marks it finished (as failed, unless [`Race::finish`] came first) when
+/// dropped, so that an error or a panic never leaves the other start waiting.
+pub struct RaceEntry<'a> {
+    pub race: &'a Race,
+    pub start: usize,
+}
+
+impl Drop for RaceEntry<'_> {
+    fn drop(&mut self) {
+        self.race.finish(self.start, f64::INFINITY);
     }
 }
 
 /// GNC around an inner step policy.
 pub struct Gnc<'a> {
     inner: Box<dyn StepPolicy + 'a>,
-    /// `--robust auto`: the other start's result, to give up a run that has already lost.
-    race: Option<&'a Race>,
+    /// `--robust auto`: this start's place in the race, to give up a run that has already lost.
+    race: Option<(&'a Race, usize)>,
+    /// Work done so far, in factor entries ([`Race`]).
+    work: f64,
     options: GncOptions,
     /// `c̄²` of each outlier-prone factor; NaN for the known inliers.
     c2: Vec<f64>,
@@ -127,6 +162,7 @@ impl<'a> Gnc<'a> {
         Self {
             inner,
             race: None,
+            work: 0.0,
             options,
             c2: thresholds(problem, &options),
             warm_kernel: warm.unwrap_or(WARM_KERNELS[0]),
@@ -148,9 +184,9 @@ impl<'a> Gnc<'a> {
         self.abandoned
     }
 
-    /// Share `race` with the other starts of `--robust auto`.
-    pub fn racing(mut self, race: &'a Race) -> Self {
-        self.race = Some(race);
+    /// Run as start `start` (0 or 1) of `race`, beside the other start of `--robust auto`.
+    pub fn racing(mut self, race: &'a Race, start: usize) -> Self {
+        self.race = Some((race, start));
         self
     }
 
@@ -264,18 +300,19 @@ impl StepPolicy for Gnc<'_> {
         self.inner.holds_undamped_factorization()
     }
 
-    /// A start is given up once the other has finished, this one has run twice as long, and its TLS
-    /// objective is still above the other's final one: measured, a start that has not caught up by then
-    /// sits in a worse basin (creeping for tens of iterations) or keeps many false edges in its pattern.
+    /// A start is given up once the other has finished with less than half its work and a lower TLS
+    /// objective than this one's now ([`Race`]): measured, a start that has not caught up by then sits in
+    /// a worse basin (creeping for tens of iterations) or keeps many false edges in its pattern.
     fn abandon(&mut self, lin: &Linearization, values: &Values, _iteration: usize) -> bool {
-        let Some(race) = self.race else {
+        let Some((race, start)) = self.race else {
             return false;
         };
-        let Some((objective, seconds)) = race.finished() else {
+        // The factorization of the iteration just done (one unit where the solver does not say).
+        self.work += lin.solver.factor_len().max(1) as f64;
+        let Some(objective) = race.beaten_by(start, self.work) else {
             return false;
         };
-        self.abandoned = race.start.elapsed().as_secs_f64() > 2.0 * seconds
-            && tls_objective_c2(lin.problem, &self.c2, values) > objective;
+        self.abandoned = tls_objective_c2(lin.problem, &self.c2, values) > objective;
         self.abandoned
     }
 

@@ -15,6 +15,11 @@ pub trait SparseSolver {
     fn factorize(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError>;
     /// Solve `Ω δ = rhs` with the last factorization; `sys.omega` must still be the matrix factorized.
     fn solve(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64>;
+    /// Entries of the Cholesky factor one factorization fills (0 where not known): a deterministic measure
+    /// of its work, by which `--robust auto`'s starts are compared ([`super::gnc::Race`]).
+    fn factor_len(&self) -> usize {
+        0
+    }
 }
 
 /// The symbolic analysis for `kind` over `sys`'s pattern.
@@ -50,6 +55,10 @@ impl SparseSolver for Deferred {
         inner.factorize(sys, problem)
     }
 
+    fn factor_len(&self) -> usize {
+        self.inner.as_ref().map_or(0, |s| s.factor_len())
+    }
+
     fn solve(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64> {
         match &mut self.inner {
             Some(inner) => inner.solve(sys, rhs),
@@ -73,5 +82,9 @@ impl SparseSolver for FullCholesky {
         let mut x = rhs.to_vec();
         self.0.solve_in_place(&mut x);
         x
+    }
+
+    fn factor_len(&self) -> usize {
+        self.0.factor_len()
     }
 }

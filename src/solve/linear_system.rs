@@ -359,6 +359,12 @@ pub struct Cholesky {
 }
 
 impl Cholesky {
+    /// Entries of the factor `L` (its fill included): the memory, and a measure of the work, of one
+    /// numeric factorization.
+    pub fn factor_len(&self) -> usize {
+        self.l_values.len()
+    }
+
     pub fn new(matrix: &BlockMatrix) -> Result<Self, SolveError> {
         let symbolic = factorize_symbolic_cholesky(
             matrix.symbolic(),

@@ -321,15 +321,20 @@ fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
     };
     let start = std::time::Instant::now();
     let race = gnc::Race::default();
-    let run = |kernel| {
+    let run = |index: usize, kernel| {
+        let entry = gnc::RaceEntry {
+            race: &race,
+            start: index,
+        };
         let mut policy =
-            gnc::Gnc::new(problem, gnc, Some(kernel), inner_method(options)).racing(&race);
+            gnc::Gnc::new(problem, gnc, Some(kernel), inner_method(options)).racing(&race, index);
         let solution = driver::run(problem, options, &mut policy)?;
         let objective = gnc::tls_objective(problem, &gnc, &solution.values);
         let abandoned = policy.abandoned();
-        if !abandoned {
-            race.finish(objective);
-        }
+        race.finish(
+            entry.start,
+            if abandoned { f64::INFINITY } else { objective },
+        );
         let start = RobustStart {
             kernel: kernel.to_string(),
             tls_objective: objective,
@@ -342,8 +347,8 @@ fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
     };
     let [a, b] = gnc::WARM_KERNELS;
     let (first, second) = std::thread::scope(|scope| {
-        let other = scope.spawn(|| run(b));
-        let first = run(a);
+        let other = scope.spawn(|| run(1, b));
+        let first = run(0, a);
         (first, other.join())
     });
     let second = second.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
