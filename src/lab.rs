@@ -13,6 +13,7 @@ use crate::plot::{self, PlotError};
 use crate::report::SolveReport;
 use crate::sim::{self, SimOptions, World};
 use crate::solve::covariance::Marginals;
+use crate::solve::vce::{self, NoiseEstimate, NoiseReport, VceOptions};
 use crate::solve::{self, Algorithm, Options, Solution, SolveError};
 use serde::Serialize;
 use std::path::Path;
@@ -115,6 +116,9 @@ pub struct LabCase {
     pub algorithm: Algorithm,
     pub max_iterations: usize,
     pub tolerance: f64,
+    /// Estimate the noise from the residuals ([`vce::estimate_noise`], by component) instead of trusting
+    /// the assumed noise.
+    pub estimate_noise: bool,
 }
 
 impl LabCase {
@@ -130,6 +134,7 @@ impl LabCase {
             algorithm: Algorithm::Graphslam,
             max_iterations: DEFAULT_MAX_ITERATIONS,
             tolerance: DEFAULT_TOLERANCE,
+            estimate_noise: false,
         }
     }
     /// The same case with extra sensors set by `f`, labelled `label`.
@@ -162,6 +167,7 @@ impl LabCase {
             && a.algorithm == b.algorithm
             && a.max_iterations == b.max_iterations
             && a.tolerance == b.tolerance
+            && a.estimate_noise == b.estimate_noise
     }
     /// The same world with noise parameters and iteration limit tuned as the lab asks.
     pub fn tuned(world: World, seed: u64) -> Self {
@@ -170,6 +176,25 @@ impl LabCase {
         c.sim.assumed_noise = Some(sim::tuned_noise(world));
         c.max_iterations = sim::recommended_iterations(world);
         c
+    }
+    /// The world with its default (for lab3: wrong) noise and limits, the noise estimated from the
+    /// residuals instead of typed in (`solve --estimate-noise`).
+    pub fn estimated(world: World, seed: u64) -> Self {
+        let mut c = Self::new(world, seed);
+        c.label = format!("{}-estimated-noise", world.name());
+        c.estimate_noise = true;
+        c
+    }
+}
+
+/// The lab noise after a noise estimate: each standard deviation of `noise` times the `σ scale` found for
+/// its component (odometry `x, y, θ`; range-bearing range, bearing), unchanged where none was estimated.
+pub fn estimated_lab_noise(noise: LabNoise, estimate: &NoiseEstimate) -> LabNoise {
+    let scaled =
+        |kind: FactorKind, c: usize, s: f64| estimate.scale(kind, c).map_or(s, |k| s * k.sqrt());
+    LabNoise {
+        motion: [0, 1, 2].map(|c| scaled(FactorKind::Odometry, c, noise.motion[c])),
+        measurement: [0, 1].map(|c| scaled(FactorKind::RangeBearing, c, noise.measurement[c])),
     }
 }
 
@@ -204,7 +229,8 @@ pub mod demo_sensors {
     };
 }
 
-/// The demo: lab1 (also from a start guessed far off), lab2, and lab3 with default and tuned parameters;
+/// The demo: lab1 (also from a start guessed far off), lab2, and lab3 with default and tuned parameters and
+/// with its noise estimated (`lab3-estimated-noise`);
 /// then one extra sensor at a time ([`demo_sensors`]), each to be read against the plain run of its world
 /// ([`baseline`]): `lab1+gps`, `lab1+compass`, `lab1+gyro`, `lab2+ranges-bias` (offset estimated),
 /// `lab2+ranges-unmodelled` (offset left out of the model), `lab3+gps`, `lab3+compass`, `lab3+gyro`.
@@ -225,6 +251,7 @@ pub fn demo_cases(seed: u64) -> Vec<LabCase> {
         lab2.clone(),
         lab3.clone(),
         LabCase::tuned(World::Lab3, seed),
+        LabCase::estimated(World::Lab3, seed),
         lab1.with_sensors("lab1+gps", |o| o.gps = Some(GPS)),
         lab1.with_sensors("lab1+compass", |o| o.compass = Some(COMPASS)),
         lab1.with_sensors("lab1+gyro", |o| o.gyro = Some(GYRO)),
@@ -257,8 +284,11 @@ pub fn baseline(cases: &[LabCase]) -> Vec<Option<usize>> {
 pub struct LabRun {
     pub case: LabCase,
     pub problem: Problem,
-    /// The noise the problem's factors assume ([`sim::assumed_noise`]).
+    /// The noise the problem's factors assume ([`sim::assumed_noise`]; with
+    /// [`LabCase::estimate_noise`], the estimated noise: [`estimated_lab_noise`]).
     pub noise: LabNoise,
+    /// With [`LabCase::estimate_noise`]: the scales found and the rounds.
+    pub noise_estimate: Option<NoiseReport>,
     pub solution: Solution,
     pub errors: Option<PoseErrors>,
     /// Errors of the initial estimate (dead reckoning from the start guess).
@@ -284,14 +314,25 @@ pub fn run_case(case: &LabCase) -> Result<LabRun, LabError> {
             Some(case.tolerance),
         )
     };
-    let solution = solve::solve(&problem, &options)?;
+    let mut noise = sim::assumed_noise(case.world, &case.sim);
+    let (problem, solution, noise_estimate) = if case.estimate_noise {
+        let vce_options = VceOptions::default();
+        let est = vce::estimate_noise(&problem, &options, &vce_options)?;
+        noise = estimated_lab_noise(noise, &est);
+        let report = est.report(vce_options.grouping);
+        (est.problem, est.solution, Some(report))
+    } else {
+        let solution = solve::solve(&problem, &options)?;
+        (problem, solution, None)
+    };
     let seconds = t0.elapsed().as_secs_f64();
     let truth = problem.truth.clone().unwrap_or_default();
     let (position_error, heading_error) =
         eval::iterate_errors(&solution.trace.estimates, &truth.poses);
     Ok(LabRun {
         case: case.clone(),
-        noise: sim::assumed_noise(case.world, &case.sim),
+        noise,
+        noise_estimate,
         errors: eval::pose_errors(&solution.values.poses, &truth.poses),
         dead_reckoning: eval::pose_errors(&problem.initial.poses, &truth.poses),
         landmarks: eval::landmark_error(&solution.values.landmarks, &truth.landmarks),
@@ -324,6 +365,7 @@ impl LabReport {
     pub fn new(run: &LabRun, baseline: Option<String>) -> Self {
         let mut report = SolveReport::new(&run.problem, &run.solution, run.seconds);
         report.dataset = run.case.label.clone();
+        report.noise_estimate = run.noise_estimate.clone();
         Self {
             run: report,
             motion_noise: run.noise.motion,

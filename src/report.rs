@@ -90,6 +90,10 @@ pub struct SolveReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub outliers: Option<OutlierReport>,
     pub trace: Vec<Iteration>,
+    /// `--estimate-noise`: the covariance scale estimated for each factor kind (or component) and the
+    /// rounds that found it; absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise_estimate: Option<crate::solve::vce::NoiseReport>,
 }
 
 /// A factor's final weight below this: it is listed as down-weighted.
@@ -203,6 +207,7 @@ impl SolveReport {
                 .as_ref()
                 .map(|w| OutlierReport::new(problem, &solution.values, w, solution.pruned)),
             trace: solution.trace.iterations.clone(),
+            noise_estimate: None,
         }
     }
 }

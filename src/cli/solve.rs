@@ -9,6 +9,7 @@ use graphslam::plot;
 use graphslam::report::SolveReport;
 use graphslam::solve::chordal::{self, InitMethod};
 use graphslam::solve::covariance::{Marginals, TableFormat, write_marginals};
+use graphslam::solve::vce::{self, Grouping, NoiseReport, VceOptions};
 use graphslam::solve::{
     self, Algorithm, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
 };
@@ -121,6 +122,11 @@ pub struct SolveArgs {
     /// Override the measurement noise Q of range-bearing sightings: σr,σb (m, rad).
     #[arg(long, value_parser = parse_sigmas::<2>, allow_hyphen_values = true, help_heading = "Noise (lab files)")]
     pub measurement_noise: Option<[f64; 2]>,
+    /// Estimate each factor kind's noise scale from its residuals (variance component estimation, iterated
+    /// with the solve until the scales settle) and report it: per residual component where the information
+    /// is diagonal (component, the default) or one scale per kind (kind). -o writes the estimated noise.
+    #[arg(long, value_enum, num_args = 0..=1, default_missing_value = "component", help_heading = "Noise (lab files)")]
+    pub estimate_noise: Option<GroupingArg>,
     /// Write the solved graph here (format by extension: .graph is TORO, otherwise g2o).
     #[arg(long, short, help_heading = "Output")]
     pub output: Option<PathBuf>,
@@ -137,6 +143,21 @@ pub struct SolveArgs {
     /// Allow -o, --figures and --covariances to overwrite the input or files of its data set (still written atomically).
     #[arg(long, help_heading = "Output")]
     pub force: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum GroupingArg {
+    Component,
+    Kind,
+}
+
+impl From<GroupingArg> for Grouping {
+    fn from(g: GroupingArg) -> Self {
+        match g {
+            GroupingArg::Component => Grouping::Component,
+            GroupingArg::Kind => Grouping::Kind,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -278,7 +299,7 @@ pub fn run(args: SolveArgs) -> CliResult {
     if let Some(out) = &args.covariances {
         output::check_target(out, &protect, args.force)?;
     }
-    let noise = NoiseOverride {
+    let mut noise = NoiseOverride {
         motion: args.motion_noise,
         measurement: args.measurement_noise,
     }
@@ -290,8 +311,25 @@ pub fn run(args: SolveArgs) -> CliResult {
     let record = args.figures.is_some() && problem.truth.is_some();
     // A solver error names its variable or factor (with its line where the problem was read); the file
     // comes first, as in a reader's errors.
-    let solution =
-        solve::solve(&problem, &options(&args, record)).map_err(|e| at_file(&args.file, e))?;
+    let solve_options = options(&args, record);
+    let (solution, estimate) = match args.estimate_noise {
+        None => (
+            solve::solve(&problem, &solve_options).map_err(|e| at_file(&args.file, e))?,
+            None,
+        ),
+        Some(g) => {
+            let vce_options = VceOptions {
+                grouping: g.into(),
+                ..VceOptions::default()
+            };
+            let est = vce::estimate_noise(&problem, &solve_options, &vce_options)
+                .map_err(|e| at_file(&args.file, e))?;
+            let report = est.report(vce_options.grouping);
+            noise = noise.map(|n| graphslam::lab::estimated_lab_noise(n, &est));
+            problem = est.problem;
+            (est.solution, Some(report))
+        }
+    };
     if let Some(out) = &args.output {
         io::write_path_with_noise(out, &problem, &solution.values, noise.as_ref())
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
@@ -313,6 +351,7 @@ pub fn run(args: SolveArgs) -> CliResult {
     }
     let mut report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     report.figures = figures;
+    report.noise_estimate = estimate;
     if args.json {
         print_out(&format!("{}\n", serde_json::to_string(&report)?))?;
     } else {
@@ -438,6 +477,54 @@ fn table(r: &SolveReport) -> String {
     }
     for b in &r.biases {
         let _ = writeln!(s, "estimated {}: {:.4}", b.name, b.value);
+    }
+    if let Some(n) = &r.noise_estimate {
+        s.push_str(&noise_table(n));
+    }
+    s
+}
+
+/// The estimated noise scales, one line per group.
+pub(super) fn noise_table(n: &NoiseReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "noise estimated (variance components by {}): {} after {} rounds ({} iterations, {:.3} s)",
+        match n.grouping {
+            Grouping::Component => "component",
+            Grouping::Kind => "kind",
+        },
+        if n.settled { "settled" } else { "NOT settled" },
+        n.rounds,
+        n.iterations,
+        n.seconds
+    );
+    let _ = writeln!(
+        s,
+        "  {:<22} {:>8} {:>12} {:>12} {:>8} {:>12} {:>9}",
+        "factors", "count", "redundancy", "chi2", "chi2/r", "cov. scale", "σ scale"
+    );
+    for g in &n.groups {
+        let name = match (g.component, g.component_name) {
+            (_, Some(c)) => format!("{} {c}", g.kind),
+            (Some(c), None) => format!("{} [{c}]", g.kind),
+            (None, None) => g.kind.to_string(),
+        };
+        // A group nothing checks (the anchor) keeps its noise: no ratio to show.
+        let (ratio, scale, sigma) = if g.estimated {
+            (
+                format!("{:.3}", g.chi2 / g.redundancy),
+                format!("{:.5}", g.scale),
+                format!("{:.4}", g.sigma_scale),
+            )
+        } else {
+            ("-".into(), "kept".into(), "1".into())
+        };
+        let _ = writeln!(
+            s,
+            "  {:<22} {:>8} {:>12.1} {:>12.2} {:>8} {:>12} {:>9}",
+            name, g.factors, g.redundancy, g.chi2, ratio, scale, sigma
+        );
     }
     s
 }

@@ -146,6 +146,32 @@ pub fn marginals(
             "no covariance for {v:?}: the problem has no such variable"
         )));
     }
+    let (sys, chol) = factorize_at(problem, values, weights)?;
+    let (symbolic, l) = chol.factor().expect("factorized");
+    let factor = Supernodes::new(symbolic, l)?;
+    let sigma = factor.selected_inverse()?;
+    let inv = permutation_inverse(symbolic, sys.layout.n);
+    let mut out = Marginals::default();
+    for &var in which {
+        let m = extract(&factor, &sigma, &inv, &sys.layout, var);
+        if let Some(s) = m.covariance.iter().flatten().position(|c| !c.is_finite()) {
+            let o = sys.layout.block(var).map_or(0, |b| sys.layout.offset[b]);
+            return Err(non_finite("covariance", problem, &sys, o + s / 3));
+        }
+        out.index.entry(var).or_insert(out.entries.len());
+        out.entries.push(m);
+    }
+    out.seconds = t0.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// `Ω` at `values` (each factor's information scaled by its weight in `weights`) over the free variables, with
+/// the checks [`marginals`] documents, and its Cholesky factor.
+fn factorize_at(
+    problem: &Problem,
+    values: &Values,
+    weights: Option<&[f64]>,
+) -> Result<(LinearSystem, Cholesky), SolveError> {
     let gauge = problem.gauge();
     let layout = Layout::new(problem, &gauge, true);
     if layout.n == 0 {
@@ -167,21 +193,75 @@ pub fn marginals(
     let mut chol = Cholesky::new(&sys.omega)?;
     chol.factorize(&sys.omega)
         .map_err(|s| sys.singular(problem, s))?;
+    Ok((sys, chol))
+}
+
+/// For each factor, `H = J Σ Jᵀ` at `values`: the covariance of its predicted measurement, from the joint
+/// marginal covariance `Σ` of the variables it touches (a held pose counts as known exactly). The blocks of
+/// two variables that share a factor lie on `L`'s pattern, so the selected inverse has them all.
+///
+/// With the factor's information `W` (its noise `W⁻¹`), the least-squares residual has covariance
+/// `W⁻¹ − H`, and `r = dim − tr(W H)` is the factor's *redundancy*: its share of the problem's degrees of
+/// freedom (the `r` of all factors sum to `m − n`, observations minus unknowns). Variance component
+/// estimation ([`super::vce`]) and the standardized residuals of `graphslam diagnose` read it. Errors as
+/// [`marginals`].
+pub fn predicted_covariances(
+    problem: &Problem,
+    values: &Values,
+    weights: Option<&[f64]>,
+) -> Result<Vec<[[f64; 3]; 3]>, SolveError> {
+    problem.validate_values(values)?;
+    let (sys, chol) = factorize_at(problem, values, weights)?;
     let (symbolic, l) = chol.factor().expect("factorized");
     let factor = Supernodes::new(symbolic, l)?;
     let sigma = factor.selected_inverse()?;
     let inv = permutation_inverse(symbolic, sys.layout.n);
-    let mut out = Marginals::default();
-    for &var in which {
-        let m = extract(&factor, &sigma, &inv, &sys.layout, var);
-        if let Some(s) = m.covariance.iter().flatten().position(|c| !c.is_finite()) {
-            let o = sys.layout.block(var).map_or(0, |b| sys.layout.offset[b]);
-            return Err(non_finite("covariance", problem, &sys, o + s / 3));
+    let layout = &sys.layout;
+    let mut out = Vec::with_capacity(problem.factors.len());
+    for (k, f) in problem.factors.iter().enumerate() {
+        let lin = f.linearize(values);
+        // Σ of the factor's free variables, one block pair at a time: H += J_a Σ_ab J_bᵀ.
+        let mut h = [[0.0; 3]; 3];
+        for a in 0..lin.nvars {
+            let Some(ba) = layout.block(lin.vars[a]) else {
+                continue;
+            };
+            for b in 0..lin.nvars {
+                let Some(bb) = layout.block(lin.vars[b]) else {
+                    continue;
+                };
+                let (oa, ob) = (layout.offset[ba], layout.offset[bb]);
+                let (da, db) = (lin.vars[a].dim(), lin.vars[b].dim());
+                let mut s = [[0.0; 3]; 3];
+                for i in 0..da {
+                    for j in 0..db {
+                        let (p, q) = (inv[oa + i], inv[ob + j]);
+                        s[i][j] = factor.at(&sigma, p.max(q), p.min(q));
+                    }
+                }
+                let (ja, jb) = (&lin.jac[a], &lin.jac[b]);
+                for r in 0..lin.dim {
+                    for c in 0..lin.dim {
+                        let mut v = 0.0;
+                        for i in 0..da {
+                            for j in 0..db {
+                                v += ja[r][i] * s[i][j] * jb[c][j];
+                            }
+                        }
+                        h[r][c] += v;
+                    }
+                }
+            }
         }
-        out.index.entry(var).or_insert(out.entries.len());
-        out.entries.push(m);
+        if h.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(SolveError::NonFinite {
+                quantity: "predicted covariance".into(),
+                place: problem.describe_factor(k),
+                when: "at the estimate".into(),
+            });
+        }
+        out.push(h);
     }
-    out.seconds = t0.elapsed().as_secs_f64();
     Ok(out)
 }
 

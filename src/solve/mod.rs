@@ -33,6 +33,7 @@ pub mod linear_solver;
 pub mod linear_system;
 mod options;
 pub mod robust;
+pub mod vce;
 
 pub use options::{
     Algorithm, DoglegOptions, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
