@@ -36,6 +36,7 @@
 // Small dense block kernels (2×2, 3×3) read best with explicit indices.
 #![allow(clippy::needless_range_loop)]
 
+pub mod consistency;
 pub mod corrupt;
 pub mod eval;
 pub mod factors;

@@ -1,5 +1,6 @@
 //! Subcommands and their flags.
 
+mod consistency;
 mod corrupt;
 mod inspect;
 mod lab;
@@ -34,6 +35,9 @@ enum Command {
     Omega(inspect::OmegaArgs),
     /// Draw the problem as a factor graph, a Bayesian network or a Markov random field (DOT, SVG or PNG).
     Graph(inspect::GraphArgs),
+    /// Monte Carlo over seeds: the average NEES of poses and landmarks against the truth, with its 95 % χ²
+    /// bounds and the verdict (consistent, over-confident, under-confident).
+    Consistency(consistency::ConsistencyArgs),
 }
 
 pub type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;
@@ -47,6 +51,7 @@ pub fn run() -> CliResult {
         Command::Corrupt(args) => corrupt::run(args),
         Command::Omega(args) => inspect::omega(args),
         Command::Graph(args) => inspect::graph(args),
+        Command::Consistency(args) => consistency::run(args),
     }
 }
 
