@@ -38,6 +38,7 @@
 
 pub mod consistency;
 pub mod corrupt;
+pub mod diagnose;
 pub mod eval;
 pub mod factors;
 pub mod geometry;

@@ -94,6 +94,9 @@ pub struct SolveReport {
     /// rounds that found it; absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub noise_estimate: Option<crate::solve::vce::NoiseReport>,
+    /// `--diagnose`: what the diagnosis found ([`crate::diagnose`]); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diagnosis: Option<crate::diagnose::Diagnosis>,
 }
 
 /// A factor's final weight below this: it is listed as down-weighted.
@@ -208,6 +211,7 @@ impl SolveReport {
                 .map(|w| OutlierReport::new(problem, &solution.values, w, solution.pruned)),
             trace: solution.trace.iterations.clone(),
             noise_estimate: None,
+            diagnosis: None,
         }
     }
 }

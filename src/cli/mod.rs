@@ -2,6 +2,7 @@
 
 mod consistency;
 mod corrupt;
+mod diagnose;
 mod inspect;
 mod lab;
 mod solve;
@@ -38,6 +39,10 @@ enum Command {
     /// Monte Carlo over seeds: the average NEES of poses and landmarks against the truth, with its 95 % χ²
     /// bounds and the verdict (consistent, over-confident, under-confident).
     Consistency(consistency::ConsistencyArgs),
+    /// Diagnose a run: χ² per factor kind against its degrees of freedom, the worst factors with their
+    /// lines, outliers, weakly constrained variables, the condition of Ω, oscillation, and for a run that
+    /// did not converge the likely cause with the fix to try. Takes solve's flags.
+    Diagnose(diagnose::DiagnoseArgs),
 }
 
 pub type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;
@@ -52,6 +57,7 @@ pub fn run() -> CliResult {
         Command::Omega(args) => inspect::omega(args),
         Command::Graph(args) => inspect::graph(args),
         Command::Consistency(args) => consistency::run(args),
+        Command::Diagnose(args) => diagnose::run(args),
     }
 }
 

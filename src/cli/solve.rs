@@ -140,6 +140,10 @@ pub struct SolveArgs {
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
+    /// After the solve, diagnose the run (χ² per kind, worst factors, outliers, weak variables, condition,
+    /// and for a failed run the likely cause with the fix to try); see `graphslam diagnose`.
+    #[arg(long, help_heading = "Output")]
+    pub diagnose: bool,
     /// Allow -o, --figures and --covariances to overwrite the input or files of its data set (still written atomically).
     #[arg(long, help_heading = "Output")]
     pub force: bool,
@@ -244,7 +248,7 @@ fn inputs(file: &Path, report: &ReadReport) -> Inputs {
     }
 }
 
-fn options(args: &SolveArgs, record_estimates: bool) -> Options {
+pub(super) fn options(args: &SolveArgs, record_estimates: bool) -> Options {
     let base =
         graphslam::lab::solve_options(args.algorithm.into(), args.max_iterations, args.tolerance);
     Options {
@@ -272,8 +276,10 @@ fn at_file(file: &Path, e: solve::SolveError) -> String {
     format!("{}: {e}", file.display())
 }
 
-pub fn run(args: SolveArgs) -> CliResult {
-    let t0 = Instant::now();
+/// The problem FILE and the flags describe: read, outputs checked, noise overridden, initialised.
+pub(super) fn load(
+    args: &SolveArgs,
+) -> Result<(graphslam::Problem, Option<graphslam::lab::LabNoise>), Box<dyn std::error::Error>> {
     let read_opts = ReadOptions {
         skip_unknown: args.skip_unknown,
         range_bias: args.range_bias,
@@ -299,7 +305,7 @@ pub fn run(args: SolveArgs) -> CliResult {
     if let Some(out) = &args.covariances {
         output::check_target(out, &protect, args.force)?;
     }
-    let mut noise = NoiseOverride {
+    let noise = NoiseOverride {
         motion: args.motion_noise,
         measurement: args.measurement_noise,
     }
@@ -308,10 +314,22 @@ pub fn run(args: SolveArgs) -> CliResult {
         problem.initial =
             chordal::initial_estimate(&problem, args.init).map_err(|e| at_file(&args.file, e))?;
     }
+    Ok((problem, noise))
+}
+
+pub fn run(args: SolveArgs) -> CliResult {
+    let t0 = Instant::now();
+    let (mut problem, mut noise) = load(&args)?;
     let record = args.figures.is_some() && problem.truth.is_some();
     // A solver error names its variable or factor (with its line where the problem was read); the file
     // comes first, as in a reader's errors.
     let solve_options = options(&args, record);
+    // The diagnosis looks at the problem as read (before any noise estimate).
+    let loaded = if args.diagnose {
+        problem.clone()
+    } else {
+        graphslam::Problem::default()
+    };
     let (solution, estimate) = match args.estimate_noise {
         None => (
             solve::solve(&problem, &solve_options).map_err(|e| at_file(&args.file, e))?,
@@ -352,6 +370,9 @@ pub fn run(args: SolveArgs) -> CliResult {
     let mut report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     report.figures = figures;
     report.noise_estimate = estimate;
+    if args.diagnose {
+        report.diagnosis = Some(graphslam::diagnose::diagnose(&loaded, &solve_options));
+    }
     if args.json {
         print_out(&format!("{}\n", serde_json::to_string(&report)?))?;
     } else {
@@ -480,6 +501,9 @@ fn table(r: &SolveReport) -> String {
     }
     if let Some(n) = &r.noise_estimate {
         s.push_str(&noise_table(n));
+    }
+    if let Some(d) = &r.diagnosis {
+        s.push_str(&super::diagnose::table(d));
     }
     s
 }

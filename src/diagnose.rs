@@ -1,0 +1,695 @@
+//! `graphslam diagnose FILE` (and `solve --diagnose`): why a run went as it did, and what to try.
+//!
+//! The diagnosis solves the problem with the given options and reads the result:
+//!
+//! - **χ² per factor kind against its degrees of freedom.** A kind's degrees of freedom are its redundancy
+//!   `r = Σ (dim − tr(W J Σ Jᵀ))` at the solution ([`crate::solve::covariance::predicted_covariances`]);
+//!   `χ²/r` far from 1 is noise assumed too tight (above) or too loose (below). Because a kind whose noise
+//!   is wrong also bends the others' residuals, the factor by which each kind's σ is off comes from the
+//!   iterated variance component estimate ([`crate::solve::vce`]), not from one `χ²/r`.
+//! - **Outliers.** A noise that is uniformly wrong scales every residual alike, so the shape of a kind's
+//!   per-factor χ² stays χ²-like (mean over median ≈ 1.3–1.5); a few false loop closures or wrong
+//!   associations carry most of the χ² instead (a heavy tail). Factors beyond the χ² quantile 1 − 10⁻⁴ of
+//!   their dimension, scaled by the kind's median, are suspects; the worst factors are listed with their
+//!   file lines either way.
+//! - **Weakly constrained variables**, from the structure before any solve: a landmark seen by one range
+//!   only (a circle, not a point), by one bearing only (a ray), by a single sighting (nothing checks it),
+//!   and the gauge (what holds the map in place). A solve that fails names the unconstrained variable.
+//! - **Condition** of `Ω` at the solution: its largest eigenvalue by power iteration, its smallest by
+//!   inverse iteration on the Cholesky factor (20 iterations each; an estimate, good to a few per cent).
+//! - **Oscillation**: χ² rising in several iterations of a method that takes every step.
+//! - **For a run that did not converge** (or converged with χ² far above its degrees of freedom), the
+//!   likely cause among the lab's list, each *tested* by solving again with its fix: the iteration limit
+//!   (ten times the limit), a poor start (chordal initialisation), outliers (`--robust auto`), wrong noise
+//!   (the estimated noise), non-linearity (Levenberg-Marquardt where Gauss-Newton was used). The first fix
+//!   that converges, in that order, is named with the flag to use.
+
+use crate::factors::{FactorKind, Var};
+use crate::graph::Problem;
+use crate::solve::chordal::{self, InitMethod};
+use crate::solve::covariance::predicted_covariances;
+use crate::solve::linear_system::{Cholesky, Layout, LinearSystem};
+use crate::solve::robust::FactorWeights;
+use crate::solve::vce::{self, Grouping, VceOptions};
+use crate::solve::{Algorithm, Options, RobustConfig, Solution};
+use serde::Serialize;
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
+/// One thing the diagnosis found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Finding {
+    /// Stable name: `solve-failed`, `noise-too-small`, `noise-too-large`, `outliers`, `unconstrained`, `weak-landmark`,
+    /// `gauge`, `ill-conditioned`, `oscillation`, `not-converged`, `cause-iterations`, `cause-poor-start`,
+    /// `cause-outliers`, `cause-noise`, `cause-non-linearity`, `cause-unknown`.
+    pub code: &'static str,
+    pub message: String,
+    /// What to try, as a flag or an edit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fix: Option<String>,
+}
+
+/// χ² of one factor kind.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct KindChi2 {
+    pub kind: &'static str,
+    pub factors: usize,
+    /// Scalar residuals.
+    pub observations: usize,
+    /// Degrees of freedom: the redundancy at the solution (the observations when covariances fail).
+    pub dof: f64,
+    pub chi2: f64,
+    /// `χ² / dof`.
+    pub ratio: f64,
+    /// Mean over median of the per-factor χ² (≈ 1.3–1.5 for Gaussian residuals; large: a heavy tail).
+    pub tail: f64,
+    /// From the noise estimate: what the assumed σ should be multiplied by (per component where
+    /// estimated by component: the extreme one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sigma_scale: Option<f64>,
+}
+
+/// One factor in a list.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FactorNote {
+    pub factor: usize,
+    pub kind: &'static str,
+    /// `file:line`, where known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub place: Option<String>,
+    /// The file ids of its variables.
+    pub ids: Vec<i64>,
+    pub chi2: f64,
+    /// χ² over the kind's median χ².
+    pub relative: f64,
+}
+
+/// What `graphslam diagnose` prints.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Diagnosis {
+    pub dataset: String,
+    /// The solve failed: its error (the findings say why).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    pub converged: bool,
+    pub iterations: usize,
+    pub chi2: f64,
+    /// Total degrees of freedom (observations minus unknowns).
+    pub dof: f64,
+    pub kinds: Vec<KindChi2>,
+    pub worst: Vec<FactorNote>,
+    pub suspects: Vec<FactorNote>,
+    /// Estimated condition number of Ω at the solution.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub condition: Option<f64>,
+    pub findings: Vec<Finding>,
+}
+
+impl Diagnosis {
+    /// Whether a finding with `code` was made.
+    pub fn has(&self, code: &str) -> bool {
+        self.findings.iter().any(|f| f.code == code)
+    }
+}
+
+/// Outside `[1/NOISE_OFF, NOISE_OFF]` a σ scale is reported as wrong noise.
+const NOISE_OFF: f64 = 3.0;
+/// A kind whose mean per-factor χ² exceeds its median by this much has a heavy tail (outliers).
+const HEAVY_TAIL: f64 = 8.0;
+/// Listed worst factors.
+const WORST: usize = 10;
+/// Above this, Ω is reported as ill-conditioned (double precision leaves about 4 digits).
+const ILL_CONDITIONED: f64 = 1e12;
+
+fn chi2_quantile(dim: usize, p: f64) -> f64 {
+    ChiSquared::new(dim as f64).map_or(f64::NAN, |c| c.inverse_cdf(p))
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn note(problem: &Problem, k: usize, chi2: f64, median: f64) -> FactorNote {
+    let f = &problem.factors[k];
+    FactorNote {
+        factor: k,
+        kind: f.kind().name(),
+        place: problem
+            .origin
+            .factors
+            .get(k)
+            .and_then(|&s| problem.origin.place(s)),
+        ids: f.vars().iter().map(|&v| problem.file_id(v)).collect(),
+        chi2,
+        relative: chi2 / median.max(1e-300),
+    }
+}
+
+/// Structural findings, before any solve: landmarks a single range, bearing or sighting holds, and the gauge.
+pub fn structure(problem: &Problem) -> Vec<Finding> {
+    let mut out = Vec::new();
+    let nl = problem.num_landmarks();
+    // Per landmark: (range-only, bearing-only, full sightings, other factors).
+    let mut seen = vec![[0usize; 4]; nl];
+    for f in &problem.factors {
+        let slot = match f.kind() {
+            FactorKind::Range => 0,
+            FactorKind::Bearing => 1,
+            FactorKind::RangeBearing | FactorKind::Point => 2,
+            _ => 3,
+        };
+        for v in f.vars() {
+            if let Var::Landmark(j) = v {
+                seen[j][slot] += 1;
+            }
+        }
+    }
+    for (j, s) in seen.iter().enumerate() {
+        let name = problem.describe(Var::Landmark(j));
+        let [range, bearing, full, other] = *s;
+        let total = range + bearing + full + other;
+        let (code, message, fix) = if full == 0 && other == 0 && range == 1 && bearing == 0 {
+            (
+                "unconstrained",
+                format!(
+                    "{name} is seen once, by a range only: a circle about the pose, not a point"
+                ),
+                "add a second range from another pose, a bearing, or a prior on the landmark; or drop it",
+            )
+        } else if full == 0 && other == 0 && range == 0 && bearing == 1 {
+            (
+                "unconstrained",
+                format!("{name} is seen once, by a bearing only: a ray from the pose, not a point"),
+                "add a sighting from another pose or a range; or drop it",
+            )
+        } else if full == 0 && other == 0 && bearing == 0 && range == 2 {
+            (
+                "weak-landmark",
+                format!(
+                    "{name} is seen by two ranges only: two points fit, mirrored about the poses' line"
+                ),
+                "add a third range or a bearing",
+            )
+        } else if total == 1 && full == 1 {
+            (
+                "weak-landmark",
+                format!("{name} is seen once: the sighting fixes it, and nothing checks it"),
+                "a wrong sighting of it cannot be detected; sight it again or accept it",
+            )
+        } else {
+            continue;
+        };
+        out.push(Finding {
+            code,
+            message,
+            fix: Some(fix.into()),
+        });
+    }
+    let gauge = problem.gauge();
+    let held = gauge.iter().filter(|h| **h).count();
+    let priors = problem
+        .factors
+        .iter()
+        .filter(|f| matches!(f.kind(), FactorKind::PosePrior | FactorKind::LandmarkPrior))
+        .count();
+    if held > 0 && priors == 0 && !problem.fixed.iter().any(|f| *f) {
+        out.push(Finding {
+            code: "gauge",
+            message: format!(
+                "nothing anchors the map (no prior, no fixed pose): the solver holds {} to fix the gauge",
+                problem.describe(Var::Pose(0))
+            ),
+            fix: None,
+        });
+    }
+    out
+}
+
+/// The condition number of `Ω` at `values`: largest eigenvalue by power iteration, smallest by inverse
+/// iteration on its Cholesky factor. `None` when Ω cannot be factorized.
+pub fn condition(problem: &Problem, values: &crate::graph::Values) -> Option<f64> {
+    let gauge = problem.gauge();
+    let layout = Layout::new(problem, &gauge, true);
+    let n = layout.n;
+    if n == 0 {
+        return None;
+    }
+    let mut sys = LinearSystem::new(problem, layout).ok()?;
+    sys.linearize(
+        problem,
+        values,
+        &RobustConfig::default(),
+        &FactorWeights::default(),
+    );
+    let mut chol = Cholesky::new(&sys.omega).ok()?;
+    chol.factorize(&sys.omega).ok()?;
+    // A start that is no eigenvector of any structured matrix (deterministic).
+    let start: Vec<f64> = (0..n)
+        .map(|i| 1.0 + ((i * 7919) % 101) as f64 / 101.0)
+        .collect();
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let (mut v, mut y) = (start.clone(), vec![0.0; n]);
+    let mut largest = 0.0;
+    for _ in 0..30 {
+        let s = norm(&v);
+        v.iter_mut().for_each(|x| *x /= s);
+        sys.omega.multiply(&v, &mut y);
+        largest = norm(&y);
+        std::mem::swap(&mut v, &mut y);
+    }
+    let mut v = start;
+    let mut smallest_inv = 0.0;
+    for _ in 0..30 {
+        let s = norm(&v);
+        v.iter_mut().for_each(|x| *x /= s);
+        let mut w = v.clone();
+        chol.solve_in_place(&mut w);
+        smallest_inv = norm(&w);
+        v = w;
+    }
+    let c = largest * smallest_inv;
+    c.is_finite().then_some(c)
+}
+
+/// Each factor's χ² at a `--robust auto` estimate, when the problem has factors that may be outliers and
+/// the robust solve succeeds.
+fn robust_residuals(problem: &Problem, options: &Options) -> Option<Vec<f64>> {
+    if !problem
+        .factors
+        .iter()
+        .any(crate::solve::robust::outlier_prone)
+    {
+        return None;
+    }
+    let mut robust = RobustConfig::default();
+    robust.add("auto").ok()?;
+    let s = crate::solve::solve(
+        problem,
+        &Options {
+            robust,
+            max_iterations: options.max_iterations.max(100),
+            ..options.clone()
+        },
+    )
+    .ok()?;
+    Some(problem.factors.iter().map(|f| f.chi2(&s.values)).collect())
+}
+
+/// Whether χ² rose in several iterations (a method that takes every step, wandering).
+fn oscillation(solution: &Solution) -> Option<Finding> {
+    let it = &solution.trace.iterations;
+    let rises = it
+        .windows(2)
+        .filter(|w| w[1].chi2 > w[0].chi2 * 1.001)
+        .count();
+    (rises >= 3 && !solution.summary.converged).then(|| Finding {
+        code: "oscillation",
+        message: format!(
+            "χ² rose in {rises} of {} iterations: the steps overshoot and the estimate wanders",
+            it.len().saturating_sub(1)
+        ),
+        fix: Some("use --algorithm lm or dogleg (steps are judged and damped)".into()),
+    })
+}
+
+/// Solve `problem` with `options` and diagnose the run (see the module docs). Never fails: a failing
+/// solve is itself a finding.
+pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
+    let mut findings = structure(problem);
+    let mut d = Diagnosis {
+        dataset: problem.name.clone(),
+        error: None,
+        converged: false,
+        iterations: 0,
+        chi2: f64::NAN,
+        dof: f64::NAN,
+        kinds: Vec::new(),
+        worst: Vec::new(),
+        suspects: Vec::new(),
+        condition: None,
+        findings: Vec::new(),
+    };
+    let solution = match crate::solve::solve(problem, options) {
+        Ok(s) => s,
+        Err(e) => {
+            findings.push(Finding {
+                code: "solve-failed",
+                message: format!("the solve failed: {e}"),
+                fix: None,
+            });
+            d.error = Some(e.to_string());
+            d.findings = findings;
+            return d;
+        }
+    };
+    d.converged = solution.summary.converged;
+    d.iterations = solution.summary.iterations;
+    d.chi2 = problem.chi2(&solution.values);
+    let values = &solution.values;
+
+    // Per factor: χ², redundancy.
+    let chi2: Vec<f64> = problem.factors.iter().map(|f| f.chi2(values)).collect();
+    let h = predicted_covariances(problem, values, None).ok();
+    let redundancy: Vec<f64> = problem
+        .factors
+        .iter()
+        .enumerate()
+        .map(|(k, f)| {
+            let info = f.information();
+            match &h {
+                Some(h) => {
+                    let mut tr = 0.0;
+                    for r in 0..info.dim {
+                        for c in 0..info.dim {
+                            tr += info.m[r][c] * h[k][c][r];
+                        }
+                    }
+                    info.dim as f64 - tr
+                }
+                None => info.dim as f64,
+            }
+        })
+        .collect();
+    d.dof = redundancy.iter().sum();
+
+    // The noise estimate: by kind for the messages, by component for the scales.
+    let estimate = vce::estimate_noise(
+        problem,
+        options,
+        &VceOptions {
+            grouping: Grouping::Component,
+            max_rounds: 10,
+            tolerance: 0.02,
+            ..VceOptions::default()
+        },
+    )
+    .ok();
+
+    // The residuals' shape is judged at a robust estimate: least squares spreads a false loop closure's
+    // error over its neighbours, a robust solve leaves it on the factor.
+    let robust_chi2 = robust_residuals(problem, options);
+    let mut heavy = false;
+    for (kind, n) in problem.factor_counts() {
+        let idx: Vec<usize> = (0..problem.factors.len())
+            .filter(|&k| problem.factors[k].kind() == kind)
+            .collect();
+        let c: f64 = idx.iter().map(|&k| chi2[k]).sum();
+        let r: f64 = idx.iter().map(|&k| redundancy[k]).sum();
+        let obs: usize = idx
+            .iter()
+            .map(|&k| problem.factors[k].information().dim)
+            .sum();
+        let mut per: Vec<f64> = idx.iter().map(|&k| chi2[k]).collect();
+        let med = median(&mut per);
+        let tail = (c / n as f64) / med.max(1e-300);
+        // Scales of this kind's estimated groups (extreme in log).
+        let sigma_scale = estimate.as_ref().and_then(|e| {
+            e.groups
+                .iter()
+                .filter(|g| g.kind == kind.name() && g.estimated)
+                .map(|g| g.sigma_scale)
+                .max_by(|a, b| a.ln().abs().total_cmp(&b.ln().abs()))
+        });
+        let kc = KindChi2 {
+            kind: kind.name(),
+            factors: n,
+            observations: obs,
+            dof: r,
+            chi2: c,
+            ratio: c / r,
+            tail,
+            sigma_scale,
+        };
+        let dim = problem.factors[idx[0]].information().dim;
+        let (rc, rtail, rmed) = match &robust_chi2 {
+            Some(rc) => {
+                let mut per: Vec<f64> = idx.iter().map(|&k| rc[k]).collect();
+                let med = median(&mut per);
+                let mean = per.iter().sum::<f64>() / n as f64;
+                (rc.as_slice(), mean / med.max(1e-300), med)
+            }
+            None => (chi2.as_slice(), tail, med),
+        };
+        let threshold = chi2_quantile(dim, 1.0 - 1e-4) * rmed / chi2_quantile(dim, 0.5);
+        let mut suspects: Vec<usize> = idx.iter().copied().filter(|&k| rc[k] > threshold).collect();
+        // A heavy tail made by a few factors (not half the kind, which is a wrong model or start).
+        let share: f64 = suspects.iter().map(|&k| rc[k]).sum::<f64>()
+            / idx.iter().map(|&k| rc[k]).sum::<f64>().max(1e-300);
+        if rtail > HEAVY_TAIL && r >= 2.0 && share >= 0.5 && 4 * suspects.len() < n {
+            heavy = true;
+            suspects.sort_by(|a, b| rc[*b].total_cmp(&rc[*a]));
+            let tail = rtail;
+            findings.push(Finding {
+                code: "outliers",
+                message: format!(
+                    "{}: {} of {n} factors have χ² beyond the 1 − 10⁻⁴ quantile (scaled by the kind's \
+                     median, at a robust estimate) and carry {:.0} % of the χ² there (mean over median \
+                     {tail:.0}): false loop closures or wrong associations",
+                    kind.name(),
+                    suspects.len(),
+                    100.0 * share
+                ),
+                fix: Some("--robust auto (or remove the listed factors)".into()),
+            });
+            d.suspects
+                .extend(suspects.iter().map(|&k| note(problem, k, rc[k], rmed)));
+        } else if let Some(s) = sigma_scale.filter(|_| r >= 2.0) {
+            if s > NOISE_OFF {
+                findings.push(Finding {
+                    code: "noise-too-small",
+                    message: format!(
+                        "{}: χ² {:.4e} over {r:.1} degrees of freedom (χ²/r = {:.3e}): the assumed noise \
+                         is too small, σ about {s:.3}× too small",
+                        kind.name(),
+                        c,
+                        c / r
+                    ),
+                    fix: Some(format!(
+                        "multiply the {} σ by {s:.3} (or --estimate-noise)",
+                        kind.name()
+                    )),
+                });
+            } else if s < 1.0 / NOISE_OFF {
+                findings.push(Finding {
+                    code: "noise-too-large",
+                    message: format!(
+                        "{}: χ² {:.4e} over {r:.1} degrees of freedom (χ²/r = {:.3e}): the assumed noise \
+                         is too large, σ about {:.3}× too large",
+                        kind.name(),
+                        c,
+                        c / r,
+                        1.0 / s
+                    ),
+                    fix: Some(format!(
+                        "multiply the {} σ by {s:.3} (or --estimate-noise)",
+                        kind.name()
+                    )),
+                });
+            }
+        }
+        d.kinds.push(kc);
+    }
+
+    // The worst factors, by χ² relative to their kind's median.
+    let medians: std::collections::HashMap<FactorKind, f64> = problem
+        .factor_counts()
+        .into_iter()
+        .map(|(kind, _)| {
+            let mut v: Vec<f64> = (0..problem.factors.len())
+                .filter(|&k| problem.factors[k].kind() == kind)
+                .map(|k| chi2[k])
+                .collect();
+            (kind, median(&mut v))
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..problem.factors.len()).collect();
+    order.sort_by(|a, b| chi2[*b].total_cmp(&chi2[*a]));
+    d.worst = order
+        .iter()
+        .take(WORST)
+        .map(|&k| note(problem, k, chi2[k], medians[&problem.factors[k].kind()]))
+        .collect();
+
+    d.condition = condition(problem, values);
+    if let Some(c) = d.condition.filter(|c| *c > ILL_CONDITIONED) {
+        findings.push(Finding {
+            code: "ill-conditioned",
+            message: format!(
+                "Ω is ill-conditioned (condition ≈ {c:.1e}): some direction is barely constrained"
+            ),
+            fix: Some("look for weakly constrained variables; add a prior or a measurement".into()),
+        });
+    }
+    findings.extend(oscillation(&solution));
+
+    // A run that did not converge, or converged to a χ² far above its degrees of freedom: test
+    // the causes by their fixes.
+    let suspicious = !d.converged || d.chi2 > 3.0 * d.dof.max(1.0);
+    if suspicious {
+        if !d.converged {
+            findings.push(Finding {
+                code: "not-converged",
+                message: format!(
+                    "the run stopped after {} iterations without converging ({})",
+                    d.iterations, solution.summary.stop_reason
+                ),
+                fix: None,
+            });
+        }
+        let c = cause(problem, options, &solution, heavy, estimate.as_ref());
+        if c.code == "cause-poor-start" {
+            // The statistics above describe the minimum a poor start led to, not the noise.
+            findings
+                .retain(|f| !matches!(f.code, "noise-too-small" | "noise-too-large" | "outliers"));
+            d.suspects.clear();
+        }
+        findings.push(c);
+    }
+    d.findings = findings;
+    d
+}
+
+/// Solve again with each cause's fix, in the lab's order, and name the first that converges (see the
+/// module docs).
+fn cause(
+    problem: &Problem,
+    options: &Options,
+    solution: &Solution,
+    heavy: bool,
+    estimate: Option<&vce::NoiseEstimate>,
+) -> Finding {
+    let base = problem.chi2(&solution.values);
+    let converged = |s: &Result<Solution, _>| s.as_ref().is_ok_and(|s| s.summary.converged);
+    let better = |s: &Result<Solution, crate::solve::SolveError>, p: &Problem| {
+        s.as_ref()
+            .is_ok_and(|s| s.summary.converged && p.chi2(&s.values) < 0.5 * base)
+    };
+    // 1. The iteration limit.
+    if !solution.summary.converged {
+        let more = Options {
+            max_iterations: (options.max_iterations * 10).max(100),
+            ..options.clone()
+        };
+        let s = crate::solve::solve(problem, &more);
+        if converged(&s) && !heavy {
+            let n = s.as_ref().map_or(0, |s| s.summary.iterations);
+            return Finding {
+                code: "cause-iterations",
+                message: format!(
+                    "likely cause: too few iterations: with a limit of {} it converges after {n}",
+                    more.max_iterations
+                ),
+                fix: Some(format!("--max-iterations {}", (n * 3 / 2).max(n + 5))),
+            };
+        }
+    }
+    // 2. A poor start: the chordal initialisation.
+    if let Ok(initial) = chordal::initial_estimate(problem, InitMethod::Chordal) {
+        let p = Problem {
+            initial,
+            ..problem.clone()
+        };
+        let s = crate::solve::solve(&p, options);
+        if better(&s, problem) || (!solution.summary.converged && converged(&s) && !heavy) {
+            return Finding {
+                code: "cause-poor-start",
+                message: format!(
+                    "likely cause: a poor start: from the chordal initialisation it converges to χ² {:.4e} \
+                     (against {base:.4e})",
+                    s.as_ref().map_or(f64::NAN, |s| problem.chi2(&s.values))
+                ),
+                fix: Some("--init chordal".into()),
+            };
+        }
+    }
+    // 3. Outliers: the robust solve.
+    if heavy {
+        let mut robust = RobustConfig::default();
+        if robust.add("auto").is_ok() {
+            let s = crate::solve::solve(
+                problem,
+                &Options {
+                    robust,
+                    ..options.clone()
+                },
+            );
+            if converged(&s) {
+                let rejected = s
+                    .as_ref()
+                    .ok()
+                    .and_then(|s| s.weights.as_ref())
+                    .map_or(0, |w| w.iter().filter(|&&w| w < 0.1).count());
+                return Finding {
+                    code: "cause-outliers",
+                    message: format!(
+                        "likely cause: outliers: a robust solve rejects {rejected} factors and converges"
+                    ),
+                    fix: Some("--robust auto".into()),
+                };
+            }
+        }
+    }
+    // 4. Wrong noise: the estimated noise.
+    if let Some(e) = estimate {
+        let off = e
+            .groups
+            .iter()
+            .filter(|g| g.estimated)
+            .any(|g| g.sigma_scale > NOISE_OFF || g.sigma_scale < 1.0 / NOISE_OFF);
+        if off && e.solution.summary.converged {
+            let worst = e.groups.iter().filter(|g| g.estimated).max_by(|a, b| {
+                a.sigma_scale
+                    .ln()
+                    .abs()
+                    .total_cmp(&b.sigma_scale.ln().abs())
+            });
+            let what = worst.map_or(String::new(), |g| {
+                format!(
+                    " ({} {}: σ × {:.3})",
+                    g.kind,
+                    g.component_name.unwrap_or(""),
+                    g.sigma_scale
+                )
+            });
+            return Finding {
+                code: "cause-noise",
+                message: format!(
+                    "likely cause: wrong noise{what}: with the noise estimated from the residuals it \
+                     converges in {} iterations",
+                    e.solution.summary.iterations
+                ),
+                fix: Some("--estimate-noise (or type the estimated σ in)".into()),
+            };
+        }
+    }
+    // 5. Non-linearity: a damped method.
+    if matches!(
+        options.algorithm,
+        Algorithm::GaussNewton | Algorithm::Graphslam
+    ) {
+        let lm = Options {
+            max_iterations: options.max_iterations.max(100),
+            ..Options::for_algorithm(Algorithm::LevenbergMarquardt)
+        };
+        let s = crate::solve::solve(problem, &lm);
+        if converged(&s) {
+            return Finding {
+                code: "cause-non-linearity",
+                message: "likely cause: non-linearity: Gauss-Newton's full steps overshoot; \
+                          Levenberg-Marquardt converges"
+                    .into(),
+                fix: Some("--algorithm lm (or dogleg)".into()),
+            };
+        }
+    }
+    Finding {
+        code: "cause-unknown",
+        message: "no single fix made it converge (more iterations, chordal start, robust kernel, \
+                  estimated noise, Levenberg-Marquardt)"
+            .into(),
+        fix: Some("check the data association and the measurement models".into()),
+    }
+}
