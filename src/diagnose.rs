@@ -274,8 +274,20 @@ pub fn condition(problem: &Problem, values: &crate::graph::Values) -> Option<f64
     c.is_finite().then_some(c)
 }
 
+/// The options of the robust experiments: `robust` over Levenberg-Marquardt (Gauss-Newton's full steps
+/// under GNC's changing weights need not settle: lab2 with 5 % wrong landmark ids under the lab's rule does
+/// not converge in 100 iterations, LM does in 25), at least 100 iterations.
+fn robust_options(options: &Options, robust: RobustConfig) -> Options {
+    Options {
+        robust,
+        max_iterations: options.max_iterations.max(100),
+        linear_solver: options.effective_linear_solver(),
+        ..Options::for_algorithm(Algorithm::LevenbergMarquardt)
+    }
+}
+
 /// Each factor's χ² at a `--robust auto` estimate, when the problem has factors that may be outliers and
-/// the robust solve succeeds.
+/// the robust solve succeeds and rejects some.
 fn robust_residuals(problem: &Problem, options: &Options) -> Option<Vec<f64>> {
     if !problem
         .factors
@@ -286,16 +298,10 @@ fn robust_residuals(problem: &Problem, options: &Options) -> Option<Vec<f64>> {
     }
     let mut robust = RobustConfig::default();
     robust.add("auto").ok()?;
-    let s = crate::solve::solve(
-        problem,
-        &Options {
-            robust,
-            max_iterations: options.max_iterations.max(100),
-            ..options.clone()
-        },
-    )
-    .ok()?;
-    Some(problem.factors.iter().map(|f| f.chi2(&s.values)).collect())
+    let s = crate::solve::solve(problem, &robust_options(options, robust)).ok()?;
+    // A robust solve that rejects nothing sees no outliers: a heavy tail there is the model's, not theirs.
+    let rejected = s.weights.as_ref()?.iter().any(|&w| w < 0.1);
+    rejected.then(|| problem.factors.iter().map(|f| f.chi2(&s.values)).collect())
 }
 
 /// Whether χ² rose in several iterations (a method that takes every step, wandering).
@@ -383,6 +389,9 @@ pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
             grouping: Grouping::Component,
             max_rounds: 10,
             tolerance: 0.02,
+            // A kind that decides its variables alone (odometry under far too tight a noise) has little
+            // redundancy; it must still be estimable for its σ to be named.
+            min_redundancy: 0.5,
             ..VceOptions::default()
         },
     )
@@ -431,7 +440,8 @@ pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
                 let mean = per.iter().sum::<f64>() / n as f64;
                 (rc.as_slice(), mean / med.max(1e-300), med)
             }
-            None => (chi2.as_slice(), tail, med),
+            // No robust estimate that rejects anything: no outliers to judge.
+            None => (chi2.as_slice(), 0.0, med),
         };
         let threshold = chi2_quantile(dim, 1.0 - 1e-4) * rmed / chi2_quantile(dim, 0.5);
         let mut suspects: Vec<usize> = idx.iter().copied().filter(|&k| rc[k] > threshold).collect();
@@ -456,7 +466,7 @@ pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
             });
             d.suspects
                 .extend(suspects.iter().map(|&k| note(problem, k, rc[k], rmed)));
-        } else if let Some(s) = sigma_scale.filter(|_| r >= 2.0) {
+        } else if let Some(s) = sigma_scale.filter(|_| r >= 0.5) {
             if s > NOISE_OFF {
                 findings.push(Finding {
                     code: "noise-too-small",
@@ -609,14 +619,13 @@ fn cause(
     if heavy {
         let mut robust = RobustConfig::default();
         if robust.add("auto").is_ok() {
-            let s = crate::solve::solve(
-                problem,
-                &Options {
-                    robust,
-                    ..options.clone()
-                },
-            );
-            if converged(&s) {
+            let s = crate::solve::solve(problem, &robust_options(options, robust));
+            let any_rejected = s
+                .as_ref()
+                .ok()
+                .and_then(|s| s.weights.as_ref())
+                .is_some_and(|w| w.iter().any(|&w| w < 0.1));
+            if converged(&s) && any_rejected {
                 let rejected = s
                     .as_ref()
                     .ok()
@@ -627,7 +636,7 @@ fn cause(
                     message: format!(
                         "likely cause: outliers: a robust solve rejects {rejected} factors and converges"
                     ),
-                    fix: Some("--robust auto".into()),
+                    fix: Some("--robust auto (with --algorithm lm)".into()),
                 };
             }
         }

@@ -126,6 +126,43 @@ fn twenty_percent_false_loop_closures() {
     );
 }
 
+/// Wrong landmark ids (5 % of lab2's sightings): suspect associations, found at a robust estimate.
+#[test]
+fn wrong_associations() {
+    let p = sim::simulate(World::Lab2, &SimOptions::default()).unwrap();
+    let c = corrupt(
+        &p,
+        &CorruptOptions {
+            fraction: 0.05,
+            kind: OutlierKind::Sightings,
+            seed: 1,
+        },
+    )
+    .unwrap();
+    let d = diagnose::diagnose(&c.problem, &lab_options(None));
+    assert!(
+        d.has("outliers") && d.has("cause-outliers"),
+        "{:?}",
+        codes(&d)
+    );
+    let flagged: Vec<usize> = d.suspects.iter().map(|s| s.factor).collect();
+    let found = c
+        .false_factors
+        .iter()
+        .filter(|k| flagged.contains(k))
+        .count();
+    assert!(
+        found * 10 >= 9 * c.false_factors.len(),
+        "{found} of {}",
+        c.false_factors.len()
+    );
+    assert!(
+        flagged.len() * 10 <= 12 * c.false_factors.len(),
+        "{}",
+        flagged.len()
+    );
+}
+
 #[test]
 fn a_landmark_seen_once_by_range_only() {
     let mut p = lab1();
