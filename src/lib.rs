@@ -36,7 +36,9 @@
 // Small dense block kernels (2×2, 3×3) read best with explicit indices.
 #![allow(clippy::needless_range_loop)]
 
+pub mod consistency;
 pub mod corrupt;
+pub mod diagnose;
 pub mod eval;
 pub mod factors;
 pub mod geometry;

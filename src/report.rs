@@ -92,6 +92,13 @@ pub struct SolveReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub outliers: Option<OutlierReport>,
     pub trace: Vec<Iteration>,
+    /// `--estimate-noise`: the covariance scale estimated for each factor kind (or component) and the
+    /// rounds that found it; absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise_estimate: Option<crate::solve::vce::NoiseReport>,
+    /// `--diagnose`: what the diagnosis found ([`crate::diagnose`]); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diagnosis: Option<crate::diagnose::Diagnosis>,
 }
 
 /// A factor's final weight below this: it is listed as down-weighted.
@@ -210,6 +217,8 @@ impl SolveReport {
                 ..OutlierReport::new(problem, &solution.values, w, solution.pruned)
             }),
             trace: solution.trace.iterations.clone(),
+            noise_estimate: None,
+            diagnosis: None,
         }
     }
 }

@@ -1,6 +1,8 @@
 //! Subcommands and their flags.
 
+mod consistency;
 mod corrupt;
+mod diagnose;
 mod inspect;
 mod lab;
 mod solve;
@@ -34,6 +36,13 @@ enum Command {
     Omega(inspect::OmegaArgs),
     /// Draw the problem as a factor graph, a Bayesian network or a Markov random field (DOT, SVG or PNG).
     Graph(inspect::GraphArgs),
+    /// Monte Carlo over seeds: the average NEES of poses and landmarks against the truth, with its 95 % χ²
+    /// bounds and the verdict (consistent, over-confident, under-confident).
+    Consistency(consistency::ConsistencyArgs),
+    /// Diagnose a run: χ² per factor kind against its degrees of freedom, the worst factors with their
+    /// lines, outliers, weakly constrained variables, the condition of Ω, oscillation, and for a run that
+    /// did not converge the likely cause with the fix to try. Takes solve's flags.
+    Diagnose(diagnose::DiagnoseArgs),
 }
 
 pub type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;
@@ -47,6 +56,8 @@ pub fn run() -> CliResult {
         Command::Corrupt(args) => corrupt::run(args),
         Command::Omega(args) => inspect::omega(args),
         Command::Graph(args) => inspect::graph(args),
+        Command::Consistency(args) => consistency::run(args),
+        Command::Diagnose(args) => diagnose::run(args),
     }
 }
 
