@@ -36,6 +36,7 @@
 // Small dense block kernels (2×2, 3×3) read best with explicit indices.
 #![allow(clippy::needless_range_loop)]
 
+pub mod assoc;
 pub mod corrupt;
 pub mod eval;
 pub mod factors;
@@ -47,6 +48,7 @@ pub mod lab;
 pub mod output;
 pub mod plot;
 pub mod report;
+pub mod sighting;
 pub mod sim;
 pub mod solve;
 

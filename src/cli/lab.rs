@@ -172,6 +172,10 @@ pub struct SimulateArgs {
     /// With --ranges SIGMA,BIAS: put the offset in the readings but not in the model (no bias variable).
     #[arg(long, requires = "ranges")]
     pub unmodelled_bias: bool,
+    /// Write the sightings without landmark ids (GRAPHSLAM_SIGHTING), the true ids in separate
+    /// GRAPHSLAM_TRUTH_SIGHTING lines for scoring only: data for `solve --associate`.
+    #[arg(long)]
+    pub hide_ids: bool,
     /// Output file (the lab's g2o-based format, see docs/FORMAT.md).
     #[arg(long)]
     pub out: PathBuf,
@@ -205,6 +209,21 @@ pub fn simulate(args: SimulateArgs) -> CliResult {
     };
     let problem = sim::simulate(world, &opts)?;
     let noise = sim::assumed_noise(world, &opts);
+    if args.hide_ids {
+        let (rest, sightings) = graphslam::sighting::hide_ids(&problem)?;
+        graphslam::output::write_file(&args.out, |w| {
+            io::g2o::write_anonymous(w, &rest, &rest.initial, Some(&noise), &sightings)
+        })
+        .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
+        note(&format!(
+            "wrote {}: {} poses, {} sightings without landmark ids, {} other factors",
+            args.out.display(),
+            rest.num_poses(),
+            sightings.list.len(),
+            rest.factors.len()
+        ));
+        return Ok(ExitCode::SUCCESS);
+    }
     io::write_path_with_noise(&args.out, &problem, &problem.initial, Some(&noise))
         .map_err(|e| format!("cannot write {}: {e}", args.out.display()))?;
     wrote(&args.out, &problem);
@@ -220,6 +239,7 @@ fn simulate_manhattan(args: &SimulateArgs) -> CliResult {
         (args.compass.is_some(), "--compass"),
         (args.gyro.is_some(), "--gyro"),
         (args.ranges.is_some(), "--ranges"),
+        (args.hide_ids, "--hide-ids"),
     ];
     if let Some((_, flag)) = lab_only.iter().find(|(given, _)| *given) {
         return Err(Box::new(UsageError(format!(

@@ -2,11 +2,13 @@
 
 use super::{CliResult, in_range, note, parse_number, parse_sigma, parse_sigmas, print_out};
 use clap::{Args, ValueEnum};
+use graphslam::assoc::{self, AssocError, AssocOptions, AssociationReport, Method};
 use graphslam::io::{self, Format, RangeBias, ReadOptions, ReadReport};
 use graphslam::lab::NoiseOverride;
 use graphslam::output::{self, Inputs};
 use graphslam::plot;
 use graphslam::report::SolveReport;
+use graphslam::sighting::{Sightings, hide_ids};
 use graphslam::solve::chordal::{self, InitMethod};
 use graphslam::solve::covariance::{Marginals, TableFormat, write_marginals};
 use graphslam::solve::{
@@ -134,9 +136,102 @@ pub struct SolveArgs {
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
+    /// Drop the landmark ids of the file's sightings (range-bearing, or points in the robot frame) and find
+    /// the landmarks by data association (the ids are kept to score it).
+    #[arg(long, help_heading = "Data association")]
+    pub hide_ids: bool,
+    /// Data association: none (ids as given), nn (Mahalanobis-gated nearest neighbour) or jcbb (joint
+    /// compatibility on ambiguous poses) [default: none when the sightings have ids, jcbb when they have
+    /// none]. nn or jcbb on a file with ids drops them, as --hide-ids.
+    #[arg(long, value_enum, help_heading = "Data association")]
+    pub associate: Option<AssociateArg>,
+    /// Individual compatibility gate: the probability mass of the χ²₂ region a sighting's innovation must
+    /// fall in, in [0.5, 0.999999] [default: 0.99, i.e. eᵀS⁻¹e ≤ 9.21].
+    #[arg(long, value_parser = parse_probability, help_heading = "Data association")]
+    pub gate: Option<f64>,
+    /// Thrun's correspondence test: merge two landmarks when the probability of their difference under
+    /// "one landmark", exp(−dᵀΣ_d⁻¹d/2), is at least P, in [1e-12, 1] [default: 0.01].
+    #[arg(long, value_name = "P", value_parser = parse_merge_threshold, help_heading = "Data association")]
+    pub merge_threshold: Option<f64>,
+    /// Solve the graph so far every N poses during association, in [1, 10⁶] [default: 25].
+    #[arg(long, value_name = "N", value_parser = parse_solve_every, help_heading = "Data association")]
+    pub solve_every: Option<usize>,
     /// Allow -o, --figures and --covariances to overwrite the input or files of its data set (still written atomically).
     #[arg(long, help_heading = "Output")]
     pub force: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AssociateArg {
+    None,
+    Nn,
+    Jcbb,
+}
+
+fn parse_probability(s: &str) -> Result<f64, String> {
+    in_range(parse_number(s)?, &(0.5..=0.999999), "the gate probability")
+}
+
+fn parse_merge_threshold(s: &str) -> Result<f64, String> {
+    in_range(parse_number(s)?, &(1e-12..=1.0), "the merge threshold")
+}
+
+fn parse_solve_every(s: &str) -> Result<usize, String> {
+    let n: usize = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{}' is not a whole number", s.trim()))?;
+    if (1..=1_000_000).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("--solve-every must be in [1, 1000000], got {n}"))
+    }
+}
+
+/// The association method the flags and the file ask for (`None`: ids as given), with the file's
+/// anonymous sightings and those whose ids were dropped.
+fn association(
+    args: &SolveArgs,
+    problem: &mut graphslam::Problem,
+    read: &ReadReport,
+) -> Result<Option<(Method, Sightings)>, Box<dyn std::error::Error>> {
+    let mut sightings = read.sightings.clone();
+    let drop =
+        args.hide_ids || matches!(args.associate, Some(AssociateArg::Nn | AssociateArg::Jcbb));
+    if drop {
+        let (rest, dropped) = hide_ids(problem).map_err(|e| at_file(&args.file, e))?;
+        *problem = rest;
+        sightings.list.extend(dropped.list);
+        sightings.true_landmarks.extend(dropped.true_landmarks);
+    }
+    let method = match args.associate {
+        Some(AssociateArg::None) if drop => {
+            return Err(Box::new(super::UsageError(
+                "--hide-ids drops the ids, so --associate none has nothing to go by; use nn or jcbb".into(),
+            )));
+        }
+        Some(AssociateArg::None) if !sightings.is_empty() => {
+            return Err(format!(
+                "{}: --associate none: {} sightings have no landmark id; use nn or jcbb",
+                args.file.display(),
+                sightings.list.len()
+            )
+            .into());
+        }
+        Some(AssociateArg::None) => return Ok(None),
+        Some(AssociateArg::Nn) => Method::Nn,
+        Some(AssociateArg::Jcbb) => Method::Jcbb,
+        None if args.hide_ids || !sightings.is_empty() => Method::Jcbb,
+        None => return Ok(None),
+    };
+    if sightings.is_empty() {
+        return Err(format!("{}: {}", args.file.display(), AssocError::NoSightings).into());
+    }
+    Ok(Some((method, sightings)))
+}
+
+fn at_file(file: &Path, e: impl std::fmt::Display) -> String {
+    format!("{}: {e}", file.display())
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -247,10 +342,6 @@ fn options(args: &SolveArgs, record_estimates: bool) -> Options {
     }
 }
 
-fn at_file(file: &Path, e: solve::SolveError) -> String {
-    format!("{}: {e}", file.display())
-}
-
 pub fn run(args: SolveArgs) -> CliResult {
     let t0 = Instant::now();
     let read_opts = ReadOptions {
@@ -278,11 +369,25 @@ pub fn run(args: SolveArgs) -> CliResult {
     if let Some(out) = &args.covariances {
         output::check_target(out, &protect, args.force)?;
     }
+    let association = association(&args, &mut problem, &read_report)?;
     let noise = NoiseOverride {
         motion: args.motion_noise,
         measurement: args.measurement_noise,
     }
     .apply(&mut problem, read_report.lab_noise)?;
+    let association = match (association, args.measurement_noise) {
+        (Some((m, mut s)), Some(q)) => {
+            // The new Q goes on the anonymous range-bearing sightings too.
+            let q = graphslam::factors::Information::from_sigmas(&q)?;
+            for x in &mut s.list {
+                if x.factor.kind() == graphslam::factors::FactorKind::RangeBearing {
+                    *x.factor.information_mut() = q;
+                }
+            }
+            Some((m, s))
+        }
+        (a, _) => a,
+    };
     if args.init != InitMethod::File {
         problem.initial =
             chordal::initial_estimate(&problem, args.init).map_err(|e| at_file(&args.file, e))?;
@@ -290,8 +395,30 @@ pub fn run(args: SolveArgs) -> CliResult {
     let record = args.figures.is_some() && problem.truth.is_some();
     // A solver error names its variable or factor (with its line where the problem was read); the file
     // comes first, as in a reader's errors.
-    let solution =
-        solve::solve(&problem, &options(&args, record)).map_err(|e| at_file(&args.file, e))?;
+    let mut assoc_report = None;
+    let solution = match association {
+        Some((method, sightings)) => {
+            let opts = AssocOptions {
+                method,
+                gate: args.gate.unwrap_or(AssocOptions::default().gate),
+                merge_threshold: args
+                    .merge_threshold
+                    .unwrap_or(AssocOptions::default().merge_threshold),
+                solve_every: args
+                    .solve_every
+                    .unwrap_or(AssocOptions::default().solve_every),
+                ..AssocOptions::default()
+            };
+            let a = assoc::associate(&problem, &sightings, &opts, &options(&args, record))
+                .map_err(|e| at_file(&args.file, e))?;
+            problem = a.problem;
+            assoc_report = Some(a.report);
+            a.solution
+        }
+        None => {
+            solve::solve(&problem, &options(&args, record)).map_err(|e| at_file(&args.file, e))?
+        }
+    };
     if let Some(out) = &args.output {
         io::write_path_with_noise(out, &problem, &solution.values, noise.as_ref())
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
@@ -314,11 +441,62 @@ pub fn run(args: SolveArgs) -> CliResult {
     let mut report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     report.figures = figures;
     if args.json {
-        print_out(&format!("{}\n", serde_json::to_string(&report)?))?;
+        let json = WithAssociation {
+            report: &report,
+            association: assoc_report.as_ref(),
+        };
+        print_out(&format!("{}\n", serde_json::to_string(&json)?))?;
     } else {
-        print_out(&table(&report))?;
+        let mut text = table(&report);
+        if let Some(a) = &assoc_report {
+            text.push_str(&association_line(a));
+        }
+        print_out(&text)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The solve report with the association's beside it (`association`, absent without association).
+#[derive(serde::Serialize)]
+struct WithAssociation<'a> {
+    #[serde(flatten)]
+    report: &'a SolveReport,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    association: Option<&'a AssociationReport>,
+}
+
+/// The association in the table: one line, and one more with the score where the truth is known.
+fn association_line(a: &AssociationReport) -> String {
+    let mut s = format!(
+        "association ({}): {} sightings -> {} landmarks ({} created, {} merges, {} re-assignments of which {} \
+         splits, {} poses through JCBB, {} incremental solves, {} rounds); front end {:.3} s, back end {:.3} s\n",
+        a.method,
+        a.sightings,
+        a.landmarks,
+        a.landmarks_created,
+        a.merges,
+        a.reassignments,
+        a.splits,
+        a.jcbb_poses,
+        a.incremental_solves,
+        a.rounds,
+        a.seconds_front_end,
+        a.seconds_back_end
+    );
+    if let Some(t) = &a.truth {
+        s.push_str(&format!(
+            "association vs true ids: {:.2} % of sightings to their true landmark ({} of {}), {} true landmarks, \
+             {} false merges, {} mixed landmarks, {} missed merges\n",
+            100.0 * t.correct_fraction,
+            t.correct,
+            a.sightings,
+            t.true_landmarks,
+            t.false_merges,
+            t.mixed_landmarks,
+            t.missed_merges
+        ));
+    }
+    s
 }
 
 /// `--covariances FILE.json|csv`: the file's format.

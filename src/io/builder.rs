@@ -81,6 +81,10 @@ pub(crate) struct Builder {
     has_truth: bool,
     name: Option<String>,
     lab_noise: Option<(LabNoise, usize)>,
+    /// Anonymous sightings, their pose a slot ([`Builder::anonymous`]).
+    anonymous: Vec<crate::sighting::Sighting>,
+    /// `GRAPHSLAM_TRUTH_SIGHTING`: (sighting index, true landmark id, where).
+    sighting_truth: Vec<(usize, i64, At)>,
     pub report: ReadReport,
 }
 
@@ -100,6 +104,8 @@ impl Builder {
             has_truth: false,
             name: None,
             lab_noise: None,
+            anonymous: Vec::new(),
+            sighting_truth: Vec::new(),
             report: ReadReport {
                 format,
                 ..Default::default()
@@ -238,6 +244,63 @@ impl Builder {
         self.sources.push(src);
     }
 
+    /// An anonymous sighting (no landmark id): `f`'s pose is a slot, its landmark index is unused.
+    pub fn anonymous(&mut self, f: Factor, src: Source) {
+        self.anonymous.push(crate::sighting::Sighting {
+            factor: f,
+            source: src,
+            truth: None,
+        });
+    }
+
+    /// The true landmark id of anonymous sighting `index` (0-based, in file order), checked at the end.
+    pub fn sighting_truth(&mut self, index: usize, landmark: i64, at: At) {
+        self.sighting_truth.push((index, landmark, at));
+    }
+
+    /// A true landmark position not tied to a variable (for scoring anonymous sightings).
+    pub fn true_landmark(&mut self, id: i64, p: Point2, at: At) -> Result<(), ReadError> {
+        if self.report.sightings.true_position(id).is_some() {
+            let msg = format!("second true position for landmark {id}");
+            return Err(self.error(at, msg));
+        }
+        self.report.sightings.true_landmarks.push((id, p));
+        Ok(())
+    }
+
+    /// Map the anonymous sightings' pose slots to dense indices and attach their true ids.
+    fn finish_anonymous(&mut self, dense: &[usize]) -> Result<(), ReadError> {
+        for s in &mut self.anonymous {
+            let vars = s.factor.vars();
+            let slot = vars[0].index();
+            if self.slots[slot].kind != VarKind::Pose {
+                let at = self.slots[slot].first;
+                let msg = format!("vertex {} is not a pose", self.slots[slot].id);
+                return Err(ReadError::new(
+                    &self.files[0],
+                    at.src.line as usize,
+                    "pose",
+                    msg,
+                ));
+            }
+            s.factor.set_vars(&[dense[slot], 0]);
+        }
+        for &(k, id, at) in &self.sighting_truth {
+            let Some(s) = self.anonymous.get_mut(k) else {
+                let msg = format!(
+                    "sighting {k} does not exist: the file has {} anonymous sightings (numbered from 0)",
+                    self.anonymous.len()
+                );
+                return Err(self.error(at, msg));
+            };
+            if s.truth.replace(id).is_some() {
+                return Err(self.error(at, format!("second truth line for sighting {k}")));
+            }
+        }
+        self.report.sightings.list = std::mem::take(&mut self.anonymous);
+        Ok(())
+    }
+
     /// Resolve a pose by id at the end and hold it fixed.
     pub fn fix(&mut self, id: i64, at: At) {
         self.pending.push(Pending {
@@ -312,6 +375,7 @@ impl Builder {
             .any(|s| s.declared.is_some() && s.kind != VarKind::Bias);
         self.check_slots(no_vertices)?;
         let (order, dense) = self.dense_indices();
+        self.finish_anonymous(&dense)?;
         for f in &mut self.factors {
             let vars: VarList = f.vars();
             let mut idx = [0usize; MAX_VARS];

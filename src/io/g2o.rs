@@ -21,6 +21,10 @@
 //! GRAPHSLAM_BIAS id value [name …]                      a bias variable (own id space)
 //! GRAPHSLAM_TRUTH_SE2 id x y θ  /  GRAPHSLAM_TRUTH_XY id x y                      → Problem::truth
 //! GRAPHSLAM_LAB_NOISE σx σy σθ σrange σbearing                                     → ReadReport::lab_noise
+//! GRAPHSLAM_SIGHTING pose range bearing I11 I12 I22    range-bearing, no landmark id → ReadReport::sightings
+//! GRAPHSLAM_SIGHTING_XY pose x y I11 I12 I22           point in the pose frame, no landmark id
+//! GRAPHSLAM_TRUTH_SIGHTING k landmark                  true landmark id of anonymous sighting k (scoring only)
+//! GRAPHSLAM_TRUTH_LANDMARK id x y                      true position of a landmark named only by the above
 //! ```
 //!
 //! Information matrices are given as their upper triangle, row by row (g2o's order). `EDGE_PRIOR_SE2`,
@@ -61,7 +65,15 @@ const OTHER_TAGS: &[&str] = &[
     "GRAPHSLAM_TRUTH_SE2",
     "GRAPHSLAM_TRUTH_XY",
     "GRAPHSLAM_LAB_NOISE",
+    "GRAPHSLAM_SIGHTING",
+    "GRAPHSLAM_SIGHTING_XY",
+    "GRAPHSLAM_TRUTH_SIGHTING",
+    "GRAPHSLAM_TRUTH_LANDMARK",
 ];
+
+const SIGHTING: &[&str] = &["pose", "range", "bearing", "I11", "I12", "I22"];
+const SIGHTING_XY: &[&str] = &["pose", "x", "y", "I11", "I12", "I22"];
+const TRUTH_SIGHTING: &[&str] = &["sighting", "landmark"];
 
 /// The factor kind and layout a tag is read as.
 fn factor_layout(tag: &str) -> Option<(FactorKind, usize)> {
@@ -155,6 +167,28 @@ fn parse_line(b: &mut Builder, opts: &ReadOptions, l: &Line, tag: &str) -> Resul
         "GRAPHSLAM_TRUTH_SE2" => truth(b, &l.record(VERTEX_SE2)?, Pose, "GRAPHSLAM_TRUTH_SE2"),
         "GRAPHSLAM_TRUTH_XY" => truth(b, &l.record(VERTEX_XY)?, Landmark, "GRAPHSLAM_TRUTH_XY"),
         "GRAPHSLAM_LAB_NOISE" => lab_noise(b, &l.record(LAB_NOISE)?),
+        "GRAPHSLAM_SIGHTING" => anonymous(
+            b,
+            &l.record(SIGHTING)?,
+            FactorKind::RangeBearing,
+            "GRAPHSLAM_SIGHTING",
+        ),
+        "GRAPHSLAM_SIGHTING_XY" => anonymous(
+            b,
+            &l.record(SIGHTING_XY)?,
+            FactorKind::Point,
+            "GRAPHSLAM_SIGHTING_XY",
+        ),
+        "GRAPHSLAM_TRUTH_SIGHTING" => truth_sighting(b, &l.record(TRUTH_SIGHTING)?),
+        "GRAPHSLAM_TRUTH_LANDMARK" => {
+            let r = l.record(VERTEX_XY)?;
+            let (id, [x, y]) = (r.id(0)?, r.coordinates(1)?);
+            b.true_landmark(
+                id,
+                crate::geometry::Point2::new(x, y),
+                at(&r, "id", "GRAPHSLAM_TRUTH_LANDMARK"),
+            )
+        }
         _ => match factor_layout(tag) {
             Some((kind, k)) => {
                 let layout = &kind.g2o_layouts()[k];
@@ -194,6 +228,35 @@ fn truth(b: &mut Builder, r: &Record, kind: VarKind, tag: &'static str) -> Resul
         *x = r.coordinate(k + 1)?;
     }
     b.truth(kind, id, v, at(r, "id", tag));
+    Ok(())
+}
+
+/// An anonymous sighting: the pose id, two measurement numbers, a 2×2 information; read as the factor of
+/// `kind` (range-bearing or point) it becomes once its landmark is known.
+fn anonymous(
+    b: &mut Builder,
+    r: &Record,
+    kind: FactorKind,
+    tag: &'static str,
+) -> Result<(), ReadError> {
+    let pose = b.slot(VarKind::Pose, r.id(0)?, at(r, "pose", tag));
+    let nums: [f64; 2] = r.coordinates(1)?;
+    let info = information(r, 3, 2)?;
+    let f = kind
+        .from_g2o(0, &[pose, 0], &nums, info)
+        .map_err(|(field, msg)| r.err(field, msg))?;
+    b.anonymous(f, at(r, "", tag).src);
+    Ok(())
+}
+
+/// `GRAPHSLAM_TRUTH_SIGHTING k landmark`.
+fn truth_sighting(b: &mut Builder, r: &Record) -> Result<(), ReadError> {
+    let k = r.id(0)?;
+    let Ok(k) = usize::try_from(k) else {
+        return Err(r.err("sighting", format!("sighting index {k} is negative")));
+    };
+    let landmark = r.id(1)?;
+    b.sighting_truth(k, landmark, at(r, "sighting", "GRAPHSLAM_TRUTH_SIGHTING"));
     Ok(())
 }
 
@@ -378,6 +441,56 @@ pub fn write_with_noise<W: Write>(
         write_line(&mut w, layout.tag, &ids, &nums)?;
     }
     write_truth(&mut w, problem, &pid, &lid, lab_noise)
+}
+
+/// [`write_with_noise`], then the anonymous sightings (`GRAPHSLAM_SIGHTING`, `GRAPHSLAM_SIGHTING_XY`) and
+/// what is known of their truth (`GRAPHSLAM_TRUTH_SIGHTING`, `GRAPHSLAM_TRUTH_LANDMARK`).
+pub fn write_anonymous<W: Write>(
+    mut w: W,
+    problem: &Problem,
+    values: &Values,
+    lab_noise: Option<&LabNoise>,
+    sightings: &crate::sighting::Sightings,
+) -> std::io::Result<()> {
+    write_with_noise(&mut w, problem, values, lab_noise)?;
+    let (pid, _) = write_ids(problem);
+    let mut nums = Vec::with_capacity(5);
+    for s in &sightings.list {
+        let pose = s.pose();
+        if pose >= pid.len() {
+            return Err(invalid(format!(
+                "a sighting from pose {pose}, which the problem does not have"
+            )));
+        }
+        nums.clear();
+        let tag = match &s.factor {
+            Factor::RangeBearing(f) => {
+                nums.extend([f.range, f.bearing]);
+                "GRAPHSLAM_SIGHTING"
+            }
+            Factor::Point(f) => {
+                nums.extend([f.measurement.x, f.measurement.y]);
+                "GRAPHSLAM_SIGHTING_XY"
+            }
+            f => {
+                return Err(invalid(format!(
+                    "a {} factor is not a sighting",
+                    f.kind().name()
+                )));
+            }
+        };
+        nums.extend(upper(&s.factor, 2)?);
+        write_line(&mut w, tag, &[pid[pose]], &nums)?;
+    }
+    for (k, s) in sightings.list.iter().enumerate() {
+        if let Some(id) = s.truth {
+            write_line(&mut w, "GRAPHSLAM_TRUTH_SIGHTING", &[k as i64, id], &[])?;
+        }
+    }
+    for (id, p) in &sightings.true_landmarks {
+        write_line(&mut w, "GRAPHSLAM_TRUTH_LANDMARK", &[*id], &[p.x, p.y])?;
+    }
+    Ok(())
 }
 
 /// Vertices, biases and the `FIX` line.

@@ -8,7 +8,12 @@
 //! LANDMARK pose landmark x y Cxx Cxy Cyy             landmark in the pose frame, its covariance   → Point
 //! BR pose landmark bearing range σ_bearing σ_range   bearing (rad) and range (m) to a landmark    → RangeBearing
 //! EQUIV i j                                          read and ignored, as in TORO files
+//! BR_ANON pose bearing range σ_bearing σ_range      a BR line without a landmark id → ReadReport::sightings
+//! LANDMARK_ANON pose x y Cxx Cxy Cyy                 a LANDMARK line without a landmark id
 //! ```
+//!
+//! The two `_ANON` tags are graphslam's variant for data without landmark ids (data association,
+//! [`crate::assoc`]); GTSAM does not read them.
 //!
 //! Every relative-pose edge becomes a [`Factor::Between`] with information `C⁻¹`. GTSAM reads the six numbers
 //! of `EDGE2` and `ODOMETRY` alike and guesses their layout from where the zeros are: `v1 0 v3 v4 0 0` is
@@ -63,7 +68,18 @@ const BR: &[&str] = &[
 ];
 
 /// Every tag this reader understands.
-pub const TAGS: &[&str] = &["VERTEX2", "EDGE2", "EQUIV", "ODOMETRY", "LANDMARK", "BR"];
+pub const TAGS: &[&str] = &[
+    "VERTEX2",
+    "EDGE2",
+    "EQUIV",
+    "ODOMETRY",
+    "LANDMARK",
+    "BR",
+    "BR_ANON",
+    "LANDMARK_ANON",
+];
+const BR_ANON: &[&str] = &["pose", "bearing", "range", "sigma_bearing", "sigma_range"];
+const LANDMARK_ANON: &[&str] = &["pose", "x", "y", "Cxx", "Cxy", "Cyy"];
 
 /// Whether `tag` is one this reader understands.
 pub fn is_known_tag(tag: &str) -> bool {
@@ -117,6 +133,8 @@ pub(crate) fn parse<R: std::io::BufRead>(
             }
             "LANDMARK" => landmark(&mut b, &r(LANDMARK)?)?,
             "BR" => bearing_range(&mut b, &r(BR)?)?,
+            "BR_ANON" => bearing_range(&mut b, &r(BR_ANON)?)?,
+            "LANDMARK_ANON" => landmark(&mut b, &r(LANDMARK_ANON)?)?,
             _ => unknown(&mut b, opts, ln, tag)?,
         }
     }
@@ -157,38 +175,59 @@ fn sighting(b: &mut Builder, r: &Record, tag: &'static str) -> Result<(usize, us
 
 /// `LANDMARK pose landmark x y Cxx Cxy Cyy`: a point in the pose frame.
 fn landmark(b: &mut Builder, r: &Record) -> Result<(), ReadError> {
-    let [x, y] = r.coordinates(2)?;
-    let [cxx, cxy, cyy] = r.coordinates(4)?;
+    // `LANDMARK_ANON` lacks the landmark field: its numbers start one field earlier.
+    let anon = r.names.len() == LANDMARK_ANON.len();
+    let first = if anon { 1 } else { 2 };
+    let [x, y] = r.coordinates(first)?;
+    let [cxx, cxy, cyy] = r.coordinates(first + 2)?;
     let cov = [[cxx, cxy, 0.0], [cxy, cyy, 0.0], [0.0; 3]];
     let information = Information::from_covariance(2, cov)
         .map_err(|e| r.err("covariance", super::covariance_error(e, "Cxx Cxy Cyy")))?;
     let information = r.bounded_info(information, "covariance")?;
-    let (pose, landmark) = sighting(b, r, "LANDMARK")?;
+    let (pose, landmark) = if anon {
+        (
+            b.slot(VarKind::Pose, r.id(0)?, at(r, "pose", "LANDMARK_ANON")),
+            0,
+        )
+    } else {
+        sighting(b, r, "LANDMARK")?
+    };
     let f = Factor::Point(PointFactor {
         pose,
         landmark,
         measurement: Point2::new(x, y),
         information,
     });
-    b.factor(f, at(r, "", "LANDMARK").src);
+    if anon {
+        b.anonymous(f, at(r, "", "LANDMARK_ANON").src);
+    } else {
+        b.factor(f, at(r, "", "LANDMARK").src);
+    }
     Ok(())
 }
 
 /// `BR pose landmark bearing range σ_bearing σ_range`.
 fn bearing_range(b: &mut Builder, r: &Record) -> Result<(), ReadError> {
-    let [bearing, range, sb, sr] = r.coordinates(2)?;
+    let anon = r.names.len() == BR_ANON.len();
+    let first = if anon { 1 } else { 2 };
+    let [bearing, range, sb, sr] = r.coordinates(first)?;
     if range < 0.0 {
         return Err(r.err("range", format!("range {range} is negative")));
     }
     for (k, s) in [(4, sb), (5, sr)] {
         if s <= 0.0 {
-            return Err(r.err(BR[k], format!("standard deviation {s} is not positive")));
+            let field = BR[k];
+            return Err(r.err(field, format!("standard deviation {s} is not positive")));
         }
     }
     let information =
         Information::from_sigmas(&[sr, sb]).map_err(|e| r.err("sigma_range", e.to_string()))?;
     let information = r.bounded_info(information, "sigma_range")?;
-    let (pose, landmark) = sighting(b, r, "BR")?;
+    let (pose, landmark) = if anon {
+        (b.slot(VarKind::Pose, r.id(0)?, at(r, "pose", "BR_ANON")), 0)
+    } else {
+        sighting(b, r, "BR")?
+    };
     let f = Factor::RangeBearing(RangeBearingFactor {
         pose,
         landmark,
@@ -196,7 +235,11 @@ fn bearing_range(b: &mut Builder, r: &Record) -> Result<(), ReadError> {
         bearing,
         information,
     });
-    b.factor(f, at(r, "", "BR").src);
+    if anon {
+        b.anonymous(f, at(r, "", "BR_ANON").src);
+    } else {
+        b.factor(f, at(r, "", "BR").src);
+    }
     Ok(())
 }
 

@@ -253,6 +253,8 @@ pub struct ReadReport {
     pub notes: Vec<String>,
     /// The lab's noise from a `GRAPHSLAM_LAB_NOISE` line, when the file has one.
     pub lab_noise: Option<LabNoise>,
+    /// Sightings without a landmark id (`GRAPHSLAM_SIGHTING`, `BR_ANON`, …), for data association.
+    pub sightings: crate::sighting::Sightings,
 }
 
 impl ReadReport {
