@@ -89,6 +89,10 @@ pub struct AssocOptions {
     pub max_rounds: usize,
     /// JCBB's search is cut after this many hypotheses per pose (the best found so far is kept).
     pub jcbb_max_nodes: usize,
+    /// A sighting no landmark admits starts a new one only when it is also beyond χ²₂ at this from every
+    /// landmark; between the two gates it waits for the next solve ("pending"), so noise does not split a
+    /// landmark in two.
+    pub new_landmark_gate: f64,
 }
 
 impl Default for AssocOptions {
@@ -103,6 +107,7 @@ impl Default for AssocOptions {
             reassign_gate: 0.999,
             max_rounds: 8,
             jcbb_max_nodes: 5000,
+            new_landmark_gate: 0.99999,
         }
     }
 }
@@ -129,6 +134,8 @@ pub struct AssociationReport {
     pub jcbb_poses: usize,
     /// Solves of the graph so far during the front end.
     pub incremental_solves: usize,
+    /// Sightings that fell between the gates and waited for a solve.
+    pub pending: usize,
     /// Rounds of correspondence test and re-assignment (each with a full solve).
     pub rounds: usize,
     pub seconds_front_end: f64,
@@ -258,6 +265,10 @@ struct Front<'a> {
     link: Vec<Option<usize>>,
     /// Base factors in order of their latest pose.
     by_pose: Vec<(usize, usize)>,
+    /// Sightings between the gates, waiting for the next solve.
+    pending: Vec<usize>,
+    /// Landmarks seen from each pose.
+    at_pose: Vec<Vec<usize>>,
     report: AssociationReport,
 }
 
@@ -299,6 +310,8 @@ impl<'a> Front<'a> {
             pose_cov: [[0.0; 3]; 3],
             link,
             by_pose,
+            pending: Vec::new(),
+            at_pose: vec![Vec::new(); n],
             report: AssociationReport::default(),
         }
     }
@@ -336,12 +349,18 @@ impl<'a> Front<'a> {
     }
 
     /// Candidates of sighting `i` (at the current estimate): every landmark within the gate, nearest first.
-    fn candidates(&self, i: usize, gate: f64) -> Vec<(Candidate, Innovation)> {
+    /// Also the distance to the nearest landmark, within the gate or not. Landmarks already seen from the
+    /// sighting's pose are left out.
+    fn candidates(&self, i: usize, gate: f64, sx: &M3) -> (Vec<(Candidate, Innovation)>, f64) {
         let f = &self.sightings.list[i].factor;
+        let seen = &self.at_pose[self.sightings.list[i].pose()];
+        let mut nearest = f64::INFINITY;
         let mut out: Vec<(Candidate, Innovation)> = (0..self.values.landmarks.len())
+            .filter(|j| !seen.contains(j))
             .filter_map(|j| {
                 let inn = innovation(f, j, &self.values, &self.landmark_cov[j]);
-                let d2 = distance2(&inn, &self.pose_cov);
+                let d2 = distance2(&inn, sx);
+                nearest = nearest.min(d2);
                 (d2 <= gate).then_some((Candidate { landmark: j, d2 }, inn))
             })
             .collect();
@@ -350,14 +369,58 @@ impl<'a> Front<'a> {
                 .total_cmp(&b.0.d2)
                 .then(a.0.landmark.cmp(&b.0.landmark))
         });
-        out
+        (out, nearest)
+    }
+
+    /// A new landmark for sighting `i` from its pose at the estimate, with pose covariance `sx`.
+    fn create(&mut self, i: usize, sx: &M3) -> Option<usize> {
+        let t = self.sightings.list[i].pose();
+        let f = &self.sightings.list[i].factor;
+        let (at, cov) = new_landmark(f, &self.values, sx)?;
+        self.values.landmarks.push(at);
+        self.landmark_cov.push(cov);
+        self.last_seen.push(t);
+        self.report.landmarks_created += 1;
+        Some(self.values.landmarks.len() - 1)
+    }
+
+    fn give(&mut self, i: usize, j: usize) {
+        self.assign[i] = Some(j);
+        self.at_pose[self.sightings.list[i].pose()].push(j);
+    }
+
+    /// Retry the pending sightings with the marginals of their poses (`pose_cov(i)`); `last`: nothing
+    /// waits any longer (the nearest landmark within the outer gate, else a new one).
+    fn retry_pending(&mut self, pose_cov: impl Fn(usize) -> Option<M3>, last: bool) {
+        let gate = dense::chi2_quantile(2, self.opts.gate);
+        let outer = dense::chi2_quantile(2, self.opts.new_landmark_gate);
+        let pending = std::mem::take(&mut self.pending);
+        for i in pending {
+            let t = self.sightings.list[i].pose();
+            let Some(sx) = pose_cov(t) else {
+                self.pending.push(i);
+                continue;
+            };
+            let (cands, nearest) = self.candidates(i, if last { outer } else { gate }, &sx);
+            if let Some((c, _)) = cands.first() {
+                self.give(i, c.landmark);
+            } else if nearest > outer || last {
+                if let Some(j) = self.create(i, &sx) {
+                    self.give(i, j);
+                }
+            } else {
+                self.pending.push(i);
+            }
+        }
     }
 
     /// Associate the sightings `group` (all of pose `t`); returns whether a loop was closed.
     fn process(&mut self, t: usize, group: &[usize]) -> bool {
         let gate = dense::chi2_quantile(2, self.opts.gate);
-        let cands: Vec<Vec<(Candidate, Innovation)>> =
-            group.iter().map(|&i| self.candidates(i, gate)).collect();
+        let outer = dense::chi2_quantile(2, self.opts.new_landmark_gate);
+        let sx = self.pose_cov;
+        let (cands, nearest): (Vec<Vec<(Candidate, Innovation)>>, Vec<f64>) =
+            group.iter().map(|&i| self.candidates(i, gate, &sx)).unzip();
         let mut shared = std::collections::HashMap::new();
         for c in cands.iter().flatten() {
             *shared.entry(c.0.landmark).or_insert(0usize) += 1;
@@ -383,44 +446,32 @@ impl<'a> Front<'a> {
             .collect();
         self.update_pose(t, &matched);
         let mut closed = false;
-        for (&i, p) in group.iter().zip(&pairs) {
+        let pose_spread = sx[0][0] + sx[1][1];
+        for (k, (&i, p)) in group.iter().zip(&pairs).enumerate() {
             let j = match p {
                 Some(j) => *j,
+                None if nearest[k] <= outer => {
+                    self.pending.push(i);
+                    self.report.pending += 1;
+                    continue;
+                }
                 None => {
-                    let f = &self.sightings.list[i].factor;
-                    let Some((at, cov)) = new_landmark(f, &self.values, &self.pose_cov) else {
-                        // A sighting that places no landmark (zero range): nothing to learn from it.
+                    let sxu = self.pose_cov;
+                    // A sighting that places no landmark (zero range): nothing to learn from it.
+                    let Some(j) = self.create(i, &sxu) else {
                         continue;
                     };
-                    if std::env::var_os("ASSOC_DEBUG").is_some() {
-                        let best = (0..self.values.landmarks.len())
-                            .map(|j| {
-                                let inn = innovation(f, j, &self.values, &self.landmark_cov[j]);
-                                (distance2(&inn, &self.pose_cov), j, inn.e)
-                            })
-                            .min_by(|a, b| a.0.total_cmp(&b.0));
-                        eprintln!(
-                            "t {t} sighting {i} truth {:?}: new landmark {}; nearest {:?}; pose sd {:.3} {:.3} {:.3}",
-                            self.sightings.list[i].truth,
-                            self.values.landmarks.len(),
-                            best,
-                            self.pose_cov[0][0].sqrt(),
-                            self.pose_cov[1][1].sqrt(),
-                            self.pose_cov[2][2].sqrt()
-                        );
-                    }
-                    self.values.landmarks.push(at);
-                    self.landmark_cov.push(cov);
-                    self.last_seen.push(t);
-                    self.report.landmarks_created += 1;
-                    self.values.landmarks.len() - 1
+                    j
                 }
             };
-            if t > self.last_seen[j] + self.opts.loop_gap {
+            // A loop closure: a landmark unseen for a while and much better known than the pose.
+            let c = &self.landmark_cov[j];
+            if t > self.last_seen[j] + self.opts.loop_gap && pose_spread > 4.0 * (c[0][0] + c[1][1])
+            {
                 closed = true;
             }
-            self.last_seen[j] = t;
-            self.assign[i] = Some(j);
+            self.last_seen[j] = self.last_seen[j].max(t);
+            self.give(i, j);
         }
         closed
     }
@@ -488,7 +539,11 @@ impl<'a> Front<'a> {
                 return;
             }
             self.values.poses[t] = x.oplus(&step);
-            self.pose_cov = hi;
+            // The covariance is not shrunk to `hi`: the landmarks' errors are correlated with the pose's
+            // (they were placed from the poses before it), so treating them as independent news would count
+            // the same information again at every pose; the prediction's covariance, reset by the next
+            // solve's marginal, stays conservative. Measured: shrinking it doubled the duplicates (lab1).
+            let _ = hi;
         }
     }
 
@@ -537,19 +592,28 @@ impl<'a> Front<'a> {
     }
 
     /// Solve the graph so far and refresh the marginals of pose `t` and of every landmark.
-    fn resolve(&mut self, t: usize) {
+    fn resolve(&mut self, t: usize, last: bool) {
         let p = self.prefix(t);
         self.report.incremental_solves += 1;
         let Ok(sol) = solve::solve(&p, &incremental_options()) else {
             // A solve that fails (a part not yet tied down) leaves the prediction as it was.
+            if last {
+                let sx = self.pose_cov;
+                self.retry_pending(|_| Some(sx), true);
+            }
             return;
         };
         self.values.poses[..=t].copy_from_slice(&sol.values.poses);
         self.values.landmarks = sol.values.landmarks.clone();
         self.values.biases = sol.values.biases.clone();
-        let which: Vec<Var> = std::iter::once(Var::Pose(t))
+        let mut which: Vec<Var> = std::iter::once(Var::Pose(t))
             .chain((0..p.num_landmarks()).map(Var::Landmark))
             .collect();
+        which.extend(
+            self.pending
+                .iter()
+                .map(|&i| Var::Pose(self.sightings.list[i].pose())),
+        );
         if let Ok(m) = marginals(&p, &sol.values, &which, None) {
             if let Some(c) = m.pose(t) {
                 self.pose_cov = c;
@@ -559,6 +623,10 @@ impl<'a> Front<'a> {
                     self.landmark_cov[j] = c;
                 }
             }
+            self.retry_pending(|i| m.pose(i), last);
+        } else if last {
+            let sx = self.pose_cov;
+            self.retry_pending(|_| Some(sx), true);
         }
     }
 }
@@ -649,9 +717,13 @@ pub fn associate(
         }
         let closed = front.process(t, &order[start..next]);
         if closed || t >= last_solve + opts.solve_every {
-            front.resolve(t);
+            front.resolve(t, false);
             last_solve = t;
         }
+    }
+    // What still waits is decided at a solve of everything.
+    if !front.pending.is_empty() {
+        front.resolve(base.num_poses() - 1, true);
     }
     front.report.seconds_front_end = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
