@@ -208,14 +208,6 @@ fn merge_pairs(
                 state.landmarks[j].x - state.landmarks[k].x,
                 state.landmarks[j].y - state.landmarks[k].y,
             ];
-            if std::env::var_os("ASSOC_DEBUG").is_some() && j == 0 && k == 2 {
-                eprintln!("cov0 {:?} cov2 {:?}", cov[j], cov[k]);
-                eprintln!(
-                    "pair {j} {k} approx {} shared {}",
-                    mahalanobis2(d, &add2(&cov[j], &cov[k])),
-                    share_a_pose(&seen[j], &seen[k])
-                );
-            }
             if mahalanobis2(d, &add2(&cov[j], &cov[k])) <= q && !share_a_pose(&seen[j], &seen[k]) {
                 likely.push((j, k, d));
             }
@@ -230,9 +222,6 @@ fn merge_pairs(
         .filter_map(|(j, k, d)| {
             let sd = joint.difference_covariance(j, k)?;
             let d2 = mahalanobis2(d, &sd);
-            if std::env::var_os("ASSOC_DEBUG").is_some() {
-                eprintln!("merge? {j} {k} d {d:?} sd {sd:?} d2 {d2}");
-            }
             (d2 <= q).then_some((d2, j, k))
         })
         .collect();
@@ -323,10 +312,10 @@ fn reassign(
         match best {
             Some((d2, l)) if d2 <= gate && d2 < own => {
                 state.assign[i] = Some(l);
-                if let Some(v) = at_pose.get_mut(&t) {
-                    if let Some(p) = v.iter().position(|&x| x == j) {
-                        v[p] = l;
-                    }
+                if let Some(v) = at_pose.get_mut(&t)
+                    && let Some(p) = v.iter().position(|&x| x == j)
+                {
+                    v[p] = l;
                 }
                 moved += 1;
             }
@@ -385,17 +374,6 @@ impl JointSolver {
             for r in 0..2 {
                 out[r][c] = rhs[oj + r] - rhs[ok + r];
             }
-        }
-        if std::env::var_os("ASSOC_DEBUG").is_some() {
-            let mut rhs = vec![0.0; self.layout.n];
-            rhs[oj] = 1.0;
-            self.chol.solve_in_place(&mut rhs);
-            eprintln!(
-                "diffcov {j} {k} {out:?} sigma_jj[0] {} {} n {}",
-                rhs[oj],
-                rhs[oj + 1],
-                self.layout.n
-            );
         }
         out.iter().flatten().all(|v| v.is_finite()).then_some(out)
     }

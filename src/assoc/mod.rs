@@ -25,7 +25,7 @@
 //! landmarks held with their covariance added to `Q`: an iterated EKF update of the pose alone). Every
 //! [`AssocOptions::solve_every`] poses, and at once when a sighting goes to a landmark unseen for more than
 //! [`AssocOptions::loop_gap`] poses (a loop closure), the graph so far is solved (Levenberg-Marquardt, warm
-//! started, at most 10 iterations) and the marginals of the newest pose and of every landmark are
+//! started, at most 5 iterations) and the marginals of the newest pose and of every landmark are
 //! recomputed by selected inversion ([`crate::solve::covariance`]). So the marginals are exact after each
 //! solve and a cheap approximation between. The cross-covariance between the pose and the landmarks is left
 //! out: it is not on the factor's pattern, and computing it per candidate would cost a solve each.
@@ -76,7 +76,7 @@ pub struct AssocOptions {
     pub gate: f64,
     /// Joint compatibility: JCBB accepts `k` pairs when their joint distance is within χ²₂ₖ at this.
     pub joint_gate: f64,
-    /// Solve the graph so far every this many poses.
+    /// Solve the graph so far after every this many poses with sightings.
     pub solve_every: usize,
     /// A sighting of a landmark unseen for more than this many poses solves the graph at once.
     pub loop_gap: usize,
@@ -103,7 +103,7 @@ impl Default for AssocOptions {
             joint_gate: 0.99,
             solve_every: 25,
             loop_gap: 20,
-            merge_threshold: 0.01,
+            merge_threshold: 1e-6,
             reassign_gate: 0.999,
             max_rounds: 8,
             jcbb_max_nodes: 5000,
@@ -134,6 +134,8 @@ pub struct AssociationReport {
     pub jcbb_poses: usize,
     /// Solves of the graph so far during the front end.
     pub incremental_solves: usize,
+    /// Of which, solves at a loop closure.
+    pub loop_closures: usize,
     /// Sightings that fell between the gates and waited for a solve.
     pub pending: usize,
     /// Rounds of correspondence test and re-assignment (each with a full solve).
@@ -225,10 +227,8 @@ fn new_landmark(factor: &Factor, values: &Values, sx: &M3) -> Option<(Point2, M2
     let lin = f.linearize(&v);
     let q = m2_of(&f.information().inverse());
     let jm = m2_of(&lin.jac[1]);
-    let jmi = inv2(&jm).or_else(|| {
-        // A landmark on top of the sensor: no direction; take the sighting's own noise.
-        None
-    })?;
+    // A landmark on top of the sensor has no direction: no landmark from it.
+    let jmi = inv2(&jm)?;
     let inner = add2(&sandwich23(&lin.jac[0], sx), &q);
     let jmi3 = [
         [jmi[0][0], jmi[0][1], 0.0],
@@ -243,8 +243,8 @@ fn new_landmark(factor: &Factor, values: &Values, sx: &M3) -> Option<(Point2, M2
 fn incremental_options() -> Options {
     Options {
         algorithm: Algorithm::LevenbergMarquardt,
-        max_iterations: 10,
-        relative_decrease: 1e-4,
+        max_iterations: 5,
+        relative_decrease: 1e-3,
         ..Options::default()
     }
 }
@@ -703,7 +703,8 @@ pub fn associate(
     let mut order: Vec<usize> = (0..sightings.list.len()).collect();
     order.sort_by_key(|&i| (sightings.list[i].pose(), i));
     let mut next = 0;
-    let mut last_solve = 0;
+    // Poses with sightings since the last solve.
+    let mut since = 0;
     for t in 0..base.num_poses() {
         if t > 0 {
             front.advance(t);
@@ -716,9 +717,11 @@ pub fn associate(
             continue;
         }
         let closed = front.process(t, &order[start..next]);
-        if closed || t >= last_solve + opts.solve_every {
+        since += 1;
+        front.report.loop_closures += usize::from(closed);
+        if closed || since >= opts.solve_every {
             front.resolve(t, false);
-            last_solve = t;
+            since = 0;
         }
     }
     // What still waits is decided at a solve of everything.
@@ -758,10 +761,12 @@ pub fn associate(
 }
 
 /// The problem's sources and ground truth for its new landmarks: each landmark's first sighting, and the
-/// true position of the true landmark most of its sightings belong to.
+/// true position of the true landmark most of its sightings belong to, for the landmark that holds most of
+/// that true landmark's sightings (a duplicate has no truth: the landmark error is that of the map's
+/// landmarks, the duplicates are counted as missed merges).
 fn with_truth(mut p: Problem, sightings: &Sightings, assignment: &[usize]) -> Problem {
     let m = p.num_landmarks();
-    let labels = score::labels(sightings, assignment, m);
+    let labels = score::principal_labels(sightings, assignment, m);
     let mut first = vec![Source::default(); m];
     let mut seen = vec![false; m];
     for (s, &j) in sightings.list.iter().zip(assignment) {

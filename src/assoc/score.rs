@@ -50,6 +50,31 @@ pub fn labels(sightings: &Sightings, assignment: &[usize], m: usize) -> Vec<Opti
         .collect()
 }
 
+/// The label of each estimated landmark that is its label's principal ([`Score`]), `None` for the others.
+pub fn principal_labels(sightings: &Sightings, assignment: &[usize], m: usize) -> Vec<Option<i64>> {
+    let label = labels(sightings, assignment, m);
+    let principal = principals(&counts(sightings, assignment, m));
+    label
+        .iter()
+        .enumerate()
+        .map(|(j, l)| l.filter(|id| principal.get(id).map(|p| p.1) == Some(j)))
+        .collect()
+}
+
+/// The principal landmark of each true id (most of its sightings, then the lower index), with its count.
+fn principals(c: &[HashMap<i64, usize>]) -> HashMap<i64, (usize, usize)> {
+    let mut principal: HashMap<i64, (usize, usize)> = HashMap::new();
+    for (j, cj) in c.iter().enumerate() {
+        for (&id, &n) in cj {
+            let e = principal.entry(id).or_insert((n, j));
+            if n > e.0 {
+                *e = (n, j);
+            }
+        }
+    }
+    principal
+}
+
 /// The score, when every sighting has a true id.
 pub fn score(
     sightings: &Sightings,
@@ -62,16 +87,7 @@ pub fn score(
     }
     let c = counts(sightings, assignment, m);
     let label = labels(sightings, assignment, m);
-    // Principal landmark of each true id: most of its sightings, then the lower index.
-    let mut principal: HashMap<i64, (usize, usize)> = HashMap::new();
-    for (j, cj) in c.iter().enumerate() {
-        for (&id, &n) in cj {
-            let e = principal.entry(id).or_insert((n, j));
-            if n > e.0 {
-                *e = (n, j);
-            }
-        }
-    }
+    let principal = principals(&c);
     let mut correct = 0;
     for (s, &j) in sightings.list.iter().zip(assignment) {
         let id = s.truth.expect("checked");
