@@ -86,8 +86,10 @@ pub fn hide_ids(problem: &Problem) -> Result<(Problem, Sightings), HideError> {
         let touches_landmark = f.vars().iter().any(|v| matches!(v, Var::Landmark(_)));
         if Sighting::is_sighting(f) {
             let j = f.vars()[1].index();
+            let mut factor = f.clone();
+            factor.set_vars(&[f.vars()[0].index(), 0]);
             out.list.push(Sighting {
-                factor: f.clone(),
+                factor,
                 source: src,
                 truth: Some(problem.file_id(Var::Landmark(j))),
             });
