@@ -396,6 +396,7 @@ pub fn run(args: SolveArgs) -> CliResult {
     // A solver error names its variable or factor (with its line where the problem was read); the file
     // comes first, as in a reader's errors.
     let mut assoc_report = None;
+    let mut assoc_drawn = None;
     let solution = match association {
         Some((method, sightings)) => {
             let opts = AssocOptions {
@@ -413,6 +414,7 @@ pub fn run(args: SolveArgs) -> CliResult {
                 .map_err(|e| at_file(&args.file, e))?;
             problem = a.problem;
             assoc_report = Some(a.report);
+            assoc_drawn = Some((sightings, a.assignment));
             a.solution
         }
         None => {
@@ -434,6 +436,11 @@ pub fn run(args: SolveArgs) -> CliResult {
             problem.name.as_str()
         };
         figures = plot::run_figures(&problem, &solution, name, dir, false, marginals.as_ref())?;
+        if let Some((sightings, assignment)) = &assoc_drawn {
+            figures.push(association_figure(
+                &problem, &solution, sightings, assignment, name, dir,
+            )?);
+        }
         for f in &figures {
             note(&format!("wrote {}", f.display()));
         }
@@ -454,6 +461,44 @@ pub fn run(args: SolveArgs) -> CliResult {
         print_out(&text)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `NAME-association.png`: each sighting where it places its landmark, coloured by the landmark it was given.
+fn association_figure(
+    problem: &graphslam::Problem,
+    solution: &solve::Solution,
+    sightings: &Sightings,
+    assignment: &[usize],
+    name: &str,
+    dir: &Path,
+) -> Result<PathBuf, plot::PlotError> {
+    let v = &solution.values;
+    let placed: Vec<_> = sightings
+        .list
+        .iter()
+        .zip(assignment)
+        .filter(|(_, j)| **j < v.landmarks.len())
+        .filter_map(|(s, &j)| match s.factor.landmark_hint(v) {
+            Some((_, graphslam::factors::LandmarkHint::At(p))) => Some((p, j)),
+            _ => None,
+        })
+        .collect();
+    let truth: Vec<_> = problem
+        .truth
+        .as_ref()
+        .map(|t| t.landmarks.iter().flatten().copied().collect())
+        .unwrap_or_default();
+    let title = format!("{name}: sightings by assigned landmark");
+    let layers = plot::AssociationLayers {
+        title: &title,
+        poses: &v.poses,
+        landmarks: &v.landmarks,
+        truth_landmarks: (!truth.is_empty()).then_some(&truth[..]),
+        sightings: &placed,
+    };
+    let path = dir.join(format!("{name}-association.png"));
+    plot::association_figure(&layers, &path)?;
+    Ok(path)
 }
 
 /// The solve report with the association's beside it (`association`, absent without association).

@@ -16,6 +16,7 @@
 //! ≤ 0 on a log axis are drawn at the axis floor with a note. Empty inputs give a figure with a note, not an
 //! error.
 
+mod association;
 mod graph;
 mod map;
 mod omega;
@@ -23,6 +24,7 @@ mod raster;
 mod run;
 mod trend;
 
+pub use association::{AssociationLayers, association_figure};
 pub use graph::{
     GraphDrawing, GraphEdge, GraphNode, NodeKind, Representation, graph_drawing, graph_figure,
     write_dot,
