@@ -106,6 +106,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut warm = problem.clone();
     warm.initial = refit.values.clone();
     let from_assoc = solve::solve(&warm, &options)?;
+    // The known-id optimum from a robust start (Cauchy, then plain LM), which LM from odometry misses on
+    // Victoria Park.
+    let mut robust = Options {
+        refine: true,
+        ..Options::default()
+    };
+    robust.robust.add("all:cauchy:1")?;
+    let known_robust = solve::solve(&problem, &robust)?;
     let r = &a.report;
     println!("file {file}");
     println!(
@@ -146,13 +154,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "chi2 of the known-id problem: at the association's estimate {:.1} ({} of {} landmarks placed by it); \
          landmarks re-fitted, poses held {:.1}; known-id solve from there {:.1}; known-id optimum from the file's \
-         start {:.1}",
+         start {:.1}, from a Cauchy start {:.1}",
         chi2_at,
         placed,
         problem.num_landmarks(),
         refit.summary.chi2_final,
         from_assoc.summary.chi2_final,
-        known.summary.chi2_final
+        known.summary.chi2_final,
+        known_robust.summary.chi2_final
     );
     Ok(())
 }
