@@ -25,7 +25,7 @@
 //! landmarks held with their covariance added to `Q`: an iterated EKF update of the pose alone). Every
 //! [`AssocOptions::solve_every`] poses, and at once when a sighting goes to a landmark unseen for more than
 //! [`AssocOptions::loop_gap`] poses (a loop closure), the graph so far is solved (Levenberg-Marquardt, warm
-//! started, at most 5 iterations) and the marginals of the newest pose and of every landmark are
+//! started, at most 3 iterations) and the marginals of the newest pose and of every landmark are
 //! recomputed by selected inversion ([`crate::solve::covariance`]). So the marginals are exact after each
 //! solve and a cheap approximation between. The cross-covariance between the pose and the landmarks is left
 //! out: it is not on the factor's pattern, and computing it per candidate would cost a solve each.
@@ -105,7 +105,7 @@ impl Default for AssocOptions {
             loop_gap: 20,
             merge_threshold: 1e-6,
             reassign_gate: 0.999,
-            max_rounds: 8,
+            max_rounds: 5,
             jcbb_max_nodes: 5000,
             new_landmark_gate: 0.99999,
         }
@@ -243,7 +243,7 @@ fn new_landmark(factor: &Factor, values: &Values, sx: &M3) -> Option<(Point2, M2
 fn incremental_options() -> Options {
     Options {
         algorithm: Algorithm::LevenbergMarquardt,
-        max_iterations: 5,
+        max_iterations: 3,
         relative_decrease: 1e-3,
         ..Options::default()
     }
