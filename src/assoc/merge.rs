@@ -149,9 +149,19 @@ pub fn revise(
     state.compact();
     let mut values = start;
     let mut round = 0;
+    let mut last_good: Option<(Problem, Solution, Vec<Option<usize>>)> = None;
     loop {
         let problem = state.problem(&values);
-        let solution = solve::solve(&problem, options)?;
+        let solution = match (solve::solve(&problem, options), last_good.take()) {
+            (Ok(s), _) => s,
+            (Err(e), None) => return Err(e.into()),
+            // A revision the solver cannot take (e.g. a landmark left weakly held): keep the last good one.
+            (Err(_), Some((p, s, assign))) => {
+                state.assign = assign;
+                report.revisions_undone += 1;
+                return Ok((p, s));
+            }
+        };
         round += 1;
         report.rounds = round;
         if round >= opts.max_rounds.max(1) {
@@ -160,6 +170,7 @@ pub fn revise(
         let Ok(marg) = Marginals::all(&problem, &solution.values, None) else {
             return Ok((problem, solution));
         };
+        last_good = Some((problem.clone(), solution.clone(), state.assign.clone()));
         state.landmarks = solution.values.landmarks.clone();
         let merges = merge_pairs(state, &problem, &solution.values, &marg, opts)?;
         report.merges += merges;
@@ -216,7 +227,10 @@ fn merge_pairs(
     if likely.is_empty() {
         return Ok(0);
     }
-    let mut joint = JointSolver::new(problem, values)?;
+    // A factorization that fails here (the marginals succeeded, so only numerically) skips the test.
+    let Ok(mut joint) = JointSolver::new(problem, values) else {
+        return Ok(0);
+    };
     let mut tested: Vec<(f64, usize, usize)> = likely
         .into_iter()
         .filter_map(|(j, k, d)| {

@@ -140,6 +140,8 @@ pub struct AssociationReport {
     pub pending: usize,
     /// Rounds of correspondence test and re-assignment (each with a full solve).
     pub rounds: usize,
+    /// Revisions undone because the solver could not take them (the last solvable association is kept).
+    pub revisions_undone: usize,
     pub seconds_front_end: f64,
     /// The full solves and the correspondence tests.
     pub seconds_back_end: f64,
