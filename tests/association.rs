@@ -224,3 +224,39 @@ fn gtsam_anonymous_lines_are_read_as_sightings() {
         io::gtsam::parse_str(bad, Path::new("anon.graph"), &ReadOptions::default()).unwrap_err();
     assert_eq!((e.line, e.field.as_str()), (2, "range"));
 }
+
+/// Anonymous g2o lines: a bad field, a truth line for a sighting that does not exist and an undeclared pose
+/// each name their line and field; one sighting alone is one landmark.
+#[test]
+fn anonymous_g2o_lines_bad_input() {
+    let head =
+        "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nGRAPHSLAM_CONTROL 0 1 1 0 100 0 0 100 0 100\n";
+    let read = |tail: &str| {
+        io::g2o::parse_str(
+            &format!("{head}{tail}"),
+            Path::new("a.g2o"),
+            &ReadOptions::default(),
+        )
+    };
+    let e = read("GRAPHSLAM_SIGHTING 1 -2 0.1 100 0 2500\n").unwrap_err();
+    assert_eq!((e.line, e.field.as_str()), (4, "range"));
+    let e =
+        read("GRAPHSLAM_SIGHTING 1 2 0.1 100 0 2500\nGRAPHSLAM_TRUTH_SIGHTING 3 7\n").unwrap_err();
+    assert_eq!((e.line, e.field.as_str()), (5, "sighting"));
+    assert!(e.message.contains("does not exist"), "{}", e.message);
+    let e = read("GRAPHSLAM_SIGHTING 5 2 0.1 100 0 2500\n").unwrap_err();
+    assert_eq!((e.line, e.field.as_str()), (4, "pose"));
+    let e = read("GRAPHSLAM_SIGHTING 1 2 nan 100 0 2500\n").unwrap_err();
+    assert_eq!(e.line, 4);
+    let (p, r) = read("GRAPHSLAM_SIGHTING 1 2 0.1 100 0 2500\nGRAPHSLAM_TRUTH_SIGHTING 0 7\nGRAPHSLAM_TRUTH_LANDMARK 7 2.99 0.2\n").unwrap();
+    assert_eq!(r.sightings.list[0].truth, Some(7));
+    let options = solve_options(Algorithm::Graphslam, None, None);
+    let a = associate(&p, &r.sightings, &AssocOptions::default(), &options).unwrap();
+    assert_eq!(a.problem.num_landmarks(), 1);
+    let le = graphslam::eval::landmark_error(
+        &a.solution.values.landmarks,
+        &a.problem.truth.as_ref().unwrap().landmarks,
+    )
+    .unwrap();
+    assert!(le.mean < 0.05, "{}", le.mean);
+}
