@@ -544,7 +544,8 @@ impl<'a> Front<'a> {
             // The covariance is not shrunk to `hi`: the landmarks' errors are correlated with the pose's
             // (they were placed from the poses before it), so treating them as independent news would count
             // the same information again at every pose; the prediction's covariance, reset by the next
-            // solve's marginal, stays conservative. Measured: shrinking it doubled the duplicates (lab1).
+            // solve's marginal, stays conservative. Measured on lab1, seeds 1–20: 8 duplicates with it
+            // shrunk, 1 without (before the two gates).
             let _ = hi;
         }
     }
