@@ -15,7 +15,7 @@ pub struct DiagnoseArgs {
 
 pub fn run(args: DiagnoseArgs) -> CliResult {
     let args = args.solve;
-    let (problem, _, _) = load(&args)?;
+    let (problem, _, _, _) = load(&args)?;
     let d = diagnose::diagnose(&problem, &options(&args, false));
     if args.json {
         print_out(&format!("{}\n", serde_json::to_string(&d)?))?;
