@@ -111,6 +111,9 @@ pub struct Problem {
     pub fixed: Vec<bool>,
     pub factors: Vec<Factor>,
     pub truth: Option<GroundTruth>,
+    /// The time (s) of each pose where the data carry one (Plaza, UTIAS); empty otherwise. What trajectory
+    /// files (TUM, CSV) stamp each pose with; without times they use the pose's index.
+    pub pose_times: Vec<f64>,
 }
 
 /// A problem that refers to a variable it does not have.

@@ -342,6 +342,7 @@ mod tests {
     }
     fn problem(poses: usize, landmarks: usize, factors: Vec<Factor>) -> Problem {
         Problem {
+            pose_times: Vec::new(),
             name: "t".into(),
             origin: Default::default(),
             initial: Values {

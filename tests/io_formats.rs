@@ -609,6 +609,7 @@ fn every_kind() -> Problem {
         }),
     ];
     Problem {
+        pose_times: Vec::new(),
         name: "every_kind".into(),
         origin: Default::default(),
         initial: Values {

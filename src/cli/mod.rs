@@ -3,6 +3,7 @@
 mod corrupt;
 mod inspect;
 mod lab;
+mod progress;
 mod solve;
 
 use clap::{Parser, Subcommand};

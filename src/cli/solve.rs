@@ -1,7 +1,9 @@
 //! `graphslam solve FILE`.
 
+use super::progress;
 use super::{CliResult, in_range, note, parse_number, parse_sigma, parse_sigmas, print_out};
 use clap::{Args, ValueEnum};
+use graphslam::io::trajectory::{Selection, TrajectoryFormat, write_trajectory_path};
 use graphslam::io::{self, Format, RangeBias, ReadOptions, ReadReport};
 use graphslam::lab::NoiseOverride;
 use graphslam::output::{self, Inputs};
@@ -131,6 +133,14 @@ pub struct SolveArgs {
     /// triangle: xx, xy, xθ, yy, yθ, θθ of a pose, xx, xy, yy of a landmark; by selected inversion of Ω).
     #[arg(long, value_parser = parse_covariances, help_heading = "Output")]
     pub covariances: Option<PathBuf>,
+    /// Write the estimated trajectory here for trajectory tools such as evo (.tum, .kitti or .csv): each pose
+    /// stamped with its time where the data have one (Plaza, UTIAS), with its index otherwise.
+    #[arg(long, value_parser = parse_trajectory, help_heading = "Output")]
+    pub trajectory: Option<PathBuf>,
+    /// Write the ground truth's trajectory here (same formats and stamps; poses without a truth left out,
+    /// and with a .kitti --trajectory, which has no stamps, left out of that file too).
+    #[arg(long, value_parser = parse_trajectory, help_heading = "Output")]
+    pub truth_trajectory: Option<PathBuf>,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
@@ -223,7 +233,7 @@ fn inputs(file: &Path, report: &ReadReport) -> Inputs {
     }
 }
 
-fn options(args: &SolveArgs, record_estimates: bool) -> Options {
+pub(super) fn options(args: &SolveArgs, record_estimates: bool) -> Options {
     let base =
         graphslam::lab::solve_options(args.algorithm.into(), args.max_iterations, args.tolerance);
     Options {
@@ -247,12 +257,33 @@ fn options(args: &SolveArgs, record_estimates: bool) -> Options {
     }
 }
 
-fn at_file(file: &Path, e: solve::SolveError) -> String {
+pub(super) fn at_file(file: &Path, e: solve::SolveError) -> String {
     format!("{}: {e}", file.display())
 }
 
-pub fn run(args: SolveArgs) -> CliResult {
-    let t0 = Instant::now();
+/// `--trajectory FILE.tum|kitti|csv`.
+fn parse_trajectory(s: &str) -> Result<PathBuf, String> {
+    let path = PathBuf::from(s);
+    match TrajectoryFormat::from_path(&path) {
+        Some(_) => Ok(path),
+        None => Err(format!(
+            "'{s}': a trajectory file must end in .tum, .kitti or .csv"
+        )),
+    }
+}
+
+/// Read the file (with a progress line for a long read), print the reader's warnings, apply the noise
+/// override and the start: the problem as it will be solved, what was read, and the noise written with it.
+pub(super) fn prepare(
+    args: &SolveArgs,
+) -> Result<
+    (
+        graphslam::Problem,
+        ReadReport,
+        Option<graphslam::sim::LabNoise>,
+    ),
+    Box<dyn std::error::Error>,
+> {
     let read_opts = ReadOptions {
         skip_unknown: args.skip_unknown,
         range_bias: args.range_bias,
@@ -262,21 +293,12 @@ pub fn run(args: SolveArgs) -> CliResult {
         range_scale: args.range_scale,
         estimate_range_scale: args.estimate_range_scale,
     };
-    let (mut problem, read_report) =
-        io::read_path_with_report(&args.file, args.format, &read_opts)?;
+    let ticker = progress::reading(progress::wanted(args.json), &args.file);
+    let read = io::read_path_with_report(&args.file, args.format, &read_opts);
+    ticker.stop();
+    let (mut problem, read_report) = read?;
     for w in read_report.warnings() {
         note(&format!("warning: {}: {w}", args.file.display()));
-    }
-    // Refuse an overwrite before any work is done.
-    let protect = inputs(&args.file, &read_report);
-    if let Some(out) = &args.output {
-        output::check_target(out, &protect, args.force)?;
-    }
-    if let Some(dir) = &args.figures {
-        output::check_target(&dir.join("figure.png"), &protect, args.force)?;
-    }
-    if let Some(out) = &args.covariances {
-        output::check_target(out, &protect, args.force)?;
     }
     let noise = NoiseOverride {
         motion: args.motion_noise,
@@ -287,11 +309,43 @@ pub fn run(args: SolveArgs) -> CliResult {
         problem.initial =
             chordal::initial_estimate(&problem, args.init).map_err(|e| at_file(&args.file, e))?;
     }
+    Ok((problem, read_report, noise))
+}
+
+pub fn run(args: SolveArgs) -> CliResult {
+    let t0 = Instant::now();
+    let (problem, read_report, noise) = prepare(&args)?;
+    // Refuse an overwrite before any work is done.
+    let protect = inputs(&args.file, &read_report);
+    if let Some(out) = &args.output {
+        output::check_target(out, &protect, args.force)?;
+    }
+    if let Some(dir) = &args.figures {
+        output::check_target(&dir.join("figure.png"), &protect, args.force)?;
+    }
+    for out in [&args.covariances, &args.trajectory, &args.truth_trajectory]
+        .into_iter()
+        .flatten()
+    {
+        output::check_target(out, &protect, args.force)?;
+    }
+    if args.truth_trajectory.is_some() && !problem.truth.as_ref().is_some_and(|t| t.has_poses()) {
+        return Err(format!(
+            "{}: --truth-trajectory: the file has no ground truth of the poses",
+            args.file.display()
+        )
+        .into());
+    }
     let record = args.figures.is_some() && problem.truth.is_some();
+    let mut opts = options(&args, record);
+    let (callback, ticker) = progress::solving(progress::wanted(args.json), opts.max_iterations);
+    opts.progress = callback;
     // A solver error names its variable or factor (with its line where the problem was read); the file
     // comes first, as in a reader's errors.
-    let solution =
-        solve::solve(&problem, &options(&args, record)).map_err(|e| at_file(&args.file, e))?;
+    let solution = solve::solve(&problem, &opts).map_err(|e| at_file(&args.file, e));
+    ticker.stop();
+    let solution = solution?;
+    write_trajectories(&args, &problem, &solution)?;
     if let Some(out) = &args.output {
         io::write_path_with_noise(out, &problem, &solution.values, noise.as_ref())
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
@@ -319,6 +373,34 @@ pub fn run(args: SolveArgs) -> CliResult {
         print_out(&table(&report))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--trajectory` and `--truth-trajectory`.
+fn write_trajectories(
+    args: &SolveArgs,
+    problem: &graphslam::Problem,
+    solution: &solve::Solution,
+) -> Result<(), String> {
+    let write = |out: &Path, poses: &[Option<graphslam::Pose2>], selection| {
+        write_trajectory_path(out, problem, poses, selection)
+            .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+        note(&format!("wrote {}", out.display()));
+        Ok::<(), String>(())
+    };
+    if let Some(out) = &args.trajectory {
+        let kitti = TrajectoryFormat::from_path(out) == Some(TrajectoryFormat::Kitti);
+        let selection = if kitti && args.truth_trajectory.is_some() {
+            Selection::WithTruth
+        } else {
+            Selection::All
+        };
+        let poses: Vec<_> = solution.values.poses.iter().copied().map(Some).collect();
+        write(out, &poses, selection)?;
+    }
+    if let (Some(out), Some(truth)) = (&args.truth_trajectory, &problem.truth) {
+        write(out, &truth.poses, Selection::All)?;
+    }
+    Ok(())
 }
 
 /// `--covariances FILE.json|csv`: the file's format.

@@ -556,6 +556,7 @@ impl Builder {
             .map(|&k| self.bias_names.remove(&(k as u32)).unwrap_or_default())
             .collect();
         Problem {
+            pose_times: Vec::new(),
             name: self
                 .name
                 .take()

@@ -26,6 +26,7 @@ pub mod g2o;
 pub mod gtsam;
 pub mod plaza;
 pub mod toro;
+pub mod trajectory;
 pub mod utias;
 
 mod builder;
@@ -285,6 +286,12 @@ impl ReadReport {
         w.extend(self.notes.iter().cloned());
         w
     }
+}
+
+/// Bytes of lines every reader of this process has read so far (a line break counts one byte): a progress
+/// display samples it before and during a read and compares the growth with the file's size.
+pub fn bytes_read() -> u64 {
+    BYTES_READ.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 /// Read a problem, choosing the reader by `format` ([`Format::Auto`]: by extension, then by the first tag).

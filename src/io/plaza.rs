@@ -290,6 +290,8 @@ pub fn read_with_report(
     }
     truth(&mut b, &set, &times);
     let (mut problem, mut report) = b.finish()?;
+    // Pose ids are 0, 1, … in time order, so the dense indices follow `times`.
+    problem.pose_times = times;
     // The anchor takes the ground truth's first heading; a log whose heading convention disagrees with its
     // own direction of travel would turn the whole map (see io::anchor).
     if let Some(note) = super::anchor::reanchor_if_turned(

@@ -10,6 +10,10 @@ pub const MAX_LINE: usize = 1 << 20;
 
 /// Lines streamed from a reader: `\n`, `\r\n` and a lone `\r` end a line; a line longer than [`MAX_LINE`]
 /// or not valid UTF-8 is an error naming its number. Memory stays at one line, whatever the input's size.
+/// Bytes of lines read so far by every reader of this process (line breaks counted as one byte), for a
+/// progress display: the caller compares it with the file's size. Only ever added to.
+pub(crate) static BYTES_READ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
 pub(crate) struct Lines<'p, R> {
     reader: R,
     file: &'p Path,
@@ -49,6 +53,10 @@ impl<'p, R: BufRead> Lines<'p, R> {
             return Ok(None);
         }
         self.line += 1;
+        BYTES_READ.fetch_add(
+            self.buf.len() as u64 + 1,
+            std::sync::atomic::Ordering::Relaxed,
+        );
         let (file, line) = (self.file, self.line);
         std::str::from_utf8(&self.buf)
             .map(|s| Some((line, s)))

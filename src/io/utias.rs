@@ -226,7 +226,10 @@ pub fn read_with_report(
         b.factor(f, at("").src);
     }
     truth(&mut b, &set, &times);
-    b.finish()
+    let (mut problem, report) = b.finish()?;
+    // Pose ids are 0, 1, … in time order, so the dense indices follow `times`.
+    problem.pose_times = times;
+    Ok((problem, report))
 }
 
 /// Pose times: the start, each sighting time after it, the end of the odometry.

@@ -381,6 +381,7 @@ pub fn simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
 
     let n = truth.len();
     Ok(Problem {
+        pose_times: Vec::new(),
         name: world.name().to_owned(),
         origin: Default::default(),
         initial: Values {

@@ -374,6 +374,9 @@ impl<'a> Recorder<'a> {
         if self.options.record_estimates {
             self.trace.estimates.push(values.clone());
         }
+        if let Some(row) = self.trace.iterations.last() {
+            self.options.progress.report(row);
+        }
     }
 
     /// The stopping tests after an accepted step from `chi2_before` to `chi2_after` (both finite).

@@ -35,7 +35,7 @@ mod options;
 pub mod robust;
 
 pub use options::{
-    Algorithm, DoglegOptions, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
+    Algorithm, DoglegOptions, LinearSolver, LmDamping, LmOptions, Options, Progress, RobustConfig,
 };
 
 use crate::graph::{Problem, Values};

@@ -125,6 +125,48 @@ pub struct Options {
     pub refine: bool,
     pub lm: LmOptions,
     pub dogleg: DoglegOptions,
+    /// Called after every recorded iteration (a progress display); nothing by default.
+    pub progress: Progress,
+}
+
+/// A callback the driver calls with each iteration's row as soon as it is recorded ([`Options::progress`]).
+/// Two are equal when both are empty or both hold the same callback.
+#[derive(Clone, Default)]
+pub struct Progress(Option<std::sync::Arc<ProgressFn>>);
+
+/// What [`Progress`] calls.
+pub type ProgressFn = dyn Fn(&super::Iteration) + Send + Sync;
+
+impl Progress {
+    pub fn new(f: impl Fn(&super::Iteration) + Send + Sync + 'static) -> Self {
+        Self(Some(std::sync::Arc::new(f)))
+    }
+    /// Tell the callback, if any, about `it`.
+    pub fn report(&self, it: &super::Iteration) {
+        if let Some(f) = &self.0 {
+            f(it);
+        }
+    }
+}
+
+impl PartialEq for Progress {
+    fn eq(&self, other: &Self) -> bool {
+        match (&self.0, &other.0) {
+            (None, None) => true,
+            (Some(a), Some(b)) => std::sync::Arc::ptr_eq(a, b),
+            _ => false,
+        }
+    }
+}
+
+impl std::fmt::Debug for Progress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "Progress(callback)"
+        } else {
+            "Progress(none)"
+        })
+    }
 }
 
 impl Default for Options {
@@ -141,6 +183,7 @@ impl Default for Options {
             refine: false,
             lm: LmOptions::default(),
             dogleg: DoglegOptions::default(),
+            progress: Progress::default(),
         }
     }
 }

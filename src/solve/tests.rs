@@ -84,6 +84,7 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
         biases: vec![],
     };
     let problem = Problem {
+        pose_times: Vec::new(),
         name: "ring".into(),
         origin: Default::default(),
         initial,
@@ -525,6 +526,7 @@ fn two_chains_through_one_landmark() -> Problem {
     }
     let offset = |k: usize| 0.05 * (k as f64).sin();
     Problem {
+        pose_times: Vec::new(),
         name: "two chains".into(),
         origin: Default::default(),
         initial: Values {
@@ -855,6 +857,7 @@ fn chain_held_by_two_landmark_priors(a: Point2, b: Point2) -> Problem {
         }));
     }
     Problem {
+        pose_times: Vec::new(),
         name: "chain held by two landmark priors".into(),
         origin: Default::default(),
         initial: Values {
@@ -917,6 +920,7 @@ fn long_chain(n: usize) -> Problem {
         })
     }));
     Problem {
+        pose_times: Vec::new(),
         name: "long chain".into(),
         origin: Default::default(),
         initial: Values {
@@ -1085,6 +1089,7 @@ fn switched_loops() -> Problem {
     let mut fixed = vec![false; n];
     fixed[0] = true;
     Problem {
+        pose_times: Vec::new(),
         name: "switched loops".into(),
         origin: Default::default(),
         initial,
