@@ -31,6 +31,7 @@
 //! - [`eval`]: error metrics against ground truth.
 //! - [`report`]: the summary of a run ([`report::SolveReport`]), for `solve` and each `demo` row.
 //! - [`plot`] draws the figures; [`plot::run_figures`] the set of one run.
+//! - [`view`]: the problem and its solve as one self-contained HTML page (`graphslam view`).
 //! - [`output`]: atomic file writes, and the check that an output does not overwrite an input.
 
 // Small dense block kernels (2×2, 3×3) read best with explicit indices.
@@ -49,6 +50,7 @@ pub mod plot;
 pub mod report;
 pub mod sim;
 pub mod solve;
+pub mod view;
 
 pub use geometry::{Point2, Pose2};
 pub use graph::{Problem, Values};

@@ -10,7 +10,9 @@ use std::process::Command;
 fn python() -> Option<PathBuf> {
     let path = std::env::var_os("GRAPHSLAM_PYTHON")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/venv/bin/python"));
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/venv/bin/python")
+        });
     let ok = Command::new(&path)
         .args(["-c", "import graphslam, pytest, numpy"])
         .status()
@@ -31,7 +33,7 @@ fn pytest_suite_passes() {
         .args(["-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider"])
         .arg(root.join("python/tests"))
         .env("GRAPHSLAM_BIN", env!("CARGO_BIN_EXE_graphslam"))
-        .current_dir(root.join("python"))
+        .current_dir(root.join("python/tests"))
         .output()
         .expect("run pytest");
     let text = format!(

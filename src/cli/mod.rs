@@ -5,6 +5,7 @@ mod inspect;
 mod lab;
 mod progress;
 mod solve;
+mod view;
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
@@ -35,6 +36,9 @@ enum Command {
     Omega(inspect::OmegaArgs),
     /// Draw the problem as a factor graph, a Bayesian network or a Markov random field (DOT, SVG or PNG).
     Graph(inspect::GraphArgs),
+    /// Solve and write one self-contained HTML page to look at the graph: pan, zoom, layers, an iteration
+    /// slider, the factor under the pointer.
+    View(view::ViewArgs),
 }
 
 pub type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;
@@ -48,6 +52,7 @@ pub fn run() -> CliResult {
         Command::Corrupt(args) => corrupt::run(args),
         Command::Omega(args) => inspect::omega(args),
         Command::Graph(args) => inspect::graph(args),
+        Command::View(args) => view::run(args),
     }
 }
 
