@@ -48,7 +48,10 @@ struct PyProblem {
 }
 
 /// `(n, k)` numpy array of `rows`.
-fn matrix<'py, const K: usize>(py: Python<'py>, rows: impl Iterator<Item = [f64; K]>) -> Bound<'py, PyArray2<f64>> {
+fn matrix<'py, const K: usize>(
+    py: Python<'py>,
+    rows: impl Iterator<Item = [f64; K]>,
+) -> Bound<'py, PyArray2<f64>> {
     let flat: Vec<f64> = rows.flatten().collect();
     let n = flat.len() / K;
     Array2::from_shape_vec((n, K), flat)
@@ -114,7 +117,8 @@ impl PyProblem {
         sighting_sigma: (f64, f64),
     ) -> PyResult<Self> {
         let info3 = |what: &str, s: (f64, f64, f64)| {
-            Information::from_sigmas(&[s.0, s.1, s.2]).map_err(|e| value_error(format!("{what}: {e}")))
+            Information::from_sigmas(&[s.0, s.1, s.2])
+                .map_err(|e| value_error(format!("{what}: {e}")))
         };
         let odo_info = info3("odometry_sigma", odometry_sigma)?;
         let loop_info = info3("loop_sigma", loop_sigma.unwrap_or(odometry_sigma))?;
@@ -127,7 +131,12 @@ impl PyProblem {
         for (k, r) in odo.iter().enumerate() {
             let m = Pose2::new(r[0], r[1], r[2]);
             poses.push(poses[k].compose(&m));
-            factors.push(Factor::Between(BetweenFactor { i: k, j: k + 1, measurement: m, information: odo_info }));
+            factors.push(Factor::Between(BetweenFactor {
+                i: k,
+                j: k + 1,
+                measurement: m,
+                information: odo_info,
+            }));
         }
         if let Some(lc) = &loop_closures {
             let fields = ["i", "j", "dx", "dy", "dtheta"];
@@ -135,7 +144,12 @@ impl PyProblem {
                 let i = index("loop_closures", k, "i", r[0], n)?;
                 let j = index("loop_closures", k, "j", r[1], n)?;
                 let m = Pose2::new(r[2], r[3], r[4]);
-                factors.push(Factor::Between(BetweenFactor { i, j, measurement: m, information: loop_info }));
+                factors.push(Factor::Between(BetweenFactor {
+                    i,
+                    j,
+                    measurement: m,
+                    information: loop_info,
+                }));
             }
         }
         let mut landmark_ids: Vec<i64> = Vec::new();
@@ -146,14 +160,19 @@ impl PyProblem {
                 index("sightings", k, "pose", r[0], n)?;
                 index("sightings", k, "landmark", r[1], usize::MAX)?;
                 if r[2] <= 0.0 {
-                    return Err(value_error(format!("sightings row {k}, field 'range': must be positive, got {}", r[2])));
+                    return Err(value_error(format!(
+                        "sightings row {k}, field 'range': must be positive, got {}",
+                        r[2]
+                    )));
                 }
                 landmark_ids.push(r[1] as i64);
             }
             landmark_ids.sort_unstable();
             landmark_ids.dedup();
             for r in &rs {
-                let landmark = landmark_ids.binary_search(&(r[1] as i64)).expect("listed above");
+                let landmark = landmark_ids
+                    .binary_search(&(r[1] as i64))
+                    .expect("listed above");
                 factors.push(Factor::RangeBearing(RangeBearingFactor {
                     pose: r[0] as usize,
                     landmark,
@@ -182,7 +201,10 @@ impl PyProblem {
         let known_landmarks = vec![false; problem.num_landmarks()];
         graphslam::init::initialize_missing(&mut problem, &vec![true; n], &known_landmarks)
             .map_err(value_error)?;
-        Ok(Self { inner: problem, lab_noise: None })
+        Ok(Self {
+            inner: problem,
+            lab_noise: None,
+        })
     }
 
     /// Short name (the file stem or the world's name).
@@ -217,18 +239,29 @@ impl PyProblem {
     fn truth_poses<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<f64>>> {
         let t = self.inner.truth.as_ref().filter(|t| t.has_poses())?;
         let nan = [f64::NAN; 3];
-        Some(matrix(py, t.poses.iter().map(|p| p.map_or(nan, |p| [p.x, p.y, p.theta]))))
+        Some(matrix(
+            py,
+            t.poses
+                .iter()
+                .map(|p| p.map_or(nan, |p| [p.x, p.y, p.theta])),
+        ))
     }
     /// `(num_landmarks, 2)` array of the true landmarks (NaN rows where unknown), None without them.
     #[getter]
     fn truth_landmarks<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<f64>>> {
         let t = self.inner.truth.as_ref().filter(|t| t.has_landmarks())?;
-        Some(matrix(py, t.landmarks.iter().map(|p| p.map_or([f64::NAN; 2], |p| [p.x, p.y]))))
+        Some(matrix(
+            py,
+            t.landmarks
+                .iter()
+                .map(|p| p.map_or([f64::NAN; 2], |p| [p.x, p.y])),
+        ))
     }
     /// Each pose's time in seconds where the data carry one (Plaza, UTIAS), else None.
     #[getter]
     fn times<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
-        (!self.inner.pose_times.is_empty()).then(|| PyArray1::from_vec(py, self.inner.pose_times.clone()))
+        (!self.inner.pose_times.is_empty())
+            .then(|| PyArray1::from_vec(py, self.inner.pose_times.clone()))
     }
     /// χ² of the initial estimate (no robust kernels).
     fn chi2(&self) -> f64 {
@@ -261,20 +294,30 @@ impl PyProblem {
                 None => base.linear_solver,
                 Some("cholesky") => LinearSolver::Cholesky,
                 Some("schur") => LinearSolver::Schur,
-                Some(s) => return Err(value_error(format!("unknown linear solver '{s}' (expected cholesky or schur)"))),
+                Some(s) => {
+                    return Err(value_error(format!(
+                        "unknown linear solver '{s}' (expected cholesky or schur)"
+                    )));
+                }
             },
             robust: robust_config(robust)?,
             refine,
             ..base
         };
-        let init = InitMethod::parse(init).ok_or_else(|| value_error(format!("unknown init '{init}' (expected file, spanning-tree or chordal)")))?;
+        let init = InitMethod::parse(init).ok_or_else(|| {
+            value_error(format!(
+                "unknown init '{init}' (expected file, spanning-tree or chordal)"
+            ))
+        })?;
         let noise = NoiseOverride {
             motion: sigmas::<3>("motion_noise", motion_noise)?,
             measurement: sigmas::<2>("measurement_noise", measurement_noise)?,
         };
         let mut problem = self.inner.clone();
         if !noise.is_empty() {
-            noise.apply(&mut problem, self.lab_noise).map_err(value_error)?;
+            noise
+                .apply(&mut problem, self.lab_noise)
+                .map_err(value_error)?;
         }
         let solved = py.detach(|| {
             if init != InitMethod::File {
@@ -285,13 +328,23 @@ impl PyProblem {
         let solution = solved.map_err(|e| SolveError::new_err(e.to_string()))?;
         let report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
         let json = serde_json::to_string(&report).map_err(value_error)?;
-        Ok(PyResult_ { solution, report, json, problem })
+        Ok(PyResult_ {
+            solution,
+            report,
+            json,
+            problem,
+        })
     }
 
     /// Write the problem (its initial estimate) as a g2o file, or TORO for `.graph`.
     fn write(&self, path: PathBuf) -> PyResult<()> {
-        graphslam::io::write_path_with_noise(&path, &self.inner, &self.inner.initial, self.lab_noise.as_ref())
-            .map_err(|e| value_error(format!("cannot write {}: {e}", path.display())))
+        graphslam::io::write_path_with_noise(
+            &path,
+            &self.inner,
+            &self.inner.initial,
+            self.lab_noise.as_ref(),
+        )
+        .map_err(|e| value_error(format!("cannot write {}: {e}", path.display())))
     }
 
     fn __repr__(&self) -> String {
@@ -301,13 +354,21 @@ impl PyProblem {
             self.inner.num_poses(),
             self.inner.num_landmarks(),
             self.inner.factors.len(),
-            if self.inner.truth.is_some() { ", with ground truth" } else { "" }
+            if self.inner.truth.is_some() {
+                ", with ground truth"
+            } else {
+                ""
+            }
         )
     }
 }
 
 /// The rows of a `(n, fields)` array, each value finite; errors name the row and field.
-fn rows(what: &str, a: &PyArrayLike2<'_, f64, AllowTypeChange>, fields: &[&str]) -> PyResult<Vec<Vec<f64>>> {
+fn rows(
+    what: &str,
+    a: &PyArrayLike2<'_, f64, AllowTypeChange>,
+    fields: &[&str],
+) -> PyResult<Vec<Vec<f64>>> {
     let v = a.as_array();
     if v.ncols() != fields.len() {
         return Err(value_error(format!(
@@ -322,7 +383,10 @@ fn rows(what: &str, a: &PyArrayLike2<'_, f64, AllowTypeChange>, fields: &[&str])
     for (k, row) in v.rows().into_iter().enumerate() {
         let r: Vec<f64> = row.iter().copied().collect();
         if let Some(c) = r.iter().position(|x| !x.is_finite()) {
-            return Err(value_error(format!("{what} row {k}, field '{}': not a finite number ({})", fields[c], r[c])));
+            return Err(value_error(format!(
+                "{what} row {k}, field '{}': not a finite number ({})",
+                fields[c], r[c]
+            )));
         }
         out.push(r);
     }
@@ -332,8 +396,14 @@ fn rows(what: &str, a: &PyArrayLike2<'_, f64, AllowTypeChange>, fields: &[&str])
 /// A whole, non-negative index below `n`.
 fn index(what: &str, row: usize, field: &str, x: f64, n: usize) -> PyResult<usize> {
     if x < 0.0 || x.fract() != 0.0 || x >= n as f64 || x > 1e15 {
-        let limit = if n == usize::MAX { String::new() } else { format!(" below {n} (the odometry gives {n} poses)") };
-        return Err(value_error(format!("{what} row {row}, field '{field}': expected a whole number ≥ 0{limit}, got {x}")));
+        let limit = if n == usize::MAX {
+            String::new()
+        } else {
+            format!(" below {n} (the odometry gives {n} poses)")
+        };
+        return Err(value_error(format!(
+            "{what} row {row}, field '{field}': expected a whole number ≥ 0{limit}, got {x}"
+        )));
     }
     Ok(x as usize)
 }
@@ -396,12 +466,15 @@ impl PyResult_ {
     fn trace<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let json = py.import("json")?;
         let text = serde_json::to_string(&self.solution.trace.iterations).map_err(value_error)?;
-        json.call_method1("loads", (text,))?.cast_into::<PyList>().map_err(Into::into)
+        json.call_method1("loads", (text,))?
+            .cast_into::<PyList>()
+            .map_err(Into::into)
     }
     /// The whole summary as a dict: the same keys and values as `graphslam solve --json`.
     #[getter]
     fn report<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        py.import("json")?.call_method1("loads", (self.json.as_str(),))
+        py.import("json")?
+            .call_method1("loads", (self.json.as_str(),))
     }
     /// Mean absolute error of x, y (m) and θ (rad) against the ground truth; None without it.
     #[getter]
@@ -421,11 +494,21 @@ impl PyResult_ {
     /// Each factor's final robust weight, None without robust estimation.
     #[getter]
     fn weights<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
-        self.solution.weights.clone().map(|w| PyArray1::from_vec(py, w))
+        self.solution
+            .weights
+            .clone()
+            .map(|w| PyArray1::from_vec(py, w))
     }
     /// Write the solved trajectory (`.tum`, `.kitti` or `.csv`, stamped as `graphslam solve --trajectory`).
     fn write_trajectory(&self, path: PathBuf) -> PyResult<()> {
-        let poses: Vec<_> = self.solution.values.poses.iter().copied().map(Some).collect();
+        let poses: Vec<_> = self
+            .solution
+            .values
+            .poses
+            .iter()
+            .copied()
+            .map(Some)
+            .collect();
         write_trajectory_path(&path, &self.problem, &poses, Selection::All)
             .map_err(|e| value_error(format!("cannot write {}: {e}", path.display())))
     }
@@ -457,12 +540,18 @@ fn read(
     estimate_range_scale: bool,
 ) -> PyResult<PyProblem> {
     let format = Format::parse(format).ok_or_else(|| {
-        value_error(format!("unknown format '{format}' (expected one of: {})", Format::NAMES.join(", ")))
+        value_error(format!(
+            "unknown format '{format}' (expected one of: {})",
+            Format::NAMES.join(", ")
+        ))
     })?;
     let opts = ReadOptions {
         skip_unknown,
-        range_bias: RangeBias::parse(range_bias)
-            .ok_or_else(|| value_error(format!("unknown range bias '{range_bias}' (expected none, shared or per-beacon)")))?,
+        range_bias: RangeBias::parse(range_bias).ok_or_else(|| {
+            value_error(format!(
+                "unknown range bias '{range_bias}' (expected none, shared or per-beacon)"
+            ))
+        })?,
         odometry_sigmas: sigmas::<3>("odometry_noise", odometry_noise)?,
         range_sigma,
         bearing_sigma,
@@ -472,7 +561,10 @@ fn read(
     let (problem, report) = py
         .detach(|| graphslam::io::read_path_with_report(&path, format, &opts))
         .map_err(|e| ReadError::new_err(e.to_string()))?;
-    Ok(PyProblem { inner: problem, lab_noise: report.lab_noise })
+    Ok(PyProblem {
+        inner: problem,
+        lab_noise: report.lab_noise,
+    })
 }
 
 /// A simulated world with ground truth: "lab1", "lab2", "lab3" or "manhattan".
@@ -481,18 +573,34 @@ fn read(
 fn simulate(world: &str, seed: u64, poses: Option<usize>) -> PyResult<PyProblem> {
     if world == "manhattan" {
         let defaults = sim::manhattan::ManhattanOptions::default();
-        let opts = sim::manhattan::ManhattanOptions { poses: poses.unwrap_or(defaults.poses), seed, ..defaults };
+        let opts = sim::manhattan::ManhattanOptions {
+            poses: poses.unwrap_or(defaults.poses),
+            seed,
+            ..defaults
+        };
         let problem = sim::manhattan::manhattan(&opts).map_err(value_error)?;
-        return Ok(PyProblem { inner: problem, lab_noise: None });
+        return Ok(PyProblem {
+            inner: problem,
+            lab_noise: None,
+        });
     }
-    let w = World::parse(world)
-        .ok_or_else(|| value_error(format!("unknown world '{world}' (expected lab1, lab2, lab3 or manhattan)")))?;
+    let w = World::parse(world).ok_or_else(|| {
+        value_error(format!(
+            "unknown world '{world}' (expected lab1, lab2, lab3 or manhattan)"
+        ))
+    })?;
     if poses.is_some() {
         return Err(value_error(format!("poses is for manhattan, not {world}")));
     }
-    let opts = SimOptions { seed, ..SimOptions::default() };
+    let opts = SimOptions {
+        seed,
+        ..SimOptions::default()
+    };
     let problem = sim::simulate(w, &opts).map_err(value_error)?;
-    Ok(PyProblem { inner: problem, lab_noise: Some(sim::assumed_noise(w, &opts)) })
+    Ok(PyProblem {
+        inner: problem,
+        lab_noise: Some(sim::assumed_noise(w, &opts)),
+    })
 }
 
 #[pymodule]
