@@ -155,6 +155,31 @@ fn check_world(chrome: &Path, dir: &Path, world: &str, solve_flags: &[&str], ite
             .collect::<Vec<_>>()
     );
 
+    // Hovering the middle of the first drawn factor names its kind, its file line and its χ².
+    let first = problem
+        .factors
+        .iter()
+        .position(|f| link(f).0 != Link::Unary)
+        .unwrap();
+    let place = problem.origin.place(problem.origin.factors[first]).unwrap();
+    let url = format!("file://{}#hover=0", page.display());
+    let (dom, _) = headless(
+        chrome,
+        &dir.join(format!("hover-{world}")),
+        &url,
+        &["--dump-dom"],
+    );
+    let hover = state(&dom)["hover"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    let kind = problem.factors[first].kind().name();
+    assert!(
+        hover.starts_with(kind) && hover.contains(&place) && hover.contains("χ²"),
+        "{world}: hover {hover:?}"
+    );
+    println!("{world}: hover on factor 0: {hover:?}");
+
     // A screenshot of the middle iterate: a PNG of the window's size.
     let shot = dir.join(format!("{world}.png"));
     let url = format!(
