@@ -212,7 +212,7 @@ fn parse_range_bias(s: &str) -> Result<RangeBias, String> {
 
 /// What -o and --figures must not overwrite: the input, and the folder of a multi-file data set (or the
 /// folder given as input).
-fn inputs(file: &Path, report: &ReadReport) -> Inputs {
+pub(super) fn inputs(file: &Path, report: &ReadReport) -> Inputs {
     let mut folders = Vec::new();
     if file.is_dir() {
         folders.push(file.to_path_buf());

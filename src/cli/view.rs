@@ -1,9 +1,9 @@
 //! `graphslam view FILE [--out page.html]`: solve with the iterates recorded and write the viewer page.
 
-use super::solve::{SolveArgs, at_file, options, prepare};
+use super::solve::{SolveArgs, at_file, inputs, options, prepare};
 use super::{CliResult, note};
 use clap::Args;
-use graphslam::output::{self, Inputs};
+use graphslam::output;
 use graphslam::solve::{self, covariance::Marginals};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -19,7 +19,7 @@ pub struct ViewArgs {
 }
 
 pub fn run(args: ViewArgs) -> CliResult {
-    let (problem, _, _) = prepare(&args.solve)?;
+    let (problem, report, _) = prepare(&args.solve)?;
     let out = args.out.clone().unwrap_or_else(|| {
         let name = if problem.name.is_empty() {
             "graph"
@@ -28,11 +28,8 @@ pub fn run(args: ViewArgs) -> CliResult {
         };
         PathBuf::from(format!("{name}-view.html"))
     });
-    let inputs = Inputs {
-        files: vec![args.solve.file.clone()],
-        folders: Vec::new(),
-    };
-    output::check_target(&out, &inputs, args.solve.force)?;
+    // Not onto the input, nor into a multi-file data set's folder.
+    output::check_target(&out, &inputs(&args.solve.file, &report), args.solve.force)?;
     let mut opts = options(&args.solve, true);
     let (callback, ticker) =
         super::progress::solving(super::progress::wanted(false), opts.max_iterations);
