@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 if ! command -v chromium >/dev/null 2>&1; then
   apt-get update -q
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends chromium
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium
 fi
 [ -x target/venv/bin/python ] || python3 -m venv target/venv
 pip=(target/venv/bin/pip -q --disable-pip-version-check)
