@@ -576,6 +576,7 @@ impl<'a> Front<'a> {
             fixed,
             factors,
             truth: None,
+            pose_times: Vec::new(),
         }
     }
 

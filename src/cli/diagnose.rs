@@ -1,6 +1,6 @@
 //! `graphslam diagnose FILE [solve flags]`: the diagnosis alone (the table, or `--json`).
 
-use super::solve::{SolveArgs, load, options};
+use super::solve::{SolveArgs, options, prepare};
 use super::{CliResult, print_out};
 use clap::Args;
 use graphslam::diagnose::{self, Diagnosis};
@@ -15,7 +15,7 @@ pub struct DiagnoseArgs {
 
 pub fn run(args: DiagnoseArgs) -> CliResult {
     let args = args.solve;
-    let (problem, _, _, _) = load(&args)?;
+    let problem = prepare(&args)?.problem;
     let d = diagnose::diagnose(&problem, &options(&args, false));
     if args.json {
         print_out(&format!("{}\n", serde_json::to_string(&d)?))?;

@@ -5,7 +5,9 @@ mod corrupt;
 mod diagnose;
 mod inspect;
 mod lab;
+mod progress;
 mod solve;
+mod view;
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
@@ -43,6 +45,9 @@ enum Command {
     /// lines, outliers, weakly constrained variables, the condition of Ω, oscillation, and for a run that
     /// did not converge the likely cause with the fix to try. Takes solve's flags.
     Diagnose(diagnose::DiagnoseArgs),
+    /// Solve and write one self-contained HTML page to look at the graph: pan, zoom, layers, an iteration
+    /// slider, the factor under the pointer.
+    View(view::ViewArgs),
 }
 
 pub type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;
@@ -58,6 +63,7 @@ pub fn run() -> CliResult {
         Command::Graph(args) => inspect::graph(args),
         Command::Consistency(args) => consistency::run(args),
         Command::Diagnose(args) => diagnose::run(args),
+        Command::View(args) => view::run(args),
     }
 }
 

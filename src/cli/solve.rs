@@ -1,9 +1,11 @@
 //! `graphslam solve FILE`.
 
+use super::progress;
 use super::{CliResult, in_range, note, parse_number, parse_sigma, parse_sigmas, print_out};
 use clap::{Args, ValueEnum};
 use graphslam::assoc::{self, AssocError, AssocOptions, AssociationReport, Method};
 use graphslam::io::noise_format::NoiseFormat;
+use graphslam::io::trajectory::{Selection, TrajectoryFormat, write_trajectory_path};
 use graphslam::io::{self, Format, RangeBias, ReadOptions, ReadReport};
 use graphslam::lab::NoiseOverride;
 use graphslam::output::{self, Inputs};
@@ -148,6 +150,14 @@ pub struct SolveArgs {
     /// triangle: xx, xy, xθ, yy, yθ, θθ of a pose, xx, xy, yy of a landmark; by selected inversion of Ω).
     #[arg(long, value_parser = parse_covariances, help_heading = "Output")]
     pub covariances: Option<PathBuf>,
+    /// Write the estimated trajectory here for trajectory tools such as evo (.tum, .kitti or .csv): each pose
+    /// stamped with its time where the data have one (Plaza, UTIAS), with its index otherwise.
+    #[arg(long, value_parser = parse_trajectory, help_heading = "Output")]
+    pub trajectory: Option<PathBuf>,
+    /// Write the ground truth's trajectory here (same formats and stamps; poses without a truth left out,
+    /// and with a .kitti --trajectory, which has no stamps, left out of that file too).
+    #[arg(long, value_parser = parse_trajectory, help_heading = "Output")]
+    pub truth_trajectory: Option<PathBuf>,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long, help_heading = "Output")]
     pub json: bool,
@@ -249,7 +259,7 @@ fn association(
     Ok(Some((method, sightings)))
 }
 
-fn at_file(file: &Path, e: impl std::fmt::Display) -> String {
+pub(super) fn at_file(file: &Path, e: impl std::fmt::Display) -> String {
     format!("{}: {e}", file.display())
 }
 
@@ -338,7 +348,7 @@ fn parse_range_bias(s: &str) -> Result<RangeBias, String> {
 
 /// What -o and --figures must not overwrite: the input, and the folder of a multi-file data set (or the
 /// folder given as input).
-fn inputs(file: &Path, report: &ReadReport) -> Inputs {
+pub(super) fn inputs(file: &Path, report: &ReadReport) -> Inputs {
     let mut folders = Vec::new();
     if file.is_dir() {
         folders.push(file.to_path_buf());
@@ -383,17 +393,35 @@ pub(super) fn options(args: &SolveArgs, record_estimates: bool) -> Options {
     }
 }
 
-/// The problem FILE and the flags describe (read, outputs checked, sightings taken out for association,
-/// noise overridden, initialised), its lab noise, the start taken, and the sightings to associate.
-type Loaded = (
-    graphslam::Problem,
-    Option<graphslam::lab::LabNoise>,
-    InitMethod,
-    Option<(Method, Sightings)>,
-);
+/// `--trajectory FILE.tum|kitti|csv`.
+fn parse_trajectory(s: &str) -> Result<PathBuf, String> {
+    let path = PathBuf::from(s);
+    match TrajectoryFormat::from_path(&path) {
+        Some(_) => Ok(path),
+        None => Err(format!(
+            "'{s}': a trajectory file must end in .tum, .kitti or .csv"
+        )),
+    }
+}
 
-/// [`Loaded`]: what `solve` and `diagnose` start from.
-pub(super) fn load(args: &SolveArgs) -> Result<Loaded, Box<dyn std::error::Error>> {
+/// What `solve`, `view` and `diagnose` start from ([`prepare`]).
+pub(super) struct Prepared {
+    /// The problem as it will be solved (sightings to associate taken out, noise overridden, initialised).
+    pub problem: graphslam::Problem,
+    /// What the reader reported.
+    pub read: ReadReport,
+    /// The lab noise written with the solved graph.
+    pub noise: Option<graphslam::lab::LabNoise>,
+    /// The start taken (`--init`; `auto` resolved).
+    pub start: InitMethod,
+    /// The sightings to associate, and how, when the association runs.
+    pub association: Option<(Method, Sightings)>,
+}
+
+/// Read the file (with a progress line for a long read), print the reader's warnings, refuse an overwrite
+/// of the input before any work is done, take the sightings out for data association, apply the noise
+/// override and the start.
+pub(super) fn prepare(args: &SolveArgs) -> Result<Prepared, Box<dyn std::error::Error>> {
     let read_opts = ReadOptions {
         skip_unknown: args.skip_unknown,
         range_bias: args.range_bias,
@@ -404,8 +432,10 @@ pub(super) fn load(args: &SolveArgs) -> Result<Loaded, Box<dyn std::error::Error
         estimate_range_scale: args.estimate_range_scale,
         noise_format: args.noise_format,
     };
-    let (mut problem, read_report) =
-        io::read_path_with_report(&args.file, args.format, &read_opts)?;
+    let ticker = progress::reading(progress::wanted(args.json), &args.file);
+    let read = io::read_path_with_report(&args.file, args.format, &read_opts);
+    ticker.stop();
+    let (mut problem, read_report) = read?;
     for w in read_report.warnings() {
         note(&format!("warning: {}: {w}", args.file.display()));
     }
@@ -417,8 +447,18 @@ pub(super) fn load(args: &SolveArgs) -> Result<Loaded, Box<dyn std::error::Error
     if let Some(dir) = &args.figures {
         output::check_target(&dir.join("figure.png"), &protect, args.force)?;
     }
-    if let Some(out) = &args.covariances {
+    for out in [&args.covariances, &args.trajectory, &args.truth_trajectory]
+        .into_iter()
+        .flatten()
+    {
         output::check_target(out, &protect, args.force)?;
+    }
+    if args.truth_trajectory.is_some() && !problem.truth.as_ref().is_some_and(|t| t.has_poses()) {
+        return Err(format!(
+            "{}: --truth-trajectory: the file has no ground truth of the poses",
+            args.file.display()
+        )
+        .into());
     }
     let association = association(args, &mut problem, &read_report)?;
     let noise = NoiseOverride {
@@ -440,12 +480,24 @@ pub(super) fn load(args: &SolveArgs) -> Result<Loaded, Box<dyn std::error::Error
             method
         }
     };
-    Ok((problem, noise, start, association))
+    Ok(Prepared {
+        problem,
+        read: read_report,
+        noise,
+        start,
+        association,
+    })
 }
 
 pub fn run(args: SolveArgs) -> CliResult {
     let t0 = Instant::now();
-    let (mut problem, mut noise, start, association) = load(&args)?;
+    let Prepared {
+        mut problem,
+        mut noise,
+        start,
+        association,
+        ..
+    } = prepare(&args)?;
     let association = match (association, args.measurement_noise) {
         (Some((m, mut s)), Some(q)) => {
             // The new Q goes on the anonymous range-bearing sightings too.
@@ -460,9 +512,12 @@ pub fn run(args: SolveArgs) -> CliResult {
         (a, _) => a,
     };
     let record = args.figures.is_some() && problem.truth.is_some();
+    let mut opts = options(&args, record);
+    let (callback, ticker) = progress::solving(progress::wanted(args.json), opts.max_iterations);
+    opts.progress = callback;
     // A solver error names its variable or factor (with its line where the problem was read); the file
     // comes first, as in a reader's errors.
-    let solve_options = options(&args, record);
+    let solve_options = opts;
     // The diagnosis looks at the problem as read (before any noise estimate).
     let loaded = if args.diagnose {
         problem.clone()
@@ -508,6 +563,8 @@ pub fn run(args: SolveArgs) -> CliResult {
             }
         },
     };
+    ticker.stop();
+    write_trajectories(&args, &problem, &solution)?;
     if let Some(out) = &args.output {
         io::write_path_with_noise(out, &problem, &solution.values, noise.as_ref())
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
@@ -634,6 +691,34 @@ fn association_line(a: &AssociationReport) -> String {
         ));
     }
     s
+}
+
+/// `--trajectory` and `--truth-trajectory`.
+fn write_trajectories(
+    args: &SolveArgs,
+    problem: &graphslam::Problem,
+    solution: &solve::Solution,
+) -> Result<(), String> {
+    let write = |out: &Path, poses: &[Option<graphslam::Pose2>], selection| {
+        write_trajectory_path(out, problem, poses, selection)
+            .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+        note(&format!("wrote {}", out.display()));
+        Ok::<(), String>(())
+    };
+    if let Some(out) = &args.trajectory {
+        let kitti = TrajectoryFormat::from_path(out) == Some(TrajectoryFormat::Kitti);
+        let selection = if kitti && args.truth_trajectory.is_some() {
+            Selection::WithTruth
+        } else {
+            Selection::All
+        };
+        let poses: Vec<_> = solution.values.poses.iter().copied().map(Some).collect();
+        write(out, &poses, selection)?;
+    }
+    if let (Some(out), Some(truth)) = (&args.truth_trajectory, &problem.truth) {
+        write(out, &truth.poses, Selection::All)?;
+    }
+    Ok(())
 }
 
 /// `--covariances FILE.json|csv`: the file's format.

@@ -36,7 +36,7 @@ pub mod robust;
 pub mod vce;
 
 pub use options::{
-    Algorithm, DoglegOptions, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
+    Algorithm, DoglegOptions, LinearSolver, LmDamping, LmOptions, Options, Progress, RobustConfig,
 };
 
 use crate::graph::{Problem, Values};
