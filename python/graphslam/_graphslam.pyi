@@ -80,7 +80,9 @@ class Problem:
         reduce/solve/recover with the lab's stopping rule). robust: a rule or a list of rules as the CLI's
         ``--robust`` ("auto", "gnc", "loops:dcs:1", "all:huber:1.345", ...). max_iterations: 100 (20 for
         graphslam) by default. tolerance: the lab's state-change test. linear_solver: "cholesky" or "schur".
-        init: "file", "spanning-tree" or "chordal". refine: with robust, solve again without kernels.
+        init: "file" (the problem's own estimate; the default here), "auto" (the CLI's default: chordal
+        where the graph has loop closures, no robust kernel is given and it lowers chi2), "odometry",
+        "spanning-tree" or "chordal". refine: with robust, solve again without kernels.
         motion_noise (σx, σy, σθ) and measurement_noise (σr, σb) override a lab problem's noise.
         The GIL is released while solving. Raises SolveError when the problem cannot be solved.
         """
@@ -145,10 +147,13 @@ def read(
     bearing_sigma: Optional[float] = None,
     range_scale: Optional[float] = None,
     estimate_range_scale: bool = False,
+    noise_format: Optional[str] = None,
 ) -> Problem:
     """Read a graph file (g2o, TORO, GTSAM text) or a data set (Plaza, UTIAS, Freiburg: a file of the set
     or its folder). format: "auto" (by folder, name, extension, first tag) or one of g2o, toro, gtsam,
-    plaza, utias, freiburg. The other arguments are the CLI's reader flags. Raises ReadError naming the
+    plaza, utias, freiburg. noise_format: the layout of EDGE2/ODOMETRY noise numbers ("toro", "graph",
+    "g2o", "cov" or "auto", GTSAM's guess; None: the reader's own). The other arguments are the CLI's
+    reader flags. Raises ReadError naming the
     file, line and field."""
 
 def simulate(world: str, seed: int = 1, poses: Optional[int] = None) -> Problem:

@@ -8,6 +8,7 @@ use graphslam::factors::{Factor, Information};
 use graphslam::geometry::{Point2, Pose2};
 use graphslam::graph::{Origin, Problem, Values};
 use graphslam::io::trajectory::{Selection, write_trajectory_path};
+use graphslam::io::noise_format::NoiseFormat;
 use graphslam::io::{Format, RangeBias, ReadOptions};
 use graphslam::lab::NoiseOverride;
 use graphslam::report::SolveReport;
@@ -304,9 +305,10 @@ impl PyProblem {
             refine,
             ..base
         };
+        let robust_given = !options.robust.is_plain();
         let init = InitMethod::parse(init).ok_or_else(|| {
             value_error(format!(
-                "unknown init '{init}' (expected file, spanning-tree or chordal)"
+                "unknown init '{init}' (expected auto, file, odometry, spanning-tree or chordal)"
             ))
         })?;
         let noise = NoiseOverride {
@@ -320,8 +322,12 @@ impl PyProblem {
                 .map_err(value_error)?;
         }
         let solved = py.detach(|| {
-            if init != InitMethod::File {
-                problem.initial = chordal::initial_estimate(&problem, init)?;
+            match init {
+                InitMethod::File => {}
+                InitMethod::Auto => {
+                    problem.initial = chordal::auto_estimate(&problem, robust_given)?.1;
+                }
+                method => problem.initial = chordal::initial_estimate(&problem, method)?,
             }
             solve::solve(&problem, &options)
         });
@@ -525,7 +531,7 @@ impl PyResult_ {
 
 /// Read a graph file or a data set (see the stubs).
 #[pyfunction]
-#[pyo3(signature = (path, format="auto", skip_unknown=false, range_bias="none", odometry_noise=None, range_sigma=None, bearing_sigma=None, range_scale=None, estimate_range_scale=false))]
+#[pyo3(signature = (path, format="auto", skip_unknown=false, range_bias="none", odometry_noise=None, range_sigma=None, bearing_sigma=None, range_scale=None, estimate_range_scale=false, noise_format=None))]
 #[allow(clippy::too_many_arguments)]
 fn read(
     py: Python<'_>,
@@ -538,6 +544,7 @@ fn read(
     bearing_sigma: Option<f64>,
     range_scale: Option<f64>,
     estimate_range_scale: bool,
+    noise_format: Option<&str>,
 ) -> PyResult<PyProblem> {
     let format = Format::parse(format).ok_or_else(|| {
         value_error(format!(
@@ -557,6 +564,15 @@ fn read(
         bearing_sigma,
         range_scale,
         estimate_range_scale,
+        noise_format: noise_format
+            .map(|f| {
+                NoiseFormat::parse(f).ok_or_else(|| {
+                    value_error(format!(
+                        "unknown noise format '{f}' (expected toro, graph, g2o, cov or auto)"
+                    ))
+                })
+            })
+            .transpose()?,
     };
     let (problem, report) = py
         .detach(|| graphslam::io::read_path_with_report(&path, format, &opts))
