@@ -32,12 +32,14 @@ pub enum OutlierKind {
 }
 
 impl OutlierKind {
+    /// The kind's name on the command line: `loops` or `sightings`.
     pub fn name(&self) -> &'static str {
         match self {
             OutlierKind::Loops => "loops",
             OutlierKind::Sightings => "sightings",
         }
     }
+    /// The kind with this [`OutlierKind::name`]; `None` for an unknown name.
     pub fn parse(s: &str) -> Option<Self> {
         [OutlierKind::Loops, OutlierKind::Sightings]
             .into_iter()
@@ -50,28 +52,39 @@ impl OutlierKind {
 pub struct CorruptOptions {
     /// Outliers as a fraction of the true loop closures or sightings, in (0, 10].
     pub fraction: f64,
+    /// False loop closures or wrong landmark ids.
     pub kind: OutlierKind,
+    /// Seed of the outliers' random choices; the same seed and problem give the same corruption.
     pub seed: u64,
 }
 
 /// Why a problem could not be corrupted as asked.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CorruptError {
+    /// [`CorruptOptions::fraction`] outside (0, 10] (or NaN).
     #[error("the outlier fraction must be a number in (0, 10], got {0}")]
     Fraction(f64),
+    /// False loop closures asked of a problem with fewer than 3 poses or no relative-pose factor; the pose count.
     #[error(
         "false loop closures need at least 3 poses and a relative-pose factor to copy, the problem has {0} poses"
     )]
     NoLoops(usize),
+    /// Wrong landmark ids asked of a problem without sightings or with fewer than 2 landmarks.
     #[error(
         "wrong landmark ids need landmark sightings and at least 2 landmarks; the problem has {sightings} sightings of {landmarks} landmarks"
     )]
-    NoSightings { sightings: usize, landmarks: usize },
+    NoSightings {
+        /// How many landmark sightings the problem has.
+        sightings: usize,
+        /// How many landmarks the problem has.
+        landmarks: usize,
+    },
 }
 
 /// A corrupted problem and which of its factors are false.
 #[derive(Debug, Clone)]
 pub struct Corruption {
+    /// The input problem with the false factors appended (loops) or the wrong landmark ids written in (sightings).
     pub problem: Problem,
     /// Indices into `problem.factors` of the false factors, ascending.
     pub false_factors: Vec<usize>,

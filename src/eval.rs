@@ -52,7 +52,9 @@ pub struct LandmarkErrors {
     pub count: usize,
     /// Mean Euclidean error (m).
     pub mean: f64,
+    /// Root-mean-square Euclidean error (m).
     pub rmse: f64,
+    /// Largest Euclidean error (m).
     pub max: f64,
     /// RMSE after the best rigid alignment of the map onto the true map (m).
     pub aligned_rmse: f64,
@@ -61,7 +63,9 @@ pub struct LandmarkErrors {
 /// Both, for one estimate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Evaluation {
+    /// Path errors; `None` when no pose has a truth.
     pub poses: Option<PoseErrors>,
+    /// Map errors; `None` when no landmark has a truth.
     pub landmarks: Option<LandmarkErrors>,
 }
 

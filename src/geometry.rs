@@ -23,20 +23,26 @@ pub fn normalize_angle(a: f64) -> f64 {
 /// A 2D point or landmark position.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Point2 {
+    /// First coordinate, metres: in the world frame, or in the robot frame where a measurement says so.
     pub x: f64,
+    /// Second coordinate, metres, in the same frame as `x`.
     pub y: f64,
 }
 
 impl Point2 {
+    /// The point `(x, y)`.
     pub const fn new(x: f64, y: f64) -> Self {
         Self { x, y }
     }
+    /// Euclidean length `‖p‖`, the distance from the origin.
     pub fn norm(&self) -> f64 {
         self.x.hypot(self.y)
     }
+    /// The vector `self − o`.
     pub fn sub(&self, o: &Point2) -> Point2 {
         Point2::new(self.x - o.x, self.y - o.y)
     }
+    /// Whether both coordinates are finite (no NaN or ∞).
     pub fn is_finite(&self) -> bool {
         self.x.is_finite() && self.y.is_finite()
     }
@@ -45,12 +51,16 @@ impl Point2 {
 /// A robot pose in the plane: position and heading θ (radians, normalised).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Pose2 {
+    /// Position, first coordinate, metres (world frame).
     pub x: f64,
+    /// Position, second coordinate, metres (world frame).
     pub y: f64,
+    /// Heading, radians in (−π, π], counter-clockwise from the x axis.
     pub theta: f64,
 }
 
 impl Pose2 {
+    /// The pose `(x, y, θ)`, with `θ` normalised to (−π, π].
     pub fn new(x: f64, y: f64, theta: f64) -> Self {
         Self {
             x,
@@ -58,6 +68,7 @@ impl Pose2 {
             theta: normalize_angle(theta),
         }
     }
+    /// The identity `(0, 0, 0)`: the world frame itself.
     pub const fn identity() -> Self {
         Self {
             x: 0.0,
@@ -73,9 +84,11 @@ impl Pose2 {
     pub fn from_vector(v: [f64; 3]) -> Self {
         Self::new(v[0], v[1], v[2])
     }
+    /// The position `(x, y)` as a point.
     pub fn translation(&self) -> Point2 {
         Point2::new(self.x, self.y)
     }
+    /// Whether all three components are finite (no NaN or ∞).
     pub fn is_finite(&self) -> bool {
         self.x.is_finite() && self.y.is_finite() && self.theta.is_finite()
     }

@@ -30,30 +30,51 @@ use crate::graph::Problem;
 /// Why initialisation failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InitError {
+    /// Given initial values whose count does not match the problem's variables of that kind.
     #[error("{what} has {got} entries, the problem has {expected} variables of that kind")]
     LengthMismatch {
+        /// Which values: poses or landmarks.
         what: &'static str,
+        /// How many values were given.
         got: usize,
+        /// How many variables of that kind the problem has.
         expected: usize,
     },
+    /// A pose no chain of relative pose factors links to a known pose, and no prior anchors.
     #[error(
         "cannot initialise {name}: no chain of relative pose measurements (between / odometry) links it to an \
          initialised pose, and no pose prior anchors it"
     )]
-    UnreachablePose { var: Var, name: String },
+    UnreachablePose {
+        /// The pose.
+        var: Var,
+        /// The pose as [`Problem::describe`] names it (index, file id, line).
+        name: String,
+    },
+    /// A landmark no factor observes from a pose and no prior places.
     #[error(
         "cannot initialise {name}: no factor observes it from a pose, and no landmark prior places it"
     )]
-    UnreachableLandmark { var: Var, name: String },
+    UnreachableLandmark {
+        /// The landmark.
+        var: Var,
+        /// The landmark as [`Problem::describe`] names it (index, file id, line).
+        name: String,
+    },
+    /// A landmark seen only by bearings or ranges that do not fix its position.
     #[error(
         "cannot initialise {name}: it has no point, range-bearing or prior measurement, and its {bearings} \
          bearing(s) and {ranges} range(s) do not fix it (needs two bearings along distinct lines of sight or \
          three ranges from non-collinear poses)"
     )]
     Underdetermined {
+        /// The landmark.
         var: Var,
+        /// The landmark as [`Problem::describe`] names it (index, file id, line).
         name: String,
+        /// How many bearing factors observe it.
         bearings: usize,
+        /// How many range factors observe it.
         ranges: usize,
     },
 }

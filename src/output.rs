@@ -78,7 +78,9 @@ pub fn write_file(
     "refusing to write {target}: it is {what}; pass --force to overwrite it (the write is still atomic)"
 )]
 pub struct Overwrite {
+    /// The output path that was refused.
     pub target: PathBuf,
+    /// Which input it is, in words (`the input file …` or `in the folder of the input data set …`).
     pub what: String,
 }
 
@@ -86,7 +88,9 @@ pub struct Overwrite {
 /// them belongs to the set).
 #[derive(Debug, Clone, Default)]
 pub struct Inputs {
+    /// Input files: an output may not be any of them.
     pub files: Vec<PathBuf>,
+    /// Folders of multi-file data sets: an output may not be inside any of them.
     pub folders: Vec<PathBuf>,
 }
 

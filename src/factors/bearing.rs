@@ -14,12 +14,16 @@ use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, La
 use crate::geometry::normalize_angle;
 use crate::graph::Values;
 
+/// A bearing from a pose to a landmark; residual and Jacobians in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BearingFactor {
+    /// Index of the observing pose in [`Values::poses`].
     pub pose: usize,
+    /// Index of the sighted landmark in [`Values::landmarks`].
     pub landmark: usize,
     /// Bearing in the robot frame, radians.
     pub bearing: f64,
+    /// Information of the bearing, 1×1 (rad⁻²).
     pub information: Information,
 }
 

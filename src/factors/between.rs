@@ -19,11 +19,16 @@ use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, Po
 use crate::geometry::{Pose2, normalize_angle};
 use crate::graph::Values;
 
+/// A relative-pose constraint `Xⱼ ⊖ Xᵢ = Z` (odometry or loop closure); residual and Jacobians in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BetweenFactor {
+    /// Index of the reference pose `Xᵢ` in [`Values::poses`].
     pub i: usize,
+    /// Index of the other pose `Xⱼ` in [`Values::poses`].
     pub j: usize,
+    /// `Z`: the pose of `Xⱼ` in the frame of `Xᵢ` (metres, radians).
     pub measurement: Pose2,
+    /// Information of the residual `(e_x, e_y, e_θ)`, 3×3, in g2o's order (translation first, heading last).
     pub information: Information,
 }
 

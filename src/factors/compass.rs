@@ -9,11 +9,14 @@ use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList};
 use crate::geometry::normalize_angle;
 use crate::graph::Values;
 
+/// An absolute heading of one pose; residual in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CompassFactor {
+    /// Index of the pose in [`Values::poses`].
     pub pose: usize,
     /// Heading, radians.
     pub measurement: f64,
+    /// Information of the heading, 1×1 (rad⁻²).
     pub information: Information,
 }
 

@@ -12,9 +12,12 @@ use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList};
 use crate::geometry::normalize_angle;
 use crate::graph::Values;
 
+/// A heading change between two poses from an integrated gyro rate; residual in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GyroFactor {
+    /// Index of the earlier pose in [`Values::poses`].
     pub i: usize,
+    /// Index of the later pose in [`Values::poses`].
     pub j: usize,
     /// Angular rate, rad/s.
     pub rate: f64,

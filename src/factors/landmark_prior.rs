@@ -9,10 +9,14 @@ use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, La
 use crate::geometry::Point2;
 use crate::graph::Values;
 
+/// An absolute position of one landmark (world frame); residual in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LandmarkPriorFactor {
+    /// Index of the landmark in [`Values::landmarks`].
     pub landmark: usize,
+    /// The landmark's position in the world frame, metres.
     pub measurement: Point2,
+    /// Information of the position residual `(e_x, e_y)`, 2×2 (m⁻²).
     pub information: Information,
 }
 

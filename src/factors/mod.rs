@@ -26,8 +26,11 @@ use crate::graph::Values;
 /// [`Values::biases`] (a sensor's constant offset, estimated with the map).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Var {
+    /// A pose `(x, y, θ)`: an index into [`Values::poses`].
     Pose(usize),
+    /// A landmark `(x, y)`: an index into [`Values::landmarks`].
     Landmark(usize),
+    /// A scalar sensor calibration (offset or scale): an index into [`Values::biases`].
     Bias(usize),
 }
 
@@ -50,8 +53,11 @@ impl Var {
 pub struct Linearized {
     /// Residual dimension (1..=3).
     pub dim: usize,
+    /// The residual `e`; entries past `dim` are zero.
     pub e: [f64; 3],
+    /// How many entries of `vars` and `jac` are used (1..=[`MAX_VARS`]).
     pub nvars: usize,
+    /// The variables the residual depends on; entries past `nvars` are filler.
     pub vars: [Var; MAX_VARS],
     /// `jac[v][row][col]` = ∂e_row / ∂(vars[v])_col.
     pub jac: [[[f64; 3]; 3]; MAX_VARS],
@@ -88,10 +94,12 @@ macro_rules! factor_kinds {
 
         /// The measurement kinds graphslam models. Names are those used on the command line (`--robust KIND:…`).
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-        pub enum FactorKind { $($kind,)+ }
+        pub enum FactorKind { $(#[doc = concat!("The kind of [`", stringify!($ty), "`].")] $kind,)+ }
 
         impl FactorKind {
+            /// Every kind, in declaration order (the order of [`Factor`]'s variants).
             pub const ALL: [FactorKind; <[&str]>::len(&[$(stringify!($kind)),+])] = [$(FactorKind::$kind,)+];
+            /// The kind's name ([`Model::NAME`]): used on the command line and in reports.
             pub fn name(&self) -> &'static str {
                 match self { $(FactorKind::$kind => <$ty as Model>::NAME,)+ }
             }
@@ -115,9 +123,10 @@ macro_rules! factor_kinds {
 
         /// A measurement in the graph.
         #[derive(Debug, Clone, PartialEq)]
-        pub enum Factor { $($kind($ty),)+ }
+        pub enum Factor { $(#[doc = concat!("A [`", stringify!($ty), "`].")] $kind($ty),)+ }
 
         impl Factor {
+            /// Which kind of measurement this is.
             pub fn kind(&self) -> FactorKind {
                 match self { $(Factor::$kind(_) => FactorKind::$kind,)+ }
             }
@@ -130,9 +139,11 @@ macro_rules! factor_kinds {
             pub fn set_vars(&mut self, vars: &[usize]) {
                 match self { $(Factor::$kind(f) => f.set_vars(vars),)+ }
             }
+            /// The information matrix `Ω` of the residual (before any robust reweighting).
             pub fn information(&self) -> &Information {
                 match self { $(Factor::$kind(f) => &f.information,)+ }
             }
+            /// The information matrix, to rescale it (noise overrides, reweighting).
             pub fn information_mut(&mut self) -> &mut Information {
                 match self { $(Factor::$kind(f) => &mut f.information,)+ }
             }
@@ -181,6 +192,7 @@ factor_kinds! {
 }
 
 impl FactorKind {
+    /// The kind with this [`FactorKind::name`]; `None` for an unknown name.
     pub fn parse(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.name() == s)
     }

@@ -7,12 +7,16 @@ use crate::graph::Values;
 /// The kind of a variable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum VarKind {
+    /// A robot pose `(x, y, θ)`: 3 unknowns.
     Pose,
+    /// A landmark position `(x, y)`: 2 unknowns.
     Landmark,
+    /// A scalar sensor calibration (a range offset or scale): 1 unknown.
     Bias,
 }
 
 impl VarKind {
+    /// The name used in error messages and reports: `pose`, `landmark` or `bias`.
     pub fn name(self) -> &'static str {
         match self {
             VarKind::Pose => "pose",
@@ -31,6 +35,7 @@ impl VarKind {
 }
 
 impl Var {
+    /// Whether this is a pose, a landmark or a bias.
     pub fn kind(&self) -> VarKind {
         match self {
             Var::Pose(_) => VarKind::Pose,
@@ -38,6 +43,7 @@ impl Var {
             Var::Bias(_) => VarKind::Bias,
         }
     }
+    /// The index into the [`Values`] vector of its kind.
     pub fn index(&self) -> usize {
         match *self {
             Var::Pose(i) | Var::Landmark(i) | Var::Bias(i) => i,
@@ -53,6 +59,7 @@ pub struct VarList {
 }
 
 impl VarList {
+    /// The variables in the order given (at most [`MAX_VARS`]; more panics).
     pub fn new(vars: &[Var]) -> Self {
         let mut out = Self {
             len: vars.len() as u8,
@@ -81,6 +88,7 @@ impl IntoIterator for VarList {
 /// One g2o line of a factor kind: `TAG ids… measurement… information…`.
 #[derive(Debug, Clone, Copy)]
 pub struct G2oLayout {
+    /// The g2o tag that starts the line, e.g. `EDGE_SE2`.
     pub tag: &'static str,
     /// Field names after the tag: the ids, the measurement numbers, then the information's upper triangle.
     pub fields: &'static [&'static str],
@@ -100,6 +108,7 @@ impl G2oLayout {
 /// What a factor tells the initialiser about poses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PoseHint {
+    /// The factor says nothing about poses (e.g. a landmark sighting).
     None,
     /// A relative pose measurement between two poses ([`Model::propagate`] predicts either end).
     Link(usize, usize),
@@ -113,9 +122,19 @@ pub enum LandmarkHint {
     /// Placed outright (a point seen from a pose, a range-bearing sighting, a prior).
     At(Point2),
     /// On a line of sight from `origin` at world angle `angle`.
-    Line { origin: Point2, angle: f64 },
+    Line {
+        /// The start of the line of sight: the observing pose's position (world frame).
+        origin: Point2,
+        /// The line's direction in the world frame, radians.
+        angle: f64,
+    },
     /// On a circle about `centre`.
-    Circle { centre: Point2, radius: f64 },
+    Circle {
+        /// The circle's centre: the observing pose's position (world frame).
+        centre: Point2,
+        /// The circle's radius, metres.
+        radius: f64,
+    },
 }
 
 /// A field the measurement refuses, and why.
@@ -151,6 +170,7 @@ pub trait Model: Sized {
     /// the information follows).
     fn to_g2o(&self, nums: &mut Vec<f64>) -> usize;
 
+    /// How this factor constrains poses, for the initialiser's spanning tree; [`PoseHint::None`] by default.
     fn pose_hint(&self) -> PoseHint {
         PoseHint::None
     }

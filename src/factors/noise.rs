@@ -9,12 +9,15 @@ use std::fmt;
 /// Why an information or covariance matrix was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NoiseError {
+    /// An entry is NaN or infinite.
     #[error("information matrix has a non-finite entry")]
     NotFinite,
+    /// The leading principal minor of this order (1-based) is not positive: the matrix is not positive definite.
     #[error(
         "information matrix is not symmetric positive definite (leading minor {0} is not positive)"
     )]
     NotPositiveDefinite(usize),
+    /// A standard deviation that is zero, negative or not finite.
     #[error("standard deviation must be positive and finite, got {0}")]
     BadSigma(f64),
 }
@@ -23,7 +26,9 @@ pub enum NoiseError {
 /// corner of a 3×3 array.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Information {
+    /// Dimension of the residual, 1 to 3; entries outside the top-left `dim × dim` block are zero.
     pub dim: usize,
+    /// The matrix, symmetric; only the top-left `dim × dim` block is used.
     pub m: [[f64; 3]; 3],
 }
 

@@ -20,7 +20,9 @@ use serde::{Deserialize, Serialize};
 /// A control: distance driven along the heading, then heading change.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Control {
+    /// Distance driven along the heading, metres.
     pub ds: f64,
+    /// Heading change after the drive, radians.
     pub dtheta: f64,
 }
 
@@ -32,11 +34,16 @@ impl Control {
     }
 }
 
+/// A motion-model factor between consecutive poses, `e = xⱼ − g(u, xᵢ)`; math in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OdometryFactor {
+    /// Index of the pose before the control in [`Values::poses`].
     pub i: usize,
+    /// Index of the pose after the control in [`Values::poses`].
     pub j: usize,
+    /// The control `u` applied between the two poses.
     pub control: Control,
+    /// Information `R⁻¹` of the motion noise, 3×3 in the world frame, order `(x, y, θ)`.
     pub information: Information,
 }
 

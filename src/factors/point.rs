@@ -12,11 +12,16 @@ use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, La
 use crate::geometry::Point2;
 use crate::graph::Values;
 
+/// A landmark position measured in the robot frame; residual and Jacobians in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PointFactor {
+    /// Index of the observing pose in [`Values::poses`].
     pub pose: usize,
+    /// Index of the sighted landmark in [`Values::landmarks`].
     pub landmark: usize,
+    /// The landmark in the frame of the pose (x forward, y left), metres.
     pub measurement: Point2,
+    /// Information of the residual `(e_x, e_y)` in the robot frame, 2×2 (m⁻²).
     pub information: Information,
 }
 

@@ -12,10 +12,14 @@ use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, Po
 use crate::geometry::{Pose2, normalize_angle};
 use crate::graph::Values;
 
+/// An absolute pose (a measurement, or the gauge anchor); residual and Jacobians in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PosePriorFactor {
+    /// Index of the pose in [`Values::poses`].
     pub pose: usize,
+    /// The measured pose `Z` in the world frame (metres, radians).
     pub measurement: Pose2,
+    /// Information of the residual `(e_x, e_y, e_θ)`, 3×3; translation in the frame of `Z`, as g2o has it.
     pub information: Information,
 }
 

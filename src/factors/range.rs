@@ -17,15 +17,20 @@ use super::model::{FieldError, layout};
 use super::{G2oLayout, Information, LandmarkHint, Linearized, Model, Var, VarKind, VarList};
 use crate::graph::Values;
 
+/// A range from a pose to a landmark, optionally with offset and scale variables; math in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RangeFactor {
+    /// Index of the observing pose in [`Values::poses`].
     pub pose: usize,
+    /// Index of the ranged landmark in [`Values::landmarks`].
     pub landmark: usize,
     /// The offset variable added to the predicted range, if one is estimated.
     pub bias: Option<usize>,
     /// The scale variable multiplying the true range, if one is estimated.
     pub scale: Option<usize>,
+    /// The measured range `z`, metres.
     pub range: f64,
+    /// Information of the range, 1×1 (m⁻²).
     pub information: Information,
 }
 

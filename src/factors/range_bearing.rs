@@ -15,12 +15,18 @@ use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, La
 use crate::geometry::{Point2, Pose2, normalize_angle};
 use crate::graph::Values;
 
+/// A range and bearing from a pose to a landmark (Thrun's sensor model); math in the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RangeBearingFactor {
+    /// Index of the observing pose in [`Values::poses`].
     pub pose: usize,
+    /// Index of the sighted landmark in [`Values::landmarks`].
     pub landmark: usize,
+    /// Measured range, metres.
     pub range: f64,
+    /// Measured bearing in the robot frame, radians (counter-clockwise from the heading).
     pub bearing: f64,
+    /// Information `Q⁻¹` of `(range, bearing)`, 2×2.
     pub information: Information,
 }
 

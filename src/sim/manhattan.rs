@@ -44,6 +44,7 @@ pub const MAX_POSES: usize = 10_000_000;
 pub struct ManhattanOptions {
     /// Number of poses (steps + 1), at least 2.
     pub poses: usize,
+    /// Seed of the random track and noise; the same options give the same problem.
     pub seed: u64,
     /// Odometry and loop-closure noise, σx, σy (m), σθ (rad).
     pub sigmas: [f64; 3],
@@ -71,12 +72,16 @@ impl Default for ManhattanOptions {
 /// Invalid options for [`manhattan`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ManhattanError {
+    /// `poses` outside `2..=`[`MAX_POSES`].
     #[error("poses must be between 2 and {MAX_POSES}, got {0}")]
     Poses(usize),
+    /// A σ (named `x`, `y` or `heading`) outside [1e-9, 1e6] (or NaN).
     #[error("the {0} noise must be a finite standard deviation in [1e-9, 1e6], got {1}")]
     Sigma(&'static str, f64),
+    /// A probability (named by its field) outside [0, 1] (or NaN).
     #[error("{0} must be a probability in [0, 1], got {1}")]
     Probability(&'static str, f64),
+    /// `side` outside 2..=10⁶ cells.
     #[error("side must be between 2 and 10⁶ cells, got {0}")]
     Side(usize),
 }

@@ -64,14 +64,19 @@ use std::f64::consts::{FRAC_PI_2, PI};
 /// The lab's worlds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum World {
+    /// Ten landmarks around a rounded rectangle, all-round sensor: the basics.
     Lab1,
+    /// The same robot and track with 46 landmarks: the map carries the estimate.
     Lab2,
+    /// A figure-eight past a sparse map with a narrow sensor and a loose assumed motion noise: the default fails.
     Lab3,
 }
 
 impl World {
+    /// Every world, in order.
     pub const ALL: [World; 3] = [World::Lab1, World::Lab2, World::Lab3];
 
+    /// The world's name on the command line and in reports: `lab1`, `lab2`, `lab3`.
     pub fn name(&self) -> &'static str {
         match self {
             World::Lab1 => "lab1",
@@ -96,7 +101,9 @@ impl std::fmt::Display for World {
 /// The range-and-bearing sensor: it sees a landmark when `min_range ≤ r ≤ max_range` and `|b| ≤ fov/2`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sensor {
+    /// Nearest range at which a landmark is seen, metres.
     pub min_range: f64,
+    /// Farthest range at which a landmark is seen, metres.
     pub max_range: f64,
     /// Full field of view, radians, centred on the heading.
     pub fov: f64,
@@ -135,11 +142,15 @@ pub struct TrueNoise {
 /// Everything that defines a world.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorldSpec {
+    /// The world's landmarks, world frame (metres); landmark `k` gets id [`LANDMARK_ID_BASE`]` + k`.
     pub landmarks: Vec<Point2>,
+    /// The robot's true start pose, where the pose prior holds pose 0.
     pub start: Pose2,
     /// The track, as controls from `start`. The robot follows it (see the module docs).
     pub script: Vec<Control>,
+    /// The range-and-bearing sensor.
     pub sensor: Sensor,
+    /// How the real robot and sensor err (the noise drawn).
     pub true_noise: TrueNoise,
     /// The noise GraphSLAM assumes by default (the information of the factors).
     pub assumed_noise: LabNoise,
@@ -231,20 +242,36 @@ impl SimOptions {
 /// Options that [`simulate`] refuses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
+    /// [`SimOptions::noise_scale`] outside [`NOISE_SCALE_RANGE`] (or NaN).
     #[error("noise scale must be positive, in [1e-6, 1e6], got {0:?}")]
     NoiseScale(f64),
+    /// An assumed standard deviation outside [`SIGMA_RANGE`] (or NaN).
     #[error("assumed noise: every standard deviation must be positive, in [1e-9, 1e6], got {0:?}")]
     AssumedNoise(f64),
+    /// [`SimOptions::start_guess`] has a NaN or infinite component.
     #[error("start guess must be finite")]
     StartGuess,
+    /// An extra sensor's σ outside [`SIGMA_RANGE`] (or NaN).
     #[error("{sensor}: standard deviation must be positive, in [1e-9, 1e6], got {value:?}")]
-    SensorSigma { sensor: &'static str, value: f64 },
+    SensorSigma {
+        /// The sensor (`gps`, `compass`, `gyro`, `ranges`, or the gyro's σ·dt).
+        sensor: &'static str,
+        /// The refused standard deviation.
+        value: f64,
+    },
+    /// An extra sensor's `every` is 0.
     #[error("{sensor}: must read at least every pose (every ≥ 1)")]
-    SensorEvery { sensor: &'static str },
+    SensorEvery {
+        /// The sensor (`gps` or `compass`).
+        sensor: &'static str,
+    },
+    /// A gyro time step outside [`sensors::GYRO_DT_RANGE`].
     #[error("gyro: time step must be in [1e-6, 1e6] s, got {0:?}")]
     GyroDt(f64),
+    /// A range offset larger than [`sensors::MAX_RANGE_BIAS`] in magnitude (or NaN).
     #[error("ranges: bias must be at most 1e6 m either way, got {0:?}")]
     RangeBias(f64),
+    /// The assumed noise gave an information matrix that [`Information`] refuses.
     #[error("noise: {0}")]
     Noise(crate::factors::noise::NoiseError),
 }

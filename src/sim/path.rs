@@ -13,7 +13,12 @@ pub enum Segment {
     /// Drive straight for this many metres.
     Straight(f64),
     /// Drive an arc of this radius (m), turning by this angle (rad; positive = left).
-    Arc { radius: f64, angle: f64 },
+    Arc {
+        /// Radius of the arc, metres (positive).
+        radius: f64,
+        /// Heading change over the arc, radians (positive = left).
+        angle: f64,
+    },
 }
 
 /// The controls that drive `segments` with steps of at most `step` metres.

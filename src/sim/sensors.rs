@@ -40,21 +40,27 @@ use rand_chacha::ChaCha8Rng;
 /// An absolute position fix: σ (m) of each coordinate, one fix every `every` poses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gps {
+    /// Standard deviation of each coordinate of a fix, metres.
     pub sigma: f64,
+    /// One fix every this many poses (at least 1), starting at pose 0.
     pub every: usize,
 }
 
 /// An absolute heading: σ (rad), one reading every `every` poses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Compass {
+    /// Standard deviation of a heading reading, radians.
     pub sigma: f64,
+    /// One reading every this many poses (at least 1), starting at pose 0.
     pub every: usize,
 }
 
 /// A rate gyro read once per step: σ (rad/s) of the step's mean rate, `dt` seconds per step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gyro {
+    /// Standard deviation of the step's mean angular rate, rad/s (the heading change gets `sigma · dt`).
     pub sigma: f64,
+    /// Duration of one step, seconds.
     pub dt: f64,
 }
 
@@ -63,15 +69,21 @@ pub struct Gyro {
 /// unmodelled (an uncalibrated sensor).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ranges {
+    /// Standard deviation of a range, metres.
     pub sigma: f64,
+    /// Constant offset added to every true range, metres (either sign).
     pub bias: f64,
+    /// Whether the problem estimates the offset as a bias variable (otherwise it is left unmodelled).
     pub estimate_bias: bool,
 }
 
 /// ChaCha8 stream of each sensor's noise (stream 0 is the robot's motion and range-bearing sightings).
 pub const GPS_STREAM: u64 = 1;
+/// ChaCha8 stream of the compass's noise.
 pub const COMPASS_STREAM: u64 = 2;
+/// ChaCha8 stream of the gyro's noise.
 pub const GYRO_STREAM: u64 = 3;
+/// ChaCha8 stream of the range sensor's noise.
 pub const RANGES_STREAM: u64 = 4;
 
 /// The name of the range bias variable in [`Problem::bias_names`](crate::graph::Problem).
@@ -100,6 +112,7 @@ fn check_every(sensor: &'static str, every: usize) -> Result<(), SimError> {
 }
 
 impl Gps {
+    /// Checks σ (in [`SIGMA_RANGE`](super::SIGMA_RANGE)) and `every ≥ 1`.
     pub fn validate(&self) -> Result<(), SimError> {
         check_sigma("gps", self.sigma)?;
         check_every("gps", self.every)
@@ -111,6 +124,7 @@ impl Gps {
 }
 
 impl Compass {
+    /// Checks σ (in [`SIGMA_RANGE`](super::SIGMA_RANGE)) and `every ≥ 1`.
     pub fn validate(&self) -> Result<(), SimError> {
         check_sigma("compass", self.sigma)?;
         check_every("compass", self.every)
@@ -122,6 +136,7 @@ impl Compass {
 }
 
 impl Gyro {
+    /// Checks σ, `dt` (in [`GYRO_DT_RANGE`]) and the heading σ·dt (all σ in [`SIGMA_RANGE`](super::SIGMA_RANGE)).
     pub fn validate(&self) -> Result<(), SimError> {
         check_sigma("gyro", self.sigma)?;
         if !GYRO_DT_RANGE.contains(&self.dt) {
@@ -137,6 +152,7 @@ impl Gyro {
 }
 
 impl Ranges {
+    /// Checks σ (in [`SIGMA_RANGE`](super::SIGMA_RANGE)) and `|bias| ≤` [`MAX_RANGE_BIAS`].
     pub fn validate(&self) -> Result<(), SimError> {
         check_sigma("ranges", self.sigma)?;
         if self.bias.abs() <= MAX_RANGE_BIAS {
