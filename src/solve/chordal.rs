@@ -362,6 +362,7 @@ pub enum InitMethod {
 }
 
 impl InitMethod {
+    /// Every method, in the order of the `--init` help.
     pub const ALL: [InitMethod; 5] = [
         InitMethod::Auto,
         InitMethod::File,
@@ -369,6 +370,7 @@ impl InitMethod {
         InitMethod::Chordal,
         InitMethod::Odometry,
     ];
+    /// The method's name as `--init` takes it and reports print it.
     pub fn name(&self) -> &'static str {
         match self {
             InitMethod::Auto => "auto",
@@ -378,6 +380,7 @@ impl InitMethod {
             InitMethod::Odometry => "odometry",
         }
     }
+    /// The method with this [`InitMethod::name`]; `None` for an unknown name.
     pub fn parse(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|m| m.name() == s)
     }

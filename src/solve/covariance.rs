@@ -62,6 +62,7 @@ pub const CHI2_2DOF_95: f64 = 5.991;
 /// The marginal covariance of one variable.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Marginal {
+    /// The variable this covariance belongs to.
     pub var: Var,
     /// A gauge pose, held by the solver: its covariance is zero by definition.
     pub held: bool,
@@ -70,6 +71,7 @@ pub struct Marginal {
 }
 
 impl Marginal {
+    /// Dimension of the variable: 3 for a pose, 2 for a landmark, 1 for a bias.
     pub fn dim(&self) -> usize {
         self.var.dim()
     }
@@ -110,6 +112,7 @@ impl Marginals {
             .collect();
         marginals(problem, values, &which, weights)
     }
+    /// The marginal of `var`, when it was asked for.
     pub fn get(&self, var: Var) -> Option<&Marginal> {
         self.index.get(&var).map(|&k| &self.entries[k])
     }
@@ -416,7 +419,9 @@ impl<'a> Supernodes<'a> {
 /// The file formats of [`write_marginals`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TableFormat {
+    /// One JSON object: the data set's name, the order of the upper-triangle terms, and one entry per variable.
     Json,
+    /// One row per variable: `kind,id,held` then the upper triangle `xx,xy,xtheta,yy,ytheta,thetatheta` (blank past the dimension).
     Csv,
 }
 

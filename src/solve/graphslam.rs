@@ -45,7 +45,9 @@ struct LandmarkElimination {
 
 /// The reduced pose system and the bookkeeping of the landmark elimination, built once per problem.
 pub struct Reduction {
+    /// The reduced pose system `Ω̃`: the Schur complement of the landmark blocks, over the pose and bias blocks.
     pub reduced: BlockMatrix,
+    /// The reduced right-hand side `ξ̃ = ξ_τ − Ω_{τ,m} Ω_{m,m}⁻¹ ξ_m` over the pose and bias scalars.
     pub xi: Vec<f64>,
     /// Full pose-pose pairs and their reduced counterparts.
     pose_pairs: Vec<((usize, bool), (usize, bool))>,
@@ -54,6 +56,7 @@ pub struct Reduction {
 }
 
 impl Reduction {
+    /// The pattern of the reduced system for `full`'s layout (poses linked through a shared landmark).
     pub fn new(full: &LinearSystem) -> Self {
         let layout = &full.layout;
         let np = layout.num_pose_blocks;
@@ -258,6 +261,7 @@ pub struct Schur {
 }
 
 impl Schur {
+    /// The reduction's pattern and the symbolic Cholesky of the reduced system, for `full`'s layout.
     pub fn new(full: &LinearSystem) -> Result<Self, SolveError> {
         let red = Reduction::new(full);
         let chol = if red.num_pose_scalars > 0 {

@@ -92,6 +92,7 @@ impl Layout {
         (b != NONE).then_some(b)
     }
 
+    /// Number of scalar unknowns of block `block`: 3 for a pose, 2 for a landmark, 1 for a bias.
     pub fn dim(&self, block: usize) -> usize {
         self.block_var[block].dim()
     }
@@ -117,9 +118,11 @@ impl Layout {
 /// the pattern and for everything the symbolic factorization derives from it.
 #[derive(Debug, Clone)]
 pub struct BlockMatrix {
+    /// Dimension: the number of scalar unknowns (rows and columns).
     pub n: usize,
     col_ptr: Vec<u32>,
     row_idx: Vec<u32>,
+    /// The stored entries of the lower triangle, in CSC order of the fixed pattern.
     pub values: Vec<f64>,
     /// Block pairs `(row, col)`, `row ≥ col`, by column block, rows ascending (the diagonal first): a pair's
     /// id is its index here.
@@ -250,6 +253,7 @@ impl BlockMatrix {
         self.pair_blocks.len()
     }
 
+    /// Set every stored entry to zero, keeping the pattern (before refilling).
     pub fn zero(&mut self) {
         self.values.iter_mut().for_each(|v| *v = 0.0);
     }
@@ -318,6 +322,7 @@ impl BlockMatrix {
         }
     }
 
+    /// The largest scalar diagonal entry (0 for an empty matrix): the scale of Levenberg-Marquardt's first `λ`.
     pub fn max_diagonal(&self) -> f64 {
         self.diag
             .iter()
@@ -359,6 +364,7 @@ pub struct Cholesky {
 }
 
 impl Cholesky {
+    /// The symbolic factorization of `matrix`'s pattern (AMD ordering); the numbers are factored later.
     pub fn new(matrix: &BlockMatrix) -> Result<Self, SolveError> {
         let symbolic = factorize_symbolic_cholesky(
             matrix.symbolic(),
@@ -430,8 +436,11 @@ impl Cholesky {
 
 /// The linearized problem: `Ω` and `b = Σ JᵀWe` (so `ξ = −b`) over one layout.
 pub struct LinearSystem {
+    /// Which block each variable occupies.
     pub layout: Layout,
+    /// `Ω = Σ JᵀWJ`, the lower triangle.
     pub omega: BlockMatrix,
+    /// The gradient `b = Σ JᵀWe` (`ξ = −b`), one entry per scalar unknown.
     pub b: Vec<f64>,
     /// For each active factor in turn, the pair id of each `(v, u)`, `v ≤ u`, of its free variables (in the
     /// order [`accumulate`] visits them): where its `JᵀWJ` blocks go.
@@ -510,6 +519,7 @@ impl LinearSystem {
     pub fn take_weights_seen(&mut self) -> Vec<f32> {
         std::mem::take(&mut self.weight_seen)
     }
+    /// Restore weights taken with [`LinearSystem::take_weights_seen`] (from a system with the same factors).
     pub fn put_weights_seen(&mut self, w: Vec<f32>) {
         self.weight_seen = w;
     }

@@ -8,7 +8,9 @@ use serde::Serialize;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Algorithm {
+    /// Gauss-Newton: the full step `Ω δ = ξ`, undamped.
     GaussNewton,
+    /// Levenberg-Marquardt: the step of `(Ω + λD) δ = ξ`, `λ` adapted by the gain ratio ([`LmOptions`]).
     LevenbergMarquardt,
     /// Powell's dogleg trust region.
     Dogleg,
@@ -18,6 +20,7 @@ pub enum Algorithm {
 }
 
 impl Algorithm {
+    /// The name `--algorithm` takes and reports print: `gauss-newton`, `levenberg-marquardt`, …
     pub fn name(&self) -> &'static str {
         match self {
             Algorithm::GaussNewton => "gauss-newton",
@@ -40,6 +43,7 @@ pub enum LinearSolver {
 }
 
 impl LinearSolver {
+    /// The solver's name on the command line and in reports: `cholesky` or `schur`.
     pub fn name(&self) -> &'static str {
         match self {
             LinearSolver::Cholesky => "cholesky",
@@ -106,9 +110,11 @@ impl Default for DoglegOptions {
 /// Solver settings. `Default` gives g2o-like behaviour for files (LM, Cholesky, 100 iterations).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Options {
+    /// Which step to take.
     pub algorithm: Algorithm,
     /// How each step's linear system is solved. [`Algorithm::Graphslam`] always uses [`LinearSolver::Schur`].
     pub linear_solver: LinearSolver,
+    /// Stop after this many iterations (the result then says not converged).
     pub max_iterations: usize,
     /// Stop when χ² decreases by less than this fraction in an (accepted) iteration.
     pub relative_decrease: f64,
@@ -116,6 +122,7 @@ pub struct Options {
     pub step_tolerance: f64,
     /// The lab's test: stop when the largest change of the state is below this (`None`: not used).
     pub state_tolerance: Option<f64>,
+    /// Robust kernels and graduated non-convexity; the default is plain least squares.
     pub robust: RobustConfig,
     /// Keep every iterate in the trace (for per-iteration error against ground truth).
     pub record_estimates: bool,
@@ -123,7 +130,9 @@ pub struct Options {
     /// get the estimate past measurements that a bad start puts far off (Victoria Park from odometry); the
     /// plain pass then finds the least-squares minimum, whose χ² compares with other tools'.
     pub refine: bool,
+    /// Levenberg-Marquardt's settings (used by [`Algorithm::LevenbergMarquardt`]).
     pub lm: LmOptions,
+    /// Powell's dogleg's settings (used by [`Algorithm::Dogleg`]).
     pub dogleg: DoglegOptions,
 }
 

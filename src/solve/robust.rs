@@ -26,7 +26,9 @@ use crate::graph::{Problem, Values};
 /// Which factors a rule applies to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Selector {
+    /// Every factor.
     All,
+    /// Every factor of one kind.
     Kind(FactorKind),
     /// Relative-pose factors (between, odometry) whose poses are not consecutive: loop closures.
     Loops,
@@ -35,6 +37,7 @@ pub enum Selector {
 }
 
 impl Selector {
+    /// Whether factor `f` is selected.
     pub fn matches(&self, f: &Factor) -> bool {
         match self {
             Selector::All => true,
@@ -43,6 +46,7 @@ impl Selector {
             Selector::Sightings => is_sighting(f),
         }
     }
+    /// A selector from its name: `all`, `loops`, `sightings` or a factor kind's name; the error lists them.
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
             "all" => Ok(Selector::All),
@@ -57,6 +61,7 @@ impl Selector {
             }),
         }
     }
+    /// The selector's name, as [`Selector::parse`] reads it.
     pub fn name(&self) -> &'static str {
         match self {
             Selector::All => "all",
@@ -105,6 +110,7 @@ pub enum GncLoss {
 /// Graduated non-convexity's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GncOptions {
+    /// Which loss: truncated least squares or Geman-McClure.
     pub loss: GncLoss,
     /// Threshold `c̄` on the whitened error √s; `None`: per residual dimension d, `c̄² = χ²_d(0.999)`.
     pub threshold: Option<f64>,
@@ -129,6 +135,7 @@ impl Default for GncOptions {
 /// Robust kernels per selector, and graduated non-convexity.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RobustConfig {
+    /// `(selector, kernel)` rules; for each factor the last rule that selects it wins, none: plain least squares.
     pub rules: Vec<(Selector, RobustKernel)>,
     /// Graduated non-convexity over the [`outlier_prone`] factors, on top of any rules.
     pub gnc: Option<GncOptions>,
@@ -254,9 +261,13 @@ impl FactorWeights {
 /// rank-one correction `−rank1 · g gᵀ` of an eliminated switch.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Term {
+    /// The factor's robust cost (what χ² sums for it).
     pub cost: f64,
+    /// Weight on the factor's `JᵀΩJ` in `Ω`.
     pub w_h: f64,
+    /// Weight on the factor's gradient `g = JᵀΩe` in `b`.
     pub w_b: f64,
+    /// Coefficient of the rank-one correction `−rank1 · g gᵀ` to `Ω` (0 except for switchable constraints).
     pub rank1: f64,
 }
 
