@@ -32,13 +32,16 @@ use crate::factors::{BetweenFactor, Factor, Information, RangeBearingFactor, Var
 use crate::geometry::{Point2, Pose2};
 use crate::graph::Problem;
 
+/// The sightings and odometry file: `ODOMETRY` and `SENSOR` lines.
 pub const SENSOR_FILE: &str = "sensor_data.dat";
+/// The true landmark positions, read from beside the sensor file.
 pub const WORLD_FILE: &str = "world.dat";
 
 /// Default odometry standard deviations per step.
 pub const ODOMETRY_SIGMAS: [f64; 3] = [0.05, 0.05, 0.02];
 /// Default sighting standard deviations.
 pub const RANGE_SIGMA: f64 = 0.1;
+/// Default bearing standard deviation of a sighting, radians (the range's is [`RANGE_SIGMA`], metres).
 pub const BEARING_SIGMA: f64 = 0.035;
 
 const ODOMETRY: &[&str] = &["r1", "t", "r2"];

@@ -35,6 +35,7 @@ pub enum NoiseFormat {
 }
 
 impl NoiseFormat {
+    /// Every layout, in the order of the `--noise-format` help.
     pub const ALL: [NoiseFormat; 5] = [
         NoiseFormat::Toro,
         NoiseFormat::Graph,
@@ -43,6 +44,7 @@ impl NoiseFormat {
         NoiseFormat::Auto,
     ];
 
+    /// The layout's name as `--noise-format` takes it: `toro`, `graph`, `g2o`, `cov` or `auto`.
     pub fn name(self) -> &'static str {
         match self {
             NoiseFormat::Toro => "toro",
@@ -53,6 +55,7 @@ impl NoiseFormat {
         }
     }
 
+    /// The layout with this [`NoiseFormat::name`]; `None` for an unknown name.
     pub fn parse(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|f| f.name() == s)
     }

@@ -51,10 +51,15 @@ use crate::factors::{
 use crate::geometry::{Point2, Pose2};
 use crate::graph::Problem;
 
+/// The robot's velocity commands: `time,forward_velocity,angular_velocity`.
 pub const ODOMETRY_FILE: &str = "Odometry.csv";
+/// The robot's sightings: `time,subject_nb,range,bearing` (the subject is a barcode).
 pub const MEASUREMENT_FILE: &str = "Measurement.csv";
+/// Which subject wears which barcode: `subject_nb,barcode_nb`.
 pub const BARCODES_FILE: &str = "Barcodes.csv";
+/// The robot's Vicon poses: `time,x,y,orientation`.
 pub const GROUNDTRUTH_FILE: &str = "Groundtruth.csv";
+/// The surveyed landmark positions: `subject_nb,x,y,x_std_dev,y_std_dev`.
 pub const LANDMARK_FILE: &str = "Landmark_Groundtruth.csv";
 /// The set's file names.
 pub const FILES: &[&str] = &[
@@ -69,6 +74,7 @@ pub const FILES: &[&str] = &[
 pub const ODOMETRY_SIGMAS: [f64; 3] = [0.01, 0.01, 0.05];
 /// Default sighting standard deviations.
 pub const RANGE_SIGMA: f64 = 0.15;
+/// Default bearing standard deviation of a sighting, radians (the range's is [`RANGE_SIGMA`], metres).
 pub const BEARING_SIGMA: f64 = 0.02;
 /// Standard deviations of the prior on the start pose.
 pub const START_SIGMAS: [f64; 3] = [0.01, 0.01, 0.01];

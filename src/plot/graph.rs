@@ -34,12 +34,16 @@ use std::collections::BTreeMap;
 /// Which picture of the problem.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Representation {
+    /// Variables and factors as two kinds of node, each factor joined to its variables.
     FactorGraph,
+    /// The generative model: motion arrows between consecutive poses, a measurement node per other factor.
     BayesNet,
+    /// Variables only, an undirected edge per pair that shares a factor.
     Mrf,
 }
 
 impl Representation {
+    /// The representation's name in the figure's title, e.g. `factor graph`.
     pub fn title(self) -> &'static str {
         match self {
             Representation::FactorGraph => "factor graph",
@@ -52,8 +56,11 @@ impl Representation {
 /// What a node stands for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum NodeKind {
+    /// A pose variable `xᵢ`.
     Pose,
+    /// A landmark variable `lⱼ`.
     Landmark,
+    /// A bias variable `bₖ`.
     Bias,
     /// A factor (factor graph).
     Factor(FactorKind),
@@ -78,12 +85,14 @@ impl NodeKind {
     }
 }
 
+/// One node of a [`GraphDrawing`]: a variable, factor, measurement or prior.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GraphNode {
     /// DOT id: `x3`, `l2`, `b0`, `f17` (factor 17 of the file), `z17`, `p0`.
     pub id: String,
     /// Text drawn beside a variable (empty for factor, measurement and prior nodes).
     pub label: String,
+    /// What the node stands for (its shape and colour).
     pub kind: NodeKind,
     /// Where the map puts it (metres); unused for an attached node.
     anchor: (f64, f64),
@@ -91,9 +100,12 @@ pub struct GraphNode {
     attached: Option<usize>,
 }
 
+/// One edge of a [`GraphDrawing`], between two nodes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GraphEdge {
+    /// Index of the edge's first node (the arrow's tail) in [`GraphDrawing::nodes`].
     pub from: usize,
+    /// Index of the edge's second node (the arrow's head) in [`GraphDrawing::nodes`].
     pub to: usize,
     /// The factor kind it stands for (its colour).
     pub kind: FactorKind,
@@ -102,13 +114,19 @@ pub struct GraphEdge {
 /// A representation of (a window of) a problem, ready to write or draw.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GraphDrawing {
+    /// Which picture this is.
     pub representation: Representation,
+    /// The figure's title: the problem's name, the representation, the counts and the pose window.
     pub title: String,
+    /// The nodes; edges refer to them by index.
     pub nodes: Vec<GraphNode>,
+    /// The edges, in the order they are drawn.
     pub edges: Vec<GraphEdge>,
     /// Arrows (Bayesian network) or lines.
     pub directed: bool,
+    /// Number of variables in the window.
     pub variables: usize,
+    /// Number of factors in the window.
     pub factors: usize,
 }
 

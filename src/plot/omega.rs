@@ -691,6 +691,7 @@ pub struct TimeOrder {
 }
 
 impl TimeOrder {
+    /// The time order of `problem`'s variables and factors (see [`TimeOrder`]).
     pub fn new(problem: &Problem) -> TimeOrder {
         let np = problem.num_poses();
         let mut first_l = vec![np; problem.num_landmarks()];
@@ -818,9 +819,13 @@ pub fn first_loop_closure(problem: &Problem, order: &TimeOrder, gap: usize) -> O
 /// previous picture.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OmegaBlock {
+    /// Block row: a position in the picture's variable order.
     pub row: usize,
+    /// Block column: a position in the picture's variable order.
     pub col: usize,
+    /// `log10` of the block's Frobenius norm; −∞ for a structural nonzero that is numerically zero.
     pub log10_norm: f64,
+    /// Whether the block is nonzero here but was zero (or absent) in the previous picture.
     pub new: bool,
 }
 
@@ -844,9 +849,11 @@ pub struct OmegaPicture {
 }
 
 impl OmegaPicture {
+    /// The matrix's size in blocks (one per variable of the order).
     pub fn size(&self) -> usize {
         self.kinds.len()
     }
+    /// How many blocks are new since the previous picture.
     pub fn new_blocks(&self) -> usize {
         self.blocks.iter().filter(|b| b.new).count()
     }
@@ -878,9 +885,11 @@ impl OmegaPicture {
 /// The pictures of `graphslam omega` and where the first loop closure is.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OmegaSequence {
+    /// The order shared by every picture.
     pub order: TimeOrder,
     /// Position in [`TimeOrder::factors`] of the first loop closure, if any.
     pub loop_closure: Option<usize>,
+    /// The pictures, in the order they are written (`a-…` to `d-…`).
     pub pictures: Vec<OmegaPicture>,
 }
 
