@@ -6,7 +6,7 @@
 //! enum so the linearization loop is monomorphic (no `Box<dyn>` per factor).
 //!
 //! A kind is declared in one place: its file implements [`Model`] (name, variables, residual, Jacobians, g2o
-//! tags and field layout, initialisation hints), and one line of the [`factor_kinds!`] list below adds it to
+//! tags and field layout, initialisation hints), and one line of the `factor_kinds!` list below adds it to
 //! [`FactorKind`] and [`Factor`]. The builder, the g2o reader and writer and the initialiser read only
 //! [`Model`], so a new kind needs no edit elsewhere.
 //!
@@ -59,7 +59,7 @@ pub struct Linearized {
     pub nvars: usize,
     /// The variables the residual depends on; entries past `nvars` are filler.
     pub vars: [Var; MAX_VARS],
-    /// `jac[v][row][col]` = ∂e_row / ∂(vars[v])_col.
+    /// `jac[v][row][col] = ∂e_row / ∂(vars[v])_col`.
     pub jac: [[[f64; 3]; 3]; MAX_VARS],
 }
 

@@ -83,7 +83,7 @@ pub fn read_with_report(
     parse(&mut Lines::new(super::open(path)?, path), path, opts)
 }
 
-/// Parse GTSAM text; `file` names it in errors and gives [`Problem::name`] (its stem).
+/// Parse GTSAM text; `file` names it in errors and gives [`Problem::name`](field@Problem::name) (its stem).
 pub fn parse_str(
     text: &str,
     file: &Path,

@@ -57,7 +57,7 @@ pub fn read_with_report(
     parse(&mut Lines::new(super::open(path)?, path), path, opts)
 }
 
-/// Parse TORO text; `file` names it in errors and gives [`Problem::name`] (its stem).
+/// Parse TORO text; `file` names it in errors and gives [`Problem::name`](field@Problem::name) (its stem).
 pub fn parse_str(
     text: &str,
     file: &Path,

@@ -139,7 +139,8 @@ pub struct RobustConfig {
     pub rules: Vec<(Selector, RobustKernel)>,
     /// Graduated non-convexity over the [`outlier_prone`] factors, on top of any rules.
     pub gnc: Option<GncOptions>,
-    /// `--robust auto` ([`super::auto`]).
+    /// `--robust auto`: TLS after each of the two warm kernels ([`super::gnc::WARM_KERNELS`]), the lower TLS
+    /// objective kept.
     pub auto: bool,
 }
 
