@@ -9,7 +9,9 @@ use crate::geometry::{Point2, Pose2};
 /// An estimate of every variable.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Values {
+    /// Every pose, world frame, by pose index.
     pub poses: Vec<Pose2>,
+    /// Every landmark position, world frame, by landmark index.
     pub landmarks: Vec<Point2>,
     /// Sensor offsets estimated with the map (e.g. a range bias), in their own units.
     pub biases: Vec<f64>,
@@ -50,14 +52,18 @@ impl Values {
 /// Ground truth, where a data set has it (simulated worlds, Vicon, RTK GPS). `None` marks an unknown entry.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct GroundTruth {
+    /// The true pose of each pose index (as long as [`Values::poses`]).
     pub poses: Vec<Option<Pose2>>,
+    /// The true position of each landmark index (as long as [`Values::landmarks`]).
     pub landmarks: Vec<Option<Point2>>,
 }
 
 impl GroundTruth {
+    /// Whether any pose has a truth.
     pub fn has_poses(&self) -> bool {
         self.poses.iter().any(Option::is_some)
     }
+    /// Whether any landmark has a truth.
     pub fn has_landmarks(&self) -> bool {
         self.landmarks.iter().any(Option::is_some)
     }
@@ -66,18 +72,22 @@ impl GroundTruth {
 /// Where something was read: a file of [`Origin::files`] and a 1-based line (0: not from one line).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Source {
+    /// Index into [`Origin::files`].
     pub file: u32,
+    /// 1-based line number; 0 when not from one line.
     pub line: u32,
 }
 
 /// Where a problem's factors and variables were read (empty for a simulated problem).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Origin {
+    /// The files read, as given (a data set may span several).
     pub files: Vec<std::path::PathBuf>,
     /// Parallel to [`Problem::factors`].
     pub factors: Vec<Source>,
     /// The vertex line of each pose, or the first line that named it.
     pub poses: Vec<Source>,
+    /// The vertex line of each landmark, or the first line that named it.
     pub landmarks: Vec<Source>,
 }
 
@@ -99,6 +109,7 @@ pub struct Problem {
     pub name: String,
     /// Where each factor and variable was read.
     pub origin: Origin,
+    /// The initial estimate the solver starts from (the file's, or filled in by [`crate::init`]).
     pub initial: Values,
     /// The id each pose had in its file.
     pub pose_ids: Vec<i64>,
@@ -109,28 +120,42 @@ pub struct Problem {
     /// Poses held fixed (the gauge). When none is fixed and no prior anchors the graph, the solver holds the
     /// first pose.
     pub fixed: Vec<bool>,
+    /// The measurements, in file order; factor `k` is named by its index in errors and reports.
     pub factors: Vec<Factor>,
+    /// Ground truth, when the data set has it.
     pub truth: Option<GroundTruth>,
 }
 
 /// A problem that refers to a variable it does not have.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ProblemError {
+    /// A factor's variable index is out of range.
     #[error("factor {factor} refers to {var:?}, which the problem does not have")]
-    MissingVariable { factor: usize, var: Var },
+    MissingVariable {
+        /// The factor's index in [`Problem::factors`].
+        factor: usize,
+        /// The variable it refers to.
+        var: Var,
+    },
+    /// A variable's estimate is NaN or infinite; the variable as [`Problem::describe`] names it.
     #[error("the estimate of {0} is not finite")]
     NotFinite(String),
+    /// Values whose counts do not match the problem's.
     #[error("values have {values:?} (poses, landmarks, biases), the problem {problem:?}")]
     Shape {
+        /// Poses, landmarks and biases in the values.
         values: (usize, usize, usize),
+        /// Poses, landmarks and biases in the problem.
         problem: (usize, usize, usize),
     },
 }
 
 impl Problem {
+    /// Number of poses.
     pub fn num_poses(&self) -> usize {
         self.initial.poses.len()
     }
+    /// Number of landmarks.
     pub fn num_landmarks(&self) -> usize {
         self.initial.landmarks.len()
     }
@@ -322,6 +347,7 @@ impl Problem {
 pub struct BlockPattern {
     /// Pose and bias blocks, which come first.
     pub pose_blocks: usize,
+    /// Landmark blocks, which come last.
     pub landmark_blocks: usize,
     /// Every nonzero block `(row, col)`, both triangles, sorted.
     pub blocks: Vec<(usize, usize)>,

@@ -24,10 +24,13 @@ pub use crate::sim::LabNoise;
 /// Why a lab run could not be made.
 #[derive(Debug, thiserror::Error)]
 pub enum LabError {
+    /// The simulation options were refused.
     #[error("cannot simulate: {0}")]
     Sim(#[from] sim::SimError),
+    /// The solve failed.
     #[error(transparent)]
     Solve(#[from] SolveError),
+    /// A figure could not be drawn or written.
     #[error(transparent)]
     Plot(#[from] PlotError),
 }
@@ -60,11 +63,14 @@ pub fn solve_options(
 /// information.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct NoiseOverride {
+    /// New `R`: σx, σy (m) and σθ (rad) per step, for every odometry factor.
     pub motion: Option<[f64; 3]>,
+    /// New `Q`: σ_range (m) and σ_bearing (rad), for every range-bearing factor.
     pub measurement: Option<[f64; 2]>,
 }
 
 impl NoiseOverride {
+    /// Whether neither model is overridden.
     pub fn is_empty(&self) -> bool {
         self.motion.is_none() && self.measurement.is_none()
     }
@@ -110,10 +116,15 @@ impl NoiseOverride {
 pub struct LabCase {
     /// Name in tables and file names, e.g. `lab3-tuned`.
     pub label: String,
+    /// The simulated world.
     pub world: World,
+    /// Seed, noise and extra sensors of the simulation.
     pub sim: SimOptions,
+    /// The solver.
     pub algorithm: Algorithm,
+    /// The iteration limit.
     pub max_iterations: usize,
+    /// The state-change convergence threshold (m or rad), as [`DEFAULT_TOLERANCE`].
     pub tolerance: f64,
 }
 
@@ -255,14 +266,19 @@ pub fn baseline(cases: &[LabCase]) -> Vec<Option<usize>> {
 /// What a lab run produced.
 #[derive(Debug, Clone)]
 pub struct LabRun {
+    /// The case that was run.
     pub case: LabCase,
+    /// The simulated problem, with its ground truth.
     pub problem: Problem,
     /// The noise the problem's factors assume ([`sim::assumed_noise`]).
     pub noise: LabNoise,
+    /// The solve, with every iterate recorded.
     pub solution: Solution,
+    /// Path errors of the final estimate against the truth.
     pub errors: Option<PoseErrors>,
     /// Errors of the initial estimate (dead reckoning from the start guess).
     pub dead_reckoning: Option<PoseErrors>,
+    /// Map errors of the final estimate against the truth.
     pub landmarks: Option<LandmarkErrors>,
     /// Mean position error (m) of every iterate, index 0 = initial estimate.
     pub position_error: Vec<f64>,
@@ -307,9 +323,12 @@ pub fn run_case(case: &LabCase) -> Result<LabRun, LabError> {
 /// lab adds: its noise, sensors and baseline.
 #[derive(Debug, Clone, Serialize)]
 pub struct LabReport {
+    /// The run's report; its fields are this row's in JSON (flattened).
     #[serde(flatten)]
     pub run: SolveReport,
+    /// The assumed motion noise σx, σy (m), σθ (rad) per step.
     pub motion_noise: [f64; 3],
+    /// The assumed measurement noise σ_range (m), σ_bearing (rad).
     pub measurement_noise: [f64; 2],
     /// The extra sensors ([`SimOptions::sensor_labels`]), empty for a plain run.
     pub sensors: Vec<String>,
@@ -380,7 +399,9 @@ pub fn run_demo(seed: u64, dir: &Path, svg: bool) -> Result<Vec<LabReport>, LabE
 /// What an extra sensor did: a run with it against the plain run of the same world and seed.
 #[derive(Debug, Clone, Serialize)]
 pub struct SensorEffect {
+    /// The label of the run with the sensor.
     pub dataset: String,
+    /// The label of the plain run it is compared with.
     pub baseline: String,
     /// Position MAE (m) without and with the sensor ([`LabReport::position_mae`]).
     pub position_mae: [f64; 2],

@@ -10,7 +10,9 @@ use serde::Serialize;
 /// An estimated sensor bias: its name ([`Problem::bias_names`]) and value.
 #[derive(Debug, Clone, Serialize)]
 pub struct BiasEstimate {
+    /// The bias's name, e.g. `range offset (m)`; `bias K` when the problem gives none.
     pub name: String,
+    /// Its estimated value, in the sensor's units.
     pub value: f64,
 }
 
@@ -39,15 +41,25 @@ impl BiasEstimate {
 /// One solve, as printed by `graphslam solve --json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct SolveReport {
+    /// The problem's name ([`Problem::name`](field@Problem::name)), or the lab case's label.
     pub dataset: String,
+    /// The method, as [`crate::solve::Algorithm::name`] names it.
     pub algorithm: String,
+    /// Number of poses.
     pub poses: usize,
+    /// Number of landmarks.
     pub landmarks: usize,
+    /// Number of factors.
     pub factors: usize,
+    /// χ² of the initial estimate ([`crate::solve::Summary::chi2_initial`]).
     pub chi2_initial: f64,
+    /// χ² of the final estimate.
     pub chi2_final: f64,
+    /// The number of the last iteration.
     pub iterations: usize,
+    /// Whether a convergence test stopped the run.
     pub converged: bool,
+    /// Why it stopped, in kebab case (`relative-decrease`, `max-iterations`, …).
     pub stop_reason: String,
     /// The stop reason in words.
     pub stop_description: String,
@@ -55,7 +67,9 @@ pub struct SolveReport {
     pub seconds_optimize: f64,
     /// Of which the one-time symbolic analysis.
     pub seconds_symbolic: f64,
+    /// Of which linearizing the factors and filling the system.
     pub seconds_linearize: f64,
+    /// Of which numeric factorizations and solves.
     pub seconds_factorize: f64,
     /// Wall time of the whole command: reading, solving, writing.
     pub seconds_total: f64,
@@ -91,6 +105,7 @@ pub struct SolveReport {
     /// The robust solve's verdict on each factor it down-weighted; absent in plain least squares.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub outliers: Option<OutlierReport>,
+    /// Every iteration, index 0 the initial estimate.
     pub trace: Vec<Iteration>,
 }
 
@@ -120,6 +135,7 @@ pub struct OutlierReport {
 pub struct OutlierEntry {
     /// Index among the problem's factors.
     pub factor: usize,
+    /// Its kind's name ([`crate::factors::FactorKind::name`]).
     pub kind: &'static str,
     /// File and line it was read from, where known.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -130,6 +146,7 @@ pub struct OutlierEntry {
     pub weight: f64,
     /// Its `eᵀΩe` at the final estimate.
     pub chi2: f64,
+    /// Whether its weight is below [`REJECTED`].
     pub rejected: bool,
 }
 

@@ -48,6 +48,7 @@ pub struct AnchorCheck {
     pub spread: f64,
     /// Steps used, and the last pose they reach.
     pub steps: usize,
+    /// The last pose the steps reach (an index into the poses).
     pub pose: usize,
     /// True path length they cover (m).
     pub metres: f64,

@@ -53,15 +53,18 @@ use crate::graph::{GroundTruth, Problem, Values};
 /// What went wrong, and where.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReadError {
+    /// The file the error is in.
     pub file: PathBuf,
     /// 1-based line number, 0 when the error is about the file as a whole.
     pub line: usize,
     /// The field at fault (e.g. `"x"`, `"information[3]"`, `"tag"`), empty when not one field.
     pub field: String,
+    /// What is wrong with it, in words.
     pub message: String,
 }
 
 impl ReadError {
+    /// An error at `line` of `file`, about `field` (empty: not one field).
     pub fn new(
         file: &Path,
         line: usize,
@@ -98,7 +101,9 @@ pub enum Format {
     /// By extension and content (see [`detect_format`]).
     #[default]
     Auto,
+    /// g2o's text format, 2D types, with the lab's `GRAPHSLAM_*` tags.
     G2o,
+    /// TORO's `VERTEX2` / `EDGE2` graph files.
     Toro,
     /// GTSAM's text format (`ODOMETRY`, `LANDMARK`, `BR`, `VERTEX2`, `EDGE2`).
     Gtsam,
@@ -125,6 +130,7 @@ impl Format {
             _ => None,
         }
     }
+    /// The name [`Format::parse`] reads (`graph` is read too, as TORO).
     pub fn name(&self) -> &'static str {
         match self {
             Format::Auto => "auto",
@@ -180,6 +186,7 @@ impl RangeBias {
             _ => None,
         }
     }
+    /// The name `parse` reads: `none`, `shared` or `per-beacon`.
     pub fn name(&self) -> &'static str {
         match self {
             RangeBias::None => "none",
@@ -237,7 +244,9 @@ impl Default for ReadOptions {
 /// Lines of one tag that a reader skipped.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SkippedTag {
+    /// The skipped tag, as the file spells it.
     pub tag: String,
+    /// How many lines had it.
     pub count: usize,
     /// The first line with this tag (1-based).
     pub first_line: usize,

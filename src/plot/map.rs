@@ -16,11 +16,17 @@ use std::ops::Range;
 /// What to draw on a map. Every layer but the estimate is optional; `..Default::default()` fills the rest.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MapLayers<'a> {
+    /// The figure's title.
     pub title: &'a str,
+    /// The true path, world frame (m).
     pub truth_poses: Option<&'a [Pose2]>,
+    /// The true landmark positions, world frame (m).
     pub truth_landmarks: Option<&'a [Point2]>,
+    /// The path integrated from odometry alone.
     pub dead_reckoning: Option<&'a [Pose2]>,
+    /// The estimated path (always drawn).
     pub estimate_poses: &'a [Pose2],
+    /// The estimated landmark positions (always drawn).
     pub estimate_landmarks: &'a [Point2],
     /// (robot position, sighted landmark position) segments, drawn faintly when given.
     pub sightings: Option<&'a [(Point2, Point2)]>,
@@ -35,7 +41,9 @@ pub struct MapLayers<'a> {
 /// degrees of freedom), for a position `c` with covariance `Σ`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ellipse {
+    /// The estimated position `c`, world frame (m).
     pub centre: Point2,
+    /// The position's 2×2 marginal covariance `Σ` (m²).
     pub covariance: [[f64; 2]; 2],
     /// Of a pose (else of a landmark): only counted apart in the legend.
     pub pose: bool,

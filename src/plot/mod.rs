@@ -45,14 +45,27 @@ use std::sync::OnceLock;
 /// Why a figure could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
+    /// The output's extension is neither `.png` nor `.svg`.
     #[error("{path}: unsupported figure format (use a .png or .svg file name)")]
-    UnsupportedFormat { path: PathBuf },
+    UnsupportedFormat {
+        /// The refused output path.
+        path: PathBuf,
+    },
+    /// The embedded font failed to load, with the loader's message.
     #[error("embedded font could not be loaded: {0}")]
     Font(String),
+    /// The drawing backend failed.
     #[error("{path}: {message}")]
-    Drawing { path: PathBuf, message: String },
+    Drawing {
+        /// The figure being drawn.
+        path: PathBuf,
+        /// The backend's message.
+        message: String,
+    },
+    /// The data to draw are inconsistent or not finite; what is wrong.
     #[error("invalid figure input: {0}")]
     InvalidInput(String),
+    /// Writing the file failed.
     #[error("cannot write figure: {0}")]
     Io(#[from] std::io::Error),
 }
@@ -63,11 +76,14 @@ pub const FIGURE_SIZE: (u32, u32) = (1000, 800);
 /// Output format, from the file extension (case-insensitive).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    /// A bitmap of [`FIGURE_SIZE`] pixels.
     Png,
+    /// A vector figure of [`FIGURE_SIZE`] user units.
     Svg,
 }
 
 impl Format {
+    /// By extension: `.png` or `.svg` (any case); other names are [`PlotError::UnsupportedFormat`].
     pub fn from_path(path: &Path) -> Result<Format, PlotError> {
         let ext = path
             .extension()

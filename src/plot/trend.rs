@@ -8,6 +8,7 @@ use plotters::coord::types::RangedCoordi32;
 /// Per-iteration series for [`error_trend_figure`]; index 0 is the initial estimate.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct TrendSeries<'a> {
+    /// The figure's title.
     pub title: &'a str,
     /// χ² per iteration, index 0 = initial.
     pub chi2: &'a [f64],

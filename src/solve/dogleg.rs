@@ -54,6 +54,7 @@ pub struct Dogleg<'a> {
 }
 
 impl<'a> Dogleg<'a> {
+    /// A fresh trust region of radius [`DoglegOptions::initial_radius`].
     pub fn new(options: &'a DoglegOptions) -> Self {
         Self {
             options,

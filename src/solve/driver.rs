@@ -15,9 +15,13 @@ use std::time::Instant;
 
 /// The linearized problem at the current estimate, with its linear solver and `ξ`.
 pub struct Linearization<'a> {
+    /// The problem being solved.
     pub problem: &'a Problem,
+    /// The solve's options.
     pub options: &'a Options,
+    /// `Ω` and `b` at the current estimate (a policy may damp `Ω`'s diagonal).
     pub sys: LinearSystem,
+    /// The linear solver, holding its symbolic analysis across iterations.
     pub solver: Box<dyn SparseSolver>,
     /// `ξ = −b` at the current estimate.
     pub xi: Vec<f64>,
@@ -41,6 +45,7 @@ impl Linearization<'_> {
 
 /// What a policy offers the loop.
 pub enum Proposal {
+    /// A trial step `δ`, one entry per scalar unknown of the layout.
     Step(Vec<f64>),
     /// No step this time (a damped factorization failed): counts as a rejection, ask again.
     Retry,
@@ -50,8 +55,11 @@ pub enum Proposal {
 
 /// The policy's verdict on a trial step.
 pub enum Verdict {
+    /// Keep the step: the estimate moves and the problem is linearized again.
     Accept,
+    /// Discard the step and ask for another (a policy adapts its damping first).
     Reject,
+    /// Discard the step and stop: no step lowers χ² any more.
     GiveUp,
 }
 

@@ -34,6 +34,8 @@ pub struct Marquardt<'a> {
 }
 
 impl<'a> Marquardt<'a> {
+    /// A fresh schedule, `ν = 2`; `λ` is set at the first iteration (`τ · max diag Ω` for [`LmDamping::Identity`],
+    /// the given initial `λ` for Marquardt's scaling).
     pub fn new(options: &'a LmOptions) -> Self {
         Self {
             options,

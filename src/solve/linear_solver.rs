@@ -36,6 +36,7 @@ pub struct Deferred {
 }
 
 impl Deferred {
+    /// A solver of kind `kind`, not yet analysed (the first factorization does it).
     pub fn new(kind: LinearSolver) -> Self {
         Self { kind, inner: None }
     }

@@ -52,12 +52,14 @@ pub enum Damping {
 }
 
 impl Damping {
+    /// Levenberg-Marquardt's λ; `None` for a dogleg radius.
     pub fn lambda(self) -> Option<f64> {
         match self {
             Damping::Lambda(l) => Some(l),
             Damping::Radius(_) => None,
         }
     }
+    /// Dogleg's trust-region radius Δ; `None` for a Levenberg-Marquardt λ.
     pub fn radius(self) -> Option<f64> {
         match self {
             Damping::Radius(r) => Some(r),
@@ -69,6 +71,7 @@ impl Damping {
 /// One row of the per-iteration trace. Iteration 0 is the initial estimate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Iteration {
+    /// The iteration's number: 0 for the initial estimate, then 1, 2, … for each accepted step.
     pub iteration: usize,
     /// χ² after the iteration (with robust kernels applied, ρ summed, as g2o reports it).
     pub chi2: f64,
@@ -95,6 +98,7 @@ pub struct Iteration {
 /// Everything the optimizer did, iteration by iteration.
 #[derive(Debug, Clone, Default)]
 pub struct Trace {
+    /// One row per iteration, index 0 the initial estimate.
     pub iterations: Vec<Iteration>,
     /// Estimate after each iteration (index 0: initial), when [`Options::record_estimates`] is set.
     pub estimates: Vec<Values>,
@@ -128,6 +132,7 @@ impl StopReason {
                 | StopReason::NoImprovement
         )
     }
+    /// One line for people: whether it converged, and why it stopped.
     pub fn describe(&self) -> &'static str {
         match self {
             StopReason::RelativeDecrease => "converged: relative decrease of chi2 below tolerance",
@@ -151,18 +156,27 @@ impl fmt::Display for StopReason {
 /// The run in numbers (Ceres-style summary).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
+    /// The method that ran.
     pub algorithm: Algorithm,
+    /// How its linear systems were solved.
     pub linear_solver: LinearSolver,
+    /// χ² of the initial estimate (robust cost where kernels apply; plain χ² after [`Options::refine`]).
     pub chi2_initial: f64,
+    /// χ² of the final estimate, as [`Iteration::chi2`].
     pub chi2_final: f64,
+    /// The number of the trace's last iteration (0 when no step was accepted).
     pub iterations: usize,
+    /// Whether a convergence test stopped the run ([`StopReason::converged`]).
     pub converged: bool,
+    /// Why the optimizer stopped.
     pub stop_reason: StopReason,
     /// Optimizer time, from the first linearization to the last update.
     pub seconds_optimize: f64,
     /// Of which: symbolic analysis (ordering, elimination tree), done once.
     pub seconds_symbolic: f64,
+    /// Of which: linearizing the factors and filling `Ω` and `b`.
     pub seconds_linearize: f64,
+    /// Of which: numeric factorizations and solves of the linear systems.
     pub seconds_factorize: f64,
     /// Symbolic analyses after the first: robust solves re-analyse when outliers leave the pattern.
     pub reanalyses: usize,
@@ -171,8 +185,11 @@ pub struct Summary {
 /// The solved estimate with its trace and summary.
 #[derive(Debug, Clone)]
 pub struct Solution {
+    /// The final estimate: every pose, landmark and bias.
     pub values: Values,
+    /// What each iteration did (and the iterates, with [`Options::record_estimates`]).
     pub trace: Trace,
+    /// The run in numbers.
     pub summary: Summary,
     /// Each factor's final robust weight (`ρ'`, a switch's `σ²`, a GNC weight); `None` without robust
     /// estimation. What the outlier report reads.
@@ -190,7 +207,9 @@ pub struct RobustStart {
     pub kernel: String,
     /// The TLS objective at its final estimate ([`gnc::tls_objective`]); lower is better.
     pub tls_objective: f64,
+    /// Accepted steps of this start.
     pub iterations: usize,
+    /// Wall time of this start, seconds.
     pub seconds: f64,
     /// Given up because the other start had already finished lower ([`driver::StepPolicy::abandon`]).
     pub abandoned: bool,
@@ -201,47 +220,73 @@ pub struct RobustStart {
 /// Why a solve could not be carried out.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SolveError {
+    /// The problem refers to variables it does not have, or has non-finite values ([`Problem::validate`]).
     #[error("the problem is invalid: {0}")]
     Problem(#[from] crate::graph::ProblemError),
+    /// A zero pivot: a variable's coordinate no factor constrains.
     #[error(
         "the linear system is singular: {variable} is not constrained (coordinate {coordinate}); \
          add a measurement or prior that fixes it"
     )]
-    Singular { variable: String, coordinate: usize },
+    Singular {
+        /// The variable, as [`Problem::describe`] names it.
+        variable: String,
+        /// Which of its coordinates (0-based: x, y, θ for a pose).
+        coordinate: usize,
+    },
+    /// The undamped system is full rank only to within rounding: a direction is free or nearly so.
     #[error(
         "the linear system is numerically singular: {variable} is not constrained, or constrained too weakly \
          for double precision (coordinate {coordinate}, amplification {amplification:.1e}); add a \
          measurement or prior that fixes it"
     )]
     WeaklyConstrained {
+        /// The variable with the largest entry of the test solution, as [`Problem::describe`] names it.
         variable: String,
+        /// Which of its coordinates (0-based).
         coordinate: usize,
+        /// `‖D^½ Ω⁻¹ D^½ r‖∞ / ‖r‖∞` of the Jacobi-scaled system: huge for a free direction.
         amplification: f64,
     },
+    /// A part of the graph with no path of factors to a held pose or a prior: free to move as a whole.
     #[error(
         "{variable} (and {others} other variable(s) linked to it) is not connected to any fixed pose or prior: \
          nothing ties it to the rest of the map; add a measurement that links it, or a prior"
     )]
-    Unanchored { variable: String, others: usize },
+    Unanchored {
+        /// One variable of the free part, as [`Problem::describe`] names it.
+        variable: String,
+        /// How many other variables move with it.
+        others: usize,
+    },
+    /// A part of the map joined to the rest by a single landmark only: free to turn about it.
     #[error(
         "the linear system is singular: {variable} (and {others} other pose(s) linked to it) can turn about \
          {pivot}, the only landmark joining it to the rest of the map; add a measurement that links it to \
          another pose or landmark, or a prior on its heading"
     )]
     FreeRotation {
+        /// One pose of the free part, as [`Problem::describe`] names it.
         variable: String,
+        /// How many other poses turn with it.
         others: usize,
+        /// The landmark it turns about (or a description of the shared landmarks).
         pivot: String,
     },
+    /// A χ², step, estimate or linear system that is NaN or infinite.
     #[error(
         "numerical breakdown: the {quantity} of {place} is not finite {when}; a coordinate or an information \
          is too large for double precision"
     )]
     NonFinite {
+        /// What is not finite (`chi2`, the step, `Ω`, …).
         quantity: String,
+        /// Where: the first factor or variable concerned, or the sum over all factors.
         place: String,
+        /// When it happened (e.g. at the initial estimate, after an iteration).
         when: String,
     },
+    /// A singular factorization whose cause is the diagonal's range of magnitudes, not a free direction.
     #[error(
         "numerical breakdown at {variable} (coordinate {coordinate}), not a missing constraint: the diagonal \
          of the information matrix spans {orders} orders of magnitude (largest at {largest}; heaviest \
@@ -249,14 +294,21 @@ pub enum SolveError {
          information and of the coordinates"
     )]
     BadlyScaled {
+        /// The variable where the factorization broke down, as [`Problem::describe`] names it.
         variable: String,
+        /// Which of its coordinates (0-based).
         coordinate: usize,
+        /// Orders of magnitude between the largest and the smallest diagonal entry of `Ω`.
         orders: u32,
+        /// The variable with the largest diagonal entry.
         largest: String,
+        /// The factor with the largest information entry, and that entry.
         heaviest: String,
     },
+    /// Every variable is held: there is nothing to solve.
     #[error("the problem has no free variables")]
     Empty,
+    /// A linear-algebra failure not covered above (e.g. in an initialisation), with its message.
     #[error("linear algebra failed: {0}")]
     LinearAlgebra(String),
 }
