@@ -35,7 +35,7 @@ pub enum NoiseFormat {
 }
 
 impl NoiseFormat {
-    /// Every layout, in the order of the `--noise-format` help.
+    /// Every layout: `toro`, `graph`, `g2o`, `cov`, `auto`.
     pub const ALL: [NoiseFormat; 5] = [
         NoiseFormat::Toro,
         NoiseFormat::Graph,

@@ -62,7 +62,7 @@ pub enum PlotError {
         /// The backend's message.
         message: String,
     },
-    /// The data to draw are inconsistent or not finite; what is wrong.
+    /// The data to draw do not fit together (a block outside the matrix, a pose window outside the problem).
     #[error("invalid figure input: {0}")]
     InvalidInput(String),
     /// Writing the file failed.

@@ -362,7 +362,7 @@ pub enum InitMethod {
 }
 
 impl InitMethod {
-    /// Every method, in the order of the `--init` help.
+    /// Every method, `auto` first.
     pub const ALL: [InitMethod; 5] = [
         InitMethod::Auto,
         InitMethod::File,

@@ -305,7 +305,7 @@ pub enum SolveError {
         /// The factor with the largest information entry, and that entry.
         heaviest: String,
     },
-    /// Every variable is held: there is nothing to solve.
+    /// No free unknowns: the problem has no variables, or every one is held.
     #[error("the problem has no free variables")]
     Empty,
     /// A linear-algebra failure not covered above (e.g. in an initialisation), with its message.
