@@ -90,6 +90,7 @@ pub fn nees(problem: &Problem, values: &Values, marginals: &Marginals) -> Nees {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Verdict {
+    /// The mean average NEES lies inside the 95 % interval.
     Consistent,
     /// Errors larger than the covariance admits.
     OverConfident,
@@ -98,6 +99,7 @@ pub enum Verdict {
 }
 
 impl Verdict {
+    /// The kebab-case name the report prints (`consistent`, `over-confident`, `under-confident`).
     pub fn name(&self) -> &'static str {
         match self {
             Verdict::Consistent => "consistent",
@@ -125,6 +127,7 @@ pub fn nees_bounds(runs: usize, dim: usize) -> [f64; 2] {
 pub struct KindConsistency {
     /// `pose` or `landmark`.
     pub kind: &'static str,
+    /// Degrees of freedom of one variable's NEES: 3 for a pose, 2 for a landmark.
     pub dim: usize,
     /// Variables with an average NEES (seen in at least one run).
     pub variables: usize,
@@ -136,6 +139,7 @@ pub struct KindConsistency {
     pub bounds: [f64; 2],
     /// Share of variables whose average NEES lies in its interval (its own number of runs).
     pub within: f64,
+    /// `mean_nees` against `bounds`: above is over-confident, below under-confident.
     pub verdict: Verdict,
 }
 
@@ -152,6 +156,7 @@ pub enum NoiseChoice {
 }
 
 impl NoiseChoice {
+    /// The lab case of `world` simulated with `seed`, its solver set up with this noise.
     pub fn case(&self, world: World, seed: u64) -> LabCase {
         match self {
             NoiseChoice::Default => LabCase::new(world, seed),
@@ -164,16 +169,21 @@ impl NoiseChoice {
 /// `graphslam consistency`: the report of [`monte_carlo`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ConsistencyReport {
+    /// The simulated world's name (`lab1`, `lab2`, `lab3`) or the caller's label.
     pub world: String,
     /// `default`, `tuned`, `estimated` ([`NoiseChoice`]) or the caller's label.
     pub noise: String,
+    /// Simulated runs, one per seed.
     pub runs: usize,
+    /// The seeds are `first_seed .. first_seed + runs` (wrapping).
     pub first_seed: u64,
     /// Runs whose solve converged.
     pub converged: usize,
     /// Mean position MAE over the runs (m).
     pub position_mae: f64,
+    /// The test per kind: poses first, then landmarks.
     pub kinds: Vec<KindConsistency>,
+    /// Wall-clock seconds of all runs (simulation, solve, marginals).
     pub seconds: f64,
 }
 

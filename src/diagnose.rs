@@ -42,6 +42,7 @@ pub struct Finding {
     /// `gauge`, `ill-conditioned`, `oscillation`, `not-converged`, `cause-iterations`, `cause-poor-start`,
     /// `cause-outliers`, `cause-noise`, `cause-non-linearity`, `cause-unknown`.
     pub code: &'static str,
+    /// One sentence for a person: what was seen, with the figures behind it.
     pub message: String,
     /// What to try, as a flag or an edit.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -51,12 +52,15 @@ pub struct Finding {
 /// χ² of one factor kind.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct KindChi2 {
+    /// The factor kind's name ([`FactorKind::name`]).
     pub kind: &'static str,
+    /// Factors of this kind.
     pub factors: usize,
     /// Scalar residuals.
     pub observations: usize,
     /// Degrees of freedom: the redundancy at the solution (the observations when covariances fail).
     pub dof: f64,
+    /// Sum over the kind's factors of `eᵀΩe` at the solution (unweighted by any robust kernel).
     pub chi2: f64,
     /// `χ² / dof`.
     pub ratio: f64,
@@ -71,13 +75,16 @@ pub struct KindChi2 {
 /// One factor in a list.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FactorNote {
+    /// Its index in the problem's factor list.
     pub factor: usize,
+    /// Its kind's name ([`FactorKind::name`]).
     pub kind: &'static str,
     /// `file:line`, where known.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub place: Option<String>,
     /// The file ids of its variables.
     pub ids: Vec<i64>,
+    /// Its `eᵀΩe` (for a suspect: at the robust estimate).
     pub chi2: f64,
     /// χ² over the kind's median χ².
     pub relative: f64,
@@ -86,21 +93,30 @@ pub struct FactorNote {
 /// What `graphslam diagnose` prints.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Diagnosis {
+    /// The problem's short name (the file stem or world name).
     pub dataset: String,
     /// The solve failed: its error (the findings say why).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// Whether the solve met its convergence test.
     pub converged: bool,
+    /// Iterations the solve took.
     pub iterations: usize,
+    /// Total `Σ eᵀΩe` at the solution (NaN when the solve failed).
     pub chi2: f64,
     /// Total degrees of freedom (observations minus unknowns).
     pub dof: f64,
+    /// χ² per factor kind, one entry per kind present.
     pub kinds: Vec<KindChi2>,
+    /// The factors with the largest χ² at the solution, largest first (at most 10).
     pub worst: Vec<FactorNote>,
+    /// Factors judged outliers: in a kind with a heavy tail, beyond the scaled 1 − 10⁻⁴ quantile,
+    /// largest first (empty when no kind has outliers).
     pub suspects: Vec<FactorNote>,
     /// Estimated condition number of Ω at the solution.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub condition: Option<f64>,
+    /// What was found, in the order the checks ran.
     pub findings: Vec<Finding>,
 }
 

@@ -6,6 +6,9 @@
 //! means nothing. Where the true landmark is known (a simulated world written with `--hide-ids`, or a file
 //! whose ids were dropped with [`hide_ids`]) it is kept beside the reading in [`Sighting::truth`], for
 //! scoring only: the front end ([`crate::assoc`]) never reads it.
+//!
+//! [`RangeBearingFactor`]: crate::factors::RangeBearingFactor
+//! [`PointFactor`]: crate::factors::PointFactor
 
 use crate::factors::{Factor, FactorKind, Var};
 use crate::geometry::Point2;
@@ -41,12 +44,14 @@ impl Sighting {
 /// scoring (`GRAPHSLAM_TRUTH_LANDMARK` lines, or the truth of a problem whose ids were dropped).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Sightings {
+    /// The sightings in file order (so in time order within a pose).
     pub list: Vec<Sighting>,
     /// True landmark positions by id.
     pub true_landmarks: Vec<(i64, Point2)>,
 }
 
 impl Sightings {
+    /// Whether there is no sighting (the true landmarks are not counted).
     pub fn is_empty(&self) -> bool {
         self.list.is_empty()
     }
@@ -66,6 +71,7 @@ impl Sightings {
 /// Why a problem's ids cannot be dropped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum HideError {
+    /// A factor other than a sighting involves a landmark; the string describes that factor.
     #[error(
         "{0} ties a landmark by id in a way association cannot rebuild (only range-bearing sightings and \
          points in the robot frame can have their ids dropped)"

@@ -1,7 +1,9 @@
 //! Small dense linear algebra for the association tests: 2×2 and 3×3 blocks, and the symmetric positive
 //! definite systems of JCBB's joint innovation (at most a few dozen rows).
 
+/// A 2×2 matrix, row-major.
 pub type M2 = [[f64; 2]; 2];
+/// A 3×3 matrix, row-major.
 pub type M3 = [[f64; 3]; 3];
 
 /// `A Σ Aᵀ` for a 2×3 `A` and a 3×3 `Σ`.
@@ -38,6 +40,7 @@ pub fn sandwich22(a: &[[f64; 3]; 3], s: &M2) -> M2 {
     out
 }
 
+/// The element-wise sum `A + B`.
 pub fn add2(a: &M2, b: &M2) -> M2 {
     [
         [a[0][0] + b[0][0], a[0][1] + b[0][1]],
@@ -73,6 +76,7 @@ pub fn inv3(m: &M3) -> Option<M3> {
     out.iter().flatten().all(|v| v.is_finite()).then_some(out)
 }
 
+/// The top-left 2×2 block of a 3×3 matrix (a Jacobian block's landmark or position part).
 pub fn m2_of(m: &[[f64; 3]; 3]) -> M2 {
     [[m[0][0], m[0][1]], [m[1][0], m[1][1]]]
 }
@@ -80,17 +84,21 @@ pub fn m2_of(m: &[[f64; 3]; 3]) -> M2 {
 /// A row-major dense symmetric matrix of order `n`.
 #[derive(Debug, Clone)]
 pub struct Sym {
+    /// The order (rows = columns).
     pub n: usize,
+    /// The `n²` entries, row-major: entry `(i, j)` at `a[i * n + j]`.
     pub a: Vec<f64>,
 }
 
 impl Sym {
+    /// The `n × n` zero matrix.
     pub fn zeros(n: usize) -> Self {
         Self {
             n,
             a: vec![0.0; n * n],
         }
     }
+    /// The entry `(i, j)`, to write; panics when `i` or `j` is not below `n`.
     pub fn at(&mut self, i: usize, j: usize) -> &mut f64 {
         &mut self.a[i * self.n + j]
     }

@@ -20,7 +20,9 @@ use super::{Candidate, Innovation};
 pub struct Problem<'a> {
     /// Per sighting, its individually compatible landmarks with their innovations.
     pub candidates: &'a [Vec<(Candidate, Innovation)>],
+    /// The pose's covariance `Σx` (x, y, θ), shared by every sighting of the pose.
     pub pose_cov: &'a [[f64; 3]; 3],
+    /// The joint gate's probability: `k` pairs pass when their joint distance is within χ²₂ₖ at this.
     pub confidence: f64,
     /// The search stops after this many hypotheses (the best so far is kept).
     pub max_nodes: usize,

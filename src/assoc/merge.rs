@@ -40,6 +40,8 @@ pub struct State<'a> {
 }
 
 impl<'a> State<'a> {
+    /// The front end's result to revise: landmark positions, and each sighting's landmark index in
+    /// `landmarks` (`None`: the sighting places no landmark). `assign` has one entry per sighting.
     pub fn new(
         base: &'a Problem,
         sightings: &'a Sightings,

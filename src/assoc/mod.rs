@@ -59,6 +59,7 @@ pub enum Method {
 }
 
 impl Method {
+    /// The lower-case name the CLI flag takes and the report prints (`nn`, `jcbb`).
     pub fn name(&self) -> &'static str {
         match self {
             Method::Nn => "nn",
@@ -71,6 +72,7 @@ impl Method {
 /// docs/BENCHMARKS.md (section "Data association").
 #[derive(Debug, Clone, PartialEq)]
 pub struct AssocOptions {
+    /// How a pose's sightings are paired with landmarks when the nearest neighbour is ambiguous.
     pub method: Method,
     /// Individual compatibility: the probability mass of the χ²₂ gate (0.99: `eᵀS⁻¹e ≤ 9.21`).
     pub gate: f64,
@@ -115,10 +117,15 @@ impl Default for AssocOptions {
 /// What association did, and how well where the true landmarks are known.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct AssociationReport {
+    /// [`Method::name`] of the method used.
     pub method: String,
+    /// [`AssocOptions::gate`] used (a probability).
     pub gate: f64,
+    /// [`AssocOptions::joint_gate`] used (a probability).
     pub joint_gate: f64,
+    /// [`AssocOptions::merge_threshold`] used (a probability).
     pub merge_threshold: f64,
+    /// Sightings in the input (with or without landmark ids).
     pub sightings: usize,
     /// Landmarks the front end created.
     pub landmarks_created: usize,
@@ -142,8 +149,9 @@ pub struct AssociationReport {
     pub rounds: usize,
     /// Revisions undone because the solver could not take them (the last solvable association is kept).
     pub revisions_undone: usize,
+    /// Wall-clock seconds of the front end (incremental association, its solves included).
     pub seconds_front_end: f64,
-    /// The full solves and the correspondence tests.
+    /// Wall-clock seconds of the full solves and the correspondence tests.
     pub seconds_back_end: f64,
     /// Scoring against the true landmark ids, where every sighting has one.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -153,12 +161,20 @@ pub struct AssociationReport {
 /// Why association could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum AssocError {
+    /// The input has no landmark sightings at all.
     #[error(
         "data association needs sightings, and the file has none (no landmark sightings with or without ids)"
     )]
     NoSightings,
+    /// A sighting names a pose index at or beyond the problem's pose count.
     #[error("sighting {index} is from pose {pose}, which the problem does not have")]
-    PoseOutOfRange { index: usize, pose: usize },
+    PoseOutOfRange {
+        /// The sighting's index in input order.
+        index: usize,
+        /// The pose index it names.
+        pose: usize,
+    },
+    /// A solve of the graph (incremental or full) failed.
     #[error(transparent)]
     Solve(#[from] SolveError),
 }
@@ -170,16 +186,20 @@ pub struct Associated {
     /// input's factors, in sighting order). Ground truth of a landmark: that of the true landmark most of
     /// its sightings belong to, where known.
     pub problem: Problem,
+    /// The last solve of `problem` (after the final round of the back end).
     pub solution: Solution,
     /// The landmark index of each input sighting.
     pub assignment: Vec<usize>,
+    /// Counts, settings and timings of the run, and the score against the truth where known.
     pub report: AssociationReport,
 }
 
 /// A candidate landmark for one sighting: its index and squared Mahalanobis distance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Candidate {
+    /// The landmark's index in the values.
     pub landmark: usize,
+    /// `eᵀS⁻¹e` ([`distance2`]), compared with χ²₂ quantiles; dimensionless.
     pub d2: f64,
 }
 
@@ -187,8 +207,11 @@ pub struct Candidate {
 /// innovation covariance without the pose part (`Jm Σm Jmᵀ + Q`).
 #[derive(Debug, Clone, Copy)]
 pub struct Innovation {
+    /// The residual `h(x, m) − z` in the sighting's measurement units.
     pub e: [f64; 2],
+    /// The pose Jacobian `∂e/∂x`, in the factor's 3×3 block: rows 0–1 are the 2×3 Jacobian, row 2 is unused.
     pub jx: [[f64; 3]; 3],
+    /// `Jm Σm Jmᵀ + Q`: the innovation covariance before the pose's share `Jx Σx Jxᵀ` is added.
     pub r: M2,
 }
 

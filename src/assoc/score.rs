@@ -17,6 +17,7 @@ pub struct Score {
     pub true_landmarks: usize,
     /// Sightings given their true landmark.
     pub correct: usize,
+    /// `correct` over all sightings (0 to 1; 0 when there are none).
     pub correct_fraction: f64,
     /// Merges of the correspondence test that joined landmarks labelled with different true ids.
     pub false_merges: usize,

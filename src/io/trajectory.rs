@@ -23,8 +23,11 @@ use std::path::Path;
 /// A trajectory file's layout, chosen by extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TrajectoryFormat {
+    /// `t x y z qx qy qz qw`, space-separated, no header.
     Tum,
+    /// The 12 entries of the 3×4 `[R | t]`, row-major, space-separated; no time.
     Kitti,
+    /// `time,x,y,theta` after a header line (θ in radians).
     Csv,
 }
 

@@ -22,9 +22,13 @@ const SIDE_W: u32 = 250;
 /// What the association figure shows.
 #[derive(Debug, Clone, Copy)]
 pub struct AssociationLayers<'a> {
+    /// The figure's title line.
     pub title: &'a str,
+    /// The estimated trajectory, in pose order (m, rad).
     pub poses: &'a [Pose2],
+    /// The estimated landmarks; a sighting's landmark index points into this (m).
     pub landmarks: &'a [Point2],
+    /// The true landmark positions, where known, drawn for comparison (m).
     pub truth_landmarks: Option<&'a [Point2]>,
     /// Where each sighting places its landmark, and the landmark it was given.
     pub sightings: &'a [(Point2, usize)],

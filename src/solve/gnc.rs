@@ -117,7 +117,9 @@ impl Race {
 /// A start's place in a [`Race`]; marks it finished (as failed, unless [`Race::finish`] came first) when
 /// dropped, so that an error or a panic never leaves the other start waiting.
 pub struct RaceEntry<'a> {
+    /// The race both starts share.
     pub race: &'a Race,
+    /// Which start this is: 0 or 1.
     pub start: usize,
 }
 

@@ -147,6 +147,7 @@ pub struct Progress(Option<std::sync::Arc<ProgressFn>>);
 pub type ProgressFn = dyn Fn(&super::Iteration) + Send + Sync;
 
 impl Progress {
+    /// A progress that calls `f` with each iteration's row as soon as the driver records it.
     pub fn new(f: impl Fn(&super::Iteration) + Send + Sync + 'static) -> Self {
         Self(Some(std::sync::Arc::new(f)))
     }

@@ -69,6 +69,7 @@ pub enum Grouping {
 /// Settings of [`estimate_noise`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct VceOptions {
+    /// Which factors share one covariance scale.
     pub grouping: Grouping,
     /// Solves at most (each followed by one estimate of the scales).
     pub max_rounds: usize,
@@ -102,6 +103,7 @@ pub struct GroupScale {
     pub component: Option<usize>,
     /// The component's name (`x`, `θ`, `range`, …) where the kind has one.
     pub component_name: Option<&'static str>,
+    /// Factors in the group.
     pub factors: usize,
     /// Scalar residuals in the group.
     pub observations: usize,
@@ -120,12 +122,16 @@ pub struct GroupScale {
 /// One solve and the estimate after it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct VceRound {
+    /// The round's number, from 1.
     pub round: usize,
+    /// Optimizer iterations of the solve whose solution the round kept.
     pub iterations: usize,
+    /// Whether that solve converged.
     pub converged: bool,
     /// The method of [`VceOptions::fallback`] when this round's solution is its.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fallback: Option<&'static str>,
+    /// Final χ² of the round's solve, with the round's scales applied to the information.
     pub chi2: f64,
     /// The scales this round's solve used, per group.
     pub scales: Vec<f64>,
@@ -139,28 +145,39 @@ pub struct NoiseEstimate {
     /// The problem with each group's information divided by its scale: the one [`NoiseEstimate::solution`]
     /// solves (for covariances, figures and output).
     pub problem: Problem,
+    /// The last round's solution of [`NoiseEstimate::problem`].
     pub solution: Solution,
+    /// Each group's scale and statistics at that solution.
     pub groups: Vec<GroupScale>,
+    /// Every round in order: its solve and the ratios it gave.
     pub rounds: Vec<VceRound>,
     /// Whether the scales settled within [`VceOptions::max_rounds`].
     pub settled: bool,
+    /// Wall-clock seconds of the whole estimate (all rounds).
     pub seconds: f64,
 }
 
 /// The JSON and table form of a [`NoiseEstimate`].
 #[derive(Debug, Clone, Serialize)]
 pub struct NoiseReport {
+    /// The grouping the estimate used.
     pub grouping: Grouping,
+    /// [`NoiseEstimate::settled`].
     pub settled: bool,
+    /// Rounds run (solves, not counting fallback solves).
     pub rounds: usize,
     /// Optimizer iterations over all rounds.
     pub iterations: usize,
+    /// [`NoiseEstimate::seconds`].
     pub seconds: f64,
+    /// [`NoiseEstimate::groups`].
     pub groups: Vec<GroupScale>,
+    /// [`NoiseEstimate::rounds`].
     pub trace: Vec<VceRound>,
 }
 
 impl NoiseEstimate {
+    /// The report form, labelled with the `grouping` the estimate was made with.
     pub fn report(&self, grouping: Grouping) -> NoiseReport {
         NoiseReport {
             grouping,

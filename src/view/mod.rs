@@ -27,8 +27,11 @@ const DATA_MARK: &str = "/*GRAPHSLAM_DATA*/null";
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Link {
+    /// A relative pose (between or odometry factor) linking consecutive poses.
     Odometry,
+    /// Any other factor between two poses (a loop closure, or a relative pose skipping poses).
     Loop,
+    /// A factor linking a pose and a landmark.
     Sighting,
     /// One variable (a prior, GPS, compass, gyro): not drawn.
     Unary,
