@@ -5,7 +5,9 @@ For each corrupted file (written by `graphslam corrupt`, with its `.outliers.jso
   ATE     of the robust estimate against the clean file's solved poses, after the best rigid 2D alignment;
   false   share of the planted false factors rejected (final weight < 0.1);
   true    how many of the file's other outlier-prone factors were rejected;
-  time    median optimize time over RUNS runs, interleaved with the clean file's solve, and the ratio.
+  time    median optimize time over RUNS runs, interleaved with the clean file's solve, and the ratio. The
+          clean solve starts from the file's estimate (`--init file`), as the robust one does: the default
+          `--init auto` would start it chordal, whose relaxation is not counted in `seconds_optimize`.
 
 usage: bench/robust_score.py [--bin PATH] [--mode auto] [--runs 3] CLEAN.g2o CORRUPTED.g2o [...]
 The clean file is solved once with default options to give the reference poses.
@@ -74,7 +76,7 @@ def main():
     a = ap.parse_args()
     tmp = tempfile.mkdtemp()
     ref_path = os.path.join(tmp, "clean.g2o")
-    clean = solve(a.bin, a.clean, [], ref_path)
+    clean = solve(a.bin, a.clean, ["--init", "file"], ref_path)
     ref = poses(ref_path)
     print(f"clean {os.path.basename(a.clean)}: chi2 {clean['chi2_final']:.6f}")
     print("| file | ATE vs clean | false rejected | true rejected | chi2 | time s | time / clean |")
@@ -89,7 +91,7 @@ def main():
             times.append(j["seconds_optimize"])
             if run == 0:
                 first = j
-            clean_times.append(solve(a.bin, a.clean, [])["seconds_optimize"])
+            clean_times.append(solve(a.bin, a.clean, ["--init", "file"])["seconds_optimize"])
         rejected = {o["factor"] for o in (first.get("outliers") or {}).get("factors", []) if o["rejected"]}
         t, tc = statistics.median(times), statistics.median(clean_times)
         print(
