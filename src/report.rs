@@ -102,6 +102,9 @@ pub struct SolveReport {
     pub reanalyses: usize,
     /// Where the solve started (`--init`; `auto` resolves to the one it chose).
     pub init: &'static str,
+    /// Seconds spent computing that start (the chordal relaxation, a spanning tree), before the optimizer:
+    /// counted in `seconds_total`, not in `seconds_optimize`.
+    pub seconds_init: f64,
     /// The robust solve's verdict on each factor it down-weighted; absent in plain least squares.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub outliers: Option<OutlierReport>,
@@ -229,6 +232,7 @@ impl SolveReport {
             figures: Vec::new(),
             reanalyses: s.reanalyses,
             init: "file",
+            seconds_init: 0.0,
             outliers: solution.weights.as_ref().map(|w| OutlierReport {
                 starts: solution.starts.clone(),
                 ..OutlierReport::new(problem, &solution.values, w, solution.pruned)

@@ -414,6 +414,8 @@ pub(super) struct Prepared {
     pub noise: Option<graphslam::lab::LabNoise>,
     /// The start taken (`--init`; `auto` resolved).
     pub start: InitMethod,
+    /// Time spent computing that start (s): not part of the optimizer's time.
+    pub seconds_init: f64,
     /// The sightings to associate, and how, when the association runs.
     pub association: Option<(Method, Sightings)>,
 }
@@ -466,6 +468,7 @@ pub(super) fn prepare(args: &SolveArgs) -> Result<Prepared, Box<dyn std::error::
         measurement: args.measurement_noise,
     }
     .apply(&mut problem, read_report.lab_noise)?;
+    let t_init = Instant::now();
     let start = match args.init {
         InitMethod::Auto => {
             let (method, values) = chordal::auto_estimate(&problem, !args.robust.is_empty())
@@ -485,6 +488,7 @@ pub(super) fn prepare(args: &SolveArgs) -> Result<Prepared, Box<dyn std::error::
         read: read_report,
         noise,
         start,
+        seconds_init: t_init.elapsed().as_secs_f64(),
         association,
     })
 }
@@ -495,6 +499,7 @@ pub fn run(args: SolveArgs) -> CliResult {
         mut problem,
         mut noise,
         start,
+        seconds_init,
         association,
         ..
     } = prepare(&args)?;
@@ -592,6 +597,7 @@ pub fn run(args: SolveArgs) -> CliResult {
     let mut report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     report.figures = figures;
     report.init = start.name();
+    report.seconds_init = seconds_init;
     report.noise_estimate = estimate;
     if args.diagnose {
         report.diagnosis = Some(graphslam::diagnose::diagnose(&loaded, &solve_options));
@@ -798,10 +804,11 @@ fn table(r: &SolveReport) -> String {
     );
     let _ = writeln!(
         s,
-        "chi2 {:.6} -> {:.6} (start: {}); optimize {:.4} s (symbolic {:.4}, linearize {:.4}, factorize+solve {:.4}); total {:.4} s",
+        "chi2 {:.6} -> {:.6} (start: {}, {:.4} s); optimize {:.4} s (symbolic {:.4}, linearize {:.4}, factorize+solve {:.4}); total {:.4} s",
         r.chi2_initial,
         r.chi2_final,
         r.init,
+        r.seconds_init,
         r.seconds_optimize,
         r.seconds_symbolic,
         r.seconds_linearize,
