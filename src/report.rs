@@ -119,10 +119,7 @@ pub struct SolveReport {
     pub diagnosis: Option<crate::diagnose::Diagnosis>,
 }
 
-/// A factor's final weight below this: it is listed as down-weighted.
-pub const DOWNWEIGHTED: f64 = 0.9;
-/// Below this: rejected (an outlier).
-pub const REJECTED: f64 = 0.1;
+pub use crate::solve::robust::{DOWNWEIGHTED, REJECTED};
 
 /// What a robust solve made of its factors.
 #[derive(Debug, Clone, Serialize)]
@@ -138,6 +135,10 @@ pub struct OutlierReport {
     pub starts: Vec<crate::solve::RobustStart>,
     /// Each down-weighted factor, in file order.
     pub factors: Vec<OutlierEntry>,
+    /// Rejected sightings tried against the other landmarks after the robust solve
+    /// ([`crate::assoc::reassociate`]); `kept`: the solve after the move accepted it.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub reassociated: Vec<crate::assoc::reassociate::Reassignment>,
 }
 
 /// One down-weighted factor.
@@ -190,6 +191,7 @@ impl OutlierReport {
             pruned,
             starts: Vec::new(),
             factors,
+            reassociated: Vec::new(),
         }
     }
 }

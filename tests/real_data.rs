@@ -440,3 +440,52 @@ fn victoria_park_robust_then_plain_finds_the_lower_minimum() {
     // The plain χ² of the answer is what is reported.
     assert!(rel_diff(p.chi2(&s.values), s.summary.chi2_final) < 1e-9);
 }
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "about a minute in a debug build; run with --release"
+)]
+fn victoria_park_survives_robust_auto_and_its_second_chance_for_sightings() {
+    // TLS once rejected every sighting of a landmark here, leaving it singular ("landmark 91 … is not
+    // constrained"); the landmark now keeps HOLD_WEIGHT on its least-bad sighting.
+    let Some(path) = data("victoria_park/victoria_park.txt") else {
+        return;
+    };
+    let (p, _) = read(&path, &ReadOptions::default());
+    let o = Options {
+        robust: RobustConfig::parse("auto").unwrap(),
+        ..Options::default()
+    };
+    let s = solve::solve(&p, &o).unwrap();
+    assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+    let w = s.weights.as_ref().unwrap();
+    let rejected = w.iter().filter(|&&w| w < 0.1).count();
+    // Measured: 668 of the 10 609 factors (all sightings: odometry is a known inlier). Victoria Park's
+    // sightings have heavy tails (the Cauchy solve's plain χ² is 6 184 for about 7 000 degrees of freedom).
+    let sightings = p
+        .factors
+        .iter()
+        .filter(|f| solve::robust::is_sighting(f))
+        .count();
+    assert!(
+        10 * rejected < 2 * sightings,
+        "{rejected} of {sightings} rejected"
+    );
+    let again = graphslam::assoc::reassociate::reassociate(&p, &s, &o, &Default::default())
+        .unwrap()
+        .expect("some rejected sightings are explained by one landmark");
+    assert!(again.solution.summary.converged);
+    assert!(again.moves.iter().any(|m| m.restored && m.kept));
+    // The second chance never makes the TLS objective worse: it only adds sightings the rest explains.
+    let tls = |prob: &Problem, s: &Solution, inliers: &[usize]| {
+        graphslam::solve::gnc::tls_objective(prob, &Default::default(), inliers, &s.values)
+    };
+    let restored: Vec<usize> = again
+        .moves
+        .iter()
+        .filter(|m| m.restored)
+        .map(|m| m.factor)
+        .collect();
+    assert!(tls(&again.problem, &again.solution, &restored) <= tls(&p, &s, &[]) * (1.0 + 1e-9));
+}

@@ -324,9 +324,9 @@ fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
 
 /// The lab world lab1 with 5 % of its sightings given a wrong landmark id: `--robust auto` rejects at least
 /// 90 % of them (measured: 17 of 17, and nothing else).
-#[test]
-fn robust_auto_rejects_wrong_landmark_ids_in_a_lab_world() {
-    let dir = temp_dir("lab1");
+/// lab1 and a copy with 5 % of its sightings given wrong landmark ids (seed 1), in a fresh folder.
+fn lab1_with_wrong_ids(name: &str) -> (PathBuf, String, String) {
+    let dir = temp_dir(name);
     let (clean, bad) = (dir.join("lab1.g2o"), dir.join("lab1-bad.g2o"));
     let (clean_s, bad_s) = (clean.to_str().unwrap(), bad.to_str().unwrap());
     ok(&["simulate", "lab1", "--out", clean_s]);
@@ -339,9 +339,19 @@ fn robust_auto_rejects_wrong_landmark_ids_in_a_lab_world() {
         "sightings",
     ];
     ok(&[&args[..], &["--seed", "1", "--out", bad_s]].concat());
+    (dir, clean_s.to_string(), bad_s.to_string())
+}
+
+fn solve_json(args: &[&str]) -> serde_json::Value {
+    serde_json::from_str(&ok(&[&["solve"], args, &["--json"]].concat())).unwrap()
+}
+
+#[test]
+fn robust_auto_rejects_wrong_landmark_ids_in_a_lab_world() {
+    let (dir, _, bad) = lab1_with_wrong_ids("lab1-reject");
     let wrong = planted(&dir.join("lab1-bad.g2o.outliers.json"));
-    let report: serde_json::Value =
-        serde_json::from_str(&ok(&["solve", bad_s, "--robust", "auto", "--json"])).unwrap();
+    let report = solve_json(&[&bad, "--robust", "auto", "--no-reassociate"]);
+    assert!(report["outliers"].get("reassociated").is_none());
     let out = reported(&report);
     let hit = out.intersection(&wrong).count();
     eprintln!(
@@ -351,5 +361,83 @@ fn robust_auto_rejects_wrong_landmark_ids_in_a_lab_world() {
     );
     assert!(wrong.len() >= 10);
     assert!(10 * hit >= 9 * wrong.len(), "{hit} of {}", wrong.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn rejected_sightings_move_to_their_true_landmark_and_the_clean_error_returns() {
+    let (dir, clean, bad) = lab1_with_wrong_ids("lab1-move");
+    let sidecar = json_file(&dir.join("lab1-bad.g2o.outliers.json"));
+    let truth: std::collections::BTreeMap<u64, i64> = sidecar["false_factors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            let ids = e["true_ids"].as_array().unwrap();
+            (e["factor"].as_u64().unwrap(), ids[1].as_i64().unwrap())
+        })
+        .collect();
+    let plain = solve_json(&[&clean]);
+    let report = solve_json(&[&bad, "--robust", "auto"]);
+    let moves = report["outliers"]["reassociated"].as_array().unwrap();
+    let kept: std::collections::BTreeMap<u64, i64> = moves
+        .iter()
+        .filter(|m| m["kept"].as_bool().unwrap())
+        .map(|m| (m["factor"].as_u64().unwrap(), m["to"].as_i64().unwrap()))
+        .collect();
+    // Every wrong id is moved to the landmark the sighting really saw, and nothing else moves.
+    assert_eq!(kept, truth);
+    for k in 0..2 {
+        let (a, b) = (
+            report["mae"][k].as_f64().unwrap(),
+            plain["mae"][k].as_f64().unwrap(),
+        );
+        assert!((a / b - 1.0).abs() < 0.1, "MAE {k}: {a} against clean {b}");
+    }
+    // Moved sightings are back in the problem, so none of them is listed as rejected.
+    let rejected = reported(&report);
+    assert!(truth.keys().all(|k| !rejected.contains(k)));
+    let text = ok(&["solve", &bad, "--robust", "auto"]);
+    assert!(
+        text.contains(&format!(
+            "re-associated: {} rejected sightings moved",
+            truth.len()
+        )),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn true_sightings_that_tls_rejects_are_restored_by_the_leave_one_out_test() {
+    // lab3 seed 11 with its true noise: TLS rejects two true sightings (χ² 20.6 and 23.4 against the
+    // threshold 13.8 at the estimate without them), whose innovation distances with the marginals are 6.1
+    // and 8.1 (within χ²₂(0.99) = 9.21): restored, the robust run equals the plain one.
+    let dir = temp_dir("lab3-restore");
+    let file = dir.join("lab3.g2o");
+    let f = file.to_str().unwrap();
+    ok(&["simulate", "lab3", "--seed", "11", "--out", f]);
+    let noise = ["--motion-noise", "0.05,0.05,0.01"];
+    let plain = solve_json(&[&[f][..], &noise].concat());
+    let robust = solve_json(&[&[f, "--robust", "auto"][..], &noise].concat());
+    let moves = robust["outliers"]["reassociated"].as_array().unwrap();
+    let restored = moves.iter().filter(|m| m["restored"] == true).count();
+    assert_eq!(restored, 2, "{moves:?}");
+    assert!(
+        moves
+            .iter()
+            .all(|m| m["kept"] == true && m["from"] == m["to"])
+    );
+    assert_eq!(robust["outliers"]["rejected"], 0);
+    // The same optimum (the plain run stops a little earlier on lab3's flat valley: χ² 4e-5 higher).
+    let chi2 = |r: &serde_json::Value| r["chi2_final"].as_f64().unwrap();
+    assert!(rel(chi2(&robust), chi2(&plain)) < 1e-6);
+    for k in 0..3 {
+        let (a, b) = (
+            robust["mae"][k].as_f64().unwrap(),
+            plain["mae"][k].as_f64().unwrap(),
+        );
+        assert!((a / b - 1.0).abs() < 0.01, "MAE {k}: {a} against plain {b}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

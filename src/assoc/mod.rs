@@ -36,6 +36,7 @@
 pub mod dense;
 pub mod jcbb;
 pub mod merge;
+pub mod reassociate;
 pub mod score;
 
 use crate::factors::{Factor, LandmarkHint, PoseHint, Var};

@@ -58,6 +58,9 @@ struct FalseFactor {
     kind: &'static str,
     /// The file ids of the variables it links (poses, then the landmark).
     ids: Vec<i64>,
+    /// A sighting given a wrong landmark: the ids it had, its true landmark last.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    true_ids: Option<Vec<i64>>,
 }
 
 #[derive(Debug, Serialize)]
@@ -120,6 +123,8 @@ pub fn run(args: CorruptArgs) -> CliResult {
                 factor: i,
                 kind: c.problem.factors[i].kind().name(),
                 ids: ids(&c.problem.factors[i]),
+                // Wrong ids are written in place, so the input's factor `i` is the true sighting.
+                true_ids: (args.kind == OutlierKind::Sightings).then(|| ids(&problem.factors[i])),
             })
             .collect(),
     };

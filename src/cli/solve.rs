@@ -3,6 +3,7 @@
 use super::progress;
 use super::{CliResult, in_range, note, parse_number, parse_sigma, parse_sigmas, print_out};
 use clap::{Args, ValueEnum};
+use graphslam::assoc::reassociate::{ReassociateOptions, reassociate};
 use graphslam::assoc::{self, AssocError, AssocOptions, AssociationReport, Method};
 use graphslam::io::noise_format::NoiseFormat;
 use graphslam::io::trajectory::{Selection, TrajectoryFormat, write_trajectory_path};
@@ -122,6 +123,11 @@ pub struct SolveArgs {
     /// With --robust: then solve again without kernels from the robust estimate (reports the plain χ²).
     #[arg(long, help_heading = "Solver")]
     pub refine: bool,
+    /// With --robust: leave rejected range-bearing and point sightings rejected. By default each is tried
+    /// against the other landmarks, moved when exactly one explains it (innovation distance within χ²₂ at
+    /// 0.99), and the graph is solved again (a wrong landmark id corrected instead of only dropped).
+    #[arg(long, help_heading = "Solver")]
+    pub no_reassociate: bool,
     /// Where to start: auto (with loop closures and no --robust, the lower-χ² of file and chordal; file
     /// otherwise), file (the file's estimate), odometry (compose the consecutive relative poses only),
     /// spanning-tree (compose the relative-pose factors again from the gauge), chordal (headings by the
@@ -530,6 +536,7 @@ pub fn run(args: SolveArgs) -> CliResult {
         graphslam::Problem::default()
     };
     let mut estimate = None;
+    let mut reassigned = Vec::new();
     let mut assoc_report = None;
     let mut assoc_drawn = None;
     let solution = match association {
@@ -553,7 +560,24 @@ pub fn run(args: SolveArgs) -> CliResult {
             a.solution
         }
         None => match args.estimate_noise {
-            None => solve::solve(&problem, &solve_options).map_err(|e| at_file(&args.file, e))?,
+            None => {
+                let s =
+                    solve::solve(&problem, &solve_options).map_err(|e| at_file(&args.file, e))?;
+                let again = if args.no_reassociate {
+                    None
+                } else {
+                    reassociate(&problem, &s, &solve_options, &ReassociateOptions::default())
+                        .map_err(|e| at_file(&args.file, e))?
+                };
+                match again {
+                    Some(r) => {
+                        problem = r.problem;
+                        reassigned = r.moves;
+                        r.solution
+                    }
+                    None => s,
+                }
+            }
             Some(g) => {
                 let vce_options = VceOptions {
                     grouping: g.into(),
@@ -599,6 +623,9 @@ pub fn run(args: SolveArgs) -> CliResult {
     report.init = start.name();
     report.seconds_init = seconds_init;
     report.noise_estimate = estimate;
+    if let Some(o) = &mut report.outliers {
+        o.reassociated = reassigned;
+    }
     if args.diagnose {
         report.diagnosis = Some(graphslam::diagnose::diagnose(&loaded, &solve_options));
     }
@@ -822,6 +849,19 @@ fn table(r: &SolveReport) -> String {
              system; {} re-analyses",
             o.rejected, o.downweighted, o.pruned, r.reanalyses
         );
+        if !o.reassociated.is_empty() {
+            let moves = o.reassociated.iter().filter(|m| !m.restored);
+            let tried = moves.clone().count();
+            let kept = moves.filter(|m| m.kept).count();
+            let restored = o.reassociated.len() - tried;
+            let _ = writeln!(
+                s,
+                "re-associated: {kept} rejected sightings moved to the one landmark that explains them and kept \
+                 ({tried} tried, {} rejected again and put back); {restored} restored to their own landmark \
+                 (within the gate once the marginals are counted)",
+                tried - kept
+            );
+        }
         for st in &o.starts {
             let _ = writeln!(
                 s,

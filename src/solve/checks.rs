@@ -440,6 +440,50 @@ pub fn finite_step(lin: &Linearization, delta: &[f64], iteration: usize) -> Resu
     }
 }
 
+/// A landmark this much nearer the sensor than its measured range (relative), or within this many metres of
+/// a range-0 or bearing sighting's pose, is "on top of" it: the bearing's Jacobian `1/q` has blown up.
+const ON_TOP: f64 = 1e-4;
+
+/// A singular diagonal block of a variable that a sighting ties to a landmark sitting on its pose is the
+/// degenerate geometry's doing ([`SolveError::Degenerate`]); any other error is returned as it is.
+pub fn degenerate_sighting(problem: &Problem, values: &Values, err: SolveError) -> SolveError {
+    let SolveError::Singular {
+        variable,
+        coordinate,
+    } = err
+    else {
+        return err;
+    };
+    let degenerate = problem.factors.iter().enumerate().find_map(|(k, f)| {
+        let (pose, landmark, range) = match f {
+            Factor::RangeBearing(g) => (g.pose, g.landmark, g.range),
+            Factor::Range(g) => (g.pose, g.landmark, g.range),
+            Factor::Bearing(g) => (g.pose, g.landmark, f64::NAN),
+            _ => return None,
+        };
+        let involved = [Var::Pose(pose), Var::Landmark(landmark)]
+            .iter()
+            .any(|&v| problem.describe(v) == variable);
+        let (x, m) = (values.poses.get(pose)?, values.landmarks.get(landmark)?);
+        let d = (m.x - x.x).hypot(m.y - x.y);
+        let near = if range > 0.0 { ON_TOP * range } else { ON_TOP };
+        (involved && d <= near).then_some((k, d, range))
+    });
+    match degenerate {
+        Some((k, distance, range)) => SolveError::Degenerate {
+            factor: problem.describe_factor(k),
+            variable,
+            coordinate,
+            distance,
+            range,
+        },
+        None => SolveError::Singular {
+            variable,
+            coordinate,
+        },
+    }
+}
+
 /// Orders of magnitude spanned by `Ω`'s positive diagonal beyond which a failed pivot is rounding, not a
 /// missing constraint: double precision keeps about 16 digits.
 const SCALE_ORDERS: f64 = 14.0;

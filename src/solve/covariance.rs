@@ -190,7 +190,8 @@ fn factorize_at(
         return Err(non_finite("information", problem, &sys, s));
     }
     // A variable with a singular diagonal block is named as such, before the connectivity checks.
-    sys.check_diagonal_blocks(problem)?;
+    sys.check_diagonal_blocks(problem)
+        .map_err(|e| checks::degenerate_sighting(problem, values, e))?;
     checks::check_anchored(problem, &gauge)?;
     checks::check_rotation_freedom(problem, &gauge)?;
     let mut chol = Cholesky::new(&sys.omega)?;

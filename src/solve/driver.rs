@@ -245,6 +245,7 @@ fn linearize(
     checks::finite_linearization(lin, values)?;
     lin.sys
         .check_diagonal_blocks(lin.problem)
+        .map_err(|e| checks::degenerate_sighting(lin.problem, values, e))
         .map_err(|e| checks::diagnose(&lin.sys, lin.problem, e))?;
     lin.xi = lin.sys.xi();
     lap(&mut rec.seconds_linearize, t);

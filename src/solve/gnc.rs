@@ -37,7 +37,7 @@
 use super::driver::{Linearization, Proposal, StepPolicy, Verdict};
 use super::robust::{GncLoss, GncOptions, outlier_prone};
 use super::{Damping, SolveError};
-use crate::factors::RobustKernel;
+use crate::factors::{RobustKernel, Var};
 use crate::graph::{Problem, Values};
 
 /// `--robust auto`'s two warm starts, run side by side: Geman-McClure with `c = 1` on √s, and dynamic
@@ -158,6 +158,7 @@ impl<'a> Gnc<'a> {
     pub fn new(
         problem: &Problem,
         options: GncOptions,
+        inliers: &[usize],
         warm: Option<RobustKernel>,
         inner: Box<dyn StepPolicy + 'a>,
     ) -> Self {
@@ -166,7 +167,7 @@ impl<'a> Gnc<'a> {
             race: None,
             work: 0.0,
             options,
-            c2: thresholds(problem, &options),
+            c2: thresholds(problem, &options, inliers),
             warm_kernel: warm.unwrap_or(WARM_KERNELS[0]),
             mu: f64::NAN,
             phase: if warm.is_some() {
@@ -238,14 +239,50 @@ impl<'a> Gnc<'a> {
     }
 }
 
+/// The weight left on the least-bad factor of a variable all of whose factors weigh 0 (a landmark whose every
+/// sighting TLS rejects): enough to keep the system solvable there (the variable follows that factor), too
+/// little to move anything else. It stays in the factorization's pattern (weights ≥ 1e-5 come in).
+pub const HOLD_WEIGHT: f64 = 1e-5;
+
+/// Give each variable that no weighing factor holds [`HOLD_WEIGHT`] on its factor of smallest ratio `r`.
+pub(crate) fn hold_every_variable(problem: &Problem, r: &[f64], w: &mut [f64]) {
+    let (np, nl) = (problem.num_poses(), problem.num_landmarks());
+    let slot = |v: Var| match v {
+        Var::Pose(i) => i,
+        Var::Landmark(j) => np + j,
+        Var::Bias(b) => np + nl + b,
+    };
+    let n = np + nl + problem.initial.biases.len();
+    let mut held = vec![false; n];
+    let mut best: Vec<Option<usize>> = vec![None; n];
+    for (k, f) in problem.factors.iter().enumerate() {
+        for &v in f.vars().iter() {
+            let s = slot(v);
+            if s >= n {
+                continue;
+            }
+            held[s] |= w[k] > 0.0;
+            if best[s].is_none_or(|b| r[k] < r[b]) {
+                best[s] = Some(k);
+            }
+        }
+    }
+    for (s, b) in best.into_iter().enumerate() {
+        if let (false, Some(k)) = (held[s], b) {
+            w[k] = w[k].max(HOLD_WEIGHT);
+        }
+    }
+}
+
 /// `c̄²` of each outlier-prone factor of `problem` (`χ²_d(0.999)` or the user's threshold squared); NaN
-/// for the known inliers.
-fn thresholds(problem: &Problem, options: &GncOptions) -> Vec<f64> {
+/// for the known inliers (by kind, or declared: `inliers`, ascending).
+fn thresholds(problem: &Problem, options: &GncOptions, inliers: &[usize]) -> Vec<f64> {
     problem
         .factors
         .iter()
-        .map(|f| {
-            if !outlier_prone(f) {
+        .enumerate()
+        .map(|(k, f)| {
+            if !outlier_prone(f) || inliers.binary_search(&k).is_ok() {
                 return f64::NAN;
             }
             match options.threshold {
@@ -258,8 +295,13 @@ fn thresholds(problem: &Problem, options: &GncOptions) -> Vec<f64> {
 
 /// The objective GNC-TLS minimises, at `values`: `Σ s` over the known inliers plus `Σ min(s, c̄²)` over the
 /// outlier-prone factors (an outlier costs its threshold). What `--robust auto` compares its starts by.
-pub fn tls_objective(problem: &Problem, options: &GncOptions, values: &Values) -> f64 {
-    tls_objective_c2(problem, &thresholds(problem, options), values)
+pub fn tls_objective(
+    problem: &Problem,
+    options: &GncOptions,
+    inliers: &[usize],
+    values: &Values,
+) -> f64 {
+    tls_objective_c2(problem, &thresholds(problem, options, inliers), values)
 }
 
 fn tls_objective_c2(problem: &Problem, c2: &[f64], values: &Values) -> f64 {
@@ -355,6 +397,8 @@ impl StepPolicy for Gnc<'_> {
                 GncLoss::GemanMcClure => self.mu = (self.mu / self.options.mu_step).max(1.0),
             }
         }
+        let mut w = w;
+        hold_every_variable(lin.problem, &r, &mut w);
         let changed = before != w;
         lin.weights.gnc = w;
         changed
@@ -382,10 +426,11 @@ impl StepPolicy for Gnc<'_> {
                 }
                 // TLS at μ → ∞: inliers are the factors within their threshold at the final estimate.
                 let r = self.ratios(lin.problem, values);
-                let w: Vec<f64> = r
+                let mut w: Vec<f64> = r
                     .iter()
                     .map(|&r| if r.is_nan() || r <= 1.0 { 1.0 } else { 0.0 })
                     .collect();
+                hold_every_variable(lin.problem, &r, &mut w);
                 if w == lin.weights.gnc {
                     return true;
                 }

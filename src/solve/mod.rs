@@ -287,6 +287,27 @@ pub enum SolveError {
         /// When it happened (e.g. at the initial estimate, after an iteration).
         when: String,
     },
+    /// A variable's block is singular because the estimate put a landmark on top of a pose that sights it:
+    /// there a range or bearing has no direction. A bad estimate (often from a wrong landmark id), not a
+    /// missing measurement.
+    #[error(
+        "the estimate is degenerate at {factor}: its landmark is {distance:.1e} m from the pose that sights \
+         it (measured range {range:.3} m), where the sighting has no direction and {variable} loses rank \
+         (coordinate {coordinate}); start nearer the answer (--init, --algorithm dogleg), put a robust \
+         kernel on the sightings (--robust auto), or check the landmark ids"
+    )]
+    Degenerate {
+        /// The sighting, as [`Problem::describe_factor`] names it.
+        factor: String,
+        /// The variable whose block lost rank, as [`Problem::describe`] names it.
+        variable: String,
+        /// Which of its coordinates.
+        coordinate: usize,
+        /// The estimated distance from the pose to the landmark (m).
+        distance: f64,
+        /// The sighting's measured range (m; NaN for a bearing).
+        range: f64,
+    },
     /// A singular factorization whose cause is the diagonal's range of magnitudes, not a free direction.
     #[error(
         "numerical breakdown at {variable} (coordinate {coordinate}), not a missing constraint: the diagonal \
@@ -347,7 +368,7 @@ fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
     }
     let method = inner_method(options);
     let mut policy: Box<dyn driver::StepPolicy + '_> = match robust.gnc {
-        Some(gnc) => Box::new(gnc::Gnc::new(problem, gnc, None, method)),
+        Some(gnc) => Box::new(gnc::Gnc::new(problem, gnc, &robust.inliers, None, method)),
         None => method,
     };
     driver::run(problem, options, policy.as_mut())
@@ -373,16 +394,17 @@ fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
         ..options.robust.gnc.unwrap_or_default()
     };
     let start = std::time::Instant::now();
+    let inliers = &options.robust.inliers[..];
     let race = gnc::Race::default();
     let run = |index: usize, kernel| {
         let entry = gnc::RaceEntry {
             race: &race,
             start: index,
         };
-        let mut policy =
-            gnc::Gnc::new(problem, gnc, Some(kernel), inner_method(options)).racing(&race, index);
+        let mut policy = gnc::Gnc::new(problem, gnc, inliers, Some(kernel), inner_method(options))
+            .racing(&race, index);
         let solution = driver::run(problem, options, &mut policy)?;
-        let objective = gnc::tls_objective(problem, &gnc, &solution.values);
+        let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
         let abandoned = policy.abandoned();
         race.finish(
             entry.start,
@@ -424,18 +446,32 @@ fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
     Ok(best)
 }
 
-/// The robust pass followed by the plain one: one trace (the plain pass's rows renumbered after the robust
-/// pass's, its iteration 0 — the plain χ² of the robust estimate — kept as the boundary), times added, the
-/// final χ² and stop reason the plain pass's.
-fn join_passes(first: Solution, second: Solution) -> Solution {
+/// The robust pass followed by the plain one ([`continued`], the plain pass's rows marked pass 2). The
+/// robust pass judged the outliers, so its weights, pruning and starts are kept: the plain pass weighs
+/// everything 1.
+fn join_passes(mut first: Solution, second: Solution) -> Solution {
+    let weights = first.weights.take();
+    let starts = std::mem::take(&mut first.starts);
+    let (pruned, n) = (first.pruned, first.trace.iterations.len());
+    let mut joined = continued(first, second);
+    for it in &mut joined.trace.iterations[n..] {
+        it.pass = 2;
+    }
+    joined.weights = weights;
+    joined.pruned = pruned;
+    joined.starts = starts;
+    joined
+}
+
+/// `second`, solved from `first`'s estimate, as its continuation: one trace (the second's rows renumbered
+/// after the first's, its iteration 0 kept as the boundary), iterations, times and re-analyses added,
+/// `chi2_initial` the first's; the estimate, final χ², stop reason and weights the second's.
+pub fn continued(first: Solution, second: Solution) -> Solution {
     let (n, t) = (first.summary.iterations, first.summary.seconds_optimize);
-    let (first_weights, first_pruned) = (first.weights, first.pruned);
-    let first_starts = first.starts;
     let mut trace = first.trace;
     for mut it in second.trace.iterations {
         it.iteration += n;
         it.seconds += t;
-        it.pass = 2;
         trace.iterations.push(it);
     }
     trace.estimates.extend(second.trace.estimates);
@@ -451,13 +487,9 @@ fn join_passes(first: Solution, second: Solution) -> Solution {
         ..b
     };
     Solution {
-        values: second.values,
         trace,
         summary,
-        // The first pass judged the outliers; the plain pass weighs everything 1.
-        weights: first_weights,
-        pruned: first_pruned,
-        starts: first_starts,
+        ..second
     }
 }
 

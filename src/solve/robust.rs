@@ -72,6 +72,11 @@ impl Selector {
     }
 }
 
+/// A factor's final weight below this: it is reported as down-weighted.
+pub const DOWNWEIGHTED: f64 = 0.9;
+/// Below this: rejected (an outlier).
+pub const REJECTED: f64 = 0.1;
+
 /// A relative-pose factor between poses that are not consecutive in the file's order.
 pub fn is_loop_closure(f: &Factor) -> bool {
     match f {
@@ -142,9 +147,17 @@ pub struct RobustConfig {
     /// `--robust auto`: TLS after each of the two warm kernels ([`super::gnc::WARM_KERNELS`]), the lower TLS
     /// objective kept.
     pub auto: bool,
+    /// Factors (indices, ascending) held as known inliers whatever their kind: no kernel, no GNC weight
+    /// (the sightings [`crate::assoc::reassociate`] restores after its leave-one-out test).
+    pub inliers: Vec<usize>,
 }
 
 impl RobustConfig {
+    /// Whether factor `k` is declared a known inlier ([`RobustConfig::inliers`]).
+    #[inline]
+    pub fn is_known_inlier(&self, k: usize) -> bool {
+        !self.inliers.is_empty() && self.inliers.binary_search(&k).is_ok()
+    }
     /// No rule, no GNC: plain least squares.
     pub fn is_plain(&self) -> bool {
         self.rules.is_empty() && self.gnc.is_none() && !self.auto
@@ -275,6 +288,14 @@ pub struct Term {
 /// The term of factor `k` (`f`) at squared error `s`.
 #[inline]
 pub fn term(robust: &RobustConfig, weights: &FactorWeights, k: usize, f: &Factor, s: f64) -> Term {
+    if robust.is_known_inlier(k) {
+        return Term {
+            cost: s,
+            w_h: 1.0,
+            w_b: 1.0,
+            rank1: 0.0,
+        };
+    }
     let gnc = weights.gnc.get(k).copied().unwrap_or(1.0);
     let kernel = match weights.warm {
         Some(warm) if outlier_prone(f) => warm,

@@ -765,6 +765,85 @@ fn a_vertex_far_out_is_numerical_breakdown_not_a_missing_constraint() {
 }
 
 #[test]
+fn a_landmark_on_top_of_its_sensor_is_a_degenerate_estimate_not_a_missing_constraint() {
+    // A wrong start (as a wrong landmark id can drive LM to) puts a landmark 1e-7 m from a pose that sights it
+    // from metres away: the bearing's Jacobian 1/q swamps the pose's odometry, and its block loses rank.
+    let (mut problem, _) = ring_world(0.0, 0.0);
+    let k = problem
+        .factors
+        .iter()
+        .position(|f| matches!(f, Factor::RangeBearing(g) if g.pose > 0))
+        .unwrap();
+    let Factor::RangeBearing(f) = problem.factors[k].clone() else {
+        unreachable!()
+    };
+    let x = problem.initial.poses[f.pose];
+    problem.initial.landmarks[f.landmark] = Point2::new(x.x + 1e-7, x.y);
+    for algorithm in [
+        Algorithm::LevenbergMarquardt,
+        Algorithm::Dogleg,
+        Algorithm::GaussNewton,
+    ] {
+        let err = solve(&problem, &opts(algorithm)).unwrap_err();
+        let SolveError::Degenerate {
+            factor, distance, ..
+        } = &err
+        else {
+            panic!("{algorithm:?}: {err}")
+        };
+        assert!(factor.starts_with(&format!("factor {k} ")), "{factor}");
+        assert!((distance - 1e-7).abs() < 1e-9, "{distance}");
+        assert!(!err.to_string().contains("add a measurement"), "{err}");
+    }
+    // Away from the pose, the same problem solves.
+    problem.initial.landmarks[f.landmark] = Point2::new(x.x + 1.0, x.y);
+    solve(&problem, &opts(Algorithm::LevenbergMarquardt)).unwrap();
+}
+
+#[test]
+fn a_variable_whose_factors_all_weigh_zero_keeps_the_hold_weight_on_its_least_bad_one() {
+    // TLS can judge every sighting of a landmark an outlier (Victoria Park under --robust auto did): the
+    // landmark would have no information left. Its factor of smallest ratio keeps HOLD_WEIGHT.
+    let (problem, _) = ring_world(0.0, 0.0);
+    let of_0: Vec<usize> = (0..problem.factors.len())
+        .filter(|&k| matches!(&problem.factors[k], Factor::RangeBearing(g) if g.landmark == 0))
+        .collect();
+    assert!(of_0.len() >= 2);
+    let mut r: Vec<f64> = problem
+        .factors
+        .iter()
+        .map(|f| {
+            if robust::outlier_prone(f) {
+                0.5
+            } else {
+                f64::NAN
+            }
+        })
+        .collect();
+    let mut w: Vec<f64> = r.iter().map(|_| 1.0).collect();
+    for (n, &k) in of_0.iter().enumerate() {
+        (r[k], w[k]) = (10.0 + n as f64, 0.0);
+    }
+    r[of_0[1]] = 3.0;
+    let before = w.clone();
+    gnc::hold_every_variable(&problem, &r, &mut w);
+    for k in 0..w.len() {
+        let expected = if k == of_0[1] {
+            gnc::HOLD_WEIGHT
+        } else {
+            before[k]
+        };
+        assert_eq!(w[k], expected, "factor {k}");
+    }
+    // Held variables are left alone.
+    let mut w2 = before.clone();
+    w2[of_0[2 % of_0.len()]] = 1.0;
+    let snapshot = w2.clone();
+    gnc::hold_every_variable(&problem, &r, &mut w2);
+    assert_eq!(w2, snapshot);
+}
+
+#[test]
 fn the_structure_proves_the_rank_of_anchored_pose_graphs_and_landmark_maps() {
     use checks::rank_proven;
     let plain = RobustConfig::default();
@@ -1327,7 +1406,7 @@ fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
     let gnc_options = options.robust.gnc.unwrap();
     let inner = Box::new(levenberg_marquardt::Marquardt::new(&options.lm));
     let mut watch = WatchGnc {
-        inner: gnc::Gnc::new(problem, gnc_options, None, inner),
+        inner: gnc::Gnc::new(problem, gnc_options, &[], None, inner),
         seen: vec![],
     };
     let s = driver::run(problem, &options, &mut watch).unwrap();

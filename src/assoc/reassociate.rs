@@ -1,0 +1,218 @@
+//! A second chance for rejected sightings. A robust solve switches off a sighting whose landmark id is wrong
+//! (a wrong association), which loses its information; and TLS judges a sighting by `eᵀQ⁻¹e` at an estimate
+//! its own absence has pulled away, so now and then it rejects a true one too. Here each rejected sighting
+//! is tried against every landmark, its own included, and the problem is solved again.
+//!
+//! At the robust solution, with the rejected factors left out of Ω, sighting `z` of pose `x` is compared
+//! with each landmark `m` by its innovation distance ([`super::innovation`], [`super::distance2`])
+//!
+//! ```text
+//! d²(m) = eᵀ S⁻¹ e,   e = h(x, m) − z,   S = Jx Σx Jxᵀ + Jm Σm Jmᵀ + Q
+//! ```
+//!
+//! (`Σx`, `Σm` the marginals by selected inversion, the pose–landmark cross-covariance left out as in the
+//! front end): a leave-one-out predictive test, as the marginals do not contain the sighting. When exactly
+//! one landmark has `d² ≤` χ²₂ at [`ReassociateOptions::gate`]:
+//! - another landmark, that the pose does not already see through an inlier sighting (one scan sees a
+//!   landmark once): the sighting **moves** there, and the second solve judges it again like any sighting;
+//!   one it rejects again goes back to its file's landmark (its weight of about 0 leaves the estimate as it
+//!   is). Two moves of one pose onto one landmark keep the nearer.
+//! - its own landmark: it is consistent with the rest once their uncertainty is counted, so it is
+//!   **restored** as a known inlier ([`crate::solve::RobustConfig::inliers`]) for the second solve.
+//!
+//! An ambiguous sighting (two landmarks within the gate) or one that no landmark explains stays rejected: a
+//! wrong move would be a new outlier, a missed one only loses one measurement. The second solve uses the
+//! same options, from the robust solution. Only sightings that place a landmark by themselves are tried
+//! (range-bearing and point sightings): a range or a bearing alone is compatible with too many landmarks
+//! to single one out.
+
+use super::dense::{M2, chi2_quantile};
+use super::{distance2, innovation};
+use crate::factors::{FactorKind, Var};
+use crate::graph::Problem;
+use crate::solve::covariance::marginals;
+use crate::solve::robust::REJECTED;
+use crate::solve::{self, Options, Solution, SolveError};
+use serde::Serialize;
+use std::collections::HashSet;
+use std::time::Instant;
+
+/// Settings of [`reassociate`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReassociateOptions {
+    /// A landmark explains a sighting when its innovation distance is within χ²₂ at this probability.
+    pub gate: f64,
+}
+
+impl Default for ReassociateOptions {
+    fn default() -> Self {
+        Self { gate: 0.99 }
+    }
+}
+
+/// One rejected sighting given to another landmark.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Reassignment {
+    /// Index among the problem's factors.
+    pub factor: usize,
+    /// File and line it was read from, where known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub place: Option<String>,
+    /// The file id of the sighting's pose.
+    pub pose: i64,
+    /// The file id of the landmark the file gave it.
+    pub from: i64,
+    /// The file id of the landmark it was moved to.
+    pub to: i64,
+    /// Its innovation distance `eᵀS⁻¹e` to that landmark at the robust solution.
+    pub d2: f64,
+    /// `to == from`: its own landmark is the one that explains it once the marginals are counted (the
+    /// leave-one-out test above; TLS judged it by its `Q` alone, at an estimate pulled away by its absence),
+    /// so it is put back as a known inlier.
+    pub restored: bool,
+    /// Whether the solve after the move kept it (weight ≥ the rejection threshold); if not, it went back to
+    /// `from`.
+    pub kept: bool,
+}
+
+/// The outcome of [`reassociate`] when a sighting moved.
+#[derive(Debug, Clone)]
+pub struct Reassociated {
+    /// The problem with the kept moves written in (`initial`: the robust solution it was solved from).
+    pub problem: Problem,
+    /// Its solve as the robust one's continuation ([`solve::continued`]: χ² jumps at the boundary, where
+    /// the moved sightings come in).
+    pub solution: Solution,
+    /// Every move tried, in factor order.
+    pub moves: Vec<Reassignment>,
+    /// Time taken: marginals, distances and the second solve (s).
+    pub seconds: f64,
+}
+
+/// The landmark index of a sighting that places a landmark by itself.
+fn landmark_of(problem: &Problem, k: usize) -> Option<(usize, usize)> {
+    let f = &problem.factors[k];
+    if !matches!(f.kind(), FactorKind::RangeBearing | FactorKind::Point) {
+        return None;
+    }
+    match *f.vars() {
+        [Var::Pose(i), Var::Landmark(j)] => Some((i, j)),
+        _ => None,
+    }
+}
+
+/// Try the rejected sightings of a robust `solution` of `problem` against the other landmarks (see the
+/// module documentation). `Ok(None)`: no sighting was rejected, none had a single explaining landmark, or
+/// the marginals at the solution could not be computed.
+pub fn reassociate(
+    problem: &Problem,
+    solution: &Solution,
+    options: &Options,
+    opts: &ReassociateOptions,
+) -> Result<Option<Reassociated>, SolveError> {
+    let t0 = Instant::now();
+    let Some(weights) = solution.weights.as_deref() else {
+        return Ok(None);
+    };
+    let rejected: Vec<(usize, usize, usize)> = (0..problem.factors.len())
+        .filter(|&k| weights[k] < REJECTED)
+        .filter_map(|k| landmark_of(problem, k).map(|(i, j)| (k, i, j)))
+        .collect();
+    let m = problem.num_landmarks();
+    if rejected.is_empty() || m < 2 {
+        return Ok(None);
+    }
+    // Which landmarks each pose already sees through an inlier sighting.
+    let mut seen: HashSet<(usize, usize)> = HashSet::new();
+    for k in 0..problem.factors.len() {
+        if weights[k] >= REJECTED
+            && let Some(pj) = landmark_of(problem, k)
+        {
+            seen.insert(pj);
+        }
+    }
+    let which: Vec<Var> = rejected
+        .iter()
+        .map(|&(_, i, _)| Var::Pose(i))
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .chain((0..m).map(Var::Landmark))
+        .collect();
+    let values = &solution.values;
+    let Ok(marg) = marginals(problem, values, &which, Some(weights)) else {
+        return Ok(None);
+    };
+    let gate = chi2_quantile(2, opts.gate);
+    let unknown: M2 = [[f64::INFINITY, 0.0], [0.0, f64::INFINITY]];
+    let cov: Vec<M2> = (0..m)
+        .map(|j| marg.landmark(j).unwrap_or(unknown))
+        .collect();
+    // (factor, pose, from, to, d²) of each sighting with one explaining landmark (`to == from`: its own).
+    let mut moves: Vec<(usize, usize, usize, usize, f64)> = Vec::new();
+    for &(k, i, from) in &rejected {
+        let Some(sx) = marg.pose(i) else { continue };
+        let f = &problem.factors[k];
+        let mut within = (0..m).filter_map(|j| {
+            let d2 = distance2(&innovation(f, j, values, &cov[j]), &sx);
+            (d2 <= gate).then_some((j, d2))
+        });
+        if let (Some((to, d2)), None) = (within.next(), within.next())
+            && (to == from || !seen.contains(&(i, to)))
+        {
+            moves.push((k, i, from, to, d2));
+        }
+    }
+    // Two moves of one pose onto one landmark: the nearer stays.
+    let mut best: std::collections::HashMap<(usize, usize), (f64, usize)> = Default::default();
+    for &(k, i, _, to, d2) in &moves {
+        let e = best.entry((i, to)).or_insert((d2, k));
+        if d2 < e.0 || (d2 == e.0 && k < e.1) {
+            *e = (d2, k);
+        }
+    }
+    moves.retain(|&(k, i, _, to, _)| best[&(i, to)].1 == k);
+    if moves.is_empty() {
+        return Ok(None);
+    }
+    let mut moved = problem.clone();
+    let mut options = options.clone();
+    for &(k, i, from, to, _) in &moves {
+        if to == from {
+            options.robust.inliers.push(k);
+        } else {
+            moved.factors[k].set_vars(&[i, to]);
+        }
+    }
+    options.robust.inliers.sort_unstable();
+    options.robust.inliers.dedup();
+    moved.initial = values.clone();
+    let again = solve::continued(solution.clone(), solve::solve(&moved, &options)?);
+    let after = again.weights.as_deref().unwrap_or(&[]);
+    let mut report = Vec::with_capacity(moves.len());
+    for &(k, i, from, to, d2) in &moves {
+        let kept = after.get(k).is_some_and(|&w| w >= REJECTED);
+        if !kept {
+            moved.factors[k].set_vars(&[i, from]);
+        }
+        report.push(Reassignment {
+            factor: k,
+            place: problem
+                .origin
+                .factors
+                .get(k)
+                .and_then(|&s| problem.origin.place(s)),
+            pose: problem.file_id(Var::Pose(i)),
+            from: problem.file_id(Var::Landmark(from)),
+            to: problem.file_id(Var::Landmark(to)),
+            d2,
+            restored: to == from,
+            kept,
+        });
+    }
+    Ok(Some(Reassociated {
+        problem: moved,
+        solution: again,
+        moves: report,
+        seconds: t0.elapsed().as_secs_f64(),
+    }))
+}
