@@ -90,18 +90,6 @@ pub struct Corruption {
     pub false_factors: Vec<usize>,
 }
 
-/// Whether a factor is a loop closure: a between factor linking poses that are not consecutive.
-pub fn is_loop_closure(f: &Factor) -> bool {
-    matches!(f, Factor::Between(b) if b.i.abs_diff(b.j) > 1)
-}
-
-fn is_sighting(f: &Factor) -> bool {
-    matches!(
-        f,
-        Factor::Point(_) | Factor::RangeBearing(_) | Factor::Range(_) | Factor::Bearing(_)
-    )
-}
-
 fn count(fraction: f64, of: usize) -> usize {
     ((fraction * of as f64).ceil() as usize).max(1)
 }
@@ -146,7 +134,7 @@ fn false_loops(
     let loops = problem
         .factors
         .iter()
-        .filter(|f| is_loop_closure(f))
+        .filter(|f| f.is_loop_closure())
         .count();
     let k = count(fraction, if loops > 0 { loops } else { n });
     let mut out = problem.clone();
@@ -192,7 +180,7 @@ fn wrong_ids(
     rng: &mut ChaCha8Rng,
 ) -> Result<Corruption, CorruptError> {
     let sightings: Vec<usize> = (0..problem.factors.len())
-        .filter(|&i| is_sighting(&problem.factors[i]))
+        .filter(|&i| problem.factors[i].is_sighting())
         .collect();
     let m = problem.num_landmarks();
     if sightings.is_empty() || m < 2 {
@@ -248,7 +236,7 @@ mod tests {
             ..ManhattanOptions::default()
         })
         .unwrap();
-        let loops = p.factors.iter().filter(|f| is_loop_closure(f)).count();
+        let loops = p.factors.iter().filter(|f| f.is_loop_closure()).count();
         let opts = CorruptOptions {
             fraction: 0.5,
             kind: OutlierKind::Loops,
@@ -287,7 +275,7 @@ mod tests {
             },
         )
         .unwrap();
-        let sightings = p.factors.iter().filter(|f| is_sighting(f)).count();
+        let sightings = p.factors.iter().filter(|f| f.is_sighting()).count();
         assert_eq!(
             c.false_factors.len(),
             (sightings as f64 * 0.05).ceil() as usize

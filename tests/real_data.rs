@@ -463,11 +463,7 @@ fn victoria_park_survives_robust_auto_and_its_second_chance_for_sightings() {
     let rejected = w.iter().filter(|&&w| w < 0.1).count();
     // Measured: 668 of the 10 609 factors (all sightings: odometry is a known inlier). Victoria Park's
     // sightings have heavy tails (the Cauchy solve's plain χ² is 6 184 for about 7 000 degrees of freedom).
-    let sightings = p
-        .factors
-        .iter()
-        .filter(|f| solve::robust::is_sighting(f))
-        .count();
+    let sightings = p.factors.iter().filter(|f| f.is_sighting()).count();
     assert!(
         10 * rejected < 2 * sightings,
         "{rejected} of {sightings} rejected"

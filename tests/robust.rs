@@ -100,7 +100,7 @@ fn robust_auto_survives_half_the_loop_closures_being_false() {
         let Some(clean) = g2o(name) else { return };
         let reference = solve::solve(&clean, &Options::default()).unwrap();
         let true_loops: BTreeSet<usize> = (0..clean.factors.len())
-            .filter(|&k| corrupt::is_loop_closure(&clean.factors[k]))
+            .filter(|&k| clean.factors[k].is_loop_closure())
             .collect();
         for fraction in [0.1, 0.5] {
             let c = false_loops(&clean, fraction);

@@ -28,7 +28,7 @@
 
 use super::dense::{M2, chi2_quantile};
 use super::{distance2, innovation};
-use crate::factors::{FactorKind, Var};
+use crate::factors::Var;
 use crate::graph::Problem;
 use crate::solve::covariance::marginals;
 use crate::solve::robust::REJECTED;
@@ -92,7 +92,7 @@ pub struct Reassociated {
 /// The landmark index of a sighting that places a landmark by itself.
 fn landmark_of(problem: &Problem, k: usize) -> Option<(usize, usize)> {
     let f = &problem.factors[k];
-    if !matches!(f.kind(), FactorKind::RangeBearing | FactorKind::Point) {
+    if !crate::sighting::Sighting::is_sighting(f) {
         return None;
     }
     match *f.vars() {

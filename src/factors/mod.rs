@@ -199,6 +199,22 @@ impl FactorKind {
 }
 
 impl Factor {
+    /// A relative-pose factor between poses that are not consecutive in the file's order: a loop closure
+    /// (what `--robust loops` selects and `graphslam corrupt` counts).
+    pub fn is_loop_closure(&self) -> bool {
+        match self {
+            Factor::Between(b) => b.i.abs_diff(b.j) != 1,
+            Factor::Odometry(o) => o.i.abs_diff(o.j) != 1,
+            _ => false,
+        }
+    }
+    /// A measurement of a landmark from a pose: point, range-bearing, range or bearing.
+    pub fn is_sighting(&self) -> bool {
+        matches!(
+            self.kind(),
+            FactorKind::Point | FactorKind::RangeBearing | FactorKind::Range | FactorKind::Bearing
+        )
+    }
     /// Unweighted χ² contribution `eᵀΩe`.
     #[inline]
     pub fn chi2(&self, values: &Values) -> f64 {

@@ -42,8 +42,8 @@ impl Selector {
         match self {
             Selector::All => true,
             Selector::Kind(k) => f.kind() == *k,
-            Selector::Loops => is_loop_closure(f),
-            Selector::Sightings => is_sighting(f),
+            Selector::Loops => f.is_loop_closure(),
+            Selector::Sightings => f.is_sighting(),
         }
     }
     /// A selector from its name: `all`, `loops`, `sightings` or a factor kind's name; the error lists them.
@@ -77,29 +77,12 @@ pub const DOWNWEIGHTED: f64 = 0.9;
 /// Below this: rejected (an outlier).
 pub const REJECTED: f64 = 0.1;
 
-/// A relative-pose factor between poses that are not consecutive in the file's order.
-pub fn is_loop_closure(f: &Factor) -> bool {
-    match f {
-        Factor::Between(b) => b.i.abs_diff(b.j) != 1,
-        Factor::Odometry(o) => o.i.abs_diff(o.j) != 1,
-        _ => false,
-    }
-}
-
-/// A measurement of a landmark.
-pub fn is_sighting(f: &Factor) -> bool {
-    matches!(
-        f.kind(),
-        FactorKind::Point | FactorKind::RangeBearing | FactorKind::Range | FactorKind::Bearing
-    )
-}
-
 /// The factors graduated non-convexity and `--robust auto` treat as possible outliers: loop closures,
 /// sightings and absolute signals (GPS, compass). Odometry and controls between consecutive poses, priors and
 /// gyro rates are known inliers (they are what holds the path together while the rest is judged).
 pub fn outlier_prone(f: &Factor) -> bool {
-    is_loop_closure(f)
-        || is_sighting(f)
+    f.is_loop_closure()
+        || f.is_sighting()
         || matches!(f.kind(), FactorKind::Gps | FactorKind::Compass)
 }
 
