@@ -160,8 +160,13 @@ fn note(problem: &Problem, k: usize, chi2: f64, median: f64) -> FactorNote {
             .and_then(|&s| problem.origin.place(s)),
         ids: f.vars().iter().map(|&v| problem.file_id(v)).collect(),
         chi2,
-        relative: chi2 / median.max(1e-300),
+        relative: relative_chi2(chi2, median),
     }
+}
+
+/// χ² over its kind's median; raw χ² where the median is 0 (a kind whose factors are all met exactly).
+fn relative_chi2(chi2: f64, median: f64) -> f64 {
+    if median > 0.0 { chi2 / median } else { chi2 }
 }
 
 /// Structural findings, before any solve: landmarks a single range, bearing or sighting holds, and the gauge.
@@ -531,8 +536,9 @@ pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
             (kind, median(&mut v))
         })
         .collect();
+    let relative = |k: usize| relative_chi2(chi2[k], medians[&problem.factors[k].kind()]);
     let mut order: Vec<usize> = (0..problem.factors.len()).collect();
-    order.sort_by(|a, b| chi2[*b].total_cmp(&chi2[*a]));
+    order.sort_by(|a, b| relative(*b).total_cmp(&relative(*a)).then(a.cmp(b)));
     d.worst = order
         .iter()
         .take(WORST)

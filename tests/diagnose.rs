@@ -310,7 +310,15 @@ fn cli_diagnose_and_solve_diagnose() {
         .map(|f| f["code"].as_str().unwrap())
         .collect();
     assert!(codes.contains(&"cause-iterations"), "{codes:?}");
-    // The worst factors cite their file lines.
+    // The worst factors are ranked by χ² over their kind's median, and cite their file lines.
+    let relative: Vec<f64> = v["worst"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w["relative"].as_f64().unwrap())
+        .collect();
+    assert!(relative.len() >= 2, "{relative:?}");
+    assert!(relative.windows(2).all(|w| w[0] >= w[1]), "{relative:?}");
     let place = v["worst"][0]["place"].as_str().unwrap();
     assert!(
         place.starts_with(file.to_str().unwrap()) && place.contains(':'),
