@@ -645,7 +645,8 @@ pub fn run(args: SolveArgs) -> CliResult {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `NAME-association.png`: each sighting where it places its landmark, coloured by the landmark it was given.
+/// `NAME-association.png`: each sighting as a ray from its pose to where it places its landmark, coloured by
+/// the landmark it was given.
 fn association_figure(
     problem: &graphslam::Problem,
     solution: &solve::Solution,
@@ -661,7 +662,10 @@ fn association_figure(
         .zip(assignment)
         .filter(|(_, j)| **j < v.landmarks.len())
         .filter_map(|(s, &j)| match s.factor.landmark_hint(v) {
-            Some((_, graphslam::factors::LandmarkHint::At(p))) => Some((p, j)),
+            Some((_, graphslam::factors::LandmarkHint::At(p))) => {
+                let x = v.poses.get(s.pose())?;
+                Some((graphslam::Point2::new(x.x, x.y), p, j))
+            }
             _ => None,
         })
         .collect();

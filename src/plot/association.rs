@@ -1,8 +1,10 @@
-//! The association figure: every sighting drawn where it places its landmark (from the estimated pose it was
-//! taken from), coloured by the landmark it was assigned to, with a thin line to that landmark; the estimated
-//! path, the estimated landmarks (black crosses) and, where known, the true ones (hollow circles). A wrong
-//! assignment shows as a dot of one colour inside another landmark's cluster, a split as two crosses with
-//! their own colours on one cluster.
+//! The association figure: every sighting as a ray from the estimated pose it was taken from to where it
+//! places its landmark, coloured by the landmark it was assigned to, a dot at its end and, when the end is
+//! away from that landmark, a thin line on to it; the estimated path, the estimated landmarks (black
+//! crosses) and, where known, the true ones (hollow circles). Rays show the association at any scale (the
+//! ends of correct sightings lie within centimetres of their landmark, under its cross): each landmark is
+//! the hub of a fan of its colour. A wrong assignment shows as a ray of one colour in another landmark's
+//! fan, with a long line across to its own; a split as two crosses with their own colours on one hub.
 
 use super::*;
 use crate::geometry::{Point2, Pose2};
@@ -30,8 +32,9 @@ pub struct AssociationLayers<'a> {
     pub landmarks: &'a [Point2],
     /// The true landmark positions, where known, drawn for comparison (m).
     pub truth_landmarks: Option<&'a [Point2]>,
-    /// Where each sighting places its landmark, and the landmark it was given.
-    pub sightings: &'a [(Point2, usize)],
+    /// Each sighting: the position of the pose it was taken from, where it places its landmark, and the
+    /// landmark it was given.
+    pub sightings: &'a [(Point2, Point2, usize)],
 }
 
 /// Draw the association figure to `path` (`.png` or `.svg`).
@@ -57,7 +60,7 @@ impl Fig<'_, '_> {
             .map(|p| Point2::new(p.x, p.y))
             .chain(l.landmarks.iter().copied())
             .chain(l.truth_landmarks.unwrap_or(&[]).iter().copied())
-            .chain(l.sightings.iter().map(|s| s.0));
+            .chain(l.sightings.iter().map(|s| s.1));
         let mut b = [
             f64::INFINITY,
             f64::NEG_INFINITY,
@@ -116,19 +119,25 @@ impl Figure for Fig<'_, '_> {
             path,
             RGBColor(150, 150, 150).stroke_width(1),
         ))?;
-        // Lines first, then the dots over them; many sightings are drawn fainter.
+        // Rays first, then the lines on to the landmark, then the dots; many sightings are drawn fainter.
         let alpha = (0.6 * (2000.0 / l.sightings.len().max(1) as f64).sqrt()).clamp(0.15, 0.8);
-        for (at, j) in l.sightings {
+        for (from, at, j) in l.sightings {
+            if let (Some(f), Some(a)) = (finite(from), finite(at)) {
+                let c = PALETTE[j % PALETTE.len()];
+                area.draw(&PathElement::new(
+                    vec![f, a],
+                    c.mix(alpha * 0.45).stroke_width(1),
+                ))?;
+            }
+        }
+        for (_, at, j) in l.sightings {
             let (Some(a), Some(m)) = (finite(at), l.landmarks.get(*j).and_then(finite)) else {
                 continue;
             };
             let c = PALETTE[j % PALETTE.len()];
-            area.draw(&PathElement::new(
-                vec![a, m],
-                c.mix(alpha * 0.5).stroke_width(1),
-            ))?;
+            area.draw(&PathElement::new(vec![a, m], c.mix(alpha).stroke_width(1)))?;
         }
-        for (at, j) in l.sightings {
+        for (_, at, j) in l.sightings {
             if let Some(a) = finite(at) {
                 let c = PALETTE[j % PALETTE.len()];
                 area.draw(&Circle::new(a, 2, c.mix(alpha).filled()))?;
@@ -159,7 +168,7 @@ impl Figure for Fig<'_, '_> {
             ));
         }
         entries.push((
-            Swatch::Square(PALETTE[0].to_rgba()),
+            Swatch::Line(PALETTE[0].to_rgba(), 2),
             format!("sightings ({})", l.sightings.len()),
         ));
         let (sw, _) = side.dim_in_pixel();
@@ -168,7 +177,8 @@ impl Figure for Fig<'_, '_> {
         for (k, line) in [
             "colour: the landmark",
             "a sighting was given;",
-            "dot: where it puts it",
+            "ray: from its pose to",
+            "where it puts it (dot)",
         ]
         .iter()
         .enumerate()
