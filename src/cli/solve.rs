@@ -502,8 +502,8 @@ pub(super) fn prepare(args: &SolveArgs) -> Result<Prepared, Box<dyn std::error::
 pub fn run(args: SolveArgs) -> CliResult {
     let t0 = Instant::now();
     let Prepared {
-        mut problem,
-        mut noise,
+        problem,
+        noise,
         start,
         seconds_init,
         association,
@@ -535,61 +535,21 @@ pub fn run(args: SolveArgs) -> CliResult {
     } else {
         graphslam::Problem::default()
     };
-    let mut estimate = None;
-    let mut reassigned = Vec::new();
-    let mut assoc_report = None;
-    let mut assoc_drawn = None;
-    let solution = match association {
+    let Solved {
+        problem,
+        solution,
+        noise,
+        estimate,
+        reassigned,
+        assoc_report,
+        assoc_drawn,
+    } = match association {
         Some((method, sightings)) => {
-            let opts = AssocOptions {
-                method,
-                gate: args.gate.unwrap_or(AssocOptions::default().gate),
-                merge_threshold: args
-                    .merge_threshold
-                    .unwrap_or(AssocOptions::default().merge_threshold),
-                solve_every: args
-                    .solve_every
-                    .unwrap_or(AssocOptions::default().solve_every),
-                ..AssocOptions::default()
-            };
-            let a = assoc::associate(&problem, &sightings, &opts, &solve_options)
-                .map_err(|e| at_file(&args.file, e))?;
-            problem = a.problem;
-            assoc_report = Some(a.report);
-            assoc_drawn = Some((sightings, a.assignment));
-            a.solution
+            solve_associated(&args, problem, noise, method, sightings, &solve_options)?
         }
         None => match args.estimate_noise {
-            None => {
-                let s =
-                    solve::solve(&problem, &solve_options).map_err(|e| at_file(&args.file, e))?;
-                let again = if args.no_reassociate {
-                    None
-                } else {
-                    reassociate(&problem, &s, &solve_options, &ReassociateOptions::default())
-                        .map_err(|e| at_file(&args.file, e))?
-                };
-                match again {
-                    Some(r) => {
-                        problem = r.problem;
-                        reassigned = r.moves;
-                        r.solution
-                    }
-                    None => s,
-                }
-            }
-            Some(g) => {
-                let vce_options = VceOptions {
-                    grouping: g.into(),
-                    ..VceOptions::default()
-                };
-                let est = vce::estimate_noise(&problem, &solve_options, &vce_options)
-                    .map_err(|e| at_file(&args.file, e))?;
-                estimate = Some(est.report(vce_options.grouping));
-                noise = noise.map(|n| graphslam::lab::estimated_lab_noise(n, &est));
-                problem = est.problem;
-                est.solution
-            }
+            None => solve_with_second_chance(&args, problem, noise, &solve_options)?,
+            Some(g) => solve_estimating_noise(&args, problem, noise, g, &solve_options)?,
         },
     };
     ticker.stop();
@@ -643,6 +603,106 @@ pub fn run(args: SolveArgs) -> CliResult {
         print_out(&text)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What the solve step leaves for output: the problem as finally solved (associated, rescaled or with moved
+/// sightings), its solution, and what each step reports.
+struct Solved {
+    problem: graphslam::Problem,
+    solution: solve::Solution,
+    noise: Option<graphslam::lab::LabNoise>,
+    estimate: Option<vce::NoiseReport>,
+    reassigned: Vec<graphslam::assoc::reassociate::Reassignment>,
+    assoc_report: Option<AssociationReport>,
+    assoc_drawn: Option<(Sightings, Vec<usize>)>,
+}
+
+impl Solved {
+    fn plain(
+        problem: graphslam::Problem,
+        solution: solve::Solution,
+        noise: Option<graphslam::lab::LabNoise>,
+    ) -> Self {
+        Self {
+            problem,
+            solution,
+            noise,
+            estimate: None,
+            reassigned: Vec::new(),
+            assoc_report: None,
+            assoc_drawn: None,
+        }
+    }
+}
+
+/// Data association over the sightings taken out of the problem, then the solve of what it built.
+fn solve_associated(
+    args: &SolveArgs,
+    problem: graphslam::Problem,
+    noise: Option<graphslam::lab::LabNoise>,
+    method: Method,
+    sightings: Sightings,
+    options: &solve::Options,
+) -> Result<Solved, Box<dyn std::error::Error>> {
+    let defaults = AssocOptions::default();
+    let opts = AssocOptions {
+        method,
+        gate: args.gate.unwrap_or(defaults.gate),
+        merge_threshold: args.merge_threshold.unwrap_or(defaults.merge_threshold),
+        solve_every: args.solve_every.unwrap_or(defaults.solve_every),
+        ..defaults
+    };
+    let a = assoc::associate(&problem, &sightings, &opts, options)
+        .map_err(|e| at_file(&args.file, e))?;
+    Ok(Solved {
+        assoc_report: Some(a.report),
+        assoc_drawn: Some((sightings, a.assignment)),
+        ..Solved::plain(a.problem, a.solution, noise)
+    })
+}
+
+/// The solve, then (after a robust one, unless `--no-reassociate`) the second chance for rejected sightings.
+fn solve_with_second_chance(
+    args: &SolveArgs,
+    problem: graphslam::Problem,
+    noise: Option<graphslam::lab::LabNoise>,
+    options: &solve::Options,
+) -> Result<Solved, Box<dyn std::error::Error>> {
+    let s = solve::solve(&problem, options).map_err(|e| at_file(&args.file, e))?;
+    let again = if args.no_reassociate {
+        None
+    } else {
+        reassociate(&problem, &s, options, &ReassociateOptions::default())
+            .map_err(|e| at_file(&args.file, e))?
+    };
+    Ok(match again {
+        Some(r) => Solved {
+            reassigned: r.moves,
+            ..Solved::plain(r.problem, r.solution, noise)
+        },
+        None => Solved::plain(problem, s, noise),
+    })
+}
+
+/// `--estimate-noise`: the noise scales estimated with the solve; the problem and the lab noise rescaled.
+fn solve_estimating_noise(
+    args: &SolveArgs,
+    problem: graphslam::Problem,
+    noise: Option<graphslam::lab::LabNoise>,
+    grouping: GroupingArg,
+    options: &solve::Options,
+) -> Result<Solved, Box<dyn std::error::Error>> {
+    let vce_options = VceOptions {
+        grouping: grouping.into(),
+        ..VceOptions::default()
+    };
+    let est =
+        vce::estimate_noise(&problem, options, &vce_options).map_err(|e| at_file(&args.file, e))?;
+    let noise = noise.map(|n| graphslam::lab::estimated_lab_noise(n, &est));
+    Ok(Solved {
+        estimate: Some(est.report(vce_options.grouping)),
+        ..Solved::plain(est.problem, est.solution, noise)
+    })
 }
 
 /// `NAME-association.png`: each sighting as a ray from its pose to where it places its landmark, coloured by
