@@ -716,3 +716,53 @@ fn figures_of_a_huge_ground_truth_finish() {
     let map = figs.join("far-map.png");
     assert!(std::fs::metadata(&map).map(|m| m.len()).unwrap_or(0) > 10_000);
 }
+
+#[test]
+fn view_solves_as_solve_does_and_refuses_the_output_flags_it_does_not_write() {
+    let dir = temp_dir("view-step");
+    let (with_ids, hidden) = (dir.join("lab1.g2o"), dir.join("lab1-hidden.g2o"));
+    for (file, extra) in [(&with_ids, None), (&hidden, Some("--hide-ids"))] {
+        let f = file.to_str().unwrap();
+        let args: Vec<&str> = ["simulate", "lab1", "--out", f]
+            .into_iter()
+            .chain(extra)
+            .collect();
+        assert!(graphslam(&args).status.success());
+    }
+    // Sightings without ids are associated before the page is drawn, as `solve` does: every sighting is on it.
+    let drawn = |file: &Path, page: &str| -> String {
+        let out = graphslam(&[
+            "view",
+            file.to_str().unwrap(),
+            "--out",
+            dir.join(page).to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        let n = err.split(" factors drawn").next().unwrap();
+        n.rsplit(' ').next().unwrap().to_string()
+    };
+    assert_eq!(drawn(&hidden, "h.html"), drawn(&with_ids, "i.html"));
+    for flag in [
+        &["--json"][..],
+        &["--figures", "figs"],
+        &["--output", "x.g2o"],
+    ] {
+        let args: Vec<&str> = ["view", with_ids.to_str().unwrap()]
+            .into_iter()
+            .chain(flag.iter().copied())
+            .collect();
+        let out = graphslam(&args);
+        assert_eq!(out.status.code(), Some(2), "{flag:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(flag[0]) && err.contains("graphslam solve"),
+            "{err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

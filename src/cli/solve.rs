@@ -509,19 +509,6 @@ pub fn run(args: SolveArgs) -> CliResult {
         association,
         ..
     } = prepare(&args)?;
-    let association = match (association, args.measurement_noise) {
-        (Some((m, mut s)), Some(q)) => {
-            // The new Q goes on the anonymous range-bearing sightings too.
-            let q = graphslam::factors::Information::from_sigmas(&q)?;
-            for x in &mut s.list {
-                if x.factor.kind() == graphslam::factors::FactorKind::RangeBearing {
-                    *x.factor.information_mut() = q;
-                }
-            }
-            Some((m, s))
-        }
-        (a, _) => a,
-    };
     let record = args.figures.is_some() && problem.truth.is_some();
     let mut opts = options(&args, record);
     let (callback, ticker) = progress::solving(progress::wanted(args.json), opts.max_iterations);
@@ -543,15 +530,7 @@ pub fn run(args: SolveArgs) -> CliResult {
         reassigned,
         assoc_report,
         assoc_drawn,
-    } = match association {
-        Some((method, sightings)) => {
-            solve_associated(&args, problem, noise, method, sightings, &solve_options)?
-        }
-        None => match args.estimate_noise {
-            None => solve_with_second_chance(&args, problem, noise, &solve_options)?,
-            Some(g) => solve_estimating_noise(&args, problem, noise, g, &solve_options)?,
-        },
-    };
+    } = solve_step(&args, problem, noise, association, &solve_options)?;
     ticker.stop();
     write_trajectories(&args, &problem, &solution)?;
     if let Some(out) = &args.output {
@@ -605,16 +584,50 @@ pub fn run(args: SolveArgs) -> CliResult {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The solve step of `solve` and `view`: data association when asked for (with `--measurement-noise` on
+/// the anonymous sightings too), else the noise estimate when asked for, else the solve with its second
+/// chance for rejected sightings.
+pub(super) fn solve_step(
+    args: &SolveArgs,
+    problem: graphslam::Problem,
+    noise: Option<graphslam::lab::LabNoise>,
+    association: Option<(Method, Sightings)>,
+    options: &solve::Options,
+) -> Result<Solved, Box<dyn std::error::Error>> {
+    let association = match (association, args.measurement_noise) {
+        (Some((m, mut s)), Some(q)) => {
+            // The new Q goes on the anonymous range-bearing sightings too.
+            let q = graphslam::factors::Information::from_sigmas(&q)?;
+            for x in &mut s.list {
+                if x.factor.kind() == graphslam::factors::FactorKind::RangeBearing {
+                    *x.factor.information_mut() = q;
+                }
+            }
+            Some((m, s))
+        }
+        (a, _) => a,
+    };
+    match association {
+        Some((method, sightings)) => {
+            solve_associated(args, problem, noise, method, sightings, options)
+        }
+        None => match args.estimate_noise {
+            None => solve_with_second_chance(args, problem, noise, options),
+            Some(g) => solve_estimating_noise(args, problem, noise, g, options),
+        },
+    }
+}
+
 /// What the solve step leaves for output: the problem as finally solved (associated, rescaled or with moved
 /// sightings), its solution, and what each step reports.
-struct Solved {
-    problem: graphslam::Problem,
-    solution: solve::Solution,
-    noise: Option<graphslam::lab::LabNoise>,
-    estimate: Option<vce::NoiseReport>,
-    reassigned: Vec<graphslam::assoc::reassociate::Reassignment>,
-    assoc_report: Option<AssociationReport>,
-    assoc_drawn: Option<(Sightings, Vec<usize>)>,
+pub(super) struct Solved {
+    pub problem: graphslam::Problem,
+    pub solution: solve::Solution,
+    pub noise: Option<graphslam::lab::LabNoise>,
+    pub estimate: Option<vce::NoiseReport>,
+    pub reassigned: Vec<graphslam::assoc::reassociate::Reassignment>,
+    pub assoc_report: Option<AssociationReport>,
+    pub assoc_drawn: Option<(Sightings, Vec<usize>)>,
 }
 
 impl Solved {

@@ -1,10 +1,10 @@
 //! `graphslam view FILE [--out page.html]`: solve with the iterates recorded and write the viewer page.
 
-use super::solve::{SolveArgs, at_file, inputs, options, prepare};
-use super::{CliResult, note};
+use super::solve::{SolveArgs, Solved, inputs, options, prepare, solve_step};
+use super::{CliResult, UsageError, note};
 use clap::Args;
 use graphslam::output;
-use graphslam::solve::{self, covariance::Marginals};
+use graphslam::solve::covariance::Marginals;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -18,10 +18,32 @@ pub struct ViewArgs {
     pub solve: SolveArgs,
 }
 
+/// Solve's output flags that the page does not honour: refused rather than silently ignored.
+fn refuse_output_flags(a: &SolveArgs) -> Result<(), UsageError> {
+    let given = [
+        ("--output", a.output.is_some()),
+        ("--figures", a.figures.is_some()),
+        ("--covariances", a.covariances.is_some()),
+        ("--trajectory", a.trajectory.is_some()),
+        ("--truth-trajectory", a.truth_trajectory.is_some()),
+        ("--json", a.json),
+        ("--diagnose", a.diagnose),
+    ];
+    match given.iter().find(|(_, on)| *on) {
+        Some((flag, _)) => Err(UsageError(format!(
+            "view writes the page only (--out); {flag} is graphslam solve's"
+        ))),
+        None => Ok(()),
+    }
+}
+
 pub fn run(args: ViewArgs) -> CliResult {
+    refuse_output_flags(&args.solve)?;
     let super::solve::Prepared {
         problem,
         read: report,
+        noise,
+        association,
         ..
     } = prepare(&args.solve)?;
     let out = args.out.clone().unwrap_or_else(|| {
@@ -38,9 +60,12 @@ pub fn run(args: ViewArgs) -> CliResult {
     let (callback, ticker) =
         super::progress::solving(super::progress::wanted(false), opts.max_iterations);
     opts.progress = callback;
-    let solution = solve::solve(&problem, &opts).map_err(|e| at_file(&args.solve.file, e));
+    // The same solve step as `graphslam solve`: association, noise estimate, second chance.
+    let solved = solve_step(&args.solve, problem, noise, association, &opts);
     ticker.stop();
-    let solution = solution?;
+    let Solved {
+        problem, solution, ..
+    } = solved?;
     // The ellipses: every marginal at the solution, each factor with its final robust weight.
     let weights = solution.weights.as_deref().filter(|_| !args.solve.refine);
     let marginals = match Marginals::all(&problem, &solution.values, weights) {
