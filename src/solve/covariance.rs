@@ -153,7 +153,7 @@ pub fn marginals(
     let (symbolic, l) = chol.factor().expect("factorized");
     let factor = Supernodes::new(symbolic, l)?;
     let sigma = factor.selected_inverse()?;
-    let inv = permutation_inverse(symbolic, sys.layout.n);
+    let inv = chol.factor_positions();
     let mut out = Marginals::default();
     for &var in which {
         let m = extract(&factor, &sigma, &inv, &sys.layout, var);
@@ -180,7 +180,7 @@ fn factorize_at(
     if layout.n == 0 {
         return Err(SolveError::Empty);
     }
-    let mut sys = LinearSystem::new(problem, layout)?;
+    let mut sys = LinearSystem::for_cholesky(problem, layout, Vec::new())?;
     let scale = FactorWeights {
         gnc: weights.map(<[f64]>::to_vec).unwrap_or_default(),
         ..FactorWeights::default()
@@ -218,7 +218,7 @@ pub fn predicted_covariances(
     let (symbolic, l) = chol.factor().expect("factorized");
     let factor = Supernodes::new(symbolic, l)?;
     let sigma = factor.selected_inverse()?;
-    let inv = permutation_inverse(symbolic, sys.layout.n);
+    let inv = chol.factor_positions();
     let layout = &sys.layout;
     let mut out = Vec::with_capacity(problem.factors.len());
     for (k, f) in problem.factors.iter().enumerate() {
@@ -277,6 +277,7 @@ fn non_finite(quantity: &str, problem: &Problem, sys: &LinearSystem, scalar: usi
 }
 
 /// For each unknown in the layout's numbering, its index in the factor's (permuted) numbering.
+#[cfg(test)]
 fn permutation_inverse(symbolic: &SymbolicCholesky<u32>, n: usize) -> Vec<usize> {
     match symbolic.perm() {
         Some(p) => p.arrays().1.iter().map(|&i| i as usize).collect(),

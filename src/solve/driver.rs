@@ -4,7 +4,7 @@
 //! whether a trial is accepted. Gauss-Newton, Levenberg-Marquardt and dogleg are one file each; a new method
 //! (a line search, a GNC outer schedule of kernels) is one more implementation of the trait.
 
-use super::linear_solver::{Deferred, SparseSolver, analyse};
+use super::linear_solver::{Deferred, SparseSolver, analyse, system};
 use super::linear_system::LinearSystem;
 use super::robust::{self, FactorWeights};
 use super::{
@@ -162,9 +162,10 @@ fn refresh_pattern(lin: &mut Linearization, rec: &mut Recorder) -> Result<bool, 
     let t = Instant::now();
     let layout = lin.sys.layout.clone();
     let seen = lin.sys.take_weights_seen();
-    lin.sys = LinearSystem::with_factors(lin.problem, layout, active)?;
+    let kind = lin.options.effective_linear_solver();
+    lin.sys = system(kind, lin.problem, layout, active)?;
     lin.sys.put_weights_seen(seen);
-    lin.solver = analyse(lin.options.effective_linear_solver(), &lin.sys)?;
+    lin.solver = analyse(kind, &lin.sys)?;
     rec.reanalyses += 1;
     lap(&mut rec.seconds_symbolic, t);
     Ok(true)
@@ -212,9 +213,10 @@ fn setup<'a>(
     if layout.n == 0 {
         return Err(SolveError::Empty);
     }
-    let sys = LinearSystem::new(problem, layout)?;
+    // The pattern counts as symbolic analysis: for the full Cholesky it includes the ordering.
     let t = Instant::now();
     let kind = options.effective_linear_solver();
+    let sys = system(kind, problem, layout, Vec::new())?;
     let solver: Box<dyn SparseSolver> = if options.robust.is_plain() {
         analyse(kind, &sys)?
     } else {

@@ -5,7 +5,7 @@
 //! [`LinearSolver`]. A new solver (an iterative one, a different elimination order) implements the trait.
 
 use super::graphslam::Schur;
-use super::linear_system::{Cholesky, LinearSystem};
+use super::linear_system::{Cholesky, Layout, LinearSystem};
 use super::{LinearSolver, SolveError};
 use crate::graph::Problem;
 
@@ -19,6 +19,22 @@ pub trait SparseSolver {
     /// of its work, by which `--robust auto`'s starts are compared ([`super::gnc::Race`]).
     fn factor_len(&self) -> usize {
         0
+    }
+}
+
+/// The linear system of `problem` over `layout` (factors marked in `active`; empty: all) stored as `kind`
+/// reads it: for the full Cholesky in the fill-reducing order, its symbolic analysis done
+/// ([`LinearSystem::for_cholesky`]); for the Schur solver in the layout's order (it factorizes the reduced
+/// system).
+pub fn system(
+    kind: LinearSolver,
+    problem: &Problem,
+    layout: Layout,
+    active: Vec<bool>,
+) -> Result<LinearSystem, SolveError> {
+    match kind {
+        LinearSolver::Cholesky => LinearSystem::for_cholesky(problem, layout, active),
+        LinearSolver::Schur => LinearSystem::with_factors(problem, layout, active),
     }
 }
 

@@ -15,11 +15,14 @@ use crate::factors::{Factor, Linearized, MAX_VARS, Var};
 use crate::graph::{Problem, Values};
 use dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltError as DenseLltError;
+use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+    CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
+    factorize_symbolic_cholesky, simplicial, supernodal,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
+use std::sync::Arc;
 
 const NONE: usize = usize::MAX;
 
@@ -112,28 +115,52 @@ impl Layout {
     }
 }
 
-/// A symmetric block matrix with a fixed pattern, stored as the lower triangle of a scalar CSC matrix.
+/// A symmetric block matrix with a fixed pattern, stored as one triangle of a scalar CSC matrix.
 ///
 /// Indices are `u32` (faer's sparse Cholesky is generic over the index type): half the memory of `usize` for
 /// the pattern and for everything the symbolic factorization derives from it.
+///
+/// A matrix built with [`BlockMatrix::try_new_ordered`] stores its blocks in a fill-reducing order (AMD on the
+/// block pattern) and the triangle faer's numeric factorization reads (upper for the simplicial kernel, lower
+/// for the supernodal one), with that order's symbolic Cholesky: [`Cholesky`] then factorizes the stored
+/// values as they are, without the permuted copy of `Ω` (12 bytes per stored entry) that faer makes of a
+/// matrix in any other order. Every method speaks the caller's block and scalar numbering either way.
 #[derive(Debug, Clone)]
 pub struct BlockMatrix {
     /// Dimension: the number of scalar unknowns (rows and columns).
     pub n: usize,
     col_ptr: Vec<u32>,
     row_idx: Vec<u32>,
-    /// The stored entries of the lower triangle, in CSC order of the fixed pattern.
+    /// The stored entries of the stored triangle, in CSC order of the fixed pattern (in the storage order).
     pub values: Vec<f64>,
-    /// Block pairs `(row, col)`, `row ≥ col`, by column block, rows ascending (the diagonal first): a pair's
-    /// id is its index here.
+    /// Block pairs `(row, col)` by storage position: `row ≥ col` (lower) or `row ≤ col` (upper), by column
+    /// block, rows ascending: a pair's id is its index here.
     pair_blocks: Vec<(u32, u32)>,
     /// Id of the first pair of each column block (one more entry at the end).
     col_pairs: Vec<u32>,
-    /// For each pair and each column of its column block: value index of the pair's first row there.
+    /// For each pair and each column of its column block: value index of the pair's first stored row there
+    /// (for a lower diagonal block, of the row on the diagonal).
     pair_start: Vec<[u32; 3]>,
-    /// Value index of each scalar diagonal entry.
+    /// Value index of each scalar diagonal entry, by the caller's scalar numbering.
     diag: Vec<u32>,
+    /// Dimension of the block at each storage position.
     block_dim: Vec<u8>,
+    /// The storage order, when it is not the caller's.
+    order: Option<Order>,
+}
+
+/// Where an ordered [`BlockMatrix`] puts its blocks, and the symbolic Cholesky of that order.
+#[derive(Debug, Clone)]
+struct Order {
+    /// Storage position of each block.
+    pos: Vec<u32>,
+    /// The block at each storage position.
+    block_at: Vec<u32>,
+    /// The caller's scalar index of each stored scalar (shared with the [`Cholesky`] that solves in it).
+    scalar: Arc<[u32]>,
+    /// Whether the upper triangle is stored.
+    upper: bool,
+    symbolic: Arc<SymbolicCholesky<u32>>,
 }
 
 /// An index or count in the matrix's `u32` numbering, or the error that the system is too large for it.
@@ -142,6 +169,171 @@ fn index32(v: usize) -> Result<u32, SolveError> {
         SolveError::LinearAlgebra(format!(
             "the linear system is too large: {v} entries exceed the 2³² that its indices hold"
         ))
+    })
+}
+
+/// The distinct off-diagonal block pairs `(min, max)` of `pairs`, sorted.
+fn off_diagonal_pairs(
+    nb: usize,
+    pairs: impl IntoIterator<Item = (usize, usize)>,
+) -> Result<Vec<(u32, u32)>, SolveError> {
+    index32(nb)?;
+    let mut off: Vec<(u32, u32)> = Vec::new();
+    for (a, b) in pairs {
+        if a != b {
+            off.push((a.min(b) as u32, a.max(b) as u32));
+        }
+    }
+    off.sort_unstable();
+    off.dedup();
+    off.shrink_to_fit();
+    Ok(off)
+}
+
+/// AMD on the block graph (`off`: its edges `(min, max)`, sorted): the storage position of each block.
+/// Each block's scalars stay together, so the scalar matrix in this order has the fill of a scalar AMD
+/// without its cost (a ninth of the pattern for poses).
+fn block_amd(nb: usize, off: &[(u32, u32)]) -> Result<Vec<u32>, SolveError> {
+    // The upper triangle by columns: column `max`, rows `min` ascending.
+    let mut count = vec![0u32; nb + 1];
+    for &(_, b) in off {
+        count[b as usize + 1] += 1;
+    }
+    for c in 0..nb {
+        count[c + 1] += count[c];
+    }
+    let mut next = count.clone();
+    let mut rows = vec![0u32; off.len()];
+    // `off` is sorted by `min`, so each column's rows come out ascending.
+    for &(a, b) in off {
+        rows[next[b as usize] as usize] = a;
+        next[b as usize] += 1;
+    }
+    drop(next);
+    let pattern = SymbolicSparseColMatRef::new_checked(nb, nb, &count, None, &rows);
+    let mut perm = vec![0u32; nb];
+    let mut perm_inv = vec![0u32; nb];
+    let mut mem = MemBuffer::try_new(amd::order_scratch::<u32>(nb, off.len()))
+        .map_err(|_| SolveError::LinearAlgebra("out of memory for the ordering".into()))?;
+    amd::order(
+        &mut perm,
+        &mut perm_inv,
+        pattern,
+        amd::Control::default(),
+        MemStack::new(&mut mem),
+    )
+    .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?;
+    Ok(perm_inv)
+}
+
+/// The stored arrays of a block pattern in one storage order and triangle.
+struct Arrays {
+    col_ptr: Vec<u32>,
+    row_idx: Vec<u32>,
+    pair_blocks: Vec<(u32, u32)>,
+    col_pairs: Vec<u32>,
+    pair_start: Vec<[u32; 3]>,
+    diag: Vec<u32>,
+    /// Scalar offset of each storage position.
+    soff: Vec<usize>,
+}
+
+/// Lay out the pattern with the off-diagonal pairs `off` (`(min, max)` in the caller's numbering), block
+/// `block_at[p]` at storage position `p`, storing the upper triangle if `upper`.
+fn arrays(
+    block_dim: &[usize],
+    offset: &[usize],
+    off: &[(u32, u32)],
+    pos: Option<&[u32]>,
+    block_at: Option<&[u32]>,
+    upper: bool,
+) -> Result<Arrays, SolveError> {
+    let nb = block_dim.len();
+    let at = |p: usize| block_at.map_or(p, |b| b[p] as usize);
+    let dim = |p: usize| block_dim[at(p)];
+    // Stored off-diagonal pairs as (col, row) in storage positions, sorted.
+    let mut stored: Vec<(u32, u32)> = off
+        .iter()
+        .map(|&(a, b)| {
+            let (pa, pb) = match pos {
+                Some(pos) => (pos[a as usize], pos[b as usize]),
+                None => (a, b),
+            };
+            let (lo, hi) = (pa.min(pb), pa.max(pb));
+            if upper { (hi, lo) } else { (lo, hi) }
+        })
+        .collect();
+    if pos.is_some() || upper {
+        stored.sort_unstable();
+    }
+    let mut pair_blocks = Vec::with_capacity(nb + stored.len());
+    let mut col_pairs = Vec::with_capacity(nb + 1);
+    let mut k = 0;
+    for c in 0..nb as u32 {
+        col_pairs.push(index32(pair_blocks.len())?);
+        if !upper {
+            pair_blocks.push((c, c));
+        }
+        while k < stored.len() && stored[k].0 == c {
+            pair_blocks.push((stored[k].1, c));
+            k += 1;
+        }
+        if upper {
+            pair_blocks.push((c, c));
+        }
+    }
+    col_pairs.push(index32(pair_blocks.len())?);
+    drop(stored);
+    let nnz: usize = pair_blocks
+        .iter()
+        .map(|&(r, c)| {
+            let (dr, dc) = (dim(r as usize), dim(c as usize));
+            if r == c { dc * (dc + 1) / 2 } else { dr * dc }
+        })
+        .sum();
+    index32(nnz)?;
+    let mut soff = Vec::with_capacity(nb);
+    let mut n = 0;
+    for p in 0..nb {
+        soff.push(n);
+        n += dim(p);
+    }
+    index32(n)?;
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    let mut row_idx = Vec::with_capacity(nnz);
+    let mut pair_start = vec![[u32::MAX; 3]; pair_blocks.len()];
+    let mut diag = vec![0; n];
+    col_ptr.push(0);
+    for c in 0..nb {
+        let pairs = col_pairs[c] as usize..col_pairs[c + 1] as usize;
+        let dc = dim(c);
+        for j in 0..dc {
+            for p in pairs.clone() {
+                let r = pair_blocks[p].0 as usize;
+                let here = row_idx.len() as u32;
+                pair_start[p][j] = here;
+                let (first, last) = if r != c {
+                    (soff[r], soff[r] + dim(r))
+                } else if upper {
+                    diag[offset[at(c)] + j] = here + j as u32;
+                    (soff[c], soff[c] + j + 1)
+                } else {
+                    diag[offset[at(c)] + j] = here;
+                    (soff[c] + j, soff[c] + dc)
+                };
+                row_idx.extend(first as u32..last as u32);
+            }
+            col_ptr.push(row_idx.len() as u32);
+        }
+    }
+    Ok(Arrays {
+        col_ptr,
+        row_idx,
+        pair_blocks,
+        col_pairs,
+        pair_start,
+        diag,
+        soff,
     })
 }
 
@@ -163,77 +355,111 @@ impl BlockMatrix {
         offset: &[usize],
         pairs: impl IntoIterator<Item = (usize, usize)>,
     ) -> Result<Self, SolveError> {
+        let off = off_diagonal_pairs(block_dim.len(), pairs)?;
+        let a = arrays(block_dim, offset, &off, None, None, false)?;
+        Ok(Self::from_arrays(block_dim, a, None))
+    }
+
+    /// The pattern of [`BlockMatrix::try_new`] stored in a fill-reducing order, with the symbolic Cholesky
+    /// of that order (done here once: [`Cholesky::new`] takes it).
+    pub fn try_new_ordered(
+        block_dim: &[usize],
+        offset: &[usize],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+    ) -> Result<Self, SolveError> {
         let nb = block_dim.len();
-        index32(nb)?;
-        // Off-diagonal pairs as (col, row), sorted: column-major order, rows ascending.
-        let mut off: Vec<(u32, u32)> = Vec::new();
-        for (a, b) in pairs {
-            let (r, c) = if a >= b { (a, b) } else { (b, a) };
-            if r != c {
-                off.push((c as u32, r as u32));
-            }
+        let off = off_diagonal_pairs(nb, pairs)?;
+        let pos = block_amd(nb, &off)?;
+        let mut block_at = vec![0u32; nb];
+        for (b, &p) in pos.iter().enumerate() {
+            block_at[p as usize] = b as u32;
         }
-        off.sort_unstable();
-        off.dedup();
-        let mut pair_blocks = Vec::with_capacity(nb + off.len());
-        let mut col_pairs = Vec::with_capacity(nb + 1);
-        let mut k = 0;
-        for c in 0..nb as u32 {
-            col_pairs.push(index32(pair_blocks.len())?);
-            pair_blocks.push((c, c));
-            while k < off.len() && off[k].0 == c {
-                pair_blocks.push((off[k].1, c));
-                k += 1;
-            }
-        }
-        col_pairs.push(index32(pair_blocks.len())?);
-        drop(off);
-        let nnz: usize = pair_blocks
-            .iter()
-            .map(|&(r, c)| {
-                let (dr, dc) = (block_dim[r as usize], block_dim[c as usize]);
-                if r == c { dc * (dc + 1) / 2 } else { dr * dc }
-            })
-            .sum();
-        index32(nnz)?;
+        // faer's symbolic analysis reads the upper triangle; its simplicial kernel factorizes from the
+        // upper one too, its supernodal kernel from the lower one.
+        let a = arrays(block_dim, offset, &off, Some(&pos), Some(&block_at), true)?;
         let n: usize = block_dim.iter().sum();
-        let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut row_idx = Vec::with_capacity(nnz);
-        let mut pair_start = vec![[u32::MAX; 3]; pair_blocks.len()];
-        let mut diag = vec![0; n];
-        col_ptr.push(0);
-        for c in 0..nb {
-            let pairs = col_pairs[c] as usize..col_pairs[c + 1] as usize;
-            for j in 0..block_dim[c] {
-                for p in pairs.clone() {
-                    let r = pair_blocks[p].0 as usize;
-                    pair_start[p][j] = row_idx.len() as u32;
-                    let start = if r == c { offset[c] + j } else { offset[r] };
-                    if r == c {
-                        diag[offset[c] + j] = row_idx.len() as u32;
-                    }
-                    row_idx.extend(start as u32..(offset[r] + block_dim[r]) as u32);
-                }
-                col_ptr.push(row_idx.len() as u32);
+        let pattern = SymbolicSparseColMatRef::new_checked(n, n, &a.col_ptr, None, &a.row_idx);
+        let symbolic = factorize_symbolic_cholesky(
+            pattern,
+            Side::Upper,
+            SymmetricOrdering::Identity,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?;
+        let upper = matches!(symbolic.raw(), SymbolicCholeskyRaw::Simplicial(_));
+        let a = if upper {
+            a
+        } else {
+            drop(a);
+            arrays(block_dim, offset, &off, Some(&pos), Some(&block_at), false)?
+        };
+        drop(off);
+        let mut scalar = vec![0u32; n];
+        for (p, &b) in block_at.iter().enumerate() {
+            let b = b as usize;
+            for j in 0..block_dim[b] {
+                scalar[a.soff[p] + j] = (offset[b] + j) as u32;
             }
         }
-        let values = vec![0.0; nnz];
-        Ok(Self {
+        let order = Order {
+            pos,
+            block_at,
+            scalar: scalar.into(),
+            upper,
+            symbolic: Arc::new(symbolic),
+        };
+        Ok(Self::from_arrays(block_dim, a, Some(order)))
+    }
+
+    fn from_arrays(block_dim: &[usize], a: Arrays, order: Option<Order>) -> Self {
+        let n = a.diag.len();
+        let at = |p: usize| order.as_ref().map_or(p, |o| o.block_at[p] as usize);
+        let block_dim = (0..block_dim.len())
+            .map(|p| block_dim[at(p)] as u8)
+            .collect();
+        Self {
             n,
-            col_ptr,
-            row_idx,
-            values,
-            pair_blocks,
-            col_pairs,
-            pair_start,
-            diag,
-            block_dim: block_dim.iter().map(|&d| d as u8).collect(),
-        })
+            values: vec![0.0; a.row_idx.len()],
+            col_ptr: a.col_ptr,
+            row_idx: a.row_idx,
+            pair_blocks: a.pair_blocks,
+            col_pairs: a.col_pairs,
+            pair_start: a.pair_start,
+            diag: a.diag,
+            block_dim,
+            order,
+        }
+    }
+
+    /// The storage position of block `b`.
+    #[inline]
+    fn position(&self, b: usize) -> Option<usize> {
+        match &self.order {
+            Some(o) => o.pos.get(b).map(|&p| p as usize),
+            None => (b < self.block_dim.len()).then_some(b),
+        }
+    }
+
+    /// The block at storage position `p`.
+    #[inline]
+    fn block_at(&self, p: usize) -> usize {
+        self.order.as_ref().map_or(p, |o| o.block_at[p] as usize)
+    }
+
+    fn upper(&self) -> bool {
+        self.order.as_ref().is_some_and(|o| o.upper)
     }
 
     /// The id of block pair `(a, b)` (either order) and whether the stored block is the transpose of `(a, b)`.
     pub fn pair(&self, a: usize, b: usize) -> Option<(usize, bool)> {
-        let (r, c, transposed) = if a >= b { (a, b, false) } else { (b, a, true) };
+        let (pa, pb) = (self.position(a)?, self.position(b)?);
+        // The stored block is (row, col) = (max, min) in the lower triangle, (min, max) in the upper one.
+        let (r, c) = if self.upper() {
+            (pa.min(pb), pa.max(pb))
+        } else {
+            (pa.max(pb), pa.min(pb))
+        };
+        let transposed = r != pa;
         let first = *self.col_pairs.get(c)? as usize;
         let last = *self.col_pairs.get(c + 1)? as usize;
         let rows = &self.pair_blocks[first..last];
@@ -243,9 +469,10 @@ impl BlockMatrix {
 
     /// All stored block pairs `(row, col)` with `row ≥ col`, by column block.
     pub fn block_pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
-        self.pair_blocks
-            .iter()
-            .map(|&(r, c)| (r as usize, c as usize))
+        self.pair_blocks.iter().map(|&(r, c)| {
+            let (a, b) = (self.block_at(r as usize), self.block_at(c as usize));
+            (a.max(b), a.min(b))
+        })
     }
 
     /// The number of stored block pairs.
@@ -267,6 +494,16 @@ impl BlockMatrix {
         (dr, dc, r == c)
     }
 
+    /// Value index of local entry `(i, j)`, `i ≥ j` (lower) or `i ≤ j` (upper), of a diagonal block.
+    #[inline]
+    fn diagonal_index(&self, starts: &[u32; 3], i: usize, j: usize) -> usize {
+        if self.upper() {
+            starts[j] as usize + i
+        } else {
+            starts[j] as usize + i - j
+        }
+    }
+
     /// Add `m` (rows of block `a`, columns of block `b`) to block `(a, b)` of the symmetric matrix.
     #[inline]
     pub fn add_block(&mut self, pair: (usize, bool), m: &[[f64; 3]; 3]) {
@@ -274,9 +511,12 @@ impl BlockMatrix {
         let (dr, dc, diagonal) = self.pair_dims(p);
         let starts = self.pair_start[p];
         if diagonal {
+            let upper = self.upper();
             for j in 0..dc {
-                for i in j..dr {
-                    self.values[starts[j] as usize + i - j] += m[i][j];
+                let rows = if upper { 0..j + 1 } else { j..dr };
+                for i in rows {
+                    let k = self.diagonal_index(&starts, i, j);
+                    self.values[k] += m[i][j];
                 }
             }
         } else {
@@ -294,12 +534,13 @@ impl BlockMatrix {
         let (p, transposed) = pair;
         let (dr, dc, diagonal) = self.pair_dims(p);
         let starts = self.pair_start[p];
+        let upper = self.upper();
         let mut m = [[0.0; 3]; 3];
         for j in 0..dc {
             for i in 0..dr {
                 let v = if diagonal {
-                    let (ii, jj) = if i >= j { (i, j) } else { (j, i) };
-                    self.values[starts[jj] as usize + ii - jj]
+                    let (ii, jj) = if (i >= j) != upper { (i, j) } else { (j, i) };
+                    self.values[self.diagonal_index(&starts, ii, jj)]
                 } else {
                     self.values[starts[j] as usize + i]
                 };
@@ -333,18 +574,23 @@ impl BlockMatrix {
     /// `y = A x` for the full symmetric matrix.
     pub fn multiply(&self, x: &[f64], y: &mut [f64]) {
         y.iter_mut().for_each(|v| *v = 0.0);
+        let scalar = self.order.as_ref().map(|o| &o.scalar[..]);
+        let at = |s: usize| scalar.map_or(s, |m| m[s] as usize);
         for j in 0..self.n {
+            let jj = at(j);
             for k in self.col_ptr[j] as usize..self.col_ptr[j + 1] as usize {
                 let i = self.row_idx[k] as usize;
+                let ii = at(i);
                 let v = self.values[k];
-                y[i] += v * x[j];
+                y[ii] += v * x[jj];
                 if i != j {
-                    y[j] += v * x[i];
+                    y[jj] += v * x[ii];
                 }
             }
         }
     }
 
+    /// The stored triangle's pattern, in the storage order.
     fn symbolic(&self) -> SymbolicSparseColMatRef<'_, u32> {
         SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx)
     }
@@ -352,15 +598,40 @@ impl BlockMatrix {
     fn as_faer(&self) -> SparseColMatRef<'_, u32, f64> {
         SparseColMatRef::new(self.symbolic(), &self.values)
     }
+
+    /// Bytes held by the matrix's arrays (their capacities), the shared symbolic analysis excluded.
+    pub fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let order = self.order.as_ref().map_or(0, |o| {
+            (o.pos.capacity() + o.block_at.capacity() + o.scalar.len()) * size_of::<u32>()
+        });
+        (self.col_ptr.capacity()
+            + self.row_idx.capacity()
+            + self.col_pairs.capacity()
+            + self.diag.capacity())
+            * size_of::<u32>()
+            + self.values.capacity() * size_of::<f64>()
+            + self.pair_blocks.capacity() * size_of::<(u32, u32)>()
+            + self.pair_start.capacity() * size_of::<[u32; 3]>()
+            + self.block_dim.capacity()
+            + order
+    }
 }
 
-/// Sparse Cholesky `Ω = LLᵀ` with the symbolic part (AMD ordering, elimination tree, supernodes) computed
-/// once and reused for every numeric factorization of the same pattern.
+/// Sparse Cholesky `Ω = LLᵀ` with the symbolic part (ordering, elimination tree, supernodes) computed once
+/// and reused for every numeric factorization of the same pattern.
+///
+/// Of a matrix stored in a fill-reducing order ([`BlockMatrix::try_new_ordered`]) it takes the symbolic
+/// analysis and factorizes the stored values directly with faer's simplicial or supernodal kernel; of any
+/// other it computes an AMD ordering of the scalar pattern, and faer permutes a copy of the values into it at
+/// each factorization.
 pub struct Cholesky {
-    symbolic: SymbolicCholesky<u32>,
+    symbolic: Arc<SymbolicCholesky<u32>>,
     l_values: Vec<f64>,
     buffer: MemBuffer,
     factored: bool,
+    /// For a matrix stored in the factor's order: the caller's scalar of each of the factor's unknowns.
+    scalar: Option<Arc<[u32]>>,
 }
 
 impl Cholesky {
@@ -370,25 +641,47 @@ impl Cholesky {
         self.l_values.len()
     }
 
-    /// The symbolic factorization of `matrix`'s pattern (AMD ordering); the numbers are factored later.
+    /// The symbolic factorization of `matrix`'s pattern; the numbers are factored later.
     pub fn new(matrix: &BlockMatrix) -> Result<Self, SolveError> {
-        let symbolic = factorize_symbolic_cholesky(
-            matrix.symbolic(),
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
-        )
-        .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?;
         let par = Par::Seq;
-        let req = symbolic
-            .factorize_numeric_llt_scratch::<f64>(par, Default::default())
-            .or(symbolic.solve_in_place_scratch::<f64>(1, par));
+        let (symbolic, scalar) = match &matrix.order {
+            Some(o) => (o.symbolic.clone(), Some(o.scalar.clone())),
+            None => (
+                Arc::new(
+                    factorize_symbolic_cholesky(
+                        matrix.symbolic(),
+                        Side::Lower,
+                        SymmetricOrdering::Amd,
+                        CholeskySymbolicParams::default(),
+                    )
+                    .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?,
+                ),
+                None,
+            ),
+        };
+        let factor_req = match (&scalar, symbolic.raw()) {
+            (None, _) => symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            (Some(_), SymbolicCholeskyRaw::Simplicial(_)) => {
+                simplicial::factorize_simplicial_numeric_llt_scratch::<u32, f64>(matrix.n)
+            }
+            (Some(_), SymbolicCholeskyRaw::Supernodal(s)) => {
+                supernodal::factorize_supernodal_numeric_llt_scratch::<u32, f64>(
+                    s,
+                    par,
+                    Default::default(),
+                )
+            }
+        };
+        let req = factor_req.or(symbolic.solve_in_place_scratch::<f64>(1, par));
         let l_values = vec![0.0; symbolic.len_val()];
         Ok(Self {
             symbolic,
             l_values,
-            buffer: MemBuffer::new(req),
+            buffer: MemBuffer::try_new(req).map_err(|_| {
+                SolveError::LinearAlgebra("out of memory for the factorization".into())
+            })?,
             factored: false,
+            scalar,
         })
     }
 
@@ -396,26 +689,55 @@ impl Cholesky {
     /// pivot that was not positive: an unknown the system does not constrain.
     pub fn factorize(&mut self, matrix: &BlockMatrix) -> Result<(), usize> {
         self.factored = false;
-        let res = self.symbolic.factorize_numeric_llt::<f64>(
-            &mut self.l_values,
-            matrix.as_faer(),
-            Side::Lower,
-            Default::default(),
-            Par::Seq,
-            MemStack::new(&mut self.buffer),
-            Default::default(),
-        );
+        let stack = MemStack::new(&mut self.buffer);
+        let res = match (&self.scalar, self.symbolic.raw()) {
+            (None, _) => self
+                .symbolic
+                .factorize_numeric_llt::<f64>(
+                    &mut self.l_values,
+                    matrix.as_faer(),
+                    Side::Lower,
+                    Default::default(),
+                    Par::Seq,
+                    stack,
+                    Default::default(),
+                )
+                .map(|_| ()),
+            (Some(_), SymbolicCholeskyRaw::Simplicial(s)) => {
+                simplicial::factorize_simplicial_numeric_llt::<u32, f64>(
+                    &mut self.l_values,
+                    matrix.as_faer(),
+                    Default::default(),
+                    s,
+                    stack,
+                )
+                .map(|_| ())
+            }
+            (Some(_), SymbolicCholeskyRaw::Supernodal(s)) => {
+                supernodal::factorize_supernodal_numeric_llt::<u32, f64>(
+                    &mut self.l_values,
+                    matrix.as_faer(),
+                    Default::default(),
+                    s,
+                    Par::Seq,
+                    stack,
+                    Default::default(),
+                )
+                .map(|_| ())
+            }
+        };
         match res {
-            Ok(_) => {
+            Ok(()) => {
                 self.factored = true;
                 Ok(())
             }
             Err(DenseLltError::NonPositivePivot { index }) => {
-                let original = match self.symbolic.perm() {
-                    Some(p) => p.arrays().0[index.min(matrix.n - 1)] as usize,
-                    None => index,
-                };
-                Err(original)
+                let index = index.min(matrix.n.saturating_sub(1));
+                Err(match (&self.scalar, self.symbolic.perm()) {
+                    (Some(s), _) => s[index] as usize,
+                    (None, Some(p)) => p.arrays().0[index] as usize,
+                    (None, None) => index,
+                })
             }
         }
     }
@@ -424,7 +746,23 @@ impl Cholesky {
     /// the last successful [`Cholesky::factorize`]: what selected inversion ([`super::covariance`]) reads.
     pub fn factor(&self) -> Option<(&SymbolicCholesky<u32>, &[f64])> {
         self.factored
-            .then_some((&self.symbolic, &self.l_values[..]))
+            .then_some((&*self.symbolic, &self.l_values[..]))
+    }
+
+    /// For each unknown in the matrix's numbering, its index in the factor's numbering.
+    pub fn factor_positions(&self) -> Vec<usize> {
+        let n = self.symbolic.nrows();
+        match (&self.scalar, self.symbolic.perm()) {
+            (Some(s), _) => {
+                let mut inv = vec![0; n];
+                for (p, &i) in s.iter().enumerate() {
+                    inv[i as usize] = p;
+                }
+                inv
+            }
+            (None, Some(p)) => p.arrays().1.iter().map(|&i| i as usize).collect(),
+            (None, None) => (0..n).collect(),
+        }
     }
 
     /// Solve `Ω x = rhs` in place with the last factorization.
@@ -435,8 +773,31 @@ impl Cholesky {
             &self.symbolic,
             &self.l_values,
         );
-        let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
-        llt.solve_in_place_with_conj(Conj::No, mat, Par::Seq, MemStack::new(&mut self.buffer));
+        match &self.scalar {
+            Some(s) => {
+                // Into the factor's order and back (the matrix is stored in it).
+                let mut x: Vec<f64> = s.iter().map(|&i| rhs[i as usize]).collect();
+                let mat = MatMut::from_column_major_slice_mut(&mut x, n, 1);
+                llt.solve_in_place_with_conj(
+                    Conj::No,
+                    mat,
+                    Par::Seq,
+                    MemStack::new(&mut self.buffer),
+                );
+                for (&i, v) in s.iter().zip(x) {
+                    rhs[i as usize] = v;
+                }
+            }
+            None => {
+                let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
+                llt.solve_in_place_with_conj(
+                    Conj::No,
+                    mat,
+                    Par::Seq,
+                    MemStack::new(&mut self.buffer),
+                );
+            }
+        }
     }
 }
 
@@ -471,20 +832,46 @@ impl LinearSystem {
         layout: Layout,
         active: Vec<bool>,
     ) -> Result<Self, SolveError> {
-        let omega = pattern(problem, &layout, &active)?;
-        let mut slots = Vec::with_capacity(problem.factors.len() * 3);
+        Self::build(problem, layout, active, false)
+    }
+
+    /// [`LinearSystem::with_factors`] with `Ω` stored in its fill-reducing order and its symbolic Cholesky
+    /// done ([`BlockMatrix::try_new_ordered`]): for a solver that factorizes the full system.
+    pub fn for_cholesky(
+        problem: &Problem,
+        layout: Layout,
+        active: Vec<bool>,
+    ) -> Result<Self, SolveError> {
+        Self::build(problem, layout, active, true)
+    }
+
+    fn build(
+        problem: &Problem,
+        layout: Layout,
+        active: Vec<bool>,
+        ordered: bool,
+    ) -> Result<Self, SolveError> {
+        let omega = pattern(problem, &layout, &active, ordered)?;
+        let mut count = 0;
+        for (_, f) in active_factors(problem, &active) {
+            let free = free_blocks(f, &layout)
+                .iter()
+                .filter(|&&b| b != NONE)
+                .count();
+            count += free * (free + 1) / 2;
+        }
+        let mut slots = Vec::with_capacity(count);
         for (_, f) in active_factors(problem, &active) {
             let block = free_blocks(f, &layout);
             for v in 0..MAX_VARS {
                 for u in v..MAX_VARS {
                     if block[v] != NONE && block[u] != NONE {
-                        let (p, _) = omega.pair(block[v], block[u]).expect("pair registered");
-                        slots.push(p as u32);
+                        let (p, t) = omega.pair(block[v], block[u]).expect("pair registered");
+                        slots.push(slot(p, t)?);
                     }
                 }
             }
         }
-        slots.shrink_to_fit();
         let b = vec![0.0; layout.n];
         Ok(Self {
             layout,
@@ -494,6 +881,22 @@ impl LinearSystem {
             active,
             weight_seen: Vec::new(),
         })
+    }
+
+    /// Bytes held by the system's own arrays (capacities): `Ω`, `b`, the slots, the layout, the masks. What
+    /// a solve holds beside the problem, the factor and the step policy's vectors.
+    pub fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let l = &self.layout;
+        self.omega.heap_bytes()
+            + self.b.capacity() * size_of::<f64>()
+            + self.slots.capacity() * size_of::<u32>()
+            + self.active.capacity()
+            + self.weight_seen.capacity() * size_of::<f32>()
+            + (l.pose_block.capacity() + l.landmark_block.capacity() + l.bias_block.capacity())
+                * size_of::<usize>()
+            + l.block_var.capacity() * size_of::<Var>()
+            + l.offset.capacity() * size_of::<usize>()
     }
 
     /// The factors a robust solve should factorize next: every factor whose weight at the last linearization
@@ -636,7 +1039,7 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
     let layout = Layout::new(problem, &[], true);
     let np = layout.num_pose_blocks;
     let nl = layout.block_var.len() - np;
-    let omega = pattern(problem, &layout, &[]).expect("fewer than 2³² stored entries");
+    let omega = pattern(problem, &layout, &[], false).expect("fewer than 2³² stored entries");
     let mut blocks = Vec::with_capacity(2 * omega.num_block_pairs());
     for (r, c) in omega.block_pairs() {
         blocks.push((r, c));
@@ -649,7 +1052,12 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
 
 /// `Ω`'s pattern over `layout`: every diagonal block and one block pair per pair of free variables sharing
 /// a factor (streamed from the factors, never collected).
-fn pattern(problem: &Problem, layout: &Layout, active: &[bool]) -> Result<BlockMatrix, SolveError> {
+fn pattern(
+    problem: &Problem,
+    layout: &Layout,
+    active: &[bool],
+    ordered: bool,
+) -> Result<BlockMatrix, SolveError> {
     let pairs = active_factors(problem, active).flat_map(|(_, f)| {
         let block = free_blocks(f, layout);
         (0..MAX_VARS).flat_map(move |v| {
@@ -659,13 +1067,31 @@ fn pattern(problem: &Problem, layout: &Layout, active: &[bool]) -> Result<BlockM
         })
     });
     let dims: Vec<usize> = (0..layout.block_var.len()).map(|b| layout.dim(b)).collect();
-    BlockMatrix::try_new(&dims, &layout.offset, pairs)
+    if ordered {
+        BlockMatrix::try_new_ordered(&dims, &layout.offset, pairs)
+    } else {
+        BlockMatrix::try_new(&dims, &layout.offset, pairs)
+    }
 }
 
 /// A factor outside the system comes back when its weight reaches this.
 pub const WEIGHT_IN: f32 = 1e-5;
 /// A factor in the system may leave when its weight falls below this.
 pub const WEIGHT_OUT: f32 = 1e-6;
+
+/// The bit of a slot that says its stored block is the transpose of the factor's `(v, u)` block.
+const TRANSPOSED: u32 = 1 << 31;
+
+/// A slot: pair id `p`, and whether the stored block is transposed.
+fn slot(p: usize, transposed: bool) -> Result<u32, SolveError> {
+    let p = index32(p)?;
+    if p & TRANSPOSED != 0 {
+        return Err(SolveError::LinearAlgebra(format!(
+            "the linear system is too large: {p} block pairs exceed the 2³¹ that its slots hold"
+        )));
+    }
+    Ok(if transposed { p | TRANSPOSED } else { p })
+}
 
 /// Mark in `mask` the heaviest factor of every free variable that has none marked.
 fn keep_every_variable(problem: &Problem, layout: &Layout, w: &[f32], mask: &mut [bool]) {
@@ -778,7 +1204,8 @@ fn accumulate(
                 }
             }
             // The stored block is (max, min): transposed when v's block comes first.
-            omega.add_block((slot[used] as usize, block[v] < block[u]), &h);
+            let s = slot[used];
+            omega.add_block(((s & !TRANSPOSED) as usize, s & TRANSPOSED != 0), &h);
             used += 1;
         }
     }
