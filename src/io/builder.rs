@@ -627,7 +627,7 @@ impl Builder {
                 .unwrap_or_else(|| super::file_stem(&self.files[0])),
             origin: Origin {
                 files: self.files.clone(),
-                factors: std::mem::take(&mut self.sources),
+                factors: take_exact(&mut self.sources),
                 poses: at(&order[0]),
                 landmarks: at(&order[1]),
             },
@@ -636,7 +636,7 @@ impl Builder {
             landmark_ids: ids(&order[1]),
             bias_names,
             fixed,
-            factors: std::mem::take(&mut self.factors),
+            factors: take_exact(&mut self.factors),
             truth,
         }
     }
@@ -685,4 +685,12 @@ impl Builder {
             }
         })
     }
+}
+
+/// The vector, its spare capacity returned: a read problem holds its factors for the whole solve, and a
+/// vector grown by doubling holds up to twice what it uses (shrinking a large allocation moves no data).
+fn take_exact<T>(v: &mut Vec<T>) -> Vec<T> {
+    let mut v = std::mem::take(v);
+    v.shrink_to_fit();
+    v
 }

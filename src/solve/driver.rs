@@ -242,13 +242,16 @@ fn linearize(
     rec: &mut Recorder,
 ) -> Result<(), SolveError> {
     let t = Instant::now();
+    // `b` is built in the last `ξ`'s buffer and becomes the next `ξ`: the two are never held at once.
+    lin.sys.b = std::mem::take(&mut lin.xi);
     lin.sys
         .linearize(lin.problem, values, &lin.options.robust, &lin.weights);
     checks::finite_linearization(lin, values)?;
     lin.sys
         .check_diagonal_blocks(lin.problem)
         .map_err(|e| checks::diagnose(&lin.sys, lin.problem, e))?;
-    lin.xi = lin.sys.xi();
+    lin.xi = std::mem::take(&mut lin.sys.b);
+    lin.xi.iter_mut().for_each(|v| *v = -*v);
     lap(&mut rec.seconds_linearize, t);
     Ok(())
 }

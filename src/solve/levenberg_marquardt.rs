@@ -27,9 +27,8 @@ pub struct Marquardt<'a> {
     options: &'a LmOptions,
     lambda: f64,
     nu: f64,
-    /// This iteration's undamped diagonal and damping scale `D`.
+    /// This iteration's undamped diagonal (the damping scale `D` follows from it: [`Marquardt::scale`]).
     base: Vec<f64>,
-    scale: Vec<f64>,
     rejected: usize,
 }
 
@@ -42,8 +41,15 @@ impl<'a> Marquardt<'a> {
             lambda: f64::NAN,
             nu: 2.0,
             base: Vec::new(),
-            scale: Vec::new(),
             rejected: 0,
+        }
+    }
+
+    /// `D`'s entry for an undamped diagonal entry `d` (computed, not stored: a vector less per unknown).
+    fn scale(damping: LmDamping, d: f64) -> f64 {
+        match damping {
+            LmDamping::Identity => 1.0,
+            LmDamping::Marquardt => d.clamp(1e-6, 1e32),
         }
     }
 
@@ -58,10 +64,6 @@ impl<'a> Marquardt<'a> {
 impl StepPolicy for Marquardt<'_> {
     fn prepare(&mut self, lin: &mut Linearization, iteration: usize) -> Result<(), SolveError> {
         self.base = lin.sys.omega.diagonal();
-        self.scale = match self.options.damping {
-            LmDamping::Identity => vec![1.0; self.base.len()],
-            LmDamping::Marquardt => self.base.iter().map(|d| d.clamp(1e-6, 1e32)).collect(),
-        };
         if iteration == 1 {
             self.lambda = match self.options.damping {
                 LmDamping::Identity => self.options.tau * lin.sys.omega.max_diagonal(),
@@ -73,13 +75,13 @@ impl StepPolicy for Marquardt<'_> {
     }
 
     fn propose(&mut self, lin: &mut Linearization) -> Result<Proposal, SolveError> {
+        let damping = self.options.damping;
+        let scale = |d| Self::scale(damping, d);
         lin.sys
             .omega
-            .set_damped_diagonal(&self.base, self.lambda, &self.scale);
+            .set_damped_diagonal(&self.base, self.lambda, scale);
         let step = lin.factorize_and_solve();
-        lin.sys
-            .omega
-            .set_damped_diagonal(&self.base, 0.0, &self.scale);
+        lin.sys.omega.set_damped_diagonal(&self.base, 0.0, scale);
         match step {
             Ok(delta) => Ok(Proposal::Step(delta)),
             // With damping the system is positive definite unless a variable is entirely unconstrained.
@@ -92,11 +94,12 @@ impl StepPolicy for Marquardt<'_> {
     }
 
     fn judge(&mut self, lin: &Linearization, delta: &[f64], chi2: f64, chi2_new: f64) -> Verdict {
+        let damping = self.options.damping;
         let predicted: f64 = delta
             .iter()
             .zip(&lin.xi)
-            .zip(&self.scale)
-            .map(|((d, x), s)| d * (self.lambda * s * d + x))
+            .zip(&self.base)
+            .map(|((d, x), &b)| d * (self.lambda * Self::scale(damping, b) * d + x))
             .sum();
         let rho = (chi2 - chi2_new) / predicted.max(1e-300);
         if chi2_new.is_finite() && rho > 0.0 {

@@ -46,7 +46,16 @@ pub struct Layout {
 impl Layout {
     /// Blocks for every free pose, every bias, then (if `with_landmarks`) every landmark.
     pub fn new(problem: &Problem, fixed: &[bool], with_landmarks: bool) -> Self {
-        let mut block_var = Vec::new();
+        let free =
+            fixed.iter().filter(|&&f| !f).count() + problem.num_poses().saturating_sub(fixed.len());
+        let mut block_var = Vec::with_capacity(
+            free + problem.initial.biases.len()
+                + if with_landmarks {
+                    problem.num_landmarks()
+                } else {
+                    0
+                },
+        );
         let mut pose_block = vec![NONE; problem.num_poses()];
         for (i, b) in pose_block.iter_mut().enumerate() {
             if !fixed.get(i).copied().unwrap_or(false) {
@@ -555,11 +564,11 @@ impl BlockMatrix {
         self.diag.iter().map(|&d| self.values[d as usize]).collect()
     }
 
-    /// Set the scalar diagonal to `base[i] + lambda·scale[i]` (Levenberg-Marquardt damping; `scale` all ones
-    /// is g2o's `λI`, the diagonal itself is Marquardt's scaling).
-    pub fn set_damped_diagonal(&mut self, base: &[f64], lambda: f64, scale: &[f64]) {
-        for ((&d, b), s) in self.diag.iter().zip(base).zip(scale) {
-            self.values[d as usize] = b + lambda * s;
+    /// Set the scalar diagonal to `base[i] + lambda·scale(base[i])` (Levenberg-Marquardt damping; a `scale`
+    /// of 1 is g2o's `λI`, the diagonal itself is Marquardt's scaling).
+    pub fn set_damped_diagonal(&mut self, base: &[f64], lambda: f64, scale: impl Fn(f64) -> f64) {
+        for (&d, &b) in self.diag.iter().zip(base) {
+            self.values[d as usize] = b + lambda * scale(b);
         }
     }
 
@@ -775,18 +784,16 @@ impl Cholesky {
         );
         match &self.scalar {
             Some(s) => {
-                // Into the factor's order and back (the matrix is stored in it).
-                let mut x: Vec<f64> = s.iter().map(|&i| rhs[i as usize]).collect();
-                let mat = MatMut::from_column_major_slice_mut(&mut x, n, 1);
+                // Into the factor's order and back, in place (no second vector per unknown).
+                permute_in_place(rhs, s, false);
+                let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
                 llt.solve_in_place_with_conj(
                     Conj::No,
                     mat,
                     Par::Seq,
                     MemStack::new(&mut self.buffer),
                 );
-                for (&i, v) in s.iter().zip(x) {
-                    rhs[i as usize] = v;
-                }
+                permute_in_place(rhs, s, true);
             }
             None => {
                 let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
@@ -801,13 +808,53 @@ impl Cholesky {
     }
 }
 
+/// Permute `v` in place by `map`: gather (`v[s] ← v[map[s]]`) or, with `scatter`, its inverse
+/// (`v[map[s]] ← v[s]`), cycle by cycle, with one bit per entry to mark the entries done.
+fn permute_in_place(v: &mut [f64], map: &[u32], scatter: bool) {
+    let mut done = vec![0u64; v.len().div_ceil(64)];
+    let mark = |done: &mut [u64], i: usize| done[i / 64] |= 1 << (i % 64);
+    let is_done = |done: &[u64], i: usize| done[i / 64] & (1 << (i % 64)) != 0;
+    for start in 0..v.len() {
+        if is_done(&done, start) {
+            continue;
+        }
+        if scatter {
+            let mut carry = v[start];
+            let mut s = start;
+            loop {
+                let t = map[s] as usize;
+                std::mem::swap(&mut carry, &mut v[t]);
+                mark(&mut done, t);
+                s = t;
+                if t == start {
+                    break;
+                }
+            }
+        } else {
+            let first = v[start];
+            let mut s = start;
+            loop {
+                mark(&mut done, s);
+                let next = map[s] as usize;
+                if next == start {
+                    v[s] = first;
+                    break;
+                }
+                v[s] = v[next];
+                s = next;
+            }
+        }
+    }
+}
+
 /// The linearized problem: `Ω` and `b = Σ JᵀWe` (so `ξ = −b`) over one layout.
 pub struct LinearSystem {
     /// Which block each variable occupies.
     pub layout: Layout,
     /// `Ω = Σ JᵀWJ`, the lower triangle.
     pub omega: BlockMatrix,
-    /// The gradient `b = Σ JᵀWe` (`ξ = −b`), one entry per scalar unknown.
+    /// The gradient `b = Σ JᵀWe` (`ξ = −b`), one entry per scalar unknown (the solver's driver moves it
+    /// out as `ξ` after each linearization, leaving it empty).
     pub b: Vec<f64>,
     /// For each active factor in turn, the pair id of each `(v, u)`, `v ≤ u`, of its free variables (in the
     /// order [`accumulate`] visits them): where its `JᵀWJ` blocks go.
@@ -872,11 +919,11 @@ impl LinearSystem {
                 }
             }
         }
-        let b = vec![0.0; layout.n];
         Ok(Self {
             layout,
             omega,
-            b,
+            // Sized by the first linearization.
+            b: Vec::new(),
             slots,
             active,
             weight_seen: Vec::new(),
@@ -952,7 +999,8 @@ impl LinearSystem {
         weights: &FactorWeights,
     ) -> f64 {
         self.omega.zero();
-        self.b.iter_mut().for_each(|v| *v = 0.0);
+        self.b.clear();
+        self.b.resize(self.layout.n, 0.0);
         let mut chi2 = 0.0;
         let mut slot = 0;
         if !robust.is_plain() {
@@ -1261,6 +1309,80 @@ mod tests {
             let want: f64 = (0..8).map(|j| dense[i][j] * x[j]).sum();
             assert!((want - y[i]).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn permutation_in_place_gathers_and_scatters() {
+        let map = [3u32, 0, 4, 1, 2, 5];
+        let v: Vec<f64> = (0..6).map(|i| i as f64 * 10.0).collect();
+        let mut g = v.clone();
+        permute_in_place(&mut g, &map, false);
+        assert_eq!(g, map.iter().map(|&m| v[m as usize]).collect::<Vec<_>>());
+        permute_in_place(&mut g, &map, true);
+        assert_eq!(g, v);
+    }
+
+    #[test]
+    fn ordered_matrix_matches_the_unordered_one() {
+        // A cycle of five blocks of mixed size, one chord: every method agrees in the caller's numbering.
+        let dims = [3, 2, 3, 1, 3];
+        let offs = [0, 3, 5, 8, 9];
+        let pairs = [(0, 1), (1, 2), (2, 3), (3, 4), (4, 0), (1, 4)];
+        let mut a = BlockMatrix::new(&dims, &offs, pairs);
+        let mut b = BlockMatrix::try_new_ordered(&dims, &offs, pairs).unwrap();
+        assert!(b.order.is_some());
+        let mut k = 0.5;
+        for (r, c) in pairs.iter().copied().chain((0..5).map(|i| (i, i))) {
+            let mut m = [[0.0; 3]; 3];
+            for (i, row) in m.iter_mut().enumerate().take(dims[r]) {
+                for (j, v) in row.iter_mut().enumerate().take(dims[c]) {
+                    *v = if r == c {
+                        if i == j {
+                            10.0 + k
+                        } else {
+                            0.1 * (i + j) as f64
+                        }
+                    } else {
+                        k * (1.0 + i as f64 - 0.5 * j as f64) * 0.1
+                    };
+                }
+            }
+            k += 0.25;
+            a.add_block(a.pair(r, c).unwrap(), &m);
+            b.add_block(b.pair(r, c).unwrap(), &m);
+            assert_eq!(
+                a.get_block(a.pair(c, r).unwrap()),
+                b.get_block(b.pair(c, r).unwrap())
+            );
+        }
+        assert_eq!(a.diagonal(), b.diagonal());
+        let mut pa: Vec<_> = a.block_pairs().collect();
+        let mut pb: Vec<_> = b.block_pairs().collect();
+        pa.sort_unstable();
+        pb.sort_unstable();
+        assert_eq!(pa, pb);
+        let x: Vec<f64> = (0..12).map(|i| (i as f64).cos()).collect();
+        let (mut ya, mut yb) = (vec![0.0; 12], vec![0.0; 12]);
+        a.multiply(&x, &mut ya);
+        b.multiply(&x, &mut yb);
+        for i in 0..12 {
+            assert!((ya[i] - yb[i]).abs() < 1e-12);
+        }
+        let (mut ca, mut cb) = (Cholesky::new(&a).unwrap(), Cholesky::new(&b).unwrap());
+        ca.factorize(&a).unwrap();
+        cb.factorize(&b).unwrap();
+        let (mut xa, mut xb) = (ya.clone(), ya.clone());
+        ca.solve_in_place(&mut xa);
+        cb.solve_in_place(&mut xb);
+        for i in 0..12 {
+            assert!((xa[i] - x[i]).abs() < 1e-9 && (xb[i] - x[i]).abs() < 1e-9);
+        }
+        // A failed pivot is named in the caller's numbering: block 4 (scalars 9–11) made indefinite.
+        let mut d = b.diagonal();
+        d[9..].iter_mut().for_each(|v| *v = -1.0);
+        b.set_damped_diagonal(&d, 0.0, |_| 1.0);
+        let e = cb.factorize(&b).unwrap_err();
+        assert!((9..12).contains(&e), "{e}");
     }
 
     #[test]
