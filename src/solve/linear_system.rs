@@ -150,8 +150,6 @@ pub struct BlockMatrix {
     /// For each pair and each column of its column block: value index of the pair's first stored row there
     /// (for a lower diagonal block, of the row on the diagonal).
     pair_start: Vec<[u32; 3]>,
-    /// Value index of each scalar diagonal entry, by the caller's scalar numbering.
-    diag: Vec<u32>,
     /// Dimension of the block at each storage position.
     block_dim: Vec<u8>,
     /// The storage order, when it is not the caller's.
@@ -242,7 +240,6 @@ struct Arrays {
     pair_blocks: Vec<(u32, u32)>,
     col_pairs: Vec<u32>,
     pair_start: Vec<[u32; 3]>,
-    diag: Vec<u32>,
     /// Scalar offset of each storage position.
     soff: Vec<usize>,
 }
@@ -251,7 +248,6 @@ struct Arrays {
 /// `block_at[p]` at storage position `p`, storing the upper triangle if `upper`.
 fn arrays(
     block_dim: &[usize],
-    offset: &[usize],
     off: &[(u32, u32)],
     pos: Option<&[u32]>,
     block_at: Option<&[u32]>,
@@ -311,7 +307,6 @@ fn arrays(
     let mut col_ptr = Vec::with_capacity(n + 1);
     let mut row_idx = Vec::with_capacity(nnz);
     let mut pair_start = vec![[u32::MAX; 3]; pair_blocks.len()];
-    let mut diag = vec![0; n];
     col_ptr.push(0);
     for c in 0..nb {
         let pairs = col_pairs[c] as usize..col_pairs[c + 1] as usize;
@@ -324,10 +319,8 @@ fn arrays(
                 let (first, last) = if r != c {
                     (soff[r], soff[r] + dim(r))
                 } else if upper {
-                    diag[offset[at(c)] + j] = here + j as u32;
                     (soff[c], soff[c] + j + 1)
                 } else {
-                    diag[offset[at(c)] + j] = here;
                     (soff[c] + j, soff[c] + dc)
                 };
                 row_idx.extend(first as u32..last as u32);
@@ -341,7 +334,6 @@ fn arrays(
         pair_blocks,
         col_pairs,
         pair_start,
-        diag,
         soff,
     })
 }
@@ -364,8 +356,16 @@ impl BlockMatrix {
         offset: &[usize],
         pairs: impl IntoIterator<Item = (usize, usize)>,
     ) -> Result<Self, SolveError> {
+        // The scalar offsets are the prefix sums of the dimensions: blocks are stored in the given order.
+        debug_assert!(
+            offset
+                .iter()
+                .zip(block_dim)
+                .zip(offset.iter().skip(1))
+                .all(|((o, d), n)| o + d == *n)
+        );
         let off = off_diagonal_pairs(block_dim.len(), pairs)?;
-        let a = arrays(block_dim, offset, &off, None, None, false)?;
+        let a = arrays(block_dim, &off, None, None, false)?;
         Ok(Self::from_arrays(block_dim, a, None))
     }
 
@@ -385,7 +385,7 @@ impl BlockMatrix {
         }
         // faer's symbolic analysis reads the upper triangle; its simplicial kernel factorizes from the
         // upper one too, its supernodal kernel from the lower one.
-        let a = arrays(block_dim, offset, &off, Some(&pos), Some(&block_at), true)?;
+        let a = arrays(block_dim, &off, Some(&pos), Some(&block_at), true)?;
         let n: usize = block_dim.iter().sum();
         let pattern = SymbolicSparseColMatRef::new_checked(n, n, &a.col_ptr, None, &a.row_idx);
         let symbolic = factorize_symbolic_cholesky(
@@ -400,7 +400,7 @@ impl BlockMatrix {
             a
         } else {
             drop(a);
-            arrays(block_dim, offset, &off, Some(&pos), Some(&block_at), false)?
+            arrays(block_dim, &off, Some(&pos), Some(&block_at), false)?
         };
         drop(off);
         let mut scalar = vec![0u32; n];
@@ -421,7 +421,7 @@ impl BlockMatrix {
     }
 
     fn from_arrays(block_dim: &[usize], a: Arrays, order: Option<Order>) -> Self {
-        let n = a.diag.len();
+        let n = a.col_ptr.len() - 1;
         let at = |p: usize| order.as_ref().map_or(p, |o| o.block_at[p] as usize);
         let block_dim = (0..block_dim.len())
             .map(|p| block_dim[at(p)] as u8)
@@ -434,7 +434,6 @@ impl BlockMatrix {
             pair_blocks: a.pair_blocks,
             col_pairs: a.col_pairs,
             pair_start: a.pair_start,
-            diag: a.diag,
             block_dim,
             order,
         }
@@ -559,24 +558,46 @@ impl BlockMatrix {
         m
     }
 
+    /// The caller's scalar of stored scalar `s`.
+    #[inline]
+    fn caller_scalar(&self, s: usize) -> usize {
+        self.order.as_ref().map_or(s, |o| o.scalar[s] as usize)
+    }
+
+    /// Value index of stored scalar `s`'s diagonal entry: a column's first stored entry in the lower
+    /// triangle, its last in the upper one (rows ascending).
+    #[inline]
+    fn diagonal_entry(&self, s: usize) -> usize {
+        if self.upper() {
+            self.col_ptr[s + 1] as usize - 1
+        } else {
+            self.col_ptr[s] as usize
+        }
+    }
+
     /// The scalar diagonal.
     pub fn diagonal(&self) -> Vec<f64> {
-        self.diag.iter().map(|&d| self.values[d as usize]).collect()
+        let mut d = vec![0.0; self.n];
+        for s in 0..self.n {
+            d[self.caller_scalar(s)] = self.values[self.diagonal_entry(s)];
+        }
+        d
     }
 
     /// Set the scalar diagonal to `base[i] + lambda·scale(base[i])` (Levenberg-Marquardt damping; a `scale`
     /// of 1 is g2o's `λI`, the diagonal itself is Marquardt's scaling).
     pub fn set_damped_diagonal(&mut self, base: &[f64], lambda: f64, scale: impl Fn(f64) -> f64) {
-        for (&d, &b) in self.diag.iter().zip(base) {
-            self.values[d as usize] = b + lambda * scale(b);
+        for s in 0..self.n {
+            let b = base[self.caller_scalar(s)];
+            let k = self.diagonal_entry(s);
+            self.values[k] = b + lambda * scale(b);
         }
     }
 
     /// The largest scalar diagonal entry (0 for an empty matrix): the scale of Levenberg-Marquardt's first `λ`.
     pub fn max_diagonal(&self) -> f64 {
-        self.diag
-            .iter()
-            .map(|&d| self.values[d as usize])
+        (0..self.n)
+            .map(|s| self.values[self.diagonal_entry(s)])
             .fold(0.0, f64::max)
     }
 
@@ -614,10 +635,7 @@ impl BlockMatrix {
         let order = self.order.as_ref().map_or(0, |o| {
             (o.pos.capacity() + o.block_at.capacity() + o.scalar.len()) * size_of::<u32>()
         });
-        (self.col_ptr.capacity()
-            + self.row_idx.capacity()
-            + self.col_pairs.capacity()
-            + self.diag.capacity())
+        (self.col_ptr.capacity() + self.row_idx.capacity() + self.col_pairs.capacity())
             * size_of::<u32>()
             + self.values.capacity() * size_of::<f64>()
             + self.pair_blocks.capacity() * size_of::<(u32, u32)>()
@@ -641,6 +659,8 @@ pub struct Cholesky {
     factored: bool,
     /// For a matrix stored in the factor's order: the caller's scalar of each of the factor's unknowns.
     scalar: Option<Arc<[u32]>>,
+    /// The size of `buffer`.
+    buffer_bytes: usize,
 }
 
 impl Cholesky {
@@ -648,6 +668,29 @@ impl Cholesky {
     /// numeric factorization.
     pub fn factor_len(&self) -> usize {
         self.l_values.len()
+    }
+
+    /// Bytes the factorization holds: `L`'s values, its symbolic structure's index arrays (the row indices
+    /// and column or supernode pointers; shared with an ordered matrix) and the work space.
+    pub fn heap_bytes(&self) -> usize {
+        let index = std::mem::size_of::<u32>();
+        let symbolic = match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => (s.col_ptr().len() + s.row_idx().len()) * index,
+            SymbolicCholeskyRaw::Supernodal(s) => {
+                (s.supernode_begin().len()
+                    + s.col_ptr_for_row_idx().len()
+                    + s.col_ptr_for_val().len()
+                    + s.row_idx().len())
+                    * index
+            }
+        };
+        let perm = self.symbolic.perm().map_or(0, |p| 2 * p.len() * index);
+        let scalar = self.scalar.as_ref().map_or(0, |s| s.len() * index);
+        self.l_values.capacity() * std::mem::size_of::<f64>()
+            + symbolic
+            + perm
+            + scalar
+            + self.buffer_bytes
     }
 
     /// The symbolic factorization of `matrix`'s pattern; the numbers are factored later.
@@ -684,6 +727,7 @@ impl Cholesky {
         let req = factor_req.or(symbolic.solve_in_place_scratch::<f64>(1, par));
         let l_values = vec![0.0; symbolic.len_val()];
         Ok(Self {
+            buffer_bytes: req.size_bytes(),
             symbolic,
             l_values,
             buffer: MemBuffer::try_new(req).map_err(|_| {
