@@ -147,9 +147,11 @@ pub struct BlockMatrix {
     pair_blocks: Vec<(u32, u32)>,
     /// Id of the first pair of each column block (one more entry at the end).
     col_pairs: Vec<u32>,
-    /// For each pair and each column of its column block: value index of the pair's first stored row there
-    /// (for a lower diagonal block, of the row on the diagonal).
-    pair_start: Vec<[u32; 3]>,
+    /// For each pair, where its rows start within each column of its column block, counted from the
+    /// column's first entry past the diagonal block's part in the lower triangle ([`BlockMatrix::starts`]).
+    pair_rel: Vec<u32>,
+    /// Scalar offset of each storage position.
+    block_offset: Vec<u32>,
     /// Dimension of the block at each storage position.
     block_dim: Vec<u8>,
     /// The storage order, when it is not the caller's.
@@ -239,7 +241,7 @@ struct Arrays {
     row_idx: Vec<u32>,
     pair_blocks: Vec<(u32, u32)>,
     col_pairs: Vec<u32>,
-    pair_start: Vec<[u32; 3]>,
+    pair_rel: Vec<u32>,
     /// Scalar offset of each storage position.
     soff: Vec<usize>,
 }
@@ -306,16 +308,27 @@ fn arrays(
     index32(n)?;
     let mut col_ptr = Vec::with_capacity(n + 1);
     let mut row_idx = Vec::with_capacity(nnz);
-    let mut pair_start = vec![[u32::MAX; 3]; pair_blocks.len()];
+    let mut pair_rel = vec![0u32; pair_blocks.len()];
     col_ptr.push(0);
     for c in 0..nb {
         let pairs = col_pairs[c] as usize..col_pairs[c + 1] as usize;
         let dc = dim(c);
+        // Each column of the block holds the off-diagonal pairs' rows in the same places.
+        let mut rel = 0;
+        for p in pairs.clone() {
+            let r = pair_blocks[p].0 as usize;
+            if r == c {
+                if upper {
+                    pair_rel[p] = rel;
+                }
+            } else {
+                pair_rel[p] = rel;
+                rel += dim(r) as u32;
+            }
+        }
         for j in 0..dc {
             for p in pairs.clone() {
                 let r = pair_blocks[p].0 as usize;
-                let here = row_idx.len() as u32;
-                pair_start[p][j] = here;
                 let (first, last) = if r != c {
                     (soff[r], soff[r] + dim(r))
                 } else if upper {
@@ -333,7 +346,7 @@ fn arrays(
         row_idx,
         pair_blocks,
         col_pairs,
-        pair_start,
+        pair_rel,
         soff,
     })
 }
@@ -433,7 +446,8 @@ impl BlockMatrix {
             row_idx: a.row_idx,
             pair_blocks: a.pair_blocks,
             col_pairs: a.col_pairs,
-            pair_start: a.pair_start,
+            pair_rel: a.pair_rel,
+            block_offset: a.soff.iter().map(|&o| o as u32).collect(),
             block_dim,
             order,
         }
@@ -502,6 +516,24 @@ impl BlockMatrix {
         (dr, dc, r == c)
     }
 
+    /// For each column `j` of pair `p`'s column block: the value index of the pair's first stored row there
+    /// (for a lower diagonal block, of the row on the diagonal).
+    #[inline]
+    fn starts(&self, p: usize) -> [u32; 3] {
+        let c = self.pair_blocks[p].1 as usize;
+        let diagonal = self.pair_blocks[p].0 as usize == c;
+        let dc = self.block_dim[c] as u32;
+        let o = self.block_offset[c] as usize;
+        let rel = self.pair_rel[p];
+        // In the lower triangle, column j's part of the diagonal block (rows j..dc) comes first.
+        let skip = !self.upper() && !diagonal;
+        let mut starts = [0; 3];
+        for (j, s) in starts.iter_mut().enumerate().take(dc as usize) {
+            *s = self.col_ptr[o + j] + rel + if skip { dc - j as u32 } else { 0 };
+        }
+        starts
+    }
+
     /// Value index of local entry `(i, j)`, `i ≥ j` (lower) or `i ≤ j` (upper), of a diagonal block.
     #[inline]
     fn diagonal_index(&self, starts: &[u32; 3], i: usize, j: usize) -> usize {
@@ -517,7 +549,7 @@ impl BlockMatrix {
     pub fn add_block(&mut self, pair: (usize, bool), m: &[[f64; 3]; 3]) {
         let (p, transposed) = pair;
         let (dr, dc, diagonal) = self.pair_dims(p);
-        let starts = self.pair_start[p];
+        let starts = self.starts(p);
         if diagonal {
             let upper = self.upper();
             for j in 0..dc {
@@ -541,7 +573,7 @@ impl BlockMatrix {
     pub fn get_block(&self, pair: (usize, bool)) -> [[f64; 3]; 3] {
         let (p, transposed) = pair;
         let (dr, dc, diagonal) = self.pair_dims(p);
-        let starts = self.pair_start[p];
+        let starts = self.starts(p);
         let upper = self.upper();
         let mut m = [[0.0; 3]; 3];
         for j in 0..dc {
@@ -639,7 +671,7 @@ impl BlockMatrix {
             * size_of::<u32>()
             + self.values.capacity() * size_of::<f64>()
             + self.pair_blocks.capacity() * size_of::<(u32, u32)>()
-            + self.pair_start.capacity() * size_of::<[u32; 3]>()
+            + (self.pair_rel.capacity() + self.block_offset.capacity()) * size_of::<u32>()
             + self.block_dim.capacity()
             + order
     }
