@@ -6,6 +6,7 @@ use std::io::Write;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    fix_mmap_threshold();
     match cli::run() {
         Ok(code) => code,
         Err(e) => {
@@ -26,5 +27,18 @@ fn main() -> ExitCode {
             let _ = writeln!(std::io::stderr(), "error: {e}");
             ExitCode::from(code)
         }
+    }
+}
+
+/// glibc raises its mmap threshold each time a large block is freed, up to 32 MiB, so that after the reader's
+/// and the analysis' temporary arrays the solver's vectors come from the heap, whose freed space stays
+/// resident. A fixed threshold (glibc's initial 128 KiB) keeps every large block mapped and returned when
+/// freed: about 6 % less peak memory on a 10⁶-edge chain (docs/BENCHMARKS.md, "Memory"), at no measured cost
+/// in time.
+fn fix_mmap_threshold() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt sets one allocator parameter; no other thread exists yet.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
     }
 }
