@@ -41,12 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let k: f64 = k.parse()?;
         for f in &mut problem.factors {
             if f.kind() == graphslam::factors::FactorKind::Between {
-                let info = f.information_mut();
-                for row in info.m.iter_mut() {
-                    for v in row.iter_mut() {
-                        *v /= k * k;
-                    }
-                }
+                f.information_mut().divide(None, k * k);
             }
         }
     }

@@ -386,7 +386,7 @@ pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
                     let mut tr = 0.0;
                     for r in 0..info.dim {
                         for c in 0..info.dim {
-                            tr += info.m[r][c] * h[k][c][r];
+                            tr += info.get(r, c) * h[k][c][r];
                         }
                     }
                     info.dim as f64 - tr

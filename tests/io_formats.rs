@@ -450,7 +450,7 @@ fn auto_detects_by_first_tag_without_extension() {
     assert_eq!(report.format, Format::Toro);
     assert_eq!(p.name, "plain");
     // TORO order I11 I12 I22 I33 → our diagonal (2, 3, 4).
-    let m = p.factors[0].information().m;
+    let m = p.factors[0].information().m();
     assert_eq!([m[0][0], m[1][1], m[2][2]], [2.0, 3.0, 4.0]);
     let (_, report) = read_text("plain.txt", V01, &STRICT).unwrap();
     assert_eq!(report.format, Format::G2o);
@@ -1042,8 +1042,10 @@ fn a_multi_file_set_cites_file_and_row() {
 #[test]
 fn per_factor_memory_stays_small() {
     // What a pose-graph edge costs while read: the factor, where it came from, and (per pose) a slot in the
-    // builder; docs/FORMAT.md states the measured bytes per factor.
-    assert!(std::mem::size_of::<Factor>() <= 136);
+    // builder; docs/FORMAT.md states the measured bytes per factor. The largest kind (a range with its
+    // optional bias and scale) sets the size; the information is stored as its upper triangle (48 bytes).
+    assert_eq!(std::mem::size_of::<graphslam::factors::Information>(), 56);
+    assert_eq!(std::mem::size_of::<Factor>(), 112);
     assert_eq!(std::mem::size_of::<graphslam::graph::Source>(), 8);
 }
 
@@ -1064,7 +1066,7 @@ fn noise_formats_read_edge2_as_gtsam_does() {
         };
         let (p, _) = read_text("w.graph", text, &opts).unwrap();
         match &p.factors[0] {
-            Factor::Between(b) => b.information.m,
+            Factor::Between(b) => b.information.m(),
             f => panic!("{f:?}"),
         }
     };

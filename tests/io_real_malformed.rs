@@ -79,9 +79,9 @@ fn gtsam_valid_file_reads_with_separate_key_spaces() {
     let want = x2.transform_point(&Point2::new(3.0 * 0.5f64.cos(), 3.0 * 0.5f64.sin()));
     assert!(p.initial.landmarks[1].sub(&want).norm() < 1e-12);
     // Information = covariance⁻¹; BR's residual is [range, bearing].
-    let m = p.factors[0].information().m;
+    let m = p.factors[0].information().m();
     assert!((m[0][0] - 100.0).abs() < 1e-9 && (m[2][2] - 1000.0).abs() < 1e-9);
-    let m = p.factors[3].information().m;
+    let m = p.factors[3].information().m();
     assert!((m[0][0] - 100.0).abs() < 1e-9 && (m[1][1] - 1.0 / 0.0009).abs() < 1e-6);
 }
 

@@ -30,7 +30,7 @@ fn redundancies_sum_to_observations_minus_unknowns() {
             m += w.dim;
             for r in 0..w.dim {
                 for c in 0..w.dim {
-                    trace += w.m[r][c] * h[c][r];
+                    trace += w.get(r, c) * h[c][r];
                 }
             }
         }
@@ -119,10 +119,10 @@ fn grouping_by_kind_scales_the_whole_information() {
         .unwrap();
     for (a, b) in f
         .information()
-        .m
+        .m()
         .iter()
         .flatten()
-        .zip(full.m.iter().flatten())
+        .zip(full.m().iter().flatten())
     {
         assert!((a - b / s).abs() <= 1e-12 * b.abs().max(1.0));
     }

@@ -187,7 +187,7 @@ fn problem_structure_and_ids() {
                     priors += 1;
                     assert_eq!(pp.pose, 0);
                     assert_eq!(Some(pp.measurement), truth.poses[0]);
-                    assert_eq!(pp.information.m[0][0], 1e6);
+                    assert_eq!(pp.information.get(0, 0), 1e6);
                 }
                 Factor::Odometry(o) => {
                     assert_eq!((o.i + 1, o.j), (odometry + 1, odometry + 1));

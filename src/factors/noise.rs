@@ -22,15 +22,18 @@ pub enum NoiseError {
     BadSigma(f64),
 }
 
-/// A symmetric positive-definite information matrix of dimension 1, 2 or 3, stored densely in the top-left
-/// corner of a 3×3 array.
+/// A symmetric positive-definite information matrix of dimension 1, 2 or 3, stored as the upper triangle of
+/// a 3×3 matrix (6 numbers: every factor holds one, so 24 bytes less per factor than the full 3×3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Information {
     /// Dimension of the residual, 1 to 3; entries outside the top-left `dim × dim` block are zero.
     pub dim: usize,
-    /// The matrix, symmetric; only the top-left `dim × dim` block is used.
-    pub m: [[f64; 3]; 3],
+    /// The upper triangle row by row: `(0,0) (0,1) (0,2) (1,1) (1,2) (2,2)`.
+    upper: [f64; 6],
 }
+
+/// Index in [`Information`]'s upper triangle of entry `(r, c)`, either order.
+const UPPER: [[usize; 3]; 3] = [[0, 1, 2], [1, 3, 4], [2, 4, 5]];
 
 impl Information {
     /// From a full symmetric matrix (only the upper triangle is read). Checked for finiteness and definiteness.
@@ -39,17 +42,16 @@ impl Information {
             (1..=3).contains(&dim),
             "information dimension must be 1..=3"
         );
-        let mut s = [[0.0; 3]; 3];
+        let mut upper = [0.0; 6];
         for r in 0..dim {
             for c in r..dim {
                 if !m[r][c].is_finite() {
                     return Err(NoiseError::NotFinite);
                 }
-                s[r][c] = m[r][c];
-                s[c][r] = m[r][c];
+                upper[UPPER[r][c]] = m[r][c];
             }
         }
-        let info = Self { dim, m: s };
+        let info = Self { dim, upper };
         info.check_positive_definite()?;
         Ok(info)
     }
@@ -89,10 +91,13 @@ impl Information {
         );
         Self {
             dim: 3,
-            m: [
-                [1.0 / (s[0] * s[0]), 0.0, 0.0],
-                [0.0, 1.0 / (s[1] * s[1]), 0.0],
-                [0.0, 0.0, 1.0 / (s[2] * s[2])],
+            upper: [
+                1.0 / (s[0] * s[0]),
+                0.0,
+                0.0,
+                1.0 / (s[1] * s[1]),
+                0.0,
+                1.0 / (s[2] * s[2]),
             ],
         }
     }
@@ -112,12 +117,30 @@ impl Information {
         let c = Self::new(dim, cov)?; // validates
         Self::new(dim, c.inverse())
     }
+    /// The matrix as a full symmetric 3×3 (zero outside the top-left `dim × dim` block).
+    #[inline]
+    pub fn m(&self) -> [[f64; 3]; 3] {
+        let u = &self.upper;
+        [[u[0], u[1], u[2]], [u[1], u[3], u[4]], [u[2], u[4], u[5]]]
+    }
+    /// Entry `(r, c)`.
+    #[inline]
+    pub fn get(&self, r: usize, c: usize) -> f64 {
+        self.upper[UPPER[r][c]]
+    }
+    /// Divide diagonal entry `(c, c)` (`Some(c)`), or every entry (`None`), by `by`: a noise scale.
+    pub fn divide(&mut self, component: Option<usize>, by: f64) {
+        match component {
+            Some(c) => self.upper[UPPER[c][c]] /= by,
+            None => self.upper.iter_mut().for_each(|v| *v /= by),
+        }
+    }
     /// Upper-triangle entries in g2o's order (row by row).
     pub fn upper(&self) -> Vec<f64> {
         let mut v = Vec::with_capacity(6);
         for r in 0..self.dim {
             for c in r..self.dim {
-                v.push(self.m[r][c]);
+                v.push(self.get(r, c));
             }
         }
         v
@@ -125,11 +148,12 @@ impl Information {
     /// `eᵀ Ω e`.
     #[inline]
     pub fn mahalanobis2(&self, e: &[f64; 3]) -> f64 {
+        let m = self.m();
         let mut s = 0.0;
         for r in 0..self.dim {
             let mut t = 0.0;
             for c in 0..self.dim {
-                t += self.m[r][c] * e[c];
+                t += m[r][c] * e[c];
             }
             s += e[r] * t;
         }
@@ -137,9 +161,10 @@ impl Information {
     }
     fn cholesky(&self) -> Result<[[f64; 3]; 3], NoiseError> {
         let n = self.dim;
+        let m = self.m();
         let mut l = [[0.0; 3]; 3];
         for j in 0..n {
-            let mut d = self.m[j][j];
+            let mut d = m[j][j];
             for k in 0..j {
                 d -= l[j][k] * l[j][k];
             }
@@ -148,7 +173,7 @@ impl Information {
             }
             l[j][j] = d.sqrt();
             for i in j + 1..n {
-                let mut s = self.m[i][j];
+                let mut s = m[i][j];
                 for k in 0..j {
                     s -= l[i][k] * l[j][k];
                 }
@@ -162,7 +187,7 @@ impl Information {
     }
     /// The inverse (a covariance), by Gauss-Jordan on the small block.
     pub fn inverse(&self) -> [[f64; 3]; 3] {
-        invert_small(self.dim, &self.m)
+        invert_small(self.dim, &self.m())
     }
 }
 
@@ -376,7 +401,7 @@ mod tests {
         let i = Information::from_covariance(3, c).unwrap();
         for r in 0..3 {
             for k in 0..3 {
-                let p: f64 = (0..3).map(|j| c[r][j] * i.m[j][k]).sum();
+                let p: f64 = (0..3).map(|j| c[r][j] * i.get(j, k)).sum();
                 assert!((p - if r == k { 1.0 } else { 0.0 }).abs() < 1e-12);
             }
         }

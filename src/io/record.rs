@@ -326,7 +326,11 @@ impl<'a> Record<'a> {
     /// An information matrix computed from the line (e.g. a covariance's inverse), checked against
     /// [`MAX_INFORMATION`].
     pub fn bounded_info(&self, info: Information, field: &str) -> Result<Information, ReadError> {
-        let big = info.m.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        let big = info
+            .m()
+            .iter()
+            .flatten()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
         if big > MAX_INFORMATION {
             return Err(self.err(
                 field,

@@ -215,7 +215,7 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
     }
     for f in &problem.factors {
         if let Factor::Between(e) = f {
-            let m = &e.information.m;
+            let m = &e.information.m();
             if e.information.dim != 3 {
                 return Err(invalid(
                     "a between factor without a 3×3 information matrix".into(),

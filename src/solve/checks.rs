@@ -404,7 +404,7 @@ pub fn finite_linearization(lin: &Linearization, values: &Values) -> Result<(), 
             .fold(0.0f64, |m, v| m.max(v.abs()));
         let wmax = f
             .information()
-            .m
+            .m()
             .iter()
             .flatten()
             .fold(0.0f64, |m, v| m.max(v.abs()));
@@ -471,7 +471,7 @@ pub fn diagnose(sys: &LinearSystem, problem: &Problem, err: SolveError) -> Solve
         };
     }
     let info_max = |k: usize| {
-        let m = problem.factors[k].information().m;
+        let m = problem.factors[k].information().m();
         m.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()))
     };
     let heaviest = (0..problem.factors.len()).max_by(|&a, &b| info_max(a).total_cmp(&info_max(b)));

@@ -73,7 +73,10 @@ fn to_world(a: &M2, w: &M2) -> M2 {
 }
 
 fn xy_block(info: &Information) -> M2 {
-    [[info.m[0][0], info.m[0][1]], [info.m[1][0], info.m[1][1]]]
+    [
+        [info.get(0, 0), info.get(0, 1)],
+        [info.get(1, 0), info.get(1, 1)],
+    ]
 }
 
 /// One 2-vector of a linear least-squares problem: an unknown (its index) or a known value.
@@ -223,18 +226,18 @@ fn headings(problem: &Problem, values: &Values) -> Result<Vec<f64>, SolveError> 
                 b.i,
                 b.j,
                 b.measurement.theta,
-                b.information.m[2][2],
+                b.information.get(2, 2),
             ),
             Factor::Odometry(o) => {
-                relative(&mut ls, o.i, o.j, o.control.dtheta, o.information.m[2][2])
+                relative(&mut ls, o.i, o.j, o.control.dtheta, o.information.get(2, 2))
             }
-            Factor::Gyro(g) => relative(&mut ls, g.i, g.j, g.rate * g.dt, g.information.m[0][0]),
+            Factor::Gyro(g) => relative(&mut ls, g.i, g.j, g.rate * g.dt, g.information.get(0, 0)),
             Factor::PosePrior(p) => {
-                let w = scale(&I2, p.information.m[2][2]);
+                let w = scale(&I2, p.information.get(2, 2));
                 ls.add(&[(term(p.pose), I2)], unit(p.measurement.theta), w);
             }
             Factor::Compass(c) => {
-                let w = scale(&I2, c.information.m[0][0]);
+                let w = scale(&I2, c.information.get(0, 0));
                 ls.add(&[(term(c.pose), I2)], unit(c.measurement), w);
             }
             _ => {}

@@ -1273,7 +1273,7 @@ fn accumulate(
     omega: &mut BlockMatrix,
     b: &mut [f64],
 ) -> (f64, usize) {
-    let info = f.information();
+    let info = f.information().m();
     let mut block = [NONE; MAX_VARS];
     for (b, v) in block.iter_mut().zip(&lin.vars[..lin.nvars]) {
         *b = layout.block(*v).unwrap_or(NONE);
@@ -1295,7 +1295,7 @@ fn accumulate(
             for k in 0..d {
                 let mut jo = 0.0;
                 for r in 0..d {
-                    jo += lin.jac[v][r][c] * info.m[r][k];
+                    jo += lin.jac[v][r][c] * info[r][k];
                 }
                 jtw[v][c][k] = w * jo;
                 gc += jo * lin.e[k];

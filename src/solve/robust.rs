@@ -366,7 +366,7 @@ pub fn switch_step(
         let mut g_dx = 0.0;
         for r in 0..lin.dim {
             for c in 0..lin.dim {
-                g_dx += lin.e[r] * info.m[r][c] * jdx[c];
+                g_dx += lin.e[r] * info.get(r, c) * jdx[c];
             }
         }
         let b_sigma = *sigma * s - phi * (1.0 - *sigma);

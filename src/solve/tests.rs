@@ -1116,7 +1116,7 @@ fn augmented_residual(
         let info = f.information();
         let sigma = switched.iter().find(|(i, _)| *i == k).map(|(_, s)| *s);
         for (d, e) in e.iter().enumerate().take(info.dim) {
-            r.push(sigma.unwrap_or(1.0) * info.m[d][d].sqrt() * e);
+            r.push(sigma.unwrap_or(1.0) * info.get(d, d).sqrt() * e);
         }
         if let Some(s) = sigma {
             r.push(phi.sqrt() * (1.0 - s));

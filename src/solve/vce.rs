@@ -218,7 +218,7 @@ pub fn component_name(kind: FactorKind, c: usize) -> Option<&'static str> {
 }
 
 fn is_diagonal(info: &Information) -> bool {
-    (0..info.dim).all(|r| (0..info.dim).all(|c| r == c || info.m[r][c] == 0.0))
+    (0..info.dim).all(|r| (0..info.dim).all(|c| r == c || info.get(r, c) == 0.0))
 }
 
 /// The groups of `problem` under `grouping`, in [`FactorKind::ALL`] order.
@@ -284,9 +284,9 @@ fn statistics(
         let mut wh = [[0.0; 3]; 3];
         for r in 0..d {
             for c in 0..d {
-                we[r] += w * info.m[r][c] * e[c];
+                we[r] += w * info.get(r, c) * e[c];
                 for j in 0..d {
-                    wh[r][c] += w * info.m[r][j] * h[k][j][c];
+                    wh[r][c] += w * info.get(r, j) * h[k][j][c];
                 }
             }
         }
@@ -320,10 +320,7 @@ fn rescaled(problem: &Problem, groups: &[Group], scales: &[f64]) -> Problem {
             if group.kind != kind {
                 continue;
             }
-            match group.component {
-                Some(c) => info.m[c][c] /= scales[g],
-                None => info.m.iter_mut().flatten().for_each(|v| *v /= scales[g]),
-            }
+            info.divide(group.component, scales[g]);
         }
     }
     p
