@@ -53,16 +53,16 @@ fn a_chain_solve_holds_few_bytes_per_factor() {
     println!(
         "bytes per factor: problem {problem:.1}, system {system:.1}, factorization {factor:.1} (in the layout's order {plain_factor:.1})"
     );
-    // Measured when written: problem 120, system 289, factorization 264 bytes per factor; the layout's
-    // order costs 204 more in the factorization (faer's permuted copy in its work space). The bounds
+    // Measured when written: problem 120, system 289, factorization 252 bytes per factor; the layout's
+    // order costs 216 more in the factorization (faer's permuted copy in its work space). The bounds
     // leave about 5 %.
     assert!(problem <= 121.0, "problem: {problem:.1} B per factor");
     assert!(system <= 305.0, "linear system: {system:.1} B per factor");
-    assert!(factor <= 280.0, "factorization: {factor:.1} B per factor");
+    assert!(factor <= 265.0, "factorization: {factor:.1} B per factor");
     assert!(
         plain_factor - factor >= 150.0,
         "the ordered system saves {:.1} B per factor",
         plain_factor - factor
     );
-    assert!(problem + system + factor <= 705.0);
+    assert!(problem + system + factor <= 690.0);
 }

@@ -703,7 +703,7 @@ impl Cholesky {
     }
 
     /// Bytes the factorization holds: `L`'s values, its symbolic structure's index arrays (the row indices
-    /// and column or supernode pointers; shared with an ordered matrix) and the work space.
+    /// and column or supernode pointers, and the permutation of an unordered matrix) and the work space.
     pub fn heap_bytes(&self) -> usize {
         let index = std::mem::size_of::<u32>();
         let symbolic = match self.symbolic.raw() {
@@ -716,13 +716,9 @@ impl Cholesky {
                     * index
             }
         };
+        // An ordered matrix's scalar map is shared with it and counted there.
         let perm = self.symbolic.perm().map_or(0, |p| 2 * p.len() * index);
-        let scalar = self.scalar.as_ref().map_or(0, |s| s.len() * index);
-        self.l_values.capacity() * std::mem::size_of::<f64>()
-            + symbolic
-            + perm
-            + scalar
-            + self.buffer_bytes
+        self.l_values.capacity() * std::mem::size_of::<f64>() + symbolic + perm + self.buffer_bytes
     }
 
     /// The symbolic factorization of `matrix`'s pattern; the numbers are factored later.
