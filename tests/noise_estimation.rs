@@ -203,3 +203,56 @@ fn cli_reports_the_scales() {
     assert!(text.contains("odometry "), "{text}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `ln det Ω` of the restricted likelihood: scaling every information by `k` adds `n ln k` (n unknowns).
+#[test]
+fn log_det_of_the_information_scales_with_the_information() {
+    use graphslam::solve::covariance::log_det_information;
+    let p = sim::simulate(World::Lab1, &SimOptions::default()).unwrap();
+    let base = log_det_information(&p, &p.initial, None).unwrap();
+    let mut q = p.clone();
+    for f in &mut q.factors {
+        f.information_mut().divide(None, 0.25);
+    }
+    let scaled = log_det_information(&q, &q.initial, None).unwrap();
+    let n = (3 * p.num_poses() + 2 * p.num_landmarks()) as f64;
+    assert!(base.is_finite());
+    assert!(
+        (scaled - base - n * 4f64.ln()).abs() < 1e-6 * base.abs().max(1.0),
+        "{scaled} - {base} vs {}",
+        n * 4f64.ln()
+    );
+}
+
+/// lab3 seed 56 with its default noise: from the file's noise the iteration settles at a twisted map whose
+/// residuals it explains with a θ noise 115× the true one (position MAE 0.54 m, 3.4× the tuned run's). The
+/// start with odometry 10× tighter in σ settles near the truth, and the restricted likelihood keeps it.
+#[test]
+fn the_restricted_likelihood_picks_the_fixed_point_near_the_truth() {
+    let run = lab::run_case(&LabCase::estimated(World::Lab3, 56)).unwrap();
+    let tuned = lab::run_case(&LabCase::tuned(World::Lab3, 56)).unwrap();
+    let report = run.noise_estimate.as_ref().unwrap();
+    assert_eq!(report.starts.len(), 2, "{:?}", report.starts);
+    let kept: Vec<_> = report.starts.iter().filter(|s| s.kept).collect();
+    assert_eq!(kept.len(), 1);
+    assert_eq!(kept[0].start, "tight-odometry");
+    assert!(
+        report
+            .starts
+            .iter()
+            .all(|s| s.kept || s.score > kept[0].score)
+    );
+    let theta = report
+        .groups
+        .iter()
+        .find(|g| g.kind == "odometry" && g.component == Some(2))
+        .unwrap();
+    // True θ scale (0.01 / 0.2)² = 0.0025.
+    assert!((theta.scale / 0.0025 - 1.0).abs() < 0.5, "{theta:?}");
+    assert!(
+        position_mae(&run) < 1.2 * position_mae(&tuned),
+        "{} vs {}",
+        position_mae(&run),
+        position_mae(&tuned)
+    );
+}

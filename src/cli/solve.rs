@@ -1004,6 +1004,17 @@ pub(super) fn noise_table(n: &NoiseReport) -> String {
         n.iterations,
         n.seconds
     );
+    for st in &n.starts {
+        let _ = writeln!(
+            s,
+            "  start {}{}: -2 ln L_R {:.3}, {} after {} rounds",
+            st.start,
+            if st.kept { " (kept)" } else { "" },
+            st.score,
+            if st.settled { "settled" } else { "not settled" },
+            st.rounds
+        );
+    }
     let _ = writeln!(
         s,
         "  {:<22} {:>8} {:>12} {:>12} {:>8} {:>12} {:>9}",

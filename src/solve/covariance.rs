@@ -168,6 +168,23 @@ pub fn marginals(
     Ok(out)
 }
 
+/// `ln det Ω` at `values` over the free variables (`2 Σ ln Lᵢᵢ` of its Cholesky factor; weights as
+/// [`marginals`]): the volume term of a restricted likelihood ([`super::vce`] compares noise estimates by
+/// it). Errors as [`marginals`].
+pub fn log_det_information(
+    problem: &Problem,
+    values: &Values,
+    weights: Option<&[f64]>,
+) -> Result<f64, SolveError> {
+    problem.validate_values(values)?;
+    let (sys, chol) = factorize_at(problem, values, weights)?;
+    let (symbolic, l) = chol.factor().expect("factorized");
+    let factor = Supernodes::new(symbolic, l)?;
+    Ok((0..sys.layout.n)
+        .map(|c| 2.0 * factor.at(l, c, c).ln())
+        .sum())
+}
+
 /// `Ω` at `values` (each factor's information scaled by its weight in `weights`) over the free variables, with
 /// the checks [`marginals`] documents, and its Cholesky factor.
 fn factorize_at(

@@ -27,13 +27,24 @@
 //! [`VceOptions::min_redundancy`] cannot be estimated (nothing checks them) and keep their scale of 1.
 //!
 //! Each solve starts from the problem's initial estimate, so the final solution is exactly the one a user
-//! would get by typing the estimated noise in. After a robust solve, factors weighing less than
+//! would get by typing the estimated noise in.
+//!
+//! **Two starts.** The iteration can have more than one fixed point: with odometry assumed far too loose,
+//! the first solve may follow the sightings into a twisted map, whose odometry residuals the next estimate
+//! then explains by a large odometry noise (lab3 seed 56: θ noise 115× the true one). So [`estimate_noise`]
+//! also starts with the odometry σ 10× tighter ([`TIGHT_START`]: dead reckoning first, loosened as the
+//! residuals ask), when odometry is weighed against another estimated kind, and keeps the fixed point the
+//! data favour by the restricted likelihood (Patterson & Thompson 1971), linearized at each solution:
+//! `−2 ln L_R = Σ_g n_g ln s_g + ln det Ω_s + χ²_s` ([`restricted_deviance`]); a settled start beats an
+//! unsettled one. After a robust solve, factors weighing less than
 //! [`OUTLIER_WEIGHT`] are left out of the statistics (their residuals are not noise) and the others count
 //! with their weights.
 //!
 //! - W. Förstner, "Ein Verfahren zur Schätzung von Varianz- und Kovarianzkomponenten", Allgemeine
 //!   Vermessungs-Nachrichten 86 (1979) 446–453.
 //! - K.-R. Koch, *Parameter Estimation and Hypothesis Testing in Linear Models*, Springer 1999, §3.6.
+//! - H. D. Patterson, R. Thompson, "Recovery of inter-block information when block sizes are unequal",
+//!   Biometrika 58 (1971) 545–554.
 
 use super::covariance::predicted_covariances;
 use super::{Algorithm, Options, Solution, SolveError, solve};
@@ -155,6 +166,8 @@ pub struct NoiseEstimate {
     pub settled: bool,
     /// Wall-clock seconds of the whole estimate (all rounds).
     pub seconds: f64,
+    /// The starts tried, the kept one marked ([`estimate_noise`]).
+    pub starts: Vec<VceStart>,
 }
 
 /// The JSON and table form of a [`NoiseEstimate`].
@@ -174,6 +187,8 @@ pub struct NoiseReport {
     pub groups: Vec<GroupScale>,
     /// [`NoiseEstimate::rounds`].
     pub trace: Vec<VceRound>,
+    /// [`NoiseEstimate::starts`].
+    pub starts: Vec<VceStart>,
 }
 
 impl NoiseEstimate {
@@ -187,6 +202,7 @@ impl NoiseEstimate {
             seconds: self.seconds,
             groups: self.groups.clone(),
             trace: self.rounds.clone(),
+            starts: self.starts.clone(),
         }
     }
     /// The scale found for component `component` of `kind` (or for the whole kind), if it has a group.
@@ -350,8 +366,111 @@ pub fn estimate_noise(
 ) -> Result<NoiseEstimate, SolveError> {
     let t0 = Instant::now();
     let groups = groups(problem, vce.grouping);
-    let mut scales = vec![1.0; groups.len()];
-    let mut current = problem.clone();
+    let file = vec![1.0; groups.len()];
+    let tight: Vec<f64> = groups
+        .iter()
+        .map(|g| {
+            if g.kind == FactorKind::Odometry {
+                TIGHT_START
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let mut a = fixed_point(problem, options, vce, &groups, file)?;
+    a.starts.push(start_report("file", &a));
+    // Worth a second start only when odometry is weighed against another estimated kind.
+    let other = groups
+        .iter()
+        .zip(&a.groups)
+        .any(|(g, s)| g.kind != FactorKind::Odometry && s.estimated);
+    if tight.iter().all(|&t| t == 1.0) || !other {
+        a.seconds = t0.elapsed().as_secs_f64();
+        return Ok(a);
+    }
+    let mut b = match fixed_point(problem, options, vce, &groups, tight) {
+        Ok(b) => b,
+        Err(_) => {
+            a.seconds = t0.elapsed().as_secs_f64();
+            return Ok(a);
+        }
+    };
+    b.starts.push(start_report("tight-odometry", &b));
+    let (sa, sb) = (&a.starts[0], &b.starts[0]);
+    // Settled beats not settled; then the restricted likelihood.
+    let b_wins = (sb.settled, -sb.score) > (sa.settled, -sa.score);
+    let starts = vec![
+        VceStart {
+            kept: !b_wins,
+            ..sa.clone()
+        },
+        VceStart {
+            kept: b_wins,
+            ..sb.clone()
+        },
+    ];
+    let mut kept = if b_wins { b } else { a };
+    kept.starts = starts;
+    kept.seconds = t0.elapsed().as_secs_f64();
+    Ok(kept)
+}
+
+/// The second start's odometry scale: σ 10× below the file's, so the first solve follows dead reckoning
+/// and the sightings bend it only as far as the noise estimate lets them.
+pub const TIGHT_START: f64 = 1e-2;
+
+/// One start's outcome, compared by [`restricted_deviance`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VceStart {
+    /// `file` (the file's noise) or `tight-odometry` (odometry σ 10× tighter).
+    pub start: &'static str,
+    /// `−2 ln` of the restricted likelihood at its fixed point (lower is better).
+    pub score: f64,
+    /// Whether its scales settled.
+    pub settled: bool,
+    /// Its rounds.
+    pub rounds: usize,
+    /// Whether it is the estimate kept.
+    pub kept: bool,
+}
+
+fn start_report(start: &'static str, e: &NoiseEstimate) -> VceStart {
+    VceStart {
+        start,
+        score: restricted_deviance(e).unwrap_or(f64::INFINITY),
+        settled: e.settled,
+        rounds: e.rounds.len(),
+        kept: true,
+    }
+}
+
+/// `−2 ln L_R` of an estimate, up to a constant (Patterson & Thompson's restricted likelihood, linearized at
+/// its solution): `Σ_g n_g ln s_g + ln det Ω_s + χ²_s`, with `Ω_s` and `χ²_s` of the rescaled problem. Two
+/// fixed points of the iteration can hold different estimates (a map twisted by mis-weighted sightings
+/// explained by large odometry noise); the likelihood says which the data favour.
+pub fn restricted_deviance(e: &NoiseEstimate) -> Result<f64, SolveError> {
+    let weights = e.solution.weights.as_deref();
+    let log_det = super::covariance::log_det_information(&e.problem, &e.solution.values, weights)?;
+    let chi2 = e.problem.chi2(&e.solution.values);
+    let volume: f64 = e
+        .groups
+        .iter()
+        .map(|g| g.observations as f64 * g.scale.ln())
+        .sum();
+    Ok(volume + log_det + chi2)
+}
+
+/// Förstner's iteration from `start` scales (see the module docs).
+fn fixed_point(
+    problem: &Problem,
+    options: &Options,
+    vce: &VceOptions,
+    groups: &[Group],
+    start: Vec<f64>,
+) -> Result<NoiseEstimate, SolveError> {
+    let t0 = Instant::now();
+    let mut scales = start;
+    let mut current = rescaled(problem, groups, &scales);
     let mut rounds = Vec::new();
     let max_rounds = vce.max_rounds.max(1);
     let mut round = 0;
@@ -366,7 +485,7 @@ pub fn estimate_noise(
                 fell_back = true;
             }
         }
-        let stats = statistics(&current, &solution, &groups)?;
+        let stats = statistics(&current, &solution, groups)?;
         let estimable: Vec<bool> = stats
             .redundancy
             .iter()
@@ -416,6 +535,7 @@ pub fn estimate_noise(
                 rounds,
                 settled,
                 seconds: t0.elapsed().as_secs_f64(),
+                starts: Vec::new(),
             });
         }
         for (s, r) in scales.iter_mut().zip(&ratios) {
@@ -424,6 +544,6 @@ pub fn estimate_noise(
                 .clamp(*ROUND_FACTOR.start(), *ROUND_FACTOR.end());
             *s = (*s * f).clamp(*TOTAL_SCALE.start(), *TOTAL_SCALE.end());
         }
-        current = rescaled(problem, &groups, &scales);
+        current = rescaled(problem, groups, &scales);
     }
 }
