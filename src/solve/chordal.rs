@@ -28,7 +28,6 @@ use super::linear_system::{BlockMatrix, Cholesky};
 use crate::factors::{Factor, Information, PoseHint};
 use crate::geometry::{Pose2, normalize_angle};
 use crate::graph::{Problem, Values};
-use std::collections::BTreeMap;
 
 type M2 = [[f64; 2]; 2];
 
@@ -84,12 +83,22 @@ enum Term {
 }
 
 /// A weighted linear least-squares problem over 2-vectors: `Σ (Σₖ Jₖ xₖ − c)ᵀ W (Σₖ Jₖ xₖ − c)`, solved by
-/// its normal equations with the engine's block Cholesky.
+/// its normal equations with the engine's block Cholesky. The normal equations' blocks are collected as
+/// they come (one diagonal block per unknown, a list for the rest) and summed into the pattern once.
 struct LinearLeastSquares {
     current: Vec<[f64; 2]>,
-    blocks: BTreeMap<(usize, usize), M2>,
+    diagonal: Vec<M2>,
+    off: Vec<(u32, u32, M2)>,
     rhs: Vec<[f64; 2]>,
     max_weight: f64,
+}
+
+/// The symbolic factorization of the last solve, with its block pattern: the headings' and the positions'
+/// systems of a pose graph have the same one, so the second solve refactors the numbers only.
+#[derive(Default)]
+struct Reuse {
+    pairs: Vec<(u32, u32)>,
+    chol: Option<Cholesky>,
 }
 
 impl LinearLeastSquares {
@@ -97,7 +106,8 @@ impl LinearLeastSquares {
         let n = current.len();
         Self {
             current,
-            blocks: BTreeMap::new(),
+            diagonal: vec![[[0.0; 2]; 2]; n],
+            off: Vec::new(),
             rhs: vec![[0.0; 2]; n],
             max_weight: 0.0,
         }
@@ -123,49 +133,71 @@ impl LinearLeastSquares {
             self.rhs[a] = [self.rhs[a][0] + g[0], self.rhs[a][1] + g[1]];
             for (tb, jb) in terms {
                 let Term::Unknown(b) = *tb else { continue };
-                if b <= a {
-                    let h = mul(&jtw, jb);
-                    let e = self.blocks.entry((a, b)).or_insert([[0.0; 2]; 2]);
+                let h = mul(&jtw, jb);
+                if b == a {
+                    let e = &mut self.diagonal[a];
                     for (r, row) in e.iter_mut().enumerate() {
                         for (col, v) in row.iter_mut().enumerate() {
                             *v += h[r][col];
                         }
                     }
+                } else if b < a {
+                    self.off.push((a as u32, b as u32, h));
                 }
             }
         }
     }
 
-    /// The least-squares solution, with the pull towards the current values.
-    fn solve(mut self) -> Result<Vec<[f64; 2]>, SolveError> {
+    /// The least-squares solution, with the pull towards the current values; `reuse` carries the symbolic
+    /// factorization from one solve to the next.
+    fn solve(mut self, reuse: &mut Reuse) -> Result<Vec<[f64; 2]>, SolveError> {
         let n = self.current.len();
         if n == 0 {
             return Ok(Vec::new());
         }
         let eps = PULL * self.max_weight.max(1.0);
         for (a, x) in self.current.iter().enumerate() {
-            let e = self.blocks.entry((a, a)).or_insert([[0.0; 2]; 2]);
+            let e = &mut self.diagonal[a];
             e[0][0] += eps;
             e[1][1] += eps;
             self.rhs[a] = [self.rhs[a][0] + eps * x[0], self.rhs[a][1] + eps * x[1]];
         }
         let dims = vec![2; n];
         let offsets: Vec<usize> = (0..n).map(|a| 2 * a).collect();
-        let mut m = BlockMatrix::new(&dims, &offsets, self.blocks.keys().copied());
-        for (&(a, b), h) in &self.blocks {
-            let pair = m
-                .pair(a, b)
-                .ok_or_else(|| SolveError::LinearAlgebra("chordal: missing block".into()))?;
+        let pairs = self.off.iter().map(|&(a, b, _)| (a as usize, b as usize));
+        let mut m = BlockMatrix::try_new(&dims, &offsets, pairs)?;
+        drop((dims, offsets));
+        let missing = || SolveError::LinearAlgebra("chordal: missing block".into());
+        let lift = |h: &M2| {
             let mut full = [[0.0; 3]; 3];
             for r in 0..2 {
                 full[r][..2].copy_from_slice(&h[r]);
             }
-            m.add_block(pair, &full);
+            full
+        };
+        for (a, h) in self.diagonal.iter().enumerate() {
+            m.add_block(m.pair(a, a).ok_or_else(missing)?, &lift(h));
         }
-        let mut chol = Cholesky::new(&m)?;
+        for (a, b, h) in &self.off {
+            let pair = m.pair(*a as usize, *b as usize).ok_or_else(missing)?;
+            m.add_block(pair, &lift(h));
+        }
+        drop(std::mem::take(&mut self.off));
+        let same = reuse.chol.is_some()
+            && reuse.pairs.len() == m.num_block_pairs()
+            && m.block_pairs()
+                .zip(&reuse.pairs)
+                .all(|((r, c), &(pr, pc))| r == pr as usize && c == pc as usize);
+        if !same {
+            reuse.chol = None;
+            reuse.pairs = m.block_pairs().map(|(r, c)| (r as u32, c as u32)).collect();
+            reuse.chol = Some(Cholesky::new(&m)?);
+        }
+        let chol = reuse.chol.as_mut().ok_or_else(missing)?;
         chol.factorize(&m).map_err(|s| {
             SolveError::LinearAlgebra(format!("chordal initialisation: pivot {s} is not positive"))
         })?;
+        drop(m);
         let mut x: Vec<f64> = self.rhs.iter().flatten().copied().collect();
         chol.solve_in_place(&mut x);
         if x.iter().any(|v| !v.is_finite()) {
@@ -194,7 +226,7 @@ fn free_poses(problem: &Problem) -> (Vec<Option<usize>>, usize) {
 }
 
 /// Step 1: every heading from the relative and absolute rotation measurements.
-fn headings(problem: &Problem, values: &Values) -> Result<Vec<f64>, SolveError> {
+fn headings(problem: &Problem, values: &Values, reuse: &mut Reuse) -> Result<Vec<f64>, SolveError> {
     let (index, n) = free_poses(problem);
     let unit = |t: f64| [t.cos(), t.sin()];
     let mut current = vec![[0.0; 2]; n];
@@ -240,7 +272,7 @@ fn headings(problem: &Problem, values: &Values) -> Result<Vec<f64>, SolveError> 
             _ => {}
         }
     }
-    let r = ls.solve()?;
+    let r = ls.solve(reuse)?;
     Ok(index
         .iter()
         .enumerate()
@@ -252,7 +284,12 @@ fn headings(problem: &Problem, values: &Values) -> Result<Vec<f64>, SolveError> 
 }
 
 /// Step 2: every pose position, with the headings fixed.
-fn positions(problem: &Problem, values: &Values, theta: &[f64]) -> Result<Vec<Pose2>, SolveError> {
+fn positions(
+    problem: &Problem,
+    values: &Values,
+    theta: &[f64],
+    reuse: &mut Reuse,
+) -> Result<Vec<Pose2>, SolveError> {
     let (index, n) = free_poses(problem);
     let mut current = vec![[0.0; 2]; n];
     for (i, k) in index.iter().enumerate() {
@@ -297,7 +334,7 @@ fn positions(problem: &Problem, values: &Values, theta: &[f64]) -> Result<Vec<Po
             _ => {}
         }
     }
-    let x = ls.solve()?;
+    let x = ls.solve(reuse)?;
     Ok(index
         .iter()
         .enumerate()
@@ -312,8 +349,9 @@ fn positions(problem: &Problem, values: &Values, theta: &[f64]) -> Result<Vec<Po
 /// constrains a pose, falling back to) `values`.
 pub fn chordal_poses(problem: &Problem, values: &Values) -> Result<Vec<Pose2>, SolveError> {
     problem.validate_values(values)?;
-    let theta = headings(problem, values)?;
-    positions(problem, values, &theta)
+    let mut reuse = Reuse::default();
+    let theta = headings(problem, values, &mut reuse)?;
+    positions(problem, values, &theta, &mut reuse)
 }
 
 /// [`chordal_poses`], then every landmark from its first sightings from those poses (as a file without

@@ -248,6 +248,11 @@ impl BlockMatrix {
             .map(|&(r, c)| (r as usize, c as usize))
     }
 
+    /// The scalar dimension of each block.
+    pub fn block_dims(&self) -> &[u8] {
+        &self.block_dim
+    }
+
     /// The number of stored block pairs.
     pub fn num_block_pairs(&self) -> usize {
         self.pair_blocks.len()
@@ -370,12 +375,30 @@ impl Cholesky {
         self.l_values.len()
     }
 
-    /// The symbolic factorization of `matrix`'s pattern (AMD ordering); the numbers are factored later.
+    /// The symbolic factorization of `matrix`'s pattern, ordered on its blocks
+    /// ([`super::ordering::fill_reducing`]); the numbers are factored later.
     pub fn new(matrix: &BlockMatrix) -> Result<Self, SolveError> {
+        Self::with_ordering(matrix, Some(&super::ordering::fill_reducing(matrix)))
+    }
+
+    /// The symbolic factorization with a given fill-reducing permutation of the scalars (`None`, or one that
+    /// is not a permutation of them: faer's AMD on the scalar pattern).
+    pub fn with_ordering(
+        matrix: &BlockMatrix,
+        perm: Option<&super::ordering::Permutation>,
+    ) -> Result<Self, SolveError> {
+        let ordering = match perm {
+            Some(p) if p.fwd.len() == matrix.n && super::ordering::is_valid(&p.fwd, &p.inv) => {
+                SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(
+                    &p.fwd, &p.inv, matrix.n,
+                ))
+            }
+            _ => SymmetricOrdering::Amd,
+        };
         let symbolic = factorize_symbolic_cholesky(
             matrix.symbolic(),
             Side::Lower,
-            SymmetricOrdering::Amd,
+            ordering,
             CholeskySymbolicParams::default(),
         )
         .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?;

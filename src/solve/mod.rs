@@ -32,6 +32,7 @@ pub mod levenberg_marquardt;
 pub mod linear_solver;
 pub mod linear_system;
 mod options;
+pub mod ordering;
 pub mod robust;
 pub mod vce;
 

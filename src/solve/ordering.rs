@@ -1,0 +1,260 @@
+//! Fill-reducing orderings computed on the variables (blocks), then expanded to their scalars.
+//!
+//! `Ω` of a pose graph is a matrix of 3×3 blocks: every scalar of a pose has the same neighbours as the
+//! pose's other two. Minimum degree on the scalar pattern rediscovers that (AMD's supervariables), but only
+//! after reading nine times the entries; on the block graph it reads one entry per block pair, and the
+//! expanded ordering (each block's scalars kept together, in their order) has the same fill or a little less.
+//!
+//! Large graphs are ordered by nested dissection (METIS's `METIS_NodeND` on the block graph, each block
+//! weighted by its scalars): on a 10⁶-pose Manhattan world AMD's factor has 5.0e8 entries (4 GB) and takes
+//! 26 s to factorize, nested dissection's 2.5e8 and 7 s; on city10000 (3·10⁴ blocks) AMD's is as fast. So
+//! [`fill_reducing`] takes nested dissection from [`NESTED_DISSECTION_MIN_BLOCKS`] blocks on, AMD below.
+//! METIS costs seconds at 10⁶ blocks, and the chordal start's two systems and the solve's have the same
+//! block graph (a pose graph's), so the last ordering is kept and reused when the same graph comes again
+//! (the ordering is a function of the graph, so this changes no result). Measured: docs/BENCHMARKS.md
+//! ("Scale").
+
+use super::linear_system::BlockMatrix;
+use dyn_stack::{MemBuffer, MemStack};
+use faer::Index;
+use faer::sparse::SymbolicSparseColMatRef;
+use faer::sparse::linalg::amd;
+use std::sync::Mutex;
+
+/// From this many blocks on, [`fill_reducing`] orders by nested dissection.
+pub const NESTED_DISSECTION_MIN_BLOCKS: usize = 50_000;
+
+/// A fill-reducing permutation of scalars: `fwd[new] = old`, `inv[old] = new`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Permutation {
+    /// The old index at each new position.
+    pub fwd: Vec<u32>,
+    /// The new position of each old index.
+    pub inv: Vec<u32>,
+}
+
+/// The symmetric adjacency of a block graph: both triangles, no diagonal, rows ascending and unique.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BlockGraph {
+    col_ptr: Vec<u32>,
+    row_idx: Vec<u32>,
+}
+
+impl BlockGraph {
+    /// The graph of `nb` blocks whose pairs `pairs()` lists (either order, repeats and diagonal pairs
+    /// allowed). `pairs` is called twice (count, then fill), so nothing is collected.
+    pub fn new<I: Iterator<Item = (usize, usize)>>(nb: usize, pairs: impl Fn() -> I) -> Self {
+        let mut deg = vec![0u32; nb];
+        for (r, c) in pairs() {
+            if r != c {
+                deg[r] += 1;
+                deg[c] += 1;
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(nb + 1);
+        let mut acc = 0u32;
+        col_ptr.push(0);
+        for d in &deg {
+            acc += d;
+            col_ptr.push(acc);
+        }
+        drop(deg);
+        let mut next: Vec<u32> = col_ptr[..nb].to_vec();
+        let mut row_idx = vec![0u32; acc as usize];
+        for (r, c) in pairs() {
+            if r != c {
+                row_idx[next[c] as usize] = r as u32;
+                next[c] += 1;
+                row_idx[next[r] as usize] = c as u32;
+                next[r] += 1;
+            }
+        }
+        drop(next);
+        // Sort and compact each column (a repeated pair is one edge).
+        let mut w = 0usize;
+        for c in 0..nb {
+            let (s, e) = (col_ptr[c] as usize, col_ptr[c + 1] as usize);
+            row_idx[s..e].sort_unstable();
+            col_ptr[c] = w as u32;
+            let mut last = u32::MAX;
+            for k in s..e {
+                let r = row_idx[k];
+                if r != last {
+                    row_idx[w] = r;
+                    w += 1;
+                    last = r;
+                }
+            }
+        }
+        col_ptr[nb] = w as u32;
+        row_idx.truncate(w);
+        row_idx.shrink_to_fit();
+        Self { col_ptr, row_idx }
+    }
+
+    /// The block graph of `m`'s pattern.
+    pub fn of(m: &BlockMatrix) -> Self {
+        Self::new(m.block_dims().len(), || m.block_pairs())
+    }
+
+    /// Number of blocks.
+    pub fn len(&self) -> usize {
+        self.col_ptr.len() - 1
+    }
+
+    /// Whether the graph has no blocks.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Approximate minimum degree (faer's AMD): `perm[k]` is the block eliminated `k`-th.
+    pub fn amd(&self) -> Vec<u32> {
+        let nb = self.len();
+        if nb == 0 {
+            return Vec::new();
+        }
+        let a = SymbolicSparseColMatRef::new_checked(nb, nb, &self.col_ptr, None, &self.row_idx);
+        let mut perm = vec![0u32; nb];
+        let mut perm_inv = vec![0u32; nb];
+        let mut mem = MemBuffer::new(amd::order_scratch::<u32>(nb, self.row_idx.len()));
+        match amd::order(
+            &mut perm,
+            &mut perm_inv,
+            a,
+            amd::Control::default(),
+            MemStack::new(&mut mem),
+        ) {
+            Ok(_) => perm,
+            // Only an index overflow can fail here; the natural order is still valid (if poor).
+            Err(_) => (0..nb as u32).collect(),
+        }
+    }
+
+    /// Nested dissection by METIS (`METIS_NodeND` with its default options, whose fixed seed makes the
+    /// same graph give the same ordering), each block weighted by its scalars `block_dim`: `perm[k]` is
+    /// the block eliminated `k`-th. `None` where METIS fails.
+    pub fn nested_dissection(&self, block_dim: &[u8]) -> Option<Vec<u32>> {
+        use metis_sys::idx_t;
+        let nb = self.len();
+        if self.row_idx.is_empty() || block_dim.len() != nb {
+            // No edges: every order is free of fill (and METIS wants at least one edge).
+            return (block_dim.len() == nb).then(|| (0..nb as u32).collect());
+        }
+        let mut n = idx_t::try_from(nb).ok()?;
+        idx_t::try_from(self.row_idx.len()).ok()?;
+        let mut xadj: Vec<idx_t> = self.col_ptr.iter().map(|&v| v as idx_t).collect();
+        let mut adjncy: Vec<idx_t> = self.row_idx.iter().map(|&v| v as idx_t).collect();
+        let mut vwgt: Vec<idx_t> = block_dim.iter().map(|&d| d as idx_t).collect();
+        let mut options = [0 as idx_t; metis_sys::METIS_NOPTIONS as usize];
+        let mut perm = vec![0 as idx_t; nb];
+        let mut iperm = vec![0 as idx_t; nb];
+        // SAFETY: the arrays have the lengths METIS reads or writes (n + 1, the adjacency's, n, its
+        // option count, n, n), they outlive the call, and the graph is symmetric without self-loops.
+        let status = unsafe {
+            metis_sys::METIS_SetDefaultOptions(options.as_mut_ptr());
+            metis_sys::METIS_NodeND(
+                &mut n,
+                xadj.as_mut_ptr(),
+                adjncy.as_mut_ptr(),
+                vwgt.as_mut_ptr(),
+                options.as_mut_ptr(),
+                perm.as_mut_ptr(),
+                iperm.as_mut_ptr(),
+            )
+        };
+        if status != metis_sys::rstatus_et_METIS_OK as std::os::raw::c_int {
+            return None;
+        }
+        let perm: Vec<u32> = perm.into_iter().map(|v| v as u32).collect();
+        let inv: Vec<u32> = iperm.into_iter().map(|v| v as u32).collect();
+        is_valid(&perm, &inv).then_some(perm)
+    }
+}
+
+/// The last nested-dissection ordering, with the graph it is for.
+static LAST: Mutex<Option<(BlockGraph, Vec<u32>)>> = Mutex::new(None);
+
+/// The block elimination order for `m`: nested dissection from [`NESTED_DISSECTION_MIN_BLOCKS`] blocks on
+/// (reused when the last one was for the same block graph), AMD on the blocks below or where METIS fails.
+pub fn block_order(m: &BlockMatrix) -> Vec<u32> {
+    let graph = BlockGraph::of(m);
+    if graph.len() < NESTED_DISSECTION_MIN_BLOCKS {
+        return graph.amd();
+    }
+    if let Ok(last) = LAST.lock()
+        && let Some((g, order)) = last.as_ref()
+        && *g == graph
+    {
+        return order.clone();
+    }
+    match graph.nested_dissection(m.block_dims()) {
+        Some(order) => {
+            if let Ok(mut last) = LAST.lock() {
+                *last = Some((graph, order.clone()));
+            }
+            order
+        }
+        None => graph.amd(),
+    }
+}
+
+/// [`block_order`] expanded to `m`'s scalars: the ordering the solver's Cholesky uses.
+pub fn fill_reducing(m: &BlockMatrix) -> Permutation {
+    expand(&block_order(m), m.block_dims())
+}
+
+/// The scalar permutation that eliminates the blocks in `block_order`, each block's scalars together.
+pub fn expand(block_order: &[u32], block_dim: &[u8]) -> Permutation {
+    let mut offset = Vec::with_capacity(block_dim.len());
+    let mut n = 0u32;
+    for &d in block_dim {
+        offset.push(n);
+        n += d as u32;
+    }
+    let mut fwd = Vec::with_capacity(n as usize);
+    for &b in block_order {
+        let o = offset[b as usize];
+        fwd.extend(o..o + block_dim[b as usize] as u32);
+    }
+    let mut inv = vec![0u32; n as usize];
+    for (new, &old) in fwd.iter().enumerate() {
+        inv[old as usize] = new as u32;
+    }
+    Permutation { fwd, inv }
+}
+
+/// Whether `fwd` is a permutation of `0..n` with `inv` its inverse.
+pub fn is_valid<I: Index>(fwd: &[I], inv: &[I]) -> bool {
+    let n = fwd.len();
+    inv.len() == n
+        && fwd
+            .iter()
+            .enumerate()
+            .all(|(k, &o)| o.zx() < n && inv[o.zx()].zx() == k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn expanded_block_order_keeps_each_blocks_scalars_together() {
+        // Blocks of 3, 2, 1 scalars, eliminated as 2, 0, 1.
+        let p = expand(&[2, 0, 1], &[3, 2, 1]);
+        assert_eq!(p.fwd, [5, 0, 1, 2, 3, 4]);
+        assert!(is_valid(&p.fwd, &p.inv));
+        assert_eq!(p.inv[5], 0);
+    }
+
+    #[test]
+    fn block_amd_eliminates_the_leaves_of_a_star_before_its_centre() {
+        // Block 0 is joined to every other: minimum degree keeps it for last (at most the one before).
+        let pairs: Vec<(usize, usize)> = (1..8).map(|k| (k, 0)).collect();
+        let perm = BlockGraph::new(8, || pairs.iter().copied()).amd();
+        let mut sorted = perm.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..8).collect::<Vec<u32>>());
+        let pos = perm.iter().position(|&b| b == 0).unwrap();
+        assert!(pos >= 6, "centre eliminated at {pos}: {perm:?}");
+    }
+}
