@@ -418,7 +418,31 @@ impl<'a> Recorder<'a> {
         if decrease >= 0.0 && decrease <= relative * chi2_before.max(f64::MIN_POSITIVE) {
             return Some(StopReason::RelativeDecrease);
         }
+        if looser.is_none() && self.options.robust.is_plain() && self.settled(decrease, relative) {
+            return Some(StopReason::Settled);
+        }
         None
+    }
+
+    /// Whether χ² has settled after a step that lowered it by `decrease`: near a minimum Gauss-Newton's
+    /// decreases shrink at least linearly, so when this one is at most a tenth (`r`) of the one before, the
+    /// rest, `r·decrease / (1 − r)` if they keep shrinking at that rate, is extrapolated; below the relative
+    /// test's threshold the next iteration would only confirm the stop, at the price of one more
+    /// factorization (on a 10⁶-pose Manhattan world, 30 % of the run). Plain least squares only: robust
+    /// weights change χ² between iterations.
+    fn settled(&self, decrease: f64, relative: f64) -> bool {
+        let it = &self.trace.iterations;
+        let n = it.len();
+        // it[n - 1] is the step just taken; the one before took it[n - 3] to it[n - 2].
+        if n < 3 || decrease <= 0.0 {
+            return false;
+        }
+        let previous = it[n - 3].chi2 - it[n - 2].chi2;
+        if previous.is_nan() || previous <= 0.0 {
+            return false;
+        }
+        let r = decrease / previous;
+        r <= 0.1 && r * decrease / (1.0 - r) <= relative * it[n - 1].chi2
     }
 
     fn finish(self, values: Values, stop_reason: StopReason) -> Solution {

@@ -121,6 +121,9 @@ pub enum StopReason {
     /// Levenberg-Marquardt or dogleg found no step that lowers χ² (the estimate is at a minimum to machine
     /// precision; the undamped system is then checked for full rank).
     NoImprovement,
+    /// χ² has settled: its decreases shrink geometrically (the last at most a tenth of the one before), and
+    /// all further ones at that rate would add up to less than `relative_decrease` (decision 27).
+    Settled,
 }
 
 impl StopReason {
@@ -132,6 +135,7 @@ impl StopReason {
                 | StopReason::StepSize
                 | StopReason::StateChange
                 | StopReason::NoImprovement
+                | StopReason::Settled
         )
     }
     /// One line for people: whether it converged, and why it stopped.
@@ -142,6 +146,9 @@ impl StopReason {
             StopReason::StateChange => "converged: largest state change below tolerance",
             StopReason::MaxIterations => "not converged: iteration limit reached",
             StopReason::NoImprovement => "converged: no step lowers chi2 further",
+            StopReason::Settled => {
+                "converged: chi2 settled (the remaining decrease, extrapolated, is below tolerance)"
+            }
         }
     }
 }
