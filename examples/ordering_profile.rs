@@ -68,6 +68,8 @@ fn main() {
         let mut x = sys.b.clone();
         chol.solve_in_place(&mut x);
         let tsol = t.elapsed().as_secs_f64();
+        let hash = x.iter().fold(0u64, |h, v| h.rotate_left(5) ^ v.to_bits());
+        println!("  solution hash {hash:016x}");
         println!(
             "{name}: symbolic {ts:.4} s, nnz(L) {}, factorize {tf:.4} s, solve {tsol:.4} s",
             chol.factor_len()

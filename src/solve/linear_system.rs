@@ -366,6 +366,8 @@ pub struct Cholesky {
     l_values: Vec<f64>,
     buffer: MemBuffer,
     factored: bool,
+    /// Threads of the numeric factorization ([`super::ordering::parallelism`]).
+    par: Par,
 }
 
 impl Cholesky {
@@ -402,7 +404,7 @@ impl Cholesky {
             CholeskySymbolicParams::default(),
         )
         .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?;
-        let par = Par::Seq;
+        let par = super::ordering::parallelism(symbolic.len_val());
         let req = symbolic
             .factorize_numeric_llt_scratch::<f64>(par, Default::default())
             .or(symbolic.solve_in_place_scratch::<f64>(1, par));
@@ -412,6 +414,7 @@ impl Cholesky {
             l_values,
             buffer: MemBuffer::new(req),
             factored: false,
+            par,
         })
     }
 
@@ -424,7 +427,7 @@ impl Cholesky {
             matrix.as_faer(),
             Side::Lower,
             Default::default(),
-            Par::Seq,
+            self.par,
             MemStack::new(&mut self.buffer),
             Default::default(),
         );

@@ -203,6 +203,33 @@ pub fn fill_reducing(m: &BlockMatrix) -> Permutation {
     expand(&block_order(m), m.block_dims())
 }
 
+/// From this many entries of `L` on, the numeric factorization runs on [`FACTOR_THREADS`] threads.
+pub const PARALLEL_MIN_FACTOR_LEN: usize = 20_000_000;
+
+/// Threads of a large numeric factorization (the machine this is measured on has two cores); the
+/// environment variable `GRAPHSLAM_THREADS` overrides it (1: sequential).
+pub const FACTOR_THREADS: usize = 2;
+
+/// Threads for the numeric factorization of a factor with `factor_len` entries: one below
+/// [`PARALLEL_MIN_FACTOR_LEN`] (thread start-up and the smaller dense blocks would cost more than they
+/// save), otherwise up to [`FACTOR_THREADS`], never more than the machine has. faer splits the dense work by
+/// block sizes only, so the factor is the same bit for bit on one thread or two (checked on a 10⁶-pose
+/// world: the same solution, bit for bit).
+pub fn parallelism(factor_len: usize) -> faer::Par {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let wanted = std::env::var("GRAPHSLAM_THREADS")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .filter(|&t| t >= 1)
+        .unwrap_or(FACTOR_THREADS);
+    let threads = wanted.min(cores);
+    if factor_len < PARALLEL_MIN_FACTOR_LEN || threads < 2 {
+        faer::Par::Seq
+    } else {
+        faer::Par::rayon(threads)
+    }
+}
+
 /// The scalar permutation that eliminates the blocks in `block_order`, each block's scalars together.
 pub fn expand(block_order: &[u32], block_dim: &[u8]) -> Permutation {
     let mut offset = Vec::with_capacity(block_dim.len());
