@@ -117,6 +117,10 @@ pub struct SolveReport {
     /// `--diagnose`: what the diagnosis found ([`crate::diagnose`]); absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub diagnosis: Option<crate::diagnose::Diagnosis>,
+    /// Seconds spent reading the file (counted in `seconds_total`).
+    pub seconds_read: f64,
+    /// Seconds spent writing `--output` (counted in `seconds_total`; 0 without it).
+    pub seconds_write: f64,
 }
 
 /// A factor's final weight below this: it is listed as down-weighted.
@@ -240,6 +244,8 @@ impl SolveReport {
             trace: solution.trace.iterations.clone(),
             noise_estimate: None,
             diagnosis: None,
+            seconds_read: 0.0,
+            seconds_write: 0.0,
         }
     }
 }

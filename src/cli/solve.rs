@@ -416,6 +416,8 @@ pub(super) struct Prepared {
     pub start: InitMethod,
     /// Time spent computing that start (s): not part of the optimizer's time.
     pub seconds_init: f64,
+    /// Time spent reading the file (s).
+    pub seconds_read: f64,
     /// The sightings to associate, and how, when the association runs.
     pub association: Option<(Method, Sightings)>,
 }
@@ -435,7 +437,9 @@ pub(super) fn prepare(args: &SolveArgs) -> Result<Prepared, Box<dyn std::error::
         noise_format: args.noise_format,
     };
     let ticker = progress::reading(progress::wanted(args.json), &args.file);
+    let t_read = Instant::now();
     let read = io::read_path_with_report(&args.file, args.format, &read_opts);
+    let seconds_read = t_read.elapsed().as_secs_f64();
     ticker.stop();
     let (mut problem, read_report) = read?;
     for w in read_report.warnings() {
@@ -489,6 +493,7 @@ pub(super) fn prepare(args: &SolveArgs) -> Result<Prepared, Box<dyn std::error::
         noise,
         start,
         seconds_init: t_init.elapsed().as_secs_f64(),
+        seconds_read,
         association,
     })
 }
@@ -500,6 +505,7 @@ pub fn run(args: SolveArgs) -> CliResult {
         mut noise,
         start,
         seconds_init,
+        seconds_read,
         association,
         ..
     } = prepare(&args)?;
@@ -570,10 +576,12 @@ pub fn run(args: SolveArgs) -> CliResult {
     };
     ticker.stop();
     write_trajectories(&args, &problem, &solution)?;
+    let t_write = Instant::now();
     if let Some(out) = &args.output {
         io::write_path_with_noise(out, &problem, &solution.values, noise.as_ref())
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     }
+    let seconds_write = t_write.elapsed().as_secs_f64();
     let marginals = covariances(&args, &problem, &solution)?;
     let mut figures = Vec::new();
     if let Some(dir) = &args.figures {
@@ -598,6 +606,8 @@ pub fn run(args: SolveArgs) -> CliResult {
     report.figures = figures;
     report.init = start.name();
     report.seconds_init = seconds_init;
+    report.seconds_read = seconds_read;
+    report.seconds_write = seconds_write;
     report.noise_estimate = estimate;
     if args.diagnose {
         report.diagnosis = Some(graphslam::diagnose::diagnose(&loaded, &solve_options));
