@@ -12,7 +12,7 @@
 #
 # Columns: read, init (the start), optimize and write seconds as the JSON report gives them (seconds_read,
 # seconds_init, seconds_optimize, seconds_write), wall seconds and peak resident memory from /usr/bin/time,
-# χ² / dof with dof = 3·(edges − free poses), and the growth exponents of total wall time and of time per
+# CPU seconds (user + system) from /usr/bin/time, χ² / dof with dof = 3·(edges − free poses), and the growth exponents of total wall time and of time per
 # iteration fitted by least squares on log t against log N. The machine's load is printed first: on a shared
 # machine, say so beside the figures.
 set -euo pipefail
@@ -63,12 +63,13 @@ for n in sizes:
     secs = 0.0
     for part in wall.split(":"):
         secs = secs * 60 + float(part)
+    cpu = sum(float(re.search(rf"{k} time \(seconds\): (\S+)", t).group(1)) for k in ("User", "System"))
     rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", t).group(1)) * 1024
     it = max(j["iterations"], 1)
     dof = 3 * (j["factors"] - (j["poses"] - 1))
     rows.append(dict(n=n, edges=j["factors"], read=j.get("seconds_read", float("nan")),
                      init=j["seconds_init"], opt=j["seconds_optimize"], write=j.get("seconds_write", float("nan")),
-                     it=j["iterations"], per=j["seconds_optimize"] / it, wall=secs, rss=rss,
+                     it=j["iterations"], per=j["seconds_optimize"] / it, wall=secs, cpu=cpu, rss=rss,
                      chi2=j["chi2_final"], ratio=j["chi2_final"] / dof, start=j["init"], stop=j["stop_reason"]))
 
 def fit(key):
@@ -80,11 +81,11 @@ def fit(key):
     return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
 
 print()
-print("| poses | edges | read s | init s | optimize s | write s | iterations | s / iteration | total wall s | peak RSS | final χ² | χ² / dof | start, stop |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+print("| poses | edges | read s | init s | optimize s | write s | iterations | s / iteration | total wall s | CPU s | peak RSS | final χ² | χ² / dof | start, stop |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 for r in rows:
     print(f"| {r['n']} | {r['edges']} | {r['read']:.2f} | {r['init']:.2f} | {r['opt']:.2f} | {r['write']:.2f} | "
-          f"{r['it']} | {r['per']:.2f} | {r['wall']:.2f} | {r['rss'] / 2**20:.0f} MiB | {r['chi2']:.2f} | "
+          f"{r['it']} | {r['per']:.2f} | {r['wall']:.2f} | {r['cpu']:.2f} | {r['rss'] / 2**20:.0f} MiB | {r['chi2']:.2f} | "
           f"{r['ratio']:.4f} | {r['start']}, {r['stop']} |")
 print()
 print(f"growth exponent over N = {sizes[0]}..{sizes[-1]} (log-log least squares): total wall time N^{fit('wall'):.2f}, "

@@ -284,4 +284,88 @@ mod tests {
         let pos = perm.iter().position(|&b| b == 0).unwrap();
         assert!(pos >= 6, "centre eliminated at {pos}: {perm:?}");
     }
+
+    /// A k×k grid of 3×3 blocks (a 2-D mesh, the shape of a city's pose graph).
+    fn grid(k: usize) -> (Vec<usize>, Vec<usize>, Vec<(usize, usize)>) {
+        let mut pairs = Vec::new();
+        for r in 0..k {
+            for c in 0..k {
+                let v = r * k + c;
+                if c + 1 < k {
+                    pairs.push((v + 1, v));
+                }
+                if r + 1 < k {
+                    pairs.push((v + k, v));
+                }
+            }
+        }
+        let dims = vec![3; k * k];
+        let offsets = (0..k * k).map(|b| 3 * b).collect();
+        (dims, offsets, pairs)
+    }
+
+    #[test]
+    fn nested_dissection_is_a_deterministic_permutation_with_less_fill_than_amd_on_a_grid() {
+        let (dims, offsets, pairs) = grid(60);
+        let m = BlockMatrix::new(&dims, &offsets, pairs.iter().copied());
+        let g = BlockGraph::of(&m);
+        assert_eq!(g.len(), 3600);
+        let nd = g
+            .nested_dissection(m.block_dims())
+            .expect("METIS orders a grid");
+        assert_eq!(nd, g.nested_dissection(m.block_dims()).unwrap());
+        let p = expand(&nd, m.block_dims());
+        assert!(is_valid(&p.fwd, &p.inv));
+        // Fill of the factor with either ordering, through faer's symbolic factorization.
+        let chol_nd = super::super::linear_system::Cholesky::with_ordering(&m, Some(&p)).unwrap();
+        let amd = expand(&g.amd(), m.block_dims());
+        let chol_amd =
+            super::super::linear_system::Cholesky::with_ordering(&m, Some(&amd)).unwrap();
+        assert!(
+            chol_nd.factor_len() < chol_amd.factor_len(),
+            "nested dissection {} against AMD {}",
+            chol_nd.factor_len(),
+            chol_amd.factor_len()
+        );
+    }
+
+    #[test]
+    fn a_factorization_with_the_nested_dissection_order_solves_the_system() {
+        let (dims, offsets, pairs) = grid(12);
+        let mut m = BlockMatrix::new(&dims, &offsets, pairs.iter().copied());
+        // A graph Laplacian (3 copies) plus the identity: symmetric positive definite.
+        let eye = |s: f64| [[s, 0.0, 0.0], [0.0, s, 0.0], [0.0, 0.0, s]];
+        for &(a, b) in &pairs {
+            m.add_block(m.pair(a, b).unwrap(), &eye(-1.0));
+            m.add_block(m.pair(a, a).unwrap(), &eye(1.0));
+            m.add_block(m.pair(b, b).unwrap(), &eye(1.0));
+        }
+        for b in 0..dims.len() {
+            m.add_block(m.pair(b, b).unwrap(), &eye(1.0));
+        }
+        let g = BlockGraph::of(&m);
+        let p = expand(
+            &g.nested_dissection(m.block_dims()).unwrap(),
+            m.block_dims(),
+        );
+        let mut chol = super::super::linear_system::Cholesky::with_ordering(&m, Some(&p)).unwrap();
+        chol.factorize(&m).unwrap();
+        let x: Vec<f64> = (0..m.n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut rhs = vec![0.0; m.n];
+        m.multiply(&x, &mut rhs);
+        chol.solve_in_place(&mut rhs);
+        let err = rhs
+            .iter()
+            .zip(&x)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-10, "largest error {err}");
+    }
+
+    #[test]
+    fn repeated_and_reversed_pairs_are_one_edge() {
+        let g = BlockGraph::new(3, || [(1, 0), (0, 1), (1, 0), (2, 2), (2, 1)].into_iter());
+        assert_eq!(g.col_ptr, [0, 1, 3, 4]);
+        assert_eq!(g.row_idx, [1, 0, 2, 1]);
+    }
 }

@@ -1368,3 +1368,44 @@ fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
     let rejected: Vec<usize> = (0..w.len()).filter(|&k| w[k] == 0.0).collect();
     assert_eq!(rejected, c.false_factors);
 }
+
+/// The settled rule stops one factorization earlier than the relative-decrease test would, at the same χ²:
+/// on a Manhattan world from the chordal start, against a run that iterates until χ² stops moving at all.
+#[test]
+fn settled_stop_saves_an_iteration_at_the_same_chi2() {
+    let mut p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 3000,
+        ..Default::default()
+    })
+    .unwrap();
+    p.initial = chordal::chordal(&p, &p.initial).unwrap();
+    let s = solve(&p, &Options::default()).unwrap();
+    let tight = solve(
+        &p,
+        &Options {
+            relative_decrease: 1e-14,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(s.summary.stop_reason, StopReason::Settled);
+    assert!(s.summary.converged);
+    assert!(
+        s.summary.iterations < tight.summary.iterations,
+        "{} against {} iterations",
+        s.summary.iterations,
+        tight.summary.iterations
+    );
+    let (a, b) = (s.summary.chi2_final, tight.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-6 * b, "chi2 {a} against {b}");
+    // The lab's exclusive rule is untouched by it.
+    let lab = solve(
+        &p,
+        &Options {
+            state_tolerance: Some(1e-3),
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_ne!(lab.summary.stop_reason, StopReason::Settled);
+}
