@@ -29,6 +29,9 @@ pub struct Linearization<'a> {
     pub fixed: Vec<bool>,
     /// The robust state beside the estimate: switch values and GNC weights.
     pub weights: FactorWeights,
+    /// Whether the solver holds a factorization of an earlier `Ω` of this pattern that
+    /// [`Linearization::solve_reusing`] may precondition with ([`super::reuse`]).
+    pub reusable: bool,
 }
 
 impl Linearization<'_> {
@@ -40,6 +43,22 @@ impl Linearization<'_> {
     pub fn factorize_and_solve(&mut self) -> Result<Vec<f64>, SolveError> {
         self.solver.factorize(&self.sys, self.problem)?;
         Ok(self.solver.solve(&self.sys, &self.xi))
+    }
+
+    /// [`Linearization::factorize_and_solve`], or for a large plain least-squares system with the full
+    /// Cholesky, the same step by conjugate gradients preconditioned with the previous factorization
+    /// ([`super::reuse`]), factorizing only when they do not converge.
+    pub fn solve_reusing(&mut self) -> Result<Vec<f64>, SolveError> {
+        if self.reusable
+            && let Some((x, _)) = super::reuse::solve(&self.sys, &mut *self.solver, &self.xi)
+        {
+            return Ok(x);
+        }
+        let x = self.factorize_and_solve()?;
+        self.reusable = self.options.robust.is_plain()
+            && self.options.effective_linear_solver() == super::LinearSolver::Cholesky
+            && self.solver.factor_len() >= super::reuse::MIN_FACTOR_LEN;
+        Ok(x)
     }
 }
 
@@ -165,6 +184,7 @@ fn refresh_pattern(lin: &mut Linearization, rec: &mut Recorder) -> Result<bool, 
     lin.sys = LinearSystem::with_factors(lin.problem, layout, active)?;
     lin.sys.put_weights_seen(seen);
     lin.solver = analyse(lin.options.effective_linear_solver(), &lin.sys)?;
+    lin.reusable = false;
     rec.reanalyses += 1;
     lap(&mut rec.seconds_symbolic, t);
     Ok(true)
@@ -230,6 +250,7 @@ fn setup<'a>(
         xi,
         fixed: gauge,
         weights: FactorWeights::new(problem, &options.robust),
+        reusable: false,
     })
 }
 

@@ -76,7 +76,7 @@ impl StepPolicy for Marquardt<'_> {
         lin.sys
             .omega
             .set_damped_diagonal(&self.base, self.lambda, &self.scale);
-        let step = lin.factorize_and_solve();
+        let step = lin.solve_reusing();
         lin.sys
             .omega
             .set_damped_diagonal(&self.base, 0.0, &self.scale);

@@ -33,6 +33,7 @@ pub mod linear_solver;
 pub mod linear_system;
 mod options;
 pub mod ordering;
+pub mod reuse;
 pub mod robust;
 pub mod vce;
 

@@ -1409,3 +1409,41 @@ fn settled_stop_saves_an_iteration_at_the_same_chi2() {
     .unwrap();
     assert_ne!(lab.summary.stop_reason, StopReason::Settled);
 }
+
+/// Conjugate gradients preconditioned by the previous iteration's factorization give the new system's step
+/// (the one a fresh factorization gives) to the tolerance, in a few iterations.
+#[test]
+fn a_step_from_the_previous_factorization_matches_a_fresh_one() {
+    use super::linear_solver::analyse;
+    use super::linear_system::{Layout, LinearSystem};
+    let p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 2000,
+        ..Default::default()
+    })
+    .unwrap();
+    let start = chordal::chordal(&p, &p.initial).unwrap();
+    let layout = Layout::new(&p, &p.gauge(), true);
+    let mut sys = LinearSystem::new(&p, layout).unwrap();
+    let (robust, weights) = (RobustConfig::default(), FactorWeights::default());
+    sys.linearize(&p, &start, &robust, &weights);
+    let mut old = analyse(LinearSolver::Cholesky, &sys).unwrap();
+    old.factorize(&sys, &p).unwrap();
+    // One Gauss-Newton step later: Ω has changed a little.
+    let step = old.solve(&sys, &sys.xi());
+    let mut next = start.clone();
+    sys.layout.apply(&mut next, &step);
+    sys.linearize(&p, &next, &robust, &weights);
+    let xi = sys.xi();
+    let (x, iterations) = reuse::solve(&sys, &mut *old, &xi).expect("converges");
+    assert!(iterations <= 3, "{iterations} CG iterations");
+    let mut fresh = analyse(LinearSolver::Cholesky, &sys).unwrap();
+    fresh.factorize(&sys, &p).unwrap();
+    let exact = fresh.solve(&sys, &xi);
+    // The decrease each step predicts, ξᵀδ, agrees to the tolerance.
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>();
+    let (d, d_exact) = (dot(&xi, &x), dot(&xi, &exact));
+    assert!(
+        (d - d_exact).abs() <= reuse::TOLERANCE * d_exact,
+        "{d} against {d_exact}"
+    );
+}
