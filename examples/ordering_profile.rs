@@ -2,8 +2,12 @@
 //! block graph, expanded), the fill it gives and one numeric factorization with each, on one or two threads.
 //!
 //! ```text
-//! cargo run --release --example ordering_profile -- FILE.g2o
+//! cargo run --release --example ordering_profile -- FILE.g2o [chordal,scalar,block,nd]
 //! ```
+//!
+//! `chordal` times the chordal start (which orders its own systems); `scalar`, `block` and `nd` order the
+//! solve's system by AMD on the scalars, AMD on the blocks or METIS on the blocks and factorize it once
+//! (`GRAPHSLAM_THREADS=1` for one thread).
 
 use graphslam::io::{self, Format, ReadOptions};
 use graphslam::solve::linear_system::{Cholesky, Layout, LinearSystem};
@@ -39,6 +43,18 @@ fn main() {
         .unwrap_or_else(|| "scalar,block".into());
     for name in which.split(',') {
         let t = Instant::now();
+        if name == "chordal" {
+            let v =
+                graphslam::solve::chordal::chordal(&problem, &problem.initial).expect("chordal");
+            let tc = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let chi2 = problem.chi2(&v);
+            println!(
+                "chordal {tc:.4} s (its nested dissection included), chi2 {chi2:.2} in {:.4} s",
+                t.elapsed().as_secs_f64()
+            );
+            continue;
+        }
         let mut chol = match name {
             "scalar" => Cholesky::with_ordering(&sys.omega, None).expect("symbolic"),
             "nd" => {

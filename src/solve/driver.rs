@@ -446,11 +446,13 @@ impl<'a> Recorder<'a> {
     }
 
     /// Whether χ² has settled after a step that lowered it by `decrease`: near a minimum Gauss-Newton's
-    /// decreases shrink at least linearly, so when this one is at most a tenth (`r`) of the one before, the
-    /// rest, `r·decrease / (1 − r)` if they keep shrinking at that rate, is extrapolated; below the relative
-    /// test's threshold the next iteration would only confirm the stop, at the price of one more
-    /// factorization (on a 10⁶-pose Manhattan world, 30 % of the run). Plain least squares only: robust
-    /// weights change χ² between iterations.
+    /// decreases shrink superlinearly, so when this one is at most a tenth (`r`) of the one before, and that
+    /// one too was at most a tenth of its predecessor (where there is one), the rest, `r·decrease / (1 − r)`
+    /// if they keep shrinking at that rate, is extrapolated; below the relative test's threshold the next
+    /// iteration would only confirm the stop, at the price of one more factorization (on a 10⁶-pose
+    /// Manhattan world, a third of the run). Two ratios where there are two: a slow, linear descent along a
+    /// flat valley (Victoria Park from odometry: ratios 0.5–1) can drop tenfold once and pick up again. Plain
+    /// least squares only: robust weights change χ² between iterations.
     fn settled(&self, decrease: f64, relative: f64) -> bool {
         let it = &self.trace.iterations;
         let n = it.len();
@@ -461,6 +463,12 @@ impl<'a> Recorder<'a> {
         let previous = it[n - 3].chi2 - it[n - 2].chi2;
         if previous.is_nan() || previous <= 0.0 {
             return false;
+        }
+        if n >= 4 {
+            let before = it[n - 4].chi2 - it[n - 3].chi2;
+            if before.is_nan() || before <= 0.0 || previous > 0.1 * before {
+                return false;
+            }
         }
         let r = decrease / previous;
         r <= 0.1 && r * decrease / (1.0 - r) <= relative * it[n - 1].chi2

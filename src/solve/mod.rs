@@ -122,7 +122,7 @@ pub enum StopReason {
     /// Levenberg-Marquardt or dogleg found no step that lowers χ² (the estimate is at a minimum to machine
     /// precision; the undamped system is then checked for full rank).
     NoImprovement,
-    /// χ² has settled: its decreases shrink geometrically (the last at most a tenth of the one before), and
+    /// χ² has settled: its decreases shrink fast (the last two each at most a tenth of the one before), and
     /// all further ones at that rate would add up to less than `relative_decrease` (decision 27).
     Settled,
 }
