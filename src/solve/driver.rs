@@ -445,19 +445,24 @@ impl<'a> Recorder<'a> {
         None
     }
 
-    /// Whether χ² has settled after a step that lowered it by `decrease`: near a minimum Gauss-Newton's
-    /// decreases shrink superlinearly, so when this one is at most a tenth (`r`) of the one before, and that
-    /// one too was at most a tenth of its predecessor (where there is one), the rest, `r·decrease / (1 − r)`
-    /// if they keep shrinking at that rate, is extrapolated; below the relative test's threshold the next
-    /// iteration would only confirm the stop, at the price of one more factorization (on a 10⁶-pose
-    /// Manhattan world, a third of the run). Two ratios where there are two: a slow, linear descent along a
-    /// flat valley (Victoria Park from odometry: ratios 0.5–1) can drop tenfold once and pick up again. Plain
-    /// least squares only: robust weights change χ² between iterations.
+    /// Whether χ² has settled after a step that lowered it by `decrease`. Near a minimum Gauss-Newton's
+    /// decreases shrink superlinearly: when this one is at most a tenth (`r`) of the one before, and that one
+    /// too was at most a tenth of its predecessor (where there is one), the rest is extrapolated as
+    /// `r·decrease / (1 − r)`; below the relative test's threshold the next iteration would only confirm the
+    /// stop, at the price of one more factorization (on a 10⁶-pose Manhattan world, a third of the run).
+    /// The extrapolation can be wrong where a problem with large residuals turns from superlinear to linear
+    /// convergence (Victoria Park refined from its Cauchy estimate: 77229, 13.7, then 3.9, 0.7, 0.1), so the
+    /// step must also have been small, at most [`SETTLED_LAST_DECREASE`] times the threshold: a tail that
+    /// shrinks linearly by 0.9 or faster then adds at most 9 times it (9e-5 of χ² by default). Two ratios
+    /// where there are two: a slow descent along a flat valley (Victoria Park from odometry, ratios 0.5–1)
+    /// can drop tenfold once and go on. Plain least squares only: robust weights change χ² between
+    /// iterations.
     fn settled(&self, decrease: f64, relative: f64) -> bool {
         let it = &self.trace.iterations;
         let n = it.len();
         // it[n - 1] is the step just taken; the one before took it[n - 3] to it[n - 2].
-        if n < 3 || decrease <= 0.0 {
+        let threshold = relative * it.last().map_or(0.0, |i| i.chi2);
+        if n < 3 || decrease <= 0.0 || decrease > SETTLED_LAST_DECREASE * threshold {
             return false;
         }
         let previous = it[n - 3].chi2 - it[n - 2].chi2;
@@ -471,7 +476,7 @@ impl<'a> Recorder<'a> {
             }
         }
         let r = decrease / previous;
-        r <= 0.1 && r * decrease / (1.0 - r) <= relative * it[n - 1].chi2
+        r <= 0.1 && r * decrease / (1.0 - r) <= threshold
     }
 
     fn finish(self, values: Values, stop_reason: StopReason) -> Solution {
@@ -505,6 +510,9 @@ impl<'a> Recorder<'a> {
         }
     }
 }
+
+/// The settled stop needs the last decrease to be at most this many times the relative-decrease threshold.
+pub const SETTLED_LAST_DECREASE: f64 = 10.0;
 
 /// Seconds since `t`, added to `acc`.
 fn lap(acc: &mut f64, t: Instant) {

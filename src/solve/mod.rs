@@ -122,8 +122,9 @@ pub enum StopReason {
     /// Levenberg-Marquardt or dogleg found no step that lowers χ² (the estimate is at a minimum to machine
     /// precision; the undamped system is then checked for full rank).
     NoImprovement,
-    /// χ² has settled: its decreases shrink fast (the last two each at most a tenth of the one before), and
-    /// all further ones at that rate would add up to less than `relative_decrease` (decision 27).
+    /// χ² has settled: its decreases shrink fast (the last two each at most a tenth of the one before), the
+    /// last is small, and all further ones at that rate would add up to less than `relative_decrease`
+    /// (decision 27).
     Settled,
 }
 
