@@ -35,7 +35,7 @@ def main():
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--init", default="file")
     ap.add_argument("--data", default=os.environ.get("GRAPHSLAM_DATA", os.path.join(here, "..", "..", "shared", "datasets")))
-    a = ap.parse_args()
+    a = ap.parse_intermixed_args()
     files = a.files or ["M3500", "intel", "city10000", "dlr"]
     print(f"runs {a.runs} each, interleaved, --init {a.init}, load {open('/proc/loadavg').read().split()[:3]}")
     print("| file | optimize s old | optimize s new | new / old | process s old | process s new | new / old | iterations old → new | χ² old | χ² new |")
