@@ -77,9 +77,13 @@ fn main() {
             }
         };
         let ts = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        chol.factorize(&sys.omega).expect("factorize");
-        let tf = t.elapsed().as_secs_f64();
+        // The best of three numeric factorizations (the first also faults the factor's pages in).
+        let mut tf = f64::INFINITY;
+        for _ in 0..3 {
+            let t = Instant::now();
+            chol.factorize(&sys.omega).expect("factorize");
+            tf = tf.min(t.elapsed().as_secs_f64());
+        }
         let t = Instant::now();
         let mut x = sys.b.clone();
         chol.solve_in_place(&mut x);
