@@ -418,7 +418,10 @@ fn true_sightings_that_tls_rejects_are_restored_by_the_leave_one_out_test() {
     let f = file.to_str().unwrap();
     ok(&["simulate", "lab3", "--seed", "11", "--out", f]);
     let noise = ["--motion-noise", "0.05,0.05,0.01"];
-    let plain = solve_json(&[&[f][..], &noise].concat());
+    // The plain optimum, converged tightly: lab3's valley is flat enough that the default stop (χ² within
+    // 3e-7 of it) leaves the MAE 1.7 % away.
+    let tight = ["--relative-decrease", "1e-12", "--max-iterations", "100"];
+    let plain = solve_json(&[&[f][..], &noise, &tight].concat());
     let robust = solve_json(&[&[f, "--robust", "auto"][..], &noise].concat());
     let moves = robust["outliers"]["reassociated"].as_array().unwrap();
     let restored = moves.iter().filter(|m| m["restored"] == true).count();
@@ -429,7 +432,7 @@ fn true_sightings_that_tls_rejects_are_restored_by_the_leave_one_out_test() {
             .all(|m| m["kept"] == true && m["from"] == m["to"])
     );
     assert_eq!(robust["outliers"]["rejected"], 0);
-    // The same optimum (the plain run stops a little earlier on lab3's flat valley: χ² 4e-5 higher).
+    // The same optimum.
     let chi2 = |r: &serde_json::Value| r["chi2_final"].as_f64().unwrap();
     assert!(rel(chi2(&robust), chi2(&plain)) < 1e-6);
     for k in 0..3 {

@@ -29,6 +29,9 @@ pub struct Linearization<'a> {
     pub fixed: Vec<bool>,
     /// The robust state beside the estimate: switch values and GNC weights.
     pub weights: FactorWeights,
+    /// Whether the solver holds a factorization of an earlier `Ω` of this pattern that
+    /// [`Linearization::solve_reusing`] may precondition with ([`super::reuse`]).
+    pub reusable: bool,
 }
 
 impl Linearization<'_> {
@@ -40,6 +43,22 @@ impl Linearization<'_> {
     pub fn factorize_and_solve(&mut self) -> Result<Vec<f64>, SolveError> {
         self.solver.factorize(&self.sys, self.problem)?;
         Ok(self.solver.solve(&self.sys, &self.xi))
+    }
+
+    /// [`Linearization::factorize_and_solve`], or for a large plain least-squares system with the full
+    /// Cholesky, the same step by conjugate gradients preconditioned with the previous factorization
+    /// ([`super::reuse`]), factorizing only when they do not converge.
+    pub fn solve_reusing(&mut self) -> Result<Vec<f64>, SolveError> {
+        if self.reusable
+            && let Some((x, _)) = super::reuse::solve(&self.sys, &mut *self.solver, &self.xi)
+        {
+            return Ok(x);
+        }
+        let x = self.factorize_and_solve()?;
+        self.reusable = self.options.robust.is_plain()
+            && self.options.effective_linear_solver() == super::LinearSolver::Cholesky
+            && self.solver.factor_len() >= super::reuse::MIN_FACTOR_LEN;
+        Ok(x)
     }
 }
 
@@ -166,6 +185,7 @@ fn refresh_pattern(lin: &mut Linearization, rec: &mut Recorder) -> Result<bool, 
     lin.sys = system(kind, lin.problem, layout, active)?;
     lin.sys.put_weights_seen(seen);
     lin.solver = analyse(kind, &lin.sys)?;
+    lin.reusable = false;
     rec.reanalyses += 1;
     lap(&mut rec.seconds_symbolic, t);
     Ok(true)
@@ -232,6 +252,7 @@ fn setup<'a>(
         xi,
         fixed: gauge,
         weights: FactorWeights::new(problem, &options.robust),
+        reusable: false,
     })
 }
 
@@ -424,7 +445,44 @@ impl<'a> Recorder<'a> {
         if decrease >= 0.0 && decrease <= relative * chi2_before.max(f64::MIN_POSITIVE) {
             return Some(StopReason::RelativeDecrease);
         }
+        if looser.is_none() && self.options.robust.is_plain() && self.settled(decrease, relative) {
+            return Some(StopReason::Settled);
+        }
         None
+    }
+
+    /// Whether χ² has settled after a step that lowered it by `decrease`. Near a minimum Gauss-Newton's
+    /// decreases shrink superlinearly: when this one is at most a tenth (`r`) of the one before, and that one
+    /// too was at most a tenth of its predecessor (where there is one), the rest is extrapolated as
+    /// `r·decrease / (1 − r)`; below the relative test's threshold the next iteration would only confirm the
+    /// stop, at the price of one more factorization (on a 10⁶-pose Manhattan world, a third of the run).
+    /// The extrapolation can be wrong where a problem with large residuals turns from superlinear to linear
+    /// convergence (Victoria Park refined from its Cauchy estimate: 77229, 13.7, then 3.9, 0.7, 0.1), so the
+    /// step must also have been small, at most [`SETTLED_LAST_DECREASE`] times the threshold: a tail that
+    /// shrinks linearly by 0.9 or faster then adds at most 9 times it (9e-5 of χ² by default). Two ratios
+    /// where there are two: a slow descent along a flat valley (Victoria Park from odometry, ratios 0.5–1)
+    /// can drop tenfold once and go on. Plain least squares only: robust weights change χ² between
+    /// iterations.
+    fn settled(&self, decrease: f64, relative: f64) -> bool {
+        let it = &self.trace.iterations;
+        let n = it.len();
+        // it[n - 1] is the step just taken; the one before took it[n - 3] to it[n - 2].
+        let threshold = relative * it.last().map_or(0.0, |i| i.chi2);
+        if n < 3 || decrease <= 0.0 || decrease > SETTLED_LAST_DECREASE * threshold {
+            return false;
+        }
+        let previous = it[n - 3].chi2 - it[n - 2].chi2;
+        if previous.is_nan() || previous <= 0.0 {
+            return false;
+        }
+        if n >= 4 {
+            let before = it[n - 4].chi2 - it[n - 3].chi2;
+            if before.is_nan() || before <= 0.0 || previous > 0.1 * before {
+                return false;
+            }
+        }
+        let r = decrease / previous;
+        r <= 0.1 && r * decrease / (1.0 - r) <= threshold
     }
 
     fn finish(self, values: Values, stop_reason: StopReason) -> Solution {
@@ -458,6 +516,9 @@ impl<'a> Recorder<'a> {
         }
     }
 }
+
+/// The settled stop needs the last decrease to be at most this many times the relative-decrease threshold.
+pub const SETTLED_LAST_DECREASE: f64 = 10.0;
 
 /// Seconds since `t`, added to `acc`.
 fn lap(acc: &mut f64, t: Instant) {

@@ -15,7 +15,6 @@ use crate::factors::{Factor, Linearized, MAX_VARS, Var};
 use crate::graph::{Problem, Values};
 use dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltError as DenseLltError;
-use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky, simplicial, supernodal,
@@ -199,42 +198,6 @@ fn off_diagonal_pairs(
     Ok(off)
 }
 
-/// AMD on the block graph (`off`: its edges `(min, max)`, sorted): the storage position of each block.
-/// Each block's scalars stay together, so the scalar matrix in this order has the fill of a scalar AMD
-/// without its cost (a ninth of the pattern for poses).
-fn block_amd(nb: usize, off: &[(u32, u32)]) -> Result<Vec<u32>, SolveError> {
-    // The upper triangle by columns: column `max`, rows `min` ascending.
-    let mut count = vec![0u32; nb + 1];
-    for &(_, b) in off {
-        count[b as usize + 1] += 1;
-    }
-    for c in 0..nb {
-        count[c + 1] += count[c];
-    }
-    let mut next = count.clone();
-    let mut rows = vec![0u32; off.len()];
-    // `off` is sorted by `min`, so each column's rows come out ascending.
-    for &(a, b) in off {
-        rows[next[b as usize] as usize] = a;
-        next[b as usize] += 1;
-    }
-    drop(next);
-    let pattern = SymbolicSparseColMatRef::new_checked(nb, nb, &count, None, &rows);
-    let mut perm = vec![0u32; nb];
-    let mut perm_inv = vec![0u32; nb];
-    let mut mem = MemBuffer::try_new(amd::order_scratch::<u32>(nb, off.len()))
-        .map_err(|_| SolveError::LinearAlgebra("out of memory for the ordering".into()))?;
-    amd::order(
-        &mut perm,
-        &mut perm_inv,
-        pattern,
-        amd::Control::default(),
-        MemStack::new(&mut mem),
-    )
-    .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?;
-    Ok(perm_inv)
-}
-
 /// The stored arrays of a block pattern in one storage order and triangle.
 struct Arrays {
     col_ptr: Vec<u32>,
@@ -391,7 +354,18 @@ impl BlockMatrix {
     ) -> Result<Self, SolveError> {
         let nb = block_dim.len();
         let off = off_diagonal_pairs(nb, pairs)?;
-        let pos = block_amd(nb, &off)?;
+        // The elimination order of the blocks (AMD, or nested dissection for large graphs), as positions.
+        let graph = super::ordering::BlockGraph::new(nb, || {
+            off.iter().map(|&(a, b)| (a as usize, b as usize))
+        });
+        let dims: Vec<u8> = block_dim.iter().map(|&d| d as u8).collect();
+        let mut pos = vec![0u32; nb];
+        for (k, &b) in super::ordering::block_order_of(graph, &dims)
+            .iter()
+            .enumerate()
+        {
+            pos[b as usize] = k as u32;
+        }
         let mut block_at = vec![0u32; nb];
         for (b, &p) in pos.iter().enumerate() {
             block_at[p as usize] = b as u32;
@@ -495,6 +469,19 @@ impl BlockMatrix {
             let (a, b) = (self.block_at(r as usize), self.block_at(c as usize));
             (a.max(b), a.min(b))
         })
+    }
+
+    /// The number of blocks (variables).
+    pub fn num_blocks(&self) -> usize {
+        self.block_dim.len()
+    }
+
+    /// The scalar dimension of each block, in the caller's block numbering.
+    pub fn block_dims(&self) -> Vec<u8> {
+        match &self.order {
+            Some(o) => o.pos.iter().map(|&p| self.block_dim[p as usize]).collect(),
+            None => self.block_dim.clone(),
+        }
     }
 
     /// The number of stored block pairs.
@@ -693,6 +680,8 @@ pub struct Cholesky {
     scalar: Option<Arc<[u32]>>,
     /// The size of `buffer`.
     buffer_bytes: usize,
+    /// Threads of the numeric factorization ([`super::ordering::parallelism`]).
+    par: Par,
 }
 
 impl Cholesky {
@@ -721,24 +710,51 @@ impl Cholesky {
         self.l_values.capacity() * std::mem::size_of::<f64>() + symbolic + perm + self.buffer_bytes
     }
 
-    /// The symbolic factorization of `matrix`'s pattern; the numbers are factored later.
+    /// The symbolic factorization of `matrix`'s pattern; the numbers are factored later. A matrix stored in
+    /// its fill-reducing order brings its own analysis; any other is ordered on its blocks
+    /// ([`super::ordering::fill_reducing`]: AMD, or nested dissection for large graphs).
     pub fn new(matrix: &BlockMatrix) -> Result<Self, SolveError> {
-        let par = Par::Seq;
-        let (symbolic, scalar) = match &matrix.order {
-            Some(o) => (o.symbolic.clone(), Some(o.scalar.clone())),
-            None => (
-                Arc::new(
-                    factorize_symbolic_cholesky(
-                        matrix.symbolic(),
-                        Side::Lower,
-                        SymmetricOrdering::Amd,
-                        CholeskySymbolicParams::default(),
-                    )
-                    .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?,
-                ),
-                None,
-            ),
+        match &matrix.order {
+            Some(o) => Self::build(matrix, o.symbolic.clone(), Some(o.scalar.clone())),
+            None => Self::with_ordering(matrix, Some(&super::ordering::fill_reducing(matrix))),
+        }
+    }
+
+    /// The symbolic factorization of an unordered `matrix` with a given fill-reducing permutation of its
+    /// scalars (`None`, or one that is not a permutation of them: faer's AMD on the scalar pattern). A
+    /// matrix stored in its own order keeps that order's analysis.
+    pub fn with_ordering(
+        matrix: &BlockMatrix,
+        perm: Option<&super::ordering::Permutation>,
+    ) -> Result<Self, SolveError> {
+        if let Some(o) = &matrix.order {
+            return Self::build(matrix, o.symbolic.clone(), Some(o.scalar.clone()));
+        }
+        let ordering = match perm {
+            Some(p) if p.fwd.len() == matrix.n && super::ordering::is_valid(&p.fwd, &p.inv) => {
+                SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(
+                    &p.fwd, &p.inv, matrix.n,
+                ))
+            }
+            _ => SymmetricOrdering::Amd,
         };
+        let symbolic = factorize_symbolic_cholesky(
+            matrix.symbolic(),
+            Side::Lower,
+            ordering,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| SolveError::LinearAlgebra(format!("{e:?}")))?;
+        Self::build(matrix, Arc::new(symbolic), None)
+    }
+
+    /// The factorization's storage for `symbolic`; `scalar`: the matrix is stored in the factor's order.
+    fn build(
+        matrix: &BlockMatrix,
+        symbolic: Arc<SymbolicCholesky<u32>>,
+        scalar: Option<Arc<[u32]>>,
+    ) -> Result<Self, SolveError> {
+        let par = super::ordering::parallelism(symbolic.len_val());
         let factor_req = match (&scalar, symbolic.raw()) {
             (None, _) => symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
             (Some(_), SymbolicCholeskyRaw::Simplicial(_)) => {
@@ -763,6 +779,7 @@ impl Cholesky {
             })?,
             factored: false,
             scalar,
+            par,
         })
     }
 
@@ -779,7 +796,7 @@ impl Cholesky {
                     matrix.as_faer(),
                     Side::Lower,
                     Default::default(),
-                    Par::Seq,
+                    self.par,
                     stack,
                     Default::default(),
                 )
@@ -800,7 +817,7 @@ impl Cholesky {
                     matrix.as_faer(),
                     Default::default(),
                     s,
-                    Par::Seq,
+                    self.par,
                     stack,
                     Default::default(),
                 )

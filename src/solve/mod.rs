@@ -32,6 +32,8 @@ pub mod levenberg_marquardt;
 pub mod linear_solver;
 pub mod linear_system;
 mod options;
+pub mod ordering;
+pub mod reuse;
 pub mod robust;
 pub mod vce;
 
@@ -120,6 +122,10 @@ pub enum StopReason {
     /// Levenberg-Marquardt or dogleg found no step that lowers χ² (the estimate is at a minimum to machine
     /// precision; the undamped system is then checked for full rank).
     NoImprovement,
+    /// χ² has settled: its decreases shrink fast (the last two each at most a tenth of the one before), the
+    /// last is small, and all further ones at that rate would add up to less than `relative_decrease`
+    /// (decision 30).
+    Settled,
 }
 
 impl StopReason {
@@ -131,6 +137,7 @@ impl StopReason {
                 | StopReason::StepSize
                 | StopReason::StateChange
                 | StopReason::NoImprovement
+                | StopReason::Settled
         )
     }
     /// One line for people: whether it converged, and why it stopped.
@@ -141,6 +148,9 @@ impl StopReason {
             StopReason::StateChange => "converged: largest state change below tolerance",
             StopReason::MaxIterations => "not converged: iteration limit reached",
             StopReason::NoImprovement => "converged: no step lowers chi2 further",
+            StopReason::Settled => {
+                "converged: chi2 settled (the remaining decrease, extrapolated, is below tolerance)"
+            }
         }
     }
 }

@@ -1447,3 +1447,82 @@ fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
     let rejected: Vec<usize> = (0..w.len()).filter(|&k| w[k] == 0.0).collect();
     assert_eq!(rejected, c.false_factors);
 }
+
+/// The settled rule stops one factorization earlier than the relative-decrease test would, at the same χ²:
+/// on a Manhattan world from the chordal start, against a run that iterates until χ² stops moving at all.
+#[test]
+fn settled_stop_saves_an_iteration_at_the_same_chi2() {
+    let mut p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 3000,
+        ..Default::default()
+    })
+    .unwrap();
+    p.initial = chordal::chordal(&p, &p.initial).unwrap();
+    let s = solve(&p, &Options::default()).unwrap();
+    let tight = solve(
+        &p,
+        &Options {
+            relative_decrease: 1e-14,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(s.summary.stop_reason, StopReason::Settled);
+    assert!(s.summary.converged);
+    assert!(
+        s.summary.iterations < tight.summary.iterations,
+        "{} against {} iterations",
+        s.summary.iterations,
+        tight.summary.iterations
+    );
+    let (a, b) = (s.summary.chi2_final, tight.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-6 * b, "chi2 {a} against {b}");
+    // The lab's exclusive rule is untouched by it.
+    let lab = solve(
+        &p,
+        &Options {
+            state_tolerance: Some(1e-3),
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_ne!(lab.summary.stop_reason, StopReason::Settled);
+}
+
+/// Conjugate gradients preconditioned by the previous iteration's factorization give the new system's step
+/// (the one a fresh factorization gives) to the tolerance, in a few iterations.
+#[test]
+fn a_step_from_the_previous_factorization_matches_a_fresh_one() {
+    use super::linear_solver::analyse;
+    use super::linear_system::{Layout, LinearSystem};
+    let p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 2000,
+        ..Default::default()
+    })
+    .unwrap();
+    let start = chordal::chordal(&p, &p.initial).unwrap();
+    let layout = Layout::new(&p, &p.gauge(), true);
+    let mut sys = LinearSystem::new(&p, layout).unwrap();
+    let (robust, weights) = (RobustConfig::default(), FactorWeights::default());
+    sys.linearize(&p, &start, &robust, &weights);
+    let mut old = analyse(LinearSolver::Cholesky, &sys).unwrap();
+    old.factorize(&sys, &p).unwrap();
+    // One Gauss-Newton step later: Ω has changed a little.
+    let step = old.solve(&sys, &sys.xi());
+    let mut next = start.clone();
+    sys.layout.apply(&mut next, &step);
+    sys.linearize(&p, &next, &robust, &weights);
+    let xi = sys.xi();
+    let (x, iterations) = reuse::solve(&sys, &mut *old, &xi).expect("converges");
+    assert!(iterations <= 3, "{iterations} CG iterations");
+    let mut fresh = analyse(LinearSolver::Cholesky, &sys).unwrap();
+    fresh.factorize(&sys, &p).unwrap();
+    let exact = fresh.solve(&sys, &xi);
+    // The decrease each step predicts, ξᵀδ, agrees to the tolerance.
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>();
+    let (d, d_exact) = (dot(&xi, &x), dot(&xi, &exact));
+    assert!(
+        (d - d_exact).abs() <= reuse::TOLERANCE * d_exact,
+        "{d} against {d_exact}"
+    );
+}
