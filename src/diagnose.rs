@@ -153,11 +153,7 @@ fn note(problem: &Problem, k: usize, chi2: f64, median: f64) -> FactorNote {
     FactorNote {
         factor: k,
         kind: f.kind().name(),
-        place: problem
-            .origin
-            .factors
-            .get(k)
-            .and_then(|&s| problem.origin.place(s)),
+        place: problem.factor_place(k),
         ids: f.vars().iter().map(|&v| problem.file_id(v)).collect(),
         chi2,
         relative: relative_chi2(chi2, median),

@@ -206,17 +206,21 @@ impl Problem {
             },
         }
     }
+    /// `file:line` the factor `index` was read from, where known.
+    pub fn factor_place(&self, index: usize) -> Option<String> {
+        self.origin
+            .factors
+            .get(index)
+            .and_then(|&s| self.origin.place(s))
+    }
+
     /// A readable name for factor `index`: its kind and, when read from a file, `file:line`.
     pub fn describe_factor(&self, index: usize) -> String {
         let Some(f) = self.factors.get(index) else {
             return format!("factor {index}");
         };
         let vars: Vec<String> = f.vars().iter().map(|&v| self.name(v)).collect();
-        let place = self
-            .origin
-            .factors
-            .get(index)
-            .and_then(|&s| self.origin.place(s));
+        let place = self.factor_place(index);
         let what = format!("{}: {}", f.kind().name(), vars.join(" → "));
         match place {
             Some(p) => format!("factor {index} ({what}, {p})"),

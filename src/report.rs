@@ -177,11 +177,7 @@ impl OutlierReport {
                 OutlierEntry {
                     factor: k,
                     kind: f.kind().name(),
-                    place: problem
-                        .origin
-                        .factors
-                        .get(k)
-                        .and_then(|&s| problem.origin.place(s)),
+                    place: problem.factor_place(k),
                     ids: f.vars().iter().map(|&v| problem.file_id(v)).collect(),
                     weight,
                     chi2: f.chi2(values),

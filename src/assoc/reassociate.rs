@@ -101,6 +101,85 @@ fn landmark_of(problem: &Problem, k: usize) -> Option<(usize, usize)> {
     }
 }
 
+/// A rejected sighting (factor `factor` of pose `pose`, landmark `from`) and the one landmark `to` within
+/// the gate, at innovation distance `d2` (`to == from`: its own).
+#[derive(Debug, Clone, Copy)]
+struct Move {
+    factor: usize,
+    pose: usize,
+    from: usize,
+    to: usize,
+    d2: f64,
+}
+
+/// The moves of the rejected sightings at `values` (module documentation); empty where the marginals
+/// cannot be computed.
+fn find_moves(
+    problem: &Problem,
+    values: &crate::graph::Values,
+    weights: &[f64],
+    opts: &ReassociateOptions,
+) -> Vec<Move> {
+    let rejected: Vec<(usize, usize, usize)> = (0..problem.factors.len())
+        .filter(|&k| weights[k] < REJECTED)
+        .filter_map(|k| landmark_of(problem, k).map(|(i, j)| (k, i, j)))
+        .collect();
+    let m = problem.num_landmarks();
+    if rejected.is_empty() || m < 2 {
+        return Vec::new();
+    }
+    // Which landmarks each pose already sees through an inlier sighting.
+    let seen: HashSet<(usize, usize)> = (0..problem.factors.len())
+        .filter(|&k| weights[k] >= REJECTED)
+        .filter_map(|k| landmark_of(problem, k))
+        .collect();
+    let which: Vec<Var> = rejected
+        .iter()
+        .map(|&(_, i, _)| Var::Pose(i))
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .chain((0..m).map(Var::Landmark))
+        .collect();
+    let Ok(marg) = marginals(problem, values, &which, Some(weights)) else {
+        return Vec::new();
+    };
+    let gate = chi2_quantile(2, opts.gate);
+    let unknown: M2 = [[f64::INFINITY, 0.0], [0.0, f64::INFINITY]];
+    let cov: Vec<M2> = (0..m)
+        .map(|j| marg.landmark(j).unwrap_or(unknown))
+        .collect();
+    let mut moves = Vec::new();
+    for &(k, i, from) in &rejected {
+        let Some(sx) = marg.pose(i) else { continue };
+        let f = &problem.factors[k];
+        let mut within = (0..m).filter_map(|j| {
+            let d2 = distance2(&innovation(f, j, values, &cov[j]), &sx);
+            (d2 <= gate).then_some((j, d2))
+        });
+        if let (Some((to, d2)), None) = (within.next(), within.next())
+            && (to == from || !seen.contains(&(i, to)))
+        {
+            moves.push(Move {
+                factor: k,
+                pose: i,
+                from,
+                to,
+                d2,
+            });
+        }
+    }
+    // Two moves of one pose onto one landmark: the nearer stays.
+    let mut best: std::collections::HashMap<(usize, usize), (f64, usize)> = Default::default();
+    for mv in &moves {
+        let e = best.entry((mv.pose, mv.to)).or_insert((mv.d2, mv.factor));
+        if mv.d2 < e.0 || (mv.d2 == e.0 && mv.factor < e.1) {
+            *e = (mv.d2, mv.factor);
+        }
+    }
+    moves.retain(|mv| best[&(mv.pose, mv.to)].1 == mv.factor);
+    moves
+}
+
 /// Try the rejected sightings of a robust `solution` of `problem` against the other landmarks (see the
 /// module documentation). `Ok(None)`: no sighting was rejected, none had a single explaining landmark, or
 /// the marginals at the solution could not be computed.
@@ -114,73 +193,18 @@ pub fn reassociate(
     let Some(weights) = solution.weights.as_deref() else {
         return Ok(None);
     };
-    let rejected: Vec<(usize, usize, usize)> = (0..problem.factors.len())
-        .filter(|&k| weights[k] < REJECTED)
-        .filter_map(|k| landmark_of(problem, k).map(|(i, j)| (k, i, j)))
-        .collect();
-    let m = problem.num_landmarks();
-    if rejected.is_empty() || m < 2 {
-        return Ok(None);
-    }
-    // Which landmarks each pose already sees through an inlier sighting.
-    let mut seen: HashSet<(usize, usize)> = HashSet::new();
-    for k in 0..problem.factors.len() {
-        if weights[k] >= REJECTED
-            && let Some(pj) = landmark_of(problem, k)
-        {
-            seen.insert(pj);
-        }
-    }
-    let which: Vec<Var> = rejected
-        .iter()
-        .map(|&(_, i, _)| Var::Pose(i))
-        .collect::<std::collections::BTreeSet<_>>()
-        .into_iter()
-        .chain((0..m).map(Var::Landmark))
-        .collect();
     let values = &solution.values;
-    let Ok(marg) = marginals(problem, values, &which, Some(weights)) else {
-        return Ok(None);
-    };
-    let gate = chi2_quantile(2, opts.gate);
-    let unknown: M2 = [[f64::INFINITY, 0.0], [0.0, f64::INFINITY]];
-    let cov: Vec<M2> = (0..m)
-        .map(|j| marg.landmark(j).unwrap_or(unknown))
-        .collect();
-    // (factor, pose, from, to, d²) of each sighting with one explaining landmark (`to == from`: its own).
-    let mut moves: Vec<(usize, usize, usize, usize, f64)> = Vec::new();
-    for &(k, i, from) in &rejected {
-        let Some(sx) = marg.pose(i) else { continue };
-        let f = &problem.factors[k];
-        let mut within = (0..m).filter_map(|j| {
-            let d2 = distance2(&innovation(f, j, values, &cov[j]), &sx);
-            (d2 <= gate).then_some((j, d2))
-        });
-        if let (Some((to, d2)), None) = (within.next(), within.next())
-            && (to == from || !seen.contains(&(i, to)))
-        {
-            moves.push((k, i, from, to, d2));
-        }
-    }
-    // Two moves of one pose onto one landmark: the nearer stays.
-    let mut best: std::collections::HashMap<(usize, usize), (f64, usize)> = Default::default();
-    for &(k, i, _, to, d2) in &moves {
-        let e = best.entry((i, to)).or_insert((d2, k));
-        if d2 < e.0 || (d2 == e.0 && k < e.1) {
-            *e = (d2, k);
-        }
-    }
-    moves.retain(|&(k, i, _, to, _)| best[&(i, to)].1 == k);
+    let moves = find_moves(problem, values, weights, opts);
     if moves.is_empty() {
         return Ok(None);
     }
     let mut moved = problem.clone();
     let mut options = options.clone();
-    for &(k, i, from, to, _) in &moves {
-        if to == from {
-            options.robust.inliers.push(k);
+    for mv in &moves {
+        if mv.to == mv.from {
+            options.robust.inliers.push(mv.factor);
         } else {
-            moved.factors[k].set_vars(&[i, to]);
+            moved.factors[mv.factor].set_vars(&[mv.pose, mv.to]);
         }
     }
     options.robust.inliers.sort_unstable();
@@ -189,23 +213,19 @@ pub fn reassociate(
     let again = solve::continued(solution.clone(), solve::solve(&moved, &options)?);
     let after = again.weights.as_deref().unwrap_or(&[]);
     let mut report = Vec::with_capacity(moves.len());
-    for &(k, i, from, to, d2) in &moves {
-        let kept = after.get(k).is_some_and(|&w| w >= REJECTED);
+    for mv in &moves {
+        let kept = after.get(mv.factor).is_some_and(|&w| w >= REJECTED);
         if !kept {
-            moved.factors[k].set_vars(&[i, from]);
+            moved.factors[mv.factor].set_vars(&[mv.pose, mv.from]);
         }
         report.push(Reassignment {
-            factor: k,
-            place: problem
-                .origin
-                .factors
-                .get(k)
-                .and_then(|&s| problem.origin.place(s)),
-            pose: problem.file_id(Var::Pose(i)),
-            from: problem.file_id(Var::Landmark(from)),
-            to: problem.file_id(Var::Landmark(to)),
-            d2,
-            restored: to == from,
+            factor: mv.factor,
+            place: problem.factor_place(mv.factor),
+            pose: problem.file_id(Var::Pose(mv.pose)),
+            from: problem.file_id(Var::Landmark(mv.from)),
+            to: problem.file_id(Var::Landmark(mv.to)),
+            d2: mv.d2,
+            restored: mv.to == mv.from,
             kept,
         });
     }

@@ -133,11 +133,7 @@ pub fn page(problem: &Problem, solution: &Solution, marginals: Option<&Marginals
             a: index(a),
             b: index(b),
             kind: f.kind().name(),
-            line: problem
-                .origin
-                .factors
-                .get(i)
-                .and_then(|&s| problem.origin.place(s)),
+            line: problem.factor_place(i),
             outlier: weights.is_some_and(|w| w[i] < crate::report::REJECTED),
         });
         drawn.push(i);
