@@ -12,7 +12,7 @@ use graphslam::corrupt::{self, CorruptOptions, Corruption, OutlierKind};
 use graphslam::eval;
 use graphslam::io::{self, Format, ReadOptions};
 use graphslam::report::REJECTED;
-use graphslam::solve::{self, Algorithm, Options, RobustConfig, Solution};
+use graphslam::solve::{self, Algorithm, Options, RobustConfig, Solution, gnc};
 use graphslam::{Problem, Values};
 
 fn g2o(name: &str) -> Option<Problem> {
@@ -21,10 +21,14 @@ fn g2o(name: &str) -> Option<Problem> {
 }
 
 fn false_loops(p: &Problem, fraction: f64) -> Corruption {
+    false_loops_seeded(p, fraction, 1)
+}
+
+fn false_loops_seeded(p: &Problem, fraction: f64, seed: u64) -> Corruption {
     let opts = CorruptOptions {
         fraction,
         kind: OutlierKind::Loops,
-        seed: 1,
+        seed,
     };
     corrupt::corrupt(p, &opts).unwrap()
 }
@@ -123,6 +127,33 @@ fn robust_auto_survives_half_the_loop_closures_being_false() {
                 "{name} {fraction}: {wrong}"
             );
         }
+    }
+}
+
+/// city10000 with half its loop closures false, seed 5: the Geman-McClure start's warm phase ends with
+/// most closures beyond their threshold, and GNC from the convex end would weigh every false edge at once
+/// (one factorization of 6.9·10⁷ entries, 3.5 s, while the other start waited for it). It now parks until
+/// the DCS start has finished, and is given up then: no start does much more than the kept one's work.
+#[test]
+fn a_start_too_far_for_tls_waits_instead_of_factorizing_every_false_edge() {
+    let Some(clean) = g2o("city10000") else {
+        return;
+    };
+    let reference = solve::solve(&clean, &Options::default()).unwrap();
+    let c = false_loops_seeded(&clean, 0.5, 5);
+    let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
+    let e = ate(&s.values, &reference.values);
+    let kept = s.starts.iter().find(|st| st.kept).unwrap();
+    eprintln!("{:?}", s.starts);
+    assert!(e < 0.05, "ATE {e}");
+    for st in &s.starts {
+        assert!(
+            st.work <= gnc::RACE_WORK_LIMIT * 1.1 * kept.work,
+            "{} did {:.3e} factor entries of work, the kept start {:.3e}",
+            st.kernel,
+            st.work,
+            kept.work
+        );
     }
 }
 

@@ -135,6 +135,7 @@ pub fn run(
     rec.initial(chi2, &values);
     let mut stop = StopReason::MaxIterations;
     let mut linearized = false;
+    let mut strict = false;
     for iteration in 1..=options.max_iterations {
         if policy.abandon(&lin, &values, iteration) {
             break;
@@ -143,10 +144,9 @@ pub fn run(
         if policy.reweight(&mut lin, &values) {
             chi2 = lin.cost(&values);
         }
+        weigh(&mut lin, &values, &mut rec);
+        refresh_pattern(&mut lin, &mut rec, std::mem::take(&mut strict))?;
         linearize(&mut lin, &values, &mut rec)?;
-        if refresh_pattern(&mut lin, &mut rec)? {
-            linearize(&mut lin, &values, &mut rec)?;
-        }
         let t = Instant::now();
         policy
             .prepare(&mut lin, iteration)
@@ -157,6 +157,15 @@ pub fn run(
             if reason.converged() && !policy.may_stop(&mut lin, &values) {
                 chi2 = lin.cost(&values);
                 continue;
+            }
+            // Factors that came back lightly were left waiting ([`LinearSystem::next_pattern`]): the
+            // run stops only at the optimum of a pattern that holds them all.
+            if reason.converged() {
+                weigh(&mut lin, &values, &mut rec);
+                if lin.sys.lacks_weighing_factor() {
+                    strict = true;
+                    continue;
+                }
             }
             stop = reason;
             break;
@@ -174,8 +183,12 @@ pub fn run(
 /// outliers leave the pattern, so the factorizations cost about what the clean problem's do (random false
 /// loop closures fill a Cholesky factor many times over); a factor whose weight comes back re-enters. Each
 /// change costs one symbolic analysis. Returns whether the pattern changed.
-fn refresh_pattern(lin: &mut Linearization, rec: &mut Recorder) -> Result<bool, SolveError> {
-    let Some(active) = lin.sys.next_pattern(lin.problem) else {
+fn refresh_pattern(
+    lin: &mut Linearization,
+    rec: &mut Recorder,
+    strict: bool,
+) -> Result<bool, SolveError> {
+    let Some(active) = lin.sys.next_pattern(lin.problem, strict) else {
         return Ok(false);
     };
     let t = Instant::now();
@@ -254,6 +267,14 @@ fn setup<'a>(
         weights: FactorWeights::new(problem, &options.robust),
         reusable: false,
     })
+}
+
+/// A robust solve's factor weights at `values`, which decide the next pattern (counted as linearization).
+fn weigh(lin: &mut Linearization, values: &Values, rec: &mut Recorder) {
+    let t = Instant::now();
+    let robust = &lin.options.robust;
+    lin.sys.weigh(lin.problem, values, robust, &lin.weights);
+    lap(&mut rec.seconds_linearize, t);
 }
 
 /// Linearize at `values`, check what came out, and set `ξ`.

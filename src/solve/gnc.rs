@@ -30,7 +30,8 @@
 //! some graphs (docs/BENCHMARKS.md: GM on city10000 with 50 % false closures, seed 2; DCS on M3500, 50 %,
 //! seed 2), and there the objective tells the basins apart: every true loop closure wrongly rejected costs
 //! its threshold. A start still above the other's final objective after twice the other's work is given
-//! up ([`Race`]). When a warm estimate leaves more than half of the outlier-prone factors beyond their
+//! up ([`Race`]); a start whose warm phase ends too far for TLS waits for the other before it runs
+//! GNC from the convex end ([`Race::park`]). When a warm estimate leaves more than half of the outlier-prone factors beyond their
 //! threshold, the start was too far for the warm kernel (a long path with tight motion noise, where every
 //! sighting is far off at first): GNC-GM from the convex end runs next, then the TLS schedule.
 
@@ -46,6 +47,10 @@ use crate::graph::{Problem, Values};
 pub const WARM_KERNELS: [RobustKernel; 2] =
     [RobustKernel::GemanMcClure(1.0), RobustKernel::Dcs(1.0)];
 const WARM_RELATIVE_DECREASE: f64 = 1e-3;
+
+/// A start still behind the other's final TLS objective once it has done this many times the other's work
+/// is given up ([`Race`]).
+pub const RACE_WORK_LIMIT: f64 = 2.0;
 
 /// How many times the final classification may send the run back to its last phase.
 pub const MAX_RECLASSIFY: usize = 3;
@@ -67,9 +72,13 @@ enum Phase {
 ///
 /// Work is counted in entries of the Cholesky factor per iteration (its fill: what makes a start with
 /// many false edges in its pattern slow), not in seconds, so that the same input always gives the same
-/// answer. Start `s` at work `W` is given up when the other finished with work below `W / 2` and a lower
-/// TLS objective than `s` has now. To know whether that holds, `s` waits until the other has finished or
-/// done at least `W / 2` itself; the waits cannot deadlock, as each asks for less than half of its own work.
+/// answer. Start `s` at work `W` is given up when the other finished with work below
+/// `W / RACE_WORK_LIMIT` and a lower TLS objective than `s` has now. To know whether that holds, `s` waits
+/// until the other has finished, has parked ([`Race::park`]) or has done at least `W / RACE_WORK_LIMIT`
+/// itself; the waits cannot deadlock, as each asks for less than half of its own work. (Measured: giving
+/// up at the other's work instead, or when the last step's rate could not close the gap, lost Victoria
+/// Park's better basin in its second chance, TLS objective 17 813 against 15 996: the objective of a start
+/// may rise for ten iterations and then fall by a fifth.)
 #[derive(Debug, Default)]
 pub struct Race {
     state: std::sync::Mutex<[Progress; 2]>,
@@ -81,6 +90,9 @@ struct Progress {
     work: f64,
     /// TLS objective and work at the end (objective ∞ when the start failed).
     finished: Option<(f64, f64)>,
+    /// Waiting in [`Race::park`]: its work and objective stay as they are until the other finishes or
+    /// parks too, so the other need not wait for it.
+    parked: bool,
 }
 
 impl Race {
@@ -98,19 +110,45 @@ impl Race {
         self.changed.notify_all();
     }
 
-    /// Start `start` has done `work` in all: the other's result if it finished with less than half of that.
+    /// Start `start` has done `work` in all: the other's TLS objective if it finished with less than
+    /// `work / RACE_WORK_LIMIT`.
     fn beaten_by(&self, start: usize, work: f64) -> Option<f64> {
         let other = 1 - start;
+        let limit = work / RACE_WORK_LIMIT;
         let mut st = self.lock();
         st[start].work = work;
         self.changed.notify_all();
-        while st[other].finished.is_none() && st[other].work < work / 2.0 {
+        while st[other].finished.is_none() && st[other].work < limit && !st[other].parked {
             st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
         }
         match st[other].finished {
-            Some((objective, w)) if w < work / 2.0 => Some(objective),
+            Some((objective, w)) if w < limit => Some(objective),
             _ => None,
         }
+    }
+
+    /// Start `start`'s warm phase ended too far from any basin for TLS (more than half of the
+    /// outlier-prone factors beyond their threshold), and what comes next, GNC from the convex end, weighs
+    /// every false edge at first: on a large graph one such factorization costs seconds (city10000 with
+    /// 50 % false closures: 6.9·10⁷ factor entries against 1.5·10⁶). So it waits for the other start:
+    /// the other's final objective when the other finished, `None` (go on) when the other also had to
+    /// park. Both released in one step, so the outcome does not depend on timing.
+    fn park(&self, start: usize, work: f64) -> Option<f64> {
+        let other = 1 - start;
+        let mut st = self.lock();
+        st[start].work = work;
+        if st[other].parked {
+            st[other].parked = false;
+            self.changed.notify_all();
+            return None;
+        }
+        st[start].parked = true;
+        self.changed.notify_all();
+        while st[start].parked && st[other].finished.is_none() {
+            st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
+        }
+        st[start].parked = false;
+        st[other].finished.map(|(objective, _)| objective)
     }
 }
 
@@ -150,6 +188,9 @@ pub struct Gnc<'a> {
     reclassified: usize,
     /// [`StepPolicy::abandon`] gave the run up.
     abandoned: bool,
+    /// The warm phase ended too far for TLS: before GNC from the convex end, wait for the other start
+    /// ([`Race::park`]).
+    park: bool,
 }
 
 impl<'a> Gnc<'a> {
@@ -179,12 +220,18 @@ impl<'a> Gnc<'a> {
             then_tls: false,
             reclassified: 0,
             abandoned: false,
+            park: false,
         }
     }
 
     /// Whether the run was given up for the other start's ([`StepPolicy::abandon`]).
     pub fn abandoned(&self) -> bool {
         self.abandoned
+    }
+
+    /// The race's measure of work done: entries of the Cholesky factor, summed over the iterations.
+    pub fn work(&self) -> f64 {
+        self.work
     }
 
     /// Run as start `start` (0 or 1) of `race`, beside the other start of `--robust auto`.
@@ -353,10 +400,15 @@ impl StepPolicy for Gnc<'_> {
         };
         // The factorization of the iteration just done (one unit where the solver does not say).
         self.work += lin.solver.factor_len().max(1) as f64;
-        let Some(objective) = race.beaten_by(start, self.work) else {
+        let beaten = if std::mem::take(&mut self.park) {
+            race.park(start, self.work)
+        } else {
+            race.beaten_by(start, self.work)
+        };
+        let Some(other) = beaten else {
             return false;
         };
-        self.abandoned = tls_objective_c2(lin.problem, &self.c2, values) > objective;
+        self.abandoned = tls_objective_c2(lin.problem, &self.c2, values) > other;
         self.abandoned
     }
 
@@ -416,6 +468,7 @@ impl StepPolicy for Gnc<'_> {
                 let beyond = r.iter().filter(|&&r| r > 1.0).count();
                 if 2 * beyond > prone {
                     (self.loss, self.then_tls, self.mu) = (GncLoss::GemanMcClure, true, f64::NAN);
+                    self.park = self.race.is_some();
                 }
                 false
             }
@@ -439,5 +492,53 @@ impl StepPolicy for Gnc<'_> {
                 false
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_parked_start_learns_the_others_final_objective() {
+        let race = Race::default();
+        let got = std::thread::scope(|scope| {
+            let parked = scope.spawn(|| race.park(0, 10.0));
+            // The other runs on, never waiting for the parked start, however far ahead it gets.
+            assert_eq!(race.beaten_by(1, 1e9), None);
+            race.finish(1, 42.0);
+            parked.join().unwrap()
+        });
+        assert_eq!(got, Some(42.0));
+    }
+
+    #[test]
+    fn two_parked_starts_both_go_on() {
+        let race = Race::default();
+        let (a, b) = std::thread::scope(|scope| {
+            let a = scope.spawn(|| race.park(0, 5.0));
+            let b = race.park(1, 7.0);
+            (a.join().unwrap(), b)
+        });
+        assert_eq!((a, b), (None, None));
+        // Released, neither counts as parked: the next wait is for the other's work again.
+        let st = race.lock();
+        assert!(!st[0].parked && !st[1].parked);
+    }
+
+    #[test]
+    fn a_start_is_given_up_only_past_twice_the_others_work() {
+        let race = Race::default();
+        race.finish(1, 3.0);
+        // The other finished at work 0 < any limit: its objective is returned at once.
+        assert_eq!(race.beaten_by(0, 1.0), Some(3.0));
+        let race = Race::default();
+        {
+            let mut st = race.lock();
+            st[1].work = 10.0;
+            st[1].finished = Some((3.0, 10.0));
+        }
+        assert_eq!(race.beaten_by(0, 19.0), None);
+        assert_eq!(race.beaten_by(0, 21.0), Some(3.0));
     }
 }

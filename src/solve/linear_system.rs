@@ -1041,12 +1041,20 @@ impl LinearSystem {
     /// the present pattern will do: no left-out factor came back, and fewer than 1 % of the factors could
     /// leave. Factors below [`WEIGHT_IN`] change a step by about that fraction; the accept test still
     /// counts their cost.
-    pub fn next_pattern(&self, problem: &Problem) -> Option<Vec<bool>> {
+    ///
+    /// While the run goes on (`strict` false), factors that come back weighing less than [`WEIGHT_SOON`]
+    /// wait until one heavier comes back or the run would stop: in a warm start a few dozen such factors
+    /// come back per iteration, each time for the price of a re-analysis (city10000 with 50 % false
+    /// closures: ten of its 22), and they change the step by less than 1e-3 of their own pull. Before the
+    /// run may stop, the pattern is checked with `strict` true, so the optimum holds every factor from
+    /// [`WEIGHT_IN`] up.
+    pub fn next_pattern(&self, problem: &Problem, strict: bool) -> Option<Vec<bool>> {
         let w = &self.weight_seen;
         if w.is_empty() {
             return None;
         }
-        let returning = (0..w.len()).any(|k| !self.is_active(k) && w[k] >= WEIGHT_IN);
+        let soon = if strict { WEIGHT_IN } else { WEIGHT_SOON };
+        let returning = (0..w.len()).any(|k| !self.is_active(k) && w[k] >= soon);
         let leaving = (0..w.len())
             .filter(|&k| self.is_active(k) && w[k] < WEIGHT_OUT)
             .count();
@@ -1060,7 +1068,14 @@ impl LinearSystem {
         Some(mask)
     }
 
-    /// The weights seen at the last linearization, to carry over to a rebuilt system.
+    /// Whether a factor left out of the system weighs [`WEIGHT_IN`] or more at the last [`Self::weigh`]:
+    /// then the present pattern's optimum is not the problem's.
+    pub fn lacks_weighing_factor(&self) -> bool {
+        let w = &self.weight_seen;
+        (0..w.len()).any(|k| !self.is_active(k) && w[k] >= WEIGHT_IN)
+    }
+
+    /// The weights seen at the last [`Self::weigh`], to carry over to a rebuilt system.
     pub fn take_weights_seen(&mut self) -> Vec<f32> {
         std::mem::take(&mut self.weight_seen)
     }
@@ -1079,6 +1094,29 @@ impl LinearSystem {
         self.active.get(k).copied().unwrap_or(true)
     }
 
+    /// In a robust solve, every factor's weight at `values` (from its residual alone), for
+    /// [`LinearSystem::next_pattern`] to decide the pattern before the linearization fills it.
+    pub fn weigh(
+        &mut self,
+        problem: &Problem,
+        values: &Values,
+        robust: &RobustConfig,
+        weights: &FactorWeights,
+    ) {
+        if robust.is_plain() {
+            return;
+        }
+        self.weight_seen.resize(problem.factors.len(), 0.0);
+        for (k, (f, w)) in problem
+            .factors
+            .iter()
+            .zip(&mut self.weight_seen)
+            .enumerate()
+        {
+            *w = robust::term(robust, weights, k, f, f.chi2(values)).w_h as f32;
+        }
+    }
+
     /// Linearize every active factor at `values` into `Ω` and `b`. Returns the robust cost at `values`.
     pub fn linearize(
         &mut self,
@@ -1092,22 +1130,10 @@ impl LinearSystem {
         self.b.resize(self.layout.n, 0.0);
         let mut chi2 = 0.0;
         let mut slot = 0;
-        if !robust.is_plain() {
-            self.weight_seen.resize(problem.factors.len(), 0.0);
-            for (k, f) in problem.factors.iter().enumerate() {
-                if !self.is_active(k) {
-                    let t = robust::term(robust, weights, k, f, f.chi2(values));
-                    self.weight_seen[k] = t.w_h as f32;
-                }
-            }
-        }
         for (k, f) in active_factors(problem, &self.active) {
             let lin = f.linearize(values);
             let s = f.information().mahalanobis2(&lin.e);
             let t = robust::term(robust, weights, k, f, s);
-            if let Some(w) = self.weight_seen.get_mut(k) {
-                *w = t.w_h as f32;
-            }
             let (rho, used) = accumulate(
                 f,
                 &lin,
@@ -1213,6 +1239,8 @@ fn pattern(
 
 /// A factor outside the system comes back when its weight reaches this.
 pub const WEIGHT_IN: f32 = 1e-5;
+/// A factor coming back with at least this weight is let in at once ([`LinearSystem::next_pattern`]).
+pub const WEIGHT_SOON: f32 = 1e-3;
 /// A factor in the system may leave when its weight falls below this.
 pub const WEIGHT_OUT: f32 = 1e-6;
 

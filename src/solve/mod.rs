@@ -222,6 +222,9 @@ pub struct RobustStart {
     pub iterations: usize,
     /// Wall time of this start, seconds.
     pub seconds: f64,
+    /// Its work as the race counts it ([`gnc::Race`]): entries of the Cholesky factor, summed over the
+    /// iterations (the same on any machine, unlike `seconds`).
+    pub work: f64,
     /// Given up because the other start had already finished lower ([`driver::StepPolicy::abandon`]).
     pub abandoned: bool,
     /// The start whose estimate is the answer.
@@ -425,6 +428,7 @@ fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
             tls_objective: objective,
             iterations: solution.summary.iterations,
             seconds: solution.summary.seconds_optimize,
+            work: policy.work(),
             abandoned,
             kept: false,
         };
