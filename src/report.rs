@@ -137,6 +137,10 @@ pub struct OutlierReport {
     /// `--robust auto`'s two starts (the kept one first): warm kernel, TLS objective, whether abandoned.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub starts: Vec<crate::solve::RobustStart>,
+    /// Accepted loop closures the audit of `--robust auto` held out by their deleted residuals
+    /// ([`crate::solve::audit`]), worst first in each round.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub audited: Vec<crate::solve::audit::Suspect>,
     /// Each down-weighted factor, in file order.
     pub factors: Vec<OutlierEntry>,
     /// Rejected sightings tried against the other landmarks after the robust solve
@@ -190,6 +194,7 @@ impl OutlierReport {
             downweighted: factors.len(),
             pruned,
             starts: Vec::new(),
+            audited: Vec::new(),
             factors,
             reassociated: Vec::new(),
         }
@@ -237,6 +242,7 @@ impl SolveReport {
             seconds_init: 0.0,
             outliers: solution.weights.as_ref().map(|w| OutlierReport {
                 starts: solution.starts.clone(),
+                audited: solution.audited.clone(),
                 ..OutlierReport::new(problem, &solution.values, w, solution.pruned)
             }),
             trace: solution.trace.iterations.clone(),

@@ -157,6 +157,35 @@ fn a_start_too_far_for_tls_waits_instead_of_factorizing_every_false_edge() {
     }
 }
 
+/// M3500 with half its loop closures false, seed 7: TLS accepts one false closure (its own χ² 2.2, within
+/// threshold; the map bends to fit it, ATE 0.20 m), and the other accepted closures' deleted residuals
+/// are at most 29 times their spread while its is 173. The audit holds it out and the clean optimum returns.
+#[test]
+fn the_audit_holds_out_a_false_closure_that_tls_accepted() {
+    let Some(clean) = g2o("M3500") else { return };
+    let reference = solve::solve(&clean, &Options::default()).unwrap();
+    let c = false_loops_seeded(&clean, 0.5, 7);
+    let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
+    eprintln!("{:?}", s.audited);
+    let planted: BTreeSet<usize> = c.false_factors.iter().copied().collect();
+    assert!(!s.audited.is_empty());
+    assert!(s.audited.iter().all(|a| planted.contains(&a.factor)));
+    assert!(ate(&s.values, &reference.values) < 1e-3);
+    assert!(rel(s.summary.chi2_final, reference.summary.chi2_final) < 1e-6);
+    assert!(rejected(&s).is_superset(&planted));
+    // Without the audit, the false closure stays in (the behaviour before).
+    let options = Options {
+        robust: RobustConfig {
+            no_audit: true,
+            ..RobustConfig::parse("auto").unwrap()
+        },
+        ..Options::default()
+    };
+    let plain = solve::solve(&c.problem, &options).unwrap();
+    assert!(plain.audited.is_empty());
+    assert!(ate(&plain.values, &reference.values) > 0.05);
+}
+
 /// The new kernels on clean files (`loops:KERNEL`, LM and dogleg): the plain χ² at the robust estimate is
 /// the reference χ² raised by no more than the kernel's bias, and a plain pass after it (`refine`) reaches
 /// the reference to 1e-6. Measured bias (plain χ² at the robust estimate − reference; LM and dogleg agree to

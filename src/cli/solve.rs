@@ -128,6 +128,11 @@ pub struct SolveArgs {
     /// 0.99), and the graph is solved again (a wrong landmark id corrected instead of only dropped).
     #[arg(long, help_heading = "Solver")]
     pub no_reassociate: bool,
+    /// With --robust auto: keep every loop closure TLS accepted. By default those whose deleted residual
+    /// (the drop in χ² without them, scaled by the closures' own spread) stands far above the rest are held
+    /// out and the graph is solved again: a false closure the start happened to fit.
+    #[arg(long, help_heading = "Solver")]
+    pub no_audit: bool,
     /// Where to start: auto (with loop closures and no --robust, the lower-χ² of file and chordal; file
     /// otherwise), file (the file's estimate), odometry (compose the consecutive relative poses only),
     /// spanning-tree (compose the relative-pose factors again from the gauge), chordal (headings by the
@@ -394,7 +399,10 @@ pub(super) fn options(args: &SolveArgs, record_estimates: bool) -> Options {
             },
             ..base.lm.clone()
         },
-        robust: robust_config(&args.robust),
+        robust: RobustConfig {
+            no_audit: args.no_audit,
+            ..robust_config(&args.robust)
+        },
         ..base
     }
 }
@@ -947,6 +955,22 @@ fn table(r: &SolveReport) -> String {
                  ({tried} tried, {} rejected again and put back); {restored} restored to their own landmark \
                  (within the gate once the marginals are counted)",
                 tried - kept
+            );
+        }
+        for a in &o.audited {
+            let _ = writeln!(
+                s,
+                "audit (round {}): loop closure {}{} held out: deleted residual {:.3e}, {:.1} times the \
+                 closures' spread (quantile {:.1}); solved again without it",
+                a.round,
+                a.factor,
+                a.place
+                    .as_deref()
+                    .map(|p| format!(" ({p})"))
+                    .unwrap_or_default(),
+                a.d2,
+                a.scaled,
+                a.threshold
             );
         }
         for st in &o.starts {

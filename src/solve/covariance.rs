@@ -40,7 +40,7 @@
 //!   association", Robotics and Autonomous Systems 57 (2009) 1198–1210.
 
 use super::checks;
-use super::linear_system::{Cholesky, Layout, LinearSystem};
+use super::linear_system::{Cholesky, Layout, LinearSystem, WEIGHT_OUT};
 use super::robust::FactorWeights;
 use super::{RobustConfig, SolveError};
 use crate::factors::Var;
@@ -197,7 +197,16 @@ fn factorize_at(
     if layout.n == 0 {
         return Err(SolveError::Empty);
     }
-    let mut sys = LinearSystem::for_cholesky(problem, layout, Vec::new())?;
+    // Factors that weigh next to nothing leave the pattern, as in the robust solve itself: rejected
+    // false loop closures would fill the factor many times over (city10000 with 50 % false closures:
+    // 6.9·10⁷ entries against 1.5·10⁶).
+    let active: Vec<bool> = match weights {
+        Some(w) if w.iter().any(|&w| w < f64::from(WEIGHT_OUT)) => {
+            w.iter().map(|&w| w >= f64::from(WEIGHT_OUT)).collect()
+        }
+        _ => Vec::new(),
+    };
+    let mut sys = LinearSystem::for_cholesky(problem, layout, active)?;
     let scale = FactorWeights {
         gnc: weights.map(<[f64]>::to_vec).unwrap_or_default(),
         ..FactorWeights::default()
@@ -224,7 +233,9 @@ fn factorize_at(
 /// With the factor's information `W` (its noise `W⁻¹`), the least-squares residual has covariance
 /// `W⁻¹ − H`, and `r = dim − tr(W H)` is the factor's *redundancy*: its share of the problem's degrees of
 /// freedom (the `r` of all factors sum to `m − n`, observations minus unknowns). Variance component
-/// estimation ([`super::vce`]) and the standardized residuals of `graphslam diagnose` read it. Errors as
+/// estimation ([`super::vce`]) and the standardized residuals of `graphslam diagnose` read it. With
+/// `weights`, factors weighing less than [`WEIGHT_OUT`] are left out of `Ω` as in the robust solve; the
+/// `H` of such a factor lacks the cross-covariance of variables that only it joins. Errors as
 /// [`marginals`].
 pub fn predicted_covariances(
     problem: &Problem,

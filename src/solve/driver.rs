@@ -534,6 +534,7 @@ impl<'a> Recorder<'a> {
             weights: None,
             pruned: 0,
             starts: Vec::new(),
+            audited: Vec::new(),
         }
     }
 }

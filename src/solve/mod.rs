@@ -20,6 +20,7 @@
 //! results honest: a non-finite χ², step or estimate, a part of the map free to move or turn, and a
 //! numerically rank-deficient system at the end are errors, never "converged".
 
+pub mod audit;
 pub mod checks;
 pub mod chordal;
 pub mod covariance;
@@ -209,6 +210,9 @@ pub struct Solution {
     pub pruned: usize,
     /// `--robust auto`'s starts, the kept one first; empty otherwise.
     pub starts: Vec<RobustStart>,
+    /// Accepted loop closures that `--robust auto`'s audit held out and solved again without
+    /// ([`audit`]); empty when none stood out.
+    pub audited: Vec<audit::Suspect>,
 }
 
 /// One of `--robust auto`'s starts ([`gnc::WARM_KERNELS`]) and how it ended.
@@ -377,7 +381,7 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
 fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
     let robust = &options.robust;
     if robust.auto {
-        return solve_auto(problem, options);
+        return solve_audited(problem, options);
     }
     let method = inner_method(options);
     let mut policy: Box<dyn driver::StepPolicy + '_> = match robust.gnc {
@@ -394,6 +398,40 @@ fn inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
         Algorithm::LevenbergMarquardt => Box::new(levenberg_marquardt::Marquardt::new(&options.lm)),
         Algorithm::Dogleg => Box::new(dogleg::Dogleg::new(&options.dogleg)),
     }
+}
+
+/// `--robust auto` with its audit ([`audit`]): while accepted loop closures stand out by their deleted
+/// residuals, solve again from the start with them held as known outliers (at most [`audit::MAX_ROUNDS`]
+/// times). The times and iterations of every round are counted; the starts reported are the last round's.
+fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
+    let mut solution = solve_auto(problem, options)?;
+    if options.robust.no_audit {
+        return Ok(solution);
+    }
+    let mut options = options.clone();
+    let mut audited = Vec::new();
+    let (mut seconds, mut iterations) = (0.0, 0);
+    for round in 1..=audit::MAX_ROUNDS {
+        let t = std::time::Instant::now();
+        let found = audit::suspects(problem, &solution, &options.robust, round)?;
+        seconds += t.elapsed().as_secs_f64();
+        if found.is_empty() {
+            break;
+        }
+        options
+            .robust
+            .outliers
+            .extend(found.iter().map(|s| s.factor));
+        options.robust.outliers.sort_unstable();
+        audited.extend(found);
+        seconds += solution.summary.seconds_optimize;
+        iterations += solution.summary.iterations;
+        solution = solve_auto(problem, &options)?;
+    }
+    solution.summary.seconds_optimize += seconds;
+    solution.summary.iterations += iterations;
+    solution.audited = audited;
+    Ok(solution)
 }
 
 /// `--robust auto`: TLS after each of [`gnc::WARM_KERNELS`]' warm phases, the two runs side by side on two
@@ -466,6 +504,7 @@ fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
 fn join_passes(mut first: Solution, second: Solution) -> Solution {
     let weights = first.weights.take();
     let starts = std::mem::take(&mut first.starts);
+    let audited = std::mem::take(&mut first.audited);
     let (pruned, n) = (first.pruned, first.trace.iterations.len());
     let mut joined = continued(first, second);
     for it in &mut joined.trace.iterations[n..] {
@@ -474,6 +513,7 @@ fn join_passes(mut first: Solution, second: Solution) -> Solution {
     joined.weights = weights;
     joined.pruned = pruned;
     joined.starts = starts;
+    joined.audited = audited;
     joined
 }
 

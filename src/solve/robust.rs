@@ -133,6 +133,12 @@ pub struct RobustConfig {
     /// Factors (indices, ascending) held as known inliers whatever their kind: no kernel, no GNC weight
     /// (the sightings [`crate::assoc::reassociate`] restores after its leave-one-out test).
     pub inliers: Vec<usize>,
+    /// Factors (indices, ascending) held as known outliers: weight 0 throughout (the loop closures
+    /// [`super::audit`] finds holding a wrong basin).
+    pub outliers: Vec<usize>,
+    /// `--robust auto` audits the accepted loop closures by their leave-one-out residuals
+    /// ([`super::audit`]); `--no-audit` turns it off.
+    pub no_audit: bool,
 }
 
 impl RobustConfig {
@@ -140,6 +146,11 @@ impl RobustConfig {
     #[inline]
     pub fn is_known_inlier(&self, k: usize) -> bool {
         !self.inliers.is_empty() && self.inliers.binary_search(&k).is_ok()
+    }
+    /// Whether factor `k` is declared a known outlier ([`RobustConfig::outliers`]).
+    #[inline]
+    pub fn is_known_outlier(&self, k: usize) -> bool {
+        !self.outliers.is_empty() && self.outliers.binary_search(&k).is_ok()
     }
     /// No rule, no GNC: plain least squares.
     pub fn is_plain(&self) -> bool {
@@ -271,6 +282,14 @@ pub struct Term {
 /// The term of factor `k` (`f`) at squared error `s`.
 #[inline]
 pub fn term(robust: &RobustConfig, weights: &FactorWeights, k: usize, f: &Factor, s: f64) -> Term {
+    if robust.is_known_outlier(k) {
+        return Term {
+            cost: 0.0,
+            w_h: 0.0,
+            w_b: 0.0,
+            rank1: 0.0,
+        };
+    }
     if robust.is_known_inlier(k) {
         return Term {
             cost: s,

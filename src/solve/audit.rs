@@ -1,0 +1,235 @@
+//! An audit of the loop closures a robust solve accepted, by their leave-one-out residuals.
+//!
+//! TLS judges a closure by its own residual at the estimate, and a false closure that the estimate has
+//! been bent to fit passes: between two poses that the composed odometry happens to place where the false
+//! closure says (city10000, a false edge between poses 30.8 m apart that the start placed 3.3 m apart, as
+//! the edge claims), both warm starts accept it, and 786 true closures that contradict the bend are
+//! rejected instead. Its own residual is small; what gives it away is how much the rest had to move.
+//!
+//! For an accepted closure with residual `e`, information `W` and predicted covariance `H = J Σ Jᵀ` at the
+//! solution ([`super::covariance::predicted_covariances`]), the least-squares residual has covariance
+//! `W⁻¹ − H`, and
+//!
+//! ```text
+//! d² = eᵀ (W⁻¹ − H)⁻¹ e
+//! ```
+//!
+//! is its deleted residual: the drop in χ² if it were left out, and the χ²_d statistic of the closure
+//! against a solution without it (for a linear model exactly). A closure with high leverage (the only
+//! thing holding a bend) has `H` close to `W⁻¹`, so a small `e` gives a large `d²`.
+//!
+//! Files often state their noise several times too loose or too tight (M3500's closures sit at χ² ≈ 0.06
+//! per degree of freedom), so `d²` is scaled by the closures' own spread: `t = d² / ŝ` with
+//! `ŝ = P90(d²) / χ²_d(0.9)` (the 90th percentile, so heavy tails such as intel's scan matches widen
+//! it). A closure is a suspect when
+//!
+//! - `t` exceeds the χ²_d quantile at `1 − 10⁻³ / n` (n accepted closures: a Gaussian set of n would
+//!   show such a value by chance once in a thousand), and
+//! - `t` is at least [`GAP`] times every accepted closure below that quantile (it stands apart from the
+//!   body of the distribution, which on real data has longer tails than a Gaussian), and
+//! - `t` is at least a tenth of the largest `t` (the dominant ones only: closures strained by the bend
+//!   it causes are judged again in the next round, after it is gone).
+//!
+//! `--robust auto` then solves again from the start with the suspects held as known outliers
+//! ([`super::RobustConfig::outliers`]), at most [`MAX_ROUNDS`] times. Measured on M3500, intel and
+//! city10000 with 10 % and 50 % false closures, seeds 1–12 (docs/BENCHMARKS.md): every false closure
+//! that TLS accepted had `t` ≥ 92, no true closure of a correct solution was a suspect (largest true `t`:
+//! 15 on M3500, 22 on city10000, 47 on intel).
+
+use super::covariance::predicted_covariances;
+use super::{RobustConfig, Solution, SolveError};
+use crate::graph::Problem;
+use serde::Serialize;
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
+/// A suspect stands at least this many times above every accepted closure that is not beyond the
+/// quantile.
+pub const GAP: f64 = 3.0;
+
+/// How many times `--robust auto` solves again with new suspects held out.
+pub const MAX_ROUNDS: usize = 3;
+
+/// Family-wise false-alarm rate of the quantile test over all accepted closures.
+const ALPHA: f64 = 1e-3;
+
+/// One accepted loop closure the audit held out.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Suspect {
+    /// Index among the problem's factors.
+    pub factor: usize,
+    /// File and line it was read from, where known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub place: Option<String>,
+    /// Its deleted residual `d²` at the solution that accepted it.
+    pub d2: f64,
+    /// `d²` over the closures' spread `ŝ`.
+    pub scaled: f64,
+    /// The quantile `t` had to exceed.
+    pub threshold: f64,
+    /// Which audit round found it (1 for the first).
+    pub round: usize,
+}
+
+/// The accepted loop closures of `solution` (weight ≥ 0.5, not declared known inliers or outliers)
+/// that stand out by their deleted residual, worst first. Errors: the marginals could not be computed
+/// (see [`predicted_covariances`]).
+pub fn suspects(
+    problem: &Problem,
+    solution: &Solution,
+    robust: &RobustConfig,
+    round: usize,
+) -> Result<Vec<Suspect>, SolveError> {
+    let Some(weights) = solution.weights.as_deref() else {
+        return Ok(Vec::new());
+    };
+    let accepted: Vec<usize> = (0..problem.factors.len())
+        .filter(|&k| {
+            problem.factors[k].is_loop_closure()
+                && weights[k] >= 0.5
+                && !robust.is_known_inlier(k)
+                && !robust.is_known_outlier(k)
+        })
+        .collect();
+    if accepted.len() < 10 {
+        // Too few to know their spread.
+        return Ok(Vec::new());
+    }
+    let h = predicted_covariances(problem, &solution.values, Some(weights))?;
+    let values = &solution.values;
+    let d2: Vec<(usize, usize, f64)> = accepted
+        .iter()
+        .filter_map(|&k| {
+            let f = &problem.factors[k];
+            let lin = f.linearize(values);
+            deleted_residual(&lin.e, &f.information().m(), &h[k], lin.dim).map(|d| (k, lin.dim, d))
+        })
+        .collect();
+    let dim = d2.first().map_or(3, |&(_, d, _)| d);
+    let Ok(chi2) = ChiSquared::new(dim as f64) else {
+        return Ok(Vec::new());
+    };
+    let mut sorted: Vec<f64> = d2.iter().map(|&(_, _, d)| d).collect();
+    sorted.sort_by(f64::total_cmp);
+    let p90 = sorted[sorted.len() * 9 / 10];
+    let spread = p90 / chi2.inverse_cdf(0.9);
+    if !(spread > 0.0 && spread.is_finite()) {
+        return Ok(Vec::new());
+    }
+    let threshold = chi2.inverse_cdf(1.0 - ALPHA / d2.len() as f64);
+    let body = sorted
+        .iter()
+        .map(|d| d / spread)
+        .filter(|&t| t <= threshold)
+        .fold(0.0, f64::max);
+    let worst = sorted.last().map_or(0.0, |d| d / spread);
+    let mut out: Vec<Suspect> = d2
+        .iter()
+        .filter_map(|&(k, _, d)| {
+            let t = d / spread;
+            (t > threshold && t >= GAP * body && t >= worst / 10.0).then(|| Suspect {
+                factor: k,
+                place: problem.factor_place(k),
+                d2: d,
+                scaled: t,
+                threshold,
+                round,
+            })
+        })
+        .collect();
+    out.sort_by(|a, b| b.scaled.total_cmp(&a.scaled));
+    Ok(out)
+}
+
+/// `eᵀ (W⁻¹ − H)⁻¹ e` over the first `dim` entries; `None` when `W⁻¹ − H` is not positive definite
+/// (a closure with no redundancy at all: nothing else measures what it measures).
+fn deleted_residual(e: &[f64; 3], w: &[[f64; 3]; 3], h: &[[f64; 3]; 3], dim: usize) -> Option<f64> {
+    let cov = invert_spd(w, dim)?;
+    let mut s = [[0.0; 3]; 3];
+    for i in 0..dim {
+        for j in 0..dim {
+            s[i][j] = cov[i][j] - h[i][j];
+        }
+    }
+    let s_inv = invert_spd(&s, dim)?;
+    let mut d2 = 0.0;
+    for i in 0..dim {
+        for j in 0..dim {
+            d2 += e[i] * s_inv[i][j] * e[j];
+        }
+    }
+    (d2.is_finite() && d2 >= 0.0).then_some(d2)
+}
+
+/// The inverse of the leading `dim × dim` block of a symmetric positive definite `m`, by Cholesky;
+/// `None` when it is not positive definite.
+fn invert_spd(m: &[[f64; 3]; 3], dim: usize) -> Option<[[f64; 3]; 3]> {
+    let mut l = [[0.0; 3]; 3];
+    for j in 0..dim {
+        let mut d = m[j][j];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if d.is_nan() || d <= 1e-300 {
+            return None;
+        }
+        l[j][j] = d.sqrt();
+        for i in j + 1..dim {
+            let mut v = m[i][j];
+            for k in 0..j {
+                v -= l[i][k] * l[j][k];
+            }
+            l[i][j] = v / l[j][j];
+        }
+    }
+    // Columns of L⁻¹ by forward substitution, then (L⁻¹)ᵀ L⁻¹.
+    let mut li = [[0.0; 3]; 3];
+    for c in 0..dim {
+        for i in c..dim {
+            let mut v = if i == c { 1.0 } else { 0.0 };
+            for k in c..i {
+                v -= l[i][k] * li[k][c];
+            }
+            li[i][c] = v / l[i][i];
+        }
+    }
+    let mut inv = [[0.0; 3]; 3];
+    for i in 0..dim {
+        for j in 0..dim {
+            inv[i][j] = (i.max(j)..dim).map(|k| li[k][i] * li[k][j]).sum();
+        }
+    }
+    Some(inv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spd_inverse_matches_the_matrix() {
+        let m = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
+        let inv = invert_spd(&m, 3).unwrap();
+        for i in 0..3 {
+            for j in 0..3 {
+                let p: f64 = (0..3).map(|k| m[i][k] * inv[k][j]).sum();
+                assert!((p - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+            }
+        }
+        assert!(invert_spd(&[[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 3).is_none());
+    }
+
+    #[test]
+    fn deleted_residual_grows_with_leverage() {
+        // One scalar measurement with noise variance 1 and residual 0.5: at leverage h the deleted
+        // residual is e² / (1 − h), as in linear regression.
+        let w = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]];
+        let e = [0.5, 0.0, 0.0];
+        for h in [0.0, 0.5, 0.9, 0.99] {
+            let hh = [[h, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]];
+            let d2 = deleted_residual(&e, &w, &hh, 1).unwrap();
+            assert!((d2 - 0.25 / (1.0 - h)).abs() < 1e-12, "{h}: {d2}");
+        }
+        let none = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]];
+        assert!(deleted_residual(&e, &w, &none, 1).is_none());
+    }
+}
