@@ -497,6 +497,13 @@ pub fn diagnose(sys: &LinearSystem, problem: &Problem, err: SolveError) -> Solve
     else {
         return err;
     };
+    if !sys.omega.represents_matrix() {
+        // A factorization in place failed part way: the caller linearizes again and asks once more.
+        return SolveError::Singular {
+            variable,
+            coordinate,
+        };
+    }
     let d = sys.omega.diagonal();
     let (mut lo, mut hi, mut at) = (f64::INFINITY, 0.0f64, 0);
     for (i, &v) in d.iter().enumerate() {
@@ -550,10 +557,10 @@ const MAX_AMPLIFICATION: f64 = 1e15;
 /// direction, and a singular `Ω` can round to a tiny positive pivot), then test it as
 /// [`rank_of_factorization`] does. Costs one factorization and one solve.
 pub fn undamped_rank(lin: &mut Linearization) -> Result<(), SolveError> {
-    let (sys, problem) = (&lin.sys, lin.problem);
+    let problem = lin.problem;
     lin.solver
-        .factorize(sys, problem)
-        .map_err(|e| diagnose(sys, problem, e))?;
+        .factorize(&mut lin.sys, problem)
+        .map_err(|e| diagnose(&lin.sys, problem, e))?;
     rank_of_factorization(lin)
 }
 

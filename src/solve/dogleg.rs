@@ -124,6 +124,12 @@ impl StepPolicy for Dogleg<'_> {
     fn holds_undamped_factorization(&self) -> bool {
         true
     }
+
+    /// The proposals after a rejection shrink the radius over the prepared steps; `Ω`'s products come from
+    /// the factor where the factorization was in place ([`super::linear_system::BlockMatrix::multiply`]).
+    fn proposes_from_omega(&self) -> bool {
+        false
+    }
 }
 
 #[cfg(test)]

@@ -41,7 +41,7 @@ impl Linearization<'_> {
     }
     /// Factorize `Ω` as it stands and solve `Ω δ = ξ` (the Gauss-Newton step, when `Ω` is undamped).
     pub fn factorize_and_solve(&mut self) -> Result<Vec<f64>, SolveError> {
-        self.solver.factorize(&self.sys, self.problem)?;
+        self.solver.factorize(&mut self.sys, self.problem)?;
         Ok(self.solver.solve(&self.sys, &self.xi))
     }
 
@@ -55,7 +55,10 @@ impl Linearization<'_> {
             return Ok(x);
         }
         let x = self.factorize_and_solve()?;
+        // The in-place factorization overwrites the Ω that conjugate gradients would multiply by: there
+        // the factor costs no more than a few products anyway (faer would not go supernodal).
         self.reusable = self.options.robust.is_plain()
+            && self.solver.keeps_omega()
             && self.options.effective_linear_solver() == super::LinearSolver::Cholesky
             && self.solver.factor_len() >= super::reuse::MIN_FACTOR_LEN;
         Ok(x)
@@ -97,6 +100,12 @@ pub trait StepPolicy {
     /// of the current linearization (Gauss-Newton, dogleg): the rank check then costs one solve.
     fn holds_undamped_factorization(&self) -> bool {
         false
+    }
+    /// Whether [`StepPolicy::propose`] reads `Ω` (to damp and factorize it). Where the factorization is
+    /// in place, the loop then linearizes again at the same estimate before a second proposal, so that `Ω`
+    /// is there (the same numbers). Dogleg's proposals reuse the steps it prepared.
+    fn proposes_from_omega(&self) -> bool {
+        true
     }
     /// Before each linearization: update per-factor weights at `values` (graduated non-convexity). Returns
     /// whether they changed, so that the cost is re-evaluated.
@@ -148,9 +157,9 @@ pub fn run(
             linearize(&mut lin, &values, &mut rec)?;
         }
         let t = Instant::now();
-        policy
-            .prepare(&mut lin, iteration)
-            .map_err(|e| checks::diagnose(&lin.sys, problem, e))?;
+        if let Err(e) = policy.prepare(&mut lin, iteration) {
+            return Err(diagnosed(&mut lin, &values, &mut rec, e));
+        }
         lap(&mut rec.seconds_factorize, t);
         let state = (&mut values, &mut chi2);
         if let Some(reason) = iterate(&mut lin, policy, &mut rec, state, iteration)? {
@@ -207,17 +216,36 @@ fn final_rank(
     if checks::rank_proven(lin.problem, &lin.fixed, values, robust, &lin.weights) {
         return Ok(());
     }
-    if !linearized {
+    let from_factor = linearized && policy.holds_undamped_factorization();
+    // Where the factorization was in place, Ω is not kept: it is linearized again, at the final estimate.
+    if !linearized || (!from_factor && !lin.sys.omega.holds_matrix()) {
         linearize(lin, values, rec)?;
     }
     let t = Instant::now();
-    let result = if linearized && policy.holds_undamped_factorization() {
+    let result = if from_factor {
         checks::rank_of_factorization(lin)
     } else {
         checks::undamped_rank(lin)
     };
     lap(&mut rec.seconds_factorize, t);
-    result
+    result.map_err(|e| diagnosed(lin, values, rec, e))
+}
+
+/// A failed factorization's error, diagnosed on `Ω` ([`checks::diagnose`]: singular or badly scaled):
+/// where an in-place factorization broke `Ω` off part way, it is linearized again at `values` first.
+fn diagnosed(
+    lin: &mut Linearization,
+    values: &Values,
+    rec: &mut Recorder,
+    e: SolveError,
+) -> SolveError {
+    if matches!(e, SolveError::Singular { .. })
+        && !lin.sys.omega.represents_matrix()
+        && let Err(other) = linearize(lin, values, rec)
+    {
+        return other;
+    }
+    checks::diagnose(&lin.sys, lin.problem, e)
 }
 
 /// The full system over the free variables, its structural checks, and the linear solver's analysis.
@@ -289,10 +317,15 @@ fn iterate(
 ) -> Result<Option<StopReason>, SolveError> {
     let mut rejected = 0;
     loop {
+        if policy.proposes_from_omega() && !lin.sys.omega.holds_matrix() {
+            // An in-place factorization took Ω: the same estimate gives it back.
+            linearize(lin, values, rec)?;
+        }
         let t = Instant::now();
-        let proposal = policy
-            .propose(lin)
-            .map_err(|e| checks::diagnose(&lin.sys, lin.problem, e))?;
+        let proposal = match policy.propose(lin) {
+            Ok(p) => p,
+            Err(e) => return Err(diagnosed(lin, values, rec, e)),
+        };
         lap(&mut rec.seconds_factorize, t);
         let delta = match proposal {
             Proposal::Step(delta) => delta,

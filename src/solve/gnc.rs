@@ -343,6 +343,9 @@ impl StepPolicy for Gnc<'_> {
     fn holds_undamped_factorization(&self) -> bool {
         self.inner.holds_undamped_factorization()
     }
+    fn proposes_from_omega(&self) -> bool {
+        self.inner.proposes_from_omega()
+    }
 
     /// A start is given up once the other has finished with less than half its work and a lower TLS
     /// objective than this one's now ([`Race`]): measured, a start that has not caught up by then sits in

@@ -274,7 +274,7 @@ impl Schur {
 }
 
 impl SparseSolver for Schur {
-    fn factorize(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError> {
+    fn factorize(&mut self, sys: &mut LinearSystem, problem: &Problem) -> Result<(), SolveError> {
         graphslam_reduce(sys, &mut self.red, problem)?;
         match self.chol.as_mut() {
             Some(c) => c

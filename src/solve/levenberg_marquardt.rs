@@ -27,8 +27,8 @@ pub struct Marquardt<'a> {
     options: &'a LmOptions,
     lambda: f64,
     nu: f64,
-    /// This iteration's undamped diagonal (the damping scale `D` follows from it: [`Marquardt::scale`]).
-    base: Vec<f64>,
+    /// The decrease of χ² the last proposal predicts, `δᵀ(λDδ + ξ)`.
+    predicted: f64,
     rejected: usize,
 }
 
@@ -40,7 +40,7 @@ impl<'a> Marquardt<'a> {
             options,
             lambda: f64::NAN,
             nu: 2.0,
-            base: Vec::new(),
+            predicted: f64::NAN,
             rejected: 0,
         }
     }
@@ -63,7 +63,6 @@ impl<'a> Marquardt<'a> {
 
 impl StepPolicy for Marquardt<'_> {
     fn prepare(&mut self, lin: &mut Linearization, iteration: usize) -> Result<(), SolveError> {
-        self.base = lin.sys.omega.diagonal();
         if iteration == 1 {
             self.lambda = match self.options.damping {
                 LmDamping::Identity => self.options.tau * lin.sys.omega.max_diagonal(),
@@ -77,13 +76,28 @@ impl StepPolicy for Marquardt<'_> {
     fn propose(&mut self, lin: &mut Linearization) -> Result<Proposal, SolveError> {
         let damping = self.options.damping;
         let scale = |d| Self::scale(damping, d);
-        lin.sys
-            .omega
-            .set_damped_diagonal(&self.base, self.lambda, scale);
+        // The undamped diagonal, for the damping scale D and the predicted decrease.
+        let base = lin.sys.omega.diagonal();
+        lin.sys.omega.set_damped_diagonal(&base, self.lambda, scale);
         let step = lin.solve_reusing();
-        lin.sys.omega.set_damped_diagonal(&self.base, 0.0, scale);
+        if lin.sys.omega.holds_matrix() {
+            lin.sys.omega.set_damped_diagonal(&base, 0.0, scale);
+        }
         match step {
-            Ok(delta) => Ok(Proposal::Step(delta)),
+            Ok(delta) => {
+                self.predicted = delta
+                    .iter()
+                    .zip(&lin.xi)
+                    .zip(&base)
+                    .map(|((d, x), &b)| d * (self.lambda * Self::scale(damping, b) * d + x))
+                    .sum();
+                if !lin.sys.omega.holds_matrix() {
+                    // Factorized in place: a rejection linearizes again, which brings ξ back too. Not
+                    // held meanwhile, the vector is one fewer at the trial.
+                    lin.xi = Vec::new();
+                }
+                Ok(Proposal::Step(delta))
+            }
             // With damping the system is positive definite unless a variable is entirely unconstrained.
             Err(_) if self.lambda > 0.0 && self.rejected < self.options.max_trials => {
                 self.raise();
@@ -93,15 +107,8 @@ impl StepPolicy for Marquardt<'_> {
         }
     }
 
-    fn judge(&mut self, lin: &Linearization, delta: &[f64], chi2: f64, chi2_new: f64) -> Verdict {
-        let damping = self.options.damping;
-        let predicted: f64 = delta
-            .iter()
-            .zip(&lin.xi)
-            .zip(&self.base)
-            .map(|((d, x), &b)| d * (self.lambda * Self::scale(damping, b) * d + x))
-            .sum();
-        let rho = (chi2 - chi2_new) / predicted.max(1e-300);
+    fn judge(&mut self, _: &Linearization, _: &[f64], chi2: f64, chi2_new: f64) -> Verdict {
+        let rho = (chi2 - chi2_new) / self.predicted.max(1e-300);
         if chi2_new.is_finite() && rho > 0.0 {
             let alpha = 1.0 - (2.0 * rho - 1.0).powi(3);
             self.lambda *= alpha.clamp(1.0 / 3.0, 2.0 / 3.0);

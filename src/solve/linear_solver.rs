@@ -11,14 +11,20 @@ use crate::graph::Problem;
 
 /// "Analyse once, factorize and solve many times" over one [`LinearSystem`]'s pattern.
 pub trait SparseSolver {
-    /// Factorize `sys.omega` as it is now (damping included).
-    fn factorize(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError>;
+    /// Factorize `sys.omega` as it is now (damping included). A solver that factorizes in place leaves
+    /// `sys.omega` holding its factor ([`SparseSolver::keeps_omega`]).
+    fn factorize(&mut self, sys: &mut LinearSystem, problem: &Problem) -> Result<(), SolveError>;
     /// Solve `Ω δ = rhs` with the last factorization; `sys.omega` must still be the matrix factorized.
     fn solve(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64>;
     /// Entries of the Cholesky factor one factorization fills (0 where not known): a deterministic measure
     /// of its work, by which `--robust auto`'s starts are compared ([`super::gnc::Race`]).
     fn factor_len(&self) -> usize {
         0
+    }
+    /// Whether `sys.omega` still holds `Ω` after a factorization (not for the in-place Cholesky, whose
+    /// factor overwrites it: a caller that needs `Ω` again linearizes again).
+    fn keeps_omega(&self) -> bool {
+        true
     }
 }
 
@@ -33,7 +39,7 @@ pub fn system(
     active: Vec<bool>,
 ) -> Result<LinearSystem, SolveError> {
     match kind {
-        LinearSolver::Cholesky => LinearSystem::for_cholesky(problem, layout, active),
+        LinearSolver::Cholesky => LinearSystem::in_place(problem, layout, active),
         LinearSolver::Schur => LinearSystem::with_factors(problem, layout, active),
     }
 }
@@ -44,6 +50,9 @@ pub fn analyse(
     sys: &LinearSystem,
 ) -> Result<Box<dyn SparseSolver>, SolveError> {
     Ok(match kind {
+        LinearSolver::Cholesky if sys.omega.factorizes_in_place() => Box::new(InPlace {
+            len: sys.omega.values.len(),
+        }),
         LinearSolver::Cholesky => Box::new(FullCholesky(Cholesky::new(&sys.omega)?)),
         LinearSolver::Schur => Box::new(Schur::new(sys)?),
     })
@@ -64,7 +73,7 @@ impl Deferred {
 }
 
 impl SparseSolver for Deferred {
-    fn factorize(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError> {
+    fn factorize(&mut self, sys: &mut LinearSystem, problem: &Problem) -> Result<(), SolveError> {
         let inner = match &mut self.inner {
             Some(inner) => inner,
             None => self.inner.insert(analyse(self.kind, sys)?),
@@ -74,6 +83,10 @@ impl SparseSolver for Deferred {
 
     fn factor_len(&self) -> usize {
         self.inner.as_ref().map_or(0, |s| s.factor_len())
+    }
+
+    fn keeps_omega(&self) -> bool {
+        self.inner.as_ref().is_none_or(|s| s.keeps_omega())
     }
 
     fn solve(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64> {
@@ -89,7 +102,7 @@ impl SparseSolver for Deferred {
 struct FullCholesky(Cholesky);
 
 impl SparseSolver for FullCholesky {
-    fn factorize(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError> {
+    fn factorize(&mut self, sys: &mut LinearSystem, problem: &Problem) -> Result<(), SolveError> {
         self.0
             .factorize(&sys.omega)
             .map_err(|s| sys.singular(problem, s))
@@ -103,5 +116,33 @@ impl SparseSolver for FullCholesky {
 
     fn factor_len(&self) -> usize {
         self.0.factor_len()
+    }
+}
+
+/// The full system's Cholesky factorized in place, in `Ω`'s own storage ([`super::in_place`]).
+struct InPlace {
+    /// Entries of `L`.
+    len: usize,
+}
+
+impl SparseSolver for InPlace {
+    fn factorize(&mut self, sys: &mut LinearSystem, problem: &Problem) -> Result<(), SolveError> {
+        sys.omega
+            .factorize_in_place()
+            .map_err(|s| sys.singular(problem, s))
+    }
+
+    fn solve(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64> {
+        let mut x = rhs.to_vec();
+        sys.omega.solve_with_factor(&mut x);
+        x
+    }
+
+    fn factor_len(&self) -> usize {
+        self.len
+    }
+
+    fn keeps_omega(&self) -> bool {
+        false
     }
 }

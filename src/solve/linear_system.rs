@@ -155,6 +155,32 @@ pub struct BlockMatrix {
     block_dim: Vec<u8>,
     /// The storage order, when it is not the caller's.
     order: Option<Order>,
+    /// For a matrix stored by block columns in its factor's pattern and factorized in place
+    /// ([`BlockMatrix::try_new_in_place`]): where each column's values start, and whether they hold the
+    /// matrix or its factor.
+    blocked: Option<Blocked>,
+}
+
+/// A matrix stored by block columns ([`super::in_place`]): no scalar pattern, `L`'s block pattern.
+#[derive(Debug, Clone)]
+struct Blocked {
+    /// First value of each column block (one more entry at the end).
+    val_ptr: Vec<usize>,
+    /// The caller's scalar offset of the block at each storage position.
+    scalar: Vec<u32>,
+    /// What the values hold now.
+    state: Held,
+}
+
+/// What a matrix factorized in place holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Held {
+    /// The matrix (after [`BlockMatrix::zero`] and the scatter of a linearization).
+    Matrix,
+    /// Its Cholesky factor `L` (after a successful [`BlockMatrix::factorize_in_place`]).
+    Factor,
+    /// Neither: a factorization failed part way.
+    Broken,
 }
 
 /// Where an ordered [`BlockMatrix`] puts its blocks, and the symbolic Cholesky of that order.
@@ -168,7 +194,8 @@ struct Order {
     scalar: Arc<[u32]>,
     /// Whether the upper triangle is stored.
     upper: bool,
-    symbolic: Arc<SymbolicCholesky<u32>>,
+    /// faer's symbolic Cholesky of the order (none for a matrix factorized in place).
+    symbolic: Option<Arc<SymbolicCholesky<u32>>>,
 }
 
 /// An index or count in the matrix's `u32` numbering, or the error that the system is too large for it.
@@ -314,6 +341,27 @@ fn arrays(
     })
 }
 
+/// The elimination order of the blocks (AMD, or nested dissection for large graphs) as positions: the
+/// position of each block and the block at each position.
+fn block_order(block_dim: &[usize], off: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>) {
+    let nb = block_dim.len();
+    let graph =
+        super::ordering::BlockGraph::new(nb, || off.iter().map(|&(a, b)| (a as usize, b as usize)));
+    let dims: Vec<u8> = block_dim.iter().map(|&d| d as u8).collect();
+    let mut pos = vec![0u32; nb];
+    for (k, &b) in super::ordering::block_order_of(graph, &dims)
+        .iter()
+        .enumerate()
+    {
+        pos[b as usize] = k as u32;
+    }
+    let mut block_at = vec![0u32; nb];
+    for (b, &p) in pos.iter().enumerate() {
+        block_at[p as usize] = b as u32;
+    }
+    (pos, block_at)
+}
+
 impl BlockMatrix {
     /// The pattern holding every diagonal block and the given off-diagonal block pairs (any order).
     ///
@@ -352,24 +400,106 @@ impl BlockMatrix {
         offset: &[usize],
         pairs: impl IntoIterator<Item = (usize, usize)>,
     ) -> Result<Self, SolveError> {
+        let off = off_diagonal_pairs(block_dim.len(), pairs)?;
+        let (pos, block_at) = block_order(block_dim, &off);
+        Self::ordered_from(block_dim, offset, off, pos, block_at)
+    }
+
+    /// The pattern of [`BlockMatrix::try_new`] in the same fill-reducing order, stored by block columns in
+    /// its Cholesky factor's block pattern (fill included) and factorized in place
+    /// ([`BlockMatrix::factorize_in_place`], [`super::in_place`]): one array for `Ω` and `L`. Where faer
+    /// would choose its supernodal factorization (many operations per entry of `L`: large fill), the matrix
+    /// of [`BlockMatrix::try_new_ordered`] instead, which faer factorizes into a separate `L`.
+    pub fn try_new_in_place(
+        block_dim: &[usize],
+        offset: &[usize],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+    ) -> Result<Self, SolveError> {
         let nb = block_dim.len();
         let off = off_diagonal_pairs(nb, pairs)?;
-        // The elimination order of the blocks (AMD, or nested dissection for large graphs), as positions.
-        let graph = super::ordering::BlockGraph::new(nb, || {
-            off.iter().map(|&(a, b)| (a as usize, b as usize))
-        });
-        let dims: Vec<u8> = block_dim.iter().map(|&d| d as u8).collect();
-        let mut pos = vec![0u32; nb];
-        for (k, &b) in super::ordering::block_order_of(graph, &dims)
+        let (pos, block_at) = block_order(block_dim, &off);
+        // The lower pattern by column position, then L's with the fill.
+        let mut start = vec![0usize; nb + 1];
+        for &(a, b) in &off {
+            start[pos[a as usize].min(pos[b as usize]) as usize + 1] += 1;
+        }
+        for c in 0..nb {
+            start[c + 1] += start[c];
+        }
+        let mut rows = vec![0u32; off.len()];
+        let mut fill_at = start.clone();
+        for &(a, b) in &off {
+            let (pa, pb) = (pos[a as usize], pos[b as usize]);
+            let c = pa.min(pb) as usize;
+            rows[fill_at[c]] = pa.max(pb);
+            fill_at[c] += 1;
+        }
+        drop(fill_at);
+        let dim: Vec<u8> = block_at
             .iter()
-            .enumerate()
-        {
-            pos[b as usize] = k as u32;
+            .map(|&b| block_dim[b as usize] as u8)
+            .collect();
+        let (col_pairs, pair_blocks) = super::in_place::fill(nb, &start, &rows);
+        drop((start, rows));
+        if super::in_place::prefers_supernodal(&dim, &col_pairs, &pair_blocks) {
+            drop((col_pairs, pair_blocks));
+            return Self::ordered_from(block_dim, offset, off, pos, block_at);
         }
-        let mut block_at = vec![0u32; nb];
-        for (b, &p) in pos.iter().enumerate() {
-            block_at[p as usize] = b as u32;
+        drop(off);
+        index32(pair_blocks.len())?;
+        let mut pair_rel = vec![0u32; pair_blocks.len()];
+        let mut val_ptr = Vec::with_capacity(nb + 1);
+        let mut len = 0usize;
+        for c in 0..nb {
+            val_ptr.push(len);
+            let d = dim[c] as usize;
+            let mut h = 0usize;
+            for p in col_pairs[c] as usize + 1..col_pairs[c + 1] as usize {
+                pair_rel[p] = index32(h)?;
+                h += dim[pair_blocks[p].0 as usize] as usize;
+            }
+            len += d * (d + 1) / 2 + h * d;
         }
+        val_ptr.push(len);
+        let n: usize = block_dim.iter().sum();
+        index32(n)?;
+        let scalar = block_at
+            .iter()
+            .map(|&b| offset[b as usize] as u32)
+            .collect();
+        Ok(Self {
+            n,
+            col_ptr: Vec::new(),
+            row_idx: Vec::new(),
+            values: vec![0.0; len],
+            pair_blocks,
+            col_pairs,
+            pair_rel,
+            block_offset: Vec::new(),
+            block_dim: dim,
+            order: Some(Order {
+                pos,
+                block_at,
+                scalar: Arc::from([]),
+                upper: false,
+                symbolic: None,
+            }),
+            blocked: Some(Blocked {
+                val_ptr,
+                scalar,
+                state: Held::Matrix,
+            }),
+        })
+    }
+
+    /// The ordered matrix for faer's numeric factorization, blocks at the positions `pos`.
+    fn ordered_from(
+        block_dim: &[usize],
+        offset: &[usize],
+        off: Vec<(u32, u32)>,
+        pos: Vec<u32>,
+        block_at: Vec<u32>,
+    ) -> Result<Self, SolveError> {
         // faer's symbolic analysis reads the upper triangle; its simplicial kernel factorizes from the
         // upper one too, its supernodal kernel from the lower one.
         let a = arrays(block_dim, &off, Some(&pos), Some(&block_at), true)?;
@@ -402,7 +532,7 @@ impl BlockMatrix {
             block_at,
             scalar: scalar.into(),
             upper,
-            symbolic: Arc::new(symbolic),
+            symbolic: Some(Arc::new(symbolic)),
         };
         Ok(Self::from_arrays(block_dim, a, Some(order)))
     }
@@ -424,6 +554,7 @@ impl BlockMatrix {
             block_offset: a.soff.iter().map(|&o| o as u32).collect(),
             block_dim,
             order,
+            blocked: None,
         }
     }
 
@@ -492,6 +623,80 @@ impl BlockMatrix {
     /// Set every stored entry to zero, keeping the pattern (before refilling).
     pub fn zero(&mut self) {
         self.values.iter_mut().for_each(|v| *v = 0.0);
+        if let Some(b) = &mut self.blocked {
+            b.state = Held::Matrix;
+        }
+    }
+
+    /// The block-column view of a matrix factorized in place.
+    fn columns(&self) -> Option<super::in_place::Columns<'_>> {
+        let b = self.blocked.as_ref()?;
+        Some(super::in_place::Columns {
+            dim: &self.block_dim,
+            col_pairs: &self.col_pairs,
+            pairs: &self.pair_blocks,
+            rel: &self.pair_rel,
+            val_ptr: &b.val_ptr,
+            scalar: &b.scalar,
+        })
+    }
+
+    /// Whether this matrix is factorized in place ([`BlockMatrix::try_new_in_place`]).
+    pub fn factorizes_in_place(&self) -> bool {
+        self.blocked.is_some()
+    }
+
+    /// Whether the values hold the matrix (always, unless it was factorized in place since the last
+    /// [`BlockMatrix::zero`]): what scattering, damping and reading blocks need.
+    pub fn holds_matrix(&self) -> bool {
+        self.blocked
+            .as_ref()
+            .is_none_or(|b| b.state == Held::Matrix)
+    }
+
+    /// Whether the values stand for the matrix, as itself or as its factor `LLᵀ` (not after a failed
+    /// factorization in place): what [`BlockMatrix::diagonal`] and [`BlockMatrix::multiply`] need.
+    pub fn represents_matrix(&self) -> bool {
+        self.blocked
+            .as_ref()
+            .is_none_or(|b| b.state != Held::Broken)
+    }
+
+    /// Factorize a matrix stored by block columns in place ([`super::in_place`]): its values become `L`. On
+    /// failure returns the caller's scalar index of the pivot that was not positive.
+    pub fn factorize_in_place(&mut self) -> Result<(), usize> {
+        let Some(blocked) = self.blocked.take() else {
+            return Err(0);
+        };
+        debug_assert_eq!(blocked.state, Held::Matrix);
+        let cols = super::in_place::Columns {
+            dim: &self.block_dim,
+            col_pairs: &self.col_pairs,
+            pairs: &self.pair_blocks,
+            rel: &self.pair_rel,
+            val_ptr: &blocked.val_ptr,
+            scalar: &blocked.scalar,
+        };
+        let result = cols.factorize(&mut self.values);
+        self.blocked = Some(Blocked {
+            state: if result.is_ok() {
+                Held::Factor
+            } else {
+                Held::Broken
+            },
+            ..blocked
+        });
+        result
+    }
+
+    /// Solve `A x = rhs` in place with the factor a successful [`BlockMatrix::factorize_in_place`] left.
+    pub fn solve_with_factor(&self, rhs: &mut [f64]) {
+        match self.columns() {
+            Some(cols) if !self.holds_matrix() && self.represents_matrix() => {
+                cols.solve(&self.values, rhs)
+            }
+            _ => rhs.iter_mut().for_each(|v| *v = f64::NAN),
+        }
     }
 
     /// The row and column dimensions of pair `p` and whether it is a diagonal block.
@@ -506,9 +711,23 @@ impl BlockMatrix {
     /// For each column `j` of pair `p`'s column block: the value index of the pair's first stored row there
     /// (for a lower diagonal block, of the row on the diagonal).
     #[inline]
-    fn starts(&self, p: usize) -> [u32; 3] {
+    fn starts(&self, p: usize) -> [usize; 3] {
         let c = self.pair_blocks[p].1 as usize;
         let diagonal = self.pair_blocks[p].0 as usize == c;
+        if let Some(cols) = self.columns() {
+            if !diagonal {
+                return cols.off_starts(p);
+            }
+            let mut starts = [0; 3];
+            for (j, s) in starts
+                .iter_mut()
+                .enumerate()
+                .take(self.block_dim[c] as usize)
+            {
+                *s = cols.diagonal_index(c, j, j);
+            }
+            return starts;
+        }
         let dc = self.block_dim[c] as u32;
         let o = self.block_offset[c] as usize;
         let rel = self.pair_rel[p];
@@ -516,18 +735,18 @@ impl BlockMatrix {
         let skip = !self.upper() && !diagonal;
         let mut starts = [0; 3];
         for (j, s) in starts.iter_mut().enumerate().take(dc as usize) {
-            *s = self.col_ptr[o + j] + rel + if skip { dc - j as u32 } else { 0 };
+            *s = (self.col_ptr[o + j] + rel + if skip { dc - j as u32 } else { 0 }) as usize;
         }
         starts
     }
 
     /// Value index of local entry `(i, j)`, `i ≥ j` (lower) or `i ≤ j` (upper), of a diagonal block.
     #[inline]
-    fn diagonal_index(&self, starts: &[u32; 3], i: usize, j: usize) -> usize {
+    fn diagonal_index(&self, starts: &[usize; 3], i: usize, j: usize) -> usize {
         if self.upper() {
-            starts[j] as usize + i
+            starts[j] + i
         } else {
-            starts[j] as usize + i - j
+            starts[j] + i - j
         }
     }
 
@@ -548,7 +767,7 @@ impl BlockMatrix {
             }
         } else {
             for j in 0..dc {
-                let s = starts[j] as usize;
+                let s = starts[j];
                 for i in 0..dr {
                     self.values[s + i] += if transposed { m[j][i] } else { m[i][j] };
                 }
@@ -569,7 +788,7 @@ impl BlockMatrix {
                     let (ii, jj) = if (i >= j) != upper { (i, j) } else { (j, i) };
                     self.values[self.diagonal_index(&starts, ii, jj)]
                 } else {
-                    self.values[starts[j] as usize + i]
+                    self.values[starts[j] + i]
                 };
                 if transposed { m[j][i] = v } else { m[i][j] = v }
             }
@@ -597,6 +816,20 @@ impl BlockMatrix {
     /// The scalar diagonal.
     pub fn diagonal(&self) -> Vec<f64> {
         let mut d = vec![0.0; self.n];
+        if let (Some(cols), Some(b)) = (self.columns(), &self.blocked) {
+            match b.state {
+                Held::Matrix => {
+                    for (c, &o) in b.scalar.iter().enumerate() {
+                        for j in 0..self.block_dim[c] as usize {
+                            d[o as usize + j] = self.values[cols.diagonal_index(c, j, j)];
+                        }
+                    }
+                }
+                Held::Factor => cols.factor_diagonal(&self.values, &mut d),
+                Held::Broken => d.iter_mut().for_each(|v| *v = f64::NAN),
+            }
+            return d;
+        }
         for s in 0..self.n {
             d[self.caller_scalar(s)] = self.values[self.diagonal_entry(s)];
         }
@@ -606,6 +839,18 @@ impl BlockMatrix {
     /// Set the scalar diagonal to `base[i] + lambda·scale(base[i])` (Levenberg-Marquardt damping; a `scale`
     /// of 1 is g2o's `λI`, the diagonal itself is Marquardt's scaling).
     pub fn set_damped_diagonal(&mut self, base: &[f64], lambda: f64, scale: impl Fn(f64) -> f64) {
+        debug_assert!(self.holds_matrix());
+        if let Some(b) = &self.blocked {
+            for (c, &o) in b.scalar.iter().enumerate() {
+                let d = self.block_dim[c] as usize;
+                for j in 0..d {
+                    let v = base[o as usize + j];
+                    self.values[b.val_ptr[c] + super::in_place::packed(d, j)] =
+                        v + lambda * scale(v);
+                }
+            }
+            return;
+        }
         for s in 0..self.n {
             let b = base[self.caller_scalar(s)];
             let k = self.diagonal_entry(s);
@@ -615,6 +860,12 @@ impl BlockMatrix {
 
     /// The largest scalar diagonal entry (0 for an empty matrix): the scale of Levenberg-Marquardt's first `λ`.
     pub fn max_diagonal(&self) -> f64 {
+        if let Some(cols) = self.columns() {
+            return (0..self.block_dim.len())
+                .flat_map(|c| (0..self.block_dim[c] as usize).map(move |j| (c, j)))
+                .map(|(c, j)| self.values[cols.diagonal_index(c, j, j)])
+                .fold(0.0, f64::max);
+        }
         (0..self.n)
             .map(|s| self.values[self.diagonal_entry(s)])
             .fold(0.0, f64::max)
@@ -622,6 +873,13 @@ impl BlockMatrix {
 
     /// `y = A x` for the full symmetric matrix.
     pub fn multiply(&self, x: &[f64], y: &mut [f64]) {
+        if let (Some(cols), Some(b)) = (self.columns(), &self.blocked) {
+            match b.state {
+                Held::Broken => y.iter_mut().for_each(|v| *v = f64::NAN),
+                state => cols.multiply(&self.values, state == Held::Factor, x, y),
+            }
+            return;
+        }
         y.iter_mut().for_each(|v| *v = 0.0);
         let scalar = self.order.as_ref().map(|o| &o.scalar[..]);
         let at = |s: usize| scalar.map_or(s, |m| m[s] as usize);
@@ -654,6 +912,9 @@ impl BlockMatrix {
         let order = self.order.as_ref().map_or(0, |o| {
             (o.pos.capacity() + o.block_at.capacity() + o.scalar.len()) * size_of::<u32>()
         });
+        let blocked = self.blocked.as_ref().map_or(0, |b| {
+            b.val_ptr.capacity() * size_of::<usize>() + b.scalar.capacity() * size_of::<u32>()
+        });
         (self.col_ptr.capacity() + self.row_idx.capacity() + self.col_pairs.capacity())
             * size_of::<u32>()
             + self.values.capacity() * size_of::<f64>()
@@ -661,6 +922,7 @@ impl BlockMatrix {
             + (self.pair_rel.capacity() + self.block_offset.capacity()) * size_of::<u32>()
             + self.block_dim.capacity()
             + order
+            + blocked
     }
 }
 
@@ -715,7 +977,7 @@ impl Cholesky {
     /// ([`super::ordering::fill_reducing`]: AMD, or nested dissection for large graphs).
     pub fn new(matrix: &BlockMatrix) -> Result<Self, SolveError> {
         match &matrix.order {
-            Some(o) => Self::build(matrix, o.symbolic.clone(), Some(o.scalar.clone())),
+            Some(_) => Self::with_ordering(matrix, None),
             None => Self::with_ordering(matrix, Some(&super::ordering::fill_reducing(matrix))),
         }
     }
@@ -728,7 +990,12 @@ impl Cholesky {
         perm: Option<&super::ordering::Permutation>,
     ) -> Result<Self, SolveError> {
         if let Some(o) = &matrix.order {
-            return Self::build(matrix, o.symbolic.clone(), Some(o.scalar.clone()));
+            let Some(symbolic) = &o.symbolic else {
+                return Err(SolveError::LinearAlgebra(
+                    "this matrix is factorized in place, not by faer".into(),
+                ));
+            };
+            return Self::build(matrix, symbolic.clone(), Some(o.scalar.clone()));
         }
         let ordering = match perm {
             Some(p) if p.fwd.len() == matrix.n && super::ordering::is_valid(&p.fwd, &p.inv) => {
@@ -968,7 +1235,7 @@ impl LinearSystem {
         layout: Layout,
         active: Vec<bool>,
     ) -> Result<Self, SolveError> {
-        Self::build(problem, layout, active, false)
+        Self::build(problem, layout, active, Storage::Plain)
     }
 
     /// [`LinearSystem::with_factors`] with `Ω` stored in its fill-reducing order and its symbolic Cholesky
@@ -978,16 +1245,28 @@ impl LinearSystem {
         layout: Layout,
         active: Vec<bool>,
     ) -> Result<Self, SolveError> {
-        Self::build(problem, layout, active, true)
+        Self::build(problem, layout, active, Storage::Ordered)
+    }
+
+    /// [`LinearSystem::for_cholesky`] with `Ω` stored in its factor's block pattern, to be factorized in
+    /// place ([`BlockMatrix::try_new_in_place`]; faer's layout where its supernodal kernel would be used):
+    /// for the solver's own full Cholesky, where `Ω` is rebuilt from the factors whenever it is needed
+    /// again after a factorization.
+    pub fn in_place(
+        problem: &Problem,
+        layout: Layout,
+        active: Vec<bool>,
+    ) -> Result<Self, SolveError> {
+        Self::build(problem, layout, active, Storage::InPlace)
     }
 
     fn build(
         problem: &Problem,
         layout: Layout,
         active: Vec<bool>,
-        ordered: bool,
+        storage: Storage,
     ) -> Result<Self, SolveError> {
-        let omega = pattern(problem, &layout, &active, ordered)?;
+        let omega = pattern(problem, &layout, &active, storage)?;
         let mut count = 0;
         for (_, f) in active_factors(problem, &active) {
             let free = free_blocks(f, &layout)
@@ -1176,7 +1455,8 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
     let layout = Layout::new(problem, &[], true);
     let np = layout.num_pose_blocks;
     let nl = layout.block_var.len() - np;
-    let omega = pattern(problem, &layout, &[], false).expect("fewer than 2³² stored entries");
+    let omega =
+        pattern(problem, &layout, &[], Storage::Plain).expect("fewer than 2³² stored entries");
     let mut blocks = Vec::with_capacity(2 * omega.num_block_pairs());
     for (r, c) in omega.block_pairs() {
         blocks.push((r, c));
@@ -1189,11 +1469,23 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
 
 /// `Ω`'s pattern over `layout`: every diagonal block and one block pair per pair of free variables sharing
 /// a factor (streamed from the factors, never collected).
+/// How a [`LinearSystem`] stores `Ω`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Storage {
+    /// In the layout's order.
+    Plain,
+    /// In a fill-reducing order, for faer's factorization ([`BlockMatrix::try_new_ordered`]).
+    Ordered,
+    /// In a fill-reducing order by block columns, factorized in place where faer would not go supernodal
+    /// ([`BlockMatrix::try_new_in_place`]).
+    InPlace,
+}
+
 fn pattern(
     problem: &Problem,
     layout: &Layout,
     active: &[bool],
-    ordered: bool,
+    storage: Storage,
 ) -> Result<BlockMatrix, SolveError> {
     let pairs = active_factors(problem, active).flat_map(|(_, f)| {
         let block = free_blocks(f, layout);
@@ -1204,10 +1496,10 @@ fn pattern(
         })
     });
     let dims: Vec<usize> = (0..layout.block_var.len()).map(|b| layout.dim(b)).collect();
-    if ordered {
-        BlockMatrix::try_new_ordered(&dims, &layout.offset, pairs)
-    } else {
-        BlockMatrix::try_new(&dims, &layout.offset, pairs)
+    match storage {
+        Storage::Plain => BlockMatrix::try_new(&dims, &layout.offset, pairs),
+        Storage::Ordered => BlockMatrix::try_new_ordered(&dims, &layout.offset, pairs),
+        Storage::InPlace => BlockMatrix::try_new_in_place(&dims, &layout.offset, pairs),
     }
 }
 

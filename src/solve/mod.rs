@@ -28,6 +28,7 @@ pub mod driver;
 pub mod gauss_newton;
 pub mod gnc;
 pub mod graphslam;
+pub mod in_place;
 pub mod levenberg_marquardt;
 pub mod linear_solver;
 pub mod linear_system;

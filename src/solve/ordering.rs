@@ -21,6 +21,10 @@ use faer::sparse::SymbolicSparseColMatRef;
 use faer::sparse::linalg::amd;
 use std::sync::Mutex;
 
+/// AMD's order is kept on a large graph when its factor has at most this many times the graph's edges below
+/// the diagonal ([`block_order_of`]).
+pub const AMD_FILL_KEPT: f64 = 2.0;
+
 /// From this many blocks on, [`fill_reducing`] orders by nested dissection.
 pub const NESTED_DISSECTION_MIN_BLOCKS: usize = 50_000;
 
@@ -109,9 +113,15 @@ impl BlockGraph {
 
     /// Approximate minimum degree (faer's AMD): `perm[k]` is the block eliminated `k`-th.
     pub fn amd(&self) -> Vec<u32> {
+        self.amd_with_fill().0
+    }
+
+    /// [`BlockGraph::amd`] and the number of blocks below the diagonal of its factor, as AMD counts them
+    /// (`None` where it did not).
+    pub fn amd_with_fill(&self) -> (Vec<u32>, Option<f64>) {
         let nb = self.len();
         if nb == 0 {
-            return Vec::new();
+            return (Vec::new(), Some(0.0));
         }
         let a = SymbolicSparseColMatRef::new_checked(nb, nb, &self.col_ptr, None, &self.row_idx);
         let mut perm = vec![0u32; nb];
@@ -124,9 +134,9 @@ impl BlockGraph {
             amd::Control::default(),
             MemStack::new(&mut mem),
         ) {
-            Ok(_) => perm,
+            Ok(flops) => (perm, Some(flops.n_div)),
             // Only an index overflow can fail here; the natural order is still valid (if poor).
-            Err(_) => (0..nb as u32).collect(),
+            Err(_) => ((0..nb as u32).collect(), None),
         }
     }
 
@@ -185,6 +195,14 @@ pub fn block_order_of(graph: BlockGraph, block_dim: &[u8]) -> Vec<u32> {
     if graph.len() < NESTED_DISSECTION_MIN_BLOCKS {
         return graph.amd();
     }
+    // Nested dissection pays where elimination fills; where AMD's factor keeps within twice the graph's
+    // edges (a chain, a tree, a long corridor), AMD's order is the leaner one (a chain: no fill, where
+    // nested dissection's separators double L's blocks).
+    let (amd, fill) = graph.amd_with_fill();
+    if fill.is_some_and(|f| f <= AMD_FILL_KEPT * (graph.row_idx.len() / 2) as f64) {
+        return amd;
+    }
+    drop(amd);
     if let Ok(last) = LAST.lock()
         && let Some((g, order)) = last.as_ref()
         && *g == graph

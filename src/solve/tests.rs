@@ -1506,7 +1506,7 @@ fn a_step_from_the_previous_factorization_matches_a_fresh_one() {
     let (robust, weights) = (RobustConfig::default(), FactorWeights::default());
     sys.linearize(&p, &start, &robust, &weights);
     let mut old = analyse(LinearSolver::Cholesky, &sys).unwrap();
-    old.factorize(&sys, &p).unwrap();
+    old.factorize(&mut sys, &p).unwrap();
     // One Gauss-Newton step later: Ω has changed a little.
     let step = old.solve(&sys, &sys.xi());
     let mut next = start.clone();
@@ -1516,7 +1516,7 @@ fn a_step_from_the_previous_factorization_matches_a_fresh_one() {
     let (x, iterations) = reuse::solve(&sys, &mut *old, &xi).expect("converges");
     assert!(iterations <= 3, "{iterations} CG iterations");
     let mut fresh = analyse(LinearSolver::Cholesky, &sys).unwrap();
-    fresh.factorize(&sys, &p).unwrap();
+    fresh.factorize(&mut sys, &p).unwrap();
     let exact = fresh.solve(&sys, &xi);
     // The decrease each step predicts, ξᵀδ, agrees to the tolerance.
     let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>();

@@ -1,0 +1,411 @@
+//! Sparse Cholesky by block columns, in place: the matrix's storage becomes its factor `L`.
+//!
+//! The blocks are the variables (3 scalars for a pose, 2 for a landmark, 1 for a bias), stored in their
+//! elimination order. Column block `J` of the lower triangle holds its diagonal block packed (the lower
+//! triangle column by column, `d(d+1)/2` values) and then its rows below the diagonal, every block of `L`'s
+//! pattern `rows(J)` (the matrix's own blocks and the fill), as a dense `h × d` column-major panel of height
+//! `h = Σ_{I ∈ rows(J)} d_I`. The linearization adds `JᵀWJ` straight into these places (fill stays zero), and
+//! the left-looking factorization overwrites them with `L`:
+//!
+//! ```text
+//! for J in order:   A_RJ −= L_RK · L_JKᵀ   for every K < J with L_JK ≠ 0, R = {J} ∪ rows(J) ∩ rows(K)
+//!                   L_JJ = chol(A_JJ),     L_IJ = A_IJ · L_JJ⁻ᵀ  (I ∈ rows(J))
+//! ```
+//!
+//! The columns `K` waiting to update `J` are kept in linked lists by their next row (Davis, *Direct Methods
+//! for Sparse Linear Systems*, SIAM 2006, §4.8, there by scalar columns): each `K` visits the columns of its
+//! rows in turn, and a row of `K` below `J` is always a row of `J` (the filled graph's cliques), so its place in
+//! `J`'s panel is read from a map filled once per column. Besides the values the pattern costs one row id
+//! and one offset per stored block, where a scalar CSC factor has one row index per stored scalar; the
+//! work space is four `u32` per block. Triangular solves run in the caller's numbering (each block's scalar
+//! offset is kept), so no permuted copy of a right-hand side is made.
+//!
+//! The pattern (`L`'s rows by column, with the fill) comes from the block elimination tree: the rows of `J`
+//! are `J`'s own rows in the matrix and the rows of its children below `J`.
+
+/// No block.
+const NONE: u32 = u32::MAX;
+
+/// The block structure of a lower triangle stored by block columns (positions are elimination order).
+#[derive(Clone, Copy)]
+pub struct Columns<'a> {
+    /// Dimension of the block at each position.
+    pub dim: &'a [u8],
+    /// First pair of each column (its diagonal pair; one more entry at the end).
+    pub col_pairs: &'a [u32],
+    /// `(row, col)` positions of each stored block pair: per column the diagonal, then rows ascending.
+    pub pairs: &'a [(u32, u32)],
+    /// Per pair below the diagonal, the offset of its rows in the column's panel.
+    pub rel: &'a [u32],
+    /// Offset of each column's values (one more entry at the end).
+    pub val_ptr: &'a [usize],
+    /// The caller's scalar offset of the block at each position.
+    pub scalar: &'a [u32],
+}
+
+/// Values in a packed lower triangle of order `d` before column `j`.
+#[inline]
+pub fn packed(d: usize, j: usize) -> usize {
+    j * d - j * j.saturating_sub(1) / 2
+}
+
+impl Columns<'_> {
+    fn num_blocks(&self) -> usize {
+        self.dim.len()
+    }
+
+    /// The column's dimension, first value, and panel height.
+    #[inline]
+    fn column(&self, c: usize) -> (usize, usize, usize) {
+        let d = self.dim[c] as usize;
+        let v = self.val_ptr[c];
+        let tri = d * (d + 1) / 2;
+        (d, v, (self.val_ptr[c + 1] - v - tri) / d.max(1))
+    }
+
+    /// Value index of the diagonal block's `(i, j)`, `i ≥ j`, of column `c`.
+    #[inline]
+    pub fn diagonal_index(&self, c: usize, i: usize, j: usize) -> usize {
+        let d = self.dim[c] as usize;
+        self.val_ptr[c] + packed(d, j) + i - j
+    }
+
+    /// For pair `p` (below the diagonal), the value index of its first row in each column of its column.
+    #[inline]
+    pub fn off_starts(&self, p: usize) -> [usize; 3] {
+        let c = self.pairs[p].1 as usize;
+        let (d, v, h) = self.column(c);
+        let first = v + d * (d + 1) / 2 + self.rel[p] as usize;
+        let mut s = [0; 3];
+        for (j, s) in s.iter_mut().enumerate().take(d) {
+            *s = first + j * h;
+        }
+        s
+    }
+
+    /// The stored rows below the diagonal of column `c`: pair ids.
+    #[inline]
+    fn below(&self, c: usize) -> std::ops::Range<usize> {
+        self.col_pairs[c] as usize + 1..self.col_pairs[c + 1] as usize
+    }
+
+    /// Factorize in place: `values` holds the lower triangle of a symmetric matrix in this layout and
+    /// becomes `L`. On a pivot that is not positive returns the caller's scalar index of it (`values` is
+    /// then neither the matrix nor its factor).
+    pub fn factorize(&self, values: &mut [f64]) -> Result<(), usize> {
+        let nb = self.num_blocks();
+        // Columns waiting to update a column, linked by their next row; where each is in its rows.
+        let mut head = vec![NONE; nb];
+        let mut next = vec![NONE; nb];
+        let mut cursor = vec![0u32; nb];
+        // A row's offset in the present column's panel.
+        let mut map = vec![0u32; nb];
+        for c in 0..nb {
+            let (d, v, h) = self.column(c);
+            let tri = d * (d + 1) / 2;
+            for p in self.below(c) {
+                map[self.pairs[p].0 as usize] = self.rel[p];
+            }
+            let mut k = head[c];
+            while k != NONE {
+                let kk = k as usize;
+                let k_next = next[kk];
+                let pk = cursor[kk] as usize;
+                let (dk, vk, hk) = self.column(kk);
+                let off_k = vk + dk * (dk + 1) / 2;
+                // L_JK: rows of J (d) × columns of K (dk), at rel[pk] in K's panel.
+                let mut ljk = [[0.0; 3]; 3];
+                let rj = self.rel[pk] as usize;
+                for (t, col) in (0..dk).map(|t| (t, off_k + t * hk + rj)) {
+                    for (i, row) in ljk.iter_mut().enumerate().take(d) {
+                        row[t] = values[col + i];
+                    }
+                }
+                for j in 0..d {
+                    for i in j..d {
+                        let mut s = 0.0;
+                        for t in 0..dk {
+                            s += ljk[i][t] * ljk[j][t];
+                        }
+                        values[v + packed(d, j) + i - j] -= s;
+                    }
+                }
+                let below_k = self.below(kk);
+                for q in pk + 1..below_k.end {
+                    let r = self.pairs[q].0 as usize;
+                    let dr = self.dim[r] as usize;
+                    let (rq, rr) = (self.rel[q] as usize, map[r] as usize);
+                    for j in 0..d {
+                        let dst = v + tri + j * h + rr;
+                        for i in 0..dr {
+                            let mut s = 0.0;
+                            for (t, lj) in ljk[j].iter().enumerate().take(dk) {
+                                s += values[off_k + t * hk + rq + i] * lj;
+                            }
+                            values[dst + i] -= s;
+                        }
+                    }
+                }
+                if pk + 1 < below_k.end {
+                    cursor[kk] = (pk + 1) as u32;
+                    let r = self.pairs[pk + 1].0 as usize;
+                    next[kk] = head[r];
+                    head[r] = k;
+                }
+                k = k_next;
+            }
+            // L_JJ = chol(A_JJ), packed lower.
+            let mut l = [[0.0; 3]; 3];
+            for j in 0..d {
+                let mut s = values[v + packed(d, j)];
+                for t in 0..j {
+                    s -= l[j][t] * l[j][t];
+                }
+                if s.is_nan() || s <= 0.0 {
+                    return Err(self.scalar[c] as usize + j);
+                }
+                l[j][j] = s.sqrt();
+                values[v + packed(d, j)] = l[j][j];
+                for i in j + 1..d {
+                    let mut s = values[v + packed(d, j) + i - j];
+                    for t in 0..j {
+                        s -= l[i][t] * l[j][t];
+                    }
+                    l[i][j] = s / l[j][j];
+                    values[v + packed(d, j) + i - j] = l[i][j];
+                }
+            }
+            // L_RJ = A_RJ · L_JJ⁻ᵀ, row by row of the panel.
+            for r in 0..h {
+                for j in 0..d {
+                    let mut s = values[v + tri + j * h + r];
+                    for t in 0..j {
+                        s -= values[v + tri + t * h + r] * l[j][t];
+                    }
+                    values[v + tri + j * h + r] = s / l[j][j];
+                }
+            }
+            let below = self.below(c);
+            if !below.is_empty() {
+                cursor[c] = below.start as u32;
+                let r = self.pairs[below.start].0 as usize;
+                next[c] = head[r];
+                head[r] = c as u32;
+            }
+        }
+        Ok(())
+    }
+
+    /// `x ← L⁻ᵀ L⁻¹ x`, `x` in the caller's scalar numbering.
+    pub fn solve(&self, values: &[f64], x: &mut [f64]) {
+        let nb = self.num_blocks();
+        for c in 0..nb {
+            let (d, v, h) = self.column(c);
+            let o = self.scalar[c] as usize;
+            let mut y = [0.0; 3];
+            for j in 0..d {
+                let mut s = x[o + j];
+                for (t, yt) in y.iter().enumerate().take(j) {
+                    s -= values[v + packed(d, t) + j - t] * yt;
+                }
+                y[j] = s / values[v + packed(d, j)];
+                x[o + j] = y[j];
+            }
+            let tri = d * (d + 1) / 2;
+            for p in self.below(c) {
+                let r = self.pairs[p].0 as usize;
+                let (dr, or, rel) = (self.dim[r] as usize, self.scalar[r] as usize, self.rel[p]);
+                for (j, yj) in y.iter().enumerate().take(d) {
+                    let col = v + tri + j * h + rel as usize;
+                    for i in 0..dr {
+                        x[or + i] -= values[col + i] * yj;
+                    }
+                }
+            }
+        }
+        for c in (0..nb).rev() {
+            let (d, v, h) = self.column(c);
+            let o = self.scalar[c] as usize;
+            let tri = d * (d + 1) / 2;
+            let mut y = [0.0; 3];
+            y[..d].copy_from_slice(&x[o..o + d]);
+            for p in self.below(c) {
+                let r = self.pairs[p].0 as usize;
+                let (dr, or, rel) = (self.dim[r] as usize, self.scalar[r] as usize, self.rel[p]);
+                for (j, yj) in y.iter_mut().enumerate().take(d) {
+                    let col = v + tri + j * h + rel as usize;
+                    for i in 0..dr {
+                        *yj -= values[col + i] * x[or + i];
+                    }
+                }
+            }
+            for j in (0..d).rev() {
+                let mut s = y[j];
+                for i in j + 1..d {
+                    s -= values[v + packed(d, j) + i - j] * y[i];
+                }
+                y[j] = s / values[v + packed(d, j)];
+            }
+            x[o..o + d].copy_from_slice(&y[..d]);
+        }
+    }
+
+    /// `y = A x` with `A` the symmetric matrix whose lower triangle `values` holds (`factor`: whose factor
+    /// `L` they hold, `A = LLᵀ`); caller's numbering.
+    pub fn multiply(&self, values: &[f64], factor: bool, x: &[f64], y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        if !factor {
+            self.lower_times(values, x, y, true);
+            return;
+        }
+        // t = Lᵀx, then y = L t.
+        let mut t = vec![0.0; x.len()];
+        let nb = self.num_blocks();
+        for c in 0..nb {
+            let (d, v, h) = self.column(c);
+            let o = self.scalar[c] as usize;
+            let tri = d * (d + 1) / 2;
+            for j in 0..d {
+                let mut s = 0.0;
+                for i in j..d {
+                    s += values[v + packed(d, j) + i - j] * x[o + i];
+                }
+                for p in self.below(c) {
+                    let r = self.pairs[p].0 as usize;
+                    let (dr, or) = (self.dim[r] as usize, self.scalar[r] as usize);
+                    let col = v + tri + j * h + self.rel[p] as usize;
+                    for i in 0..dr {
+                        s += values[col + i] * x[or + i];
+                    }
+                }
+                t[o + j] = s;
+            }
+        }
+        self.lower_times(values, &t, y, false);
+    }
+
+    /// `y += A x` for the lower triangle `A` stored here, and its strict upper part too when `symmetric`.
+    fn lower_times(&self, values: &[f64], x: &[f64], y: &mut [f64], symmetric: bool) {
+        for c in 0..self.num_blocks() {
+            let (d, v, h) = self.column(c);
+            let o = self.scalar[c] as usize;
+            let tri = d * (d + 1) / 2;
+            for j in 0..d {
+                for i in j..d {
+                    let a = values[v + packed(d, j) + i - j];
+                    y[o + i] += a * x[o + j];
+                    if symmetric && i != j {
+                        y[o + j] += a * x[o + i];
+                    }
+                }
+                for p in self.below(c) {
+                    let r = self.pairs[p].0 as usize;
+                    let (dr, or) = (self.dim[r] as usize, self.scalar[r] as usize);
+                    let col = v + tri + j * h + self.rel[p] as usize;
+                    let mut s = 0.0;
+                    for i in 0..dr {
+                        y[or + i] += values[col + i] * x[o + j];
+                        s += values[col + i] * x[or + i];
+                    }
+                    if symmetric {
+                        y[o + j] += s;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The diagonal of `LLᵀ` (each row's sum of squares of `L`), caller's numbering.
+    pub fn factor_diagonal(&self, values: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..self.num_blocks() {
+            let (d, v, h) = self.column(c);
+            let o = self.scalar[c] as usize;
+            let tri = d * (d + 1) / 2;
+            for j in 0..d {
+                for i in j..d {
+                    out[o + i] += values[v + packed(d, j) + i - j].powi(2);
+                }
+                for p in self.below(c) {
+                    let r = self.pairs[p].0 as usize;
+                    let (dr, or) = (self.dim[r] as usize, self.scalar[r] as usize);
+                    let col = v + tri + j * h + self.rel[p] as usize;
+                    for i in 0..dr {
+                        out[or + i] += values[col + i].powi(2);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `L`'s pattern by block columns: for the lower pattern of the matrix (`lower[c]`: its rows below the
+/// diagonal in column `c`, any order, given as a CSC `start`/`rows` by position), the rows of each column
+/// of `L`, fill included, sorted, as `(col_pairs, pairs)` with each column's diagonal pair first.
+pub fn fill(nb: usize, start: &[usize], rows: &[u32]) -> (Vec<u32>, Vec<(u32, u32)>) {
+    // Children in the elimination tree, linked.
+    let mut child = vec![NONE; nb];
+    let mut sibling = vec![NONE; nb];
+    let mut mark = vec![NONE; nb];
+    let mut col_pairs = Vec::with_capacity(nb + 1);
+    let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(nb + rows.len());
+    let mut list = Vec::new();
+    for c in 0..nb {
+        let cu = c as u32;
+        mark[c] = cu;
+        list.clear();
+        for &r in &rows[start[c]..start[c + 1]] {
+            if mark[r as usize] != cu {
+                mark[r as usize] = cu;
+                list.push(r);
+            }
+        }
+        let mut k = child[c];
+        while k != NONE {
+            let ks = col_pairs[k as usize] as usize + 1;
+            let ke = if (k as usize) + 1 < c {
+                col_pairs[k as usize + 1] as usize
+            } else {
+                pairs.len()
+            };
+            for q in ks..ke {
+                let r = pairs[q].0;
+                if mark[r as usize] != cu {
+                    mark[r as usize] = cu;
+                    list.push(r);
+                }
+            }
+            k = sibling[k as usize];
+        }
+        list.sort_unstable();
+        col_pairs.push(pairs.len() as u32);
+        pairs.push((cu, cu));
+        pairs.extend(list.iter().map(|&r| (r, cu)));
+        if let Some(&parent) = list.first() {
+            sibling[c] = child[parent as usize];
+            child[parent as usize] = cu;
+        }
+    }
+    col_pairs.push(pairs.len() as u32);
+    pairs.shrink_to_fit();
+    (col_pairs, pairs)
+}
+
+/// faer's rule for its supernodal factorization, on the scalar column counts the block pattern implies:
+/// floating-point operations per entry of `L` above 40 (its `SupernodalThreshold::AUTO` times its ratio
+/// factor). Below it faer would pick its simplicial kernel, which this one replaces.
+pub fn prefers_supernodal(dim: &[u8], col_pairs: &[u32], pairs: &[(u32, u32)]) -> bool {
+    let (mut flops, mut nnz) = (0.0f64, 0.0f64);
+    for c in 0..dim.len() {
+        let d = dim[c] as usize;
+        let h: usize = (col_pairs[c] as usize + 1..col_pairs[c + 1] as usize)
+            .map(|p| dim[pairs[p].0 as usize] as usize)
+            .sum();
+        for j in 0..d {
+            let count = (d - j + h) as f64;
+            flops += count + count * (count + 1.0) / 2.0;
+            nnz += count;
+        }
+    }
+    flops / nnz.max(1.0) > 40.0
+}
