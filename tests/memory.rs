@@ -1,14 +1,17 @@
 //! What a solve holds per factor on a pose graph (issue 8's target: 500 bytes per factor at the peak; the
 //! measured peaks are in docs/BENCHMARKS.md, "Memory"). Counted from the capacities of what a full-Cholesky
 //! solve keeps for its whole run, on a chain of 10⁴ `EDGE_SE2` lines without vertex lines (the case the
-//! figure is measured on): the read problem, the linear system (`Ω`, its pattern and order, the factors'
-//! slots, the layout) and the factorization (`L`, its symbolic structure, the work space). The step
-//! policy's vectors (a few per unknown) come on top.
+//! figure is measured on): the read problem and the linear system (`Ω` in its factor's storage, factorized
+//! in place, its block pattern and order, the factors' slots, the layout, `b`). The driver's vectors
+//! (four per unknown at the peak: estimate, the problem's start, ξ or the step, the trial) and the
+//! factorization's work space (four `u32` per block while it runs) come on top.
 
 use graphslam::factors::Factor;
 use graphslam::graph::Source;
 use graphslam::io::{ReadOptions, g2o};
+use graphslam::solve::RobustConfig;
 use graphslam::solve::linear_system::{Cholesky, Layout, LinearSystem};
+use graphslam::solve::robust::FactorWeights;
 use std::mem::size_of;
 use std::path::Path;
 
@@ -39,30 +42,38 @@ fn a_chain_solve_holds_few_bytes_per_factor() {
         / m;
 
     let gauge = p.gauge();
+    // The solver's system: Ω stored in its factor's block pattern and factorized in place, so that Ω and L
+    // are one array (and no faer work space is held).
+    let mut sys = LinearSystem::in_place(&p, Layout::new(&p, &gauge, true), Vec::new()).unwrap();
+    assert!(sys.omega.factorizes_in_place());
+    let system = sys.heap_bytes() as f64 / m;
+    let (robust, weights) = (RobustConfig::default(), FactorWeights::default());
+    sys.linearize(&p, &p.initial, &robust, &weights);
+    sys.omega.factorize_in_place().unwrap();
+    let factorized = sys.heap_bytes() as f64 / m;
+
+    // faer's: Ω in its order, and a separate L with faer's work space.
     let ordered =
         LinearSystem::for_cholesky(&p, Layout::new(&p, &gauge, true), Vec::new()).unwrap();
-    let chol = Cholesky::new(&ordered.omega).unwrap();
-    let system = ordered.heap_bytes() as f64 / m;
-    let factor = chol.heap_bytes() as f64 / m;
-
-    // The same system in the layout's order: faer permutes a copy of Ω (values and indices, 12 bytes per
-    // stored entry, 15 entries per chain factor) into its own order at every factorization.
-    let plain = LinearSystem::new(&p, Layout::new(&p, &gauge, true)).unwrap();
-    let plain_factor = Cholesky::new(&plain.omega).unwrap().heap_bytes() as f64 / m;
+    let faer =
+        (ordered.heap_bytes() + Cholesky::new(&ordered.omega).unwrap().heap_bytes()) as f64 / m;
 
     println!(
-        "bytes per factor: problem {problem:.1}, system {system:.1}, factorization {factor:.1} (in the layout's order {plain_factor:.1})"
+        "bytes per factor: problem {problem:.1}, system with its factor {system:.1} (after linearizing and factorizing {factorized:.1}); Ω and faer's factor {faer:.1}"
     );
-    // Measured when written: problem 120, system 289, factorization 252 bytes per factor; the layout's
-    // order costs 216 more in the factorization (faer's permuted copy in its work space). The bounds
-    // leave about 5 %.
+    // Measured when written: problem 120; system 213 (Ω = L 120: 15 values per pose; its block pattern,
+    // order and column offsets 49; the factors' slots 12; the layout 32), 237 with b after a linearization,
+    // the same after the factorization; faer's Ω and L held 541. The bounds leave about 3 %.
     assert!(problem <= 121.0, "problem: {problem:.1} B per factor");
-    assert!(system <= 305.0, "linear system: {system:.1} B per factor");
-    assert!(factor <= 265.0, "factorization: {factor:.1} B per factor");
+    assert!(system <= 220.0, "linear system: {system:.1} B per factor");
     assert!(
-        plain_factor - factor >= 150.0,
-        "the ordered system saves {:.1} B per factor",
-        plain_factor - factor
+        factorized <= system + 24.5,
+        "after a factorization: {factorized:.1} against {system:.1} and b"
     );
-    assert!(problem + system + factor <= 690.0);
+    assert!(
+        faer - system >= 300.0,
+        "in place saves {:.1} B per factor",
+        faer - system
+    );
+    assert!(problem + factorized <= 365.0);
 }

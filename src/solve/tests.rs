@@ -1526,3 +1526,98 @@ fn a_step_from_the_previous_factorization_matches_a_fresh_one() {
         "{d} against {d_exact}"
     );
 }
+
+#[test]
+fn a_rejected_step_redamped_after_an_in_place_factorization_is_the_step_of_the_kept_omega() {
+    use super::linear_system::{Cholesky, Layout, LinearSystem};
+    let (p, _) = ring_world(0.05, 0.8);
+    let layout = Layout::new(&p, &p.gauge(), true);
+    let mut in_place = LinearSystem::in_place(&p, layout.clone(), Vec::new()).unwrap();
+    assert!(in_place.omega.factorizes_in_place());
+    let mut kept = LinearSystem::for_cholesky(&p, layout, Vec::new()).unwrap();
+    let (robust, weights) = (RobustConfig::default(), FactorWeights::default());
+    in_place.linearize(&p, &p.initial, &robust, &weights);
+    kept.linearize(&p, &p.initial, &robust, &weights);
+    let (base, xi) = (in_place.omega.diagonal(), in_place.xi());
+    assert_eq!(base, kept.omega.diagonal());
+    let scale = |d: f64| d.clamp(1e-6, 1e32);
+    let mut chol = Cholesky::new(&kept.omega).unwrap();
+    let mut steps = Vec::new();
+    for (trial, lambda) in [1e-3, 2e-3, 8e-3].into_iter().enumerate() {
+        if trial > 0 {
+            // The step was rejected: the factor has taken Ω's place, and the same estimate gives Ω and ξ
+            // back bit for bit.
+            assert!(!in_place.omega.holds_matrix());
+            in_place.linearize(&p, &p.initial, &robust, &weights);
+            assert_eq!(in_place.omega.diagonal(), base);
+            assert_eq!(in_place.xi(), xi);
+        }
+        in_place.omega.set_damped_diagonal(&base, lambda, scale);
+        in_place.omega.factorize_in_place().unwrap();
+        let mut step = xi.clone();
+        in_place.omega.solve_with_factor(&mut step);
+        // faer keeps Ω apart from its factor: damped, factorized, undamped again.
+        kept.omega.set_damped_diagonal(&base, lambda, scale);
+        chol.factorize(&kept.omega).unwrap();
+        kept.omega.set_damped_diagonal(&base, 0.0, scale);
+        let mut want = xi.clone();
+        chol.solve_in_place(&mut want);
+        let norm = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in step.iter().zip(&want) {
+            assert!(
+                (a - b).abs() <= 1e-12 * norm,
+                "λ = {lambda}: {a} against {b}"
+            );
+        }
+        steps.push(step);
+    }
+    // The damping did change the step.
+    assert!(
+        steps[0]
+            .iter()
+            .zip(&steps[2])
+            .any(|(a, b)| (a - b).abs() > 1e-6)
+    );
+}
+
+#[test]
+fn levenberg_marquardt_with_rejections_is_the_same_in_place_as_with_omega_kept() {
+    // A noisy Manhattan world from its odometry: five steps are rejected and re-damped in the second
+    // iteration. The Schur solver keeps Ω (it reduces it; with no landmarks the reduced system is Ω), the
+    // full Cholesky factorizes in place and linearizes again after each rejection.
+    let problem = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 300,
+        seed: 3,
+        sigmas: [0.2, 0.2, 0.1],
+        ..Default::default()
+    })
+    .unwrap();
+    let layout = super::linear_system::Layout::new(&problem, &problem.gauge(), true);
+    let sys = super::linear_system::LinearSystem::in_place(&problem, layout, Vec::new()).unwrap();
+    assert!(sys.omega.factorizes_in_place());
+    let o = opts(Algorithm::LevenbergMarquardt);
+    let chol = solve(&problem, &o).unwrap();
+    let schur = solve(
+        &problem,
+        &Options {
+            linear_solver: LinearSolver::Schur,
+            ..o.clone()
+        },
+    )
+    .unwrap();
+    let rejected: usize = chol.trace.iterations.iter().map(|i| i.rejected).sum();
+    assert!(rejected > 0, "no step was rejected");
+    assert_eq!(
+        rejected,
+        schur
+            .trace
+            .iterations
+            .iter()
+            .map(|i| i.rejected)
+            .sum::<usize>()
+    );
+    assert_eq!(chol.summary.iterations, schur.summary.iterations);
+    let rel = (chol.summary.chi2_final - schur.summary.chi2_final).abs() / schur.summary.chi2_final;
+    assert!(rel < 1e-9, "{rel}");
+    assert!(chol.values.max_change(&schur.values) < 1e-8);
+}
