@@ -45,6 +45,16 @@ impl Linearization<'_> {
         Ok(self.solver.solve(&self.sys, &self.xi))
     }
 
+    /// [`Linearization::factorize_and_solve`] with the step computed in `ξ`'s place, which it takes (for a
+    /// system factorized in place, whose next use linearizes again anyway): one vector fewer. Returns the
+    /// step and `ξᵀδ`.
+    pub fn factorize_and_solve_taking_xi(&mut self) -> Result<(Vec<f64>, f64), SolveError> {
+        self.solver.factorize(&mut self.sys, self.problem)?;
+        let mut x = std::mem::take(&mut self.xi);
+        let xi_delta = self.solver.solve_in_place(&self.sys, &mut x);
+        Ok((x, xi_delta))
+    }
+
     /// [`Linearization::factorize_and_solve`], or for a large plain least-squares system with the full
     /// Cholesky, the same step by conjugate gradients preconditioned with the previous factorization
     /// ([`super::reuse`]), factorizing only when they do not converge.

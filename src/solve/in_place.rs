@@ -196,9 +196,11 @@ impl Columns<'_> {
         Ok(())
     }
 
-    /// `x ← L⁻ᵀ L⁻¹ x`, `x` in the caller's scalar numbering.
-    pub fn solve(&self, values: &[f64], x: &mut [f64]) {
+    /// `x ← L⁻ᵀ L⁻¹ x`, `x` in the caller's scalar numbering. Returns `‖L⁻¹x‖²`, which is `xᵀ(LLᵀ)⁻¹x`:
+    /// the right-hand side's product with the solution, without keeping both.
+    pub fn solve(&self, values: &[f64], x: &mut [f64]) -> f64 {
         let nb = self.num_blocks();
+        let mut norm2 = 0.0;
         for c in 0..nb {
             let (d, v, h) = self.column(c);
             let o = self.scalar[c] as usize;
@@ -210,6 +212,7 @@ impl Columns<'_> {
                 }
                 y[j] = s / values[v + packed(d, j)];
                 x[o + j] = y[j];
+                norm2 += y[j] * y[j];
             }
             let tri = d * (d + 1) / 2;
             for p in self.below(c) {
@@ -248,6 +251,7 @@ impl Columns<'_> {
             }
             x[o..o + d].copy_from_slice(&y[..d]);
         }
+        norm2
     }
 
     /// `y = A x` with `A` the symmetric matrix whose lower triangle `values` holds (`factor`: whose factor

@@ -79,6 +79,26 @@ impl StepPolicy for Marquardt<'_> {
         // The undamped diagonal, for the damping scale D and the predicted decrease.
         let base = lin.sys.omega.diagonal();
         lin.sys.omega.set_damped_diagonal(&base, self.lambda, scale);
+        if lin.sys.omega.factorizes_in_place() {
+            // Ω becomes its factor, and a rejection linearizes again (ξ too): the step is solved in ξ's
+            // place, and the decrease δᵀ(λDδ + ξ) is taken with ξᵀδ from the solve.
+            return match lin.factorize_and_solve_taking_xi() {
+                Ok((delta, xi_delta)) => {
+                    let damped: f64 = delta
+                        .iter()
+                        .zip(&base)
+                        .map(|(d, &b)| self.lambda * Self::scale(damping, b) * d * d)
+                        .sum();
+                    self.predicted = damped + xi_delta;
+                    Ok(Proposal::Step(delta))
+                }
+                Err(_) if self.lambda > 0.0 && self.rejected < self.options.max_trials => {
+                    self.raise();
+                    Ok(Proposal::Retry)
+                }
+                Err(e) => Err(e),
+            };
+        }
         let step = lin.solve_reusing();
         if lin.sys.omega.holds_matrix() {
             lin.sys.omega.set_damped_diagonal(&base, 0.0, scale);
@@ -91,11 +111,6 @@ impl StepPolicy for Marquardt<'_> {
                     .zip(&base)
                     .map(|((d, x), &b)| d * (self.lambda * Self::scale(damping, b) * d + x))
                     .sum();
-                if !lin.sys.omega.holds_matrix() {
-                    // Factorized in place: a rejection linearizes again, which brings ξ back too. Not
-                    // held meanwhile, the vector is one fewer at the trial.
-                    lin.xi = Vec::new();
-                }
                 Ok(Proposal::Step(delta))
             }
             // With damping the system is positive definite unless a variable is entirely unconstrained.

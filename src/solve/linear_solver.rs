@@ -26,6 +26,13 @@ pub trait SparseSolver {
     fn keeps_omega(&self) -> bool {
         true
     }
+    /// Solve `Ω δ = x` with the last factorization, `δ` in `x`'s place; returns `xᵀδ`.
+    fn solve_in_place(&mut self, sys: &LinearSystem, x: &mut [f64]) -> f64 {
+        let d = self.solve(sys, x);
+        let dot = x.iter().zip(&d).map(|(a, b)| a * b).sum();
+        x.copy_from_slice(&d);
+        dot
+    }
 }
 
 /// The linear system of `problem` over `layout` (factors marked in `active`; empty: all) stored as `kind`
@@ -89,6 +96,16 @@ impl SparseSolver for Deferred {
         self.inner.as_ref().is_none_or(|s| s.keeps_omega())
     }
 
+    fn solve_in_place(&mut self, sys: &LinearSystem, x: &mut [f64]) -> f64 {
+        match &mut self.inner {
+            Some(inner) => inner.solve_in_place(sys, x),
+            None => {
+                x.iter_mut().for_each(|v| *v = f64::NAN);
+                f64::NAN
+            }
+        }
+    }
+
     fn solve(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64> {
         match &mut self.inner {
             Some(inner) => inner.solve(sys, rhs),
@@ -136,6 +153,10 @@ impl SparseSolver for InPlace {
         let mut x = rhs.to_vec();
         sys.omega.solve_with_factor(&mut x);
         x
+    }
+
+    fn solve_in_place(&mut self, sys: &LinearSystem, x: &mut [f64]) -> f64 {
+        sys.omega.solve_with_factor(x)
     }
 
     fn factor_len(&self) -> usize {

@@ -690,12 +690,16 @@ impl BlockMatrix {
     }
 
     /// Solve `A x = rhs` in place with the factor a successful [`BlockMatrix::factorize_in_place`] left.
-    pub fn solve_with_factor(&self, rhs: &mut [f64]) {
+    /// Returns `rhsᵀx` (as `‖L⁻¹rhs‖²`, from the forward substitution).
+    pub fn solve_with_factor(&self, rhs: &mut [f64]) -> f64 {
         match self.columns() {
             Some(cols) if !self.holds_matrix() && self.represents_matrix() => {
                 cols.solve(&self.values, rhs)
             }
-            _ => rhs.iter_mut().for_each(|v| *v = f64::NAN),
+            _ => {
+                rhs.iter_mut().for_each(|v| *v = f64::NAN);
+                f64::NAN
+            }
         }
     }
 
