@@ -7,7 +7,9 @@
 //! touches and `JᵀWe` to `b`, where `W = ρ'(eᵀΩe)·Ω` is its (robustly reweighted) information. `ξ = −b`.
 //!
 //! Every block pair's position in the value array is precomputed, so refilling `Ω` is a scatter with no
-//! search; faer's supernodal or simplicial Cholesky then refactors the numbers only.
+//! search; faer's supernodal or simplicial Cholesky then refactors the numbers only. The solver's own
+//! system ([`LinearSystem::in_place`]) is stored in its factor's block pattern instead and, where faer would
+//! pick its simplicial kernel, factorized in place ([`super::in_place`]): `Ω` and `L` are one array.
 
 use super::SolveError;
 use super::robust::{self, FactorWeights, RobustConfig, Term};
@@ -594,7 +596,8 @@ impl BlockMatrix {
         Some((first + k, transposed))
     }
 
-    /// All stored block pairs `(row, col)` with `row ≥ col`, by column block.
+    /// All stored block pairs `(row, col)` with `row ≥ col`, by column block (for a matrix factorized in
+    /// place, the factor's fill too, whose blocks are zero in the matrix).
     pub fn block_pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
         self.pair_blocks.iter().map(|&(r, c)| {
             let (a, b) = (self.block_at(r as usize), self.block_at(c as usize));
@@ -817,7 +820,7 @@ impl BlockMatrix {
         }
     }
 
-    /// The scalar diagonal.
+    /// The scalar diagonal (after a factorization in place, `LLᵀ`'s).
     pub fn diagonal(&self) -> Vec<f64> {
         let mut d = vec![0.0; self.n];
         if let (Some(cols), Some(b)) = (self.columns(), &self.blocked) {
@@ -875,7 +878,8 @@ impl BlockMatrix {
             .fold(0.0, f64::max)
     }
 
-    /// `y = A x` for the full symmetric matrix.
+    /// `y = A x` for the full symmetric matrix (after a factorization in place, `A = LLᵀ`: the matrix the
+    /// factor stands for).
     pub fn multiply(&self, x: &[f64], y: &mut [f64]) {
         if let (Some(cols), Some(b)) = (self.columns(), &self.blocked) {
             match b.state {
@@ -1211,7 +1215,8 @@ fn permute_in_place(v: &mut [f64], map: &[u32], scatter: bool) {
 pub struct LinearSystem {
     /// Which block each variable occupies.
     pub layout: Layout,
-    /// `Ω = Σ JᵀWJ`, the lower triangle.
+    /// `Ω = Σ JᵀWJ`, the lower triangle (for a system factorized in place, its factor `L` after a
+    /// factorization, until the next linearization).
     pub omega: BlockMatrix,
     /// The gradient `b = Σ JᵀWe` (`ξ = −b`), one entry per scalar unknown (the solver's driver moves it
     /// out as `ξ` after each linearization, leaving it empty).

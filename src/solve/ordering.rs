@@ -195,6 +195,12 @@ pub fn block_order_of(graph: BlockGraph, block_dim: &[u8]) -> Vec<u32> {
     if graph.len() < NESTED_DISSECTION_MIN_BLOCKS {
         return graph.amd();
     }
+    if let Ok(last) = LAST.lock()
+        && let Some((g, order)) = last.as_ref()
+        && *g == graph
+    {
+        return order.clone();
+    }
     // Nested dissection pays where elimination fills; where AMD's factor keeps within twice the graph's
     // edges (a chain, a tree, a long corridor), AMD's order is the leaner one (a chain: no fill, where
     // nested dissection's separators double L's blocks).
@@ -203,12 +209,6 @@ pub fn block_order_of(graph: BlockGraph, block_dim: &[u8]) -> Vec<u32> {
         return amd;
     }
     drop(amd);
-    if let Ok(last) = LAST.lock()
-        && let Some((g, order)) = last.as_ref()
-        && *g == graph
-    {
-        return order.clone();
-    }
     match graph.nested_dissection(block_dim) {
         Some(order) => {
             if let Ok(mut last) = LAST.lock() {

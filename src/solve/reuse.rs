@@ -10,7 +10,8 @@
 //! [`MAX_ITERATIONS`] (a large step changed `Ω` too much) the caller factorizes as before. Used by
 //! Levenberg-Marquardt's plain least squares with the full Cholesky from [`MIN_FACTOR_LEN`] entries of `L`
 //! on: below, a factorization is cheap, and Gauss-Newton's and dogleg's end-of-run rank check reads the
-//! factorization of the last `Ω`.
+//! factorization of the last `Ω`. Only with faer's factorization, which keeps `Ω` apart from `L`: one made
+//! in place ([`super::in_place`]) has become the next `Ω` by the time CG would precondition with it.
 
 use super::linear_solver::SparseSolver;
 use super::linear_system::LinearSystem;
