@@ -3,8 +3,9 @@
 //! solve keeps for its whole run, on a chain of 10⁴ `EDGE_SE2` lines without vertex lines (the case the
 //! figure is measured on): the read problem and the linear system (`Ω` in its factor's storage, factorized
 //! in place, its block pattern and order, the factors' slots, the layout, `b`). The driver's vectors
-//! (four per unknown at the peak: estimate, the problem's start, ξ or the step, the trial) and the
-//! factorization's work space (four `u32` per block while it runs) come on top.
+//! (four per unknown at the peak: estimate, the problem's start, ξ, in whose place the step is solved, and
+//! LM's undamped diagonal or the trial) and the factorization's work space (four `u32` per block while it
+//! runs) come on top.
 
 use graphslam::factors::Factor;
 use graphslam::graph::Source;
