@@ -132,6 +132,12 @@ pub trait StepPolicy {
     fn abandon(&mut self, _lin: &Linearization, _values: &Values, _iteration: usize) -> bool {
         false
     }
+    /// After the linearization, before the factorization (the pattern's analysis known): whether the
+    /// factorization would cost too much to be worth it (a parked `--robust auto` start). The run then
+    /// ends as if at its iteration limit.
+    fn too_costly(&mut self, _lin: &Linearization, _values: &Values) -> bool {
+        false
+    }
     /// A looser relative-decrease test for the present phase (a GNC warm start needs only to get close).
     fn relative_decrease(&self) -> Option<f64> {
         None
@@ -166,6 +172,9 @@ pub fn run(
         weigh(&mut lin, &values, &mut rec);
         refresh_pattern(&mut lin, &mut rec, std::mem::take(&mut strict))?;
         linearize(&mut lin, &values, &mut rec)?;
+        if policy.too_costly(&lin, &values) {
+            break;
+        }
         let t = Instant::now();
         if let Err(e) = policy.prepare(&mut lin, iteration) {
             return Err(diagnosed(&mut lin, &values, &mut rec, e));

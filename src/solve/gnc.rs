@@ -52,6 +52,12 @@ const WARM_RELATIVE_DECREASE: f64 = 1e-3;
 /// is given up ([`Race`]).
 pub const RACE_WORK_LIMIT: f64 = 2.0;
 
+/// What GNC from the convex end is charged before it starts, in factorizations of its first pattern: GM's
+/// weight `(μ/(μ + r))²` keeps a factor of ratio `r` above the pruning level 1e-6 until `μ < r/1000`, and
+/// μ falls by 1.4 per step from `2 r_max`, so the worst false edges stay in the pattern for about twenty
+/// steps; five is a lower bound.
+pub const FALLBACK_STEPS: f64 = 5.0;
+
 /// How many times the final classification may send the run back to its last phase.
 pub const MAX_RECLASSIFY: usize = 3;
 
@@ -131,9 +137,9 @@ impl Race {
     /// outlier-prone factors beyond their threshold), and what comes next, GNC from the convex end, weighs
     /// every false edge at first: on a large graph one such factorization costs seconds (city10000 with
     /// 50 % false closures: 6.9·10⁷ factor entries against 1.5·10⁶). So it waits for the other start:
-    /// the other's final objective when the other finished, `None` (go on) when the other also had to
-    /// park. Both released in one step, so the outcome does not depend on timing.
-    fn park(&self, start: usize, work: f64) -> Option<f64> {
+    /// the other's final objective and work when the other finished, `None` (go on) when the other also
+    /// had to park. Both released in one step, so the outcome does not depend on timing.
+    fn park(&self, start: usize, work: f64) -> Option<(f64, f64)> {
         let other = 1 - start;
         let mut st = self.lock();
         st[start].work = work;
@@ -148,7 +154,7 @@ impl Race {
             st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
         }
         st[start].parked = false;
-        st[other].finished.map(|(objective, _)| objective)
+        st[other].finished
     }
 }
 
@@ -191,6 +197,8 @@ pub struct Gnc<'a> {
     /// The warm phase ended too far for TLS: before GNC from the convex end, wait for the other start
     /// ([`Race::park`]).
     park: bool,
+    /// What the parked start learnt: the other's final objective and work ([`Self::too_costly`]).
+    other_final: Option<(f64, f64)>,
 }
 
 impl<'a> Gnc<'a> {
@@ -221,6 +229,7 @@ impl<'a> Gnc<'a> {
             reclassified: 0,
             abandoned: false,
             park: false,
+            other_final: None,
         }
     }
 
@@ -403,15 +412,31 @@ impl StepPolicy for Gnc<'_> {
         };
         // The factorization of the iteration just done (one unit where the solver does not say).
         self.work += lin.solver.factor_len().max(1) as f64;
-        let beaten = if std::mem::take(&mut self.park) {
-            race.park(start, self.work)
-        } else {
-            race.beaten_by(start, self.work)
-        };
-        let Some(other) = beaten else {
+        if std::mem::take(&mut self.park) {
+            // Judged before its first factorization from the convex end ([`Self::too_costly`]).
+            self.other_final = race.park(start, self.work);
+            return false;
+        }
+        let Some(other) = race.beaten_by(start, self.work) else {
             return false;
         };
         self.abandoned = tls_objective_c2(lin.problem, &self.c2, values) > other;
+        self.abandoned
+    }
+
+    /// A parked start whose other start has finished goes on from the convex end only if its first
+    /// factorization there fits in its remaining work ([`RACE_WORK_LIMIT`] times the other's): its warm
+    /// objective says nothing about where the fallback ends (a 300-pose Manhattan world: 1 853 at the
+    /// warm end, 643 after the fallback, against the other start's 692), but factorizations of every
+    /// false edge at once are beyond any budget on a large graph. The fallback is charged
+    /// [`FALLBACK_STEPS`] factorizations of the pattern it starts with.
+    fn too_costly(&mut self, lin: &Linearization, values: &Values) -> bool {
+        let Some((other, other_work)) = self.other_final.take() else {
+            return false;
+        };
+        let upcoming = self.work + FALLBACK_STEPS * lin.solver.factor_len() as f64;
+        self.abandoned = upcoming > RACE_WORK_LIMIT * other_work
+            && tls_objective_c2(lin.problem, &self.c2, values) > other;
         self.abandoned
     }
 
@@ -512,7 +537,7 @@ mod tests {
             race.finish(1, 42.0);
             parked.join().unwrap()
         });
-        assert_eq!(got, Some(42.0));
+        assert_eq!(got, Some((42.0, 1e9)));
     }
 
     #[test]
