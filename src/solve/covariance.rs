@@ -48,7 +48,7 @@ use crate::graph::{Problem, Values};
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_inverse::invert_lower_triangular;
 use faer::sparse::linalg::cholesky::{SymbolicCholesky, SymbolicCholeskyRaw};
-use faer::{Accum, Mat, MatRef, Par};
+use faer::{Accum, MatMut, MatRef, Par};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::io::{self, Write};
@@ -253,13 +253,7 @@ pub fn predicted_covariances(
                 };
                 let (oa, ob) = (layout.offset[ba], layout.offset[bb]);
                 let (da, db) = (lin.vars[a].dim(), lin.vars[b].dim());
-                let mut s = [[0.0; 3]; 3];
-                for i in 0..da {
-                    for j in 0..db {
-                        let (p, q) = (inv[oa + i], inv[ob + j]);
-                        s[i][j] = factor.at(&sigma, p.max(q), p.min(q));
-                    }
-                }
+                let s = factor.block(&sigma, &inv[oa..oa + da], &inv[ob..ob + db]);
                 let (ja, jb) = (&lin.jac[a], &lin.jac[b]);
                 for r in 0..lin.dim {
                     for c in 0..lin.dim {
@@ -309,14 +303,8 @@ fn extract(f: &Supernodes, sigma: &[f64], inv: &[usize], layout: &Layout, var: V
     let block = layout.block(var);
     if let Some(b) = block {
         let o = layout.offset[b];
-        for i in 0..var.dim() {
-            for j in 0..=i {
-                let (p, q) = (inv[o + i], inv[o + j]);
-                let v = f.at(sigma, p.max(q), p.min(q));
-                covariance[i][j] = v;
-                covariance[j][i] = v;
-            }
-        }
+        let p = &inv[o..o + var.dim()];
+        covariance = f.block(sigma, p, p);
     }
     Marginal {
         var,
@@ -326,12 +314,15 @@ fn extract(f: &Supernodes, sigma: &[f64], inv: &[usize], layout: &Layout, var: V
 }
 
 /// `L` as supernodes: supernode `s` holds columns `begin[s]..begin[s + 1]` with the rows of its diagonal
-/// block, then the rows `rows[s]` below it; its values, column-major, are `l[val[s]..val[s + 1]]`. faer's
-/// simplicial factor (diagonal first in each column) is read as supernodes of one column.
+/// block, then the rows `rows[s]` below it. Column `c` of supernode `s` holds the entry of the `i`-th of
+/// those rows (counted from the supernode's first column, `i ≥ c − begin[s]`) at `l[base[c] + i]`: faer's
+/// supernodal factor stores each supernode as one column-major block, its simplicial factor each column
+/// from its diagonal down, and a run of simplicial columns each of which has the next one's rows (one
+/// pose's three unknowns, typically) is read as one supernode, so one blocked routine serves both.
 struct Supernodes<'a> {
     begin: Vec<usize>,
     rows: Vec<&'a [u32]>,
-    val: Vec<usize>,
+    base: Vec<usize>,
     l: &'a [f64],
     /// The supernode of each column.
     of_column: Vec<usize>,
@@ -343,30 +334,75 @@ fn broken(what: &str) -> SolveError {
     ))
 }
 
+/// Supernodes at least this wide take `Σ_RR · Y` as a dense product (faer's matmul on a gathered `Σ_RR`);
+/// narrower ones walk `Σ_RR`'s lower triangle in place, which for one to a few columns costs less than
+/// gathering it.
+const DENSE_WIDTH: usize = 8;
+
+/// Buffers of the recurrence, sized by the largest supernode and reused by all. Narrow supernodes keep
+/// `Y` and `Σ_RJ` row-major (a row of `nc` together), wide ones column-major (faer's dense kernels).
+#[derive(Default)]
+struct Work {
+    /// `Y = L_RJ L_JJ⁻¹`, row-major `nr × nc`.
+    y: Vec<f64>,
+    /// `Σ_RJ`, row-major `nr × nc`.
+    s_rj: Vec<f64>,
+    /// `L_JJ⁻¹`, row-major `nc × nc` (lower triangle).
+    l_inv: Vec<f64>,
+    /// Where each row of `R` lies in the columns of the supernode that holds `Σ_RR`'s current column.
+    rel: Vec<usize>,
+    /// `Σ_RR`, column-major `nr × nr`, for wide supernodes.
+    s_rr: Vec<f64>,
+    /// A wide supernode's `L` block, column-major `(nc + nr) × nc`.
+    block: Vec<f64>,
+    /// A wide supernode's `Σ_JJ`, column-major.
+    s_jj: Vec<f64>,
+}
+
 impl<'a> Supernodes<'a> {
     fn new(symbolic: &'a SymbolicCholesky<u32>, l: &'a [f64]) -> Result<Self, SolveError> {
-        let (begin, rows, val) = match symbolic.raw() {
+        let (begin, rows, base) = match symbolic.raw() {
             SymbolicCholeskyRaw::Simplicial(s) => {
                 let (cp, ri) = (s.col_ptr(), s.row_idx());
-                let mut rows = Vec::with_capacity(s.ncols());
-                for j in 0..s.ncols() {
-                    let col = &ri[cp[j] as usize..cp[j + 1] as usize];
-                    if col.first() != Some(&(j as u32)) {
+                let n = s.ncols();
+                let col = |j: usize| &ri[cp[j] as usize..cp[j + 1] as usize];
+                for j in 0..n {
+                    if col(j).first() != Some(&(j as u32)) {
                         return Err(broken("a simplicial column does not start at its diagonal"));
                     }
-                    rows.push(&col[1..]);
                 }
-                let val = cp.iter().map(|&p| p as usize).collect();
-                ((0..=s.ncols()).collect(), rows, val)
+                // Column j + 1 joins column j's supernode when column j's rows are j and column j + 1's.
+                let joins = |j: usize| col(j)[1..] == *col(j + 1);
+                let (mut begin, mut rows, mut base) = (vec![0], Vec::new(), Vec::with_capacity(n));
+                for j in 0..n {
+                    let start = *begin.last().expect("a first supernode");
+                    base.push(cp[j] as usize - (j - start));
+                    if j + 1 == n || !joins(j) {
+                        rows.push(&col(j)[1..]);
+                        begin.push(j + 1);
+                    }
+                }
+                (begin, rows, base)
             }
             SymbolicCholeskyRaw::Supernodal(s) => {
                 let ns = s.n_supernodes();
                 let mut begin: Vec<usize> =
                     s.supernode_begin().iter().map(|&b| b as usize).collect();
                 begin.push(s.ncols());
-                let rows = (0..ns).map(|k| s.supernode(k).pattern()).collect();
-                let val = s.col_ptr_for_val().iter().map(|&p| p as usize).collect();
-                (begin, rows, val)
+                let rows: Vec<&[u32]> = (0..ns).map(|k| s.supernode(k).pattern()).collect();
+                let val = s.col_ptr_for_val();
+                let mut base = Vec::with_capacity(s.ncols());
+                for k in 0..ns {
+                    let (w, h) = (
+                        begin[k + 1] - begin[k],
+                        begin[k + 1] - begin[k] + rows[k].len(),
+                    );
+                    if val[k + 1] as usize - val[k] as usize != w * h {
+                        return Err(broken("value block size"));
+                    }
+                    base.extend((0..w).map(|c| val[k] as usize + c * h));
+                }
+                (begin, rows, base)
             }
         };
         let f = Supernodes {
@@ -375,7 +411,7 @@ impl<'a> Supernodes<'a> {
                 .collect(),
             begin,
             rows,
-            val,
+            base,
             l,
         };
         f.check()?;
@@ -383,9 +419,12 @@ impl<'a> Supernodes<'a> {
     }
 
     /// The layout the recurrence relies on: rows strictly increasing below each diagonal block, and every
-    /// supernode's value block of the size its rows and columns say.
+    /// column's values inside `L`'s.
     fn check(&self) -> Result<(), SolveError> {
         let n = self.of_column.len();
+        if self.base.len() != n {
+            return Err(broken("column count"));
+        }
         for s in 0..self.rows.len() {
             let (end, rows) = (self.begin[s + 1], self.rows[s]);
             let sorted = rows.windows(2).all(|w| w[0] < w[1]);
@@ -395,9 +434,7 @@ impl<'a> Supernodes<'a> {
             {
                 return Err(broken("rows out of order"));
             }
-            if self.val[s + 1] - self.val[s] != self.height(s) * self.width(s)
-                || self.val[s + 1] > self.l.len()
-            {
+            if self.base[end - 1] + self.height(s) > self.l.len() {
                 return Err(broken("value block size"));
             }
         }
@@ -416,12 +453,12 @@ impl<'a> Supernodes<'a> {
     fn position(&self, r: usize, c: usize) -> Option<usize> {
         let s = self.of_column[c];
         let (start, end) = (self.begin[s], self.begin[s + 1]);
-        let pos = if r < end {
+        let i = if r < end {
             r - start
         } else {
             self.width(s) + self.rows[s].binary_search(&(r as u32)).ok()?
         };
-        Some(self.val[s] + (c - start) * self.height(s) + pos)
+        Some(self.base[c] + i)
     }
 
     /// `Σ(r, c)`, `r ≥ c`, from the selected inverse (0 off the pattern, where it was not computed).
@@ -429,89 +466,294 @@ impl<'a> Supernodes<'a> {
         self.position(r, c).map_or(0.0, |p| sigma[p])
     }
 
+    /// `Σ(p_i, q_j)` for the unknowns `p` and `q` (factor numbering), from the selected inverse (0 off the
+    /// pattern). The unknowns of one variable are mostly consecutive, so each search starts where the last
+    /// one in the same column's supernode ended.
+    fn block(&self, sigma: &[f64], p: &[usize], q: &[usize]) -> [[f64; 3]; 3] {
+        let mut out = [[0.0; 3]; 3];
+        let mut hint: Option<(usize, usize)> = None;
+        for (i, &pi) in p.iter().enumerate() {
+            for (j, &qj) in q.iter().enumerate() {
+                let (r, c) = (pi.max(qj), pi.min(qj));
+                let s = self.of_column[c];
+                let (start, end) = (self.begin[s], self.begin[s + 1]);
+                let k = if r < end {
+                    Some(r - start)
+                } else {
+                    let rows = self.rows[s];
+                    let r32 = r as u32;
+                    let found = match hint {
+                        Some((hs, hk)) if hs == s && hk < rows.len() && rows[hk] <= r32 => rows
+                            [hk..]
+                            .iter()
+                            .take(4)
+                            .position(|&x| x == r32)
+                            .map(|d| hk + d)
+                            .or_else(|| rows.binary_search(&r32).ok()),
+                        _ => rows.binary_search(&r32).ok(),
+                    };
+                    if let Some(k) = found {
+                        hint = Some((s, k));
+                    }
+                    found.map(|k| self.width(s) + k)
+                };
+                out[i][j] = k.map_or(0.0, |k| sigma[self.base[c] + k]);
+            }
+        }
+        out
+    }
+
     /// `Σ = (LLᵀ)⁻¹` on `L`'s pattern, in `L`'s value layout: Takahashi's recurrence by supernodes, last first.
     fn selected_inverse(&self) -> Result<Vec<f64>, SolveError> {
         let mut sigma = vec![0.0; self.l.len()];
+        let mut work = Work::default();
         for s in (0..self.rows.len()).rev() {
-            self.invert_supernode(s, &mut sigma)?;
+            self.invert_supernode(s, &mut sigma, &mut work)?;
         }
         Ok(sigma)
     }
 
     /// `Σ_JJ` and `Σ_RJ` of supernode `s`, from its `L` block and the `Σ_RR` of the supernodes after it.
-    fn invert_supernode(&self, s: usize, sigma: &mut [f64]) -> Result<(), SolveError> {
-        let (nc, nr) = (self.width(s), self.rows[s].len());
-        let block =
-            MatRef::from_column_major_slice(&self.l[self.val[s]..self.val[s + 1]], nc + nr, nc);
-        let (l_jj, l_rj) = (
-            block.submatrix(0, 0, nc, nc),
-            block.submatrix(nc, 0, nr, nc),
-        );
-        // Only the lower triangle of the diagonal block is read; the inverse's upper triangle stays zero.
-        let mut l_inv = Mat::<f64>::zeros(nc, nc);
-        invert_lower_triangular(l_inv.as_mut(), l_jj, Par::Seq);
-        let mut y = Mat::<f64>::zeros(nr, nc);
-        matmul(&mut y, Accum::Replace, l_rj, &l_inv, 1.0, Par::Seq);
-        let s_rr = self.gather(s, sigma)?;
-        let mut s_rj = Mat::<f64>::zeros(nr, nc);
-        matmul(&mut s_rj, Accum::Replace, &s_rr, &y, -1.0, Par::Seq);
-        let mut s_jj = Mat::<f64>::zeros(nc, nc);
-        matmul(
-            &mut s_jj,
-            Accum::Replace,
-            l_inv.transpose(),
-            &l_inv,
-            1.0,
-            Par::Seq,
-        );
-        matmul(&mut s_jj, Accum::Add, s_rj.transpose(), &y, -1.0, Par::Seq);
-        let out = &mut sigma[self.val[s]..self.val[s + 1]];
-        for j in 0..nc {
-            let col = &mut out[j * (nc + nr)..(j + 1) * (nc + nr)];
-            for i in 0..nc {
-                col[i] = s_jj[(i, j)];
+    fn invert_supernode(
+        &self,
+        s: usize,
+        sigma: &mut [f64],
+        w: &mut Work,
+    ) -> Result<(), SolveError> {
+        // Constant widths get their own copy of the loops (`inline(always)`), so their short inner loops
+        // are unrolled.
+        match self.width(s) {
+            nc if nc >= DENSE_WIDTH => self.invert_dense(s, sigma, w),
+            1 => self.invert_width(s, 1, sigma, w),
+            2 => self.invert_width(s, 2, sigma, w),
+            3 => self.invert_width(s, 3, sigma, w),
+            nc => self.invert_width(s, nc, sigma, w),
+        }
+    }
+
+    #[inline(always)]
+    fn invert_width(
+        &self,
+        s: usize,
+        nc: usize,
+        sigma: &mut [f64],
+        w: &mut Work,
+    ) -> Result<(), SolveError> {
+        let start = self.begin[s];
+        let nr = self.rows[s].len();
+        let l = self.l;
+        let base = &self.base[start..start + nc];
+        // L(i, k) for rows i ≥ k of the supernode (diagonal block first).
+        let lv = |i: usize, k: usize| l[base[k] + i];
+        // L_JJ⁻¹ (lower triangular), row by row: X L = I, X[i][k] = (δ_ik − Σ_{k<m≤i} X[i][m] L(m, k)) / L(k, k).
+        w.l_inv.clear();
+        w.l_inv.resize(nc * nc, 0.0);
+        for i in 0..nc {
+            let row = &mut w.l_inv[i * nc..(i + 1) * nc];
+            for k in (0..=i).rev() {
+                let mut v = if i == k { 1.0 } else { 0.0 };
+                for m in k + 1..=i {
+                    v -= row[m] * lv(m, k);
+                }
+                row[k] = v / lv(k, k);
             }
-            for i in 0..nr {
-                col[nc + i] = s_rj[(i, j)];
+        }
+        // Y = L_RJ L_JJ⁻¹, row by row: Y L_JJ = L_RJ solved from the last column.
+        w.y.clear();
+        w.y.resize(nr * nc, 0.0);
+        for a in 0..nr {
+            let row = &mut w.y[a * nc..(a + 1) * nc];
+            for k in (0..nc).rev() {
+                let mut v = lv(nc + a, k);
+                for m in k + 1..nc {
+                    v -= row[m] * lv(m, k);
+                }
+                row[k] = v / lv(k, k);
+            }
+        }
+        // Σ_RJ = −Σ_RR Y.
+        w.s_rj.clear();
+        w.s_rj.resize(nr * nc, 0.0);
+        self.walk(s, nc, sigma, w)?;
+        // Σ_JJ = L_JJ⁻ᵀ L_JJ⁻¹ − Σ_RJᵀ Y, its lower triangle, and Σ_RJ into the supernode's columns.
+        for k in 0..nc {
+            let col = &mut sigma[base[k]..base[k] + nc + nr];
+            for i in k..nc {
+                let mut v = 0.0;
+                for m in i..nc {
+                    v += w.l_inv[m * nc + i] * w.l_inv[m * nc + k];
+                }
+                for a in 0..nr {
+                    v -= w.s_rj[a * nc + i] * w.y[a * nc + k];
+                }
+                col[i] = v;
+            }
+            for a in 0..nr {
+                col[nc + a] = w.s_rj[a * nc + k];
             }
         }
         Ok(())
     }
 
-    /// `Σ_RR` for the rows `R` below supernode `s`, dense and symmetric, from the supernodes that hold them
-    /// (those after `s`). Column `R[b]`'s supernode holds every row of `R` below it, in order, so one merge
-    /// walk per column finds them.
-    fn gather(&self, s: usize, sigma: &[f64]) -> Result<Mat<f64>, SolveError> {
+    /// [`Supernodes::invert_width`] for a wide supernode, by faer's dense kernels on copies of its blocks.
+    fn invert_dense(&self, s: usize, sigma: &mut [f64], w: &mut Work) -> Result<(), SolveError> {
+        let (start, nc, nr) = (self.begin[s], self.width(s), self.rows[s].len());
+        let h = nc + nr;
+        let base = &self.base[start..start + nc];
+        // The supernode's lower part, column-major `h × nc` (a simplicial run's columns are not evenly spaced).
+        w.block.clear();
+        w.block.resize(h * nc, 0.0);
+        for k in 0..nc {
+            w.block[k * h + k..(k + 1) * h].copy_from_slice(&self.l[base[k] + k..base[k] + h]);
+        }
+        let block = MatRef::from_column_major_slice(&w.block, h, nc);
+        let (l_jj, l_rj) = (
+            block.submatrix(0, 0, nc, nc),
+            block.submatrix(nc, 0, nr, nc),
+        );
+        w.l_inv.clear();
+        w.l_inv.resize(nc * nc, 0.0);
+        let mut l_inv = MatMut::from_column_major_slice_mut(&mut w.l_inv, nc, nc);
+        invert_lower_triangular(l_inv.as_mut(), l_jj, Par::Seq);
+        w.y.clear();
+        w.y.resize(nr * nc, 0.0);
+        let mut y = MatMut::from_column_major_slice_mut(&mut w.y, nr, nc);
+        matmul(
+            y.as_mut(),
+            Accum::Replace,
+            l_rj,
+            l_inv.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        self.gather(s, sigma, w)?;
+        let s_rr = MatRef::from_column_major_slice(&w.s_rr, nr, nr);
+        let y = MatRef::from_column_major_slice(&w.y, nr, nc);
+        w.s_rj.clear();
+        w.s_rj.resize(nr * nc, 0.0);
+        let mut s_rj = MatMut::from_column_major_slice_mut(&mut w.s_rj, nr, nc);
+        matmul(s_rj.as_mut(), Accum::Replace, s_rr, y, -1.0, Par::Seq);
+        w.s_jj.clear();
+        w.s_jj.resize(nc * nc, 0.0);
+        let l_inv = MatRef::from_column_major_slice(&w.l_inv, nc, nc);
+        let mut s_jj = MatMut::from_column_major_slice_mut(&mut w.s_jj, nc, nc);
+        matmul(
+            s_jj.as_mut(),
+            Accum::Replace,
+            l_inv.transpose(),
+            l_inv,
+            1.0,
+            Par::Seq,
+        );
+        matmul(
+            s_jj.as_mut(),
+            Accum::Add,
+            s_rj.as_ref().transpose(),
+            y,
+            -1.0,
+            Par::Seq,
+        );
+        for k in 0..nc {
+            let col = &mut sigma[base[k]..base[k] + h];
+            col[k..nc].copy_from_slice(&w.s_jj[k * nc + k..(k + 1) * nc]);
+            col[nc..].copy_from_slice(&w.s_rj[k * nr..(k + 1) * nr]);
+        }
+        Ok(())
+    }
+
+    /// For each group of rows of `R` (the rows below supernode `s`) that are columns of one supernode
+    /// `t`: `f(t, b0, b1)` with `R[b0..b1]` those columns, after `w.rel[a]` for `a ≥ b0` is set to where
+    /// row `R[a]` lies in `t`'s columns. `t` holds every row of `R` below `R[b0]`, in order (they form a
+    /// clique of the filled graph), so one merge walk per group finds them.
+    #[inline(always)]
+    fn for_groups(
+        &self,
+        s: usize,
+        w: &mut Work,
+        mut f: impl FnMut(usize, usize, usize, &[usize]),
+    ) -> Result<(), SolveError> {
         let rows = self.rows[s];
         let nr = rows.len();
-        let mut m = Mat::<f64>::zeros(nr, nr);
-        for b in 0..nr {
-            let c = rows[b] as usize;
-            let t = self.of_column[c];
+        w.rel.clear();
+        w.rel.resize(nr, 0);
+        let mut b0 = 0;
+        while b0 < nr {
+            let t = self.of_column[rows[b0] as usize];
             let (start, end, below) = (self.begin[t], self.begin[t + 1], self.rows[t]);
-            let base = self.val[t] + (c - start) * self.height(t);
-            let mut k = None;
-            for a in b..nr {
-                let r = rows[a] as usize;
-                let pos = if r < end {
-                    r - start
-                } else {
-                    let mut q = k.unwrap_or_else(|| below.partition_point(|&x| (x as usize) < r));
-                    while q < below.len() && (below[q] as usize) < r {
+            let b1 = b0 + rows[b0..].partition_point(|&r| (r as usize) < end);
+            for a in b0..b1 {
+                w.rel[a] = rows[a] as usize - start;
+            }
+            if b1 < nr {
+                let mut q = below.partition_point(|&x| x < rows[b1]);
+                for a in b1..nr {
+                    while q < below.len() && below[q] < rows[a] {
                         q += 1;
                     }
-                    if below.get(q) != Some(&(r as u32)) {
+                    if below.get(q) != Some(&rows[a]) {
                         return Err(broken("a row of the filled graph is missing"));
                     }
-                    k = Some(q);
-                    self.width(t) + q
-                };
-                let v = sigma[base + pos];
-                m[(a, b)] = v;
-                m[(b, a)] = v;
+                    w.rel[a] = self.width(t) + q;
+                }
             }
+            f(t, b0, b1, &w.rel);
+            b0 = b1;
         }
-        Ok(m)
+        Ok(())
+    }
+
+    /// `Σ_RJ −= Σ_RR Y` reading `Σ_RR`'s lower triangle where it is stored: entry `(a, b)`, `a ≥ b`, is used
+    /// for row `a` and, mirrored, for row `b`.
+    #[inline(always)]
+    fn walk(&self, s: usize, nc: usize, sigma: &[f64], w: &mut Work) -> Result<(), SolveError> {
+        let rows = self.rows[s];
+        let nr = rows.len();
+        let (y, mut s_rj) = (std::mem::take(&mut w.y), std::mem::take(&mut w.s_rj));
+        let res = self.for_groups(s, w, |_, b0, b1, rel| {
+            for b in b0..b1 {
+                let col = &sigma[self.base[rows[b] as usize]..];
+                let yb: &[f64] = &y[b * nc..(b + 1) * nc];
+                let mut acc = [0.0; DENSE_WIDTH];
+                let v = col[rel[b]];
+                for k in 0..nc {
+                    acc[k] = v * yb[k];
+                }
+                for a in b + 1..nr {
+                    let v = col[rel[a]];
+                    let (ya, sa) = (&y[a * nc..(a + 1) * nc], &mut s_rj[a * nc..(a + 1) * nc]);
+                    for k in 0..nc {
+                        sa[k] -= v * yb[k];
+                        acc[k] += v * ya[k];
+                    }
+                }
+                for k in 0..nc {
+                    s_rj[b * nc + k] -= acc[k];
+                }
+            }
+        });
+        (w.y, w.s_rj) = (y, s_rj);
+        res
+    }
+
+    /// `Σ_RR`, dense and symmetric, into `w.s_rr`, from the supernodes that hold it (those after `s`).
+    fn gather(&self, s: usize, sigma: &[f64], w: &mut Work) -> Result<(), SolveError> {
+        let rows = self.rows[s];
+        let nr = rows.len();
+        let mut m = std::mem::take(&mut w.s_rr);
+        m.clear();
+        m.resize(nr * nr, 0.0);
+        let res = self.for_groups(s, w, |_, b0, b1, rel| {
+            for b in b0..b1 {
+                let col = &sigma[self.base[rows[b] as usize]..];
+                for a in b..nr {
+                    let v = col[rel[a]];
+                    m[b * nr + a] = v;
+                    m[a * nr + b] = v;
+                }
+            }
+        });
+        w.s_rr = m;
+        res
     }
 }
 
@@ -637,7 +879,7 @@ mod tests {
         CholeskySymbolicParams, SymmetricOrdering, factorize_symbolic_cholesky,
     };
     use faer::sparse::{SparseColMat, Triplet};
-    use faer::{Side, prelude::Solve};
+    use faer::{Mat, Side, prelude::Solve};
 
     /// A sparse SPD matrix with a chain, a few long-range links and dense clumps (so AMD makes supernodes of
     /// several columns), as its lower triangle and as a dense copy.
@@ -664,6 +906,53 @@ mod tests {
                 .sum();
             dense[(i, i)] = off + 0.5 + (i % 5) as f64;
         }
+        (lower_triangle(&dense), dense)
+    }
+
+    /// A pose-graph-like SPD matrix of `poses` 3 × 3 blocks: a chain, `links` random loop closures and one
+    /// dense clique of six poses (a wide supernode), with random couplings (seeded).
+    fn pose_spd(poses: usize, links: usize, seed: u64) -> (SparseColMat<u32, f64>, Mat<f64>) {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let n = 3 * poses;
+        let mut dense = Mat::<f64>::zeros(n, n);
+        let couple =
+            |dense: &mut Mat<f64>, rng: &mut rand_chacha::ChaCha8Rng, a: usize, b: usize| {
+                for i in 0..3 {
+                    for j in 0..3 {
+                        let v: f64 = rng.random_range(-1.0..1.0);
+                        dense[(3 * a + i, 3 * b + j)] += v;
+                        dense[(3 * b + j, 3 * a + i)] += v;
+                    }
+                }
+            };
+        for a in 1..poses {
+            couple(&mut dense, &mut rng, a, a - 1);
+        }
+        for _ in 0..links {
+            let (a, b) = (rng.random_range(0..poses), rng.random_range(0..poses));
+            if a != b {
+                couple(&mut dense, &mut rng, a, b);
+            }
+        }
+        let clique: Vec<usize> = (0..6).map(|k| (k * 7 + 3) % poses).collect();
+        for (x, &a) in clique.iter().enumerate() {
+            for &b in &clique[..x] {
+                couple(&mut dense, &mut rng, a, b);
+            }
+        }
+        for i in 0..n {
+            let off: f64 = (0..n)
+                .filter(|&j| j != i)
+                .map(|j| dense[(i, j)].abs())
+                .sum();
+            dense[(i, i)] = off + rng.random_range(0.1..2.0);
+        }
+        (lower_triangle(&dense), dense)
+    }
+
+    fn lower_triangle(dense: &Mat<f64>) -> SparseColMat<u32, f64> {
+        let n = dense.nrows();
         let mut triplets = Vec::new();
         for j in 0..n {
             for i in j..n {
@@ -672,15 +961,18 @@ mod tests {
                 }
             }
         }
-        let sparse = SparseColMat::try_new_from_triplets(n, n, &triplets).unwrap();
-        (sparse, dense)
+        SparseColMat::try_new_from_triplets(n, n, &triplets).unwrap()
     }
 
-    /// The selected inverse through faer's factor with `threshold`; checks every entry on `L`'s pattern against
-    /// the dense inverse and returns whether the factor was supernodal.
-    fn check_against_dense(threshold: SupernodalThreshold) -> bool {
-        let n = 80;
-        let (a, dense) = spd(n);
+    /// The selected inverse of `a` through faer's factor with `threshold`; checks every entry on `L`'s
+    /// pattern, read one by one and by 3 × 3 blocks, against the dense inverse of `dense` (within 1e-12 of
+    /// the larger diagonal) and returns whether the factor was supernodal and its supernodes' widths.
+    fn check_against_dense(
+        a: &SparseColMat<u32, f64>,
+        dense: &Mat<f64>,
+        threshold: SupernodalThreshold,
+    ) -> (bool, Vec<usize>) {
+        let n = dense.nrows();
         let params = CholeskySymbolicParams {
             supernodal_flop_ratio_threshold: threshold,
             ..Default::default()
@@ -709,13 +1001,14 @@ mod tests {
             .unwrap()
             .solve(Mat::<f64>::identity(n, n));
         let inv = permutation_inverse(&symbolic, n);
+        let tol = |p: usize, q: usize| 1e-12 * want[(p, p)].abs().max(want[(q, q)].abs());
         let mut on_pattern = 0;
         for p in 0..n {
             for q in 0..=p {
                 let (r, c) = (inv[p].max(inv[q]), inv[p].min(inv[q]));
                 if let Some(k) = f.position(r, c) {
                     let err = (sigma[k] - want[(p, q)]).abs();
-                    assert!(err < 1e-12 * want[(p, p)].abs().max(1.0), "({p},{q})");
+                    assert!(err <= tol(p, q), "({p},{q}) {} {}", sigma[k], want[(p, q)]);
                     on_pattern += 1;
                 }
             }
@@ -723,21 +1016,57 @@ mod tests {
             assert!(f.position(inv[p], inv[p]).is_some());
         }
         assert!(on_pattern > 2 * n, "{on_pattern}");
-        let supernodal = matches!(symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_));
-        if supernodal {
-            assert!(f.rows.len() < n, "some supernode has several columns");
+        // Blocks of three consecutive unknowns read as `predicted_covariances` and `marginals` read them.
+        for a in 0..n / 3 {
+            for b in 0..n / 3 {
+                let (pa, pb) = (&inv[3 * a..3 * a + 3], &inv[3 * b..3 * b + 3]);
+                let got = f.block(&sigma, pa, pb);
+                for i in 0..3 {
+                    for j in 0..3 {
+                        let (r, c) = (pa[i].max(pb[j]), pa[i].min(pb[j]));
+                        assert_eq!(got[i][j], f.at(&sigma, r, c), "block ({a},{b})");
+                    }
+                }
+            }
         }
-        supernodal
+        let supernodal = matches!(symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_));
+        let widths = (0..f.rows.len()).map(|s| f.width(s)).collect();
+        (supernodal, widths)
     }
 
     #[test]
     fn takahashi_matches_dense_inverse_on_the_supernodal_factor() {
-        assert!(check_against_dense(SupernodalThreshold::FORCE_SUPERNODAL));
+        let (a, dense) = spd(80);
+        let (supernodal, widths) =
+            check_against_dense(&a, &dense, SupernodalThreshold::FORCE_SUPERNODAL);
+        assert!(supernodal);
+        assert!(widths.len() < 80, "some supernode has several columns");
     }
 
     #[test]
     fn takahashi_matches_dense_inverse_on_the_simplicial_factor() {
-        assert!(!check_against_dense(SupernodalThreshold::FORCE_SIMPLICIAL));
+        let (a, dense) = spd(80);
+        assert!(!check_against_dense(&a, &dense, SupernodalThreshold::FORCE_SIMPLICIAL).0);
+    }
+
+    /// Pose-graph-like systems: narrow supernodes (the loops) and wide ones (faer's dense kernels) in
+    /// faer's supernodal factor, runs of simplicial columns read as supernodes in its simplicial one.
+    #[test]
+    fn takahashi_matches_dense_inverse_on_pose_graphs() {
+        let (mut narrow, mut wide, mut runs) = (false, false, false);
+        for seed in 0..4 {
+            let (a, dense) = pose_spd(40 + 10 * seed as usize, 12, seed);
+            let (supernodal, widths) =
+                check_against_dense(&a, &dense, SupernodalThreshold::FORCE_SUPERNODAL);
+            assert!(supernodal);
+            narrow |= widths.iter().any(|&w| (2..DENSE_WIDTH).contains(&w));
+            wide |= widths.iter().any(|&w| w >= DENSE_WIDTH);
+            let (supernodal, widths) =
+                check_against_dense(&a, &dense, SupernodalThreshold::FORCE_SIMPLICIAL);
+            assert!(!supernodal);
+            runs |= widths.iter().any(|&w| w >= 3);
+        }
+        assert!(narrow && wide && runs, "{narrow} {wide} {runs}");
     }
 
     #[test]
