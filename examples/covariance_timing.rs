@@ -10,7 +10,8 @@
 //! numeric factorization of `Ω` at the solution (pattern, ordering and symbolic analysis done beforehand),
 //! `predicted_covariances` and `marginals` of every pose and landmark (both from scratch: they build
 //! their own system). With `DUMP`, writes every predicted covariance and marginal there as little-endian
-//! `f64`s, so two builds can be compared entry by entry.
+//! `f64`s, so two builds can be compared entry by entry. Times are wall clock and this thread's CPU time (the
+//! latter moves less on a loaded machine).
 
 use graphslam::io::{self, Format, ReadOptions};
 use graphslam::solve::covariance::{Marginals, predicted_covariances};
@@ -20,16 +21,36 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
-fn best<T>(repeats: usize, mut f: impl FnMut() -> T) -> (f64, T) {
-    let mut t_best = f64::INFINITY;
+/// This thread's CPU time (s): on a loaded machine it moves less than the wall clock.
+fn cpu_seconds() -> f64 {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        let mut t = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime writes one timespec that we own.
+        unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+        t.tv_sec as f64 + 1e-9 * t.tv_nsec as f64
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        0.0
+    }
+}
+
+/// The best wall-clock and the best CPU time of `repeats` runs of `f`, and its last result.
+fn best<T>(repeats: usize, mut f: impl FnMut() -> T) -> ((f64, f64), T) {
+    let (mut wall, mut cpu) = (f64::INFINITY, f64::INFINITY);
     let mut out = None;
     for _ in 0..repeats {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_seconds());
         let v = f();
-        t_best = t_best.min(t.elapsed().as_secs_f64());
+        cpu = cpu.min(cpu_seconds() - c);
+        wall = wall.min(t.elapsed().as_secs_f64());
         out = Some(v);
     }
-    (t_best, out.expect("one repeat"))
+    ((wall, cpu), out.expect("one repeat"))
 }
 
 fn main() {
@@ -71,16 +92,19 @@ fn main() {
     let (t_m, m) = best(repeats, || {
         Marginals::all(&problem, values, weights).expect("marginals")
     });
+    let ms = |t: (f64, f64)| format!("{:.2} ms (cpu {:.2})", 1e3 * t.0, 1e3 * t.1);
     println!(
-        "{}: n {} |L| {} factorize {:.2} ms, predicted_covariances {:.2} ms ({:.1}x), marginals {:.2} ms ({:.1}x)",
+        "{}: n {} |L| {} factorize {}, predicted_covariances {} = {:.1}x (cpu {:.1}x), marginals {} = {:.1}x (cpu {:.1}x)",
         path.file_name().unwrap_or_default().to_string_lossy(),
         sys.omega.n,
         chol.factor_len(),
-        1e3 * t_fact,
-        1e3 * t_h,
-        t_h / t_fact,
-        1e3 * t_m,
-        t_m / t_fact
+        ms(t_fact),
+        ms(t_h),
+        t_h.0 / t_fact.0,
+        t_h.1 / t_fact.1,
+        ms(t_m),
+        t_m.0 / t_fact.0,
+        t_m.1 / t_fact.1,
     );
     if let Some(dump) = dump {
         let mut w = std::io::BufWriter::new(std::fs::File::create(dump).expect("create"));

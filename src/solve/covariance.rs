@@ -43,7 +43,7 @@ use super::checks;
 use super::linear_system::{Cholesky, Layout, LinearSystem};
 use super::robust::FactorWeights;
 use super::{RobustConfig, SolveError};
-use crate::factors::Var;
+use crate::factors::{Factor, Var};
 use crate::graph::{Problem, Values};
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_inverse::invert_lower_triangular;
@@ -238,16 +238,33 @@ pub fn predicted_covariances(
     let sigma = factor.selected_inverse()?;
     let inv = chol.factor_positions();
     let layout = &sys.layout;
-    let mut out = Vec::with_capacity(problem.factors.len());
-    for (k, f) in problem.factors.iter().enumerate() {
+    let mut out = vec![[[0.0; 3]; 3]; problem.factors.len()];
+    // Factors in the order of their first variable's column in `L`: the blocks of Σ they read then lie
+    // close together (on a large factor, reading them in file order costs a cache miss per block).
+    let first_column = |f: &Factor| {
+        f.vars()
+            .into_iter()
+            .filter_map(|v| layout.block(v).map(|b| inv[layout.offset[b]]))
+            .min()
+            .unwrap_or(0)
+    };
+    let mut order: Vec<(usize, usize)> = problem
+        .factors
+        .iter()
+        .enumerate()
+        .map(|(k, f)| (first_column(f), k))
+        .collect();
+    order.sort_unstable();
+    for (_, k) in order {
+        let f = &problem.factors[k];
         let lin = f.linearize(values);
-        // Σ of the factor's free variables, one block pair at a time: H += J_a Σ_ab J_bᵀ.
+        // Σ of the factor's free variables, one block pair a ≤ b at a time: H += J_a Σ_ab J_bᵀ (+ its transpose).
         let mut h = [[0.0; 3]; 3];
         for a in 0..lin.nvars {
             let Some(ba) = layout.block(lin.vars[a]) else {
                 continue;
             };
-            for b in 0..lin.nvars {
+            for b in a..lin.nvars {
                 let Some(bb) = layout.block(lin.vars[b]) else {
                     continue;
                 };
@@ -255,6 +272,7 @@ pub fn predicted_covariances(
                 let (da, db) = (lin.vars[a].dim(), lin.vars[b].dim());
                 let s = factor.block(&sigma, &inv[oa..oa + da], &inv[ob..ob + db]);
                 let (ja, jb) = (&lin.jac[a], &lin.jac[b]);
+                // J_a Σ_ab J_bᵀ, and for b ≠ a its transpose J_b Σ_ba J_aᵀ.
                 for r in 0..lin.dim {
                     for c in 0..lin.dim {
                         let mut v = 0.0;
@@ -264,6 +282,9 @@ pub fn predicted_covariances(
                             }
                         }
                         h[r][c] += v;
+                        if b != a {
+                            h[c][r] += v;
+                        }
                     }
                 }
             }
@@ -275,7 +296,7 @@ pub fn predicted_covariances(
                 when: "at the estimate".into(),
             });
         }
-        out.push(h);
+        out[k] = h;
     }
     Ok(out)
 }
@@ -466,38 +487,43 @@ impl<'a> Supernodes<'a> {
         self.position(r, c).map_or(0.0, |p| sigma[p])
     }
 
-    /// `Σ(p_i, q_j)` for the unknowns `p` and `q` (factor numbering), from the selected inverse (0 off the
-    /// pattern). The unknowns of one variable are mostly consecutive, so each search starts where the last
-    /// one in the same column's supernode ended.
+    /// `Σ(p_i, q_j)` for the unknowns `p` and `q` (at most 3 each, factor numbering), from the selected
+    /// inverse (0 off the pattern). The columns of one variable mostly share a supernode, whose columns have
+    /// the same rows, so each row is searched for once per supernode.
     fn block(&self, sigma: &[f64], p: &[usize], q: &[usize]) -> [[f64; 3]; 3] {
         let mut out = [[0.0; 3]; 3];
-        let mut hint: Option<(usize, usize)> = None;
+        // (supernode, row, index in the supernode's rows or NONE) of the rows found so far.
+        let mut found = [(usize::MAX, 0u32, 0usize); 9];
+        let mut n_found = 0;
         for (i, &pi) in p.iter().enumerate() {
             for (j, &qj) in q.iter().enumerate() {
                 let (r, c) = (pi.max(qj), pi.min(qj));
                 let s = self.of_column[c];
                 let (start, end) = (self.begin[s], self.begin[s + 1]);
                 let k = if r < end {
-                    Some(r - start)
+                    r - start
                 } else {
-                    let rows = self.rows[s];
                     let r32 = r as u32;
-                    let found = match hint {
-                        Some((hs, hk)) if hs == s && hk < rows.len() && rows[hk] <= r32 => rows
-                            [hk..]
-                            .iter()
-                            .take(4)
-                            .position(|&x| x == r32)
-                            .map(|d| hk + d)
-                            .or_else(|| rows.binary_search(&r32).ok()),
-                        _ => rows.binary_search(&r32).ok(),
+                    let k = match found[..n_found]
+                        .iter()
+                        .find(|&&(fs, fr, _)| fs == s && fr == r32)
+                    {
+                        Some(&(_, _, k)) => k,
+                        None => {
+                            let k = self.rows[s]
+                                .binary_search(&r32)
+                                .map_or(usize::MAX, |k| self.width(s) + k);
+                            found[n_found] = (s, r32, k);
+                            n_found += 1;
+                            k
+                        }
                     };
-                    if let Some(k) = found {
-                        hint = Some((s, k));
+                    if k == usize::MAX {
+                        continue;
                     }
-                    found.map(|k| self.width(s) + k)
+                    k
                 };
-                out[i][j] = k.map_or(0.0, |k| sigma[self.base[c] + k]);
+                out[i][j] = sigma[self.base[c] + k];
             }
         }
         out
