@@ -2,19 +2,24 @@
 //! solution of a data set.
 //!
 //! ```text
-//! cargo run --release --example covariance_timing -- FILE.g2o [REPEATS] [DUMP] [ROBUST]
+//! cargo run --release --example covariance_timing -- FILE.g2o [REPEATS] [DUMP] [ROBUST] [drop-rejected]
 //! ```
+//!
+//! With `drop-rejected` (after a robust solve), the factors of weight 0 are taken out of the problem
+//! before the covariance queries: what they cost in fill when they stay in `Ω`'s pattern.
 //!
 //! Solves `FILE` (Gauss-Newton, the defaults; with `ROBUST`, e.g. `auto`, that `--robust` and its final
 //! weights), then times, each the best of `REPEATS` (default 5): one
 //! numeric factorization of `Ω` at the solution (pattern, ordering and symbolic analysis done beforehand),
 //! `predicted_covariances` and `marginals` of every pose and landmark (both from scratch: they build
-//! their own system). With `DUMP`, writes every predicted covariance and marginal there as little-endian
+//! their own system), and after a robust solve `predicted_covariances_of_kept`. With `DUMP`, writes every predicted covariance and marginal there as little-endian
 //! `f64`s, so two builds can be compared entry by entry. Times are wall clock and this thread's CPU time (the
 //! latter moves less on a loaded machine).
 
 use graphslam::io::{self, Format, ReadOptions};
-use graphslam::solve::covariance::{Marginals, predicted_covariances};
+use graphslam::solve::covariance::{
+    Marginals, predicted_covariances, predicted_covariances_of_kept,
+};
 use graphslam::solve::linear_system::{Cholesky, Layout, LinearSystem};
 use graphslam::solve::{Options, RobustConfig, robust::FactorWeights};
 use std::io::Write;
@@ -64,7 +69,23 @@ fn main() {
     if let Some(r) = &robust {
         options.robust = RobustConfig::parse(r).expect("ROBUST");
     }
-    let solution = graphslam::solve::solve(&problem, &options).expect("solve");
+    let mut solution = graphslam::solve::solve(&problem, &options).expect("solve");
+    let mut problem = problem;
+    if args.next().as_deref() == Some("drop-rejected")
+        && let Some(w) = solution.weights.take()
+    {
+        let keep: Vec<bool> = w.iter().map(|&x| x != 0.0).collect();
+        let mut k = 0;
+        problem.factors.retain(|_| {
+            k += 1;
+            keep[k - 1]
+        });
+        solution.weights = Some(w.into_iter().filter(|&x| x != 0.0).collect());
+        println!(
+            "dropped the factors of weight 0: {} left",
+            problem.factors.len()
+        );
+    }
     let values = &solution.values;
     let weights = solution.weights.as_deref();
     if let Some(w) = weights {
@@ -106,6 +127,17 @@ fn main() {
         t_m.0 / t_fact.0,
         t_m.1 / t_fact.1,
     );
+    if let Some(w) = weights {
+        let (t_k, _) = best(repeats, || {
+            predicted_covariances_of_kept(&problem, values, w).expect("kept")
+        });
+        println!(
+            "predicted_covariances_of_kept {} = {:.1}x (cpu {:.1}x)",
+            ms(t_k),
+            t_k.0 / t_fact.0,
+            t_k.1 / t_fact.1
+        );
+    }
     if let Some(dump) = dump {
         let mut w = std::io::BufWriter::new(std::fs::File::create(dump).expect("create"));
         let numbers = h

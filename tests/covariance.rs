@@ -7,7 +7,9 @@ use graphslam::factors::{Factor, Information, RangeFactor, Var};
 use graphslam::geometry::Point2;
 use graphslam::io::{self, Format, ReadOptions};
 use graphslam::sim::{self, SimOptions, World};
-use graphslam::solve::covariance::{Marginals, marginals};
+use graphslam::solve::covariance::{
+    Marginals, marginals, predicted_covariances, predicted_covariances_of_kept,
+};
 use graphslam::solve::linear_system::{Layout, LinearSystem};
 use graphslam::solve::robust::FactorWeights;
 use graphslam::solve::{self, Options, RobustConfig, SolveError};
@@ -399,5 +401,114 @@ fn supernodal_factor_of_a_large_file_matches_column_solves() {
                 assert!(rel < 1e-9, "{:?} ({i},{j}): relative {rel:e}", e.var);
             }
         }
+    }
+}
+
+/// `H = J Σ Jᵀ` of every factor from the dense inverse of `Ω` (all weights 1).
+fn dense_predicted(problem: &Problem, values: &Values) -> Vec<[[f64; 3]; 3]> {
+    let (layout, inv) = dense_inverse(problem, values, &RobustConfig::default());
+    let n = layout.n;
+    let mut out = Vec::new();
+    for f in &problem.factors {
+        let lin = f.linearize(values);
+        let mut h = [[0.0; 3]; 3];
+        for a in 0..lin.nvars {
+            for b in 0..lin.nvars {
+                let (Some(ba), Some(bb)) = (layout.block(lin.vars[a]), layout.block(lin.vars[b]))
+                else {
+                    continue;
+                };
+                let (oa, ob) = (layout.offset[ba], layout.offset[bb]);
+                for r in 0..lin.dim {
+                    for c in 0..lin.dim {
+                        for i in 0..lin.vars[a].dim() {
+                            for j in 0..lin.vars[b].dim() {
+                                h[r][c] += lin.jac[a][r][i]
+                                    * inv[(oa + i) * n + ob + j]
+                                    * lin.jac[b][c][j];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out.push(h);
+    }
+    out
+}
+
+/// The largest difference between two 3 × 3 blocks relative to the larger's largest entry.
+fn block_difference(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> f64 {
+    let scale = a
+        .iter()
+        .chain(b)
+        .flatten()
+        .fold(0.0, |m: f64, v| m.max(v.abs()));
+    let diff = a
+        .iter()
+        .flatten()
+        .zip(b.iter().flatten())
+        .fold(0.0, |m: f64, (x, y)| m.max((x - y).abs()));
+    if scale == 0.0 { diff } else { diff / scale }
+}
+
+#[test]
+fn lab_predicted_covariances_equal_dense_inverse() {
+    for world in [World::Lab1, World::Lab3] {
+        let problem = lab(world);
+        let sol = solve::solve(&problem, &Options::default()).unwrap();
+        let h = predicted_covariances(&problem, &sol.values, None).unwrap();
+        let want = dense_predicted(&problem, &sol.values);
+        assert_eq!(h.len(), problem.factors.len());
+        let worst = h
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| block_difference(a, b))
+            .fold(0.0, f64::max);
+        eprintln!("{world:?}: worst relative difference of H {worst:e}");
+        assert!(worst < 1e-9, "{world:?}: {worst:e}");
+        // A factor's H is below its noise: W⁻¹ − H is the residual's covariance.
+        assert!(h.iter().all(|h| h[0][0] > 0.0));
+    }
+}
+
+/// Factors of weight 0 are left out of `Ω`'s pattern (marginals, `predicted_covariances_of_kept`); of
+/// weight 1e-200 they stay in it with the same numbers, to rounding.
+#[test]
+fn factors_of_weight_zero_change_nothing_but_the_pattern() {
+    let problem = lab(World::Lab1);
+    let sol = solve::solve(&problem, &Options::default()).unwrap();
+    let nf = problem.factors.len();
+    // Every seventh factor that is not odometry out (odometry keeps the chain connected).
+    let out: Vec<bool> = (0..nf)
+        .map(|k| {
+            k % 7 == 3
+                && problem.factors[k]
+                    .vars()
+                    .into_iter()
+                    .any(|v| matches!(v, Var::Landmark(_)))
+        })
+        .collect();
+    assert!(out.iter().filter(|&&o| o).count() > 5);
+    let zero: Vec<f64> = out.iter().map(|&o| if o { 0.0 } else { 1.0 }).collect();
+    let tiny: Vec<f64> = out.iter().map(|&o| if o { 1e-200 } else { 1.0 }).collect();
+    let kept = predicted_covariances_of_kept(&problem, &sol.values, &zero).unwrap();
+    let full = predicted_covariances(&problem, &sol.values, Some(&tiny)).unwrap();
+    for k in 0..nf {
+        match kept[k] {
+            None => assert!(out[k], "{k}"),
+            Some(h) => {
+                assert!(!out[k], "{k}");
+                let d = block_difference(&h, &full[k]);
+                assert!(d < 1e-9, "factor {k}: {d:e}");
+            }
+        }
+    }
+    let m_zero = Marginals::all(&problem, &sol.values, Some(&zero)).unwrap();
+    let m_tiny = Marginals::all(&problem, &sol.values, Some(&tiny)).unwrap();
+    for (a, b) in m_zero.entries.iter().zip(&m_tiny.entries) {
+        assert_eq!(a.var, b.var);
+        let d = block_difference(&a.covariance, &b.covariance);
+        assert!(d < 1e-12, "{:?}: {d:e}", a.var);
     }
 }

@@ -149,7 +149,7 @@ pub fn marginals(
             "no covariance for {v:?}: the problem has no such variable"
         )));
     }
-    let (sys, chol) = factorize_at(problem, values, weights)?;
+    let (sys, chol) = factorize_at(problem, values, weights, true)?;
     let (symbolic, l) = chol.factor().expect("factorized");
     let factor = Supernodes::new(symbolic, l)?;
     let sigma = factor.selected_inverse()?;
@@ -177,7 +177,7 @@ pub fn log_det_information(
     weights: Option<&[f64]>,
 ) -> Result<f64, SolveError> {
     problem.validate_values(values)?;
-    let (sys, chol) = factorize_at(problem, values, weights)?;
+    let (sys, chol) = factorize_at(problem, values, weights, true)?;
     let (symbolic, l) = chol.factor().expect("factorized");
     let factor = Supernodes::new(symbolic, l)?;
     Ok((0..sys.layout.n)
@@ -186,18 +186,28 @@ pub fn log_det_information(
 }
 
 /// `Ω` at `values` (each factor's information scaled by its weight in `weights`) over the free variables, with
-/// the checks [`marginals`] documents, and its Cholesky factor.
+/// the checks [`marginals`] documents, and its Cholesky factor. With `prune`, the factors of weight 0 are left
+/// out of `Ω`'s pattern: they add nothing to its numbers, but a robust solve's rejected outliers are mostly
+/// long false loop closures whose fill would multiply `L`'s size (M3500 with 976 of them: 3.6·10⁶ entries
+/// instead of 1.9·10⁵).
 fn factorize_at(
     problem: &Problem,
     values: &Values,
     weights: Option<&[f64]>,
+    prune: bool,
 ) -> Result<(LinearSystem, Cholesky), SolveError> {
     let gauge = problem.gauge();
     let layout = Layout::new(problem, &gauge, true);
     if layout.n == 0 {
         return Err(SolveError::Empty);
     }
-    let mut sys = LinearSystem::for_cholesky(problem, layout, Vec::new())?;
+    let active = match weights {
+        Some(w) if prune && w.contains(&0.0) => (0..problem.factors.len())
+            .map(|k| w.get(k).is_none_or(|&x| x != 0.0))
+            .collect(),
+        _ => Vec::new(),
+    };
+    let mut sys = LinearSystem::for_cholesky(problem, layout, active)?;
     let scale = FactorWeights {
         gnc: weights.map(<[f64]>::to_vec).unwrap_or_default(),
         ..FactorWeights::default()
@@ -231,14 +241,40 @@ pub fn predicted_covariances(
     values: &Values,
     weights: Option<&[f64]>,
 ) -> Result<Vec<[[f64; 3]; 3]>, SolveError> {
+    let h = predicted(problem, values, weights, false)?;
+    Ok(h.into_iter()
+        .map(|h| h.expect("every factor kept"))
+        .collect())
+}
+
+/// [`predicted_covariances`] of the factors of nonzero weight in `weights` (a robust solve's
+/// [`super::Solution::weights`]), `None` for the others. The factors of weight 0 are left out of `Ω`'s
+/// pattern: they add nothing to its numbers, so the `H` of the others is the same, but the fill of a robust
+/// solve's rejected false loop closures is not paid (M3500 with half its loop closures false: 14 ms instead
+/// of 0.36 s). Errors as [`marginals`].
+pub fn predicted_covariances_of_kept(
+    problem: &Problem,
+    values: &Values,
+    weights: &[f64],
+) -> Result<Vec<Option<[[f64; 3]; 3]>>, SolveError> {
+    predicted(problem, values, Some(weights), true)
+}
+
+/// `H` of each factor; with `prune`, `None` for those of weight 0, left out of `Ω`.
+fn predicted(
+    problem: &Problem,
+    values: &Values,
+    weights: Option<&[f64]>,
+    prune: bool,
+) -> Result<Vec<Option<[[f64; 3]; 3]>>, SolveError> {
     problem.validate_values(values)?;
-    let (sys, chol) = factorize_at(problem, values, weights)?;
+    let (sys, chol) = factorize_at(problem, values, weights, prune)?;
     let (symbolic, l) = chol.factor().expect("factorized");
     let factor = Supernodes::new(symbolic, l)?;
     let sigma = factor.selected_inverse()?;
     let inv = chol.factor_positions();
     let layout = &sys.layout;
-    let mut out = vec![[[0.0; 3]; 3]; problem.factors.len()];
+    let mut out = vec![None; problem.factors.len()];
     // Factors in the order of their first variable's column in `L`: the blocks of Σ they read then lie
     // close together (on a large factor, reading them in file order costs a cache miss per block).
     let first_column = |f: &Factor| {
@@ -256,6 +292,9 @@ pub fn predicted_covariances(
         .collect();
     order.sort_unstable();
     for (_, k) in order {
+        if !sys.is_active(k) {
+            continue;
+        }
         let f = &problem.factors[k];
         let lin = f.linearize(values);
         // Σ of the factor's free variables, one block pair a ≤ b at a time: H += J_a Σ_ab J_bᵀ (+ its transpose).
@@ -296,7 +335,7 @@ pub fn predicted_covariances(
                 when: "at the estimate".into(),
             });
         }
-        out[k] = h;
+        out[k] = Some(h);
     }
     Ok(out)
 }
