@@ -419,13 +419,12 @@ fn dense_predicted(problem: &Problem, values: &Values) -> Vec<[[f64; 3]; 3]> {
                     continue;
                 };
                 let (oa, ob) = (layout.offset[ba], layout.offset[bb]);
-                for r in 0..lin.dim {
-                    for c in 0..lin.dim {
-                        for i in 0..lin.vars[a].dim() {
-                            for j in 0..lin.vars[b].dim() {
-                                h[r][c] += lin.jac[a][r][i]
-                                    * inv[(oa + i) * n + ob + j]
-                                    * lin.jac[b][c][j];
+                let (ja, jb) = (&lin.jac[a][..lin.dim], &lin.jac[b][..lin.dim]);
+                for (hr, jar) in h.iter_mut().zip(ja) {
+                    for (hrc, jbc) in hr.iter_mut().zip(jb) {
+                        for (i, jari) in jar.iter().enumerate().take(lin.vars[a].dim()) {
+                            for (j, jbcj) in jbc.iter().enumerate().take(lin.vars[b].dim()) {
+                                *hrc += jari * inv[(oa + i) * n + ob + j] * jbcj;
                             }
                         }
                     }
