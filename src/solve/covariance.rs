@@ -29,8 +29,11 @@
 //! Σ_JJ = (L_JJ L_JJᵀ)⁻¹ − Σ_RJᵀ · Y
 //! ```
 //!
-//! with `Σ_RR` gathered from the supernodes already done. faer's simplicial factor (its choice for small or
-//! very sparse systems) is read as supernodes of one column, so one routine serves both.
+//! with `Σ_RR` read from the supernodes already done (walked in place for narrow supernodes, gathered for
+//! faer's dense kernels in wide ones). faer's simplicial factor (its choice for small or very sparse systems)
+//! is read as supernodes too (runs of columns with nested rows), so one routine serves both. Factors of
+//! weight 0 are left out of `Ω`'s pattern where the caller does not ask for their own `H`: they add
+//! nothing to `Ω`, only fill to `L`.
 //!
 //! - K. Takahashi, J. Fagan, M.-S. Chen, "Formation of a sparse bus impedance matrix and its application to
 //!   short circuit study", Proc. 8th PICA Conference, 1973.
