@@ -7,7 +7,7 @@
 //! rejected instead. Its own residual is small; what gives it away is how much the rest had to move.
 //!
 //! For an accepted closure with residual `e`, information `W` and predicted covariance `H = J Σ Jᵀ` at the
-//! solution ([`super::covariance::predicted_covariances`]), the least-squares residual has covariance
+//! solution ([`super::covariance::predicted_covariances_of_kept`]), the least-squares residual has covariance
 //! `W⁻¹ − H`, and
 //!
 //! ```text
@@ -36,7 +36,7 @@
 //! that TLS accepted had `t` ≥ 92, no true closure of a correct solution was a suspect (largest true `t`:
 //! 15 on M3500, 22 on city10000, 47 on intel).
 
-use super::covariance::predicted_covariances;
+use super::covariance::predicted_covariances_of_kept;
 use super::{RobustConfig, Solution, SolveError};
 use crate::graph::Problem;
 use serde::Serialize;
@@ -72,7 +72,7 @@ pub struct Suspect {
 
 /// The accepted loop closures of `solution` (weight ≥ 0.5, not declared known inliers or outliers)
 /// that stand out by their deleted residual, worst first. Errors: the marginals could not be computed
-/// (see [`predicted_covariances`]).
+/// (see [`predicted_covariances_of_kept`]).
 pub fn suspects(
     problem: &Problem,
     solution: &Solution,
@@ -94,14 +94,15 @@ pub fn suspects(
         // Too few to know their spread.
         return Ok(Vec::new());
     }
-    let h = predicted_covariances(problem, &solution.values, Some(weights))?;
+    let h = predicted_covariances_of_kept(problem, &solution.values, weights)?;
     let values = &solution.values;
     let d2: Vec<(usize, usize, f64)> = accepted
         .iter()
         .filter_map(|&k| {
             let f = &problem.factors[k];
             let lin = f.linearize(values);
-            deleted_residual(&lin.e, &f.information().m(), &h[k], lin.dim).map(|d| (k, lin.dim, d))
+            let h = h[k].as_ref()?;
+            deleted_residual(&lin.e, &f.information().m(), h, lin.dim).map(|d| (k, lin.dim, d))
         })
         .collect();
     let dim = d2.first().map_or(3, |&(_, d, _)| d);
