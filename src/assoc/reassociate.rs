@@ -31,6 +31,7 @@ use super::{distance2, innovation};
 use crate::factors::Var;
 use crate::graph::Problem;
 use crate::solve::covariance::marginals;
+use crate::solve::gnc::tls_objective;
 use crate::solve::robust::REJECTED;
 use crate::solve::{self, Options, Solution, SolveError};
 use serde::Serialize;
@@ -181,8 +182,9 @@ fn find_moves(
 }
 
 /// Try the rejected sightings of a robust `solution` of `problem` against the other landmarks (see the
-/// module documentation). `Ok(None)`: no sighting was rejected, none had a single explaining landmark, or
-/// the marginals at the solution could not be computed.
+/// module documentation). `Ok(None)`: no sighting was rejected, none had a single explaining landmark,
+/// the marginals at the solution could not be computed, or the second solve ended with a higher TLS
+/// objective than the first (the first is then the answer).
 pub fn reassociate(
     problem: &Problem,
     solution: &Solution,
@@ -210,7 +212,17 @@ pub fn reassociate(
     options.robust.inliers.sort_unstable();
     options.robust.inliers.dedup();
     moved.initial = values.clone();
-    let again = solve::continued(solution.clone(), solve::solve(&moved, &options)?);
+    let second = solve::solve(&moved, &options)?;
+    // The second solve starts where the first ended and only adds sightings the rest explains, so by the
+    // TLS objective (the restored sightings counted in full at both ends) it can only gain; a robust
+    // re-solve that wanders into a worse basin is not kept.
+    let gnc = options.robust.gnc.unwrap_or_default();
+    let before = tls_objective(problem, &gnc, &options.robust.inliers, values);
+    let after_objective = tls_objective(&moved, &gnc, &options.robust.inliers, &second.values);
+    if after_objective > before * (1.0 + 1e-9) {
+        return Ok(None);
+    }
+    let again = solve::continued(solution.clone(), second);
     let after = again.weights.as_deref().unwrap_or(&[]);
     let mut report = Vec::with_capacity(moves.len());
     for mv in &moves {

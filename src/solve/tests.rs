@@ -1621,3 +1621,36 @@ fn levenberg_marquardt_with_rejections_is_the_same_in_place_as_with_omega_kept()
     assert!(rel < 1e-9, "{rel}");
     assert!(chol.values.max_change(&schur.values) < 1e-8);
 }
+
+#[test]
+fn a_light_returning_factor_waits_for_a_heavier_one_or_the_stop() {
+    use super::linear_system::{Layout, LinearSystem, WEIGHT_IN, WEIGHT_SOON};
+    let (problem, _) = ring_world(0.0, 0.0);
+    let n = problem.factors.len();
+    // Factor 5 left out of the pattern, every other factor in and weighing 1.
+    let out = 5;
+    let mut active = vec![true; n];
+    active[out] = false;
+    let layout = Layout::new(&problem, &problem.gauge(), true);
+    let mut sys = LinearSystem::with_factors(&problem, layout, active).unwrap();
+    let weighed = |w: f32| {
+        let mut ws = vec![1.0f32; n];
+        ws[out] = w;
+        ws
+    };
+    // Coming back lightly: the run goes on with the present pattern, but may not stop with it.
+    sys.put_weights_seen(weighed(10.0 * WEIGHT_IN));
+    assert!(sys.next_pattern(&problem, false).is_none());
+    assert!(sys.lacks_weighing_factor());
+    let strict = sys
+        .next_pattern(&problem, true)
+        .expect("the stop check lets it in");
+    assert!(strict[out] && strict.iter().all(|&a| a));
+    // Coming back heavily: in at once.
+    sys.put_weights_seen(weighed(WEIGHT_SOON));
+    assert!(sys.next_pattern(&problem, false).is_some());
+    // Below the entry weight: it stays out, and the run may stop.
+    sys.put_weights_seen(weighed(WEIGHT_IN / 10.0));
+    assert!(sys.next_pattern(&problem, true).is_none());
+    assert!(!sys.lacks_weighing_factor());
+}

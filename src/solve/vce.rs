@@ -279,7 +279,15 @@ fn statistics(
     groups: &[Group],
 ) -> Result<Stats, SolveError> {
     let weights = solution.weights.as_deref();
-    let h = predicted_covariances(problem, &solution.values, weights)?;
+    // After a robust solve, the rejected factors (weight 0) stay out of the pattern; they are skipped
+    // below anyway.
+    let h: Vec<[[f64; 3]; 3]> = match weights {
+        Some(w) => super::covariance::predicted_covariances_of_kept(problem, &solution.values, w)?
+            .into_iter()
+            .map(|h| h.unwrap_or([[0.0; 3]; 3]))
+            .collect(),
+        None => predicted_covariances(problem, &solution.values, None)?,
+    };
     let n = groups.len();
     let mut s = Stats {
         factors: vec![0; n],
