@@ -30,10 +30,10 @@
 //! some graphs (docs/BENCHMARKS.md: GM on city10000 with 50 % false closures, seed 2; DCS on M3500, 50 %,
 //! seed 2), and there the objective tells the basins apart: every true loop closure wrongly rejected costs
 //! its threshold. A start still above the other's final objective after twice the other's work is given
-//! up ([`Race`]); a start whose warm phase ends too far for TLS waits for the other before it runs
-//! GNC from the convex end ([`Race::park`]). When a warm estimate leaves more than half of the outlier-prone factors beyond their
+//! up ([`Race`]). When a warm estimate leaves more than half of the outlier-prone factors beyond their
 //! threshold, the start was too far for the warm kernel (a long path with tight motion noise, where every
-//! sighting is far off at first): GNC-GM from the convex end runs next, then the TLS schedule.
+//! sighting is far off at first): GNC-GM from the convex end runs next, then the TLS schedule; such a
+//! start first waits for the other (`Race::park`), and goes on only if the fallback fits in its budget.
 
 use super::driver::{Linearization, Proposal, StepPolicy, Verdict};
 use super::robust::{GncLoss, GncOptions, outlier_prone};
@@ -80,7 +80,7 @@ enum Phase {
 /// many false edges in its pattern slow), not in seconds, so that the same input always gives the same
 /// answer. Start `s` at work `W` is given up when the other finished with work below
 /// `W / RACE_WORK_LIMIT` and a lower TLS objective than `s` has now. To know whether that holds, `s` waits
-/// until the other has finished, has parked ([`Race::park`]) or has done at least `W / RACE_WORK_LIMIT`
+/// until the other has finished, has parked (`Race::park`) or has done at least `W / RACE_WORK_LIMIT`
 /// itself; the waits cannot deadlock, as each asks for less than half of its own work. (Measured: giving
 /// up at the other's work instead, or when the last step's rate could not close the gap, lost Victoria
 /// Park's better basin in its second chance, TLS objective 17 813 against 15 996: the objective of a start
