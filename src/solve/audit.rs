@@ -38,6 +38,7 @@
 
 use super::covariance::predicted_covariances_of_kept;
 use super::{RobustConfig, Solution, SolveError};
+use crate::factors::Information;
 use crate::graph::Problem;
 use serde::Serialize;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
@@ -102,7 +103,7 @@ pub fn suspects(
             let f = &problem.factors[k];
             let lin = f.linearize(values);
             let h = h[k].as_ref()?;
-            deleted_residual(&lin.e, &f.information().m(), h, lin.dim).map(|d| (k, lin.dim, d))
+            deleted_residual(&lin.e, f.information(), h).map(|d| (k, lin.dim, d))
         })
         .collect();
     let dim = d2.first().map_or(3, |&(_, d, _)| d);
@@ -143,63 +144,16 @@ pub fn suspects(
 
 /// `eᵀ (W⁻¹ − H)⁻¹ e` over the first `dim` entries; `None` when `W⁻¹ − H` is not positive definite
 /// (a closure with no redundancy at all: nothing else measures what it measures).
-fn deleted_residual(e: &[f64; 3], w: &[[f64; 3]; 3], h: &[[f64; 3]; 3], dim: usize) -> Option<f64> {
-    let cov = invert_spd(w, dim)?;
+fn deleted_residual(e: &[f64; 3], w: &Information, h: &[[f64; 3]; 3]) -> Option<f64> {
+    let cov = w.inverse();
     let mut s = [[0.0; 3]; 3];
-    for i in 0..dim {
-        for j in 0..dim {
+    for i in 0..w.dim {
+        for j in 0..w.dim {
             s[i][j] = cov[i][j] - h[i][j];
         }
     }
-    let s_inv = invert_spd(&s, dim)?;
-    let mut d2 = 0.0;
-    for i in 0..dim {
-        for j in 0..dim {
-            d2 += e[i] * s_inv[i][j] * e[j];
-        }
-    }
+    let d2 = Information::from_covariance(w.dim, s).ok()?.mahalanobis2(e);
     (d2.is_finite() && d2 >= 0.0).then_some(d2)
-}
-
-/// The inverse of the leading `dim × dim` block of a symmetric positive definite `m`, by Cholesky;
-/// `None` when it is not positive definite.
-fn invert_spd(m: &[[f64; 3]; 3], dim: usize) -> Option<[[f64; 3]; 3]> {
-    let mut l = [[0.0; 3]; 3];
-    for j in 0..dim {
-        let mut d = m[j][j];
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
-        }
-        if d.is_nan() || d <= 1e-300 {
-            return None;
-        }
-        l[j][j] = d.sqrt();
-        for i in j + 1..dim {
-            let mut v = m[i][j];
-            for k in 0..j {
-                v -= l[i][k] * l[j][k];
-            }
-            l[i][j] = v / l[j][j];
-        }
-    }
-    // Columns of L⁻¹ by forward substitution, then (L⁻¹)ᵀ L⁻¹.
-    let mut li = [[0.0; 3]; 3];
-    for c in 0..dim {
-        for i in c..dim {
-            let mut v = if i == c { 1.0 } else { 0.0 };
-            for k in c..i {
-                v -= l[i][k] * li[k][c];
-            }
-            li[i][c] = v / l[i][i];
-        }
-    }
-    let mut inv = [[0.0; 3]; 3];
-    for i in 0..dim {
-        for j in 0..dim {
-            inv[i][j] = (i.max(j)..dim).map(|k| li[k][i] * li[k][j]).sum();
-        }
-    }
-    Some(inv)
 }
 
 #[cfg(test)]
@@ -207,30 +161,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn spd_inverse_matches_the_matrix() {
-        let m = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
-        let inv = invert_spd(&m, 3).unwrap();
-        for i in 0..3 {
-            for j in 0..3 {
-                let p: f64 = (0..3).map(|k| m[i][k] * inv[k][j]).sum();
-                assert!((p - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
-            }
-        }
-        assert!(invert_spd(&[[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]], 3).is_none());
-    }
-
-    #[test]
     fn deleted_residual_grows_with_leverage() {
         // One scalar measurement with noise variance 1 and residual 0.5: at leverage h the deleted
         // residual is e² / (1 − h), as in linear regression.
-        let w = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]];
+        let w = Information::scalar(1.0).unwrap();
         let e = [0.5, 0.0, 0.0];
         for h in [0.0, 0.5, 0.9, 0.99] {
             let hh = [[h, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]];
-            let d2 = deleted_residual(&e, &w, &hh, 1).unwrap();
+            let d2 = deleted_residual(&e, &w, &hh).unwrap();
             assert!((d2 - 0.25 / (1.0 - h)).abs() < 1e-12, "{h}: {d2}");
         }
         let none = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]];
-        assert!(deleted_residual(&e, &w, &none, 1).is_none());
+        assert!(deleted_residual(&e, &w, &none).is_none());
     }
 }
