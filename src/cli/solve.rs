@@ -15,6 +15,7 @@ use graphslam::report::SolveReport;
 use graphslam::sighting::{Sightings, hide_ids};
 use graphslam::solve::chordal::{self, InitMethod};
 use graphslam::solve::covariance::{Marginals, TableFormat, write_marginals};
+use graphslam::solve::gnc::GiveUp;
 use graphslam::solve::vce::{self, Grouping, NoiseReport, VceOptions};
 use graphslam::solve::{
     self, Algorithm, LinearSolver, LmDamping, LmOptions, Options, RobustConfig,
@@ -982,10 +983,15 @@ fn table(r: &SolveReport) -> String {
                 st.tls_objective,
                 st.iterations,
                 st.seconds,
-                if st.abandoned {
-                    " (abandoned: the other had finished lower)"
-                } else {
-                    ""
+                match st.given_up {
+                    Some(GiveUp::Lost) => " (given up: the other had finished lower)",
+                    Some(GiveUp::SameInliers) => {
+                        " (given up: the other had ended first over the same inliers)"
+                    }
+                    Some(GiveUp::Stalled) => {
+                        " (given up: its TLS schedule stalled above the other's end)"
+                    }
+                    None => "",
                 }
             );
         }

@@ -36,7 +36,8 @@
 //! that TLS accepted had `t` ≥ 92, no true closure of a correct solution was a suspect (largest true `t`:
 //! 15 on M3500, 22 on city10000, 47 on intel).
 
-use super::covariance::predicted_covariances_of_kept;
+use super::covariance::{predicted_covariances_in, predicted_covariances_of_kept};
+use super::linear_system::LinearSystem;
 use super::{RobustConfig, Solution, SolveError};
 use crate::factors::Information;
 use crate::graph::Problem;
@@ -74,11 +75,15 @@ pub struct Suspect {
 /// The accepted loop closures of `solution` (weight ≥ 0.5, not declared known inliers or outliers)
 /// that stand out by their deleted residual, worst first. Errors: the marginals could not be computed
 /// (see [`predicted_covariances_of_kept`]).
+///
+/// With `sys`, the solve's own system (factorized in place), the marginals are taken there, without a new
+/// analysis ([`predicted_covariances_in`]).
 pub fn suspects(
     problem: &Problem,
     solution: &Solution,
     robust: &RobustConfig,
     round: usize,
+    sys: Option<&mut LinearSystem>,
 ) -> Result<Vec<Suspect>, SolveError> {
     let Some(weights) = solution.weights.as_deref() else {
         return Ok(Vec::new());
@@ -95,7 +100,13 @@ pub fn suspects(
         // Too few to know their spread.
         return Ok(Vec::new());
     }
-    let h = predicted_covariances_of_kept(problem, &solution.values, weights)?;
+    let in_place = sys.and_then(|sys| {
+        predicted_covariances_in(sys, problem, &solution.values, weights, &accepted)
+    });
+    let h = match in_place {
+        Some(h) => h?,
+        None => predicted_covariances_of_kept(problem, &solution.values, weights)?,
+    };
     let values = &solution.values;
     let d2: Vec<(usize, usize, f64)> = accepted
         .iter()

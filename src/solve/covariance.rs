@@ -298,49 +298,116 @@ fn predicted(
         if !sys.is_active(k) {
             continue;
         }
-        let f = &problem.factors[k];
-        let lin = f.linearize(values);
-        // Σ of the factor's free variables, one block pair a ≤ b at a time: H += J_a Σ_ab J_bᵀ (+ its transpose).
-        let mut h = [[0.0; 3]; 3];
-        for a in 0..lin.nvars {
-            let Some(ba) = layout.block(lin.vars[a]) else {
+        let sigma_block = |ba: usize, bb: usize, da: usize, db: usize| {
+            let (oa, ob) = (layout.offset[ba], layout.offset[bb]);
+            factor.block(&sigma, &inv[oa..oa + da], &inv[ob..ob + db])
+        };
+        let h = factor_h(problem, values, layout, k, sigma_block)?;
+        out[k] = Some(h);
+    }
+    Ok(out)
+}
+
+/// `H = J Σ Jᵀ` of factor `k` at `values`, from `sigma(a, b, d_a, d_b)`: the block of `Σ` between the
+/// layout's blocks `a` and `b` (rows of `a`). Errors: `H` is not finite.
+fn factor_h(
+    problem: &Problem,
+    values: &Values,
+    layout: &Layout,
+    k: usize,
+    sigma: impl Fn(usize, usize, usize, usize) -> [[f64; 3]; 3],
+) -> Result<[[f64; 3]; 3], SolveError> {
+    let lin = problem.factors[k].linearize(values);
+    // Σ of the factor's free variables, one block pair a ≤ b at a time: H += J_a Σ_ab J_bᵀ (+ its transpose).
+    let mut h = [[0.0; 3]; 3];
+    for a in 0..lin.nvars {
+        let Some(ba) = layout.block(lin.vars[a]) else {
+            continue;
+        };
+        for b in a..lin.nvars {
+            let Some(bb) = layout.block(lin.vars[b]) else {
                 continue;
             };
-            for b in a..lin.nvars {
-                let Some(bb) = layout.block(lin.vars[b]) else {
-                    continue;
-                };
-                let (oa, ob) = (layout.offset[ba], layout.offset[bb]);
-                let (da, db) = (lin.vars[a].dim(), lin.vars[b].dim());
-                let s = factor.block(&sigma, &inv[oa..oa + da], &inv[ob..ob + db]);
-                let (ja, jb) = (&lin.jac[a], &lin.jac[b]);
-                // J_a Σ_ab J_bᵀ, and for b ≠ a its transpose J_b Σ_ba J_aᵀ.
-                for r in 0..lin.dim {
-                    for c in 0..lin.dim {
-                        let mut v = 0.0;
-                        for i in 0..da {
-                            for j in 0..db {
-                                v += ja[r][i] * s[i][j] * jb[c][j];
-                            }
+            let (da, db) = (lin.vars[a].dim(), lin.vars[b].dim());
+            let s = sigma(ba, bb, da, db);
+            let (ja, jb) = (&lin.jac[a], &lin.jac[b]);
+            // J_a Σ_ab J_bᵀ, and for b ≠ a its transpose J_b Σ_ba J_aᵀ.
+            for r in 0..lin.dim {
+                for c in 0..lin.dim {
+                    let mut v = 0.0;
+                    for i in 0..da {
+                        for j in 0..db {
+                            v += ja[r][i] * s[i][j] * jb[c][j];
                         }
-                        h[r][c] += v;
-                        if b != a {
-                            h[c][r] += v;
-                        }
+                    }
+                    h[r][c] += v;
+                    if b != a {
+                        h[c][r] += v;
                     }
                 }
             }
         }
-        if h.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(SolveError::NonFinite {
-                quantity: "predicted covariance".into(),
-                place: problem.describe_factor(k),
-                when: "at the estimate".into(),
-            });
-        }
-        out[k] = Some(h);
     }
-    Ok(out)
+    if h.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(SolveError::NonFinite {
+            quantity: "predicted covariance".into(),
+            place: problem.describe_factor(k),
+            when: "at the estimate".into(),
+        });
+    }
+    Ok(h)
+}
+
+/// Each factor's `H`, where computed.
+pub type Predicted = Vec<Option<[[f64; 3]; 3]>>;
+
+/// [`predicted_covariances_of_kept`] for the factors in `which`, in a solve's own system `sys`, factorized
+/// in place ([`super::in_place`]): linearized again at `values` with `weights` and factorized in its
+/// pattern, so that no new analysis is made; the selected inverse is taken in the same storage. The
+/// pattern holds the factors the solve last kept (pruned ones weigh next to nothing): a factor outside it
+/// gets `None`. `None` in all when `sys` is not stored for the in-place factorization, or `Ω` is not
+/// positive definite there (the caller then takes [`predicted_covariances_of_kept`], whose errors name the
+/// cause). `sys` holds the factor afterwards.
+pub fn predicted_covariances_in(
+    sys: &mut LinearSystem,
+    problem: &Problem,
+    values: &Values,
+    weights: &[f64],
+    which: &[usize],
+) -> Option<Result<Predicted, SolveError>> {
+    if !sys.omega.factorizes_in_place() || problem.validate_values(values).is_err() {
+        return None;
+    }
+    let scale = FactorWeights {
+        gnc: weights.to_vec(),
+        ..FactorWeights::default()
+    };
+    sys.linearize(problem, values, &RobustConfig::default(), &scale);
+    if sys.omega.diagonal().iter().any(|d| !d.is_finite()) {
+        return None;
+    }
+    sys.omega.factorize_in_place().ok()?;
+    let sigma = sys.omega.selected_inverse()?;
+    let (omega, layout) = (&sys.omega, &sys.layout);
+    let sigma_block = |ba: usize, bb: usize, _: usize, _: usize| {
+        omega.block_in(
+            &sigma,
+            omega
+                .pair(ba, bb)
+                .expect("a factor's blocks are a pair of L"),
+        )
+    };
+    let mut out = vec![None; problem.factors.len()];
+    for &k in which {
+        if !sys.is_active(k) {
+            continue;
+        }
+        match factor_h(problem, values, layout, k, sigma_block) {
+            Ok(h) => out[k] = Some(h),
+            Err(e) => return Some(Err(e)),
+        }
+    }
+    Some(Ok(out))
 }
 
 fn non_finite(quantity: &str, problem: &Problem, sys: &LinearSystem, scalar: usize) -> SolveError {

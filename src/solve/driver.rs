@@ -150,6 +150,16 @@ pub fn run(
     options: &Options,
     policy: &mut dyn StepPolicy,
 ) -> Result<Solution, SolveError> {
+    run_keeping(problem, options, policy).map(|(solution, _)| solution)
+}
+
+/// [`run`], handing back the linear system of the last iteration too (its pattern and analysis, for
+/// the audit's marginals: [`super::covariance::predicted_covariances_in`]).
+pub fn run_keeping(
+    problem: &Problem,
+    options: &Options,
+    policy: &mut dyn StepPolicy,
+) -> Result<(Solution, LinearSystem), SolveError> {
     let start = Instant::now();
     let mut rec = Recorder::new(options, start);
     let mut lin = setup(problem, options, &mut rec)?;
@@ -204,7 +214,7 @@ pub fn run(
     let mut solution = rec.finish(values, stop);
     solution.weights = weights;
     solution.pruned = lin.sys.pruned_count();
-    Ok(solution)
+    Ok((solution, lin.sys))
 }
 
 /// In a robust solve: factorize only the factors that weigh ([`LinearSystem::next_pattern`]). Rejected
@@ -249,6 +259,11 @@ fn final_rank(
         return Ok(());
     }
     let from_factor = linearized && policy.holds_undamped_factorization();
+    if !linearized {
+        // A robust solve that ran no iteration still holds the empty pattern it started with.
+        weigh(lin, values, rec);
+        refresh_pattern(lin, rec, false)?;
+    }
     // Where the factorization was in place, Ω is not kept: it is linearized again, at the final estimate.
     if !linearized || (!from_factor && !lin.sys.omega.holds_matrix()) {
         linearize(lin, values, rec)?;
@@ -296,11 +311,19 @@ fn setup<'a>(
     // The pattern counts as symbolic analysis: for the full Cholesky it includes the ordering.
     let t = Instant::now();
     let kind = options.effective_linear_solver();
-    let sys = system(kind, problem, layout, Vec::new())?;
-    let solver: Box<dyn SparseSolver> = if options.robust.is_plain() {
-        analyse(kind, &sys)?
+    let (sys, solver): (_, Box<dyn SparseSolver>) = if options.robust.is_plain() {
+        let sys = system(kind, problem, layout, Vec::new())?;
+        let solver = analyse(kind, &sys)?;
+        (sys, solver)
     } else {
-        Box::new(Deferred::new(kind))
+        // A robust solve learns which factors weigh before it analyses a pattern: until then the system
+        // holds none ([`LinearSystem::next_pattern`] always replaces it), so that random false edges are
+        // never ordered or laid out.
+        let none = vec![false; problem.factors.len()];
+        (
+            system(kind, problem, layout, none)?,
+            Box::new(Deferred::new(kind)),
+        )
     };
     lap(&mut rec.seconds_symbolic, t);
     let xi = vec![0.0; sys.layout.n];

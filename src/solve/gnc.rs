@@ -40,6 +40,7 @@ use super::robust::{GncLoss, GncOptions, outlier_prone};
 use super::{Damping, SolveError};
 use crate::factors::{RobustKernel, Var};
 use crate::graph::{Problem, Values};
+use std::hash::{DefaultHasher, Hash, Hasher};
 
 /// `--robust auto`'s two warm starts, run side by side: Geman-McClure with `c = 1` on √s, and dynamic
 /// covariance scaling with Φ = 1 on s, each on the outlier-prone factors until χ² falls by less than 0.1 %
@@ -63,6 +64,66 @@ pub const MAX_RECLASSIFY: usize = 3;
 
 /// `χ²_d(0.999)` for d = 1, 2, 3: the default inlier threshold `c̄²` per residual dimension.
 const CHI2_999: [f64; 3] = [10.828, 13.816, 16.266];
+
+/// Where a racing start stood after an iteration: what [`verdict`] reads.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mark {
+    /// Iterations done.
+    pub iterations: usize,
+    /// Work done ([`Race`]).
+    pub work: f64,
+    /// The TLS objective at the estimate ([`tls_objective`]).
+    pub objective: f64,
+    /// The factors within their threshold there, hashed.
+    inliers: u64,
+    /// Whether it was in the TLS schedule (μ growing).
+    scheduling: bool,
+}
+
+/// Why a start of `--robust auto` was given up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GiveUp {
+    /// The other had finished with less than half its work and a lower TLS objective ([`Race`]).
+    Lost,
+    /// The other had ended first over the inliers this one had then: it was heading to the same answer.
+    SameInliers,
+    /// The other had ended first, lower, and this one's TLS schedule was closing the gap too slowly to
+    /// close it in [`STALL_STEPS`] more steps.
+    Stalled,
+}
+
+/// How many more steps of its TLS schedule a start behind the other's final objective is allowed, at
+/// the mean rate of its last three, to catch up ([`GiveUp::Stalled`]). Measured: where a start caught up
+/// in its schedule (Victoria Park's second chance, 20 372 → 17 472 against the other's 17 813), the
+/// first three steps fell by more than the whole gap; where it did not (city10000 50 % seed 2, 110 528
+/// against 87 437), they fell by 0.2 % of it each, for thirteen steps.
+pub const STALL_STEPS: f64 = 20.0;
+
+/// The first of a start's `marks` at or past the work `other` ended with (its TLS objective, work and
+/// final inliers, hashed) at which it is given up: its inliers are those `other` ended with
+/// ([`GiveUp::SameInliers`]), or its TLS schedule has stalled above `other`'s objective
+/// ([`GiveUp::Stalled`]). The same however late it is learnt, so the answer does not depend on timing.
+pub fn verdict(marks: &[Mark], other: (f64, f64, Option<u64>)) -> Option<(Mark, GiveUp)> {
+    let (objective, work, inliers) = other;
+    if !objective.is_finite() {
+        return None;
+    }
+    (0..marks.len())
+        .filter(|&i| marks[i].work >= work)
+        .find_map(|i| {
+            let m = marks[i];
+            if inliers == Some(m.inliers) {
+                return Some((m, GiveUp::SameInliers));
+            }
+            let recent = &marks[i.saturating_sub(3)..=i];
+            let stalled = i >= 3
+                && recent.iter().all(|m| m.scheduling)
+                && (recent[0].objective - m.objective) / 3.0 * STALL_STEPS
+                    < m.objective - objective;
+            stalled.then_some((m, GiveUp::Stalled))
+        })
+}
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
@@ -91,11 +152,13 @@ pub struct Race {
     changed: std::sync::Condvar,
 }
 
-#[derive(Debug, Default, Clone, Copy)]
+#[derive(Debug, Default, Clone)]
 struct Progress {
     work: f64,
     /// TLS objective and work at the end (objective ∞ when the start failed).
     finished: Option<(f64, f64)>,
+    /// The final inliers of a start that ended with frozen TLS weights, hashed ([`Gnc::final_inliers`]).
+    inliers: Option<u64>,
     /// Waiting in [`Race::park`]: its work and objective stay as they are until the other finishes or
     /// parks too, so the other need not wait for it.
     parked: bool,
@@ -106,14 +169,32 @@ impl Race {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Start `start` (0 or 1) ended with TLS objective `objective` (∞ when it failed). Every start must
-    /// end, or the other may wait for it: [`RaceEntry`] does this when dropped.
-    pub fn finish(&self, start: usize, objective: f64) {
+    /// Start `start` (0 or 1) ended with TLS objective `objective` (∞ when it failed), and with `inliers`
+    /// when its TLS weights were frozen at the end. Every start must end, or the other may wait for it:
+    /// [`RaceEntry`] does this when dropped.
+    pub fn finish(&self, start: usize, objective: f64, work: f64, inliers: Option<u64>) {
         let mut st = self.lock();
         if st[start].finished.is_none() {
-            st[start].finished = Some((objective, st[start].work));
+            st[start].work = work;
+            st[start].finished = Some((objective, work));
+            st[start].inliers = inliers;
         }
         self.changed.notify_all();
+    }
+
+    /// Whether the other start has ended.
+    pub fn other_finished(&self, start: usize) -> bool {
+        self.lock()[1 - start].finished.is_some()
+    }
+
+    /// How the other start ended, if it has: its TLS objective, its work and its final inliers (hashed),
+    /// when its weights were frozen at the end. Does not wait.
+    fn other_end(&self, start: usize) -> Option<(f64, f64, Option<u64>)> {
+        let st = self.lock();
+        let other = &st[1 - start];
+        other
+            .finished
+            .map(|(objective, work)| (objective, work, other.inliers))
     }
 
     /// Start `start` has done `work` in all: the other's TLS objective if it finished with less than
@@ -169,7 +250,8 @@ pub struct RaceEntry<'a> {
 
 impl Drop for RaceEntry<'_> {
     fn drop(&mut self) {
-        self.race.finish(self.start, f64::INFINITY);
+        let work = self.race.lock()[self.start].work;
+        self.race.finish(self.start, f64::INFINITY, work, None);
     }
 }
 
@@ -194,6 +276,12 @@ pub struct Gnc<'a> {
     reclassified: usize,
     /// [`StepPolicy::abandon`] gave the run up.
     abandoned: bool,
+    /// Where a racing start stood at each iteration ([`verdict`]).
+    marks: Vec<Mark>,
+    /// Why the run was given up, and where.
+    given_up: Option<(Mark, GiveUp)>,
+    /// The inliers of the frozen TLS weights the run stopped with, hashed.
+    final_inliers: Option<u64>,
     /// The warm phase ended too far for TLS: before GNC from the convex end, wait for the other start
     /// ([`Race::park`]).
     park: bool,
@@ -228,6 +316,9 @@ impl<'a> Gnc<'a> {
             then_tls: false,
             reclassified: 0,
             abandoned: false,
+            marks: Vec::new(),
+            given_up: None,
+            final_inliers: None,
             park: false,
             other_final: None,
         }
@@ -236,6 +327,22 @@ impl<'a> Gnc<'a> {
     /// Whether the run was given up for the other start's ([`StepPolicy::abandon`]).
     pub fn abandoned(&self) -> bool {
         self.abandoned
+    }
+
+    /// Why the run was given up, and the mark at which it was ([`verdict`]; for [`GiveUp::Lost`], where
+    /// it stopped).
+    pub fn given_up(&self) -> Option<(Mark, GiveUp)> {
+        self.given_up
+    }
+
+    /// The inliers (weight ≥ ½) of the frozen TLS weights, hashed, when the run stopped with them.
+    pub fn final_inliers(&self) -> Option<u64> {
+        self.final_inliers
+    }
+
+    /// Where the run stood at each iteration, when racing.
+    pub fn take_marks(&mut self) -> Vec<Mark> {
+        std::mem::take(&mut self.marks)
     }
 
     /// The race's measure of work done: entries of the Cholesky factor, summed over the iterations.
@@ -263,6 +370,32 @@ impl<'a> Gnc<'a> {
                 }
             })
             .collect()
+    }
+
+    /// Where the run stands at `values`: the TLS objective ([`tls_objective`]) and the factors within
+    /// their threshold (`r ≤ 1`, known inliers too: TLS's inliers as μ → ∞), hashed; one pass.
+    fn mark(&self, problem: &Problem, values: &Values, iterations: usize) -> Mark {
+        let mut hasher = DefaultHasher::new();
+        let mut objective = 0.0;
+        for (f, &c2) in problem.factors.iter().zip(&self.c2) {
+            let s = f.chi2(values);
+            objective += if c2.is_nan() { s } else { s.min(c2) };
+            (c2.is_nan() || s <= c2).hash(&mut hasher);
+        }
+        Mark {
+            iterations,
+            work: self.work,
+            objective,
+            inliers: hasher.finish(),
+            scheduling: self.phase == Phase::Schedule && self.loss == GncLoss::Tls,
+        }
+    }
+
+    /// Whether the run is given up at one of its marks ([`verdict`]), now that `other` has ended.
+    fn judged(&mut self, other: Option<(f64, f64, Option<u64>)>) -> bool {
+        self.given_up = other.and_then(|o| verdict(&self.marks, o));
+        self.abandoned = self.given_up.is_some();
+        self.abandoned
     }
 
     /// The weight of a factor at ratio `r` in the current phase.
@@ -406,7 +539,7 @@ impl StepPolicy for Gnc<'_> {
     /// A start is given up once the other has finished with less than half its work and a lower TLS
     /// objective than this one's now ([`Race`]): measured, a start that has not caught up by then sits in
     /// a worse basin (creeping for tens of iterations) or keeps many false edges in its pattern.
-    fn abandon(&mut self, lin: &Linearization, values: &Values, _iteration: usize) -> bool {
+    fn abandon(&mut self, lin: &Linearization, values: &Values, iteration: usize) -> bool {
         let Some((race, start)) = self.race else {
             return false;
         };
@@ -417,10 +550,20 @@ impl StepPolicy for Gnc<'_> {
             self.other_final = race.park(start, self.work);
             return false;
         }
+        let mark = self.mark(lin.problem, values, iteration - 1);
+        self.marks.push(mark);
+        if self.judged(race.other_end(start)) {
+            return true;
+        }
         let Some(other) = race.beaten_by(start, self.work) else {
             return false;
         };
-        self.abandoned = tls_objective_c2(lin.problem, &self.c2, values) > other;
+        if self.judged(race.other_end(start)) {
+            return true;
+        }
+        if mark.objective > other {
+            (self.abandoned, self.given_up) = (true, Some((mark, GiveUp::Lost)));
+        }
         self.abandoned
     }
 
@@ -435,8 +578,15 @@ impl StepPolicy for Gnc<'_> {
             return false;
         };
         let upcoming = self.work + FALLBACK_STEPS * lin.solver.factor_len() as f64;
-        self.abandoned = upcoming > RACE_WORK_LIMIT * other_work
-            && tls_objective_c2(lin.problem, &self.c2, values) > other;
+        let objective = tls_objective_c2(lin.problem, &self.c2, values);
+        if upcoming > RACE_WORK_LIMIT * other_work && objective > other {
+            let mark = self.mark(
+                lin.problem,
+                values,
+                self.marks.last().map_or(0, |m| m.iterations),
+            );
+            (self.abandoned, self.given_up) = (true, Some((mark, GiveUp::Lost)));
+        }
         self.abandoned
     }
 
@@ -513,6 +663,9 @@ impl StepPolicy for Gnc<'_> {
                     .collect();
                 hold_every_variable(lin.problem, &r, &mut w);
                 if w == lin.weights.gnc {
+                    let mut hasher = DefaultHasher::new();
+                    w.iter().for_each(|&w| (w >= 0.5).hash(&mut hasher));
+                    self.final_inliers = Some(hasher.finish());
                     return true;
                 }
                 self.reclassified += 1;
@@ -534,7 +687,7 @@ mod tests {
             let parked = scope.spawn(|| race.park(0, 10.0));
             // The other runs on, never waiting for the parked start, however far ahead it gets.
             assert_eq!(race.beaten_by(1, 1e9), None);
-            race.finish(1, 42.0);
+            race.finish(1, 42.0, 1e9, None);
             parked.join().unwrap()
         });
         assert_eq!(got, Some((42.0, 1e9)));
@@ -557,7 +710,7 @@ mod tests {
     #[test]
     fn a_start_is_given_up_only_past_twice_the_others_work() {
         let race = Race::default();
-        race.finish(1, 3.0);
+        race.finish(1, 3.0, 0.0, None);
         // The other finished at work 0 < any limit: its objective is returned at once.
         assert_eq!(race.beaten_by(0, 1.0), Some(3.0));
         let race = Race::default();
@@ -568,5 +721,43 @@ mod tests {
         }
         assert_eq!(race.beaten_by(0, 19.0), None);
         assert_eq!(race.beaten_by(0, 21.0), Some(3.0));
+    }
+
+    #[test]
+    fn a_start_is_given_up_at_its_first_mark_past_the_others_work_that_repeats_it_or_stalls() {
+        let mark = |work: f64, objective, inliers, scheduling| Mark {
+            iterations: work as usize,
+            work,
+            objective,
+            inliers,
+            scheduling,
+        };
+        let marks = [
+            mark(1.0, 50.0, 7, false),
+            mark(2.0, 40.0, 9, false),
+            mark(3.0, 30.0, 7, false),
+            mark(4.0, 29.0, 7, true),
+        ];
+        // Not ended, failed: no verdict.
+        assert_eq!(verdict(&marks, (f64::INFINITY, 1.0, Some(7))), None);
+        // Ended at work 1.5 over inliers 7: the first mark at or past 1.5 with them is the third.
+        assert_eq!(
+            verdict(&marks, (5.0, 1.5, Some(7))),
+            Some((marks[2], GiveUp::SameInliers))
+        );
+        // Past every mark, or over other inliers, or without frozen weights: not given up (yet).
+        assert_eq!(verdict(&marks, (5.0, 4.5, Some(7))), None);
+        assert_eq!(verdict(&marks, (5.0, 1.0, Some(8))), None);
+        assert_eq!(verdict(&marks, (5.0, 1.0, None)), None);
+        // A schedule creeping down by 0.1 a step, 20 above the other's end: stalled at its fourth step.
+        let creeping: Vec<Mark> = (0..6)
+            .map(|i| mark(i as f64, 30.0 - 0.1 * i as f64, 1, i >= 1))
+            .collect();
+        assert_eq!(
+            verdict(&creeping, (10.0, 0.0, Some(7))),
+            Some((creeping[4], GiveUp::Stalled))
+        );
+        // The same steps 1 above the other's end could close the gap: not stalled.
+        assert_eq!(verdict(&creeping, (28.5, 0.0, Some(7))), None);
     }
 }

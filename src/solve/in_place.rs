@@ -343,6 +343,155 @@ impl Columns<'_> {
     }
 }
 
+/// `L_JJ⁻¹` of a lower triangular block of order `d ≤ 3` (`l[i][j]`, `i ≥ j`), by forward substitution.
+fn lower_inverse(l: &[[f64; 3]; 3], d: usize) -> [[f64; 3]; 3] {
+    let mut inv = [[0.0; 3]; 3];
+    for j in 0..d {
+        inv[j][j] = 1.0 / l[j][j];
+        for i in j + 1..d {
+            let acc: f64 = (j..i).map(|k| l[i][k] * inv[k][j]).sum();
+            inv[i][j] = -acc / l[i][i];
+        }
+    }
+    inv
+}
+
+impl Columns<'_> {
+    /// Pair id of the stored block at rows of block `r` in column `c` (`r > c`), by binary search.
+    fn find(&self, r: u32, c: usize) -> usize {
+        let below = self.below(c);
+        let rows = &self.pairs[below.clone()];
+        below.start
+            + rows
+                .binary_search_by_key(&r, |&(r, _)| r)
+                .expect("the filled pattern holds every pair of rows of a column")
+    }
+
+    /// Block `(a, b)` of a symmetric matrix held in this layout (`s`: its lower triangle on the pattern),
+    /// as a dense 3×3 (rows of `a`).
+    fn symmetric_block(&self, s: &[f64], a: u32, b: u32) -> [[f64; 3]; 3] {
+        let (da, db) = (self.dim[a as usize] as usize, self.dim[b as usize] as usize);
+        let mut m = [[0.0; 3]; 3];
+        if a == b {
+            for (i, row) in m.iter_mut().enumerate().take(da) {
+                for (j, v) in row.iter_mut().enumerate().take(da) {
+                    *v = s[self.diagonal_index(a as usize, i.max(j), i.min(j))];
+                }
+            }
+        } else if a > b {
+            let starts = self.off_starts(self.find(a, b as usize));
+            for (i, row) in m.iter_mut().enumerate().take(da) {
+                for (j, v) in row.iter_mut().enumerate().take(db) {
+                    *v = s[starts[j] + i];
+                }
+            }
+        } else {
+            let starts = self.off_starts(self.find(b, a as usize));
+            for (i, row) in m.iter_mut().enumerate().take(da) {
+                for (j, v) in row.iter_mut().enumerate().take(db) {
+                    *v = s[starts[i] + j];
+                }
+            }
+        }
+        m
+    }
+
+    /// The selected inverse `Σ = (LLᵀ)⁻¹` on `L`'s block pattern, from the factor in `l`: a values array
+    /// of this layout holding `Σ`'s lower triangle there. Column by column from the last (Takahashi, Fagan
+    /// & Chen 1973), with `R` the rows of column `J` and `U = L_RJ L_JJ⁻¹`:
+    ///
+    /// ```text
+    /// Σ_RJ = −Σ_RR U,    Σ_JJ = L_JJ⁻ᵀ L_JJ⁻¹ − Uᵀ Σ_RJ
+    /// ```
+    ///
+    /// `Σ_RR` lies on the pattern (the rows of a column form a clique of the filled graph) and is known by
+    /// then, as every row of `R` comes later in the order. The work is that of the factorization.
+    pub fn selected_inverse(&self, l: &[f64]) -> Vec<f64> {
+        let mut sigma = vec![0.0; l.len()];
+        let (mut u, mut srj) = (Vec::new(), Vec::new());
+        for c in (0..self.num_blocks()).rev() {
+            let (d, v, h) = self.column(c);
+            let mut ljj = [[0.0; 3]; 3];
+            for j in 0..d {
+                for i in j..d {
+                    ljj[i][j] = l[self.diagonal_index(c, i, j)];
+                }
+            }
+            let inv = lower_inverse(&ljj, d);
+            let panel = v + d * (d + 1) / 2;
+            u.clear();
+            u.resize(h * d, 0.0);
+            for j in 0..d {
+                for i in 0..h {
+                    u[j * h + i] = (j..d).map(|k| l[panel + k * h + i] * inv[k][j]).sum();
+                }
+            }
+            srj.clear();
+            srj.resize(h * d, 0.0);
+            // Σ_RJ = −Σ_RR U, reading each stored block of Σ_RR once: the diagonal block of each row b,
+            // and the blocks (a, b), a > b, found by walking column b's rows (R's rows after b are among
+            // them, in the same ascending order).
+            let rows = self.below(c);
+            for (ib, pb) in rows.clone().enumerate() {
+                let (b, rb) = (self.pairs[pb].0, self.rel[pb] as usize);
+                let db = self.dim[b as usize] as usize;
+                let diag = self.symmetric_block(&sigma, b, b);
+                for j in 0..d {
+                    for (x, row) in diag.iter().enumerate().take(db) {
+                        let acc: f64 = (0..db).map(|y| row[y] * u[j * h + rb + y]).sum();
+                        srj[j * h + rb + x] -= acc;
+                    }
+                }
+                let mut p = self.below(b as usize).start;
+                for pa in rows.start + ib + 1..rows.end {
+                    let (a, ra) = (self.pairs[pa].0, self.rel[pa] as usize);
+                    let da = self.dim[a as usize] as usize;
+                    while self.pairs[p].0 < a {
+                        p += 1;
+                    }
+                    debug_assert_eq!(self.pairs[p], (a, b));
+                    let starts = self.off_starts(p);
+                    // Σ_ab (rows of a), padded with zeros to 3×3 so that the products unroll.
+                    let mut blk = [[0.0; 3]; 3];
+                    for (y, &start) in starts.iter().enumerate().take(db) {
+                        for (x, row) in blk.iter_mut().enumerate().take(da) {
+                            row[y] = sigma[start + x];
+                        }
+                    }
+                    for j in 0..d {
+                        let (mut ua, mut ub) = ([0.0; 3], [0.0; 3]);
+                        ua[..da].copy_from_slice(&u[j * h + ra..j * h + ra + da]);
+                        ub[..db].copy_from_slice(&u[j * h + rb..j * h + rb + db]);
+                        let (mut to_a, mut to_b) = ([0.0; 3], [0.0; 3]);
+                        for x in 0..3 {
+                            for y in 0..3 {
+                                to_a[x] += blk[x][y] * ub[y];
+                                to_b[y] += blk[x][y] * ua[x];
+                            }
+                        }
+                        let sj = &mut srj[j * h..(j + 1) * h];
+                        for x in 0..da {
+                            sj[ra + x] -= to_a[x];
+                        }
+                        for y in 0..db {
+                            sj[rb + y] -= to_b[y];
+                        }
+                    }
+                }
+            }
+            for j in 0..d {
+                for i in j..d {
+                    let direct: f64 = (i..d).map(|k| inv[k][i] * inv[k][j]).sum();
+                    let update: f64 = (0..h).map(|r| u[i * h + r] * srj[j * h + r]).sum();
+                    sigma[self.diagonal_index(c, i, j)] = direct - update;
+                }
+            }
+            sigma[panel..panel + h * d].copy_from_slice(&srj);
+        }
+        sigma
+    }
+}
+
 /// `L`'s pattern by block columns: for the lower pattern of the matrix (`lower[c]`: its rows below the
 /// diagonal in column `c`, any order, given as a CSC `start`/`rows` by position), the rows of each column
 /// of `L`, fill included, sorted, as `(col_pairs, pairs)` with each column's diagonal pair first.
@@ -563,6 +712,53 @@ mod tests {
                 assert!((got[i] - exact[i]).abs() < 1e-10, "seed {seed}");
                 assert!((got[i] - x[i]).abs() < 1e-9, "seed {seed}");
             }
+        }
+    }
+
+    /// The dense inverse of a symmetric positive definite matrix, column by column from its Cholesky.
+    fn dense_inverse(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let n = a.len();
+        let l = dense_cholesky(a).unwrap();
+        let cols: Vec<Vec<f64>> = (0..n)
+            .map(|j| dense_solve(&l, &(0..n).map(|i| f64::from(i == j)).collect::<Vec<_>>()))
+            .collect();
+        (0..n)
+            .map(|i| (0..n).map(|j| cols[j][i]).collect())
+            .collect()
+    }
+
+    #[test]
+    fn the_selected_inverse_is_the_dense_inverse_on_the_pattern() {
+        for (seed, nb, extra) in [(5, 12, 10), (6, 40, 60), (7, 9, 0), (8, 60, 120)] {
+            let (mut m, dense) = random_spd(seed, nb, extra);
+            let want = dense_inverse(&dense);
+            m.factorize_in_place().unwrap();
+            let sigma = m.selected_inverse().unwrap();
+            let scale = want.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+            let dims = m.block_dims();
+            let offs: Vec<usize> = (0..nb)
+                .map(|b| dims[..b].iter().map(|&d| d as usize).sum())
+                .collect();
+            let mut checked = 0;
+            for (a, b) in m.block_pairs().collect::<Vec<_>>() {
+                let got = m.block_in(&sigma, m.pair(a, b).unwrap());
+                let (da, db) = (dims[a] as usize, dims[b] as usize);
+                for i in 0..da {
+                    for j in 0..db {
+                        let w = want[offs[a] + i][offs[b] + j];
+                        assert!(
+                            (got[i][j] - w).abs() < 1e-10 * scale,
+                            "seed {seed} block ({a}, {b}) [{i}][{j}]: {} against {w}",
+                            got[i][j]
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+            assert!(
+                checked > dense.len(),
+                "seed {seed}: only {checked} entries checked"
+            );
         }
     }
 

@@ -784,6 +784,21 @@ impl BlockMatrix {
 
     /// Block `(a, b)` as a dense 3×3 (rows of `a`).
     pub fn get_block(&self, pair: (usize, bool)) -> [[f64; 3]; 3] {
+        self.block_in(&self.values, pair)
+    }
+
+    /// For a matrix factorized in place, the selected inverse `(LLᵀ)⁻¹` on `L`'s pattern
+    /// ([`super::in_place::Columns::selected_inverse`]): values in this matrix's layout, read with
+    /// [`BlockMatrix::block_in`]. `None` unless the values hold the factor.
+    pub fn selected_inverse(&self) -> Option<Vec<f64>> {
+        let cols = self.columns()?;
+        (!self.holds_matrix() && self.represents_matrix())
+            .then(|| cols.selected_inverse(&self.values))
+    }
+
+    /// Block `(a, b)` of `values`, values in this matrix's layout (its own, or a selected inverse's), as a
+    /// dense 3×3 (rows of `a`).
+    pub fn block_in(&self, values: &[f64], pair: (usize, bool)) -> [[f64; 3]; 3] {
         let (p, transposed) = pair;
         let (dr, dc, diagonal) = self.pair_dims(p);
         let starts = self.starts(p);
@@ -793,9 +808,9 @@ impl BlockMatrix {
             for i in 0..dr {
                 let v = if diagonal {
                     let (ii, jj) = if (i >= j) != upper { (i, j) } else { (j, i) };
-                    self.values[self.diagonal_index(&starts, ii, jj)]
+                    values[self.diagonal_index(&starts, ii, jj)]
                 } else {
-                    self.values[starts[j] + i]
+                    values[starts[j] + i]
                 };
                 if transposed { m[j][i] = v } else { m[i][j] = v }
             }
@@ -1341,16 +1356,19 @@ impl LinearSystem {
         if w.is_empty() {
             return None;
         }
+        // The empty pattern a robust solve starts with is always replaced, as if it held every factor.
+        let empty = !self.active.is_empty() && self.active.iter().all(|a| !a);
         let soon = if strict { WEIGHT_IN } else { WEIGHT_SOON };
         let returning = (0..w.len()).any(|k| !self.is_active(k) && w[k] >= soon);
         let leaving = (0..w.len())
             .filter(|&k| self.is_active(k) && w[k] < WEIGHT_OUT)
             .count();
-        if !returning && (leaving == 0 || leaving * 100 < w.len()) {
+        if !empty && !returning && (leaving == 0 || leaving * 100 < w.len()) {
             return None;
         }
+        // The empty pattern stands for all factors: they leave as they would leave a full one.
         let mut mask: Vec<bool> = (0..w.len())
-            .map(|k| w[k] >= WEIGHT_IN || (self.is_active(k) && w[k] >= WEIGHT_OUT))
+            .map(|k| w[k] >= WEIGHT_IN || ((empty || self.is_active(k)) && w[k] >= WEIGHT_OUT))
             .collect();
         keep_every_variable(problem, &self.layout, w, &mut mask);
         Some(mask)

@@ -44,6 +44,7 @@ pub use options::{
 };
 
 use crate::graph::{Problem, Values};
+use linear_system::LinearSystem;
 use serde::Serialize;
 use std::fmt;
 
@@ -230,8 +231,11 @@ pub struct RobustStart {
     /// Its work as the race counts it ([`gnc::Race`]): entries of the Cholesky factor, summed over the
     /// iterations (the same on any machine, unlike `seconds`).
     pub work: f64,
-    /// Given up because the other start had already finished lower ([`driver::StepPolicy::abandon`]).
+    /// Given up for the other start's answer ([`driver::StepPolicy::abandon`]).
     pub abandoned: bool,
+    /// Why ([`gnc::GiveUp`]); a start given up is reported as it stood where the verdict fell.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub given_up: Option<gnc::GiveUp>,
     /// The start whose estimate is the answer.
     pub kept: bool,
 }
@@ -405,7 +409,8 @@ fn inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
 /// residuals, solve again from the start with them held as known outliers (at most [`audit::MAX_ROUNDS`]
 /// times). The times and iterations of every round are counted; the starts reported are the last round's.
 fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let mut solution = solve_auto(problem, options)?;
+    let audit_round = (!options.robust.no_audit).then_some(1);
+    let (mut solution, mut early, mut sys) = solve_auto(problem, options, audit_round)?;
     if options.robust.no_audit {
         return Ok(solution);
     }
@@ -414,7 +419,10 @@ fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, Solve
     let (mut seconds, mut iterations) = (0.0, 0);
     for round in 1..=audit::MAX_ROUNDS {
         let t = std::time::Instant::now();
-        let found = audit::suspects(problem, &solution, &options.robust, round)?;
+        let found = match early.take() {
+            Some(found) => found?,
+            None => audit::suspects(problem, &solution, &options.robust, round, sys.as_mut())?,
+        };
         seconds += t.elapsed().as_secs_f64();
         if found.is_empty() {
             break;
@@ -427,7 +435,7 @@ fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, Solve
         audited.extend(found);
         seconds += solution.summary.seconds_optimize;
         iterations += solution.summary.iterations;
-        solution = solve_auto(problem, &options)?;
+        (solution, early, sys) = solve_auto(problem, &options, Some(round + 1))?;
     }
     solution.summary.seconds_optimize += seconds;
     solution.summary.iterations += iterations;
@@ -435,12 +443,24 @@ fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, Solve
     Ok(solution)
 }
 
+/// An audit's suspects ([`audit::suspects`]), or why it could not be made.
+type Audit = Result<Vec<audit::Suspect>, SolveError>;
+
 /// `--robust auto`: TLS after each of [`gnc::WARM_KERNELS`]' warm phases, the two runs side by side on two
 /// threads; the answer with the lower TLS objective is kept (ties: the first). One warm kernel alone settles
 /// in a wrong basin on some graphs (measured in docs/BENCHMARKS.md: Geman-McClure on one of eighteen
 /// corrupted files, DCS on another), and the objective tells the wrong basin from the right one: a true loop
-/// closure rejected costs its threshold.
-fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
+/// closure rejected costs its threshold. A start given up ([`gnc::Race`]) is not kept.
+///
+/// With `audit_round`, the start that ends while the other still runs audits its answer at once, on the
+/// core the other leaves free ([`audit::suspects`] for that round); the audit comes back beside the kept
+/// answer when it was that start's. The audit is a function of the answer alone, so the outcome does
+/// not depend on which start ended first.
+fn solve_auto(
+    problem: &Problem,
+    options: &Options,
+    audit_round: Option<usize>,
+) -> Result<(Solution, Option<Audit>, Option<LinearSystem>), SolveError> {
     let gnc = robust::GncOptions {
         from_convex: false,
         ..options.robust.gnc.unwrap_or_default()
@@ -448,31 +468,56 @@ fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
     let start = std::time::Instant::now();
     let inliers = &options.robust.inliers[..];
     let race = gnc::Race::default();
-    let run = |index: usize, kernel| {
-        let entry = gnc::RaceEntry {
-            race: &race,
-            start: index,
+    let run =
+        |index: usize, kernel| {
+            let entry = gnc::RaceEntry {
+                race: &race,
+                start: index,
+            };
+            let mut policy =
+                gnc::Gnc::new(problem, gnc, inliers, Some(kernel), inner_method(options))
+                    .racing(&race, index);
+            let (solution, mut sys) = driver::run_keeping(problem, options, &mut policy)?;
+            let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
+            let abandoned = policy.abandoned();
+            let work = policy.work();
+            let final_inliers = policy.final_inliers();
+            race.finish(
+                entry.start,
+                if abandoned { f64::INFINITY } else { objective },
+                work,
+                final_inliers,
+            );
+            let audit =
+                match audit_round {
+                    Some(round) if !abandoned && !race.other_finished(index) => Some(
+                        audit::suspects(problem, &solution, &options.robust, round, Some(&mut sys)),
+                    ),
+                    _ => None,
+                };
+            let mut start = RobustStart {
+                kernel: kernel.to_string(),
+                tls_objective: objective,
+                iterations: solution.summary.iterations,
+                seconds: solution.summary.seconds_optimize,
+                work,
+                abandoned,
+                given_up: None,
+                kept: false,
+            };
+            if let Some((mark, why)) = policy.given_up() {
+                start.reported_at(mark, why);
+            }
+            Ok::<_, SolveError>(Ended {
+                solution,
+                start,
+                audit,
+                marks: policy.take_marks(),
+                final_inliers,
+                // An audit made here leaves the factor in `sys`; the next would linearize it again anyway.
+                sys: Some(sys),
+            })
         };
-        let mut policy = gnc::Gnc::new(problem, gnc, inliers, Some(kernel), inner_method(options))
-            .racing(&race, index);
-        let solution = driver::run(problem, options, &mut policy)?;
-        let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
-        let abandoned = policy.abandoned();
-        race.finish(
-            entry.start,
-            if abandoned { f64::INFINITY } else { objective },
-        );
-        let start = RobustStart {
-            kernel: kernel.to_string(),
-            tls_objective: objective,
-            iterations: solution.summary.iterations,
-            seconds: solution.summary.seconds_optimize,
-            work: policy.work(),
-            abandoned,
-            kept: false,
-        };
-        Ok::<_, SolveError>((solution, start))
-    };
     let [a, b] = gnc::WARM_KERNELS;
     let (first, second) = std::thread::scope(|scope| {
         let other = scope.spawn(|| run(1, b));
@@ -481,22 +526,74 @@ fn solve_auto(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
     });
     let second = second.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
     let wall = start.elapsed().as_secs_f64();
-    let (mut best, mut starts) = match (first, second) {
-        (Ok((x, sx)), Ok((y, sy))) => {
-            if sy.tls_objective < sx.tls_objective {
-                (y, vec![sy, sx])
+    let rank = |s: &RobustStart| (s.abandoned, s.tls_objective);
+    let (best, other) = match (first, second) {
+        (Ok(mut x), Ok(mut y)) => {
+            y.judged_against(&x);
+            x.judged_against(&y);
+            if rank(&y.start) < rank(&x.start) {
+                (y, Some(x.start))
             } else {
-                (x, vec![sx, sy])
+                (x, Some(y.start))
             }
         }
-        (Ok((x, sx)), Err(_)) | (Err(_), Ok((x, sx))) => (x, vec![sx]),
+        (Ok(x), Err(_)) | (Err(_), Ok(x)) => (x, None),
         (Err(e), Err(_)) => return Err(e),
     };
-    starts[0].kept = true;
-    best.starts = starts;
+    let Ended {
+        mut solution,
+        mut start,
+        audit,
+        sys,
+        ..
+    } = best;
+    start.kept = true;
+    solution.starts = std::iter::once(start).chain(other).collect();
     // Both starts ran at once: the optimize time is the wall time of the pair.
-    best.summary.seconds_optimize = wall;
-    Ok(best)
+    solution.summary.seconds_optimize = wall;
+    Ok((solution, audit, sys))
+}
+
+/// How one of `--robust auto`'s starts ended.
+struct Ended {
+    solution: Solution,
+    start: RobustStart,
+    /// Its audit, when it ended while the other still ran.
+    audit: Option<Audit>,
+    /// Where it stood at each iteration ([`gnc::Mark`]).
+    marks: Vec<gnc::Mark>,
+    /// Its final inliers, hashed, when its TLS weights were frozen at the end.
+    final_inliers: Option<u64>,
+    /// Its last linear system, for the audit's marginals.
+    sys: Option<LinearSystem>,
+}
+
+impl Ended {
+    /// The rules of [`gnc::verdict`], applied again once both have ended (each may have ended before it
+    /// learnt how the other did): a start that repeats `other`, or stalled above it, past the work at
+    /// which `other` ended, is not kept.
+    fn judged_against(&mut self, other: &Ended) {
+        let (o, s) = (&other.start, &self.start);
+        if o.abandoned || s.abandoned {
+            return;
+        }
+        if let Some((mark, why)) =
+            gnc::verdict(&self.marks, (o.tls_objective, o.work, other.final_inliers))
+        {
+            self.start.reported_at(mark, why);
+        }
+    }
+}
+
+impl RobustStart {
+    /// A start given up, reported where the verdict fell (it may have learnt it iterations later).
+    fn reported_at(&mut self, mark: gnc::Mark, why: gnc::GiveUp) {
+        self.tls_objective = mark.objective;
+        self.iterations = mark.iterations;
+        self.work = mark.work;
+        self.abandoned = true;
+        self.given_up = Some(why);
+    }
 }
 
 /// The robust pass followed by the plain one ([`continued`], the plain pass's rows marked pass 2). The
