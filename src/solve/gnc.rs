@@ -10,7 +10,7 @@
 //! - **TLS** (truncated least squares): `w = 1` for `r ≤ μ/(μ+1)`, `0` for `r ≥ (μ+1)/μ`, else
 //!   `√(μ(μ+1)/r) − μ`. μ starts at `1 / (2 r_max − 1)` (convex: every weight near 1) and grows by the
 //!   factor `mu_step` (1.4) per step. The schedule ends when every weight is 0 or 1 and the set of inliers
-//!   did not change in the last step; the weights are then frozen, so the last phase is plain least
+//!   did not change in the last step, or at once when the weights are already 0 or 1 at its first μ; the weights are then frozen, so the last phase is plain least
 //!   squares over the inliers, and the outliers leave the factorized pattern.
 //! - **GM** (Geman-McClure): `w = (μ / (μ + r))²`, μ from `2 r_max` down by `mu_step` to 1, after which the
 //!   weights follow the residuals (iteratively reweighted Geman-McClure with `c̄`).
@@ -605,7 +605,8 @@ impl StepPolicy for Gnc<'_> {
         }
         lin.weights.warm = None;
         let r = self.ratios(lin.problem, values);
-        if self.mu.is_nan() && self.phase == Phase::Schedule {
+        let first = self.mu.is_nan() && self.phase == Phase::Schedule;
+        if first {
             self.start_mu(&r);
         }
         let before = std::mem::take(&mut lin.weights.gnc);
@@ -618,7 +619,9 @@ impl StepPolicy for Gnc<'_> {
                     .zip(&w)
                     .all(|(a, b)| (*a >= 0.5) == (*b >= 0.5));
             match self.loss {
-                GncLoss::Tls if binary && same => self.phase = Phase::Done,
+                // Binary at the schedule's first μ: no factor is in the band where a larger μ would
+                // still change its weight, so the schedule has nothing left to graduate.
+                GncLoss::Tls if binary && (same || first) => self.phase = Phase::Done,
                 GncLoss::Tls => self.mu *= self.options.mu_step,
                 GncLoss::GemanMcClure if self.mu <= 1.0 && self.then_tls => {
                     (self.loss, self.mu) = (GncLoss::Tls, 1.0);
