@@ -32,6 +32,9 @@ pub struct Linearization<'a> {
     /// Whether the solver holds a factorization of an earlier `Ω` of this pattern that
     /// [`Linearization::solve_reusing`] may precondition with ([`super::reuse`]).
     pub reusable: bool,
+    /// In a robust solve, each factor's χ² at the estimate the iteration started from, before its step
+    /// (empty otherwise): one residual pass read by the race's marks, GNC's weights and the pattern.
+    pub chi2: Vec<f64>,
 }
 
 impl Linearization<'_> {
@@ -172,6 +175,11 @@ pub fn run_keeping(
     let mut linearized = false;
     let mut strict = false;
     for iteration in 1..=options.max_iterations {
+        if !options.robust.is_plain() {
+            lin.chi2.clear();
+            lin.chi2
+                .extend(problem.factors.iter().map(|f| f.chi2(&values)));
+        }
         if policy.abandon(&lin, &values, iteration) {
             break;
         }
@@ -179,7 +187,7 @@ pub fn run_keeping(
         if policy.reweight(&mut lin, &values) {
             chi2 = lin.cost(&values);
         }
-        weigh(&mut lin, &values, &mut rec);
+        weigh_at_start(&mut lin, &values, &mut rec);
         refresh_pattern(&mut lin, &mut rec, std::mem::take(&mut strict))?;
         linearize(&mut lin, &values, &mut rec)?;
         if policy.too_costly(&lin, &values) {
@@ -336,6 +344,7 @@ fn setup<'a>(
         fixed: gauge,
         weights: FactorWeights::new(problem, &options.robust),
         reusable: false,
+        chi2: Vec::new(),
     })
 }
 
@@ -343,7 +352,18 @@ fn setup<'a>(
 fn weigh(lin: &mut Linearization, values: &Values, rec: &mut Recorder) {
     let t = Instant::now();
     let robust = &lin.options.robust;
-    lin.sys.weigh(lin.problem, values, robust, &lin.weights);
+    lin.sys
+        .weigh(lin.problem, values, robust, &lin.weights, None);
+    lap(&mut rec.seconds_linearize, t);
+}
+
+/// [`weigh`] at the estimate the iteration started from, whose χ² per factor `lin.chi2` holds.
+fn weigh_at_start(lin: &mut Linearization, values: &Values, rec: &mut Recorder) {
+    let t = Instant::now();
+    let robust = &lin.options.robust;
+    let chi2 = (lin.chi2.len() == lin.problem.factors.len()).then_some(&lin.chi2[..]);
+    lin.sys
+        .weigh(lin.problem, values, robust, &lin.weights, chi2);
     lap(&mut rec.seconds_linearize, t);
 }
 

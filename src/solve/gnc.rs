@@ -372,13 +372,26 @@ impl<'a> Gnc<'a> {
             .collect()
     }
 
+    /// [`Gnc::ratios`] at the estimate the iteration started from (`lin.chi2`, where the driver kept it).
+    fn ratios_at_start(&self, lin: &Linearization, values: &Values) -> Vec<f64> {
+        if lin.chi2.len() != self.c2.len() {
+            return self.ratios(lin.problem, values);
+        }
+        lin.chi2
+            .iter()
+            .zip(&self.c2)
+            .map(|(s, c2)| if c2.is_nan() { f64::NAN } else { s / c2 })
+            .collect()
+    }
+
     /// Where the run stands at `values`: the TLS objective ([`tls_objective`]) and the factors within
     /// their threshold (`r ≤ 1`, known inliers too: TLS's inliers as μ → ∞), hashed; one pass.
-    fn mark(&self, problem: &Problem, values: &Values, iterations: usize) -> Mark {
+    fn mark(&self, lin: &Linearization, values: &Values, iterations: usize) -> Mark {
         let mut hasher = DefaultHasher::new();
         let mut objective = 0.0;
-        for (f, &c2) in problem.factors.iter().zip(&self.c2) {
-            let s = f.chi2(values);
+        let cached = lin.chi2.len() == self.c2.len();
+        for (k, (f, &c2)) in lin.problem.factors.iter().zip(&self.c2).enumerate() {
+            let s = if cached { lin.chi2[k] } else { f.chi2(values) };
             objective += if c2.is_nan() { s } else { s.min(c2) };
             (c2.is_nan() || s <= c2).hash(&mut hasher);
         }
@@ -550,7 +563,7 @@ impl StepPolicy for Gnc<'_> {
             self.other_final = race.park(start, self.work);
             return false;
         }
-        let mark = self.mark(lin.problem, values, iteration - 1);
+        let mark = self.mark(lin, values, iteration - 1);
         self.marks.push(mark);
         if self.judged(race.other_end(start)) {
             return true;
@@ -580,11 +593,7 @@ impl StepPolicy for Gnc<'_> {
         let upcoming = self.work + FALLBACK_STEPS * lin.solver.factor_len() as f64;
         let objective = tls_objective_c2(lin.problem, &self.c2, values);
         if upcoming > RACE_WORK_LIMIT * other_work && objective > other {
-            let mark = self.mark(
-                lin.problem,
-                values,
-                self.marks.last().map_or(0, |m| m.iterations),
-            );
+            let mark = self.mark(lin, values, self.marks.last().map_or(0, |m| m.iterations));
             (self.abandoned, self.given_up) = (true, Some((mark, GiveUp::Lost)));
         }
         self.abandoned
@@ -604,7 +613,7 @@ impl StepPolicy for Gnc<'_> {
             return first;
         }
         lin.weights.warm = None;
-        let r = self.ratios(lin.problem, values);
+        let r = self.ratios_at_start(lin, values);
         let first = self.mu.is_nan() && self.phase == Phase::Schedule;
         if first {
             self.start_mu(&r);

@@ -1402,12 +1402,14 @@ impl LinearSystem {
 
     /// In a robust solve, every factor's weight at `values` (from its residual alone), for
     /// [`LinearSystem::next_pattern`] to decide the pattern before the linearization fills it.
+    /// `chi2`, when given, holds each factor's χ² at `values` (one residual pass saved).
     pub fn weigh(
         &mut self,
         problem: &Problem,
         values: &Values,
         robust: &RobustConfig,
         weights: &FactorWeights,
+        chi2: Option<&[f64]>,
     ) {
         if robust.is_plain() {
             return;
@@ -1419,7 +1421,8 @@ impl LinearSystem {
             .zip(&mut self.weight_seen)
             .enumerate()
         {
-            *w = robust::term(robust, weights, k, f, f.chi2(values)).w_h as f32;
+            let s = chi2.map_or_else(|| f.chi2(values), |c| c[k]);
+            *w = robust::term(robust, weights, k, f, s).w_h as f32;
         }
     }
 
