@@ -73,6 +73,7 @@ class Problem:
         refine: bool = False,
         motion_noise: Optional[Sequence[float]] = None,
         measurement_noise: Optional[Sequence[float]] = None,
+        reassociate: bool = True,
     ) -> Result:
         """Solve from the initial estimate, as ``graphslam solve`` does with the same flags.
 
@@ -84,6 +85,8 @@ class Problem:
         where the graph has loop closures, no robust kernel is given and it lowers chi2), "odometry",
         "spanning-tree" or "chordal". refine: with robust, solve again without kernels.
         motion_noise (σx, σy, σθ) and measurement_noise (σr, σb) override a lab problem's noise.
+        reassociate: after a robust solve, give rejected sightings a second chance at another landmark, as the
+        CLI does unless ``--no-reassociate`` (the moves are in the report's ``outliers.reassociated``).
         The GIL is released while solving. Raises SolveError when the problem cannot be solved.
         """
     def write(self, path: _Path) -> None:

@@ -7,8 +7,8 @@ use graphslam::factors::range_bearing::RangeBearingFactor;
 use graphslam::factors::{Factor, Information};
 use graphslam::geometry::{Point2, Pose2};
 use graphslam::graph::{Origin, Problem, Values};
-use graphslam::io::trajectory::{Selection, write_trajectory_path};
 use graphslam::io::noise_format::NoiseFormat;
+use graphslam::io::trajectory::{Selection, write_trajectory_path};
 use graphslam::io::{Format, RangeBias, ReadOptions};
 use graphslam::lab::NoiseOverride;
 use graphslam::report::SolveReport;
@@ -270,7 +270,7 @@ impl PyProblem {
     }
 
     /// Solve the problem from its initial estimate; see the stubs for every argument.
-    #[pyo3(signature = (algorithm="lm", robust=None, max_iterations=None, tolerance=None, relative_decrease=None, linear_solver=None, init="file", refine=false, motion_noise=None, measurement_noise=None))]
+    #[pyo3(signature = (algorithm="lm", robust=None, max_iterations=None, tolerance=None, relative_decrease=None, linear_solver=None, init="file", refine=false, motion_noise=None, measurement_noise=None, reassociate=true))]
     #[allow(clippy::too_many_arguments)]
     fn solve(
         &self,
@@ -285,6 +285,7 @@ impl PyProblem {
         refine: bool,
         motion_noise: Option<Vec<f64>>,
         measurement_noise: Option<Vec<f64>>,
+        reassociate: bool,
     ) -> PyResult<PyResult_> {
         let t0 = Instant::now();
         let algorithm = parse_algorithm(algorithm)?;
@@ -329,10 +330,28 @@ impl PyProblem {
                 }
                 method => problem.initial = chordal::initial_estimate(&problem, method)?,
             }
-            solve::solve(&problem, &options)
+            let solution = solve::solve(&problem, &options)?;
+            // The CLI's second chance for rejected sightings (`--no-reassociate` there).
+            let again = if reassociate {
+                graphslam::assoc::reassociate::reassociate(
+                    &problem,
+                    &solution,
+                    &options,
+                    &Default::default(),
+                )?
+            } else {
+                None
+            };
+            Ok::<_, graphslam::solve::SolveError>(match again {
+                Some(r) => (r.problem, r.solution, r.moves),
+                None => (problem, solution, Vec::new()),
+            })
         });
-        let solution = solved.map_err(|e| SolveError::new_err(e.to_string()))?;
-        let report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
+        let (problem, solution, moves) = solved.map_err(|e| SolveError::new_err(e.to_string()))?;
+        let mut report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
+        if let Some(o) = &mut report.outliers {
+            o.reassociated = moves;
+        }
         let json = serde_json::to_string(&report).map_err(value_error)?;
         Ok(PyResult_ {
             solution,

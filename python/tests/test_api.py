@@ -114,6 +114,24 @@ def test_robust_run_reports_weights_per_factor():
     assert problem.solve().weights is None
 
 
+def test_robust_solve_gives_rejected_sightings_the_clis_second_chance(tmp_path):
+    # lab3 with 5 % wrong landmark ids: the CLI's robust solve moves rejected sightings to the landmark that
+    # explains them (outliers.reassociated); the Python solve does the same by default, and not when asked.
+    world, bad = tmp_path / "lab3.g2o", tmp_path / "lab3_bad.g2o"
+    run(cli(), "simulate", "lab3", "--seed", "3", "--out", world)
+    run(cli(), "corrupt", world, "--kind", "sightings", "--outliers", "0.05", "--seed", "3", "--out", bad)
+    report = json.loads(run(cli(), "solve", bad, "--robust", "auto", "--json").stdout)
+    moves = report["outliers"]["reassociated"]
+    assert len(moves) > 0
+    result = graphslam.read(bad).solve(robust="auto")
+    assert [m["factor"] for m in result.report["outliers"]["reassociated"]] == [m["factor"] for m in moves]
+    assert result.chi2 == pytest.approx(report["chi2_final"], rel=1e-9)
+    assert result.mae == pytest.approx(tuple(report["mae"]), abs=1e-9)
+    plain = graphslam.read(bad).solve(robust="auto", reassociate=False)
+    assert plain.report["outliers"].get("reassociated", []) == []
+    assert plain.chi2 != pytest.approx(result.chi2, rel=1e-6)
+
+
 def test_plaza_has_times():
     problem = graphslam.read(data("plaza/Plaza1_DR.txt"))
     times = problem.times
