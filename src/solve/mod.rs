@@ -461,82 +461,18 @@ fn solve_auto(
     options: &Options,
     audit_round: Option<usize>,
 ) -> Result<(Solution, Option<Audit>, Option<LinearSystem>), SolveError> {
-    let gnc = robust::GncOptions {
-        from_convex: false,
-        ..options.robust.gnc.unwrap_or_default()
-    };
     let start = std::time::Instant::now();
-    let inliers = &options.robust.inliers[..];
     let race = gnc::Race::default();
-    let run =
-        |index: usize, kernel| {
-            let entry = gnc::RaceEntry {
-                race: &race,
-                start: index,
-            };
-            let mut policy =
-                gnc::Gnc::new(problem, gnc, inliers, Some(kernel), inner_method(options))
-                    .racing(&race, index);
-            let (solution, mut sys) = driver::run_keeping(problem, options, &mut policy)?;
-            let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
-            let abandoned = policy.abandoned();
-            let work = policy.work();
-            let final_inliers = policy.final_inliers();
-            race.finish(
-                entry.start,
-                if abandoned { f64::INFINITY } else { objective },
-                work,
-                final_inliers,
-            );
-            let audit =
-                match audit_round {
-                    Some(round) if !abandoned && !race.other_finished(index) => Some(
-                        audit::suspects(problem, &solution, &options.robust, round, Some(&mut sys)),
-                    ),
-                    _ => None,
-                };
-            let mut start = RobustStart {
-                kernel: kernel.to_string(),
-                tls_objective: objective,
-                iterations: solution.summary.iterations,
-                seconds: solution.summary.seconds_optimize,
-                work,
-                abandoned,
-                given_up: None,
-                kept: false,
-            };
-            if let Some((mark, why)) = policy.given_up() {
-                start.reported_at(mark, why);
-            }
-            Ok::<_, SolveError>(Ended {
-                solution,
-                start,
-                audit,
-                marks: policy.take_marks(),
-                final_inliers,
-                // An audit made here leaves the factor in `sys`; the next would linearize it again anyway.
-                sys: Some(sys),
-            })
-        };
-    let [a, b] = gnc::WARM_KERNELS;
+    let run = |index: usize| run_start(problem, options, &race, index, audit_round);
     let (first, second) = std::thread::scope(|scope| {
-        let other = scope.spawn(|| run(1, b));
-        let first = run(0, a);
+        let other = scope.spawn(|| run(1));
+        let first = run(0);
         (first, other.join())
     });
     let second = second.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
     let wall = start.elapsed().as_secs_f64();
-    let rank = |s: &RobustStart| (s.abandoned, s.tls_objective);
     let (best, other) = match (first, second) {
-        (Ok(mut x), Ok(mut y)) => {
-            y.judged_against(&x);
-            x.judged_against(&y);
-            if rank(&y.start) < rank(&x.start) {
-                (y, Some(x.start))
-            } else {
-                (x, Some(y.start))
-            }
-        }
+        (Ok(x), Ok(y)) => keep_better(x, y),
         (Ok(x), Err(_)) | (Err(_), Ok(x)) => (x, None),
         (Err(e), Err(_)) => return Err(e),
     };
@@ -552,6 +488,85 @@ fn solve_auto(
     // Both starts ran at once: the optimize time is the wall time of the pair.
     solution.summary.seconds_optimize = wall;
     Ok((solution, audit, sys))
+}
+
+/// Start `index` of `--robust auto` ([`gnc::WARM_KERNELS`]`[index]`), racing the other in `race`; with
+/// `audit_round`, it audits its answer if it ends while the other still runs.
+fn run_start(
+    problem: &Problem,
+    options: &Options,
+    race: &gnc::Race,
+    index: usize,
+    audit_round: Option<usize>,
+) -> Result<Ended, SolveError> {
+    let gnc = robust::GncOptions {
+        from_convex: false,
+        ..options.robust.gnc.unwrap_or_default()
+    };
+    let inliers = &options.robust.inliers[..];
+    let kernel = gnc::WARM_KERNELS[index];
+    let entry = gnc::RaceEntry { race, start: index };
+    let mut policy = gnc::Gnc::new(problem, gnc, inliers, Some(kernel), inner_method(options))
+        .racing(race, index);
+    let (solution, mut sys) = driver::run_keeping(problem, options, &mut policy)?;
+    let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
+    let abandoned = policy.abandoned();
+    let work = policy.work();
+    let final_inliers = policy.final_inliers();
+    race.finish(
+        entry.start,
+        if abandoned { f64::INFINITY } else { objective },
+        work,
+        final_inliers,
+    );
+    let audit = match audit_round {
+        Some(round) if !abandoned && !race.other_finished(index) => {
+            let robust = &options.robust;
+            Some(audit::suspects(
+                problem,
+                &solution,
+                robust,
+                round,
+                Some(&mut sys),
+            ))
+        }
+        _ => None,
+    };
+    let mut start = RobustStart {
+        kernel: kernel.to_string(),
+        tls_objective: objective,
+        iterations: solution.summary.iterations,
+        seconds: solution.summary.seconds_optimize,
+        work,
+        abandoned,
+        given_up: None,
+        kept: false,
+    };
+    if let Some((mark, why)) = policy.given_up() {
+        start.reported_at(mark, why);
+    }
+    Ok(Ended {
+        solution,
+        start,
+        audit,
+        marks: policy.take_marks(),
+        final_inliers,
+        // An audit made here leaves the factor in `sys`; the next would linearize it again anyway.
+        sys: Some(sys),
+    })
+}
+
+/// The start to keep, and the other's report: each judged against the other once both have ended
+/// ([`Ended::judged_against`]); then not given up, and the lower TLS objective (ties: the first).
+fn keep_better(mut x: Ended, mut y: Ended) -> (Ended, Option<RobustStart>) {
+    y.judged_against(&x);
+    x.judged_against(&y);
+    let rank = |s: &RobustStart| (s.abandoned, s.tls_objective);
+    if rank(&y.start) < rank(&x.start) {
+        (y, Some(x.start))
+    } else {
+        (x, Some(y.start))
+    }
 }
 
 /// How one of `--robust auto`'s starts ended.
