@@ -375,171 +375,30 @@ pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
 
     // Per factor: χ², redundancy.
     let chi2: Vec<f64> = problem.factors.iter().map(|f| f.chi2(values)).collect();
-    let h = predicted_covariances(problem, values, None).ok();
-    let redundancy: Vec<f64> = problem
-        .factors
-        .iter()
-        .enumerate()
-        .map(|(k, f)| {
-            let info = f.information();
-            match &h {
-                Some(h) => {
-                    let mut tr = 0.0;
-                    for r in 0..info.dim {
-                        for c in 0..info.dim {
-                            tr += info.get(r, c) * h[k][c][r];
-                        }
-                    }
-                    info.dim as f64 - tr
-                }
-                None => info.dim as f64,
-            }
-        })
-        .collect();
+    let redundancy = redundancies(problem, values);
     d.dof = redundancy.iter().sum();
 
-    // The noise estimate: by kind for the messages, by component for the scales.
-    let estimate = vce::estimate_noise(
-        problem,
-        options,
-        &VceOptions {
-            grouping: Grouping::Component,
-            max_rounds: 10,
-            tolerance: 0.02,
-            // A kind that decides its variables alone (odometry under far too tight a noise) has little
-            // redundancy; it must still be estimable for its σ to be named.
-            min_redundancy: 0.5,
-            ..VceOptions::default()
-        },
-    )
-    .ok();
+    let estimate = estimated_noise(problem, options);
 
     // The residuals' shape is judged at a robust estimate: least squares spreads a false loop closure's
     // error over its neighbours, a robust solve leaves it on the factor.
     let robust_chi2 = robust_residuals(problem, options);
+    let residuals = Residuals {
+        chi2: &chi2,
+        redundancy: &redundancy,
+        robust_chi2: robust_chi2.as_deref(),
+        estimate: estimate.as_ref(),
+    };
     let mut heavy = false;
     for (kind, n) in problem.factor_counts() {
-        let idx: Vec<usize> = (0..problem.factors.len())
-            .filter(|&k| problem.factors[k].kind() == kind)
-            .collect();
-        let c: f64 = idx.iter().map(|&k| chi2[k]).sum();
-        let r: f64 = idx.iter().map(|&k| redundancy[k]).sum();
-        let obs: usize = idx
-            .iter()
-            .map(|&k| problem.factors[k].information().dim)
-            .sum();
-        let mut per: Vec<f64> = idx.iter().map(|&k| chi2[k]).collect();
-        let med = median(&mut per);
-        let tail = (c / n as f64) / med.max(1e-300);
-        // Scales of this kind's estimated groups (extreme in log).
-        let sigma_scale = estimate.as_ref().and_then(|e| {
-            e.groups
-                .iter()
-                .filter(|g| g.kind == kind.name() && g.estimated)
-                .map(|g| g.sigma_scale)
-                .max_by(|a, b| a.ln().abs().total_cmp(&b.ln().abs()))
-        });
-        let kc = KindChi2 {
-            kind: kind.name(),
-            factors: n,
-            observations: obs,
-            dof: r,
-            chi2: c,
-            ratio: c / r,
-            tail,
-            sigma_scale,
-        };
-        let dim = problem.factors[idx[0]].information().dim;
-        let (rc, rtail, rmed) = match &robust_chi2 {
-            Some(rc) => {
-                let mut per: Vec<f64> = idx.iter().map(|&k| rc[k]).collect();
-                let med = median(&mut per);
-                let mean = per.iter().sum::<f64>() / n as f64;
-                (rc.as_slice(), mean / med.max(1e-300), med)
-            }
-            // No robust estimate that rejects anything: no outliers to judge.
-            None => (chi2.as_slice(), 0.0, med),
-        };
-        let threshold = chi2_quantile(dim, 1.0 - 1e-4) * rmed / chi2_quantile(dim, 0.5);
-        let mut suspects: Vec<usize> = idx.iter().copied().filter(|&k| rc[k] > threshold).collect();
-        // A heavy tail made by a few factors (not half the kind, which is a wrong model or start).
-        let share: f64 = suspects.iter().map(|&k| rc[k]).sum::<f64>()
-            / idx.iter().map(|&k| rc[k]).sum::<f64>().max(1e-300);
-        if rtail > HEAVY_TAIL && r >= 2.0 && share >= 0.5 && 4 * suspects.len() < n {
-            heavy = true;
-            suspects.sort_by(|a, b| rc[*b].total_cmp(&rc[*a]));
-            let tail = rtail;
-            findings.push(Finding {
-                code: "outliers",
-                message: format!(
-                    "{}: {} of {n} factors have χ² beyond the 1 − 10⁻⁴ quantile (scaled by the kind's \
-                     median, at a robust estimate) and carry {:.0} % of the χ² there (mean over median \
-                     {tail:.0}): false loop closures or wrong associations",
-                    kind.name(),
-                    suspects.len(),
-                    100.0 * share
-                ),
-                fix: Some("--robust auto (or remove the listed factors)".into()),
-            });
-            d.suspects
-                .extend(suspects.iter().map(|&k| note(problem, k, rc[k], rmed)));
-        } else if let Some(s) = sigma_scale.filter(|_| r >= 0.5) {
-            if s > NOISE_OFF {
-                findings.push(Finding {
-                    code: "noise-too-small",
-                    message: format!(
-                        "{}: χ² {:.4e} over {r:.1} degrees of freedom (χ²/r = {:.3e}): the assumed noise \
-                         is too small, σ about {s:.3}× too small",
-                        kind.name(),
-                        c,
-                        c / r
-                    ),
-                    fix: Some(format!(
-                        "multiply the {} σ by {s:.3} (or --estimate-noise)",
-                        kind.name()
-                    )),
-                });
-            } else if s < 1.0 / NOISE_OFF {
-                findings.push(Finding {
-                    code: "noise-too-large",
-                    message: format!(
-                        "{}: χ² {:.4e} over {r:.1} degrees of freedom (χ²/r = {:.3e}): the assumed noise \
-                         is too large, σ about {:.3}× too large",
-                        kind.name(),
-                        c,
-                        c / r,
-                        1.0 / s
-                    ),
-                    fix: Some(format!(
-                        "multiply the {} σ by {s:.3} (or --estimate-noise)",
-                        kind.name()
-                    )),
-                });
-            }
-        }
-        d.kinds.push(kc);
+        let verdict = judge_kind(problem, kind, n, &residuals);
+        heavy |= verdict.heavy;
+        findings.extend(verdict.finding);
+        d.suspects.extend(verdict.suspects);
+        d.kinds.push(verdict.chi2);
     }
 
-    // The worst factors, by χ² relative to their kind's median.
-    let medians: std::collections::HashMap<FactorKind, f64> = problem
-        .factor_counts()
-        .into_iter()
-        .map(|(kind, _)| {
-            let mut v: Vec<f64> = (0..problem.factors.len())
-                .filter(|&k| problem.factors[k].kind() == kind)
-                .map(|k| chi2[k])
-                .collect();
-            (kind, median(&mut v))
-        })
-        .collect();
-    let relative = |k: usize| relative_chi2(chi2[k], medians[&problem.factors[k].kind()]);
-    let mut order: Vec<usize> = (0..problem.factors.len()).collect();
-    order.sort_by(|a, b| relative(*b).total_cmp(&relative(*a)).then(a.cmp(b)));
-    d.worst = order
-        .iter()
-        .take(WORST)
-        .map(|&k| note(problem, k, chi2[k], medians[&problem.factors[k].kind()]))
-        .collect();
+    d.worst = worst_factors(problem, &chi2);
 
     d.condition = condition(problem, values);
     if let Some(c) = d.condition.filter(|c| *c > ILL_CONDITIONED) {
@@ -578,6 +437,206 @@ pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
     }
     d.findings = findings;
     d
+}
+
+/// Each factor's redundancy `r = dim − tr(W H)` at `values` (its share of the degrees of freedom), or its
+/// dimension where the marginals cannot be computed.
+fn redundancies(problem: &Problem, values: &crate::graph::Values) -> Vec<f64> {
+    let h = predicted_covariances(problem, values, None).ok();
+    problem
+        .factors
+        .iter()
+        .enumerate()
+        .map(|(k, f)| {
+            let info = f.information();
+            match &h {
+                Some(h) => {
+                    let mut tr = 0.0;
+                    for r in 0..info.dim {
+                        for c in 0..info.dim {
+                            tr += info.get(r, c) * h[k][c][r];
+                        }
+                    }
+                    info.dim as f64 - tr
+                }
+                None => info.dim as f64,
+            }
+        })
+        .collect()
+}
+
+/// The noise estimate: by kind for the messages, by component for the scales.
+fn estimated_noise(problem: &Problem, options: &Options) -> Option<vce::NoiseEstimate> {
+    vce::estimate_noise(
+        problem,
+        options,
+        &VceOptions {
+            grouping: Grouping::Component,
+            max_rounds: 10,
+            tolerance: 0.02,
+            // A kind that decides its variables alone (odometry under far too tight a noise) has little
+            // redundancy; it must still be estimable for its σ to be named.
+            min_redundancy: 0.5,
+            ..VceOptions::default()
+        },
+    )
+    .ok()
+}
+
+/// What [`judge_kind`] reads, per factor at the solution.
+struct Residuals<'a> {
+    chi2: &'a [f64],
+    redundancy: &'a [f64],
+    /// χ² at a robust estimate, where it rejected something ([`robust_residuals`]).
+    robust_chi2: Option<&'a [f64]>,
+    estimate: Option<&'a vce::NoiseEstimate>,
+}
+
+/// One factor kind's χ² against its degrees of freedom, and what it says.
+struct KindVerdict {
+    chi2: KindChi2,
+    /// Outliers, or noise too small or too large.
+    finding: Option<Finding>,
+    /// The outliers' notes.
+    suspects: Vec<FactorNote>,
+    /// Whether a few factors make a heavy tail (outliers).
+    heavy: bool,
+}
+
+/// Judge the `n` factors of `kind`: a heavy tail of a few (outliers, judged at the robust estimate), else
+/// its estimated σ scale beyond [`NOISE_OFF`] either way.
+fn judge_kind(problem: &Problem, kind: FactorKind, n: usize, res: &Residuals) -> KindVerdict {
+    let (chi2, redundancy, estimate) = (res.chi2, res.redundancy, res.estimate);
+    let (mut finding, mut notes, mut heavy) = (None, Vec::new(), false);
+    let idx: Vec<usize> = (0..problem.factors.len())
+        .filter(|&k| problem.factors[k].kind() == kind)
+        .collect();
+    let c: f64 = idx.iter().map(|&k| chi2[k]).sum();
+    let r: f64 = idx.iter().map(|&k| redundancy[k]).sum();
+    let obs: usize = idx
+        .iter()
+        .map(|&k| problem.factors[k].information().dim)
+        .sum();
+    let mut per: Vec<f64> = idx.iter().map(|&k| chi2[k]).collect();
+    let med = median(&mut per);
+    let tail = (c / n as f64) / med.max(1e-300);
+    // Scales of this kind's estimated groups (extreme in log).
+    let sigma_scale = estimate.as_ref().and_then(|e| {
+        e.groups
+            .iter()
+            .filter(|g| g.kind == kind.name() && g.estimated)
+            .map(|g| g.sigma_scale)
+            .max_by(|a, b| a.ln().abs().total_cmp(&b.ln().abs()))
+    });
+    let kc = KindChi2 {
+        kind: kind.name(),
+        factors: n,
+        observations: obs,
+        dof: r,
+        chi2: c,
+        ratio: c / r,
+        tail,
+        sigma_scale,
+    };
+    let dim = problem.factors[idx[0]].information().dim;
+    let (rc, rtail, rmed) = match res.robust_chi2 {
+        Some(rc) => {
+            let mut per: Vec<f64> = idx.iter().map(|&k| rc[k]).collect();
+            let med = median(&mut per);
+            let mean = per.iter().sum::<f64>() / n as f64;
+            (rc, mean / med.max(1e-300), med)
+        }
+        // No robust estimate that rejects anything: no outliers to judge.
+        None => (chi2, 0.0, med),
+    };
+    let threshold = chi2_quantile(dim, 1.0 - 1e-4) * rmed / chi2_quantile(dim, 0.5);
+    let mut suspects: Vec<usize> = idx.iter().copied().filter(|&k| rc[k] > threshold).collect();
+    // A heavy tail made by a few factors (not half the kind, which is a wrong model or start).
+    let share: f64 = suspects.iter().map(|&k| rc[k]).sum::<f64>()
+        / idx.iter().map(|&k| rc[k]).sum::<f64>().max(1e-300);
+    if rtail > HEAVY_TAIL && r >= 2.0 && share >= 0.5 && 4 * suspects.len() < n {
+        heavy = true;
+        suspects.sort_by(|a, b| rc[*b].total_cmp(&rc[*a]));
+        let tail = rtail;
+        finding = Some(Finding {
+            code: "outliers",
+            message: format!(
+                "{}: {} of {n} factors have χ² beyond the 1 − 10⁻⁴ quantile (scaled by the kind's \
+                 median, at a robust estimate) and carry {:.0} % of the χ² there (mean over median \
+                 {tail:.0}): false loop closures or wrong associations",
+                kind.name(),
+                suspects.len(),
+                100.0 * share
+            ),
+            fix: Some("--robust auto (or remove the listed factors)".into()),
+        });
+        notes = suspects
+            .iter()
+            .map(|&k| note(problem, k, rc[k], rmed))
+            .collect();
+    } else if let Some(s) = sigma_scale.filter(|_| r >= 0.5) {
+        if s > NOISE_OFF {
+            finding = Some(Finding {
+                code: "noise-too-small",
+                message: format!(
+                    "{}: χ² {:.4e} over {r:.1} degrees of freedom (χ²/r = {:.3e}): the assumed noise \
+                     is too small, σ about {s:.3}× too small",
+                    kind.name(),
+                    c,
+                    c / r
+                ),
+                fix: Some(format!(
+                    "multiply the {} σ by {s:.3} (or --estimate-noise)",
+                    kind.name()
+                )),
+            });
+        } else if s < 1.0 / NOISE_OFF {
+            finding = Some(Finding {
+                code: "noise-too-large",
+                message: format!(
+                    "{}: χ² {:.4e} over {r:.1} degrees of freedom (χ²/r = {:.3e}): the assumed noise \
+                     is too large, σ about {:.3}× too large",
+                    kind.name(),
+                    c,
+                    c / r,
+                    1.0 / s
+                ),
+                fix: Some(format!(
+                    "multiply the {} σ by {s:.3} (or --estimate-noise)",
+                    kind.name()
+                )),
+            });
+        }
+    }
+    KindVerdict {
+        chi2: kc,
+        finding,
+        suspects: notes,
+        heavy,
+    }
+}
+
+/// The worst factors, by χ² relative to their kind's median.
+fn worst_factors(problem: &Problem, chi2: &[f64]) -> Vec<FactorNote> {
+    let medians: std::collections::HashMap<FactorKind, f64> = problem
+        .factor_counts()
+        .into_iter()
+        .map(|(kind, _)| {
+            let mut v: Vec<f64> = (0..problem.factors.len())
+                .filter(|&k| problem.factors[k].kind() == kind)
+                .map(|k| chi2[k])
+                .collect();
+            (kind, median(&mut v))
+        })
+        .collect();
+    let relative = |k: usize| relative_chi2(chi2[k], medians[&problem.factors[k].kind()]);
+    let mut order: Vec<usize> = (0..problem.factors.len()).collect();
+    order.sort_by(|a, b| relative(*b).total_cmp(&relative(*a)).then(a.cmp(b)));
+    order
+        .iter()
+        .take(WORST)
+        .map(|&k| note(problem, k, chi2[k], medians[&problem.factors[k].kind()]))
+        .collect()
 }
 
 /// Solve again with each cause's fix, in the lab's order, and name the first that converges (see the
