@@ -967,6 +967,10 @@ pub struct Cholesky {
     buffer_bytes: usize,
     /// Threads of the numeric factorization ([`super::ordering::parallelism`]).
     par: Par,
+    /// A right-hand side in the factor's order, for a matrix stored in it: permuting in place follows the
+    /// permutation's cycles, one cache miss after another (0.4 s each way for 3·10⁶ unknowns, where a
+    /// gather into a second vector takes 0.02 s).
+    permuted: Vec<f64>,
 }
 
 impl Cholesky {
@@ -992,7 +996,10 @@ impl Cholesky {
         };
         // An ordered matrix's scalar map is shared with it and counted there.
         let perm = self.symbolic.perm().map_or(0, |p| 2 * p.len() * index);
-        self.l_values.capacity() * std::mem::size_of::<f64>() + symbolic + perm + self.buffer_bytes
+        (self.l_values.capacity() + self.permuted.capacity()) * std::mem::size_of::<f64>()
+            + symbolic
+            + perm
+            + self.buffer_bytes
     }
 
     /// The symbolic factorization of `matrix`'s pattern; the numbers are factored later. A matrix stored in
@@ -1070,6 +1077,7 @@ impl Cholesky {
             factored: false,
             scalar,
             par,
+            permuted: Vec::new(),
         })
     }
 
@@ -1163,16 +1171,20 @@ impl Cholesky {
         );
         match &self.scalar {
             Some(s) => {
-                // Into the factor's order and back, in place (no second vector per unknown).
-                permute_in_place(rhs, s, false);
-                let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
+                // Into the factor's order and back.
+                let x = &mut self.permuted;
+                x.clear();
+                x.extend(s.iter().map(|&i| rhs[i as usize]));
+                let mat = MatMut::from_column_major_slice_mut(x, n, 1);
                 llt.solve_in_place_with_conj(
                     Conj::No,
                     mat,
                     Par::Seq,
                     MemStack::new(&mut self.buffer),
                 );
-                permute_in_place(rhs, s, true);
+                for (&i, &v) in s.iter().zip(x.iter()) {
+                    rhs[i as usize] = v;
+                }
             }
             None => {
                 let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
@@ -1182,45 +1194,6 @@ impl Cholesky {
                     Par::Seq,
                     MemStack::new(&mut self.buffer),
                 );
-            }
-        }
-    }
-}
-
-/// Permute `v` in place by `map`: gather (`v[s] ← v[map[s]]`) or, with `scatter`, its inverse
-/// (`v[map[s]] ← v[s]`), cycle by cycle, with one bit per entry to mark the entries done.
-fn permute_in_place(v: &mut [f64], map: &[u32], scatter: bool) {
-    let mut done = vec![0u64; v.len().div_ceil(64)];
-    let mark = |done: &mut [u64], i: usize| done[i / 64] |= 1 << (i % 64);
-    let is_done = |done: &[u64], i: usize| done[i / 64] & (1 << (i % 64)) != 0;
-    for start in 0..v.len() {
-        if is_done(&done, start) {
-            continue;
-        }
-        if scatter {
-            let mut carry = v[start];
-            let mut s = start;
-            loop {
-                let t = map[s] as usize;
-                std::mem::swap(&mut carry, &mut v[t]);
-                mark(&mut done, t);
-                s = t;
-                if t == start {
-                    break;
-                }
-            }
-        } else {
-            let first = v[start];
-            let mut s = start;
-            loop {
-                mark(&mut done, s);
-                let next = map[s] as usize;
-                if next == start {
-                    v[s] = first;
-                    break;
-                }
-                v[s] = v[next];
-                s = next;
             }
         }
     }
@@ -1748,17 +1721,6 @@ mod tests {
             let want: f64 = (0..8).map(|j| dense[i][j] * x[j]).sum();
             assert!((want - y[i]).abs() < 1e-12);
         }
-    }
-
-    #[test]
-    fn permutation_in_place_gathers_and_scatters() {
-        let map = [3u32, 0, 4, 1, 2, 5];
-        let v: Vec<f64> = (0..6).map(|i| i as f64 * 10.0).collect();
-        let mut g = v.clone();
-        permute_in_place(&mut g, &map, false);
-        assert_eq!(g, map.iter().map(|&m| v[m as usize]).collect::<Vec<_>>());
-        permute_in_place(&mut g, &map, true);
-        assert_eq!(g, v);
     }
 
     #[test]
