@@ -575,38 +575,7 @@ fn judge_kind(problem: &Problem, kind: FactorKind, n: usize, res: &Residuals) ->
             .map(|&k| note(problem, k, rc[k], rmed))
             .collect();
     } else if let Some(s) = sigma_scale.filter(|_| r >= 0.5) {
-        if s > NOISE_OFF {
-            finding = Some(Finding {
-                code: "noise-too-small",
-                message: format!(
-                    "{}: χ² {:.4e} over {r:.1} degrees of freedom (χ²/r = {:.3e}): the assumed noise \
-                     is too small, σ about {s:.3}× too small",
-                    kind.name(),
-                    c,
-                    c / r
-                ),
-                fix: Some(format!(
-                    "multiply the {} σ by {s:.3} (or --estimate-noise)",
-                    kind.name()
-                )),
-            });
-        } else if s < 1.0 / NOISE_OFF {
-            finding = Some(Finding {
-                code: "noise-too-large",
-                message: format!(
-                    "{}: χ² {:.4e} over {r:.1} degrees of freedom (χ²/r = {:.3e}): the assumed noise \
-                     is too large, σ about {:.3}× too large",
-                    kind.name(),
-                    c,
-                    c / r,
-                    1.0 / s
-                ),
-                fix: Some(format!(
-                    "multiply the {} σ by {s:.3} (or --estimate-noise)",
-                    kind.name()
-                )),
-            });
-        }
+        finding = noise_finding(kind, c, r, s);
     }
     KindVerdict {
         chi2: kc,
@@ -614,6 +583,31 @@ fn judge_kind(problem: &Problem, kind: FactorKind, n: usize, res: &Residuals) ->
         suspects: notes,
         heavy,
     }
+}
+
+/// A kind whose estimated σ scale `s` is off by more than [`NOISE_OFF`] either way (`c`: its χ², `r`: its
+/// degrees of freedom).
+fn noise_finding(kind: FactorKind, c: f64, r: f64, s: f64) -> Option<Finding> {
+    let (code, size, by) = if s > NOISE_OFF {
+        ("noise-too-small", "small", s)
+    } else if s < 1.0 / NOISE_OFF {
+        ("noise-too-large", "large", 1.0 / s)
+    } else {
+        return None;
+    };
+    Some(Finding {
+        code,
+        message: format!(
+            "{}: χ² {c:.4e} over {r:.1} degrees of freedom (χ²/r = {:.3e}): the assumed noise is too \
+             {size}, σ about {by:.3}× too {size}",
+            kind.name(),
+            c / r
+        ),
+        fix: Some(format!(
+            "multiply the {} σ by {s:.3} (or --estimate-noise)",
+            kind.name()
+        )),
+    })
 }
 
 /// The worst factors, by χ² relative to their kind's median.
