@@ -100,6 +100,9 @@ pub struct SolveReport {
     pub figures: Vec<std::path::PathBuf>,
     /// Symbolic analyses after the first (a robust solve re-analyses as outliers leave the pattern).
     pub reanalyses: usize,
+    /// The precision the Cholesky factor was held in: `double`, or for 10⁶-pose worlds `single` (steps
+    /// refined to double; `single-then-double` where that did not suffice).
+    pub factor_precision: crate::solve::linear_solver::FactorPrecision,
     /// Where the solve started (`--init`; `auto` resolves to the one it chose).
     pub init: &'static str,
     /// Seconds spent computing that start (the chordal relaxation, a spanning tree), before the optimizer:
@@ -238,6 +241,7 @@ impl SolveReport {
             biases: BiasEstimate::all(problem, &solution.values),
             figures: Vec::new(),
             reanalyses: s.reanalyses,
+            factor_precision: s.factor_precision,
             init: "file",
             seconds_init: 0.0,
             outliers: solution.weights.as_ref().map(|w| OutlierReport {

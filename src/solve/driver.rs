@@ -220,6 +220,7 @@ pub fn run_keeping(
     final_rank(&mut lin, &values, &mut rec, &*policy, linearized)?;
     let weights = robust::final_weights(problem, &options.robust, &lin.weights, &values);
     let mut solution = rec.finish(values, stop);
+    solution.summary.factor_precision = lin.solver.precision();
     solution.weights = weights;
     solution.pruned = lin.sys.pruned_count();
     Ok((solution, lin.sys))
@@ -243,7 +244,7 @@ fn refresh_pattern(
     let kind = lin.options.effective_linear_solver();
     lin.sys = system(kind, lin.problem, layout, active)?;
     lin.sys.put_weights_seen(seen);
-    lin.solver = analyse(kind, &lin.sys)?;
+    lin.solver = analyse(kind, &lin.sys, lin.options.single_precision_from)?;
     lin.reusable = false;
     rec.reanalyses += 1;
     lap(&mut rec.seconds_symbolic, t);
@@ -321,7 +322,7 @@ fn setup<'a>(
     let kind = options.effective_linear_solver();
     let (sys, solver): (_, Box<dyn SparseSolver>) = if options.robust.is_plain() {
         let sys = system(kind, problem, layout, Vec::new())?;
-        let solver = analyse(kind, &sys)?;
+        let solver = analyse(kind, &sys, options.single_precision_from)?;
         (sys, solver)
     } else {
         // A robust solve learns which factors weigh before it analyses a pattern: until then the system
@@ -330,7 +331,7 @@ fn setup<'a>(
         let none = vec![false; problem.factors.len()];
         (
             system(kind, problem, layout, none)?,
-            Box::new(Deferred::new(kind)),
+            Box::new(Deferred::new(kind, options.single_precision_from)),
         )
     };
     lap(&mut rec.seconds_symbolic, t);
@@ -621,6 +622,7 @@ impl<'a> Recorder<'a> {
             reanalyses: self.reanalyses,
             seconds_linearize: self.seconds_linearize,
             seconds_factorize: self.seconds_factorize,
+            factor_precision: Default::default(),
         };
         Solution {
             values,

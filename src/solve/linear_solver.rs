@@ -26,6 +26,15 @@ pub trait SparseSolver {
     fn keeps_omega(&self) -> bool {
         true
     }
+    /// The precision the factor is held in.
+    fn precision(&self) -> FactorPrecision {
+        FactorPrecision::Double
+    }
+    /// Apply the last factorization's inverse to `rhs` as it is, without the refinement [`SparseSolver::solve`]
+    /// may add: a preconditioner for conjugate gradients on a later `Ω` ([`super::reuse`]).
+    fn precondition(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64> {
+        self.solve(sys, rhs)
+    }
     /// Solve `Ω δ = x` with the last factorization, `δ` in `x`'s place; returns `xᵀδ`.
     fn solve_in_place(&mut self, sys: &LinearSystem, x: &mut [f64]) -> f64 {
         let d = self.solve(sys, x);
@@ -51,15 +60,38 @@ pub fn system(
     }
 }
 
-/// The symbolic analysis for `kind` over `sys`'s pattern.
+/// The precision a solve's Cholesky factor was held in ([`super::mixed`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FactorPrecision {
+    /// `f64` throughout.
+    #[default]
+    Double,
+    /// `f32`, every step refined to `f64` by conjugate gradients.
+    Single,
+    /// `f32` at first, then `f64` where single precision did not suffice.
+    SingleThenDouble,
+}
+
+/// The symbolic analysis for `kind` over `sys`'s pattern; a full Cholesky whose factor has
+/// `single_precision_from` entries or more holds it in single precision ([`super::mixed`]).
 pub fn analyse(
     kind: LinearSolver,
     sys: &LinearSystem,
+    single_precision_from: usize,
 ) -> Result<Box<dyn SparseSolver>, SolveError> {
     Ok(match kind {
         LinearSolver::Cholesky if sys.omega.factorizes_in_place() => Box::new(InPlace {
             len: sys.omega.values.len(),
         }),
+        LinearSolver::Cholesky
+            if sys
+                .omega
+                .factor_len()
+                .is_some_and(|len| len >= single_precision_from) =>
+        {
+            Box::new(super::mixed::Mixed::new(sys)?)
+        }
         LinearSolver::Cholesky => Box::new(FullCholesky(Cholesky::new(&sys.omega)?)),
         LinearSolver::Schur => Box::new(Schur::new(sys)?),
     })
@@ -69,13 +101,18 @@ pub fn analyse(
 /// factors weigh, and analyses only their pattern ([`super::driver`]).
 pub struct Deferred {
     kind: LinearSolver,
+    single_precision_from: usize,
     inner: Option<Box<dyn SparseSolver>>,
 }
 
 impl Deferred {
     /// A solver of kind `kind`, not yet analysed (the first factorization does it).
-    pub fn new(kind: LinearSolver) -> Self {
-        Self { kind, inner: None }
+    pub fn new(kind: LinearSolver, single_precision_from: usize) -> Self {
+        Self {
+            kind,
+            single_precision_from,
+            inner: None,
+        }
     }
 }
 
@@ -83,7 +120,9 @@ impl SparseSolver for Deferred {
     fn factorize(&mut self, sys: &mut LinearSystem, problem: &Problem) -> Result<(), SolveError> {
         let inner = match &mut self.inner {
             Some(inner) => inner,
-            None => self.inner.insert(analyse(self.kind, sys)?),
+            None => self
+                .inner
+                .insert(analyse(self.kind, sys, self.single_precision_from)?),
         };
         inner.factorize(sys, problem)
     }
@@ -94,6 +133,19 @@ impl SparseSolver for Deferred {
 
     fn keeps_omega(&self) -> bool {
         self.inner.as_ref().is_none_or(|s| s.keeps_omega())
+    }
+
+    fn precision(&self) -> FactorPrecision {
+        self.inner
+            .as_ref()
+            .map_or(FactorPrecision::Double, |s| s.precision())
+    }
+
+    fn precondition(&mut self, sys: &LinearSystem, rhs: &[f64]) -> Vec<f64> {
+        match &mut self.inner {
+            Some(inner) => inner.precondition(sys, rhs),
+            None => vec![f64::NAN; rhs.len()],
+        }
     }
 
     fn solve_in_place(&mut self, sys: &LinearSystem, x: &mut [f64]) -> f64 {

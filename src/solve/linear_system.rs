@@ -644,6 +644,15 @@ impl BlockMatrix {
         })
     }
 
+    /// Entries of the Cholesky factor of a matrix stored in faer's fill-reducing order, from its symbolic
+    /// analysis (`None` for one not stored so: its factorization orders it first).
+    pub fn factor_len(&self) -> Option<usize> {
+        self.order
+            .as_ref()
+            .and_then(|o| o.symbolic.as_ref())
+            .map(|s| s.len_val())
+    }
+
     /// Whether this matrix is factorized in place ([`BlockMatrix::try_new_in_place`]).
     pub fn factorizes_in_place(&self) -> bool {
         self.blocked.is_some()
@@ -925,10 +934,6 @@ impl BlockMatrix {
         SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx)
     }
 
-    fn as_faer(&self) -> SparseColMatRef<'_, u32, f64> {
-        SparseColMatRef::new(self.symbolic(), &self.values)
-    }
-
     /// Bytes held by the matrix's arrays (their capacities), the shared symbolic analysis excluded.
     pub fn heap_bytes(&self) -> usize {
         use std::mem::size_of;
@@ -956,9 +961,12 @@ impl BlockMatrix {
 /// analysis and factorizes the stored values directly with faer's simplicial or supernodal kernel; of any
 /// other it computes an AMD ordering of the scalar pattern, and faer permutes a copy of the values into it at
 /// each factorization.
-pub struct Cholesky {
+///
+/// `L` is held in the precision `T`: [`Cholesky`] (`f64`) for exact solves, [`Cholesky32`] (`f32`) for a
+/// preconditioner of half the memory and bandwidth ([`super::mixed`]), whose solves take and give `f64`.
+pub struct CholeskyOf<T: Precision> {
     symbolic: Arc<SymbolicCholesky<u32>>,
-    l_values: Vec<f64>,
+    l_values: Vec<T>,
     buffer: MemBuffer,
     factored: bool,
     /// For a matrix stored in the factor's order: the caller's scalar of each of the factor's unknowns.
@@ -967,13 +975,53 @@ pub struct Cholesky {
     buffer_bytes: usize,
     /// Threads of the numeric factorization ([`super::ordering::parallelism`]).
     par: Par,
-    /// A right-hand side in the factor's order, for a matrix stored in it: permuting in place follows the
-    /// permutation's cycles, one cache miss after another (0.4 s each way for 3·10⁶ unknowns, where a
-    /// gather into a second vector takes 0.02 s).
-    permuted: Vec<f64>,
+    /// A right-hand side in the factor's order and precision: permuting in place follows the permutation's
+    /// cycles, one cache miss after another (0.4 s each way for 3·10⁶ unknowns, where a gather into a
+    /// second vector takes 0.02 s).
+    permuted: Vec<T>,
 }
 
-impl Cholesky {
+/// The sparse Cholesky factorization in double precision: every exact solve.
+pub type Cholesky = CholeskyOf<f64>;
+
+/// The same in single precision: half the memory, a preconditioner only ([`super::mixed`]).
+pub type Cholesky32 = CholeskyOf<f32>;
+
+/// The scalar `L` is stored in: `f64`, or `f32` for a preconditioner.
+pub trait Precision: faer::traits::RealField + Copy {
+    /// `v` rounded to this precision.
+    fn narrow(v: f64) -> Self;
+    /// `self` as `f64`.
+    fn widen(self) -> f64;
+    /// `Ω`'s values in this precision (borrowed where they already are).
+    fn values(v: &[f64]) -> std::borrow::Cow<'_, [Self]>;
+}
+
+impl Precision for f64 {
+    fn narrow(v: f64) -> Self {
+        v
+    }
+    fn widen(self) -> f64 {
+        self
+    }
+    fn values(v: &[f64]) -> std::borrow::Cow<'_, [Self]> {
+        std::borrow::Cow::Borrowed(v)
+    }
+}
+
+impl Precision for f32 {
+    fn narrow(v: f64) -> Self {
+        v as f32
+    }
+    fn widen(self) -> f64 {
+        f64::from(self)
+    }
+    fn values(v: &[f64]) -> std::borrow::Cow<'_, [Self]> {
+        std::borrow::Cow::Owned(v.iter().map(|&x| x as f32).collect())
+    }
+}
+
+impl<T: Precision> CholeskyOf<T> {
     /// Entries of the factor `L` (its fill included): the memory, and a measure of the work, of one
     /// numeric factorization.
     pub fn factor_len(&self) -> usize {
@@ -996,7 +1044,7 @@ impl Cholesky {
         };
         // An ordered matrix's scalar map is shared with it and counted there.
         let perm = self.symbolic.perm().map_or(0, |p| 2 * p.len() * index);
-        (self.l_values.capacity() + self.permuted.capacity()) * std::mem::size_of::<f64>()
+        (self.l_values.capacity() + self.permuted.capacity()) * std::mem::size_of::<T>()
             + symbolic
             + perm
             + self.buffer_bytes
@@ -1053,20 +1101,20 @@ impl Cholesky {
     ) -> Result<Self, SolveError> {
         let par = super::ordering::parallelism(symbolic.len_val());
         let factor_req = match (&scalar, symbolic.raw()) {
-            (None, _) => symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            (None, _) => symbolic.factorize_numeric_llt_scratch::<T>(par, Default::default()),
             (Some(_), SymbolicCholeskyRaw::Simplicial(_)) => {
-                simplicial::factorize_simplicial_numeric_llt_scratch::<u32, f64>(matrix.n)
+                simplicial::factorize_simplicial_numeric_llt_scratch::<u32, T>(matrix.n)
             }
             (Some(_), SymbolicCholeskyRaw::Supernodal(s)) => {
-                supernodal::factorize_supernodal_numeric_llt_scratch::<u32, f64>(
+                supernodal::factorize_supernodal_numeric_llt_scratch::<u32, T>(
                     s,
                     par,
                     Default::default(),
                 )
             }
         };
-        let req = factor_req.or(symbolic.solve_in_place_scratch::<f64>(1, par));
-        let l_values = vec![0.0; symbolic.len_val()];
+        let req = factor_req.or(symbolic.solve_in_place_scratch::<T>(1, par));
+        let l_values = vec![T::narrow(0.0); symbolic.len_val()];
         Ok(Self {
             buffer_bytes: req.size_bytes(),
             symbolic,
@@ -1085,13 +1133,15 @@ impl Cholesky {
     /// pivot that was not positive: an unknown the system does not constrain.
     pub fn factorize(&mut self, matrix: &BlockMatrix) -> Result<(), usize> {
         self.factored = false;
+        let values = T::values(&matrix.values);
+        let a = SparseColMatRef::new(matrix.symbolic(), &values[..]);
         let stack = MemStack::new(&mut self.buffer);
         let res = match (&self.scalar, self.symbolic.raw()) {
             (None, _) => self
                 .symbolic
-                .factorize_numeric_llt::<f64>(
+                .factorize_numeric_llt::<T>(
                     &mut self.l_values,
-                    matrix.as_faer(),
+                    a,
                     Side::Lower,
                     Default::default(),
                     self.par,
@@ -1100,9 +1150,9 @@ impl Cholesky {
                 )
                 .map(|_| ()),
             (Some(_), SymbolicCholeskyRaw::Simplicial(s)) => {
-                simplicial::factorize_simplicial_numeric_llt::<u32, f64>(
+                simplicial::factorize_simplicial_numeric_llt::<u32, T>(
                     &mut self.l_values,
-                    matrix.as_faer(),
+                    a,
                     Default::default(),
                     s,
                     stack,
@@ -1110,9 +1160,9 @@ impl Cholesky {
                 .map(|_| ())
             }
             (Some(_), SymbolicCholeskyRaw::Supernodal(s)) => {
-                supernodal::factorize_supernodal_numeric_llt::<u32, f64>(
+                supernodal::factorize_supernodal_numeric_llt::<u32, T>(
                     &mut self.l_values,
-                    matrix.as_faer(),
+                    a,
                     Default::default(),
                     s,
                     self.par,
@@ -1140,7 +1190,7 @@ impl Cholesky {
 
     /// The symbolic factorization (ordering, simplicial or supernodal structure) and the values of `L` from
     /// the last successful [`Cholesky::factorize`]: what selected inversion ([`super::covariance`]) reads.
-    pub fn factor(&self) -> Option<(&SymbolicCholesky<u32>, &[f64])> {
+    pub fn factor(&self) -> Option<(&SymbolicCholesky<u32>, &[T])> {
         self.factored
             .then_some((&*self.symbolic, &self.l_values[..]))
     }
@@ -1161,39 +1211,34 @@ impl Cholesky {
         }
     }
 
-    /// Solve `Ω x = rhs` in place with the last factorization.
+    /// Solve `Ω x = rhs` in place with the last factorization (in `T`'s precision).
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         debug_assert!(self.factored);
         let n = rhs.len();
-        let llt = faer::sparse::linalg::cholesky::LltRef::<'_, u32, f64>::new(
+        let llt = faer::sparse::linalg::cholesky::LltRef::<'_, u32, T>::new(
             &self.symbolic,
             &self.l_values,
         );
+        // Into the factor's order and precision, and back. (faer permutes an unordered matrix's
+        // right-hand side itself.)
+        let x = &mut self.permuted;
+        x.clear();
+        match &self.scalar {
+            Some(s) => x.extend(s.iter().map(|&i| T::narrow(rhs[i as usize]))),
+            None => x.extend(rhs.iter().map(|&v| T::narrow(v))),
+        }
+        let mat = MatMut::from_column_major_slice_mut(x, n, 1);
+        llt.solve_in_place_with_conj(Conj::No, mat, Par::Seq, MemStack::new(&mut self.buffer));
         match &self.scalar {
             Some(s) => {
-                // Into the factor's order and back.
-                let x = &mut self.permuted;
-                x.clear();
-                x.extend(s.iter().map(|&i| rhs[i as usize]));
-                let mat = MatMut::from_column_major_slice_mut(x, n, 1);
-                llt.solve_in_place_with_conj(
-                    Conj::No,
-                    mat,
-                    Par::Seq,
-                    MemStack::new(&mut self.buffer),
-                );
                 for (&i, &v) in s.iter().zip(x.iter()) {
-                    rhs[i as usize] = v;
+                    rhs[i as usize] = v.widen();
                 }
             }
             None => {
-                let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
-                llt.solve_in_place_with_conj(
-                    Conj::No,
-                    mat,
-                    Par::Seq,
-                    MemStack::new(&mut self.buffer),
-                );
+                for (r, &v) in rhs.iter_mut().zip(x.iter()) {
+                    *r = v.widen();
+                }
             }
         }
     }

@@ -33,6 +33,7 @@ pub mod in_place;
 pub mod levenberg_marquardt;
 pub mod linear_solver;
 pub mod linear_system;
+pub mod mixed;
 mod options;
 pub mod ordering;
 pub mod reuse;
@@ -194,6 +195,8 @@ pub struct Summary {
     pub seconds_factorize: f64,
     /// Symbolic analyses after the first: robust solves re-analyse when outliers leave the pattern.
     pub reanalyses: usize,
+    /// The precision the Cholesky factor was held in ([`mixed`]).
+    pub factor_precision: linear_solver::FactorPrecision,
 }
 
 /// The solved estimate with its trace and summary.

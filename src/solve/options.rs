@@ -124,6 +124,10 @@ pub struct Options {
     pub state_tolerance: Option<f64>,
     /// Robust kernels and graduated non-convexity; the default is plain least squares.
     pub robust: RobustConfig,
+    /// From this many entries of the Cholesky factor on, the full Cholesky holds `L` in single precision
+    /// and refines its steps to double ([`super::mixed`]; default [`super::mixed::MIN_FACTOR_LEN`]:
+    /// 10⁶-pose worlds; `usize::MAX`: never).
+    pub single_precision_from: usize,
     /// Keep every iterate in the trace (for per-iteration error against ground truth).
     pub record_estimates: bool,
     /// With robust kernels: after the robust solve, solve again without kernels from its estimate. The kernels
@@ -189,6 +193,7 @@ impl Default for Options {
             step_tolerance: 1e-10,
             state_tolerance: None,
             robust: RobustConfig::default(),
+            single_precision_from: super::mixed::MIN_FACTOR_LEN,
             record_estimates: false,
             refine: false,
             lm: LmOptions::default(),

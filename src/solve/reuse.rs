@@ -14,7 +14,7 @@
 //! in place ([`super::in_place`]) has become the next `Ω` by the time CG would precondition with it.
 
 use super::linear_solver::SparseSolver;
-use super::linear_system::LinearSystem;
+use super::linear_system::{BlockMatrix, LinearSystem};
 
 /// From this many entries of the Cholesky factor on, a step may come from the previous factorization.
 pub const MIN_FACTOR_LEN: usize = 10_000_000;
@@ -40,42 +40,67 @@ pub fn solve(
     solver: &mut dyn SparseSolver,
     rhs: &[f64],
 ) -> Option<(Vec<f64>, usize)> {
+    conjugate_gradients(
+        &sys.omega,
+        |r| solver.precondition(sys, r),
+        rhs,
+        TOLERANCE,
+        MAX_ITERATIONS,
+    )
+}
+
+/// Preconditioned conjugate gradients on `omega · x = rhs`, started from `M⁻¹ rhs` and stopped when
+/// `rᵀM⁻¹r ≤ tolerance · rhsᵀM⁻¹rhs`; `None` when not within `max_iterations` (or a product is not
+/// positive: `M` or `omega` is not positive definite in the direction met). `precondition(r)` applies
+/// `M⁻¹`. `β` is Polak-Ribière's, `zᵀ(r − r_old) / rᵀ_old z_old`: the same as Fletcher-Reeves' for an
+/// exact `M`, and robust to one applied with rounding that varies between calls (a factor held in single
+/// precision, [`super::mixed`]; Golub & Ye 1999, "Inexact preconditioned conjugate gradient method with
+/// inner-outer iteration"). Returns the solution and the iterations it took.
+pub fn conjugate_gradients(
+    omega: &BlockMatrix,
+    mut precondition: impl FnMut(&[f64]) -> Vec<f64>,
+    rhs: &[f64],
+    tolerance: f64,
+    max_iterations: usize,
+) -> Option<(Vec<f64>, usize)> {
     let n = rhs.len();
-    let mut x = solver.solve(sys, rhs);
+    let mut x = precondition(rhs);
     let scale = dot(rhs, &x);
     if !scale.is_finite() || scale <= 0.0 {
         return None;
     }
     let mut ax = vec![0.0; n];
-    sys.omega.multiply(&x, &mut ax);
+    omega.multiply(&x, &mut ax);
     let mut r: Vec<f64> = rhs.iter().zip(&ax).map(|(b, a)| b - a).collect();
-    let mut z = solver.solve(sys, &r);
+    let mut z = precondition(&r);
     let mut rz = dot(&r, &z);
     let mut p = z.clone();
     let mut q = ax;
-    for k in 0..=MAX_ITERATIONS {
+    for k in 0..=max_iterations {
         if !rz.is_finite() {
             return None;
         }
-        if rz <= TOLERANCE * scale {
+        if rz <= tolerance * scale {
             return Some((x, k));
         }
-        if k == MAX_ITERATIONS {
+        if k == max_iterations {
             break;
         }
-        sys.omega.multiply(&p, &mut q);
+        omega.multiply(&p, &mut q);
         let pq = dot(&p, &q);
         if !pq.is_finite() || pq <= 0.0 {
             return None;
         }
         let alpha = rz / pq;
+        // `q` becomes `r − r_old` (= −α q) for β.
         for i in 0..n {
             x[i] += alpha * p[i];
-            r[i] -= alpha * q[i];
+            q[i] *= -alpha;
+            r[i] += q[i];
         }
-        z = solver.solve(sys, &r);
+        z = precondition(&r);
         let rz_new = dot(&r, &z);
-        let beta = rz_new / rz;
+        let beta = (dot(&z, &q) / rz).max(0.0);
         for i in 0..n {
             p[i] = z[i] + beta * p[i];
         }

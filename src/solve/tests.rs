@@ -1505,7 +1505,7 @@ fn a_step_from_the_previous_factorization_matches_a_fresh_one() {
     let mut sys = LinearSystem::new(&p, layout).unwrap();
     let (robust, weights) = (RobustConfig::default(), FactorWeights::default());
     sys.linearize(&p, &start, &robust, &weights);
-    let mut old = analyse(LinearSolver::Cholesky, &sys).unwrap();
+    let mut old = analyse(LinearSolver::Cholesky, &sys, usize::MAX).unwrap();
     old.factorize(&mut sys, &p).unwrap();
     // One Gauss-Newton step later: Ω has changed a little.
     let step = old.solve(&sys, &sys.xi());
@@ -1515,7 +1515,7 @@ fn a_step_from_the_previous_factorization_matches_a_fresh_one() {
     let xi = sys.xi();
     let (x, iterations) = reuse::solve(&sys, &mut *old, &xi).expect("converges");
     assert!(iterations <= 3, "{iterations} CG iterations");
-    let mut fresh = analyse(LinearSolver::Cholesky, &sys).unwrap();
+    let mut fresh = analyse(LinearSolver::Cholesky, &sys, usize::MAX).unwrap();
     fresh.factorize(&mut sys, &p).unwrap();
     let exact = fresh.solve(&sys, &xi);
     // The decrease each step predicts, ξᵀδ, agrees to the tolerance.
@@ -1653,4 +1653,30 @@ fn a_light_returning_factor_waits_for_a_heavier_one_or_the_stop() {
     sys.put_weights_seen(weighed(WEIGHT_IN / 10.0));
     assert!(sys.next_pattern(&problem, true).is_none());
     assert!(!sys.lacks_weighing_factor());
+}
+
+/// A world solved with its factor in single precision ([`super::mixed`], forced here from the first entry)
+/// takes the iterations and reaches the χ² of the double solve.
+#[test]
+fn a_single_precision_factor_gives_the_double_solve() {
+    let p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 5000,
+        ..Default::default()
+    })
+    .unwrap();
+    let double = solve(&p, &Options::default()).unwrap();
+    let single = solve(
+        &p,
+        &Options {
+            single_precision_from: 0,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    use super::linear_solver::FactorPrecision;
+    assert_eq!(double.summary.factor_precision, FactorPrecision::Double);
+    assert_eq!(single.summary.factor_precision, FactorPrecision::Single);
+    assert_eq!(single.summary.iterations, double.summary.iterations);
+    let (a, b) = (single.summary.chi2_final, double.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-9 * b, "{a} against {b}");
 }
