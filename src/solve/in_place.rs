@@ -93,6 +93,32 @@ impl Columns<'_> {
     /// becomes `L`. On a pivot that is not positive returns the caller's scalar index of it (`values` is
     /// then neither the matrix nor its factor).
     pub fn factorize(&self, values: &mut [f64]) -> Result<(), usize> {
+        // A pose graph's blocks are all 3 × 3: with the dimension known at compile time every block
+        // product below is unrolled.
+        if self.dim.iter().all(|&d| d == 3) {
+            self.factorize_dims::<3>(values)
+        } else {
+            self.factorize_dims::<0>(values)
+        }
+    }
+
+    /// The dimension of the block at position `b`: `U`, or where `U` is 0 the stored one.
+    #[inline(always)]
+    fn dim_of<const U: usize>(&self, b: usize) -> usize {
+        if U > 0 { U } else { self.dim[b] as usize }
+    }
+
+    /// [`Columns::column`] with every block of dimension `U` (0: as stored).
+    #[inline(always)]
+    fn column_of<const U: usize>(&self, c: usize) -> (usize, usize, usize) {
+        let d = self.dim_of::<U>(c);
+        let v = self.val_ptr[c];
+        let tri = d * (d + 1) / 2;
+        (d, v, (self.val_ptr[c + 1] - v - tri) / d.max(1))
+    }
+
+    /// [`Columns::factorize`] with every block of dimension `U` (0: the stored dimensions).
+    fn factorize_dims<const U: usize>(&self, values: &mut [f64]) -> Result<(), usize> {
         let nb = self.num_blocks();
         // Columns waiting to update a column, linked by their next row; where each is in its rows.
         let mut head = vec![NONE; nb];
@@ -101,7 +127,7 @@ impl Columns<'_> {
         // A row's offset in the present column's panel.
         let mut map = vec![0u32; nb];
         for c in 0..nb {
-            let (d, v, h) = self.column(c);
+            let (d, v, h) = self.column_of::<U>(c);
             let tri = d * (d + 1) / 2;
             for p in self.below(c) {
                 map[self.pairs[p].0 as usize] = self.rel[p];
@@ -111,7 +137,7 @@ impl Columns<'_> {
                 let kk = k as usize;
                 let k_next = next[kk];
                 let pk = cursor[kk] as usize;
-                let (dk, vk, hk) = self.column(kk);
+                let (dk, vk, hk) = self.column_of::<U>(kk);
                 let off_k = vk + dk * (dk + 1) / 2;
                 // L_JK: rows of J (d) × columns of K (dk), at rel[pk] in K's panel.
                 let mut ljk = [[0.0; 3]; 3];
@@ -133,7 +159,7 @@ impl Columns<'_> {
                 let below_k = self.below(kk);
                 for q in pk + 1..below_k.end {
                     let r = self.pairs[q].0 as usize;
-                    let dr = self.dim[r] as usize;
+                    let dr = self.dim_of::<U>(r);
                     let (rq, rr) = (self.rel[q] as usize, map[r] as usize);
                     for j in 0..d {
                         let dst = v + tri + j * h + rr;
@@ -199,10 +225,19 @@ impl Columns<'_> {
     /// `x ← L⁻ᵀ L⁻¹ x`, `x` in the caller's scalar numbering. Returns `‖L⁻¹x‖²`, which is `xᵀ(LLᵀ)⁻¹x`:
     /// the right-hand side's product with the solution, without keeping both.
     pub fn solve(&self, values: &[f64], x: &mut [f64]) -> f64 {
+        if self.dim.iter().all(|&d| d == 3) {
+            self.solve_dims::<3>(values, x)
+        } else {
+            self.solve_dims::<0>(values, x)
+        }
+    }
+
+    /// [`Columns::solve`] with every block of dimension `U` (0: the stored dimensions).
+    fn solve_dims<const U: usize>(&self, values: &[f64], x: &mut [f64]) -> f64 {
         let nb = self.num_blocks();
         let mut norm2 = 0.0;
         for c in 0..nb {
-            let (d, v, h) = self.column(c);
+            let (d, v, h) = self.column_of::<U>(c);
             let o = self.scalar[c] as usize;
             let mut y = [0.0; 3];
             for j in 0..d {
@@ -217,7 +252,7 @@ impl Columns<'_> {
             let tri = d * (d + 1) / 2;
             for p in self.below(c) {
                 let r = self.pairs[p].0 as usize;
-                let (dr, or, rel) = (self.dim[r] as usize, self.scalar[r] as usize, self.rel[p]);
+                let (dr, or, rel) = (self.dim_of::<U>(r), self.scalar[r] as usize, self.rel[p]);
                 for (j, yj) in y.iter().enumerate().take(d) {
                     let col = v + tri + j * h + rel as usize;
                     for i in 0..dr {
@@ -227,14 +262,14 @@ impl Columns<'_> {
             }
         }
         for c in (0..nb).rev() {
-            let (d, v, h) = self.column(c);
+            let (d, v, h) = self.column_of::<U>(c);
             let o = self.scalar[c] as usize;
             let tri = d * (d + 1) / 2;
             let mut y = [0.0; 3];
             y[..d].copy_from_slice(&x[o..o + d]);
             for p in self.below(c) {
                 let r = self.pairs[p].0 as usize;
-                let (dr, or, rel) = (self.dim[r] as usize, self.scalar[r] as usize, self.rel[p]);
+                let (dr, or, rel) = (self.dim_of::<U>(r), self.scalar[r] as usize, self.rel[p]);
                 for (j, yj) in y.iter_mut().enumerate().take(d) {
                     let col = v + tri + j * h + rel as usize;
                     for i in 0..dr {
@@ -573,8 +608,21 @@ mod tests {
     /// random block pairs beside a path through every block (so that elimination fills): the in-place
     /// matrix and the same matrix dense.
     fn random_spd(seed: u64, nb: usize, extra: usize) -> (BlockMatrix, Vec<Vec<f64>>) {
+        random_spd_of(seed, nb, extra, &[3, 2, 1])
+    }
+
+    /// [`random_spd`] with block dimensions drawn from `dims` (`[3]`: a pose graph's, whose kernels are
+    /// unrolled).
+    fn random_spd_of(
+        seed: u64,
+        nb: usize,
+        extra: usize,
+        dims: &[usize],
+    ) -> (BlockMatrix, Vec<Vec<f64>>) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let dims: Vec<usize> = (0..nb).map(|_| [3, 2, 1][rng.random_range(0..3)]).collect();
+        let dims: Vec<usize> = (0..nb)
+            .map(|_| dims[rng.random_range(0..dims.len())])
+            .collect();
         let mut offs = Vec::with_capacity(nb);
         let mut n = 0;
         for &d in &dims {
@@ -671,8 +719,12 @@ mod tests {
 
     #[test]
     fn the_in_place_factor_is_the_dense_cholesky_on_random_block_matrices() {
-        for (seed, nb, extra) in [(1, 12, 10), (2, 40, 60), (3, 80, 40), (4, 7, 0)] {
-            let (mut m, dense) = random_spd(seed, nb, extra);
+        let cases = [(1, 12, 10, 0), (2, 40, 60, 0), (3, 80, 40, 0), (4, 7, 0, 0)];
+        // The same with every block 3 × 3 (the pose graphs' unrolled kernels).
+        let uniform = [(11, 12, 10, 1), (12, 40, 60, 1), (13, 7, 0, 1)];
+        for (seed, nb, extra, u) in cases.into_iter().chain(uniform) {
+            let dims: &[usize] = if u == 1 { &[3] } else { &[3, 2, 1] };
+            let (mut m, dense) = random_spd_of(seed, nb, extra, dims);
             let n = dense.len();
             let (pairs_before, l_len) = (m.num_block_pairs(), m.values.len());
             let x: Vec<f64> = (0..n).map(|i| (0.37 * i as f64).sin()).collect();

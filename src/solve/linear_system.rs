@@ -1659,8 +1659,10 @@ fn accumulate(
     for (b, v) in block.iter_mut().zip(&lin.vars[..lin.nvars]) {
         *b = layout.block(*v).unwrap_or(NONE);
     }
-    let d = lin.dim;
     let w = t.w_h;
+    // The products run over all three rows and columns: `Ω`'s entries outside its `d × d` block are zero
+    // and a Jacobian's columns past its variable's dimension are never stored, so the extra terms add exact
+    // zeros (the same sums bit for bit) while every loop has a constant trip count and unrolls.
     // JᵀW for each variable: (var dim × d), and g_v = (JᵀΩe)_v for the switch's rank-one term.
     let mut jtw = [[[0.0; 3]; 3]; MAX_VARS];
     let mut g = [[0.0; 3]; MAX_VARS];
@@ -1668,22 +1670,24 @@ fn accumulate(
         if block[v] == NONE {
             continue;
         }
-        let dv = lin.vars[v].dim();
+        let jac = &lin.jac[v];
         // (JᵀΩ)_v once: JᵀW = w_h·JᵀΩ and g_v = JᵀΩe both come from it.
-        let o = layout.offset[block[v]];
-        for c in 0..dv {
+        for c in 0..3 {
             let mut gc = 0.0;
-            for k in 0..d {
+            for k in 0..3 {
                 let mut jo = 0.0;
-                for r in 0..d {
-                    jo += lin.jac[v][r][c] * info[r][k];
+                for r in 0..3 {
+                    jo += jac[r][c] * info[r][k];
                 }
                 jtw[v][c][k] = w * jo;
                 gc += jo * lin.e[k];
             }
             g[v][c] = gc;
-            // b_v += w_b · JᵀΩe
-            b[o + c] += t.w_b * gc;
+        }
+        // b_v += w_b · JᵀΩe
+        let o = layout.offset[block[v]];
+        for c in 0..lin.vars[v].dim() {
+            b[o + c] += t.w_b * g[v][c];
         }
     }
     let mut used = 0;
@@ -1696,13 +1700,12 @@ fn accumulate(
                 continue;
             }
             // H_vu = (JᵀW)_v J_u
-            let (dv, du) = (lin.vars[v].dim(), lin.vars[u].dim());
             let mut h = [[0.0; 3]; 3];
             let t_rank1 = t.rank1;
-            for i in 0..dv {
-                for j in 0..du {
+            for i in 0..3 {
+                for j in 0..3 {
                     let mut t = 0.0;
-                    for k in 0..d {
+                    for k in 0..3 {
                         t += jtw[v][i][k] * lin.jac[u][k][j];
                     }
                     h[i][j] = t - t_rank1 * g[v][i] * g[u][j];
