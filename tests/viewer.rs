@@ -213,7 +213,7 @@ fn viewer_draws_lab1_and_lab3_in_headless_chromium() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    check_world(&chrome, dir.path(), "lab1", &[], &[0, 2, 4]);
+    check_world(&chrome, dir.path(), "lab1", &[], &[0, 2, 3]);
     check_world(
         &chrome,
         dir.path(),

@@ -13,10 +13,11 @@ def test_lab1_solves_to_the_lab_figures_and_matches_the_cli(tmp_path):
     problem = graphslam.simulate("lab1", seed=1)
     assert (problem.num_poses, problem.num_landmarks, problem.num_factors) == (159, 10, 498)
     result = problem.solve(algorithm="lm")
-    assert result.converged and result.iterations == 4
+    # Three iterations: the fourth would lower χ² by 6e-5 of 640 (predicted from the third's factor).
+    assert result.converged and result.iterations == 3
     assert result.poses.shape == (159, 3) and result.poses.dtype == np.float64
     assert result.landmarks.shape == (10, 2)
-    np.testing.assert_allclose(result.mae, (0.197204, 0.250923, 0.0221776), rtol=1e-5)
+    np.testing.assert_allclose(result.mae, (0.196975, 0.250593, 0.0221491), rtol=1e-5)
     # The same world through the CLI: the file written and read back gives the same numbers.
     path = tmp_path / "lab1.g2o"
     run(cli(), "simulate", "lab1", "--seed", "1", "--out", path)

@@ -97,6 +97,11 @@ pub struct SolveArgs {
     /// always schur].
     #[arg(long, value_enum, help_heading = "Solver")]
     pub linear_solver: Option<LinearSolverArg>,
+    /// The precision of the full Cholesky's factor where faer factorizes it (large or dense systems; small
+    /// pose graphs are factorized in place in double): auto (single from 5·10⁷ entries of L: half the
+    /// memory, each step refined to double by conjugate gradients), double, or single.
+    #[arg(long, value_enum, default_value = "auto", help_heading = "Solver")]
+    pub factor_precision: PrecisionArg,
     /// Iteration limit [default: the solver's; the lab's for graphslam].
     #[arg(long, help_heading = "Solver")]
     pub max_iterations: Option<usize>,
@@ -297,6 +302,13 @@ pub enum LinearSolverArg {
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum PrecisionArg {
+    Auto,
+    Double,
+    Single,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum DampingArg {
     Marquardt,
     Identity,
@@ -388,6 +400,11 @@ pub(super) fn options(args: &SolveArgs, record_estimates: bool) -> Options {
         relative_decrease: args.relative_decrease.unwrap_or(base.relative_decrease),
         record_estimates,
         refine: args.refine,
+        single_precision_from: match args.factor_precision {
+            PrecisionArg::Auto => base.single_precision_from,
+            PrecisionArg::Double => usize::MAX,
+            PrecisionArg::Single => 0,
+        },
         linear_solver: match args.linear_solver {
             Some(LinearSolverArg::Cholesky) => LinearSolver::Cholesky,
             Some(LinearSolverArg::Schur) => LinearSolver::Schur,

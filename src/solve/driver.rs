@@ -439,7 +439,15 @@ fn iterate(
                     rejected,
                     values,
                 );
-                let test = rec.stop_test(*chi2, chi2_new, &delta, policy.relative_decrease());
+                let looser = policy.relative_decrease();
+                let mut test = rec.stop_test(*chi2, chi2_new, &delta, looser);
+                if test.is_none()
+                    && looser.is_none()
+                    && rec.may_have_settled(*chi2 - chi2_new)
+                    && settled_by_chord(lin, policy, values, chi2_new)
+                {
+                    test = Some(StopReason::Settled);
+                }
                 *chi2 = chi2_new;
                 return Ok(test);
             }
@@ -451,6 +459,44 @@ fn iterate(
         }
         restore_switches(lin, before);
     }
+}
+
+/// Whether the Gauss-Newton step from the estimate just accepted would lower χ² by less than a tenth of the
+/// relative-decrease test's threshold, predicted without a new factorization: `ξᵀM⁻¹ξ`, with `ξ` the
+/// gradient at the new estimate (one pass over the factors, no `Ω`) and `M` the factorization the accepted
+/// step came from, of `Ω` one step back (undamped, or damped by Marquardt's λ ≤ 10⁻³, which scales the
+/// prediction by at most `1 + λ`). Near the minimum `Ω` hardly changes in a step, so this is the next step's
+/// predicted decrease; the iteration that would only confirm the stop (M3500: 137.912952 → 137.912951,
+/// one factorization of six) is not run. Plain least squares with the full Cholesky and the default tests only, and only once
+/// [`Recorder::may_have_settled`] says the decreases are shrinking superlinearly.
+fn settled_by_chord(
+    lin: &mut Linearization,
+    policy: &dyn StepPolicy,
+    values: &Values,
+    chi2: f64,
+) -> bool {
+    let options = lin.options;
+    let small_damping = match policy.damping() {
+        None | Some(super::Damping::Radius(_)) => true,
+        Some(super::Damping::Lambda(l)) => {
+            options.lm.damping == super::LmDamping::Marquardt && l <= 1e-3
+        }
+    };
+    // A factorization made in place must still be there (not yet overwritten by a linearization).
+    let factored = lin.solver.keeps_omega() || !lin.sys.omega.holds_matrix();
+    // The lab's state-change rule is the only test when it is asked for.
+    if !small_damping
+        || options.state_tolerance.is_some()
+        || !factored
+        || !options.robust.is_plain()
+        || options.effective_linear_solver() != super::LinearSolver::Cholesky
+    {
+        return false;
+    }
+    let xi = lin.sys.gradient(lin.problem, values);
+    let x = lin.solver.solve(&lin.sys, &xi);
+    let predicted: f64 = xi.iter().zip(&x).map(|(a, b)| a * b).sum();
+    predicted.is_finite() && predicted <= 0.1 * options.relative_decrease * chi2
 }
 
 /// The switches after the step `delta` from `values` (none when no factor has a switch).
@@ -600,6 +646,29 @@ impl<'a> Recorder<'a> {
         }
         let r = decrease / previous;
         r <= 0.1 && r * decrease / (1.0 - r) <= threshold
+    }
+
+    /// Whether the step just taken, which lowered χ² by `decrease`, may have been the last one worth
+    /// taking: at most 10⁻³ of χ², at most a tenth of the decrease before it, and that one at most a tenth
+    /// of its predecessor (where there is one). Then [`settled_by_chord`] predicts the next decrease.
+    fn may_have_settled(&self, decrease: f64) -> bool {
+        let it = &self.trace.iterations;
+        let n = it.len();
+        let chi2 = it.last().map_or(0.0, |i| i.chi2);
+        if n < 3 || decrease.is_nan() || decrease <= 0.0 || decrease > 1e-3 * chi2 {
+            return false;
+        }
+        let previous = it[n - 3].chi2 - it[n - 2].chi2;
+        if previous.is_nan() || previous <= 0.0 || decrease > 0.1 * previous {
+            return false;
+        }
+        if n >= 4 {
+            let before = it[n - 4].chi2 - it[n - 3].chi2;
+            if before.is_nan() || before <= 0.0 || previous > 0.1 * before {
+                return false;
+            }
+        }
+        true
     }
 
     fn finish(self, values: Values, stop_reason: StopReason) -> Solution {

@@ -1476,6 +1476,35 @@ impl LinearSystem {
         chi2
     }
 
+    /// `ξ = −Σ JᵀΩe` at `values` for plain least squares, `Ω` left as it is (the factorization it may hold
+    /// stays): one pass over the active factors.
+    pub fn gradient(&self, problem: &Problem, values: &Values) -> Vec<f64> {
+        let mut xi = vec![0.0; self.layout.n];
+        for (_, f) in active_factors(problem, &self.active) {
+            let lin = f.linearize(values);
+            let info = f.information().m();
+            for (v, var) in lin.vars[..lin.nvars].iter().enumerate() {
+                let Some(block) = self.layout.block(*var) else {
+                    continue;
+                };
+                let o = self.layout.offset[block];
+                let jac = &lin.jac[v];
+                for c in 0..var.dim() {
+                    let mut g = 0.0;
+                    for k in 0..3 {
+                        let mut jo = 0.0;
+                        for r in 0..3 {
+                            jo += jac[r][c] * info[r][k];
+                        }
+                        g += jo * lin.e[k];
+                    }
+                    xi[o + c] -= g;
+                }
+            }
+        }
+        xi
+    }
+
     /// `ξ = −b`.
     pub fn xi(&self) -> Vec<f64> {
         self.b.iter().map(|v| -v).collect()

@@ -1680,3 +1680,33 @@ fn a_single_precision_factor_gives_the_double_solve() {
     let (a, b) = (single.summary.chi2_final, double.summary.chi2_final);
     assert!((a - b).abs() <= 1e-9 * b, "{a} against {b}");
 }
+
+/// The stop predicted from the last factorization ([`super::driver`]'s `settled_by_chord`) ends within the
+/// relative-decrease tolerance of the optimum, one factorization earlier than the relative-decrease test.
+#[test]
+fn the_chord_predicted_stop_is_within_tolerance_of_the_optimum() {
+    // lab1 by Levenberg-Marquardt: 18593, 988, 640.580, 640.08308, and the fourth step would take 6e-5.
+    let sim = crate::sim::SimOptions {
+        seed: 1,
+        ..Default::default()
+    };
+    let p = crate::sim::simulate(crate::sim::World::Lab1, &sim).unwrap();
+    let default = solve(&p, &Options::default()).unwrap();
+    let tight = solve(
+        &p,
+        &Options {
+            relative_decrease: 1e-15,
+            step_tolerance: 1e-15,
+            max_iterations: 50,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(default.summary.stop_reason, StopReason::Settled);
+    assert!(default.summary.iterations < tight.summary.iterations);
+    let (a, b) = (default.summary.chi2_final, tight.summary.chi2_final);
+    assert!(
+        a >= b && a - b <= Options::default().relative_decrease * b,
+        "{a} against the optimum {b}"
+    );
+}
