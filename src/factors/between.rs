@@ -103,9 +103,20 @@ impl Model for BetweenFactor {
         let dty = -ca * dx - sa * dy;
         let ji = [[-ca, -sa, dtx], [sa, -ca, dty], [0.0, 0.0, -1.0]];
         let jj = [[ca, sa, 0.0], [-sa, ca, 0.0], [0.0, 0.0, 1.0]];
+        // The residual from the same sines and cosines ([`Model::residual`]'s arithmetic, step by step:
+        // the same numbers bit for bit, two `sin_cos` fewer).
+        let z = &self.measurement;
+        let (bx, by) = (ci * dx + si * dy, -si * dx + ci * dy);
+        let bt = normalize_angle(xj.theta - xi.theta);
+        let (ex, ey) = (bx - z.x, by - z.y);
+        let e = [
+            cz * ex + sz * ey,
+            -sz * ex + cz * ey,
+            normalize_angle(bt - z.theta),
+        ];
         Linearized::binary(
             3,
-            self.residual(v),
+            e,
             [Var::Pose(self.i), Var::Pose(self.j)],
             [ji, jj],
         )

@@ -387,11 +387,26 @@ fn non_finite(problem: &Problem, quantity: &str, factor: Option<usize>, when: &s
     }
 }
 
+/// Whether every entry is finite. `v · 0` is 0 for a finite `v` and NaN otherwise, so the sum of those
+/// products is NaN exactly when an entry is not: summed in eight lanes without a branch, it vectorizes, where
+/// a short-circuiting scan does not (once per linearization, over every entry of `Ω`).
+pub fn all_finite(s: &[f64]) -> bool {
+    let mut lanes = [0.0f64; 8];
+    let mut chunks = s.chunks_exact(8);
+    for c in &mut chunks {
+        for (acc, v) in lanes.iter_mut().zip(c) {
+            *acc += v * 0.0;
+        }
+    }
+    let total = chunks.remainder().iter().map(|v| v * 0.0).sum::<f64>() + lanes.iter().sum::<f64>();
+    total == 0.0
+}
+
 /// `Ω` and `b` must be finite after a linearization; otherwise the error names the first factor whose
 /// residual, Jacobian or `JᵀWJ` is not (or, when only the sum overflows, the variable where it does).
 pub fn finite_linearization(lin: &Linearization, values: &Values) -> Result<(), SolveError> {
     let sys = &lin.sys;
-    if sys.b.iter().chain(&sys.omega.values).all(|v| v.is_finite()) {
+    if all_finite(&sys.b) && all_finite(&sys.omega.values) {
         return Ok(());
     }
     let big = |f: &crate::factors::Factor| {
@@ -600,4 +615,23 @@ pub fn rank_of_factorization(lin: &mut Linearization) -> Result<(), SolveError> 
         },
         other => other,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::all_finite;
+
+    #[test]
+    fn all_finite_finds_a_nan_or_an_infinity_anywhere() {
+        let clean: Vec<f64> = (0..37).map(|i| (i as f64 - 18.0) * 1e300).collect();
+        assert!(all_finite(&clean) && all_finite(&[]) && all_finite(&[-0.0, f64::MAX]));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            // In the eight lanes and in the remainder.
+            for at in [0, 7, 8, 31, 32, 36] {
+                let mut v = clean.clone();
+                v[at] = bad;
+                assert!(!all_finite(&v), "{bad} at {at}");
+            }
+        }
+    }
 }
