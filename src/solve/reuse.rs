@@ -98,6 +98,9 @@ pub fn conjugate_gradients(
             q[i] *= -alpha;
             r[i] += q[i];
         }
+        // The old `z` is not read again (`q` holds `r − r_old`): freed first, so that a 10⁶-pose world's
+        // peak holds one `z`, not two.
+        drop(std::mem::take(&mut z));
         z = precondition(&r);
         let rz_new = dot(&r, &z);
         let beta = (dot(&z, &q) / rz).max(0.0);
