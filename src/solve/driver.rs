@@ -494,7 +494,15 @@ fn settled_by_chord(
         return false;
     }
     let xi = lin.sys.gradient(lin.problem, values);
-    let x = lin.solver.solve(&lin.sys, &xi);
+    // The factor as it is where it is of the last Ω. Where steps may come from an older factor by
+    // conjugate gradients (decision 30), it can be two linearizations old and predicts poorly (10⁶ poses,
+    // seed 2: under a tenth of the threshold where the next step took half of it): there the solve refined
+    // against the last Ω.
+    let x = if lin.reusable {
+        lin.solver.solve(&lin.sys, &xi)
+    } else {
+        lin.solver.precondition(&lin.sys, &xi)
+    };
     let predicted: f64 = xi.iter().zip(&x).map(|(a, b)| a * b).sum();
     predicted.is_finite() && predicted <= 0.1 * options.relative_decrease * chi2
 }
