@@ -183,6 +183,14 @@ mod tests {
         (sys, xi, exact)
     }
 
+    /// `x` is the double step `exact` to rounding.
+    fn assert_exact(x: &[f64], exact: &[f64]) {
+        let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in x.iter().zip(exact) {
+            assert!((a - b).abs() <= 1e-12 * scale, "{a} against {b}");
+        }
+    }
+
     fn world(poses: usize) -> Problem {
         manhattan(&ManhattanOptions {
             poses,
@@ -247,10 +255,7 @@ mod tests {
         mixed.factorize(&mut sys, &p).unwrap();
         assert!(mixed.is_double());
         let x = mixed.solve(&sys, &xi);
-        let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        for (a, b) in x.iter().zip(&exact) {
-            assert!((a - b).abs() <= 1e-12 * scale, "{a} against {b}");
-        }
+        assert_exact(&x, &exact);
         mixed.factorize(&mut sys, &p).unwrap();
         assert!(mixed.is_double());
     }
@@ -270,10 +275,7 @@ mod tests {
         mixed.factorize(&mut sys, &p).unwrap();
         let x = mixed.solve(&sys, &xi);
         assert!(mixed.is_double());
-        let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        for (a, b) in x.iter().zip(&exact) {
-            assert!((a - b).abs() <= 1e-12 * scale, "{a} against {b}");
-        }
+        assert_exact(&x, &exact);
     }
 
     /// Where refinement does not converge in its iterations (here: none allowed), the same matrix is
@@ -288,10 +290,7 @@ mod tests {
         assert!(!mixed.is_double());
         let x = mixed.solve(&sys, &xi);
         assert!(mixed.is_double());
-        let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        for (a, b) in x.iter().zip(&exact) {
-            assert!((a - b).abs() <= 1e-12 * scale, "{a} against {b}");
-        }
+        assert_exact(&x, &exact);
     }
 
     /// A free variable is still named: f64 confirms what f32's failed pivot suggested.
