@@ -635,48 +635,46 @@ impl<'a> Recorder<'a> {
     /// can drop tenfold once and go on. Plain least squares only: robust weights change χ² between
     /// iterations.
     fn settled(&self, decrease: f64, relative: f64) -> bool {
+        let threshold = relative * self.trace.iterations.last().map_or(0.0, |i| i.chi2);
+        if decrease > SETTLED_LAST_DECREASE * threshold {
+            return false;
+        }
+        let Some(previous) = self.shrinking_tenfold(decrease) else {
+            return false;
+        };
+        let r = decrease / previous;
+        r * decrease / (1.0 - r) <= threshold
+    }
+
+    /// The decrease before the step just taken (which lowered χ² by `decrease`), when the decreases shrink
+    /// tenfold or faster: `decrease` at most a tenth of it, and it at most a tenth of its own predecessor
+    /// (where there is one).
+    fn shrinking_tenfold(&self, decrease: f64) -> Option<f64> {
         let it = &self.trace.iterations;
         let n = it.len();
         // it[n - 1] is the step just taken; the one before took it[n - 3] to it[n - 2].
-        let threshold = relative * it.last().map_or(0.0, |i| i.chi2);
-        if n < 3 || decrease <= 0.0 || decrease > SETTLED_LAST_DECREASE * threshold {
-            return false;
+        if n < 3 || decrease.is_nan() || decrease <= 0.0 {
+            return None;
         }
         let previous = it[n - 3].chi2 - it[n - 2].chi2;
-        if previous.is_nan() || previous <= 0.0 {
-            return false;
+        if previous.is_nan() || previous <= 0.0 || decrease > 0.1 * previous {
+            return None;
         }
         if n >= 4 {
             let before = it[n - 4].chi2 - it[n - 3].chi2;
             if before.is_nan() || before <= 0.0 || previous > 0.1 * before {
-                return false;
+                return None;
             }
         }
-        let r = decrease / previous;
-        r <= 0.1 && r * decrease / (1.0 - r) <= threshold
+        Some(previous)
     }
 
     /// Whether the step just taken, which lowered χ² by `decrease`, may have been the last one worth
     /// taking: at most 10⁻³ of χ², at most a tenth of the decrease before it, and that one at most a tenth
     /// of its predecessor (where there is one). Then [`settled_by_chord`] predicts the next decrease.
     fn may_have_settled(&self, decrease: f64) -> bool {
-        let it = &self.trace.iterations;
-        let n = it.len();
-        let chi2 = it.last().map_or(0.0, |i| i.chi2);
-        if n < 3 || decrease.is_nan() || decrease <= 0.0 || decrease > 1e-3 * chi2 {
-            return false;
-        }
-        let previous = it[n - 3].chi2 - it[n - 2].chi2;
-        if previous.is_nan() || previous <= 0.0 || decrease > 0.1 * previous {
-            return false;
-        }
-        if n >= 4 {
-            let before = it[n - 4].chi2 - it[n - 3].chi2;
-            if before.is_nan() || before <= 0.0 || previous > 0.1 * before {
-                return false;
-            }
-        }
-        true
+        let chi2 = self.trace.iterations.last().map_or(0.0, |i| i.chi2);
+        decrease <= 1e-3 * chi2 && self.shrinking_tenfold(decrease).is_some()
     }
 
     fn finish(self, values: Values, stop_reason: StopReason) -> Solution {

@@ -1488,17 +1488,9 @@ impl LinearSystem {
                     continue;
                 };
                 let o = self.layout.offset[block];
-                let jac = &lin.jac[v];
+                let (_, g) = jt_omega(&lin.jac[v], &info, &lin.e);
                 for c in 0..var.dim() {
-                    let mut g = 0.0;
-                    for k in 0..3 {
-                        let mut jo = 0.0;
-                        for r in 0..3 {
-                            jo += jac[r][c] * info[r][k];
-                        }
-                        g += jo * lin.e[k];
-                    }
-                    xi[o + c] -= g;
+                    xi[o + c] -= g[c];
                 }
             }
         }
@@ -1670,6 +1662,27 @@ fn free_blocks(f: &Factor, layout: &Layout) -> [usize; MAX_VARS] {
     block
 }
 
+/// One variable's `JᵀΩ` (rows: the variable's coordinates) and `JᵀΩe`. The products run over all three rows
+/// and columns: `Ω`'s entries outside its `d × d` block are zero and a Jacobian's columns past its variable's
+/// dimension are never read back, so the extra terms add exact zeros (the same sums bit for bit) while every
+/// loop has a constant trip count and unrolls.
+#[inline]
+fn jt_omega(jac: &[[f64; 3]; 3], info: &[[f64; 3]; 3], e: &[f64; 3]) -> ([[f64; 3]; 3], [f64; 3]) {
+    let mut jo = [[0.0; 3]; 3];
+    let mut g = [0.0; 3];
+    for c in 0..3 {
+        for k in 0..3 {
+            let mut s = 0.0;
+            for r in 0..3 {
+                s += jac[r][c] * info[r][k];
+            }
+            jo[c][k] = s;
+            g[c] += s * e[k];
+        }
+    }
+    (jo, g)
+}
+
 /// Add one linearized factor's `w_h·JᵀΩJ − rank1·g gᵀ` and `w_b·g` (`g = JᵀΩe`; the weights from its robust
 /// [`Term`]), its blocks going to the pairs at the head of `slot`. Returns its cost and how many of `slot`'s
 /// pairs it used.
@@ -1689,9 +1702,6 @@ fn accumulate(
         *b = layout.block(*v).unwrap_or(NONE);
     }
     let w = t.w_h;
-    // The products run over all three rows and columns: `Ω`'s entries outside its `d × d` block are zero
-    // and a Jacobian's columns past its variable's dimension are never stored, so the extra terms add exact
-    // zeros (the same sums bit for bit) while every loop has a constant trip count and unrolls.
     // JᵀW for each variable: (var dim × d), and g_v = (JᵀΩe)_v for the switch's rank-one term.
     let mut jtw = [[[0.0; 3]; 3]; MAX_VARS];
     let mut g = [[0.0; 3]; MAX_VARS];
@@ -1699,19 +1709,13 @@ fn accumulate(
         if block[v] == NONE {
             continue;
         }
-        let jac = &lin.jac[v];
         // (JᵀΩ)_v once: JᵀW = w_h·JᵀΩ and g_v = JᵀΩe both come from it.
+        let jo;
+        (jo, g[v]) = jt_omega(&lin.jac[v], &info, &lin.e);
         for c in 0..3 {
-            let mut gc = 0.0;
             for k in 0..3 {
-                let mut jo = 0.0;
-                for r in 0..3 {
-                    jo += jac[r][c] * info[r][k];
-                }
-                jtw[v][c][k] = w * jo;
-                gc += jo * lin.e[k];
+                jtw[v][c][k] = w * jo[c][k];
             }
-            g[v][c] = gc;
         }
         // b_v += w_b · JᵀΩe
         let o = layout.offset[block[v]];

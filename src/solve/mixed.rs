@@ -73,14 +73,19 @@ impl Mixed {
 
     /// Give up single precision: free its factor, then factorize `sys.omega` in `f64`.
     fn give_up_single(&mut self, sys: &LinearSystem, problem: &Problem) -> Result<(), SolveError> {
+        self.factorize_double(sys)?
+            .map_err(|s| sys.singular(problem, s))
+    }
+
+    /// Free the `f32` factor and factorize `sys.omega` in `f64`: the outer error is the analysis's, the
+    /// inner one the pivot that was not positive.
+    fn factorize_double(&mut self, sys: &LinearSystem) -> Result<Result<(), usize>, SolveError> {
         self.single = None;
         let double = match &mut self.double {
             Some(d) => d,
             None => self.double.insert(Cholesky::new(&sys.omega)?),
         };
-        double
-            .factorize(&sys.omega)
-            .map_err(|s| sys.singular(problem, s))
+        Ok(double.factorize(&sys.omega))
     }
 }
 
@@ -118,12 +123,7 @@ impl SparseSolver for Mixed {
             // `sys.omega` is still the matrix factorized: the same factorization in f64. There is no
             // problem to name a singular variable by here; a failure gives a step that is not finite,
             // which the step policy rejects.
-            self.single = None;
-            let double = match Cholesky::new(&sys.omega) {
-                Ok(d) => self.double.insert(d),
-                Err(_) => return vec![f64::NAN; rhs.len()],
-            };
-            if double.factorize(&sys.omega).is_err() {
+            if !matches!(self.factorize_double(sys), Ok(Ok(()))) {
                 return vec![f64::NAN; rhs.len()];
             }
         }
