@@ -575,6 +575,12 @@ impl BlockMatrix {
         self.order.as_ref().map_or(p, |o| o.block_at[p] as usize)
     }
 
+    /// The blocks in the order they are eliminated (the storage order): what another solver needs to
+    /// factorize the same `L` (`examples/export_omega.rs`).
+    pub fn elimination_order(&self) -> Vec<usize> {
+        (0..self.num_blocks()).map(|p| self.block_at(p)).collect()
+    }
+
     fn upper(&self) -> bool {
         self.order.as_ref().is_some_and(|o| o.upper)
     }
