@@ -8,7 +8,10 @@
 # counts differ). Every tool times its optimizer in-process, one-time symbolic analysis included; loading
 # the file is excluded:
 #   graphslam  `graphslam solve FILE --init file --json`, field seconds_optimize (LM, default options, from the
-#              file's estimate as the other tools start: the default `--init auto` would start chordal)
+#              file's estimate as the other tools start)
+#   graphslam-auto  `graphslam solve FILE --json`: graphslam as a user runs it, whose default `--init auto`
+#              starts from the chordal estimate where the graph has loop closures; its time is
+#              seconds_init + seconds_optimize, so the start is paid for
 #   g2o        bench/reference/g2o_lm.py   (g2opy, LM, first pose fixed)
 #   gtsam      bench/reference/gtsam_lm.py (GTSAM LM, prior on the first pose; pose graphs only)
 #   factrs     bench/factrs-cmp            (factrs 0.3 LM via its own g2o loader; pose graphs only)
@@ -26,7 +29,7 @@
 #   --venv    Python venv with gtsam and g2opy (default: $VENV_REF or /work/.venv-ref)
 #   --data    data folder (default: $GRAPHSLAM_DATA or <repo>/../shared/datasets)
 #   --out     where raw outputs and table.md go (default: <repo>/target/bench-compare)
-#   --tools   comma-separated subset of graphslam,g2o,gtsam,factrs (default: all)
+#   --tools   comma-separated subset of graphslam,graphslam-auto,g2o,gtsam,factrs (default: all)
 #   --no-build  use the existing release binaries instead of building them
 set -u
 
@@ -35,7 +38,7 @@ runs=5
 venv=${VENV_REF:-/work/.venv-ref}
 data=${GRAPHSLAM_DATA:-$repo/../shared/datasets}
 out=$repo/target/bench-compare
-tools=graphslam,g2o,gtsam,factrs
+tools=graphslam,graphslam-auto,g2o,gtsam,factrs
 build=1
 datasets=()
 
@@ -80,12 +83,15 @@ factrs_bin=$repo/bench/factrs-cmp/target/release/factrs-cmp
 py=$venv/bin/python
 active=()
 
-if want graphslam; then
+if want graphslam || want graphslam-auto; then
     if [ $build = 1 ]; then
         echo "building graphslam (release)..." >&2
         (cd "$repo" && cargo build --release --quiet --bin graphslam) >&2 || true
     fi
-    if [ -x "$graphslam_bin" ]; then active+=(graphslam); else absent graphslam "no binary at $graphslam_bin"; fi
+    for t in graphslam graphslam-auto; do
+        want $t || continue
+        if [ -x "$graphslam_bin" ]; then active+=($t); else absent $t "no binary at $graphslam_bin"; fi
+    done
 fi
 if want g2o || want gtsam; then
     if [ ! -x "$py" ]; then
@@ -111,6 +117,7 @@ fi
 run_tool() { # tool file -> JSON on stdout (at most 15 minutes each)
     case "$1" in
         graphslam) timeout 900 "$graphslam_bin" solve "$2" --init file --json ;;
+        graphslam-auto) timeout 900 "$graphslam_bin" solve "$2" --json ;;
         g2o) timeout 900 "$py" "$repo/bench/reference/g2o_lm.py" "$2" ;;
         gtsam) timeout 900 "$py" "$repo/bench/reference/gtsam_lm.py" "$2" ;;
         factrs) timeout 900 "$factrs_bin" "$2" ;;
@@ -138,7 +145,8 @@ python3 - "$out" "$runs" "${active[*]}" "${files[@]}" <<'PY' | tee "$out/table.m
 import json, os, statistics, sys
 
 out, runs, active, files = sys.argv[1], int(sys.argv[2]), sys.argv[3].split(), sys.argv[4:]
-order = ["graphslam", "g2o", "gtsam", "factrs"]
+order = ["graphslam", "graphslam-auto", "g2o", "gtsam", "factrs"]
+peers = ["g2o", "gtsam", "factrs"]
 unavailable = {}
 for line in open(os.path.join(out, "raw", "unavailable.txt")):
     tool, _, why = line.rstrip("\n").partition("\t")
@@ -173,7 +181,7 @@ def parse(path):
 def fmt_chi2(x):
     return "n/a" if x is None else f"{x:.6g}" if abs(x) >= 1e6 else f"{x:.4f}"
 
-rows, notes = [], []
+rows, notes, summary = [], [], []
 for f in files:
     name = os.path.basename(f)
     results = {}
@@ -200,9 +208,24 @@ for f in files:
     def median(tool, key):
         rs = results.get(tool)
         vals = [find(j, key) for j in rs] if rs else []
+        if key == "seconds_optimize" and tool == "graphslam-auto":  # the start is paid for
+            vals = [v + (find(j, "seconds_init") or 0.0) if isinstance(v, (int, float)) else v
+                    for v, j in zip(vals, rs)]
         vals = [v for v in vals if isinstance(v, (int, float))]
         return statistics.median(vals) if vals else None
     base_t = median("graphslam", "seconds_optimize")
+    # The fastest peer that reaches graphslam's χ² (within 1e-4 relative), against both graphslam rows.
+    ref = median("graphslam", "chi2_final")
+    fair = [(median(p, "seconds_optimize"), p) for p in peers
+            if results.get(p) and ref and median(p, "chi2_final") is not None
+            and abs(median(p, "chi2_final") - ref) <= 1e-4 * abs(ref)]
+    fair = [x for x in fair if x[0]]
+    if fair:
+        pt, pname = min(fair)
+        mine = [(label, median(t, "seconds_optimize")) for t, label in
+                (("graphslam", "from the file's start"), ("graphslam-auto", "default start"))]
+        summary.append(f"{name}: fastest peer at graphslam's χ² is {pname} ({pt:.4f} s); " + ", ".join(
+            f"{label} {pt / g:.2f}×" for label, g in mine if g))
     for tool in order:
         if tool not in active and tool not in unavailable:
             continue  # not asked for (--tools)
@@ -225,7 +248,12 @@ if notes:
     print()
     for n in notes:
         print(f"- n/a: {n}")
+if summary:
+    print()
+    for s in summary:
+        print(f"- {s}")
 print()
-print("ratio = tool's median / graphslam's median optimizer time (above 1: graphslam is faster); "
+print("graphslam-auto: graphslam's default start (--init auto), its time seconds_init + seconds_optimize. "
+      "ratio = tool's median / graphslam's median optimizer time (above 1: graphslam is faster); "
       "ms / iteration = median time / median iterations.")
 PY

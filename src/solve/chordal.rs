@@ -96,11 +96,14 @@ struct LinearLeastSquares {
     max_weight: f64,
 }
 
-/// The symbolic factorization of the last solve, with its block pattern: the headings' and the positions'
-/// systems of a pose graph have the same one, so the second solve refactors the numbers only.
+/// The last solve's matrix, kept with its pattern: the headings' and the positions' systems of a pose graph
+/// have the same one, so the second solve refills and refactors the numbers only. The matrix is stored in its
+/// factor's block pattern and factorized in place ([`BlockMatrix::try_new_in_place`]: the 2 × 2 blocks'
+/// own kernel), or, where the fill is large, in its fill-reducing order beside faer's factor `chol`.
 #[derive(Default)]
 struct Reuse {
     pairs: Vec<(u32, u32)>,
+    matrix: Option<BlockMatrix>,
     chol: Option<Cholesky>,
 }
 
@@ -165,12 +168,26 @@ impl LinearLeastSquares {
             e[1][1] += eps;
             self.rhs[a] = [self.rhs[a][0] + eps * x[0], self.rhs[a][1] + eps * x[1]];
         }
-        let dims = vec![2; n];
-        let offsets: Vec<usize> = (0..n).map(|a| 2 * a).collect();
-        let pairs = self.off.iter().map(|&(a, b, _)| (a as usize, b as usize));
-        let mut m = BlockMatrix::try_new(&dims, &offsets, pairs)?;
-        drop((dims, offsets));
+        let pairs: Vec<(u32, u32)> = self.off.iter().map(|&(a, b, _)| (a, b)).collect();
+        if reuse.matrix.is_none() || reuse.pairs != pairs {
+            reuse.matrix = None;
+            reuse.chol = None;
+            let dims = vec![2; n];
+            let offsets: Vec<usize> = (0..n).map(|a| 2 * a).collect();
+            let m = BlockMatrix::try_new_in_place(
+                &dims,
+                &offsets,
+                pairs.iter().map(|&(a, b)| (a as usize, b as usize)),
+            )?;
+            if !m.factorizes_in_place() {
+                reuse.chol = Some(Cholesky::new(&m)?);
+            }
+            reuse.matrix = Some(m);
+            reuse.pairs = pairs;
+        }
         let missing = || SolveError::LinearAlgebra("chordal: missing block".into());
+        let m = reuse.matrix.as_mut().ok_or_else(missing)?;
+        m.zero();
         let lift = |h: &M2| {
             let mut full = [[0.0; 3]; 3];
             for r in 0..2 {
@@ -186,23 +203,20 @@ impl LinearLeastSquares {
             m.add_block(pair, &lift(h));
         }
         drop(std::mem::take(&mut self.off));
-        let same = reuse.chol.is_some()
-            && reuse.pairs.len() == m.num_block_pairs()
-            && m.block_pairs()
-                .zip(&reuse.pairs)
-                .all(|((r, c), &(pr, pc))| r == pr as usize && c == pc as usize);
-        if !same {
-            reuse.chol = None;
-            reuse.pairs = m.block_pairs().map(|(r, c)| (r as u32, c as u32)).collect();
-            reuse.chol = Some(Cholesky::new(&m)?);
-        }
-        let chol = reuse.chol.as_mut().ok_or_else(missing)?;
-        chol.factorize(&m).map_err(|s| {
+        let not_positive = |s| {
             SolveError::LinearAlgebra(format!("chordal initialisation: pivot {s} is not positive"))
-        })?;
-        drop(m);
+        };
         let mut x: Vec<f64> = self.rhs.iter().flatten().copied().collect();
-        chol.solve_in_place(&mut x);
+        match reuse.chol.as_mut() {
+            None => {
+                m.factorize_in_place().map_err(not_positive)?;
+                m.solve_with_factor(&mut x);
+            }
+            Some(chol) => {
+                chol.factorize(m).map_err(not_positive)?;
+                chol.solve_in_place(&mut x);
+            }
+        }
         if x.iter().any(|v| !v.is_finite()) {
             return Err(SolveError::LinearAlgebra(
                 "chordal initialisation: the solution is not finite".into(),

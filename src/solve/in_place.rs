@@ -93,10 +93,12 @@ impl Columns<'_> {
     /// becomes `L`. On a pivot that is not positive returns the caller's scalar index of it (`values` is
     /// then neither the matrix nor its factor).
     pub fn factorize(&self, values: &mut [f64]) -> Result<(), usize> {
-        // A pose graph's blocks are all 3 × 3: with the dimension known at compile time every block
-        // product below is unrolled.
+        // A pose graph's blocks are all 3 × 3, the chordal start's all 2 × 2: with the dimension known at
+        // compile time every block product below is unrolled.
         if self.dim.iter().all(|&d| d == 3) {
             self.factorize_dims::<3>(values)
+        } else if self.dim.iter().all(|&d| d == 2) {
+            self.factorize_dims::<2>(values)
         } else {
             self.factorize_dims::<0>(values)
         }
@@ -227,6 +229,8 @@ impl Columns<'_> {
     pub fn solve(&self, values: &[f64], x: &mut [f64]) -> f64 {
         if self.dim.iter().all(|&d| d == 3) {
             self.solve_dims::<3>(values, x)
+        } else if self.dim.iter().all(|&d| d == 2) {
+            self.solve_dims::<2>(values, x)
         } else {
             self.solve_dims::<0>(values, x)
         }
