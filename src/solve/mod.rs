@@ -21,7 +21,9 @@
 //! numerically rank-deficient system at the end are errors, never "converged".
 
 pub mod audit;
+pub mod block_matrix;
 pub mod checks;
+pub mod cholesky;
 pub mod chordal;
 pub mod covariance;
 pub mod dogleg;
