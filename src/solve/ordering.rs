@@ -181,25 +181,43 @@ impl BlockGraph {
     }
 }
 
-/// The last nested-dissection ordering, with the graph it is for.
-static LAST: Mutex<Option<(BlockGraph, Vec<u32>)>> = Mutex::new(None);
+/// The last ordering, with the graph it is for (and the block dimensions, where nested dissection weighs
+/// by them): the chordal start orders the same pose graph that the solve then orders again (city10000:
+/// 4–5 ms each time), and a robust solve's patterns repeat.
+static LAST: Mutex<Option<OrderFor>> = Mutex::new(None);
 
-/// The block elimination order for `m`: nested dissection from [`NESTED_DISSECTION_MIN_BLOCKS`] blocks on
-/// (reused when the last one was for the same block graph), AMD on the blocks below or where METIS fails.
+/// An order with the graph, and the block dimensions where they matter, it was computed for.
+type OrderFor = ((BlockGraph, Option<Vec<u8>>), Vec<u32>);
+
+/// The block elimination order for `m`: nested dissection from [`NESTED_DISSECTION_MIN_BLOCKS`] blocks on,
+/// AMD on the blocks below or where METIS fails; the last order is reused for the same block graph (the
+/// same order as computing it again: both are deterministic).
 pub fn block_order(m: &BlockMatrix) -> Vec<u32> {
     block_order_of(BlockGraph::of(m), &m.block_dims())
 }
 
 /// [`block_order`] of a block graph whose blocks have `block_dim` scalars each.
 pub fn block_order_of(graph: BlockGraph, block_dim: &[u8]) -> Vec<u32> {
-    if graph.len() < NESTED_DISSECTION_MIN_BLOCKS {
-        return graph.amd();
-    }
+    // AMD reads the graph only; nested dissection weighs the blocks by their dimensions.
+    let dims = (graph.len() >= NESTED_DISSECTION_MIN_BLOCKS).then(|| block_dim.to_vec());
     if let Ok(last) = LAST.lock()
-        && let Some((g, order)) = last.as_ref()
+        && let Some(((g, d), order)) = last.as_ref()
         && *g == graph
+        && *d == dims
     {
         return order.clone();
+    }
+    let order = order_of(&graph, block_dim);
+    if let Ok(mut last) = LAST.lock() {
+        *last = Some(((graph, dims), order.clone()));
+    }
+    order
+}
+
+/// [`block_order_of`] without the reuse.
+fn order_of(graph: &BlockGraph, block_dim: &[u8]) -> Vec<u32> {
+    if graph.len() < NESTED_DISSECTION_MIN_BLOCKS {
+        return graph.amd();
     }
     // Nested dissection pays where elimination fills; where AMD's factor keeps within twice the graph's
     // edges (a chain, a tree, a long corridor), AMD's order is the leaner one (a chain: no fill, where
@@ -209,15 +227,9 @@ pub fn block_order_of(graph: BlockGraph, block_dim: &[u8]) -> Vec<u32> {
         return amd;
     }
     drop(amd);
-    match graph.nested_dissection(block_dim) {
-        Some(order) => {
-            if let Ok(mut last) = LAST.lock() {
-                *last = Some((graph, order.clone()));
-            }
-            order
-        }
-        None => graph.amd(),
-    }
+    graph
+        .nested_dissection(block_dim)
+        .unwrap_or_else(|| graph.amd())
 }
 
 /// [`block_order`] expanded to `m`'s scalars: the ordering the solver's Cholesky uses.
