@@ -128,10 +128,18 @@ fn victoria_park_converges() {
         },
     )
     .unwrap();
-    // 503566.7 after 59 iterations with the default relative decrease 1e-6; 503458.4 after 235 with 1e-9.
+    // LM creeps in this local minimum. Its step at iteration 59 lowers χ² by 3e-7 of it, below the
+    // relative-decrease threshold, but at a gain ratio of 0.15: that small decrease is not trusted
+    // (`driver::MIN_TRUSTED_GAIN`), and the run goes on to g2o's level (503457.985 after 59 iterations of
+    // g2o's LM) instead of stopping at 503566.7.
     assert_eq!(plain.summary.stop_reason, StopReason::RelativeDecrease);
     assert!(
-        rel_diff(plain.summary.chi2_final, 503500.0) < 2e-4,
+        plain.summary.iterations > 59,
+        "{}",
+        plain.summary.iterations
+    );
+    assert!(
+        plain.summary.chi2_final < 503460.0 && plain.summary.chi2_final > 503457.0,
         "plain LM χ² {}",
         plain.summary.chi2_final
     );

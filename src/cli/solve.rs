@@ -109,8 +109,8 @@ pub struct SolveArgs {
     /// [1e-15, 1e6] [default for graphslam: the lab's; otherwise the relative-decrease and step tests apply].
     #[arg(long, value_parser = parse_tolerance, allow_hyphen_values = true, help_heading = "Solver")]
     pub tolerance: Option<f64>,
-    /// Stop when χ² decreases by less than this fraction in an iteration, in [1e-15, 1e6] [default: the
-    /// solver's].
+    /// Stop when χ² decreases by less than this fraction in an iteration (for LM and dogleg, a step that
+    /// did at least a quarter of what its model predicted), in [1e-15, 1e6] [default: the solver's].
     #[arg(long, value_parser = parse_tolerance, allow_hyphen_values = true, help_heading = "Solver")]
     pub relative_decrease: Option<f64>,
     /// Levenberg-Marquardt damping: marquardt (λ·diag Ω, scale-free) or identity (λI, as g2o).

@@ -51,6 +51,8 @@ pub struct Dogleg<'a> {
     gn: Vec<f64>,
     sd: Vec<f64>,
     rejected: usize,
+    /// The decrease the last judged step's model predicted, `2ξᵀδ − δᵀΩδ`.
+    predicted: f64,
 }
 
 impl<'a> Dogleg<'a> {
@@ -62,6 +64,7 @@ impl<'a> Dogleg<'a> {
             gn: Vec::new(),
             sd: Vec::new(),
             rejected: 0,
+            predicted: f64::NAN,
         }
     }
 }
@@ -99,6 +102,7 @@ impl StepPolicy for Dogleg<'_> {
         let mut od = vec![0.0; delta.len()];
         lin.sys.omega.multiply(delta, &mut od);
         let predicted = 2.0 * dot(&lin.xi, delta) - dot(delta, &od);
+        self.predicted = predicted;
         let rho = (chi2 - chi2_new) / predicted.max(1e-300);
         let step_norm = dot(delta, delta).sqrt();
         if chi2_new.is_finite() && rho > 0.0 {
@@ -119,6 +123,10 @@ impl StepPolicy for Dogleg<'_> {
 
     fn damping(&self) -> Option<Damping> {
         Some(Damping::Radius(self.radius))
+    }
+
+    fn predicted_decrease(&self) -> Option<f64> {
+        Some(self.predicted)
     }
 
     fn holds_undamped_factorization(&self) -> bool {

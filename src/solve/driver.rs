@@ -145,7 +145,19 @@ pub trait StepPolicy {
     fn relative_decrease(&self) -> Option<f64> {
         None
     }
+    /// The decrease of χ² the accepted step's quadratic model predicted (`None`: the policy keeps none). The
+    /// relative-decrease test then trusts a small decrease only where the model too expected little, or
+    /// where the step did at least [`MIN_TRUSTED_GAIN`] of what the model promised.
+    fn predicted_decrease(&self) -> Option<f64> {
+        None
+    }
 }
+
+/// The gain ratio (actual over predicted decrease) from which a step's small decrease is taken to mean
+/// that χ² has stopped falling. A step below it did not do what its model promised, so its decrease says
+/// little of what the next would do: on Victoria Park from odometry, Levenberg-Marquardt's step at
+/// iteration 59 lowered χ² by 0.16 (3·10⁻⁷ of it) at a gain ratio of 0.15, and the next ten steps by 60.
+pub const MIN_TRUSTED_GAIN: f64 = 0.25;
 
 /// Run `policy` on `problem` from its initial estimate.
 pub fn run(
@@ -440,7 +452,8 @@ fn iterate(
                     values,
                 );
                 let looser = policy.relative_decrease();
-                let mut test = rec.stop_test(*chi2, chi2_new, &delta, looser);
+                let predicted = policy.predicted_decrease();
+                let mut test = rec.stop_test(*chi2, chi2_new, &delta, looser, predicted);
                 if test.is_none()
                     && looser.is_none()
                     && rec.may_have_settled(*chi2 - chi2_new)
@@ -600,6 +613,7 @@ impl<'a> Recorder<'a> {
         chi2_after: f64,
         step: &[f64],
         looser: Option<f64>,
+        predicted: Option<f64>,
     ) -> Option<StopReason> {
         let relative = looser.map_or(self.options.relative_decrease, |l| {
             l.max(self.options.relative_decrease)
@@ -613,7 +627,10 @@ impl<'a> Recorder<'a> {
             return Some(StopReason::StepSize);
         }
         let decrease = chi2_before - chi2_after;
-        if decrease >= 0.0 && decrease <= relative * chi2_before.max(f64::MIN_POSITIVE) {
+        let threshold = relative * chi2_before.max(f64::MIN_POSITIVE);
+        let trusted = predicted
+            .is_none_or(|p| !p.is_finite() || p <= threshold || decrease >= MIN_TRUSTED_GAIN * p);
+        if decrease >= 0.0 && decrease <= threshold && trusted {
             return Some(StopReason::RelativeDecrease);
         }
         if looser.is_none() && self.options.robust.is_plain() && self.settled(decrease, relative) {

@@ -3,9 +3,10 @@
 //! The damping schedule is Nielsen's (H. B. Nielsen, *Damping parameter in Marquardt's method*, 1999; also in
 //! Madsen, Nielsen & Tingleff, *Methods for non-linear least squares problems*, 2004), as g2o and Ceres use
 //! it: the gain ratio `ϱ = (χ²_old − χ²_new) / (δᵀ(λDδ + ξ))` compares the actual to the predicted decrease;
-//! on `ϱ > 0` the step is accepted and `λ ← λ·max(1/3, 1 − (2ϱ − 1)³)`, otherwise it is rejected and
-//! `λ ← λ·ν, ν ← 2ν`. After [`LmOptions::max_trials`] rejections in one iteration the optimizer stops: no
-//! step lowers χ² any more.
+//! on `ϱ > 0` the step is accepted and `λ ← λ·(1 − (2ϱ − 1)³)`, the factor held within [1/3, 2/3] as g2o
+//! holds it, otherwise it is rejected and `λ ← λ·ν, ν ← 2ν`. After [`LmOptions::max_trials`] rejections in
+//! one iteration the optimizer stops: no step lowers χ² any more. The predicted decrease also tells the
+//! relative-decrease test whether a small decrease can be trusted ([`super::driver::MIN_TRUSTED_GAIN`]).
 //!
 //! `D` is Marquardt's scaling, the diagonal of `Ω` (clamped to [1e-6, 1e32], as Ceres does): the damping is
 //! invariant to the units of each variable, which matters when positions in metres and headings in radians
@@ -139,5 +140,9 @@ impl StepPolicy for Marquardt<'_> {
 
     fn damping(&self) -> Option<Damping> {
         Some(Damping::Lambda(self.lambda))
+    }
+
+    fn predicted_decrease(&self) -> Option<f64> {
+        Some(self.predicted)
     }
 }
