@@ -29,9 +29,9 @@ gs=$repo/target/release/graphslam
 variants=(
     "g2o-59|$venv/bin/python $repo/bench/reference/g2o_lm.py $out/vp-init.g2o 59"
     "graphslam|$gs solve $out/vp-init.g2o --init file --json"
-    "graphslam --relative-decrease 1e-9|$gs solve $out/vp-init.g2o --init file --relative-decrease 1e-9 --max-iterations 1000 --json"
+    "graphslam --max-iterations 1000|$gs solve $out/vp-init.g2o --init file --max-iterations 1000 --json"
     "graphslam --lm-damping identity|$gs solve $out/vp-init.g2o --init file --lm-damping identity --json"
-    "graphslam --lm-damping identity --relative-decrease 1e-8|$gs solve $out/vp-init.g2o --init file --lm-damping identity --relative-decrease 1e-8 --json"
+    "graphslam --lm-damping identity --relative-decrease 1e-8|$gs solve $out/vp-init.g2o --init file --lm-damping identity --relative-decrease 1e-8 --max-iterations 1000 --json"
     "graphslam --algorithm dogleg|$gs solve $out/vp-init.g2o --init file --algorithm dogleg --json"
 )
 : >"$out/runs.txt"
