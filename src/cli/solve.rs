@@ -11,7 +11,7 @@ use graphslam::io::{self, Format, RangeBias, ReadOptions, ReadReport};
 use graphslam::lab::NoiseOverride;
 use graphslam::output::{self, Inputs};
 use graphslam::plot;
-use graphslam::report::SolveReport;
+use graphslam::report::{OutlierReport, SolveReport};
 use graphslam::sighting::{Sightings, hide_ids};
 use graphslam::solve::chordal::{self, InitMethod};
 use graphslam::solve::covariance::{Marginals, TableFormat, write_marginals};
@@ -956,80 +956,10 @@ fn table(r: &SolveReport) -> String {
         r.seconds_total
     );
     if let Some(o) = &r.outliers {
-        let _ = writeln!(
-            s,
-            "robust: {} factors rejected (weight < 0.1), {} down-weighted (weight < 0.9), {} pruned from the \
-             system; {} re-analyses",
-            o.rejected, o.downweighted, o.pruned, r.reanalyses
-        );
-        if !o.reassociated.is_empty() {
-            let moves = o.reassociated.iter().filter(|m| !m.restored);
-            let tried = moves.clone().count();
-            let kept = moves.filter(|m| m.kept).count();
-            let restored = o.reassociated.len() - tried;
-            let _ = writeln!(
-                s,
-                "re-associated: {kept} rejected sightings moved to the one landmark that explains them and kept \
-                 ({tried} tried, {} rejected again and put back); {restored} restored to their own landmark \
-                 (within the gate once the marginals are counted)",
-                tried - kept
-            );
-        }
-        for a in &o.audited {
-            let _ = writeln!(
-                s,
-                "audit (round {}): loop closure {}{} held out: deleted residual {:.3e}, {:.1} times the \
-                 closures' spread (quantile {:.1}); solved again without it",
-                a.round,
-                a.factor,
-                a.place
-                    .as_deref()
-                    .map(|p| format!(" ({p})"))
-                    .unwrap_or_default(),
-                a.d2,
-                a.scaled,
-                a.threshold
-            );
-        }
-        for st in &o.starts {
-            let _ = writeln!(
-                s,
-                "robust auto: start {}{}: TLS objective {:.6}, {} iterations, {:.3} s{}",
-                st.kernel,
-                if st.kept { " (kept)" } else { "" },
-                st.tls_objective,
-                st.iterations,
-                st.seconds,
-                match st.given_up {
-                    Some(GiveUp::Lost) => " (given up: the other had finished lower)",
-                    Some(GiveUp::SameInliers) => {
-                        " (given up: the other had ended first over the same inliers)"
-                    }
-                    Some(GiveUp::Stalled) => {
-                        " (given up: its TLS schedule stalled above the other's end)"
-                    }
-                    None => "",
-                }
-            );
-        }
+        robust_lines(&mut s, o, r.reanalyses);
     }
     if let (Some(me), Some(mae), Some(ate)) = (r.mean_error, r.mae, r.ate) {
-        let _ = writeln!(
-            s,
-            "vs ground truth: mean error [{:.4}, {:.4}, {:.4}], MAE [{:.4}, {:.4}, {:.4}] (m, m, rad), ATE {:.4} m \
-             (aligned), position RMSE {:.4} m (raw, in the anchor's frame)",
-            me[0],
-            me[1],
-            me[2],
-            mae[0],
-            mae[1],
-            mae[2],
-            ate,
-            r.rmse_position.unwrap_or(f64::NAN)
-        );
-        if let Some(dr) = r.dead_reckoning_ate {
-            let _ = writeln!(s, "initial estimate ATE {dr:.4} m");
-        }
+        truth_lines(&mut s, r, me, mae, ate);
     }
     if let Some(l) = r.landmark_error {
         let _ = writeln!(s, "landmark error (mean) {l:.4} m");
@@ -1044,6 +974,87 @@ fn table(r: &SolveReport) -> String {
         s.push_str(&super::diagnose::table(d));
     }
     s
+}
+
+/// The table's robust lines: rejected and pruned factors, the second chance for sightings, the audit and
+/// `--robust auto`'s starts.
+fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize) {
+    let _ = writeln!(
+        s,
+        "robust: {} factors rejected (weight < 0.1), {} down-weighted (weight < 0.9), {} pruned from the \
+         system; {} re-analyses",
+        o.rejected, o.downweighted, o.pruned, reanalyses
+    );
+    if !o.reassociated.is_empty() {
+        let moves = o.reassociated.iter().filter(|m| !m.restored);
+        let tried = moves.clone().count();
+        let kept = moves.filter(|m| m.kept).count();
+        let restored = o.reassociated.len() - tried;
+        let _ = writeln!(
+            s,
+            "re-associated: {kept} rejected sightings moved to the one landmark that explains them and kept \
+             ({tried} tried, {} rejected again and put back); {restored} restored to their own landmark \
+             (within the gate once the marginals are counted)",
+            tried - kept
+        );
+    }
+    for a in &o.audited {
+        let _ = writeln!(
+            s,
+            "audit (round {}): loop closure {}{} held out: deleted residual {:.3e}, {:.1} times the \
+             closures' spread (quantile {:.1}); solved again without it",
+            a.round,
+            a.factor,
+            a.place
+                .as_deref()
+                .map(|p| format!(" ({p})"))
+                .unwrap_or_default(),
+            a.d2,
+            a.scaled,
+            a.threshold
+        );
+    }
+    for st in &o.starts {
+        let _ = writeln!(
+            s,
+            "robust auto: start {}{}: TLS objective {:.6}, {} iterations, {:.3} s{}",
+            st.kernel,
+            if st.kept { " (kept)" } else { "" },
+            st.tls_objective,
+            st.iterations,
+            st.seconds,
+            match st.given_up {
+                Some(GiveUp::Lost) => " (given up: the other had finished lower)",
+                Some(GiveUp::SameInliers) => {
+                    " (given up: the other had ended first over the same inliers)"
+                }
+                Some(GiveUp::Stalled) => {
+                    " (given up: its TLS schedule stalled above the other's end)"
+                }
+                None => "",
+            }
+        );
+    }
+}
+
+/// The table's lines against ground truth.
+fn truth_lines(s: &mut String, r: &SolveReport, me: [f64; 3], mae: [f64; 3], ate: f64) {
+    let _ = writeln!(
+        s,
+        "vs ground truth: mean error [{:.4}, {:.4}, {:.4}], MAE [{:.4}, {:.4}, {:.4}] (m, m, rad), ATE {:.4} m \
+         (aligned), position RMSE {:.4} m (raw, in the anchor's frame)",
+        me[0],
+        me[1],
+        me[2],
+        mae[0],
+        mae[1],
+        mae[2],
+        ate,
+        r.rmse_position.unwrap_or(f64::NAN)
+    );
+    if let Some(dr) = r.dead_reckoning_ate {
+        let _ = writeln!(s, "initial estimate ATE {dr:.4} m");
+    }
 }
 
 /// The estimated noise scales, one line per group.
