@@ -182,8 +182,8 @@ impl BlockGraph {
 }
 
 /// The last ordering, with the graph it is for (and the block dimensions, where nested dissection weighs
-/// by them): the chordal start orders the same pose graph that the solve then orders again (city10000:
-/// 4–5 ms each time), and a robust solve's patterns repeat.
+/// by them and they differ): the chordal start orders the same pose graph that the solve then orders again
+/// (city10000: 4–5 ms each time; 10⁶ poses: 6 s of METIS), and a robust solve's patterns repeat.
 static LAST: Mutex<Option<OrderFor>> = Mutex::new(None);
 
 /// An order with the graph, and the block dimensions where they matter, it was computed for.
@@ -198,8 +198,12 @@ pub fn block_order(m: &BlockMatrix) -> Vec<u32> {
 
 /// [`block_order`] of a block graph whose blocks have `block_dim` scalars each.
 pub fn block_order_of(graph: BlockGraph, block_dim: &[u8]) -> Vec<u32> {
-    // AMD reads the graph only; nested dissection weighs the blocks by their dimensions.
-    let dims = (graph.len() >= NESTED_DISSECTION_MIN_BLOCKS).then(|| block_dim.to_vec());
+    // AMD reads the graph only; nested dissection weighs the blocks by their dimensions, and alike where
+    // they are all equal (the chordal start's 2 × 2 system and the solve's 3 × 3 one of a pose graph: at
+    // 10⁶ poses METIS takes 6 s, once).
+    let uniform = block_dim.windows(2).all(|w| w[0] == w[1]);
+    let dims =
+        (graph.len() >= NESTED_DISSECTION_MIN_BLOCKS && !uniform).then(|| block_dim.to_vec());
     if let Ok(last) = LAST.lock()
         && let Some(((g, d), order)) = last.as_ref()
         && *g == graph
