@@ -3,8 +3,9 @@
 //! The damping schedule is Nielsen's (H. B. Nielsen, *Damping parameter in Marquardt's method*, 1999; also in
 //! Madsen, Nielsen & Tingleff, *Methods for non-linear least squares problems*, 2004), as g2o and Ceres use
 //! it: the gain ratio `ϱ = (χ²_old − χ²_new) / (δᵀ(λDδ + ξ))` compares the actual to the predicted decrease;
-//! on `ϱ > 0` the step is accepted and `λ ← λ·(1 − (2ϱ − 1)³)`, the factor held within [1/3, 2/3] as g2o
-//! holds it, otherwise it is rejected and `λ ← λ·ν, ν ← 2ν`. After [`LmOptions::max_trials`] rejections in
+//! on `ϱ > 0` the step is accepted and `λ ← λ·max(1/3, 1 − (2ϱ − 1)³)` (Nielsen's and Ceres' factor, up to
+//! 2 for a step that did little of what it promised; g2o caps it at 2/3), otherwise it is rejected and
+//! `λ ← λ·ν, ν ← 2ν`. After [`LmOptions::max_trials`] rejections in
 //! one iteration the optimizer stops: no step lowers χ² any more. The predicted decrease also tells the
 //! relative-decrease test whether a small decrease can be trusted ([`super::driver::MIN_TRUSTED_GAIN`]).
 //!
@@ -127,7 +128,11 @@ impl StepPolicy for Marquardt<'_> {
         let rho = (chi2 - chi2_new) / self.predicted.max(1e-300);
         if chi2_new.is_finite() && rho > 0.0 {
             let alpha = 1.0 - (2.0 * rho - 1.0).powi(3);
-            self.lambda *= alpha.clamp(1.0 / 3.0, 2.0 / 3.0);
+            // Nielsen's factor, in [1/3, 2): a step that did much less than its model promised raises λ
+            // even though it is taken. g2o caps the factor at 2/3, so every accepted step lowers λ; on
+            // Victoria Park's creeping tail that drove λ to 1e-17 and took 269 iterations where this takes
+            // 72 (DESIGN 37).
+            self.lambda *= alpha.max(1.0 / 3.0);
             self.nu = 2.0;
             return Verdict::Accept;
         }
