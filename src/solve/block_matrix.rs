@@ -475,6 +475,23 @@ impl BlockMatrix {
         self.order.as_ref().is_some_and(|o| o.upper)
     }
 
+    /// The id of block `b`'s diagonal pair, without [`BlockMatrix::pair`]'s search: a column's pairs are
+    /// sorted by row, so its diagonal block is the first of them in the lower triangle and the last in the
+    /// upper one.
+    pub fn diagonal_pair(&self, b: usize) -> Option<(usize, bool)> {
+        let c = self.position(b)?;
+        let (first, end) = (
+            *self.col_pairs.get(c)? as usize,
+            *self.col_pairs.get(c + 1)? as usize,
+        );
+        let p = if self.upper() {
+            end.checked_sub(1)?
+        } else {
+            first
+        };
+        (p >= first && p < end && self.pair_blocks[p] == (c as u32, c as u32)).then_some((p, false))
+    }
+
     /// The id of block pair `(a, b)` (either order) and whether the stored block is the transpose of `(a, b)`.
     pub fn pair(&self, a: usize, b: usize) -> Option<(usize, bool)> {
         let (pa, pb) = (self.position(a)?, self.position(b)?);
@@ -995,5 +1012,28 @@ mod tests {
         assert_eq!(m.pair(4, 4), None);
         // Lower triangle: 6 + 3 + 6 + 1 diagonal entries, 9 + 3 + 2 off the diagonal.
         assert_eq!(m.values.len(), 16 + 14);
+    }
+
+    #[test]
+    fn the_diagonal_pair_is_found_without_a_search_in_every_storage() {
+        // A path with a chord (so that the fill-reducing order and the factor's fill differ from the
+        // caller's), in the caller's order, in a fill-reducing order (upper triangle for the simplicial
+        // kernel) and in place.
+        let dims = [3, 2, 3, 1, 3, 2];
+        let offs = [0, 3, 5, 8, 9, 12];
+        let pairs = [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (5, 0), (1, 4)];
+        let built = [
+            BlockMatrix::try_new(&dims, &offs, pairs).unwrap(),
+            BlockMatrix::try_new_ordered(&dims, &offs, pairs).unwrap(),
+            BlockMatrix::try_new_in_place(&dims, &offs, pairs).unwrap(),
+        ];
+        assert!(built[2].factorizes_in_place());
+        for m in &built {
+            for b in 0..dims.len() {
+                assert_eq!(m.diagonal_pair(b), m.pair(b, b), "block {b}");
+                assert!(m.diagonal_pair(b).is_some());
+            }
+            assert_eq!(m.diagonal_pair(dims.len()), None);
+        }
     }
 }

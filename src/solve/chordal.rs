@@ -196,7 +196,7 @@ impl LinearLeastSquares {
             full
         };
         for (a, h) in self.diagonal.iter().enumerate() {
-            m.add_block(m.pair(a, a).ok_or_else(missing)?, &lift(h));
+            m.add_block(m.diagonal_pair(a).ok_or_else(missing)?, &lift(h));
         }
         for (a, b, h) in &self.off {
             let pair = m.pair(*a as usize, *b as usize).ok_or_else(missing)?;

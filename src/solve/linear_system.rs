@@ -388,7 +388,7 @@ impl LinearSystem {
             let n = var.dim();
             let m = self
                 .omega
-                .get_block(self.omega.pair(b, b).expect("diagonal block"));
+                .get_block(self.omega.diagonal_pair(b).expect("diagonal block"));
             let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max);
             let mut l = [[0.0; 3]; 3];
             for j in 0..n {
