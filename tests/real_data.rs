@@ -131,15 +131,23 @@ fn victoria_park_converges() {
     // LM creeps in this local minimum. Its step at iteration 59 lowers χ² by 3e-7 of it, below the
     // relative-decrease threshold, but at a gain ratio of 0.15: that small decrease is not trusted
     // (`driver::MIN_TRUSTED_GAIN`), and the run goes on to g2o's level (503457.985 after 59 iterations of
-    // g2o's LM) instead of stopping at 503566.7.
+    // g2o's LM) instead of stopping at 503566.7. The line search goes further along steps that did more
+    // than their model promised (`driver::extrapolation`): 65 iterations to 503460.32, not 72 to 503459.18.
     assert_eq!(plain.summary.stop_reason, StopReason::RelativeDecrease);
+    assert!(
+        plain
+            .trace
+            .iterations
+            .iter()
+            .any(|i| i.extrapolated.is_some())
+    );
     assert!(
         plain.summary.iterations > 59,
         "{}",
         plain.summary.iterations
     );
     assert!(
-        plain.summary.chi2_final < 503460.0 && plain.summary.chi2_final > 503457.0,
+        plain.summary.chi2_final < 503462.0 && plain.summary.chi2_final > 503457.0,
         "plain LM χ² {}",
         plain.summary.chi2_final
     );

@@ -931,9 +931,13 @@ fn table(r: &SolveReport) -> String {
             .or(it.radius)
             .map(|l| format!("{l:.3e}"))
             .unwrap_or_else(|| "-".into());
+        let searched = it
+            .extrapolated
+            .map(|a| format!("  line search ×{a:.2}"))
+            .unwrap_or_default();
         let _ = writeln!(
             s,
-            "{:>5}  {:>16.6}  {:>12.3e}  {:>12.3e}  {:>10}  {:>8.4}",
+            "{:>5}  {:>16.6}  {:>12.3e}  {:>12.3e}  {:>10}  {:>8.4}{searched}",
             it.iteration, it.chi2, it.step_max, it.step_norm, lambda, it.seconds
         );
     }

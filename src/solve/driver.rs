@@ -151,7 +151,39 @@ pub trait StepPolicy {
     fn predicted_decrease(&self) -> Option<f64> {
         None
     }
+    /// After an accepted step from `chi2` to `chi2_new`: a longer multiple `α > 1` of it worth one more
+    /// evaluation of χ² ([`extrapolation`]; `None`: take the step as it is).
+    fn extrapolation(&self, _chi2: f64, _chi2_new: f64) -> Option<f64> {
+        None
+    }
 }
+
+/// The multiple of an accepted step at which the parabola through χ² along it is least, when that is
+/// well beyond the step: `α* = g / (2g − A)` from the slope `−2g` (`g = ξᵀδ`) and the actual decrease `A`
+/// at `α = 1`, taken when `α* ≥` [`MIN_EXTRAPOLATION`] and held to [`MAX_EXTRAPOLATION`] (where χ² is not
+/// convex along the step, `2g ≤ A`, the longest). For a Gauss-Newton step `α* = 1 / (2 − ϱ)`: the gain
+/// ratio `ϱ` goes above 1 where `JᵀΩJ` overstates the curvature, as it does where residuals stay large
+/// at the minimum (their second derivatives, which Gauss-Newton drops, lower it). There each step covers a
+/// fixed share of the way: Victoria Park from odometry ends with 30 iterations at `ϱ ≈ 1.8`, each taking
+/// 24 % of what is left of χ²'s excess, where `α* ≈ 5` takes nearly all of it.
+pub fn extrapolation(xi_delta: f64, decrease: f64) -> Option<f64> {
+    if !(xi_delta > 0.0 && decrease > 0.0) {
+        return None;
+    }
+    let curvature = 2.0 * xi_delta - decrease;
+    let alpha = if curvature > 0.0 {
+        xi_delta / curvature
+    } else {
+        MAX_EXTRAPOLATION
+    };
+    (alpha >= MIN_EXTRAPOLATION).then_some(alpha.min(MAX_EXTRAPOLATION))
+}
+
+/// The shortest extrapolation worth a χ² evaluation ([`extrapolation`]): a Gauss-Newton step at `ϱ ≥ 4/3`.
+pub const MIN_EXTRAPOLATION: f64 = 1.5;
+
+/// The longest extrapolation tried ([`extrapolation`]).
+pub const MAX_EXTRAPOLATION: f64 = 8.0;
 
 /// The gain ratio (actual over predicted decrease) from which a step's small decrease is taken to mean
 /// that χ² has stopped falling. A step below it did not do what its model promised, so its decrease says
@@ -436,9 +468,19 @@ fn iterate(
         lin.sys.layout.apply(&mut trial, &delta);
         let switches = trial_switches(lin, values, &delta);
         let before = switches.map(|s| std::mem::replace(&mut lin.weights.switches, s));
-        let chi2_new = lin.cost(&trial);
+        let mut chi2_new = lin.cost(&trial);
         match policy.judge(lin, &delta, *chi2, chi2_new) {
             Verdict::Accept => {
+                let mut delta = delta;
+                if before.is_none()
+                    && let Some(alpha) = policy.extrapolation(*chi2, chi2_new)
+                    && let Some((alpha, far, chi2_far)) =
+                        search_along(lin, values, &delta, (*chi2, chi2_new), alpha)
+                {
+                    delta.iter_mut().for_each(|d| *d *= alpha);
+                    (trial, chi2_new) = (far, chi2_far);
+                    rec.extrapolated(alpha);
+                }
                 let when = format!("after iteration {iteration}");
                 let robust = (&lin.options.robust, &lin.weights);
                 checks::finite_chi2(lin.problem, &trial, robust, chi2_new, &when)?;
@@ -520,6 +562,43 @@ fn settled_by_chord(
     predicted.is_finite() && predicted <= 0.1 * options.relative_decrease * chi2
 }
 
+/// The line search beyond an accepted step `delta` (χ² `phi0` before it, `phi1` after it), first at the
+/// extrapolation `alpha` ([`extrapolation`]); where χ² is not lower there, at the least of the parabola
+/// through the three values when that is still [`MIN_EXTRAPOLATION`] or more. Returns the multiple kept,
+/// its estimate and χ², or `None` where neither trial lowers χ² below `phi1` (the step stands). At most
+/// two evaluations of χ², no linearization.
+fn search_along(
+    lin: &Linearization,
+    values: &Values,
+    delta: &[f64],
+    (phi0, phi1): (f64, f64),
+    alpha: f64,
+) -> Option<(f64, Values, f64)> {
+    let at = |a: f64| {
+        let longer: Vec<f64> = delta.iter().map(|d| a * d).collect();
+        let mut far = values.clone();
+        lin.sys.layout.apply(&mut far, &longer);
+        let chi2 = lin.cost(&far);
+        (far, chi2)
+    };
+    let (far, chi2_far) = at(alpha);
+    if chi2_far < phi1 {
+        return Some((alpha, far, chi2_far));
+    }
+    if !chi2_far.is_finite() {
+        return None;
+    }
+    // φ(a) = φ0 + b·a + c·a² through (1, φ1) and (alpha, φ(alpha)); c > 0 as φ(alpha) ≥ φ1 < φ0.
+    let c = ((chi2_far - phi0) - alpha * (phi1 - phi0)) / (alpha * (alpha - 1.0));
+    let b = (phi1 - phi0) - c;
+    let least = -b / (2.0 * c);
+    if !(c > 0.0 && least >= MIN_EXTRAPOLATION && least < alpha) {
+        return None;
+    }
+    let (far, chi2_far) = at(least);
+    (chi2_far < phi1).then_some((least, far, chi2_far))
+}
+
 /// The switches after the step `delta` from `values` (none when no factor has a switch).
 fn trial_switches(lin: &Linearization, values: &Values, delta: &[f64]) -> Option<Vec<f64>> {
     if lin.weights.switches.is_empty() {
@@ -554,6 +633,8 @@ struct Recorder<'a> {
     seconds_linearize: f64,
     seconds_factorize: f64,
     reanalyses: usize,
+    /// The line search's multiple of the step about to be recorded.
+    extrapolated: Option<f64>,
 }
 
 impl<'a> Recorder<'a> {
@@ -567,7 +648,13 @@ impl<'a> Recorder<'a> {
             seconds_linearize: 0.0,
             seconds_factorize: 0.0,
             reanalyses: 0,
+            extrapolated: None,
         }
+    }
+
+    /// The step to be recorded next is `alpha` times the one proposed.
+    fn extrapolated(&mut self, alpha: f64) {
+        self.extrapolated = Some(alpha);
     }
 
     fn initial(&mut self, chi2: f64, values: &Values) {
@@ -595,6 +682,7 @@ impl<'a> Recorder<'a> {
             lambda: damping.and_then(Damping::lambda),
             radius: damping.and_then(Damping::radius),
             rejected,
+            extrapolated: self.extrapolated.take(),
             seconds: self.start.elapsed().as_secs_f64(),
             pass: 1,
         });

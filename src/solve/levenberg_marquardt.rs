@@ -31,6 +31,10 @@ pub struct Marquardt<'a> {
     nu: f64,
     /// The decrease of χ² the last proposal predicts, `δᵀ(λDδ + ξ)`.
     predicted: f64,
+    /// `ξᵀδ` of the last proposal: half the slope of χ² along `δ`, for the line search.
+    xi_delta: f64,
+    /// `δᵀDδ` of the last proposal.
+    d_norm: f64,
     rejected: usize,
 }
 
@@ -43,6 +47,8 @@ impl<'a> Marquardt<'a> {
             lambda: f64::NAN,
             nu: 2.0,
             predicted: f64::NAN,
+            xi_delta: f64::NAN,
+            d_norm: f64::NAN,
             rejected: 0,
         }
     }
@@ -86,12 +92,14 @@ impl StepPolicy for Marquardt<'_> {
             // place, and the decrease δᵀ(λDδ + ξ) is taken with ξᵀδ from the solve.
             return match lin.factorize_and_solve_taking_xi() {
                 Ok((delta, xi_delta)) => {
-                    let damped: f64 = delta
+                    let d_norm: f64 = delta
                         .iter()
                         .zip(&base)
-                        .map(|(d, &b)| self.lambda * Self::scale(damping, b) * d * d)
+                        .map(|(d, &b)| Self::scale(damping, b) * d * d)
                         .sum();
-                    self.predicted = damped + xi_delta;
+                    self.predicted = self.lambda * d_norm + xi_delta;
+                    self.xi_delta = xi_delta;
+                    self.d_norm = d_norm;
                     Ok(Proposal::Step(delta))
                 }
                 Err(_) if self.lambda > 0.0 && self.rejected < self.options.max_trials => {
@@ -107,12 +115,15 @@ impl StepPolicy for Marquardt<'_> {
         }
         match step {
             Ok(delta) => {
-                self.predicted = delta
-                    .iter()
-                    .zip(&lin.xi)
-                    .zip(&base)
-                    .map(|((d, x), &b)| d * (self.lambda * Self::scale(damping, b) * d + x))
-                    .sum();
+                let (d_norm, xi_delta) = delta.iter().zip(&lin.xi).zip(&base).fold(
+                    (0.0, 0.0),
+                    |(d_norm, xi_delta), ((d, x), &b)| {
+                        (d_norm + Self::scale(damping, b) * d * d, xi_delta + d * x)
+                    },
+                );
+                self.predicted = self.lambda * d_norm + xi_delta;
+                self.xi_delta = xi_delta;
+                self.d_norm = d_norm;
                 Ok(Proposal::Step(delta))
             }
             // With damping the system is positive definite unless a variable is entirely unconstrained.
@@ -149,5 +160,9 @@ impl StepPolicy for Marquardt<'_> {
 
     fn predicted_decrease(&self) -> Option<f64> {
         Some(self.predicted)
+    }
+
+    fn extrapolation(&self, chi2: f64, chi2_new: f64) -> Option<f64> {
+        super::driver::extrapolation(self.xi_delta, chi2 - chi2_new)
     }
 }

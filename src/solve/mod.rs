@@ -98,6 +98,10 @@ pub struct Iteration {
     pub radius: Option<f64>,
     /// Steps rejected before this one was accepted.
     pub rejected: usize,
+    /// Where the line search took a longer step than proposed: its multiple α of the proposal (the step
+    /// columns are then of the longer step; [`driver::extrapolation`]). JSON: omitted otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub extrapolated: Option<f64>,
     /// Seconds since the optimizer started.
     pub seconds: f64,
     /// 1, or 2 for the plain pass of [`Options::refine`].

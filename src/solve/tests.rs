@@ -1710,3 +1710,98 @@ fn the_chord_predicted_stop_is_within_tolerance_of_the_optimum() {
         "{a} against the optimum {b}"
     );
 }
+
+/// Levenberg-Marquardt with the line search turned off, to compare against.
+struct NoLineSearch<'a>(levenberg_marquardt::Marquardt<'a>);
+
+impl driver::StepPolicy for NoLineSearch<'_> {
+    fn prepare(&mut self, lin: &mut driver::Linearization, it: usize) -> Result<(), SolveError> {
+        self.0.prepare(lin, it)
+    }
+    fn propose(&mut self, lin: &mut driver::Linearization) -> Result<driver::Proposal, SolveError> {
+        self.0.propose(lin)
+    }
+    fn judge(&mut self, lin: &driver::Linearization, d: &[f64], a: f64, b: f64) -> driver::Verdict {
+        self.0.judge(lin, d, a, b)
+    }
+    fn damping(&self) -> Option<Damping> {
+        self.0.damping()
+    }
+    fn predicted_decrease(&self) -> Option<f64> {
+        self.0.predicted_decrease()
+    }
+}
+
+#[test]
+fn the_parabola_along_a_step_is_least_at_one_over_two_minus_the_gain() {
+    // An undamped step's ξᵀδ is its predicted decrease: α* = 1 / (2 − ϱ).
+    let alpha = driver::extrapolation(10.0, 18.0).unwrap();
+    assert!((alpha - 5.0).abs() < 1e-12, "{alpha}");
+    // Where the model was right, or the step too long, the step stands.
+    assert_eq!(driver::extrapolation(10.0, 10.0), None);
+    assert_eq!(driver::extrapolation(10.0, 4.0), None);
+    // Not convex along the step: the longest trial.
+    assert_eq!(
+        driver::extrapolation(10.0, 25.0),
+        Some(driver::MAX_EXTRAPOLATION)
+    );
+    // No decrease, or a step uphill: nothing to extrapolate.
+    assert_eq!(driver::extrapolation(10.0, -1.0), None);
+    assert_eq!(driver::extrapolation(-1.0, 1.0), None);
+}
+
+#[test]
+fn the_line_search_lowers_chi2_on_a_reweighted_kernel_and_ends_at_the_same_minimum() {
+    // Cauchy on every factor with gross sightings: iteratively reweighted steps do more than their model
+    // promises (the weights majorize the kernel), which is where the line search goes further.
+    let (mut problem, _) = ring_world(0.01, 0.5);
+    let mut k = 0;
+    for f in problem.factors.iter_mut() {
+        if let Factor::RangeBearing(f) = f {
+            k += 1;
+            if k % 4 == 0 {
+                f.range += 3.0 * if k % 8 == 0 { 1.0 } else { -1.0 };
+            }
+        }
+    }
+    let mut o = opts(Algorithm::LevenbergMarquardt);
+    o.robust = RobustConfig::parse("all:cauchy:1").unwrap();
+    o.relative_decrease = 1e-12;
+    o.max_iterations = 500;
+    let searched = solve(&problem, &o).unwrap();
+    let mut plain_policy = NoLineSearch(levenberg_marquardt::Marquardt::new(&o.lm));
+    let plain = driver::run(&problem, &o, &mut plain_policy).unwrap();
+    let rows = &searched.trace.iterations;
+    println!(
+        "line search: {} iterations to {}, without: {} to {}",
+        searched.summary.iterations,
+        searched.summary.chi2_final,
+        plain.summary.iterations,
+        plain.summary.chi2_final
+    );
+    let longer: Vec<f64> = rows.iter().filter_map(|r| r.extrapolated).collect();
+    assert!(!longer.is_empty(), "the line search never went further");
+    assert!(
+        longer
+            .iter()
+            .all(|&a| (driver::MIN_EXTRAPOLATION..=driver::MAX_EXTRAPOLATION).contains(&a)),
+        "{longer:?}"
+    );
+    assert!(
+        plain
+            .trace
+            .iterations
+            .iter()
+            .all(|r| r.extrapolated.is_none())
+    );
+    // Never worse than the step: χ² falls at every row.
+    assert!(rows.windows(2).all(|w| w[1].chi2 <= w[0].chi2));
+    let (a, b) = (searched.summary.chi2_final, plain.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-8 * b, "{a} against {b}");
+    assert!(
+        searched.summary.iterations < plain.summary.iterations,
+        "{} against {} iterations",
+        searched.summary.iterations,
+        plain.summary.iterations
+    );
+}
