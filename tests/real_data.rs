@@ -12,7 +12,7 @@ use graphslam::eval;
 use graphslam::factors::Factor;
 use graphslam::graph::GroundTruth;
 use graphslam::io::{self, Format, RangeBias, ReadOptions, ReadReport};
-use graphslam::solve::{self, Options, RobustConfig, Solution, StopReason};
+use graphslam::solve::{self, Options, RobustConfig, Solution};
 use graphslam::{Pose2, Problem, Values};
 
 /// A data set's folder (or file), or `None` to skip (see `common::dataset`).
@@ -128,26 +128,20 @@ fn victoria_park_converges() {
         },
     )
     .unwrap();
-    // LM creeps in this local minimum. Its step at iteration 59 lowers χ² by 3e-7 of it, below the
-    // relative-decrease threshold, but at a gain ratio of 0.15: that small decrease is not trusted
-    // (`driver::MIN_TRUSTED_GAIN`), and the run goes on to g2o's level (503457.985 after 59 iterations of
-    // g2o's LM) instead of stopping at 503566.7. The line search goes further along steps that did more
-    // than their model promised (`driver::extrapolation`): 65 iterations to 503460.32, not 72 to 503459.18.
-    assert_eq!(plain.summary.stop_reason, StopReason::RelativeDecrease);
+    // Gauss-Newton's model creeps in this local minimum, whose residuals stay large (χ² 72 times its
+    // degrees of freedom): gain ratios of 1.5–1.8, then 0.2–0.8, each step removing a quarter of what is
+    // left. Before Newton's steps (DESIGN 39) LM took 65–72 iterations to g2o's level (503457.985 after 59
+    // of g2o's), and before DESIGN 36 it stopped at 503566.7 on a small, mispredicted decrease. Now it
+    // switches to Newton's system and converges in about 35 (measured 503457.90).
+    assert!(plain.summary.converged, "{:?}", plain.summary.stop_reason);
+    assert!(plain.trace.iterations.iter().any(|i| i.newton));
     assert!(
-        plain
-            .trace
-            .iterations
-            .iter()
-            .any(|i| i.extrapolated.is_some())
-    );
-    assert!(
-        plain.summary.iterations > 59,
+        plain.summary.iterations < 50,
         "{}",
         plain.summary.iterations
     );
     assert!(
-        plain.summary.chi2_final < 503462.0 && plain.summary.chi2_final > 503457.0,
+        plain.summary.chi2_final < 503459.0 && plain.summary.chi2_final > 503457.0,
         "plain LM χ² {}",
         plain.summary.chi2_final
     );

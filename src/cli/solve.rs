@@ -116,6 +116,11 @@ pub struct SolveArgs {
     /// Levenberg-Marquardt damping: marquardt (λ·diag Ω, scale-free) or identity (λI, as g2o).
     #[arg(long, value_enum, default_value = "marquardt", help_heading = "Solver")]
     pub lm_damping: DampingArg,
+    /// Levenberg-Marquardt: keep to Gauss-Newton's model, never switching to Newton's steps (by default
+    /// the residuals' curvature joins the system once Gauss-Newton's model keeps mispredicting small
+    /// steps, as where residuals stay large at the minimum)
+    #[arg(long, help_heading = "Solver")]
+    pub no_newton: bool,
     /// Robust estimation, repeatable. `auto`: graduated non-convexity (TLS) on loop closures, sightings and
     /// absolute signals, odometry known inliers, from a dynamic-covariance-scaling start (see the README).
     /// `gnc[:tls|:gm][:C]`: graduated non-convexity on the same factors. `SEL:KERNEL[:PARAM]`: a kernel on
@@ -415,6 +420,7 @@ pub(super) fn options(args: &SolveArgs, record_estimates: bool) -> Options {
                 DampingArg::Marquardt => LmDamping::Marquardt,
                 DampingArg::Identity => LmDamping::Identity,
             },
+            newton: base.lm.newton && !args.no_newton,
             ..base.lm.clone()
         },
         robust: RobustConfig {

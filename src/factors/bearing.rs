@@ -86,6 +86,13 @@ impl Model for BearingFactor {
         let vars = [Var::Pose(self.pose), Var::Landmark(self.landmark)];
         Linearized::binary(1, self.residual(v), vars, [jp, jl])
     }
+
+    /// Through `δ` alone: [`super::sight_hessian`] of the bearing.
+    fn curvature(&self, v: &Values, q: &[f64; 3]) -> Option<super::Curvature> {
+        let (x, m) = (&v.poses[self.pose], &v.landmarks[self.landmark]);
+        let h = super::sight_hessian([m.x - x.x, m.y - x.y], 0.0, q[0]);
+        Some(super::sight_curvature(h, 2))
+    }
 }
 
 #[cfg(test)]
@@ -108,5 +115,6 @@ mod tests {
             information: Information::scalar(0.02).unwrap(),
         });
         check_jacobians(&f, &values);
+        crate::factors::check_curvature(&f, &values, &[-1.3, 0.0, 0.0]);
     }
 }

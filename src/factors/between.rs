@@ -13,6 +13,10 @@
 //! ∂e_t/∂tᵢ = −R_zᵀRᵢᵀ    ∂e_t/∂θᵢ = R_zᵀ dRᵢᵀ/dθ d    ∂e_t/∂tⱼ = R_zᵀRᵢᵀ    ∂e_t/∂θⱼ = 0
 //! ∂e_θ/∂θᵢ = −1          ∂e_θ/∂θⱼ = 1
 //! ```
+//!
+//! Second derivatives (Newton's term, [`Model::curvature`]): `e_t = A d − R_zᵀt_z` with `A = Rᵀ(θᵢ + θ_z)`,
+//! only through `θᵢ`: `∂²e_t/∂θᵢ² = −A d`, `∂²e_t/∂θᵢ∂tᵢ = −A'`, `∂²e_t/∂θᵢ∂tⱼ = A'`; `e_θ` is linear
+//! ([`super::frame_curvature`]).
 
 use super::model::{FieldError, layout};
 use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, PoseHint};
@@ -121,6 +125,13 @@ impl Model for BetweenFactor {
             [ji, jj],
         )
     }
+
+    fn curvature(&self, v: &Values, q: &[f64; 3]) -> Option<super::Curvature> {
+        let (xi, xj) = (&v.poses[self.i], &v.poses[self.j]);
+        let phi = xi.theta + self.measurement.theta;
+        let d = [xj.x - xi.x, xj.y - xi.y];
+        Some(super::frame_curvature(phi, d, [q[0], q[1]]))
+    }
 }
 
 #[cfg(test)]
@@ -143,6 +154,7 @@ mod tests {
             information: info,
         });
         check_jacobians(&f, &values);
+        super::super::check_curvature(&f, &values, &[0.7, -1.3, 2.1]);
         let e = f.residual(&values);
         // Measured exactly: residual zero.
         let exact = values.poses[0].between(&values.poses[1]);

@@ -85,6 +85,85 @@ impl Linearized {
     }
 }
 
+/// The most pairs `(v, u)`, `v ≤ u`, of one factor's variables.
+pub const MAX_PAIRS: usize = MAX_VARS * (MAX_VARS + 1) / 2;
+
+/// A factor's residual curvature weighted by `q`, `Σ_k q_k ∂²e_k / ∂x_v ∂x_u`, the term Gauss-Newton drops
+/// from the Hessian of `½ eᵀΩe` (with `q = Ωe`); Newton's step keeps it where residuals stay large.
+/// `blocks[pair(v, u, nvars)]` for `v ≤ u` in [`Linearized::vars`] order, rows of `v`, columns of `u`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Curvature {
+    /// One 3×3 block per pair (entries past the variables' dimensions zero).
+    pub blocks: [[[f64; 3]; 3]; MAX_PAIRS],
+}
+
+impl Curvature {
+    /// The index of pair `(v, u)`, `v ≤ u < nvars`, in the order `(0,0), (0,1), …, (0,n−1), (1,1), …`.
+    pub const fn pair(v: usize, u: usize, nvars: usize) -> usize {
+        v * nvars - v * (v + 1) / 2 + u
+    }
+}
+
+/// The curvature of `e = A(φ) d − c`, `A(φ) = Rᵀ(φ)`, `φ = θ + φ₀`, `d = p − t`, for a pose `(t, θ)` (variable 0)
+/// and a point `p` (the first two coordinates of variable 1), the residual's first two rows; `A''= −A`, and
+/// `e` is linear in `t` and `p`:
+///
+/// ```text
+/// ∂²e/∂θ² = −A d      ∂²e/∂θ∂t = −A'      ∂²e/∂θ∂p = A'      (all others 0)
+/// ```
+///
+/// so with `q` on those two rows, `Σ q_k ∂²e_k` has `−qᵀA d` at `(θ, θ)`, `−A'ᵀq` at `(θ, t)` and
+/// `A'ᵀq` at `(θ, p)`. Between factors (`φ₀ = θ_z`, p = tⱼ) and point sightings (`φ₀ = 0`) share it.
+pub(crate) fn frame_curvature(phi: f64, d: [f64; 2], q: [f64; 2]) -> Curvature {
+    let (s, c) = phi.sin_cos();
+    let ad = [c * d[0] + s * d[1], -s * d[0] + c * d[1]];
+    // A' = [[−s, c], [−c, −s]], so A'ᵀq:
+    let atq = [-s * q[0] - c * q[1], c * q[0] - s * q[1]];
+    let mut blocks = [[[0.0; 3]; 3]; MAX_PAIRS];
+    let pose = &mut blocks[Curvature::pair(0, 0, 2)];
+    pose[2][2] = -(q[0] * ad[0] + q[1] * ad[1]);
+    for k in 0..2 {
+        pose[2][k] = -atq[k];
+        pose[k][2] = -atq[k];
+    }
+    let cross = &mut blocks[Curvature::pair(0, 1, 2)];
+    cross[2][..2].copy_from_slice(&atq);
+    Curvature { blocks }
+}
+
+/// The Hessian in `δ = m − t` of a sighting's range `‖δ‖` and bearing `atan2(δy, δx)`, weighted by `qr`
+/// and `qb`: with `q = δᵀδ`, `r = √q`,
+///
+/// ```text
+/// ∇²r = (I − δδᵀ/q) / r       ∇²b = [[2δxδy, δy² − δx²], [δy² − δx², −2δxδy]] / q²
+/// ```
+pub(crate) fn sight_hessian(d: [f64; 2], qr: f64, qb: f64) -> [[f64; 2]; 2] {
+    let q = (d[0] * d[0] + d[1] * d[1]).max(1e-300);
+    let r = q.sqrt();
+    let (xx, xy, yy) = (d[0] * d[0], d[0] * d[1], d[1] * d[1]);
+    let (a, b) = (qr / (r * q), qb / (q * q));
+    [
+        [a * yy + b * 2.0 * xy, -a * xy + b * (yy - xx)],
+        [-a * xy + b * (yy - xx), a * xx - b * 2.0 * xy],
+    ]
+}
+
+/// The curvature of a residual that depends on a pose `(t, θ)` (variable 0) and a landmark `m`
+/// (variable 1) through `δ = m − t` alone, with Hessian `h` in `δ` ([`sight_hessian`]): `h` at `(t, t)` and
+/// `(m, m)`, `−h` at `(t, m)`.
+pub(crate) fn sight_curvature(h: [[f64; 2]; 2], nvars: usize) -> Curvature {
+    let mut blocks = [[[0.0; 3]; 3]; MAX_PAIRS];
+    for (pair, sign) in [((0, 0), 1.0), ((0, 1), -1.0), ((1, 1), 1.0)] {
+        let block = &mut blocks[Curvature::pair(pair.0, pair.1, nvars)];
+        for i in 0..2 {
+            for j in 0..2 {
+                block[i][j] = sign * h[i][j];
+            }
+        }
+    }
+    Curvature { blocks }
+}
+
 /// Declares every factor kind: `Variant => module::Type`. Generates the modules, [`FactorKind`] (with its
 /// [`FactorKind::ALL`] list and names), the [`Factor`] enum and its dispatch. Adding a kind is one line here and
 /// one file implementing [`Model`].
@@ -151,6 +230,11 @@ macro_rules! factor_kinds {
             #[inline]
             pub fn linearize(&self, values: &Values) -> Linearized {
                 match self { $(Factor::$kind(f) => f.linearize(values),)+ }
+            }
+            /// Newton's term `Σ_k q_k ∇²e_k` ([`Model::curvature`]); `None` where the model leaves it out.
+            #[inline]
+            pub fn curvature(&self, values: &Values, q: &[f64; 3]) -> Option<Curvature> {
+                match self { $(Factor::$kind(f) => f.curvature(values, q),)+ }
             }
             /// Residual only (cheaper than [`Factor::linearize`] where a model has a cheaper path).
             #[inline]
@@ -219,6 +303,50 @@ impl Factor {
     #[inline]
     pub fn chi2(&self, values: &Values) -> f64 {
         self.information().mahalanobis2(&self.residual(values))
+    }
+}
+
+/// Check [`Factor::curvature`] against central differences of `Jᵀq` (q held), the derivative of the
+/// Jacobian's rows weighted by `q`: `∂(Σ_k q_k ∂e_k/∂x_a)/∂x_b = Σ_k q_k ∂²e_k/∂x_a∂x_b`.
+#[cfg(test)]
+pub(crate) fn check_curvature(f: &Factor, values: &Values, q: &[f64; 3]) {
+    let lin = f.linearize(values);
+    let c = f
+        .curvature(values, q)
+        .expect("the model gives its curvature");
+    let jtq = |vals: &Values, v: usize| -> [f64; 3] {
+        let l = f.linearize(vals);
+        std::array::from_fn(|a| (0..l.dim).map(|k| q[k] * l.jac[v][k][a]).sum())
+    };
+    let h = 1e-6;
+    for v in 0..lin.nvars {
+        for u in 0..lin.nvars {
+            for b in 0..lin.vars[u].dim() {
+                let mut plus = values.clone();
+                let mut minus = values.clone();
+                let mut d = [0.0; 3];
+                d[b] = h;
+                plus.apply(lin.vars[u], &d);
+                d[b] = -h;
+                minus.apply(lin.vars[u], &d);
+                let (gp, gm) = (jtq(&plus, v), jtq(&minus, v));
+                for a in 0..lin.vars[v].dim() {
+                    let num = (gp[a] - gm[a]) / (2.0 * h);
+                    let ana = if v <= u {
+                        c.blocks[Curvature::pair(v, u, lin.nvars)][a][b]
+                    } else {
+                        c.blocks[Curvature::pair(u, v, lin.nvars)][b][a]
+                    };
+                    assert!(
+                        (num - ana).abs() <= 1e-5 * (1.0 + ana.abs()),
+                        "{:?}: Σ q ∂²e / ∂{:?}[{a}] ∂{:?}[{b}]: analytic {ana}, numeric {num}",
+                        f.kind(),
+                        lin.vars[v],
+                        lin.vars[u]
+                    );
+                }
+            }
+        }
     }
 }
 

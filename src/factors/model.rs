@@ -157,6 +157,13 @@ pub trait Model: Sized {
     fn residual(&self, v: &Values) -> [f64; 3];
     /// Residual and Jacobians at `v`.
     fn linearize(&self, v: &Values) -> Linearized;
+    /// Newton's term for where residuals stay large: `Σ_k q_k ∇²e_k` at `v` for the weights `q` (the
+    /// factor's `w·Ωe`), over pairs of [`Model::vars`]. `None` (the default) where the model leaves it out:
+    /// its residual is linear, or its second derivatives are not written, and Gauss-Newton's `JᵀΩJ` stands
+    /// for that factor.
+    fn curvature(&self, _v: &Values, _q: &[f64; 3]) -> Option<super::Curvature> {
+        None
+    }
 
     /// A factor from a g2o line of layout `G2O[layout]`: variable indices in [`Model::vars`] order, the
     /// measurement numbers, and the information. A value the model cannot take names its field.

@@ -115,6 +115,14 @@ impl Model for OdometryFactor {
             [ji, jj],
         )
     }
+
+    /// `e = xⱼ − g(u, xᵢ)` is curved only in `θᵢ`: `∂²e/∂θᵢ² = (Δs cos θᵢ, Δs sin θᵢ, 0)`.
+    fn curvature(&self, v: &Values, q: &[f64; 3]) -> Option<super::Curvature> {
+        let (s, c) = v.poses[self.i].theta.sin_cos();
+        let mut blocks = [[[0.0; 3]; 3]; super::MAX_PAIRS];
+        blocks[super::Curvature::pair(0, 0, 2)][2][2] = self.control.ds * (q[0] * c + q[1] * s);
+        Some(super::Curvature { blocks })
+    }
 }
 
 #[cfg(test)]
@@ -139,6 +147,7 @@ mod tests {
             information: Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap(),
         });
         check_jacobians(&f, &values);
+        crate::factors::check_curvature(&f, &values, &[0.7, -1.3, 2.1]);
     }
 
     #[test]

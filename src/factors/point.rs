@@ -6,6 +6,9 @@
 //! e = Rᵀ (l − t) − z
 //! ∂e/∂t = −Rᵀ    ∂e/∂θ = dRᵀ/dθ (l − t)    ∂e/∂l = Rᵀ
 //! ```
+//!
+//! Second derivatives (Newton's term, [`Model::curvature`]), only through `θ`: `∂²e/∂θ² = −Rᵀ(l − t)`,
+//! `∂²e/∂θ∂t = −dRᵀ/dθ`, `∂²e/∂θ∂l = dRᵀ/dθ` ([`super::frame_curvature`]).
 
 use super::model::{FieldError, layout};
 use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, LandmarkHint};
@@ -86,6 +89,15 @@ impl Model for PointFactor {
             [jp, jl],
         )
     }
+
+    fn curvature(&self, v: &Values, q: &[f64; 3]) -> Option<super::Curvature> {
+        let (x, l) = (&v.poses[self.pose], &v.landmarks[self.landmark]);
+        Some(super::frame_curvature(
+            x.theta,
+            [l.x - x.x, l.y - x.y],
+            [q[0], q[1]],
+        ))
+    }
 }
 
 #[cfg(test)]
@@ -108,5 +120,6 @@ mod tests {
             information: Information::from_upper2([3.0, 0.2, 1.0]).unwrap(),
         });
         check_jacobians(&f, &values);
+        super::super::check_curvature(&f, &values, &[0.7, -1.3, 0.0]);
     }
 }

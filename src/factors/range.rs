@@ -158,6 +158,24 @@ impl Model for RangeFactor {
         jac.resize(super::MAX_VARS, z);
         Linearized::from_parts(1, self.residual(v), &self.vars(), &jac)
     }
+
+    /// `e = s·r + b − z`: `s ∇²r` in `δ` ([`super::sight_hessian`]), and with a scale variable
+    /// `∂²e/∂s∂m = δᵀ/r = −∂²e/∂s∂t`; the offset enters linearly.
+    fn curvature(&self, v: &Values, q: &[f64; 3]) -> Option<super::Curvature> {
+        let (dx, dy, r) = self.delta(v);
+        let s = self.scale.map_or(1.0, |k| v.biases[k]);
+        let nvars = self.vars().len();
+        let mut c = super::sight_curvature(super::sight_hessian([dx, dy], s * q[0], 0.0), nvars);
+        if self.scale.is_some() {
+            let k = nvars - 1;
+            let (u, w) = (q[0] * dx / r, q[0] * dy / r);
+            let pose = &mut c.blocks[super::Curvature::pair(0, k, nvars)];
+            (pose[0][0], pose[1][0]) = (-u, -w);
+            let landmark = &mut c.blocks[super::Curvature::pair(1, k, nvars)];
+            (landmark[0][0], landmark[1][0]) = (u, w);
+        }
+        Some(c)
+    }
 }
 
 #[cfg(test)]
@@ -188,6 +206,7 @@ mod tests {
                 information: Information::scalar(0.2).unwrap(),
             });
             check_jacobians(&f, &values);
+            crate::factors::check_curvature(&f, &values, &[-1.3, 0.0, 0.0]);
             let s = if scale.is_some() { 1.05 } else { 1.0 };
             let b = if bias.is_some() { 0.7 } else { 0.0 };
             assert!((f.residual(&values)[0] - (s * 5.0 + b - 5.5)).abs() < 1e-12);

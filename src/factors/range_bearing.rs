@@ -105,6 +105,14 @@ impl Model for RangeBearingFactor {
             [jp, jl],
         )
     }
+
+    /// Through `δ` alone (`θ` enters linearly): [`super::sight_hessian`] weighted by the range's and the
+    /// bearing's `q`.
+    fn curvature(&self, v: &Values, q: &[f64; 3]) -> Option<super::Curvature> {
+        let (x, m) = (&v.poses[self.pose], &v.landmarks[self.landmark]);
+        let h = super::sight_hessian([m.x - x.x, m.y - x.y], q[0], q[1]);
+        Some(super::sight_curvature(h, 2))
+    }
 }
 
 #[cfg(test)]
@@ -127,6 +135,7 @@ mod tests {
             information: Information::from_sigmas(&[0.1, 0.05]).unwrap(),
         });
         check_jacobians(&f, &values);
+        crate::factors::check_curvature(&f, &values, &[0.7, -1.3, 0.0]);
     }
 
     #[test]

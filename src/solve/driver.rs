@@ -156,6 +156,12 @@ pub trait StepPolicy {
     fn extrapolation(&self, _chi2: f64, _chi2_new: f64) -> Option<f64> {
         None
     }
+    /// Whether the next linearization is to be Newton's: the residuals' curvature added to `JᵀΩJ`
+    /// ([`LinearSystem::curvature`]). Read before each linearization; a policy that turns it off (its
+    /// Newton system would not factorize) gets the estimate linearized again before its next proposal.
+    fn newton(&self) -> bool {
+        false
+    }
 }
 
 /// The multiple of an accepted step at which the parabola through χ² along it is least, when that is
@@ -233,6 +239,7 @@ pub fn run_keeping(
         }
         weigh_at_start(&mut lin, &values, &mut rec);
         refresh_pattern(&mut lin, &mut rec, std::mem::take(&mut strict))?;
+        lin.sys.curvature = policy.newton();
         linearize(&mut lin, &values, &mut rec)?;
         if policy.too_costly(&lin, &values) {
             break;
@@ -311,14 +318,16 @@ fn final_rank(
     if checks::rank_proven(lin.problem, &lin.fixed, values, robust, &lin.weights) {
         return Ok(());
     }
-    let from_factor = linearized && policy.holds_undamped_factorization();
+    // The rank is Gauss-Newton's `JᵀΩJ`'s: a last Newton linearization is made again without the curvature.
+    let newton = std::mem::take(&mut lin.sys.curvature);
+    let from_factor = linearized && !newton && policy.holds_undamped_factorization();
     if !linearized {
         // A robust solve that ran no iteration still holds the empty pattern it started with.
         weigh(lin, values, rec);
         refresh_pattern(lin, rec, false)?;
     }
     // Where the factorization was in place, Ω is not kept: it is linearized again, at the final estimate.
-    if !linearized || (!from_factor && !lin.sys.omega.holds_matrix()) {
+    if !linearized || newton || (!from_factor && !lin.sys.omega.holds_matrix()) {
         linearize(lin, values, rec)?;
     }
     let t = Instant::now();
@@ -424,10 +433,14 @@ fn linearize(
     lin.sys
         .linearize(lin.problem, values, &lin.options.robust, &lin.weights);
     checks::finite_linearization(lin, values)?;
-    lin.sys
-        .check_diagonal_blocks(lin.problem)
-        .map_err(|e| checks::degenerate_sighting(lin.problem, values, e))
-        .map_err(|e| checks::diagnose(&lin.sys, lin.problem, e))?;
+    // Newton's curvature may leave a diagonal block indefinite away from the minimum; the structure it
+    // checks is that of the Gauss-Newton linearizations before, which passed.
+    if !lin.sys.curvature {
+        lin.sys
+            .check_diagonal_blocks(lin.problem)
+            .map_err(|e| checks::degenerate_sighting(lin.problem, values, e))
+            .map_err(|e| checks::diagnose(&lin.sys, lin.problem, e))?;
+    }
     lin.xi = std::mem::take(&mut lin.sys.b);
     lin.xi.iter_mut().for_each(|v| *v = -*v);
     lap(&mut rec.seconds_linearize, t);
@@ -445,8 +458,12 @@ fn iterate(
 ) -> Result<Option<StopReason>, SolveError> {
     let mut rejected = 0;
     loop {
-        if policy.proposes_from_omega() && !lin.sys.omega.holds_matrix() {
-            // An in-place factorization took Ω: the same estimate gives it back.
+        if policy.proposes_from_omega()
+            && (!lin.sys.omega.holds_matrix() || lin.sys.curvature != policy.newton())
+        {
+            // An in-place factorization took Ω, or the policy gave Newton's system up: the same estimate
+            // gives Ω back.
+            lin.sys.curvature = policy.newton();
             linearize(lin, values, rec)?;
         }
         let t = Instant::now();
@@ -485,6 +502,7 @@ fn iterate(
                 let robust = (&lin.options.robust, &lin.weights);
                 checks::finite_chi2(lin.problem, &trial, robust, chi2_new, &when)?;
                 *values = trial;
+                rec.newton = lin.sys.curvature && lin.sys.curvature_added;
                 rec.push(
                     iteration,
                     chi2_new,
@@ -635,6 +653,8 @@ struct Recorder<'a> {
     reanalyses: usize,
     /// The line search's multiple of the step about to be recorded.
     extrapolated: Option<f64>,
+    /// Whether the step about to be recorded came from Newton's system.
+    newton: bool,
 }
 
 impl<'a> Recorder<'a> {
@@ -649,6 +669,7 @@ impl<'a> Recorder<'a> {
             seconds_factorize: 0.0,
             reanalyses: 0,
             extrapolated: None,
+            newton: false,
         }
     }
 
@@ -683,6 +704,7 @@ impl<'a> Recorder<'a> {
             radius: damping.and_then(Damping::radius),
             rejected,
             extrapolated: self.extrapolated.take(),
+            newton: std::mem::take(&mut self.newton),
             seconds: self.start.elapsed().as_secs_f64(),
             pass: 1,
         });

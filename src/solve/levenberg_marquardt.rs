@@ -17,12 +17,35 @@
 //! a few rejections, since ν doubles each time. [`LmDamping::Identity`] gives g2o's `λI` with
 //! λ₀ = τ·max diag(Ω), τ = 1e-5.
 //!
+//! **Newton's steps where Gauss-Newton creeps** ([`LmOptions::newton`]). Gauss-Newton's `JᵀΩJ` drops the
+//! residuals' curvature `Σ_k (Ωe)_k ∇²e_k`. Where residuals stay large at the minimum that term is not
+//! small: the model mispredicts every step by about the same share and the iteration converges only
+//! linearly (Victoria Park from odometry: gain ratios of 1.5–1.8, then 0.2–0.8, over 40 iterations, each
+//! removing a quarter of χ²'s excess). After [`NEWTON_AFTER`] accepted steps in a row that are small
+//! (below [`NEWTON_LOCAL`] of χ²), nearly undamped (λ ≤ [`NEWTON_MAX_LAMBDA`]) and mispredicted (the gain
+//! ratio off 1 by more than [`NEWTON_GAIN_BAND`]), the next linearizations add the curvature of the
+//! models that give it ([`crate::factors::Model::curvature`]); the damping, the gain ratio and the
+//! prediction `δᵀ(λDδ + ξ)` hold for Newton's model unchanged. Near a minimum where Gauss-Newton
+//! converges at all, `JᵀΩJ + S` is positive definite (the iteration's rate is the spectral radius of
+//! `(JᵀΩJ)⁻¹S`, below 1), so the switch is made only there; where the Newton system does not factorize
+//! anyway, the run goes back to Gauss-Newton's for good. Near an optimum with small residuals the gain
+//! ratio is near 1 and the switch never fires (docs/DESIGN.md, decision 39, has the measurements).
+//!
 //! The damping goes on the full `Ω`'s diagonal before the linear solver sees it, so with
 //! [`LinearSolver::Schur`](super::LinearSolver) the landmark blocks are damped before they are eliminated:
 //! the step is the same as with the full Cholesky.
 
 use super::driver::{Linearization, Proposal, StepPolicy, Verdict};
 use super::{Damping, LmDamping, LmOptions, SolveError};
+
+/// Mispredicted small steps in a row after which Newton's system is taken.
+pub const NEWTON_AFTER: usize = 2;
+/// A step is small, for the switch to Newton's system, below this share of χ².
+pub const NEWTON_LOCAL: f64 = 1e-2;
+/// A step is nearly undamped, for the switch, at Marquardt's λ up to this.
+pub const NEWTON_MAX_LAMBDA: f64 = 1e-3;
+/// A step is mispredicted, for the switch, where its gain ratio is off 1 by more than this.
+pub const NEWTON_GAIN_BAND: f64 = 0.25;
 
 /// Nielsen's schedule over λ and ν.
 pub struct Marquardt<'a> {
@@ -36,6 +59,12 @@ pub struct Marquardt<'a> {
     /// `δᵀDδ` of the last proposal.
     d_norm: f64,
     rejected: usize,
+    /// Mispredicted small steps in a row ([`NEWTON_AFTER`]).
+    mispredicted: usize,
+    /// Whether the linearizations are Newton's.
+    newton: bool,
+    /// Whether a Newton system failed to factorize (Gauss-Newton's for the rest of the run).
+    newton_failed: bool,
 }
 
 impl<'a> Marquardt<'a> {
@@ -50,6 +79,9 @@ impl<'a> Marquardt<'a> {
             xi_delta: f64::NAN,
             d_norm: f64::NAN,
             rejected: 0,
+            mispredicted: 0,
+            newton: false,
+            newton_failed: false,
         }
     }
 
@@ -59,6 +91,35 @@ impl<'a> Marquardt<'a> {
             LmDamping::Identity => 1.0,
             LmDamping::Marquardt => d.clamp(1e-6, 1e32),
         }
+    }
+
+    /// After an accepted step at gain ratio `rho` that lowered χ² from `chi2` by `decrease`: count it
+    /// towards the switch to Newton's system, and switch after [`NEWTON_AFTER`] in a row.
+    fn watch_model(&mut self, chi2: f64, decrease: f64, rho: f64) {
+        if !self.options.newton
+            || self.options.damping != LmDamping::Marquardt
+            || self.newton
+            || self.newton_failed
+        {
+            return;
+        }
+        let mispredicted = decrease < NEWTON_LOCAL * chi2
+            && self.lambda <= NEWTON_MAX_LAMBDA
+            && (rho - 1.0).abs() > NEWTON_GAIN_BAND;
+        self.mispredicted = if mispredicted {
+            self.mispredicted + 1
+        } else {
+            0
+        };
+        self.newton = self.mispredicted >= NEWTON_AFTER;
+    }
+
+    /// A Newton system that did not factorize: back to Gauss-Newton's for good, without counting a
+    /// rejection (the loop linearizes again before the next proposal).
+    fn give_newton_up(&mut self) -> Proposal {
+        self.newton = false;
+        self.newton_failed = true;
+        Proposal::Retry
     }
 
     /// A rejection: `λ ← λν`, `ν ← 2ν`.
@@ -102,6 +163,7 @@ impl StepPolicy for Marquardt<'_> {
                     self.d_norm = d_norm;
                     Ok(Proposal::Step(delta))
                 }
+                Err(_) if self.newton => Ok(self.give_newton_up()),
                 Err(_) if self.lambda > 0.0 && self.rejected < self.options.max_trials => {
                     self.raise();
                     Ok(Proposal::Retry)
@@ -126,6 +188,7 @@ impl StepPolicy for Marquardt<'_> {
                 self.d_norm = d_norm;
                 Ok(Proposal::Step(delta))
             }
+            Err(_) if self.newton => Ok(self.give_newton_up()),
             // With damping the system is positive definite unless a variable is entirely unconstrained.
             Err(_) if self.lambda > 0.0 && self.rejected < self.options.max_trials => {
                 self.raise();
@@ -138,6 +201,7 @@ impl StepPolicy for Marquardt<'_> {
     fn judge(&mut self, _: &Linearization, _: &[f64], chi2: f64, chi2_new: f64) -> Verdict {
         let rho = (chi2 - chi2_new) / self.predicted.max(1e-300);
         if chi2_new.is_finite() && rho > 0.0 {
+            self.watch_model(chi2, chi2 - chi2_new, rho);
             let alpha = 1.0 - (2.0 * rho - 1.0).powi(3);
             // Nielsen's factor, in [1/3, 2): a step that did much less than its model promised raises λ
             // even though it is taken. g2o caps the factor at 2/3, so every accepted step lowers λ; on
@@ -160,6 +224,10 @@ impl StepPolicy for Marquardt<'_> {
 
     fn predicted_decrease(&self) -> Option<f64> {
         Some(self.predicted)
+    }
+
+    fn newton(&self) -> bool {
+        self.newton
     }
 
     fn extrapolation(&self, chi2: f64, chi2_new: f64) -> Option<f64> {

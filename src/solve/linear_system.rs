@@ -14,7 +14,7 @@
 
 use super::SolveError;
 use super::robust::{self, FactorWeights, RobustConfig, Term};
-use crate::factors::{Factor, Linearized, MAX_VARS, Var};
+use crate::factors::{Curvature, Factor, Linearized, MAX_VARS, Var};
 use crate::graph::{Problem, Values};
 
 pub use super::block_matrix::BlockMatrix;
@@ -140,6 +140,12 @@ pub struct LinearSystem {
     /// Per factor, its robust weight `w_h` at the last linearization (for the factors outside the system
     /// too); empty in plain least squares.
     weight_seen: Vec<f32>,
+    /// Whether [`LinearSystem::linearize`] adds the residuals' curvature ([`Factor::curvature`]) to `Ω`:
+    /// Newton's system instead of Gauss-Newton's, for the factors whose models give it.
+    pub curvature: bool,
+    /// Whether the last linearization added any curvature (some model under [`LinearSystem::curvature`]
+    /// gave it): the step is then Newton's.
+    pub curvature_added: bool,
 }
 
 impl LinearSystem {
@@ -214,6 +220,8 @@ impl LinearSystem {
             slots,
             active,
             weight_seen: Vec::new(),
+            curvature: false,
+            curvature_added: false,
         })
     }
 
@@ -334,13 +342,25 @@ impl LinearSystem {
         self.b.resize(self.layout.n, 0.0);
         let mut chi2 = 0.0;
         let mut slot = 0;
+        self.curvature_added = false;
         for (k, f) in active_factors(problem, &self.active) {
             let lin = f.linearize(values);
             let s = f.information().mahalanobis2(&lin.e);
             let t = robust::term(robust, weights, k, f, s);
+            let curvature = if self.curvature && t.w_b != 0.0 {
+                let info = f.information().m();
+                let q = std::array::from_fn(|r| {
+                    t.w_b * (0..lin.dim).map(|c| info[r][c] * lin.e[c]).sum::<f64>()
+                });
+                let c = f.curvature(values, &q);
+                self.curvature_added |= c.is_some();
+                c
+            } else {
+                None
+            };
             let (rho, used) = accumulate(
                 f,
-                &lin,
+                (&lin, curvature.as_ref()),
                 t,
                 &self.slots[slot..],
                 &self.layout,
@@ -561,12 +581,12 @@ fn jt_omega(jac: &[[f64; 3]; 3], info: &[[f64; 3]; 3], e: &[f64; 3]) -> ([[f64; 
 }
 
 /// Add one linearized factor's `w_h·JᵀΩJ − rank1·g gᵀ` and `w_b·g` (`g = JᵀΩe`; the weights from its robust
-/// [`Term`]), its blocks going to the pairs at the head of `slot`. Returns its cost and how many of `slot`'s
-/// pairs it used.
+/// [`Term`]), and Newton's `curvature` where given, its blocks going to the pairs at the head of `slot`.
+/// Returns its cost and how many of `slot`'s pairs it used.
 #[inline]
 fn accumulate(
     f: &Factor,
-    lin: &Linearized,
+    (lin, curvature): (&Linearized, Option<&Curvature>),
     t: Term,
     slot: &[u32],
     layout: &Layout,
@@ -619,6 +639,14 @@ fn accumulate(
                         t += jtw[v][i][k] * lin.jac[u][k][j];
                     }
                     h[i][j] = t - t_rank1 * g[v][i] * g[u][j];
+                }
+            }
+            if let Some(c) = curvature {
+                let extra = &c.blocks[Curvature::pair(v, u, lin.nvars)];
+                for (row, add) in h.iter_mut().zip(extra) {
+                    for (x, a) in row.iter_mut().zip(add) {
+                        *x += a;
+                    }
                 }
             }
             // The stored block is (max, min): transposed when v's block comes first.

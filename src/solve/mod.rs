@@ -102,6 +102,10 @@ pub struct Iteration {
     /// columns are then of the longer step; [`driver::extrapolation`]). JSON: omitted otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub extrapolated: Option<f64>,
+    /// Whether the step came from Newton's system (Levenberg-Marquardt after it switched,
+    /// [`levenberg_marquardt`]). JSON: omitted when not.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub newton: bool,
     /// Seconds since the optimizer started.
     pub seconds: f64,
     /// 1, or 2 for the plain pass of [`Options::refine`].

@@ -73,6 +73,10 @@ pub struct LmOptions {
     pub tau: f64,
     /// Rejected steps tried per iteration before giving up (g2o: 10).
     pub max_trials: usize,
+    /// With [`LmDamping::Marquardt`]: take Newton's steps (the residuals' curvature added to `JᵀΩJ`, where
+    /// the models give it) once Gauss-Newton's model keeps mispredicting small steps
+    /// ([`super::levenberg_marquardt`]).
+    pub newton: bool,
 }
 
 impl Default for LmOptions {
@@ -82,6 +86,7 @@ impl Default for LmOptions {
             initial_lambda: 1e-8,
             tau: 1e-5,
             max_trials: 10,
+            newton: true,
         }
     }
 }

@@ -1768,6 +1768,7 @@ fn the_line_search_lowers_chi2_on_a_reweighted_kernel_and_ends_at_the_same_minim
     o.robust = RobustConfig::parse("all:cauchy:1").unwrap();
     o.relative_decrease = 1e-12;
     o.max_iterations = 500;
+    o.lm.newton = false;
     let searched = solve(&problem, &o).unwrap();
     let mut plain_policy = NoLineSearch(levenberg_marquardt::Marquardt::new(&o.lm));
     let plain = driver::run(&problem, &o, &mut plain_policy).unwrap();
@@ -1803,5 +1804,58 @@ fn the_line_search_lowers_chi2_on_a_reweighted_kernel_and_ends_at_the_same_minim
         "{} against {} iterations",
         searched.summary.iterations,
         plain.summary.iterations
+    );
+}
+
+#[test]
+fn newtons_steps_take_over_where_gauss_newton_creeps_and_end_at_its_minimum() {
+    // Sightings and odometry far off what the map allows: residuals stay large at the minimum, so
+    // Gauss-Newton's model, without their curvature, mispredicts every step and converges linearly.
+    let (mut problem, _) = ring_world(0.0, 0.5);
+    let mut k = 0;
+    for f in problem.factors.iter_mut() {
+        k += 1;
+        match f {
+            Factor::RangeBearing(f) => {
+                f.range *= 1.0 + 0.6 * ((k * 5) as f64).sin();
+                f.bearing += 0.8 * ((k * 3) as f64).cos();
+            }
+            Factor::Odometry(f) => f.control.dtheta += 0.3 * ((k * 7) as f64).sin(),
+            _ => {}
+        }
+    }
+    let run = |newton: bool| {
+        let mut o = opts(Algorithm::LevenbergMarquardt);
+        o.relative_decrease = 1e-12;
+        o.max_iterations = 1000;
+        o.lm.newton = newton;
+        solve(&problem, &o).unwrap()
+    };
+    let (newton, gauss) = (run(true), run(false));
+    println!(
+        "Newton: {} iterations to {}, Gauss-Newton: {} to {}",
+        newton.summary.iterations,
+        newton.summary.chi2_final,
+        gauss.summary.iterations,
+        gauss.summary.chi2_final
+    );
+    let rows = &newton.trace.iterations;
+    let first = rows
+        .iter()
+        .position(|r| r.newton)
+        .expect("Newton's steps were taken");
+    // Once switched, every later step is Newton's, and χ² still falls at every row.
+    assert!(rows[first..].iter().all(|r| r.newton));
+    assert!(rows.windows(2).all(|w| w[1].chi2 <= w[0].chi2));
+    assert!(gauss.trace.iterations.iter().all(|r| !r.newton));
+    let (a, b) = (newton.summary.chi2_final, gauss.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-9 * b, "{a} against {b}");
+    let moved = newton.values.max_change(&gauss.values);
+    assert!(moved < 1e-3, "{moved}");
+    assert!(
+        newton.summary.iterations < gauss.summary.iterations,
+        "{} against {} iterations",
+        newton.summary.iterations,
+        gauss.summary.iterations
     );
 }
