@@ -139,41 +139,18 @@ impl Columns<'_> {
                 let kk = k as usize;
                 let k_next = next[kk];
                 let pk = cursor[kk] as usize;
-                let (dk, vk, hk) = self.column_of::<U>(kk);
-                let off_k = vk + dk * (dk + 1) / 2;
-                // L_JK: rows of J (d) × columns of K (dk), at rel[pk] in K's panel.
-                let mut ljk = [[0.0; 3]; 3];
-                let rj = self.rel[pk] as usize;
-                for (t, col) in (0..dk).map(|t| (t, off_k + t * hk + rj)) {
-                    for (i, row) in ljk.iter_mut().enumerate().take(d) {
-                        row[t] = values[col + i];
-                    }
-                }
-                for j in 0..d {
-                    for i in j..d {
-                        let mut s = 0.0;
-                        for t in 0..dk {
-                            s += ljk[i][t] * ljk[j][t];
-                        }
-                        values[v + packed(d, j) + i - j] -= s;
-                    }
+                let dk = self.dim_of::<U>(kk);
+                // The block sizes as constants, so that each product below is unrolled: a pose graph's
+                // and the chordal start's by `U`, a landmark map's (poses 3, landmarks 2) by dispatch.
+                match (d, dk) {
+                    (3, 3) => self.update_by::<U, 3, 3>(values, &map, (v, h), kk, pk),
+                    (3, 2) => self.update_by::<U, 3, 2>(values, &map, (v, h), kk, pk),
+                    (2, 3) => self.update_by::<U, 2, 3>(values, &map, (v, h), kk, pk),
+                    (2, 2) => self.update_by::<U, 2, 2>(values, &map, (v, h), kk, pk),
+                    (1, 1) => self.update_by::<U, 1, 1>(values, &map, (v, h), kk, pk),
+                    _ => self.update_by::<U, 0, 0>(values, &map, (v, h), kk, pk),
                 }
                 let below_k = self.below(kk);
-                for q in pk + 1..below_k.end {
-                    let r = self.pairs[q].0 as usize;
-                    let dr = self.dim_of::<U>(r);
-                    let (rq, rr) = (self.rel[q] as usize, map[r] as usize);
-                    for j in 0..d {
-                        let dst = v + tri + j * h + rr;
-                        for i in 0..dr {
-                            let mut s = 0.0;
-                            for (t, lj) in ljk[j].iter().enumerate().take(dk) {
-                                s += values[off_k + t * hk + rq + i] * lj;
-                            }
-                            values[dst + i] -= s;
-                        }
-                    }
-                }
                 if pk + 1 < below_k.end {
                     cursor[kk] = (pk + 1) as u32;
                     let r = self.pairs[pk + 1].0 as usize;
@@ -224,6 +201,54 @@ impl Columns<'_> {
         Ok(())
     }
 
+    /// Column `c`'s update by column `kk`, from `kk`'s pair `pk` (the first row of `c` in `kk`'s panel) on:
+    /// `A_JJ −= L_JK L_JKᵀ` and `A_RJ −= L_RK L_JKᵀ` for the rows `R` of `kk` below `J`. `c`'s values start
+    /// at `v`, its panel is `h` high, and `map` holds its rows' offsets in the panel. `D` and `DK` are the
+    /// two columns' block sizes (0: read them).
+    #[inline(always)]
+    fn update_by<const U: usize, const D: usize, const DK: usize>(
+        &self,
+        values: &mut [f64],
+        map: &[u32],
+        (v, h): (usize, usize),
+        kk: usize,
+        pk: usize,
+    ) {
+        let c = self.pairs[pk].0 as usize;
+        let d = if D > 0 { D } else { self.dim_of::<U>(c) };
+        let (dk, vk, hk) = self.column_of::<U>(kk);
+        let dk = if DK > 0 { DK } else { dk };
+        let tri = d * (d + 1) / 2;
+        let off_k = vk + dk * (dk + 1) / 2;
+        // L_JK: rows of J (d) × columns of K (dk), at rel[pk] in K's panel.
+        let mut ljk = [[0.0; 3]; 3];
+        let rj = self.rel[pk] as usize;
+        for (t, col) in (0..dk).map(|t| (t, off_k + t * hk + rj)) {
+            for (i, row) in ljk.iter_mut().enumerate().take(d) {
+                row[t] = values[col + i];
+            }
+        }
+        for j in 0..d {
+            for i in j..d {
+                let mut s = 0.0;
+                for t in 0..dk {
+                    s += ljk[i][t] * ljk[j][t];
+                }
+                values[v + packed(d, j) + i - j] -= s;
+            }
+        }
+        for q in pk + 1..self.below(kk).end {
+            let r = self.pairs[q].0 as usize;
+            let (rq, rr) = (self.rel[q] as usize, map[r] as usize);
+            let rows = (off_k + rq, hk, v + tri + rr, h);
+            match self.dim_of::<U>(r) {
+                3 => rows_update::<3>(values, &ljk, rows, (d, dk)),
+                2 => rows_update::<2>(values, &ljk, rows, (d, dk)),
+                dr => rows_update_dyn(values, &ljk, rows, (d, dk, dr)),
+            }
+        }
+    }
+
     /// `x ← L⁻ᵀ L⁻¹ x`, `x` in the caller's scalar numbering. Returns `‖L⁻¹x‖²`, which is `xᵀ(LLᵀ)⁻¹x`:
     /// the right-hand side's product with the solution, without keeping both.
     pub fn solve(&self, values: &[f64], x: &mut [f64]) -> f64 {
@@ -257,10 +282,19 @@ impl Columns<'_> {
             for p in self.below(c) {
                 let r = self.pairs[p].0 as usize;
                 let (dr, or, rel) = (self.dim_of::<U>(r), self.scalar[r] as usize, self.rel[p]);
-                for (j, yj) in y.iter().enumerate().take(d) {
-                    let col = v + tri + j * h + rel as usize;
-                    for i in 0..dr {
-                        x[or + i] -= values[col + i] * yj;
+                let at = (v + tri + rel as usize, h, or);
+                match (d, dr) {
+                    (3, 3) => forward_rows::<3, 3>(values, at, &y, x),
+                    (3, 2) => forward_rows::<3, 2>(values, at, &y, x),
+                    (2, 3) => forward_rows::<2, 3>(values, at, &y, x),
+                    (2, 2) => forward_rows::<2, 2>(values, at, &y, x),
+                    _ => {
+                        for (j, yj) in y.iter().enumerate().take(d) {
+                            let col = v + tri + j * h + rel as usize;
+                            for i in 0..dr {
+                                x[or + i] -= values[col + i] * yj;
+                            }
+                        }
                     }
                 }
             }
@@ -274,10 +308,19 @@ impl Columns<'_> {
             for p in self.below(c) {
                 let r = self.pairs[p].0 as usize;
                 let (dr, or, rel) = (self.dim_of::<U>(r), self.scalar[r] as usize, self.rel[p]);
-                for (j, yj) in y.iter_mut().enumerate().take(d) {
-                    let col = v + tri + j * h + rel as usize;
-                    for i in 0..dr {
-                        *yj -= values[col + i] * x[or + i];
+                let at = (v + tri + rel as usize, h, or);
+                match (d, dr) {
+                    (3, 3) => backward_rows::<3, 3>(values, at, &mut y, x),
+                    (3, 2) => backward_rows::<3, 2>(values, at, &mut y, x),
+                    (2, 3) => backward_rows::<2, 3>(values, at, &mut y, x),
+                    (2, 2) => backward_rows::<2, 2>(values, at, &mut y, x),
+                    _ => {
+                        for (j, yj) in y.iter_mut().enumerate().take(d) {
+                            let col = v + tri + j * h + rel as usize;
+                            for i in 0..dr {
+                                *yj -= values[col + i] * x[or + i];
+                            }
+                        }
                     }
                 }
             }
@@ -378,6 +421,75 @@ impl Columns<'_> {
                     }
                 }
             }
+        }
+    }
+}
+
+/// The forward solve's `x_R −= L_RJ y_J` for a column block of `D` and a row block of `DR`: `L_RJ`'s
+/// column `j` at `col + j·h`, `x_R` at `or`.
+#[inline(always)]
+fn forward_rows<const D: usize, const DR: usize>(
+    values: &[f64],
+    (col, h, or): (usize, usize, usize),
+    y: &[f64; 3],
+    x: &mut [f64],
+) {
+    for (j, yj) in y.iter().enumerate().take(D) {
+        for i in 0..DR {
+            x[or + i] -= values[col + j * h + i] * yj;
+        }
+    }
+}
+
+/// The backward solve's `y_J −= L_RJᵀ x_R`, laid out as in [`forward_rows`].
+#[inline(always)]
+fn backward_rows<const D: usize, const DR: usize>(
+    values: &[f64],
+    (col, h, or): (usize, usize, usize),
+    y: &mut [f64; 3],
+    x: &[f64],
+) {
+    for (j, yj) in y.iter_mut().enumerate().take(D) {
+        for i in 0..DR {
+            *yj -= values[col + j * h + i] * x[or + i];
+        }
+    }
+}
+
+/// `A_RJ −= L_RK L_JKᵀ` for one row block `R` of `DR` rows: `L_RK`'s column `t` at `src + t·hk`, `A_RJ`'s
+/// column `j` at `dst + j·h`.
+#[inline(always)]
+fn rows_update<const DR: usize>(
+    values: &mut [f64],
+    ljk: &[[f64; 3]; 3],
+    (src, hk, dst, h): (usize, usize, usize, usize),
+    (d, dk): (usize, usize),
+) {
+    for (j, lj) in ljk.iter().enumerate().take(d) {
+        for i in 0..DR {
+            let mut s = 0.0;
+            for (t, l) in lj.iter().enumerate().take(dk) {
+                s += values[src + t * hk + i] * l;
+            }
+            values[dst + j * h + i] -= s;
+        }
+    }
+}
+
+/// [`rows_update`] for a row block of `dr` rows read at run time.
+fn rows_update_dyn(
+    values: &mut [f64],
+    ljk: &[[f64; 3]; 3],
+    (src, hk, dst, h): (usize, usize, usize, usize),
+    (d, dk, dr): (usize, usize, usize),
+) {
+    for (j, lj) in ljk.iter().enumerate().take(d) {
+        for i in 0..dr {
+            let mut s = 0.0;
+            for (t, l) in lj.iter().enumerate().take(dk) {
+                s += values[src + t * hk + i] * l;
+            }
+            values[dst + j * h + i] -= s;
         }
     }
 }
