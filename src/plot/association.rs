@@ -80,6 +80,46 @@ impl Fig<'_, '_> {
         let (hx, hy) = (m * pw as f64 / 2.0, m * ph as f64 / 2.0);
         (cx - hx..cx + hx, cy - hy..cy + hy)
     }
+
+    /// The legend beside the plot, and how to read the rays.
+    fn legend<DB: DrawingBackend>(&self, side: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        let l = self.l;
+        let mut entries = vec![
+            (
+                Swatch::Line(RGBColor(150, 150, 150).to_rgba(), 1),
+                "estimated path".to_string(),
+            ),
+            (
+                Swatch::Cross(BLACK.to_rgba()),
+                format!("landmarks ({})", l.landmarks.len()),
+            ),
+        ];
+        if let Some(t) = l.truth_landmarks {
+            entries.push((
+                Swatch::Hollow(BLACK.to_rgba()),
+                format!("true ({})", t.len()),
+            ));
+        }
+        entries.push((
+            Swatch::Line(PALETTE[0].to_rgba(), 2),
+            format!("sightings ({})", l.sightings.len()),
+        ));
+        let (sw, _) = side.dim_in_pixel();
+        let bottom = vertical_legend(side, (8, 40), sw as i32 - 16, &entries)?;
+        let note = font(NOTE_SIZE).color(&GREY_TEXT);
+        for (k, line) in [
+            "colour: the landmark",
+            "a sighting was given;",
+            "ray: from its pose to",
+            "where it puts it (dot)",
+        ]
+        .iter()
+        .enumerate()
+        {
+            side.draw_text(line, &note, (14, bottom + 14 + 22 * k as i32))?;
+        }
+        Ok(())
+    }
 }
 
 impl Figure for Fig<'_, '_> {
@@ -151,40 +191,6 @@ impl Figure for Fig<'_, '_> {
             let w = if l.landmarks.len() > 100 { 1 } else { 2 };
             area.draw(&Cross::new(m, 5, BLACK.stroke_width(w)))?;
         }
-        let mut entries = vec![
-            (
-                Swatch::Line(RGBColor(150, 150, 150).to_rgba(), 1),
-                "estimated path".to_string(),
-            ),
-            (
-                Swatch::Cross(BLACK.to_rgba()),
-                format!("landmarks ({})", l.landmarks.len()),
-            ),
-        ];
-        if let Some(t) = l.truth_landmarks {
-            entries.push((
-                Swatch::Hollow(BLACK.to_rgba()),
-                format!("true ({})", t.len()),
-            ));
-        }
-        entries.push((
-            Swatch::Line(PALETTE[0].to_rgba(), 2),
-            format!("sightings ({})", l.sightings.len()),
-        ));
-        let (sw, _) = side.dim_in_pixel();
-        let bottom = vertical_legend(&side, (8, 40), sw as i32 - 16, &entries)?;
-        let note = font(NOTE_SIZE).color(&GREY_TEXT);
-        for (k, line) in [
-            "colour: the landmark",
-            "a sighting was given;",
-            "ray: from its pose to",
-            "where it puts it (dot)",
-        ]
-        .iter()
-        .enumerate()
-        {
-            side.draw_text(line, &note, (14, bottom + 14 + 22 * k as i32))?;
-        }
-        Ok(())
+        self.legend(&side)
     }
 }

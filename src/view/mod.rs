@@ -115,6 +115,42 @@ struct PageData<'a> {
 /// The page for `problem` solved as `solution` (with its iterates recorded, else only the start and the
 /// end are shown), with `marginals` at the solution when they were computed.
 pub fn page(problem: &Problem, solution: &Solution, marginals: Option<&Marginals>) -> String {
+    let (factors, drawn) = drawn_factors(problem, solution);
+    let xy = |p: &crate::geometry::Pose2| [p.x, p.y];
+    let data = PageData {
+        name: &problem.name,
+        poses: problem.num_poses(),
+        landmarks: problem.num_landmarks(),
+        algorithm: solution.summary.algorithm.name(),
+        converged: solution.summary.converged,
+        stop: solution.summary.stop_reason.describe(),
+        factors,
+        iterations: iterates(problem, solution, &drawn),
+        truth_poses: problem
+            .truth
+            .as_ref()
+            .filter(|t| t.has_poses())
+            .map(|t| t.poses.iter().map(|p| p.map(|p| xy(&p))).collect()),
+        truth_landmarks: problem
+            .truth
+            .as_ref()
+            .filter(|t| t.has_landmarks())
+            .map(|t| t.landmarks.iter().map(|p| p.map(|p| [p.x, p.y])).collect()),
+        dead_reckoning: problem.initial.poses.iter().map(xy).collect(),
+        ellipses: marginals.map_or_else(Vec::new, |m| ellipses(m, solution)),
+    };
+    // `</` cannot end the script early: JSON allows `<\/`.
+    let json = serde_json::to_string(&data)
+        .expect("plain data serialise")
+        .replace("</", "<\\/");
+    let title = html_escape(&problem.name);
+    TEMPLATE
+        .replace("GRAPHSLAM_TITLE", &title)
+        .replace(DATA_MARK, &json)
+}
+
+/// The factors the page draws (those linking two variables), and their indices in the problem.
+fn drawn_factors(problem: &Problem, solution: &Solution) -> (Vec<FactorData>, Vec<usize>) {
     let weights = solution.weights.as_deref();
     let mut drawn = Vec::new();
     let mut factors = Vec::new();
@@ -138,7 +174,12 @@ pub fn page(problem: &Problem, solution: &Solution, marginals: Option<&Marginals
         });
         drawn.push(i);
     }
-    // The recorded iterates, or the start and the end when none were recorded.
+    (factors, drawn)
+}
+
+/// The recorded iterates, or the start and the end when none were recorded, with the drawn factors'
+/// χ² at each.
+fn iterates(problem: &Problem, solution: &Solution, drawn: &[usize]) -> Vec<IterationData> {
     let mut estimates: Vec<(usize, f64, &crate::graph::Values)> = solution
         .trace
         .estimates
@@ -154,7 +195,7 @@ pub fn page(problem: &Problem, solution: &Solution, marginals: Option<&Marginals
             &solution.values,
         ));
     }
-    let iterations = estimates
+    estimates
         .into_iter()
         .map(|(iteration, chi2, v)| IterationData {
             iteration,
@@ -174,64 +215,37 @@ pub fn page(problem: &Problem, solution: &Solution, marginals: Option<&Marginals
                 .map(|&i| problem.factors[i].chi2(v) as f32)
                 .collect(),
         })
-        .collect();
-    let xy = |p: &crate::geometry::Pose2| [p.x, p.y];
-    let ellipses = marginals
-        .map(|m| {
-            m.entries
-                .iter()
-                .filter(|e| !e.held)
-                .filter_map(|e| {
-                    let c = e.covariance;
-                    let centre = match e.var {
-                        Var::Pose(i) => xy(&solution.values.poses[i]),
-                        Var::Landmark(j) => {
-                            let l = solution.values.landmarks[j];
-                            [l.x, l.y]
-                        }
-                        Var::Bias(_) => return None,
-                    };
-                    Some(Ellipse {
-                        x: centre[0],
-                        y: centre[1],
-                        xx: c[0][0],
-                        xy: c[0][1],
-                        yy: c[1][1],
-                    })
-                })
-                .collect()
+        .collect()
+}
+
+/// The position covariances of the free poses and landmarks, centred on their estimates.
+fn ellipses(marginals: &Marginals, solution: &Solution) -> Vec<Ellipse> {
+    marginals
+        .entries
+        .iter()
+        .filter(|e| !e.held)
+        .filter_map(|e| {
+            let c = e.covariance;
+            let centre = match e.var {
+                Var::Pose(i) => {
+                    let p = solution.values.poses[i];
+                    [p.x, p.y]
+                }
+                Var::Landmark(j) => {
+                    let l = solution.values.landmarks[j];
+                    [l.x, l.y]
+                }
+                Var::Bias(_) => return None,
+            };
+            Some(Ellipse {
+                x: centre[0],
+                y: centre[1],
+                xx: c[0][0],
+                xy: c[0][1],
+                yy: c[1][1],
+            })
         })
-        .unwrap_or_default();
-    let data = PageData {
-        name: &problem.name,
-        poses: problem.num_poses(),
-        landmarks: problem.num_landmarks(),
-        algorithm: solution.summary.algorithm.name(),
-        converged: solution.summary.converged,
-        stop: solution.summary.stop_reason.describe(),
-        factors,
-        iterations,
-        truth_poses: problem
-            .truth
-            .as_ref()
-            .filter(|t| t.has_poses())
-            .map(|t| t.poses.iter().map(|p| p.map(|p| xy(&p))).collect()),
-        truth_landmarks: problem
-            .truth
-            .as_ref()
-            .filter(|t| t.has_landmarks())
-            .map(|t| t.landmarks.iter().map(|p| p.map(|p| [p.x, p.y])).collect()),
-        dead_reckoning: problem.initial.poses.iter().map(xy).collect(),
-        ellipses,
-    };
-    // `</` cannot end the script early: JSON allows `<\/`.
-    let json = serde_json::to_string(&data)
-        .expect("plain data serialise")
-        .replace("</", "<\\/");
-    let title = html_escape(&problem.name);
-    TEMPLATE
-        .replace("GRAPHSLAM_TITLE", &title)
-        .replace(DATA_MARK, &json)
+        .collect()
 }
 
 fn html_escape(s: &str) -> String {
