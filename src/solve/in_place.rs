@@ -558,10 +558,20 @@ impl Columns<'_> {
     /// `Σ_RR` lies on the pattern (the rows of a column form a clique of the filled graph) and is known by
     /// then, as every row of `R` comes later in the order. The work is that of the factorization.
     pub fn selected_inverse(&self, l: &[f64]) -> Vec<f64> {
+        // As in the factorization: a pose graph's block size known at compile time unrolls the products.
+        if self.dim.iter().all(|&d| d == 3) {
+            self.selected_inverse_dims::<3>(l)
+        } else {
+            self.selected_inverse_dims::<0>(l)
+        }
+    }
+
+    /// [`Columns::selected_inverse`] with every block of dimension `U` (0: the stored dimensions).
+    fn selected_inverse_dims<const U: usize>(&self, l: &[f64]) -> Vec<f64> {
         let mut sigma = vec![0.0; l.len()];
         let (mut u, mut srj) = (Vec::new(), Vec::new());
         for c in (0..self.num_blocks()).rev() {
-            let (d, v, h) = self.column(c);
+            let (d, v, h) = self.column_of::<U>(c);
             let mut ljj = [[0.0; 3]; 3];
             for j in 0..d {
                 for i in j..d {
@@ -585,7 +595,9 @@ impl Columns<'_> {
             let rows = self.below(c);
             for (ib, pb) in rows.clone().enumerate() {
                 let (b, rb) = (self.pairs[pb].0, self.rel[pb] as usize);
-                let db = self.dim[b as usize] as usize;
+                // Column b's layout once: its blocks (a, b) are read at `off_b + rel + y·hb`.
+                let (db, vb, hb) = self.column_of::<U>(b as usize);
+                let off_b = vb + db * (db + 1) / 2;
                 let diag = self.symmetric_block(&sigma, b, b);
                 for j in 0..d {
                     for (x, row) in diag.iter().enumerate().take(db) {
@@ -596,17 +608,17 @@ impl Columns<'_> {
                 let mut p = self.below(b as usize).start;
                 for pa in rows.start + ib + 1..rows.end {
                     let (a, ra) = (self.pairs[pa].0, self.rel[pa] as usize);
-                    let da = self.dim[a as usize] as usize;
+                    let da = self.dim_of::<U>(a as usize);
                     while self.pairs[p].0 < a {
                         p += 1;
                     }
                     debug_assert_eq!(self.pairs[p], (a, b));
-                    let starts = self.off_starts(p);
+                    let first = off_b + self.rel[p] as usize;
                     // Σ_ab (rows of a), padded with zeros to 3×3 so that the products unroll.
                     let mut blk = [[0.0; 3]; 3];
-                    for (y, &start) in starts.iter().enumerate().take(db) {
+                    for y in 0..db {
                         for (x, row) in blk.iter_mut().enumerate().take(da) {
-                            row[y] = sigma[start + x];
+                            row[y] = sigma[first + y * hb + x];
                         }
                     }
                     for j in 0..d {
@@ -720,15 +732,10 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// A random symmetric positive definite block matrix with blocks of 3, 2 and 1 scalars and `extra`
-    /// random block pairs beside a path through every block (so that elimination fills): the in-place
-    /// matrix and the same matrix dense.
-    fn random_spd(seed: u64, nb: usize, extra: usize) -> (BlockMatrix, Vec<Vec<f64>>) {
-        random_spd_of(seed, nb, extra, &[3, 2, 1])
-    }
-
-    /// [`random_spd`] with block dimensions drawn from `dims` (`[3]`: a pose graph's, whose kernels are
-    /// unrolled).
+    /// A random symmetric positive definite block matrix with block dimensions drawn from `dims` (`[3]`: a
+    /// pose graph's, whose kernels are unrolled; `[3, 2, 1]`: the general path) and `extra` random block
+    /// pairs beside a path through every block (so that elimination fills): the in-place matrix and the
+    /// same matrix dense.
     fn random_spd_of(
         seed: u64,
         nb: usize,
@@ -897,8 +904,13 @@ mod tests {
 
     #[test]
     fn the_selected_inverse_is_the_dense_inverse_on_the_pattern() {
-        for (seed, nb, extra) in [(5, 12, 10), (6, 40, 60), (7, 9, 0), (8, 60, 120)] {
-            let (mut m, dense) = random_spd(seed, nb, extra);
+        // Mixed block sizes, and a pose graph's 3 × 3 blocks only (the unrolled path).
+        let cases = [(5, 12, 10), (6, 40, 60), (7, 9, 0), (8, 60, 120)];
+        for (dims, (seed, nb, extra)) in [&[3, 2, 1][..], &[3][..]]
+            .into_iter()
+            .flat_map(|d| cases.map(|c| (d, c)))
+        {
+            let (mut m, dense) = random_spd_of(seed, nb, extra, dims);
             let want = dense_inverse(&dense);
             m.factorize_in_place().unwrap();
             let sigma = m.selected_inverse().unwrap();
