@@ -485,44 +485,18 @@ fn iterate(
         lin.sys.layout.apply(&mut trial, &delta);
         let switches = trial_switches(lin, values, &delta);
         let before = switches.map(|s| std::mem::replace(&mut lin.weights.switches, s));
-        let mut chi2_new = lin.cost(&trial);
+        let chi2_new = lin.cost(&trial);
         match policy.judge(lin, &delta, *chi2, chi2_new) {
             Verdict::Accept => {
-                let mut delta = delta;
-                if before.is_none()
-                    && let Some(alpha) = policy.extrapolation(*chi2, chi2_new)
-                    && let Some((alpha, far, chi2_far)) =
-                        search_along(lin, values, &delta, (*chi2, chi2_new), alpha)
-                {
-                    delta.iter_mut().for_each(|d| *d *= alpha);
-                    (trial, chi2_new) = (far, chi2_far);
-                    rec.extrapolated(alpha);
-                }
-                let when = format!("after iteration {iteration}");
-                let robust = (&lin.options.robust, &lin.weights);
-                checks::finite_chi2(lin.problem, &trial, robust, chi2_new, &when)?;
-                *values = trial;
-                rec.newton = lin.sys.curvature && lin.sys.curvature_added;
-                rec.push(
-                    iteration,
-                    chi2_new,
-                    &delta,
-                    policy.damping(),
-                    rejected,
-                    values,
+                let step = (delta, trial, chi2_new, before.is_none());
+                return accepted(
+                    lin,
+                    policy,
+                    rec,
+                    (values, chi2),
+                    step,
+                    (iteration, rejected),
                 );
-                let looser = policy.relative_decrease();
-                let predicted = policy.predicted_decrease();
-                let mut test = rec.stop_test(*chi2, chi2_new, &delta, looser, predicted);
-                if test.is_none()
-                    && looser.is_none()
-                    && rec.may_have_settled(*chi2 - chi2_new)
-                    && settled_by_chord(lin, policy, values, chi2_new)
-                {
-                    test = Some(StopReason::Settled);
-                }
-                *chi2 = chi2_new;
-                return Ok(test);
             }
             Verdict::Reject => rejected += 1,
             Verdict::GiveUp => {
@@ -532,6 +506,52 @@ fn iterate(
         }
         restore_switches(lin, before);
     }
+}
+
+/// An accepted step `delta` to `trial` (χ² `chi2_new`): taken further where the line search finds a lower
+/// χ² along it (`searchable`: no switch variables move with it), checked, recorded, and put to the stop tests.
+fn accepted(
+    lin: &mut Linearization,
+    policy: &dyn StepPolicy,
+    rec: &mut Recorder,
+    (values, chi2): (&mut Values, &mut f64),
+    (mut delta, mut trial, mut chi2_new, searchable): (Vec<f64>, Values, f64, bool),
+    (iteration, rejected): (usize, usize),
+) -> Result<Option<StopReason>, SolveError> {
+    if searchable
+        && let Some(alpha) = policy.extrapolation(*chi2, chi2_new)
+        && let Some((alpha, far, chi2_far)) =
+            search_along(lin, values, &delta, (*chi2, chi2_new), alpha)
+    {
+        delta.iter_mut().for_each(|d| *d *= alpha);
+        (trial, chi2_new) = (far, chi2_far);
+        rec.extrapolated(alpha);
+    }
+    let when = format!("after iteration {iteration}");
+    let robust = (&lin.options.robust, &lin.weights);
+    checks::finite_chi2(lin.problem, &trial, robust, chi2_new, &when)?;
+    *values = trial;
+    rec.newton = lin.sys.curvature && lin.sys.curvature_added;
+    rec.push(
+        iteration,
+        chi2_new,
+        &delta,
+        policy.damping(),
+        rejected,
+        values,
+    );
+    let looser = policy.relative_decrease();
+    let predicted = policy.predicted_decrease();
+    let mut test = rec.stop_test(*chi2, chi2_new, &delta, looser, predicted);
+    if test.is_none()
+        && looser.is_none()
+        && rec.may_have_settled(*chi2 - chi2_new)
+        && settled_by_chord(lin, policy, values, chi2_new)
+    {
+        test = Some(StopReason::Settled);
+    }
+    *chi2 = chi2_new;
+    Ok(test)
 }
 
 /// Whether the Gauss-Newton step from the estimate just accepted would lower χ² by less than a tenth of the
