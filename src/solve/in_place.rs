@@ -242,9 +242,9 @@ impl Columns<'_> {
             let (rq, rr) = (self.rel[q] as usize, map[r] as usize);
             let rows = (off_k + rq, hk, v + tri + rr, h);
             match self.dim_of::<U>(r) {
-                3 => rows_update::<3>(values, &ljk, rows, (d, dk)),
-                2 => rows_update::<2>(values, &ljk, rows, (d, dk)),
-                dr => rows_update_dyn(values, &ljk, rows, (d, dk, dr)),
+                3 => rows_update::<3>(values, &ljk, rows, (d, dk, 3)),
+                2 => rows_update::<2>(values, &ljk, rows, (d, dk, 2)),
+                dr => rows_update::<0>(values, &ljk, rows, (d, dk, dr)),
             }
         }
     }
@@ -282,20 +282,13 @@ impl Columns<'_> {
             for p in self.below(c) {
                 let r = self.pairs[p].0 as usize;
                 let (dr, or, rel) = (self.dim_of::<U>(r), self.scalar[r] as usize, self.rel[p]);
-                let at = (v + tri + rel as usize, h, or);
+                let at = (v + tri + rel as usize, h, or, (d, dr));
                 match (d, dr) {
                     (3, 3) => forward_rows::<3, 3>(values, at, &y, x),
                     (3, 2) => forward_rows::<3, 2>(values, at, &y, x),
                     (2, 3) => forward_rows::<2, 3>(values, at, &y, x),
                     (2, 2) => forward_rows::<2, 2>(values, at, &y, x),
-                    _ => {
-                        for (j, yj) in y.iter().enumerate().take(d) {
-                            let col = v + tri + j * h + rel as usize;
-                            for i in 0..dr {
-                                x[or + i] -= values[col + i] * yj;
-                            }
-                        }
-                    }
+                    _ => forward_rows::<0, 0>(values, at, &y, x),
                 }
             }
         }
@@ -308,20 +301,13 @@ impl Columns<'_> {
             for p in self.below(c) {
                 let r = self.pairs[p].0 as usize;
                 let (dr, or, rel) = (self.dim_of::<U>(r), self.scalar[r] as usize, self.rel[p]);
-                let at = (v + tri + rel as usize, h, or);
+                let at = (v + tri + rel as usize, h, or, (d, dr));
                 match (d, dr) {
                     (3, 3) => backward_rows::<3, 3>(values, at, &mut y, x),
                     (3, 2) => backward_rows::<3, 2>(values, at, &mut y, x),
                     (2, 3) => backward_rows::<2, 3>(values, at, &mut y, x),
                     (2, 2) => backward_rows::<2, 2>(values, at, &mut y, x),
-                    _ => {
-                        for (j, yj) in y.iter_mut().enumerate().take(d) {
-                            let col = v + tri + j * h + rel as usize;
-                            for i in 0..dr {
-                                *yj -= values[col + i] * x[or + i];
-                            }
-                        }
-                    }
+                    _ => backward_rows::<0, 0>(values, at, &mut y, x),
                 }
             }
             for j in (0..d).rev() {
@@ -425,17 +411,18 @@ impl Columns<'_> {
     }
 }
 
-/// The forward solve's `x_R −= L_RJ y_J` for a column block of `D` and a row block of `DR`: `L_RJ`'s
-/// column `j` at `col + j·h`, `x_R` at `or`.
+/// The forward solve's `x_R −= L_RJ y_J` for a column block of `D` and a row block of `DR` (0: `d`, `dr`, read
+/// at run time): `L_RJ`'s column `j` at `col + j·h`, `x_R` at `or`.
 #[inline(always)]
 fn forward_rows<const D: usize, const DR: usize>(
     values: &[f64],
-    (col, h, or): (usize, usize, usize),
+    (col, h, or, (d, dr)): (usize, usize, usize, (usize, usize)),
     y: &[f64; 3],
     x: &mut [f64],
 ) {
-    for (j, yj) in y.iter().enumerate().take(D) {
-        for i in 0..DR {
+    let (d, dr) = (if D > 0 { D } else { d }, if DR > 0 { DR } else { dr });
+    for (j, yj) in y.iter().enumerate().take(d) {
+        for i in 0..dr {
             x[or + i] -= values[col + j * h + i] * yj;
         }
     }
@@ -445,44 +432,28 @@ fn forward_rows<const D: usize, const DR: usize>(
 #[inline(always)]
 fn backward_rows<const D: usize, const DR: usize>(
     values: &[f64],
-    (col, h, or): (usize, usize, usize),
+    (col, h, or, (d, dr)): (usize, usize, usize, (usize, usize)),
     y: &mut [f64; 3],
     x: &[f64],
 ) {
-    for (j, yj) in y.iter_mut().enumerate().take(D) {
-        for i in 0..DR {
+    let (d, dr) = (if D > 0 { D } else { d }, if DR > 0 { DR } else { dr });
+    for (j, yj) in y.iter_mut().enumerate().take(d) {
+        for i in 0..dr {
             *yj -= values[col + j * h + i] * x[or + i];
         }
     }
 }
 
-/// `A_RJ −= L_RK L_JKᵀ` for one row block `R` of `DR` rows: `L_RK`'s column `t` at `src + t·hk`, `A_RJ`'s
-/// column `j` at `dst + j·h`.
+/// `A_RJ −= L_RK L_JKᵀ` for one row block `R` of `DR` rows (0: `dr`, read at run time): `L_RK`'s column `t`
+/// at `src + t·hk`, `A_RJ`'s column `j` at `dst + j·h`.
 #[inline(always)]
 fn rows_update<const DR: usize>(
     values: &mut [f64],
     ljk: &[[f64; 3]; 3],
     (src, hk, dst, h): (usize, usize, usize, usize),
-    (d, dk): (usize, usize),
-) {
-    for (j, lj) in ljk.iter().enumerate().take(d) {
-        for i in 0..DR {
-            let mut s = 0.0;
-            for (t, l) in lj.iter().enumerate().take(dk) {
-                s += values[src + t * hk + i] * l;
-            }
-            values[dst + j * h + i] -= s;
-        }
-    }
-}
-
-/// [`rows_update`] for a row block of `dr` rows read at run time.
-fn rows_update_dyn(
-    values: &mut [f64],
-    ljk: &[[f64; 3]; 3],
-    (src, hk, dst, h): (usize, usize, usize, usize),
     (d, dk, dr): (usize, usize, usize),
 ) {
+    let dr = if DR > 0 { DR } else { dr };
     for (j, lj) in ljk.iter().enumerate().take(d) {
         for i in 0..dr {
             let mut s = 0.0;
