@@ -10,7 +10,9 @@
 //! - **TLS** (truncated least squares): `w = 1` for `r ≤ μ/(μ+1)`, `0` for `r ≥ (μ+1)/μ`, else
 //!   `√(μ(μ+1)/r) − μ`. μ starts at `1 / (2 r_max − 1)` (convex: every weight near 1) and grows by the
 //!   factor `mu_step` (1.4) per step. The schedule ends when every weight is 0 or 1 and the set of inliers
-//!   did not change in the last step, or at once when the weights are already 0 or 1 at its first μ; the weights are then frozen, so the last phase is plain least
+//!   did not change in the last step, at once when the weights are already 0 or 1 at its first μ, or when
+//!   the factors near their threshold have stopped moving ([`settled`]: the weights are then TLS's limit,
+//!   `r ≤ 1`); the weights are then frozen, so the last phase is plain least
 //!   squares over the inliers, and the outliers leave the factorized pattern.
 //! - **GM** (Geman-McClure): `w = (μ / (μ + r))²`, μ from `2 r_max` down by `mu_step` to 1, after which the
 //!   weights follow the residuals (iteratively reweighted Geman-McClure with `c̄`).
@@ -287,6 +289,8 @@ pub struct Gnc<'a> {
     park: bool,
     /// What the parked start learnt: the other's final objective and work ([`Self::too_costly`]).
     other_final: Option<(f64, f64)>,
+    /// The ratios at the schedule's last reweighting ([`settled`]).
+    last_ratios: Vec<f64>,
 }
 
 impl<'a> Gnc<'a> {
@@ -321,6 +325,7 @@ impl<'a> Gnc<'a> {
             final_inliers: None,
             park: false,
             other_final: None,
+            last_ratios: Vec::new(),
         }
     }
 
@@ -518,6 +523,29 @@ fn tls_objective_c2(problem: &Problem, c2: &[f64], values: &Values) -> f64 {
         .sum()
 }
 
+/// The TLS weight as μ → ∞: inliers are the factors within their threshold (`r ≤ 1`); known inliers
+/// (`r` NaN) weigh 1.
+fn tls_limit_weight(r: f64) -> f64 {
+    if r.is_nan() || r <= 1.0 { 1.0 } else { 0.0 }
+}
+
+/// How much a ratio may move between two steps of the TLS schedule for [`settled`].
+const SETTLED_RATIO_CHANGE: f64 = 1e-3;
+
+/// Whether the TLS schedule has nothing left to graduate: some factors are still in the band where μ
+/// changes their weight (`weights` at the new μ strictly between 0 and 1), but every factor near its
+/// threshold (`r ≤ 2`, the band's width at μ = 1) kept its ratio within [`SETTLED_RATIO_CHANGE`] over
+/// the last step. Yang et al.'s schedule takes one step per μ; over an estimate that no longer moves,
+/// those steps only walk μ up to where a ratio such as 0.97 falls out of the band (μ ≈ 33, eleven steps
+/// of 1.4), each a linearization and a factorization that change nothing.
+fn settled(last: &[f64], ratios: &[f64], weights: &[f64]) -> bool {
+    last.len() == ratios.len()
+        && weights.iter().any(|&w| w > 0.0 && w < 1.0)
+        && last.iter().zip(ratios).all(|(&a, &b)| {
+            a.is_nan() || b.is_nan() || a.min(b) > 2.0 || (a - b).abs() <= SETTLED_RATIO_CHANGE
+        })
+}
+
 /// The TLS weight at ratio `r` and μ.
 fn tls_weight(r: f64, mu: f64) -> f64 {
     if r <= mu / (mu + 1.0) {
@@ -619,7 +647,19 @@ impl StepPolicy for Gnc<'_> {
             self.start_mu(&r);
         }
         let before = std::mem::take(&mut lin.weights.gnc);
-        let w: Vec<f64> = r.iter().map(|&r| self.weight(r)).collect();
+        let mut w: Vec<f64> = r.iter().map(|&r| self.weight(r)).collect();
+        if self.phase == Phase::Schedule
+            && self.loss == GncLoss::Tls
+            && settled(&self.last_ratios, &r, &w)
+        {
+            // The factors in the band have stopped moving: the weights the schedule would reach by
+            // growing μ over an estimate that stays put are TLS's limit, so it ends here.
+            w = r.iter().map(|&r| tls_limit_weight(r)).collect();
+            self.phase = Phase::Done;
+        }
+        if self.phase == Phase::Schedule {
+            self.last_ratios.clone_from(&r);
+        }
         if self.phase == Phase::Schedule {
             let binary = w.iter().all(|&w| w == 0.0 || w == 1.0);
             let same = before.len() == w.len()
@@ -669,10 +709,7 @@ impl StepPolicy for Gnc<'_> {
                 }
                 // TLS at μ → ∞: inliers are the factors within their threshold at the final estimate.
                 let r = self.ratios(lin.problem, values);
-                let mut w: Vec<f64> = r
-                    .iter()
-                    .map(|&r| if r.is_nan() || r <= 1.0 { 1.0 } else { 0.0 })
-                    .collect();
+                let mut w: Vec<f64> = r.iter().map(|&r| tls_limit_weight(r)).collect();
                 hold_every_variable(lin.problem, &r, &mut w);
                 if w == lin.weights.gnc {
                     let mut hasher = DefaultHasher::new();
@@ -691,6 +728,26 @@ impl StepPolicy for Gnc<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_schedule_settles_once_the_factors_near_their_threshold_stop_moving() {
+        let nan = f64::NAN;
+        // A known inlier, an outlier far out, one factor in the band at ratio 0.97.
+        let last = [nan, 40.0, 0.9700];
+        let weights = [1.0, 0.0, 0.3];
+        assert!(settled(&last, &[nan, 45.0, 0.9705], &weights));
+        // The band factor still moving, or another near its threshold moving: not settled.
+        assert!(!settled(&last, &[nan, 45.0, 0.99], &weights));
+        assert!(!settled(&[nan, 1.5, 0.97], &[nan, 1.7, 0.97], &weights));
+        // Nothing in the band: the usual end of the schedule applies instead.
+        assert!(!settled(&last, &last, &[1.0, 0.0, 1.0]));
+        // No earlier step to compare with.
+        assert!(!settled(&[], &last, &weights));
+        assert_eq!(
+            [0.5, 1.0, 1.01, nan].map(tls_limit_weight),
+            [1.0, 1.0, 0.0, 1.0]
+        );
+    }
 
     #[test]
     fn a_parked_start_learns_the_others_final_objective() {
