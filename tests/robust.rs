@@ -186,6 +186,34 @@ fn the_audit_holds_out_a_false_closure_that_tls_accepted() {
     assert!(ate(&plain.values, &reference.values) > 0.05);
 }
 
+/// city10000 with 10 % false closures, seed 7: the composed odometry puts two poses 30.8 m apart 3.3 m
+/// apart, as a false closure says, and both warm starts accept it. Their warm phases crept for 28 and 33
+/// iterations, then 75 in all to a bent answer that the audit corrected by a second solve (85 iterations).
+/// Now the creeping warm phase audits itself after `gnc::CREEP_ITERATIONS` and drops the false closure,
+/// which stands alone at hundreds of times the closures' spread: one round to the clean optimum.
+#[test]
+fn a_creeping_warm_phase_audits_itself_and_drops_the_false_closure() {
+    let Some(clean) = g2o("city10000") else {
+        return;
+    };
+    let reference = solve::solve(&clean, &Options::default()).unwrap();
+    let c = false_loops_seeded(&clean, 0.1, 7);
+    let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
+    let planted: BTreeSet<usize> = c.false_factors.iter().copied().collect();
+    eprintln!("{:?}, {} iterations", s.audited, s.summary.iterations);
+    assert_eq!(s.audited.len(), 1);
+    assert_eq!(s.audited[0].iteration, Some(gnc::CREEP_ITERATIONS));
+    assert!(planted.contains(&s.audited[0].factor));
+    assert!(rel(s.summary.chi2_final, reference.summary.chi2_final) < 1e-6);
+    assert!(ate(&s.values, &reference.values) < 1e-3);
+    assert!(rejected(&s).is_superset(&planted));
+    assert!(
+        s.summary.iterations <= 30,
+        "{} iterations",
+        s.summary.iterations
+    );
+}
+
 /// The new kernels on clean files (`loops:KERNEL`, LM and dogleg): the plain χ² at the robust estimate is
 /// the reference χ² raised by no more than the kernel's bias, and a plain pass after it (`refine`) reaches
 /// the reference to 1e-6. Measured bias (plain χ² at the robust estimate − reference; LM and dogleg agree to

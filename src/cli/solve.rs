@@ -1009,10 +1009,17 @@ fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize) {
         );
     }
     for a in &o.audited {
+        let (when, then) = match a.iteration {
+            Some(i) => (
+                format!(", a warm phase still creeping after {i} iterations"),
+                "the start went on without it",
+            ),
+            None => (String::new(), "solved again without it"),
+        };
         let _ = writeln!(
             s,
-            "audit (round {}): loop closure {}{} held out: deleted residual {:.3e}, {:.1} times the \
-             closures' spread (quantile {:.1}); solved again without it",
+            "audit (round {}{when}): loop closure {}{} held out: deleted residual {:.3e}, {:.1} times \
+             the closures' spread (quantile {:.1}); {then}",
             a.round,
             a.factor,
             a.place

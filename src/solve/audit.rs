@@ -40,7 +40,7 @@ use super::covariance::{predicted_covariances_in, predicted_covariances_of_kept}
 use super::linear_system::LinearSystem;
 use super::{RobustConfig, Solution, SolveError};
 use crate::factors::Information;
-use crate::graph::Problem;
+use crate::graph::{Problem, Values};
 use serde::Serialize;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
@@ -70,6 +70,10 @@ pub struct Suspect {
     pub threshold: f64,
     /// Which audit round found it (1 for the first).
     pub round: usize,
+    /// Set when a warm phase still creeping found it ([`lone_suspect`]): the iteration of that start at
+    /// which it was dropped. The start then went on without it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iteration: Option<usize>,
 }
 
 /// The accepted loop closures of `solution` (weight ≥ 0.5, not declared known inliers or outliers)
@@ -88,6 +92,98 @@ pub fn suspects(
     let Some(weights) = solution.weights.as_deref() else {
         return Ok(Vec::new());
     };
+    let Some(scores) = scores(problem, &solution.values, weights, robust, sys)? else {
+        return Ok(Vec::new());
+    };
+    let mut out: Vec<Suspect> = scores
+        .closures
+        .iter()
+        .filter(|&&(_, _, t)| scores.stands_out(t) && t >= scores.worst / 10.0)
+        .map(|&(k, d2, t)| scores.suspect(problem, k, d2, t, round, None))
+        .collect();
+    out.sort_by(|a, b| b.scaled.total_cmp(&a.scaled));
+    Ok(out)
+}
+
+/// The audit of an estimate the solve has not converged to (a warm phase still creeping after
+/// [`super::gnc::CREEP_ITERATIONS`]): the one accepted closure that is a suspect by [`suspects`]' tests
+/// and stands [`GAP`] times above every other accepted closure, if there is one. Mid-way the closures
+/// that the bend strains stand out too (city10000 with 10 % false closures, seed 7, twelve iterations
+/// in: the false closure at 739 times the spread, a true one at 76), so only a lone culprit is named.
+/// `weights` are each factor's weights at `values`; `iteration` is recorded in the suspect.
+pub fn lone_suspect(
+    problem: &Problem,
+    values: &Values,
+    weights: &[f64],
+    robust: &RobustConfig,
+    round: usize,
+    iteration: usize,
+) -> Result<Option<Suspect>, SolveError> {
+    let Some(scores) = scores(problem, values, weights, robust, None)? else {
+        return Ok(None);
+    };
+    Ok(scores
+        .lone()
+        .map(|(k, d2, t)| scores.suspect(problem, k, d2, t, round, Some(iteration))))
+}
+
+/// The accepted closures' deleted residuals, scaled by their spread.
+struct Scores {
+    /// Each accepted closure's factor, `d²` and `t = d² / ŝ`.
+    closures: Vec<(usize, f64, f64)>,
+    /// The χ²_d quantile at `1 − α / n`.
+    threshold: f64,
+    /// The largest `t` not beyond the quantile.
+    body: f64,
+    /// The largest `t`.
+    worst: f64,
+}
+
+impl Scores {
+    /// Beyond the quantile, and [`GAP`] times above the body of the distribution.
+    fn stands_out(&self, t: f64) -> bool {
+        t > self.threshold && t >= GAP * self.body
+    }
+
+    /// The largest closure's `(factor, d², t)` when it stands out and is [`GAP`] times every other.
+    fn lone(&self) -> Option<(usize, f64, f64)> {
+        let mut by_t = self.closures.clone();
+        by_t.sort_by(|a, b| b.2.total_cmp(&a.2));
+        let first = *by_t.first()?;
+        let second = by_t.get(1).map_or(0.0, |c| c.2);
+        (self.stands_out(first.2) && first.2 >= GAP * second).then_some(first)
+    }
+
+    fn suspect(
+        &self,
+        problem: &Problem,
+        factor: usize,
+        d2: f64,
+        scaled: f64,
+        round: usize,
+        iteration: Option<usize>,
+    ) -> Suspect {
+        Suspect {
+            factor,
+            place: problem.factor_place(factor),
+            d2,
+            scaled,
+            threshold: self.threshold,
+            round,
+            iteration,
+        }
+    }
+}
+
+/// The scores of the loop closures accepted at `values` (`weights` ≥ 0.5, not declared known inliers or
+/// outliers); `None` when there are too few to know their spread.
+fn scores(
+    problem: &Problem,
+    values: &Values,
+    weights: &[f64],
+    robust: &RobustConfig,
+    sys: Option<&mut LinearSystem>,
+) -> Result<Option<Scores>, SolveError> {
     let accepted: Vec<usize> = (0..problem.factors.len())
         .filter(|&k| {
             problem.factors[k].is_loop_closure()
@@ -97,17 +193,14 @@ pub fn suspects(
         })
         .collect();
     if accepted.len() < 10 {
-        // Too few to know their spread.
-        return Ok(Vec::new());
+        return Ok(None);
     }
-    let in_place = sys.and_then(|sys| {
-        predicted_covariances_in(sys, problem, &solution.values, weights, &accepted)
-    });
+    let in_place =
+        sys.and_then(|sys| predicted_covariances_in(sys, problem, values, weights, &accepted));
     let h = match in_place {
         Some(h) => h?,
-        None => predicted_covariances_of_kept(problem, &solution.values, weights)?,
+        None => predicted_covariances_of_kept(problem, values, weights)?,
     };
-    let values = &solution.values;
     let d2: Vec<(usize, usize, f64)> = accepted
         .iter()
         .filter_map(|&k| {
@@ -119,14 +212,16 @@ pub fn suspects(
         .collect();
     let dim = d2.first().map_or(3, |&(_, d, _)| d);
     let Ok(chi2) = ChiSquared::new(dim as f64) else {
-        return Ok(Vec::new());
+        return Ok(None);
     };
     let mut sorted: Vec<f64> = d2.iter().map(|&(_, _, d)| d).collect();
     sorted.sort_by(f64::total_cmp);
-    let p90 = sorted[sorted.len() * 9 / 10];
+    let Some(&p90) = sorted.get(sorted.len() * 9 / 10) else {
+        return Ok(None);
+    };
     let spread = p90 / chi2.inverse_cdf(0.9);
     if !(spread > 0.0 && spread.is_finite()) {
-        return Ok(Vec::new());
+        return Ok(None);
     }
     let threshold = chi2.inverse_cdf(1.0 - ALPHA / d2.len() as f64);
     let body = sorted
@@ -135,22 +230,13 @@ pub fn suspects(
         .filter(|&t| t <= threshold)
         .fold(0.0, f64::max);
     let worst = sorted.last().map_or(0.0, |d| d / spread);
-    let mut out: Vec<Suspect> = d2
-        .iter()
-        .filter_map(|&(k, _, d)| {
-            let t = d / spread;
-            (t > threshold && t >= GAP * body && t >= worst / 10.0).then(|| Suspect {
-                factor: k,
-                place: problem.factor_place(k),
-                d2: d,
-                scaled: t,
-                threshold,
-                round,
-            })
-        })
-        .collect();
-    out.sort_by(|a, b| b.scaled.total_cmp(&a.scaled));
-    Ok(out)
+    let closures = d2.iter().map(|&(k, _, d)| (k, d, d / spread)).collect();
+    Ok(Some(Scores {
+        closures,
+        threshold,
+        body,
+        worst,
+    }))
 }
 
 /// `eᵀ (W⁻¹ − H)⁻¹ e` over the first `dim` entries; `None` when `W⁻¹ − H` is not positive definite
@@ -170,6 +256,42 @@ fn deleted_residual(e: &[f64; 3], w: &Information, h: &[[f64; 3]; 3]) -> Option<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn scores(t: &[f64]) -> Scores {
+        let threshold = 35.0;
+        let body = t
+            .iter()
+            .copied()
+            .filter(|&t| t <= threshold)
+            .fold(0.0, f64::max);
+        Scores {
+            closures: t
+                .iter()
+                .enumerate()
+                .map(|(k, &t)| (k, t / 20.0, t))
+                .collect(),
+            threshold,
+            body,
+            worst: t.iter().copied().fold(0.0, f64::max),
+        }
+    }
+
+    #[test]
+    fn a_lone_suspect_stands_out_alone() {
+        // city10000, 10 % false closures, seed 7, after twelve warm iterations: the false closure at
+        // 768 times the spread, the next (a true one strained by the bend) at 76.
+        assert_eq!(
+            scores(&[22.0, 768.0, 51.0, 76.0]).lone().map(|c| c.0),
+            Some(1)
+        );
+        // The other start at the same point: a true closure first, at only twice the next.
+        assert_eq!(scores(&[156.0, 77.0, 54.0, 35.2]).lone(), None);
+        // Alone but within the body of the distribution (3 × 30 > 80).
+        assert_eq!(scores(&[80.0, 30.0, 20.0]).lone(), None);
+        // Not beyond the quantile.
+        assert_eq!(scores(&[34.0, 2.0, 1.0]).lone(), None);
+        assert_eq!(scores(&[]).lone(), None);
+    }
 
     #[test]
     fn deleted_residual_grows_with_leverage() {

@@ -37,8 +37,9 @@
 //! sighting is far off at first): GNC-GM from the convex end runs next, then the TLS schedule; such a
 //! start first waits for the other (`Race::park`), and goes on only if the fallback fits in its budget.
 
+use super::audit::{self, Suspect};
 use super::driver::{Linearization, Proposal, StepPolicy, Verdict};
-use super::robust::{GncLoss, GncOptions, outlier_prone};
+use super::robust::{self, GncLoss, GncOptions, outlier_prone};
 use super::{Damping, SolveError};
 use crate::factors::{RobustKernel, Var};
 use crate::graph::{Problem, Values};
@@ -60,6 +61,21 @@ pub const RACE_WORK_LIMIT: f64 = 2.0;
 /// μ falls by 1.4 per step from `2 r_max`, so the worst false edges stay in the pattern for about twenty
 /// steps; five is a lower bound.
 pub const FALLBACK_STEPS: f64 = 5.0;
+
+/// A warm phase still going after this many steps, whose last step lowered its cost by less than
+/// [`CREEP_DECREASE`], is creeping: `--robust auto` then audits its estimate
+/// ([`super::audit::lone_suspect`]) and goes on without the closure that stands out alone, if one does.
+/// Measured on the 216 warm phases of the 108 corrupted files of seeds 1–18: most end in 4–10 steps
+/// and all of those that end in the right basin within 21; on city10000 with 10 % false closures,
+/// seed 7, where both starts accept a false closure that the odometry fits, they crept for 28 and 33
+/// steps of 0.2–0.8 % each.
+pub const CREEP_ITERATIONS: usize = 12;
+
+/// The relative decrease below which a long warm phase's step is creeping: ten times the warm phase's
+/// own stopping tolerance. Warm phases that are still converging fast at their twelfth step (city10000
+/// with half its closures false, seeds 2 and 5: 4 % and 6 %) are not audited, since the audit's
+/// marginals cost about a third of a clean solve there.
+pub const CREEP_DECREASE: f64 = 1e-2;
 
 /// How many times the final classification may send the run back to its last phase.
 pub const MAX_RECLASSIFY: usize = 3;
@@ -291,6 +307,14 @@ pub struct Gnc<'a> {
     other_final: Option<(f64, f64)>,
     /// The ratios at the schedule's last reweighting ([`settled`]).
     last_ratios: Vec<f64>,
+    /// Linearizations of the warm phase so far.
+    warm_iterations: usize,
+    /// The warm cost before the [`CREEP_ITERATIONS`]-th step, to tell whether that step crept.
+    creep_from: f64,
+    /// `--robust auto`'s audit round, when a creeping warm phase is to be audited ([`CREEP_ITERATIONS`]).
+    audit_round: Option<usize>,
+    /// The closures that audit dropped: they weigh 0 for the rest of the run.
+    dropped: Vec<Suspect>,
 }
 
 impl<'a> Gnc<'a> {
@@ -326,6 +350,76 @@ impl<'a> Gnc<'a> {
             park: false,
             other_final: None,
             last_ratios: Vec::new(),
+            warm_iterations: 0,
+            creep_from: f64::NAN,
+            audit_round: None,
+            dropped: Vec::new(),
+        }
+    }
+
+    /// Audit the warm phase if it creeps ([`CREEP_ITERATIONS`]), as round `round` of `--robust auto`'s
+    /// audit.
+    pub fn auditing(mut self, round: Option<usize>) -> Self {
+        self.audit_round = round;
+        self
+    }
+
+    /// The closures a creeping warm phase's audit dropped.
+    pub fn take_dropped(&mut self) -> Vec<Suspect> {
+        std::mem::take(&mut self.dropped)
+    }
+
+    /// After a warm phase's [`CREEP_ITERATIONS`]-th step, if that step crept ([`CREEP_DECREASE`]), audit
+    /// the estimate and drop the closure that stands out alone. Whether one was dropped. The audit's marginals come from a
+    /// system of its own over the factors the solve keeps, counted as one factorization of the run's
+    /// work.
+    fn audit_creeping(&mut self, lin: &mut Linearization, values: &Values) -> bool {
+        let Some(round) = self.audit_round else {
+            return false;
+        };
+        if self.warm_iterations == CREEP_ITERATIONS {
+            self.creep_from = lin.cost(values);
+        }
+        if self.warm_iterations != CREEP_ITERATIONS + 1
+            || lin.cost(values) < (1.0 - CREEP_DECREASE) * self.creep_from
+        {
+            return false;
+        }
+        let robust = &lin.options.robust;
+        let Some(mut weights) = robust::final_weights(lin.problem, robust, &lin.weights, values)
+        else {
+            return false;
+        };
+        // The marginals of the pattern the solve factorizes: the factors it pruned weigh next to
+        // nothing, and with half the closures false their fill would cost many factorizations.
+        for (k, w) in weights.iter_mut().enumerate() {
+            if !lin.sys.is_active(k) {
+                *w = 0.0;
+            }
+        }
+        self.work += lin.solver.factor_len().max(1) as f64;
+        let found = audit::lone_suspect(
+            lin.problem,
+            values,
+            &weights,
+            robust,
+            round,
+            CREEP_ITERATIONS,
+        );
+        let Ok(Some(suspect)) = found else {
+            return false;
+        };
+        self.dropped.push(suspect);
+        let mut w = vec![1.0; lin.problem.factors.len()];
+        self.drop_into(&mut w);
+        lin.weights.gnc = w;
+        true
+    }
+
+    /// The dropped closures weigh 0.
+    fn drop_into(&self, w: &mut [f64]) {
+        for s in &self.dropped {
+            w[s.factor] = 0.0;
         }
     }
 
@@ -636,9 +730,10 @@ impl StepPolicy for Gnc<'_> {
             return false;
         }
         if self.phase == Phase::Warm {
+            self.warm_iterations += 1;
             let first = lin.weights.warm.is_none();
             lin.weights.warm = Some(self.warm_kernel);
-            return first;
+            return self.audit_creeping(lin, values) || first;
         }
         lin.weights.warm = None;
         let r = self.ratios_at_start(lin, values);
@@ -648,6 +743,7 @@ impl StepPolicy for Gnc<'_> {
         }
         let before = std::mem::take(&mut lin.weights.gnc);
         let mut w: Vec<f64> = r.iter().map(|&r| self.weight(r)).collect();
+        self.drop_into(&mut w);
         if self.phase == Phase::Schedule
             && self.loss == GncLoss::Tls
             && settled(&self.last_ratios, &r, &w)
@@ -655,6 +751,7 @@ impl StepPolicy for Gnc<'_> {
             // The factors in the band have stopped moving: the weights the schedule would reach by
             // growing μ over an estimate that stays put are TLS's limit, so it ends here.
             w = r.iter().map(|&r| tls_limit_weight(r)).collect();
+            self.drop_into(&mut w);
             self.phase = Phase::Done;
         }
         if self.phase == Phase::Schedule {
@@ -679,7 +776,6 @@ impl StepPolicy for Gnc<'_> {
                 GncLoss::GemanMcClure => self.mu = (self.mu / self.options.mu_step).max(1.0),
             }
         }
-        let mut w = w;
         hold_every_variable(lin.problem, &r, &mut w);
         let changed = before != w;
         lin.weights.gnc = w;
@@ -710,6 +806,7 @@ impl StepPolicy for Gnc<'_> {
                 // TLS at μ → ∞: inliers are the factors within their threshold at the final estimate.
                 let r = self.ratios(lin.problem, values);
                 let mut w: Vec<f64> = r.iter().map(|&r| tls_limit_weight(r)).collect();
+                self.drop_into(&mut w);
                 hold_every_variable(lin.problem, &r, &mut w);
                 if w == lin.weights.gnc {
                     let mut hasher = DefaultHasher::new();

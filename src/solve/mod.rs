@@ -431,6 +431,13 @@ fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, Solve
     let mut audited = Vec::new();
     let (mut seconds, mut iterations) = (0.0, 0);
     for round in 1..=audit::MAX_ROUNDS {
+        // Closures a creeping warm phase dropped ([`gnc::CREEP_ITERATIONS`]) stay out of later rounds.
+        let dropped = std::mem::take(&mut solution.audited);
+        options
+            .robust
+            .outliers
+            .extend(dropped.iter().map(|s| s.factor));
+        audited.extend(dropped);
         let t = std::time::Instant::now();
         let found = match early.take() {
             Some(found) => found?,
@@ -450,6 +457,7 @@ fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, Solve
         iterations += solution.summary.iterations;
         (solution, early, sys) = solve_auto(problem, &options, Some(round + 1))?;
     }
+    audited.append(&mut solution.audited);
     solution.summary.seconds_optimize += seconds;
     solution.summary.iterations += iterations;
     solution.audited = audited;
@@ -520,8 +528,10 @@ fn run_start(
     let kernel = gnc::WARM_KERNELS[index];
     let entry = gnc::RaceEntry { race, start: index };
     let mut policy = gnc::Gnc::new(problem, gnc, inliers, Some(kernel), inner_method(options))
-        .racing(race, index);
-    let (solution, mut sys) = driver::run_keeping(problem, options, &mut policy)?;
+        .racing(race, index)
+        .auditing(audit_round);
+    let (mut solution, mut sys) = driver::run_keeping(problem, options, &mut policy)?;
+    solution.audited = policy.take_dropped();
     let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
     let abandoned = policy.abandoned();
     let work = policy.work();
