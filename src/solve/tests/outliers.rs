@@ -1,0 +1,338 @@
+//! Robust estimation: switchable constraints and graduated non-convexity.
+
+use super::*;
+
+/// Six poses held at pose 0, odometry between neighbours, a true loop closure 0 → 5 and a false one 1 → 4
+/// (off by (0.7, −0.5, 0.2); the true one is off by (0.25, −0.2, 0.08), so both switches move); the loop closures carry a switch (`loops:switchable:1`).
+fn switched_loops() -> Problem {
+    let n = 6;
+    let step = Pose2::new(1.0, 0.2, 0.35);
+    let mut truth = vec![Pose2::new(0.0, 0.0, 0.0)];
+    for k in 1..n {
+        truth.push(truth[k - 1].compose(&step));
+    }
+    let odo = Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap();
+    let loop_info = Information::from_sigmas(&[0.5, 0.5, 0.2]).unwrap();
+    let wobble = |k: usize| 0.03 * ((k * 5 + 1) as f64).sin();
+    let mut factors: Vec<Factor> = (0..n - 1)
+        .map(|k| {
+            let z = step;
+            Factor::Between(BetweenFactor {
+                i: k,
+                j: k + 1,
+                measurement: Pose2::new(
+                    z.x + wobble(k),
+                    z.y - wobble(k + 7),
+                    z.theta + wobble(k + 3),
+                ),
+                information: odo,
+            })
+        })
+        .collect();
+    factors.push(Factor::Between(BetweenFactor {
+        i: 0,
+        j: 5,
+        measurement: {
+            let z = truth[0].between(&truth[5]);
+            Pose2::new(z.x + 0.25, z.y - 0.2, z.theta + 0.08)
+        },
+        information: loop_info,
+    }));
+    let z = truth[1].between(&truth[4]);
+    factors.push(Factor::Between(BetweenFactor {
+        i: 1,
+        j: 4,
+        measurement: Pose2::new(z.x + 0.7, z.y - 0.5, z.theta + 0.2),
+        information: loop_info,
+    }));
+    let initial = Values {
+        poses: truth
+            .iter()
+            .enumerate()
+            .map(|(k, p)| Pose2::new(p.x + 0.05 * k as f64, p.y - 0.04 * k as f64, p.theta + 0.02))
+            .collect(),
+        landmarks: vec![],
+        biases: vec![],
+    };
+    let mut fixed = vec![false; n];
+    fixed[0] = true;
+    Problem {
+        pose_times: Vec::new(),
+        name: "switched loops".into(),
+        origin: Default::default(),
+        initial,
+        pose_ids: (0..n as i64).collect(),
+        landmark_ids: vec![],
+        bias_names: vec![],
+        fixed,
+        factors,
+        truth: None,
+    }
+}
+
+/// The whitened residual of the augmented problem over (x, σ): `L e` for plain factors, `σ L e` and
+/// `√Φ (1 − σ)` for switched ones (`Ω = diag` here, so `L = √Ω`).
+fn augmented_residual(
+    problem: &Problem,
+    values: &Values,
+    switched: &[(usize, f64)],
+    phi: f64,
+) -> Vec<f64> {
+    let mut r = vec![];
+    for (k, f) in problem.factors.iter().enumerate() {
+        let e = f.residual(values);
+        let info = f.information();
+        let sigma = switched.iter().find(|(i, _)| *i == k).map(|(_, s)| *s);
+        for (d, e) in e.iter().enumerate().take(info.dim) {
+            r.push(sigma.unwrap_or(1.0) * info.get(d, d).sqrt() * e);
+        }
+        if let Some(s) = sigma {
+            r.push(phi.sqrt() * (1.0 - s));
+        }
+    }
+    r
+}
+
+/// `A x = b` by Gaussian elimination with partial pivoting (a small dense system).
+fn dense_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+    let n = b.len();
+    for c in 0..n {
+        let p = (c..n)
+            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+            .unwrap();
+        a.swap(c, p);
+        b.swap(c, p);
+        for r in c + 1..n {
+            let m = a[r][c] / a[c][c];
+            for k in c..n {
+                a[r][k] -= m * a[c][k];
+            }
+            b[r] -= m * b[c];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|k| a[r][k] * x[k]).sum();
+        x[r] = (b[r] - s) / a[r][r];
+    }
+    x
+}
+
+/// Switchable constraints are exact joint Gauss-Newton over the map and the switches: eliminating each
+/// switch inside the linear system and recovering it after the step (`robust::switch_step`) gives the same
+/// step as Gauss-Newton on the dense augmented least-squares problem (Jacobian by central differences).
+#[test]
+fn switchable_constraints_take_the_joint_gauss_newton_step() {
+    let problem = switched_loops();
+    let phi = 1.0;
+    let x0 = problem.initial.clone();
+    let switched = [(5usize, 1.0), (6usize, 1.0)];
+    let nx = 3 * (problem.num_poses() - 1);
+    let n = nx + switched.len();
+    // The residual after moving the free poses by `d[..nx]` and the switches by `d[nx..]`.
+    let res = |d: &[f64]| {
+        let mut v = x0.clone();
+        for i in 1..problem.num_poses() {
+            v.apply(crate::factors::Var::Pose(i), &d[3 * (i - 1)..3 * i]);
+        }
+        let s: Vec<(usize, f64)> = switched
+            .iter()
+            .enumerate()
+            .map(|(q, (k, s))| (*k, s + d[nx + q]))
+            .collect();
+        augmented_residual(&problem, &v, &s, phi)
+    };
+    let r0 = res(&vec![0.0; n]);
+    let h = 1e-6;
+    let jac: Vec<Vec<f64>> = (0..n)
+        .map(|c| {
+            let (mut p, mut m) = (vec![0.0; n], vec![0.0; n]);
+            p[c] = h;
+            m[c] = -h;
+            res(&p)
+                .iter()
+                .zip(res(&m))
+                .map(|(a, b)| (a - b) / (2.0 * h))
+                .collect()
+        })
+        .collect();
+    let jtj: Vec<Vec<f64>> = (0..n)
+        .map(|a| {
+            (0..n)
+                .map(|b| (0..r0.len()).map(|i| jac[a][i] * jac[b][i]).sum())
+                .collect()
+        })
+        .collect();
+    let jtr: Vec<f64> = (0..n)
+        .map(|a| -(0..r0.len()).map(|i| jac[a][i] * r0[i]).sum::<f64>())
+        .collect();
+    let delta = dense_solve(jtj, jtr);
+    let sigma: Vec<f64> = (0..switched.len()).map(|q| 1.0 + delta[nx + q]).collect();
+    // A case where neither switch is clamped: the step is the unconstrained Gauss-Newton step.
+    for s in &sigma {
+        assert!(*s > 0.05 && *s < 0.999, "switch would clamp: {sigma:?}");
+    }
+    let options = Options {
+        algorithm: Algorithm::GaussNewton,
+        max_iterations: 1,
+        robust: RobustConfig::parse("loops:switchable:1").unwrap(),
+        ..Options::default()
+    };
+    let s = solve(&problem, &options).unwrap();
+    assert_eq!(s.summary.iterations, 1);
+    let mut expected = x0.clone();
+    for i in 1..problem.num_poses() {
+        expected.apply(crate::factors::Var::Pose(i), &delta[3 * (i - 1)..3 * i]);
+    }
+    for (a, b) in s.values.poses.iter().zip(&expected.poses) {
+        let d = (a.x - b.x)
+            .abs()
+            .max((a.y - b.y).abs())
+            .max((a.theta - b.theta).abs());
+        assert!(d < 1e-8, "pose {a:?} vs joint Gauss-Newton {b:?}");
+    }
+    let w = s.weights.unwrap();
+    for (q, (k, _)) in switched.iter().enumerate() {
+        // `Solution::weights` holds σ².
+        assert!(
+            (w[*k].sqrt() - sigma[q]).abs() < 1e-8,
+            "switch {k}: {} vs {}",
+            w[*k].sqrt(),
+            sigma[q]
+        );
+    }
+    // The false loop closure is switched off further than the true one.
+    assert!(sigma[1] < sigma[0], "{sigma:?}");
+}
+
+/// A GNC policy that records, at each reweighting, the ratios `r = s / c̄²` it was given and the weights it
+/// set (and whether they changed).
+struct WatchGnc<'a> {
+    inner: gnc::Gnc<'a>,
+    seen: Vec<(Vec<f64>, Vec<f64>, bool)>,
+}
+
+impl driver::StepPolicy for WatchGnc<'_> {
+    fn prepare(&mut self, lin: &mut driver::Linearization, it: usize) -> Result<(), SolveError> {
+        self.inner.prepare(lin, it)
+    }
+    fn propose(&mut self, lin: &mut driver::Linearization) -> Result<driver::Proposal, SolveError> {
+        self.inner.propose(lin)
+    }
+    fn judge(&mut self, lin: &driver::Linearization, d: &[f64], a: f64, b: f64) -> driver::Verdict {
+        self.inner.judge(lin, d, a, b)
+    }
+    fn damping(&self) -> Option<Damping> {
+        self.inner.damping()
+    }
+    fn holds_undamped_factorization(&self) -> bool {
+        self.inner.holds_undamped_factorization()
+    }
+    fn relative_decrease(&self) -> Option<f64> {
+        self.inner.relative_decrease()
+    }
+    fn may_stop(&mut self, lin: &mut driver::Linearization, values: &Values) -> bool {
+        self.inner.may_stop(lin, values)
+    }
+    fn reweight(&mut self, lin: &mut driver::Linearization, values: &Values) -> bool {
+        // The documented thresholds: c̄² = χ²_d(0.999), d = 3 for every loop closure here.
+        let r = lin
+            .problem
+            .factors
+            .iter()
+            .map(|f| {
+                if robust::outlier_prone(f) {
+                    f.chi2(values) / 16.266
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect();
+        let changed = self.inner.reweight(lin, values);
+        self.seen.push((r, lin.weights.gnc.clone(), changed));
+        changed
+    }
+}
+
+/// TLS's weight as the GNC module documents it.
+fn tls(r: f64, mu: f64) -> f64 {
+    if r <= mu / (mu + 1.0) {
+        1.0
+    } else if r >= (mu + 1.0) / mu {
+        0.0
+    } else {
+        (mu * (mu + 1.0) / r).sqrt() - mu
+    }
+}
+
+/// GNC-TLS from the convex end on a Manhattan world with 20 % planted false loop closures: every weight it
+/// sets is the documented TLS weight at `μ_k = 1.4^k / (2 r_max − 1)` (so μ grows by 1.4 per step from the
+/// convex start), intermediate weights occur on the way, the final weights are binary, the known inliers
+/// (odometry) weigh 1 throughout, and the rejected set is exactly the planted one.
+#[test]
+fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
+    use crate::corrupt::{CorruptOptions, OutlierKind, corrupt};
+    use crate::sim::manhattan::{ManhattanOptions, manhattan};
+    let clean = manhattan(&ManhattanOptions {
+        poses: 300,
+        ..ManhattanOptions::default()
+    })
+    .unwrap();
+    let c = corrupt(
+        &clean,
+        &CorruptOptions {
+            fraction: 0.2,
+            kind: OutlierKind::Loops,
+            seed: 1,
+        },
+    )
+    .unwrap();
+    let problem = &c.problem;
+    let options = Options {
+        robust: RobustConfig::parse("gnc").unwrap(),
+        ..Options::default()
+    };
+    let gnc_options = options.robust.gnc.unwrap();
+    let inner = Box::new(levenberg_marquardt::Marquardt::new(&options.lm));
+    let mut watch = WatchGnc {
+        inner: gnc::Gnc::new(problem, gnc_options, &[], None, inner),
+        seen: vec![],
+    };
+    let s = driver::run(problem, &options, &mut watch).unwrap();
+    let r_max = watch.seen[0]
+        .0
+        .iter()
+        .copied()
+        .filter(|r| !r.is_nan())
+        .fold(0.0, f64::max);
+    let mu0 = 1.0 / (2.0 * r_max - 1.0);
+    let (mut graded, mut checked) = (0, 0);
+    for (k, (r, w, changed)) in watch.seen.iter().enumerate() {
+        if !changed {
+            continue;
+        }
+        checked += 1;
+        let mu = mu0 * 1.4f64.powi(k as i32);
+        for (i, (&r, &w)) in r.iter().zip(w).enumerate() {
+            let expected = if r.is_nan() { 1.0 } else { tls(r, mu) };
+            assert!(
+                (w - expected).abs() < 1e-12,
+                "step {k}, factor {i}: {w} vs {expected} (μ {mu})"
+            );
+        }
+        graded += w.iter().any(|&w| w > 0.0 && w < 1.0) as usize;
+    }
+    assert!(
+        checked >= 3 && graded >= 2,
+        "{checked} reweightings, {graded} with graded weights"
+    );
+    let w = s.weights.unwrap();
+    assert!(w.iter().all(|&w| w == 0.0 || w == 1.0));
+    for (f, w) in problem.factors.iter().zip(&w) {
+        if !robust::outlier_prone(f) {
+            assert_eq!(*w, 1.0);
+        }
+    }
+    let rejected: Vec<usize> = (0..w.len()).filter(|&k| w[k] == 0.0).collect();
+    assert_eq!(rejected, c.false_factors);
+}

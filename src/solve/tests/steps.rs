@@ -1,0 +1,416 @@
+//! The step machinery: stops, reuse of the last factorization, in-place and single-precision factors,
+//! the line search and Newton's steps.
+
+use super::*;
+
+/// The settled rule stops one factorization earlier than the relative-decrease test would, at the same χ²:
+/// on a Manhattan world from the chordal start, against a run that iterates until χ² stops moving at all.
+#[test]
+fn settled_stop_saves_an_iteration_at_the_same_chi2() {
+    let mut p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 3000,
+        ..Default::default()
+    })
+    .unwrap();
+    p.initial = chordal::chordal(&p, &p.initial).unwrap();
+    let s = solve(&p, &Options::default()).unwrap();
+    let tight = solve(
+        &p,
+        &Options {
+            relative_decrease: 1e-14,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(s.summary.stop_reason, StopReason::Settled);
+    assert!(s.summary.converged);
+    assert!(
+        s.summary.iterations < tight.summary.iterations,
+        "{} against {} iterations",
+        s.summary.iterations,
+        tight.summary.iterations
+    );
+    let (a, b) = (s.summary.chi2_final, tight.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-6 * b, "chi2 {a} against {b}");
+    // The lab's exclusive rule is untouched by it.
+    let lab = solve(
+        &p,
+        &Options {
+            state_tolerance: Some(1e-3),
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_ne!(lab.summary.stop_reason, StopReason::Settled);
+}
+
+/// Conjugate gradients preconditioned by the previous iteration's factorization give the new system's step
+/// (the one a fresh factorization gives) to the tolerance, in a few iterations.
+#[test]
+fn a_step_from_the_previous_factorization_matches_a_fresh_one() {
+    use super::linear_solver::analyse;
+    use super::linear_system::{Layout, LinearSystem};
+    let p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 2000,
+        ..Default::default()
+    })
+    .unwrap();
+    let start = chordal::chordal(&p, &p.initial).unwrap();
+    let layout = Layout::new(&p, &p.gauge(), true);
+    let mut sys = LinearSystem::new(&p, layout).unwrap();
+    let (robust, weights) = (RobustConfig::default(), FactorWeights::default());
+    sys.linearize(&p, &start, &robust, &weights);
+    let mut old = analyse(LinearSolver::Cholesky, &sys, usize::MAX).unwrap();
+    old.factorize(&mut sys, &p).unwrap();
+    // One Gauss-Newton step later: Ω has changed a little.
+    let step = old.solve(&sys, &sys.xi());
+    let mut next = start.clone();
+    sys.layout.apply(&mut next, &step);
+    sys.linearize(&p, &next, &robust, &weights);
+    let xi = sys.xi();
+    let (x, iterations) = reuse::solve(&sys, &mut *old, &xi).expect("converges");
+    assert!(iterations <= 3, "{iterations} CG iterations");
+    let mut fresh = analyse(LinearSolver::Cholesky, &sys, usize::MAX).unwrap();
+    fresh.factorize(&mut sys, &p).unwrap();
+    let exact = fresh.solve(&sys, &xi);
+    // The decrease each step predicts, ξᵀδ, agrees to the tolerance.
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>();
+    let (d, d_exact) = (dot(&xi, &x), dot(&xi, &exact));
+    assert!(
+        (d - d_exact).abs() <= reuse::TOLERANCE * d_exact,
+        "{d} against {d_exact}"
+    );
+}
+
+#[test]
+fn a_rejected_step_redamped_after_an_in_place_factorization_is_the_step_of_the_kept_omega() {
+    use super::linear_system::{Cholesky, Layout, LinearSystem};
+    let (p, _) = ring_world(0.05, 0.8);
+    let layout = Layout::new(&p, &p.gauge(), true);
+    let mut in_place = LinearSystem::in_place(&p, layout.clone(), Vec::new()).unwrap();
+    assert!(in_place.omega.factorizes_in_place());
+    let mut kept = LinearSystem::for_cholesky(&p, layout, Vec::new()).unwrap();
+    let (robust, weights) = (RobustConfig::default(), FactorWeights::default());
+    in_place.linearize(&p, &p.initial, &robust, &weights);
+    kept.linearize(&p, &p.initial, &robust, &weights);
+    let (base, xi) = (in_place.omega.diagonal(), in_place.xi());
+    assert_eq!(base, kept.omega.diagonal());
+    let scale = |d: f64| d.clamp(1e-6, 1e32);
+    let mut chol = Cholesky::new(&kept.omega).unwrap();
+    let mut steps = Vec::new();
+    for (trial, lambda) in [1e-3, 2e-3, 8e-3].into_iter().enumerate() {
+        if trial > 0 {
+            // The step was rejected: the factor has taken Ω's place, and the same estimate gives Ω and ξ
+            // back bit for bit.
+            assert!(!in_place.omega.holds_matrix());
+            in_place.linearize(&p, &p.initial, &robust, &weights);
+            assert_eq!(in_place.omega.diagonal(), base);
+            assert_eq!(in_place.xi(), xi);
+        }
+        in_place.omega.set_damped_diagonal(&base, lambda, scale);
+        in_place.omega.factorize_in_place().unwrap();
+        let mut step = xi.clone();
+        in_place.omega.solve_with_factor(&mut step);
+        // faer keeps Ω apart from its factor: damped, factorized, undamped again.
+        kept.omega.set_damped_diagonal(&base, lambda, scale);
+        chol.factorize(&kept.omega).unwrap();
+        kept.omega.set_damped_diagonal(&base, 0.0, scale);
+        let mut want = xi.clone();
+        chol.solve_in_place(&mut want);
+        let norm = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in step.iter().zip(&want) {
+            assert!(
+                (a - b).abs() <= 1e-12 * norm,
+                "λ = {lambda}: {a} against {b}"
+            );
+        }
+        steps.push(step);
+    }
+    // The damping did change the step.
+    assert!(
+        steps[0]
+            .iter()
+            .zip(&steps[2])
+            .any(|(a, b)| (a - b).abs() > 1e-6)
+    );
+}
+
+#[test]
+fn levenberg_marquardt_with_rejections_is_the_same_in_place_as_with_omega_kept() {
+    // A noisy Manhattan world from its odometry: five steps are rejected and re-damped in the second
+    // iteration. The Schur solver keeps Ω (it reduces it; with no landmarks the reduced system is Ω), the
+    // full Cholesky factorizes in place and linearizes again after each rejection.
+    let problem = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 300,
+        seed: 3,
+        sigmas: [0.2, 0.2, 0.1],
+        ..Default::default()
+    })
+    .unwrap();
+    let layout = super::linear_system::Layout::new(&problem, &problem.gauge(), true);
+    let sys = super::linear_system::LinearSystem::in_place(&problem, layout, Vec::new()).unwrap();
+    assert!(sys.omega.factorizes_in_place());
+    let o = opts(Algorithm::LevenbergMarquardt);
+    let chol = solve(&problem, &o).unwrap();
+    let schur = solve(
+        &problem,
+        &Options {
+            linear_solver: LinearSolver::Schur,
+            ..o.clone()
+        },
+    )
+    .unwrap();
+    let rejected: usize = chol.trace.iterations.iter().map(|i| i.rejected).sum();
+    assert!(rejected > 0, "no step was rejected");
+    assert_eq!(
+        rejected,
+        schur
+            .trace
+            .iterations
+            .iter()
+            .map(|i| i.rejected)
+            .sum::<usize>()
+    );
+    assert_eq!(chol.summary.iterations, schur.summary.iterations);
+    let rel = (chol.summary.chi2_final - schur.summary.chi2_final).abs() / schur.summary.chi2_final;
+    assert!(rel < 1e-9, "{rel}");
+    assert!(chol.values.max_change(&schur.values) < 1e-8);
+}
+
+#[test]
+fn a_light_returning_factor_waits_for_a_heavier_one_or_the_stop() {
+    use super::linear_system::{Layout, LinearSystem, WEIGHT_IN, WEIGHT_SOON};
+    let (problem, _) = ring_world(0.0, 0.0);
+    let n = problem.factors.len();
+    // Factor 5 left out of the pattern, every other factor in and weighing 1.
+    let out = 5;
+    let mut active = vec![true; n];
+    active[out] = false;
+    let layout = Layout::new(&problem, &problem.gauge(), true);
+    let mut sys = LinearSystem::with_factors(&problem, layout, active).unwrap();
+    let weighed = |w: f32| {
+        let mut ws = vec![1.0f32; n];
+        ws[out] = w;
+        ws
+    };
+    // Coming back lightly: the run goes on with the present pattern, but may not stop with it.
+    sys.put_weights_seen(weighed(10.0 * WEIGHT_IN));
+    assert!(sys.next_pattern(&problem, false).is_none());
+    assert!(sys.lacks_weighing_factor());
+    let strict = sys
+        .next_pattern(&problem, true)
+        .expect("the stop check lets it in");
+    assert!(strict[out] && strict.iter().all(|&a| a));
+    // Coming back heavily: in at once.
+    sys.put_weights_seen(weighed(WEIGHT_SOON));
+    assert!(sys.next_pattern(&problem, false).is_some());
+    // Below the entry weight: it stays out, and the run may stop.
+    sys.put_weights_seen(weighed(WEIGHT_IN / 10.0));
+    assert!(sys.next_pattern(&problem, true).is_none());
+    assert!(!sys.lacks_weighing_factor());
+}
+
+/// A world solved with its factor in single precision ([`super::mixed`], forced here from the first entry)
+/// takes the iterations and reaches the χ² of the double solve.
+#[test]
+fn a_single_precision_factor_gives_the_double_solve() {
+    let p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 5000,
+        ..Default::default()
+    })
+    .unwrap();
+    let double = solve(&p, &Options::default()).unwrap();
+    let single = solve(
+        &p,
+        &Options {
+            single_precision_from: 0,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    use super::linear_solver::FactorPrecision;
+    assert_eq!(double.summary.factor_precision, FactorPrecision::Double);
+    assert_eq!(single.summary.factor_precision, FactorPrecision::Single);
+    assert_eq!(single.summary.iterations, double.summary.iterations);
+    let (a, b) = (single.summary.chi2_final, double.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-9 * b, "{a} against {b}");
+}
+
+/// The stop predicted from the last factorization ([`super::driver`]'s `settled_by_chord`) ends within the
+/// relative-decrease tolerance of the optimum, one factorization earlier than the relative-decrease test.
+#[test]
+fn the_chord_predicted_stop_is_within_tolerance_of_the_optimum() {
+    // lab1 by Levenberg-Marquardt: 18593, 988, 640.580, 640.08308, and the fourth step would take 6e-5.
+    let sim = crate::sim::SimOptions {
+        seed: 1,
+        ..Default::default()
+    };
+    let p = crate::sim::simulate(crate::sim::World::Lab1, &sim).unwrap();
+    let default = solve(&p, &Options::default()).unwrap();
+    let tight = solve(
+        &p,
+        &Options {
+            relative_decrease: 1e-15,
+            step_tolerance: 1e-15,
+            max_iterations: 50,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(default.summary.stop_reason, StopReason::Settled);
+    assert!(default.summary.iterations < tight.summary.iterations);
+    let (a, b) = (default.summary.chi2_final, tight.summary.chi2_final);
+    assert!(
+        a >= b && a - b <= Options::default().relative_decrease * b,
+        "{a} against the optimum {b}"
+    );
+}
+
+/// Levenberg-Marquardt with the line search turned off, to compare against.
+struct NoLineSearch<'a>(levenberg_marquardt::Marquardt<'a>);
+
+impl driver::StepPolicy for NoLineSearch<'_> {
+    fn prepare(&mut self, lin: &mut driver::Linearization, it: usize) -> Result<(), SolveError> {
+        self.0.prepare(lin, it)
+    }
+    fn propose(&mut self, lin: &mut driver::Linearization) -> Result<driver::Proposal, SolveError> {
+        self.0.propose(lin)
+    }
+    fn judge(&mut self, lin: &driver::Linearization, d: &[f64], a: f64, b: f64) -> driver::Verdict {
+        self.0.judge(lin, d, a, b)
+    }
+    fn damping(&self) -> Option<Damping> {
+        self.0.damping()
+    }
+    fn predicted_decrease(&self) -> Option<f64> {
+        self.0.predicted_decrease()
+    }
+}
+
+#[test]
+fn the_parabola_along_a_step_is_least_at_one_over_two_minus_the_gain() {
+    // An undamped step's ξᵀδ is its predicted decrease: α* = 1 / (2 − ϱ).
+    let alpha = driver::extrapolation(10.0, 18.0).unwrap();
+    assert!((alpha - 5.0).abs() < 1e-12, "{alpha}");
+    // Where the model was right, or the step too long, the step stands.
+    assert_eq!(driver::extrapolation(10.0, 10.0), None);
+    assert_eq!(driver::extrapolation(10.0, 4.0), None);
+    // Not convex along the step: the longest trial.
+    assert_eq!(
+        driver::extrapolation(10.0, 25.0),
+        Some(driver::MAX_EXTRAPOLATION)
+    );
+    // No decrease, or a step uphill: nothing to extrapolate.
+    assert_eq!(driver::extrapolation(10.0, -1.0), None);
+    assert_eq!(driver::extrapolation(-1.0, 1.0), None);
+}
+
+#[test]
+fn the_line_search_lowers_chi2_on_a_reweighted_kernel_and_ends_at_the_same_minimum() {
+    // Cauchy on every factor with gross sightings: iteratively reweighted steps do more than their model
+    // promises (the weights majorize the kernel), which is where the line search goes further.
+    let (mut problem, _) = ring_world(0.01, 0.5);
+    let mut k = 0;
+    for f in problem.factors.iter_mut() {
+        if let Factor::RangeBearing(f) = f {
+            k += 1;
+            if k % 4 == 0 {
+                f.range += 3.0 * if k % 8 == 0 { 1.0 } else { -1.0 };
+            }
+        }
+    }
+    let mut o = opts(Algorithm::LevenbergMarquardt);
+    o.robust = RobustConfig::parse("all:cauchy:1").unwrap();
+    o.relative_decrease = 1e-12;
+    o.max_iterations = 500;
+    o.lm.newton = false;
+    let searched = solve(&problem, &o).unwrap();
+    let mut plain_policy = NoLineSearch(levenberg_marquardt::Marquardt::new(&o.lm));
+    let plain = driver::run(&problem, &o, &mut plain_policy).unwrap();
+    let rows = &searched.trace.iterations;
+    println!(
+        "line search: {} iterations to {}, without: {} to {}",
+        searched.summary.iterations,
+        searched.summary.chi2_final,
+        plain.summary.iterations,
+        plain.summary.chi2_final
+    );
+    let longer: Vec<f64> = rows.iter().filter_map(|r| r.extrapolated).collect();
+    assert!(!longer.is_empty(), "the line search never went further");
+    assert!(
+        longer
+            .iter()
+            .all(|&a| (driver::MIN_EXTRAPOLATION..=driver::MAX_EXTRAPOLATION).contains(&a)),
+        "{longer:?}"
+    );
+    assert!(
+        plain
+            .trace
+            .iterations
+            .iter()
+            .all(|r| r.extrapolated.is_none())
+    );
+    // Never worse than the step: χ² falls at every row.
+    assert!(rows.windows(2).all(|w| w[1].chi2 <= w[0].chi2));
+    let (a, b) = (searched.summary.chi2_final, plain.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-8 * b, "{a} against {b}");
+    assert!(
+        searched.summary.iterations < plain.summary.iterations,
+        "{} against {} iterations",
+        searched.summary.iterations,
+        plain.summary.iterations
+    );
+}
+
+#[test]
+fn newtons_steps_take_over_where_gauss_newton_creeps_and_end_at_its_minimum() {
+    // Sightings and odometry far off what the map allows: residuals stay large at the minimum, so
+    // Gauss-Newton's model, without their curvature, mispredicts every step and converges linearly.
+    let (mut problem, _) = ring_world(0.0, 0.5);
+    let mut k = 0;
+    for f in problem.factors.iter_mut() {
+        k += 1;
+        match f {
+            Factor::RangeBearing(f) => {
+                f.range *= 1.0 + 0.6 * ((k * 5) as f64).sin();
+                f.bearing += 0.8 * ((k * 3) as f64).cos();
+            }
+            Factor::Odometry(f) => f.control.dtheta += 0.3 * ((k * 7) as f64).sin(),
+            _ => {}
+        }
+    }
+    let run = |newton: bool| {
+        let mut o = opts(Algorithm::LevenbergMarquardt);
+        o.relative_decrease = 1e-12;
+        o.max_iterations = 1000;
+        o.lm.newton = newton;
+        solve(&problem, &o).unwrap()
+    };
+    let (newton, gauss) = (run(true), run(false));
+    println!(
+        "Newton: {} iterations to {}, Gauss-Newton: {} to {}",
+        newton.summary.iterations,
+        newton.summary.chi2_final,
+        gauss.summary.iterations,
+        gauss.summary.chi2_final
+    );
+    let rows = &newton.trace.iterations;
+    let first = rows
+        .iter()
+        .position(|r| r.newton)
+        .expect("Newton's steps were taken");
+    // Once switched, every later step is Newton's, and χ² still falls at every row.
+    assert!(rows[first..].iter().all(|r| r.newton));
+    assert!(rows.windows(2).all(|w| w[1].chi2 <= w[0].chi2));
+    assert!(gauss.trace.iterations.iter().all(|r| !r.newton));
+    let (a, b) = (newton.summary.chi2_final, gauss.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-9 * b, "{a} against {b}");
+    let moved = newton.values.max_change(&gauss.values);
+    assert!(moved < 1e-3, "{moved}");
+    assert!(
+        newton.summary.iterations < gauss.summary.iterations,
+        "{} against {} iterations",
+        newton.summary.iterations,
+        gauss.summary.iterations
+    );
+}
