@@ -137,9 +137,53 @@ fn arrays(
     block_at: Option<&[u32]>,
     upper: bool,
 ) -> Result<Arrays, SolveError> {
-    let nb = block_dim.len();
     let at = |p: usize| block_at.map_or(p, |b| b[p] as usize);
     let dim = |p: usize| block_dim[at(p)];
+    let (pair_blocks, col_pairs) = block_columns(block_dim.len(), off, pos, upper)?;
+    let nnz: usize = pair_blocks
+        .iter()
+        .map(|&(r, c)| {
+            let (dr, dc) = (dim(r as usize), dim(c as usize));
+            if r == c { dc * (dc + 1) / 2 } else { dr * dc }
+        })
+        .sum();
+    index32(nnz)?;
+    let mut soff = Vec::with_capacity(block_dim.len());
+    let mut n = 0;
+    for p in 0..block_dim.len() {
+        soff.push(n);
+        n += dim(p);
+    }
+    index32(n)?;
+    let blocks = Blocks {
+        pair_blocks: &pair_blocks,
+        col_pairs: &col_pairs,
+        soff: &soff,
+        dim: &dim,
+        upper,
+    };
+    let (col_ptr, row_idx, pair_rel) = blocks.scalar_pattern(n, nnz);
+    Ok(Arrays {
+        col_ptr,
+        row_idx,
+        pair_blocks,
+        col_pairs,
+        pair_rel,
+        soff,
+    })
+}
+
+/// Each stored pair `(row, col)`, column by column, and where each column's pairs start.
+type BlockColumns = (Vec<(u32, u32)>, Vec<u32>);
+
+/// The stored pairs `(row, col)` in storage positions, column by column with the diagonal first (last
+/// when `upper`), and where each column's pairs start.
+fn block_columns(
+    nb: usize,
+    off: &[(u32, u32)],
+    pos: Option<&[u32]>,
+    upper: bool,
+) -> Result<BlockColumns, SolveError> {
     // Stored off-diagonal pairs as (col, row) in storage positions, sorted.
     let mut stored: Vec<(u32, u32)> = off
         .iter()
@@ -172,65 +216,60 @@ fn arrays(
         }
     }
     col_pairs.push(index32(pair_blocks.len())?);
-    drop(stored);
-    let nnz: usize = pair_blocks
-        .iter()
-        .map(|&(r, c)| {
-            let (dr, dc) = (dim(r as usize), dim(c as usize));
-            if r == c { dc * (dc + 1) / 2 } else { dr * dc }
-        })
-        .sum();
-    index32(nnz)?;
-    let mut soff = Vec::with_capacity(nb);
-    let mut n = 0;
-    for p in 0..nb {
-        soff.push(n);
-        n += dim(p);
-    }
-    index32(n)?;
-    let mut col_ptr = Vec::with_capacity(n + 1);
-    let mut row_idx = Vec::with_capacity(nnz);
-    let mut pair_rel = vec![0u32; pair_blocks.len()];
-    col_ptr.push(0);
-    for c in 0..nb {
-        let pairs = col_pairs[c] as usize..col_pairs[c + 1] as usize;
-        let dc = dim(c);
-        // Each column of the block holds the off-diagonal pairs' rows in the same places.
-        let mut rel = 0;
-        for p in pairs.clone() {
-            let r = pair_blocks[p].0 as usize;
-            if r == c {
-                if upper {
-                    pair_rel[p] = rel;
-                }
-            } else {
-                pair_rel[p] = rel;
-                rel += dim(r) as u32;
-            }
-        }
-        for j in 0..dc {
+    Ok((pair_blocks, col_pairs))
+}
+
+/// The block columns of [`arrays`], read to lay out the scalar pattern.
+struct Blocks<'a, D: Fn(usize) -> usize> {
+    pair_blocks: &'a [(u32, u32)],
+    col_pairs: &'a [u32],
+    soff: &'a [usize],
+    dim: &'a D,
+    upper: bool,
+}
+
+impl<D: Fn(usize) -> usize> Blocks<'_, D> {
+    /// The scalar CSC pattern (`n` columns, `nnz` entries: column pointers and row indices) and each
+    /// off-diagonal pair's first row within its block column's stack of rows.
+    fn scalar_pattern(&self, n: usize, nnz: usize) -> (Vec<u32>, Vec<u32>, Vec<u32>) {
+        let (dim, upper) = (self.dim, self.upper);
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::with_capacity(nnz);
+        let mut pair_rel = vec![0u32; self.pair_blocks.len()];
+        col_ptr.push(0);
+        for c in 0..self.col_pairs.len() - 1 {
+            let pairs = self.col_pairs[c] as usize..self.col_pairs[c + 1] as usize;
+            let dc = dim(c);
+            // Each column of the block holds the off-diagonal pairs' rows in the same places.
+            let mut rel = 0;
             for p in pairs.clone() {
-                let r = pair_blocks[p].0 as usize;
-                let (first, last) = if r != c {
-                    (soff[r], soff[r] + dim(r))
-                } else if upper {
-                    (soff[c], soff[c] + j + 1)
+                let r = self.pair_blocks[p].0 as usize;
+                if r == c {
+                    if upper {
+                        pair_rel[p] = rel;
+                    }
                 } else {
-                    (soff[c] + j, soff[c] + dc)
-                };
-                row_idx.extend(first as u32..last as u32);
+                    pair_rel[p] = rel;
+                    rel += dim(r) as u32;
+                }
             }
-            col_ptr.push(row_idx.len() as u32);
+            for j in 0..dc {
+                for p in pairs.clone() {
+                    let r = self.pair_blocks[p].0 as usize;
+                    let (first, last) = if r != c {
+                        (self.soff[r], self.soff[r] + dim(r))
+                    } else if upper {
+                        (self.soff[c], self.soff[c] + j + 1)
+                    } else {
+                        (self.soff[c] + j, self.soff[c] + dc)
+                    };
+                    row_idx.extend(first as u32..last as u32);
+                }
+                col_ptr.push(row_idx.len() as u32);
+            }
         }
+        (col_ptr, row_idx, pair_rel)
     }
-    Ok(Arrays {
-        col_ptr,
-        row_idx,
-        pair_blocks,
-        col_pairs,
-        pair_rel,
-        soff,
-    })
 }
 
 /// The elimination order of the blocks (AMD, or nested dissection for large graphs) as positions: the
