@@ -338,6 +338,31 @@ fn oscillation(solution: &Solution) -> Option<Finding> {
     })
 }
 
+/// Ω's condition number, when it is above [`ILL_CONDITIONED`].
+fn ill_conditioned(condition: Option<f64>) -> Option<Finding> {
+    let c = condition.filter(|c| *c > ILL_CONDITIONED)?;
+    Some(Finding {
+        code: "ill-conditioned",
+        message: format!(
+            "Ω is ill-conditioned (condition ≈ {c:.1e}): some direction is barely constrained"
+        ),
+        fix: Some("look for weakly constrained variables; add a prior or a measurement".into()),
+    })
+}
+
+/// A run that stopped without converging, and why it stopped.
+fn not_converged(solution: &Solution) -> Option<Finding> {
+    let s = &solution.summary;
+    (!s.converged).then(|| Finding {
+        code: "not-converged",
+        message: format!(
+            "the run stopped after {} iterations without converging ({})",
+            s.iterations, s.stop_reason
+        ),
+        fix: None,
+    })
+}
+
 /// Solve `problem` with `options` and diagnose the run (see the module docs). Never fails: a failing
 /// solve is itself a finding.
 pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
@@ -399,33 +424,13 @@ pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
     }
 
     d.worst = worst_factors(problem, &chi2);
-
     d.condition = condition(problem, values);
-    if let Some(c) = d.condition.filter(|c| *c > ILL_CONDITIONED) {
-        findings.push(Finding {
-            code: "ill-conditioned",
-            message: format!(
-                "Ω is ill-conditioned (condition ≈ {c:.1e}): some direction is barely constrained"
-            ),
-            fix: Some("look for weakly constrained variables; add a prior or a measurement".into()),
-        });
-    }
+    findings.extend(ill_conditioned(d.condition));
     findings.extend(oscillation(&solution));
-
     // A run that did not converge, or converged to a χ² far above its degrees of freedom: test
     // the causes by their fixes.
-    let suspicious = !d.converged || d.chi2 > 3.0 * d.dof.max(1.0);
-    if suspicious {
-        if !d.converged {
-            findings.push(Finding {
-                code: "not-converged",
-                message: format!(
-                    "the run stopped after {} iterations without converging ({})",
-                    d.iterations, solution.summary.stop_reason
-                ),
-                fix: None,
-            });
-        }
+    if !d.converged || d.chi2 > 3.0 * d.dof.max(1.0) {
+        findings.extend(not_converged(&solution));
         let c = cause(problem, options, &solution, heavy, estimate.as_ref());
         if c.code == "cause-poor-start" {
             // The statistics above describe the minimum a poor start led to, not the noise.
