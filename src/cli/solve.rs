@@ -578,25 +578,10 @@ pub fn run(args: SolveArgs) -> CliResult {
     }
     let seconds_write = t_write.elapsed().as_secs_f64();
     let marginals = covariances(&args, &problem, &solution)?;
-    let mut figures = Vec::new();
-    if let Some(dir) = &args.figures {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        let name = if problem.name.is_empty() {
-            "graph"
-        } else {
-            problem.name.as_str()
-        };
-        figures = plot::run_figures(&problem, &solution, name, dir, false, marginals.as_ref())?;
-        if let Some((sightings, assignment)) = &assoc_drawn {
-            figures.push(association_figure(
-                &problem, &solution, sightings, assignment, name, dir,
-            )?);
-        }
-        for f in &figures {
-            note(&format!("wrote {}", f.display()));
-        }
-    }
+    let figures = match &args.figures {
+        Some(dir) => draw(&problem, &solution, dir, marginals.as_ref(), &assoc_drawn)?,
+        None => Vec::new(),
+    };
     let mut report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     report.figures = figures;
     report.init = start.name();
@@ -610,20 +595,56 @@ pub fn run(args: SolveArgs) -> CliResult {
     if args.diagnose {
         report.diagnosis = Some(graphslam::diagnose::diagnose(&loaded, &solve_options));
     }
+    print_report(&args, &report, assoc_report.as_ref())?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `solve --figures DIR`: the run's figures, and the association's when one was made.
+fn draw(
+    problem: &graphslam::Problem,
+    solution: &solve::Solution,
+    dir: &Path,
+    marginals: Option<&Marginals>,
+    assoc_drawn: &Option<(Sightings, Vec<usize>)>,
+) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let name = if problem.name.is_empty() {
+        "graph"
+    } else {
+        problem.name.as_str()
+    };
+    let mut figures = plot::run_figures(problem, solution, name, dir, false, marginals)?;
+    if let Some((sightings, assignment)) = assoc_drawn {
+        figures.push(association_figure(
+            problem, solution, sightings, assignment, name, dir,
+        )?);
+    }
+    for f in &figures {
+        note(&format!("wrote {}", f.display()));
+    }
+    Ok(figures)
+}
+
+/// The report as JSON (`--json`) or as the table, with the association's line.
+fn print_report(
+    args: &SolveArgs,
+    report: &SolveReport,
+    assoc_report: Option<&AssociationReport>,
+) -> Result<(), Box<dyn std::error::Error>> {
     if args.json {
         let json = WithAssociation {
-            report: &report,
-            association: assoc_report.as_ref(),
+            report,
+            association: assoc_report,
         };
         print_out(&format!("{}\n", serde_json::to_string(&json)?))?;
     } else {
-        let mut text = table(&report);
-        if let Some(a) = &assoc_report {
+        let mut text = table(report);
+        if let Some(a) = assoc_report {
             text.push_str(&association_line(a));
         }
         print_out(&text)?;
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
 /// The solve step of `solve` and `view`: data association when asked for (with `--measurement-noise` on
