@@ -468,6 +468,48 @@ pub fn restricted_deviance(e: &NoiseEstimate) -> Result<f64, SolveError> {
     Ok(volume + log_det + chi2)
 }
 
+/// One round's solve; where it does not converge and `vce.fallback` names a method, the solve by that
+/// method when it converges (whether it was taken is the second value).
+fn solve_round(
+    current: &Problem,
+    options: &Options,
+    vce: &VceOptions,
+) -> Result<(Solution, bool), SolveError> {
+    let solution = solve(current, options)?;
+    if let Some(method) = vce.fallback.filter(|_| !solution.summary.converged) {
+        let other = solve(current, &fallback_options(options, method))?;
+        if other.summary.converged {
+            return Ok((other, true));
+        }
+    }
+    Ok((solution, false))
+}
+
+/// The report of each group at the final round.
+fn group_scales(
+    groups: &[Group],
+    stats: &Stats,
+    scales: &[f64],
+    estimable: &[bool],
+) -> Vec<GroupScale> {
+    groups
+        .iter()
+        .enumerate()
+        .map(|(g, group)| GroupScale {
+            kind: group.kind.name(),
+            component: group.component,
+            component_name: group.component.and_then(|c| component_name(group.kind, c)),
+            factors: stats.factors[g],
+            observations: stats.observations[g],
+            chi2: stats.chi2[g],
+            redundancy: stats.redundancy[g],
+            scale: scales[g],
+            sigma_scale: scales[g].sqrt(),
+            estimated: estimable[g],
+        })
+        .collect()
+}
+
 /// Förstner's iteration from `start` scales (see the module docs).
 fn fixed_point(
     problem: &Problem,
@@ -484,15 +526,7 @@ fn fixed_point(
     let mut round = 0;
     loop {
         round += 1;
-        let mut solution = solve(&current, options)?;
-        let mut fell_back = false;
-        if let Some(method) = vce.fallback.filter(|_| !solution.summary.converged) {
-            let other = solve(&current, &fallback_options(options, method))?;
-            if other.summary.converged {
-                solution = other;
-                fell_back = true;
-            }
-        }
+        let (solution, fell_back) = solve_round(&current, options, vce)?;
         let stats = statistics(&current, &solution, groups)?;
         let estimable: Vec<bool> = stats
             .redundancy
@@ -520,26 +554,10 @@ fn fixed_point(
         });
         let settled = ratios.iter().all(|r| (r - 1.0).abs() <= vce.tolerance);
         if settled || round == max_rounds {
-            let groups = groups
-                .iter()
-                .enumerate()
-                .map(|(g, group)| GroupScale {
-                    kind: group.kind.name(),
-                    component: group.component,
-                    component_name: group.component.and_then(|c| component_name(group.kind, c)),
-                    factors: stats.factors[g],
-                    observations: stats.observations[g],
-                    chi2: stats.chi2[g],
-                    redundancy: stats.redundancy[g],
-                    scale: scales[g],
-                    sigma_scale: scales[g].sqrt(),
-                    estimated: estimable[g],
-                })
-                .collect();
             return Ok(NoiseEstimate {
                 problem: current,
                 solution,
-                groups,
+                groups: group_scales(groups, &stats, &scales, &estimable),
                 rounds,
                 settled,
                 seconds: t0.elapsed().as_secs_f64(),
