@@ -698,30 +698,10 @@ fn greedy(cands: &[Vec<(Candidate, Innovation)>]) -> Vec<Option<usize>> {
     out
 }
 
-/// Associate `sightings` on `base` (a problem without them: poses, odometry, any priors), solve, and revise
-/// the association with Thrun's correspondence test ([`merge`]). `final_options` are the full solves'.
-pub fn associate(
-    base: &Problem,
-    sightings: &Sightings,
-    opts: &AssocOptions,
-    final_options: &Options,
-) -> Result<Associated, AssocError> {
-    if sightings.is_empty() {
-        return Err(AssocError::NoSightings);
-    }
-    if let Some((index, s)) = sightings
-        .list
-        .iter()
-        .enumerate()
-        .find(|(_, s)| s.pose() >= base.num_poses())
-    {
-        return Err(AssocError::PoseOutOfRange {
-            index,
-            pose: s.pose(),
-        });
-    }
-    base.validate().map_err(SolveError::from)?;
-    let t0 = Instant::now();
+/// The front end: the sightings pose by pose, each gated against the map so far, with a solve after a
+/// loop closure or every `opts.solve_every` poses with sightings, and one of everything at the end for
+/// what still waits.
+fn front_end<'a>(base: &'a Problem, sightings: &'a Sightings, opts: &'a AssocOptions) -> Front<'a> {
     let mut front = Front::new(base, sightings, opts);
     front.report.method = opts.method.name().into();
     front.report.gate = opts.gate;
@@ -756,6 +736,34 @@ pub fn associate(
     if !front.pending.is_empty() {
         front.resolve(base.num_poses() - 1, true);
     }
+    front
+}
+
+/// Associate `sightings` on `base` (a problem without them: poses, odometry, any priors), solve, and revise
+/// the association with Thrun's correspondence test ([`merge`]). `final_options` are the full solves'.
+pub fn associate(
+    base: &Problem,
+    sightings: &Sightings,
+    opts: &AssocOptions,
+    final_options: &Options,
+) -> Result<Associated, AssocError> {
+    if sightings.is_empty() {
+        return Err(AssocError::NoSightings);
+    }
+    if let Some((index, s)) = sightings
+        .list
+        .iter()
+        .enumerate()
+        .find(|(_, s)| s.pose() >= base.num_poses())
+    {
+        return Err(AssocError::PoseOutOfRange {
+            index,
+            pose: s.pose(),
+        });
+    }
+    base.validate().map_err(SolveError::from)?;
+    let t0 = Instant::now();
+    let mut front = front_end(base, sightings, opts);
     front.report.seconds_front_end = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let Front {
