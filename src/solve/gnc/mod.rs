@@ -11,7 +11,7 @@
 //!   `√(μ(μ+1)/r) − μ`. μ starts at `1 / (2 r_max − 1)` (convex: every weight near 1) and grows by the
 //!   factor `mu_step` (1.4) per step. The schedule ends when every weight is 0 or 1 and the set of inliers
 //!   did not change in the last step, at once when the weights are already 0 or 1 at its first μ, or when
-//!   the factors near their threshold have stopped moving ([`settled`]: the weights are then TLS's limit,
+//!   the factors near their threshold have stopped moving (`settled`: the weights are then TLS's limit,
 //!   `r ≤ 1`); the weights are then frozen, so the last phase is plain least
 //!   squares over the inliers, and the outliers leave the factorized pattern.
 //! - **GM** (Geman-McClure): `w = (μ / (μ + r))²`, μ from `2 r_max` down by `mu_step` to 1, after which the
@@ -44,6 +44,10 @@ use super::{Damping, SolveError};
 use crate::factors::{RobustKernel, Var};
 use crate::graph::{Problem, Values};
 use std::hash::{DefaultHasher, Hash, Hasher};
+
+mod race;
+
+pub use race::{GiveUp, Mark, Race, RaceEntry, STALL_STEPS, verdict};
 
 /// `--robust auto`'s two warm starts, run side by side: Geman-McClure with `c = 1` on √s, and dynamic
 /// covariance scaling with Φ = 1 on s, each on the outlier-prone factors until χ² falls by less than 0.1 %
@@ -83,66 +87,6 @@ pub const MAX_RECLASSIFY: usize = 3;
 /// `χ²_d(0.999)` for d = 1, 2, 3: the default inlier threshold `c̄²` per residual dimension.
 const CHI2_999: [f64; 3] = [10.828, 13.816, 16.266];
 
-/// Where a racing start stood after an iteration: what [`verdict`] reads.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Mark {
-    /// Iterations done.
-    pub iterations: usize,
-    /// Work done ([`Race`]).
-    pub work: f64,
-    /// The TLS objective at the estimate ([`tls_objective`]).
-    pub objective: f64,
-    /// The factors within their threshold there, hashed.
-    inliers: u64,
-    /// Whether it was in the TLS schedule (μ growing).
-    scheduling: bool,
-}
-
-/// Why a start of `--robust auto` was given up.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum GiveUp {
-    /// The other had finished with less than half its work and a lower TLS objective ([`Race`]).
-    Lost,
-    /// The other had ended first over the inliers this one had then: it was heading to the same answer.
-    SameInliers,
-    /// The other had ended first, lower, and this one's TLS schedule was closing the gap too slowly to
-    /// close it in [`STALL_STEPS`] more steps.
-    Stalled,
-}
-
-/// How many more steps of its TLS schedule a start behind the other's final objective is allowed, at
-/// the mean rate of its last three, to catch up ([`GiveUp::Stalled`]). Measured: where a start caught up
-/// in its schedule (Victoria Park's second chance, 20 372 → 17 472 against the other's 17 813), the
-/// first three steps fell by more than the whole gap; where it did not (city10000 50 % seed 2, 110 528
-/// against 87 437), they fell by 0.2 % of it each, for thirteen steps.
-pub const STALL_STEPS: f64 = 20.0;
-
-/// The first of a start's `marks` at or past the work `other` ended with (its TLS objective, work and
-/// final inliers, hashed) at which it is given up: its inliers are those `other` ended with
-/// ([`GiveUp::SameInliers`]), or its TLS schedule has stalled above `other`'s objective
-/// ([`GiveUp::Stalled`]). The same however late it is learnt, so the answer does not depend on timing.
-pub fn verdict(marks: &[Mark], other: (f64, f64, Option<u64>)) -> Option<(Mark, GiveUp)> {
-    let (objective, work, inliers) = other;
-    if !objective.is_finite() {
-        return None;
-    }
-    (0..marks.len())
-        .filter(|&i| marks[i].work >= work)
-        .find_map(|i| {
-            let m = marks[i];
-            if inliers == Some(m.inliers) {
-                return Some((m, GiveUp::SameInliers));
-            }
-            let recent = &marks[i.saturating_sub(3)..=i];
-            let stalled = i >= 3
-                && recent.iter().all(|m| m.scheduling)
-                && (recent[0].objective - m.objective) / 3.0 * STALL_STEPS
-                    < m.objective - objective;
-            stalled.then_some((m, GiveUp::Stalled))
-        })
-}
-
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
     /// `--robust auto`'s reweighted Geman-McClure start.
@@ -151,126 +95,6 @@ enum Phase {
     Schedule,
     /// Schedule ended: TLS weights frozen, GM weights following the residuals at μ = 1.
     Done,
-}
-
-/// What `--robust auto`'s two starts share, to give up the one that has already lost, deterministically.
-///
-/// Work is counted in entries of the Cholesky factor per iteration (its fill: what makes a start with
-/// many false edges in its pattern slow), not in seconds, so that the same input always gives the same
-/// answer. Start `s` at work `W` is given up when the other finished with work below
-/// `W / RACE_WORK_LIMIT` and a lower TLS objective than `s` has now. To know whether that holds, `s` waits
-/// until the other has finished, has parked (`Race::park`) or has done at least `W / RACE_WORK_LIMIT`
-/// itself; the waits cannot deadlock, as each asks for less than half of its own work. (Measured: giving
-/// up at the other's work instead, or when the last step's rate could not close the gap, lost Victoria
-/// Park's better basin in its second chance, TLS objective 17 813 against 15 996: the objective of a start
-/// may rise for ten iterations and then fall by a fifth.)
-#[derive(Debug, Default)]
-pub struct Race {
-    state: std::sync::Mutex<[Progress; 2]>,
-    changed: std::sync::Condvar,
-}
-
-#[derive(Debug, Default, Clone)]
-struct Progress {
-    work: f64,
-    /// TLS objective and work at the end (objective ∞ when the start failed).
-    finished: Option<(f64, f64)>,
-    /// The final inliers of a start that ended with frozen TLS weights, hashed ([`Gnc::final_inliers`]).
-    inliers: Option<u64>,
-    /// Waiting in [`Race::park`]: its work and objective stay as they are until the other finishes or
-    /// parks too, so the other need not wait for it.
-    parked: bool,
-}
-
-impl Race {
-    fn lock(&self) -> std::sync::MutexGuard<'_, [Progress; 2]> {
-        self.state.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    /// Start `start` (0 or 1) ended with TLS objective `objective` (∞ when it failed), and with `inliers`
-    /// when its TLS weights were frozen at the end. Every start must end, or the other may wait for it:
-    /// [`RaceEntry`] does this when dropped.
-    pub fn finish(&self, start: usize, objective: f64, work: f64, inliers: Option<u64>) {
-        let mut st = self.lock();
-        if st[start].finished.is_none() {
-            st[start].work = work;
-            st[start].finished = Some((objective, work));
-            st[start].inliers = inliers;
-        }
-        self.changed.notify_all();
-    }
-
-    /// Whether the other start has ended.
-    pub fn other_finished(&self, start: usize) -> bool {
-        self.lock()[1 - start].finished.is_some()
-    }
-
-    /// How the other start ended, if it has: its TLS objective, its work and its final inliers (hashed),
-    /// when its weights were frozen at the end. Does not wait.
-    fn other_end(&self, start: usize) -> Option<(f64, f64, Option<u64>)> {
-        let st = self.lock();
-        let other = &st[1 - start];
-        other
-            .finished
-            .map(|(objective, work)| (objective, work, other.inliers))
-    }
-
-    /// Start `start` has done `work` in all: the other's TLS objective if it finished with less than
-    /// `work / RACE_WORK_LIMIT`.
-    fn beaten_by(&self, start: usize, work: f64) -> Option<f64> {
-        let other = 1 - start;
-        let limit = work / RACE_WORK_LIMIT;
-        let mut st = self.lock();
-        st[start].work = work;
-        self.changed.notify_all();
-        while st[other].finished.is_none() && st[other].work < limit && !st[other].parked {
-            st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
-        }
-        match st[other].finished {
-            Some((objective, w)) if w < limit => Some(objective),
-            _ => None,
-        }
-    }
-
-    /// Start `start`'s warm phase ended too far from any basin for TLS (more than half of the
-    /// outlier-prone factors beyond their threshold), and what comes next, GNC from the convex end, weighs
-    /// every false edge at first: on a large graph one such factorization costs seconds (city10000 with
-    /// 50 % false closures: 6.9·10⁷ factor entries against 1.5·10⁶). So it waits for the other start:
-    /// the other's final objective and work when the other finished, `None` (go on) when the other also
-    /// had to park. Both released in one step, so the outcome does not depend on timing.
-    fn park(&self, start: usize, work: f64) -> Option<(f64, f64)> {
-        let other = 1 - start;
-        let mut st = self.lock();
-        st[start].work = work;
-        if st[other].parked {
-            st[other].parked = false;
-            self.changed.notify_all();
-            return None;
-        }
-        st[start].parked = true;
-        self.changed.notify_all();
-        while st[start].parked && st[other].finished.is_none() {
-            st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
-        }
-        st[start].parked = false;
-        st[other].finished
-    }
-}
-
-/// A start's place in a [`Race`]; marks it finished (as failed, unless [`Race::finish`] came first) when
-/// dropped, so that an error or a panic never leaves the other start waiting.
-pub struct RaceEntry<'a> {
-    /// The race both starts share.
-    pub race: &'a Race,
-    /// Which start this is: 0 or 1.
-    pub start: usize,
-}
-
-impl Drop for RaceEntry<'_> {
-    fn drop(&mut self) {
-        let work = self.race.lock()[self.start].work;
-        self.race.finish(self.start, f64::INFINITY, work, None);
-    }
 }
 
 /// GNC around an inner step policy.
@@ -844,86 +668,5 @@ mod tests {
             [0.5, 1.0, 1.01, nan].map(tls_limit_weight),
             [1.0, 1.0, 0.0, 1.0]
         );
-    }
-
-    #[test]
-    fn a_parked_start_learns_the_others_final_objective() {
-        let race = Race::default();
-        let got = std::thread::scope(|scope| {
-            let parked = scope.spawn(|| race.park(0, 10.0));
-            // The other runs on, never waiting for the parked start, however far ahead it gets.
-            assert_eq!(race.beaten_by(1, 1e9), None);
-            race.finish(1, 42.0, 1e9, None);
-            parked.join().unwrap()
-        });
-        assert_eq!(got, Some((42.0, 1e9)));
-    }
-
-    #[test]
-    fn two_parked_starts_both_go_on() {
-        let race = Race::default();
-        let (a, b) = std::thread::scope(|scope| {
-            let a = scope.spawn(|| race.park(0, 5.0));
-            let b = race.park(1, 7.0);
-            (a.join().unwrap(), b)
-        });
-        assert_eq!((a, b), (None, None));
-        // Released, neither counts as parked: the next wait is for the other's work again.
-        let st = race.lock();
-        assert!(!st[0].parked && !st[1].parked);
-    }
-
-    #[test]
-    fn a_start_is_given_up_only_past_twice_the_others_work() {
-        let race = Race::default();
-        race.finish(1, 3.0, 0.0, None);
-        // The other finished at work 0 < any limit: its objective is returned at once.
-        assert_eq!(race.beaten_by(0, 1.0), Some(3.0));
-        let race = Race::default();
-        {
-            let mut st = race.lock();
-            st[1].work = 10.0;
-            st[1].finished = Some((3.0, 10.0));
-        }
-        assert_eq!(race.beaten_by(0, 19.0), None);
-        assert_eq!(race.beaten_by(0, 21.0), Some(3.0));
-    }
-
-    #[test]
-    fn a_start_is_given_up_at_its_first_mark_past_the_others_work_that_repeats_it_or_stalls() {
-        let mark = |work: f64, objective, inliers, scheduling| Mark {
-            iterations: work as usize,
-            work,
-            objective,
-            inliers,
-            scheduling,
-        };
-        let marks = [
-            mark(1.0, 50.0, 7, false),
-            mark(2.0, 40.0, 9, false),
-            mark(3.0, 30.0, 7, false),
-            mark(4.0, 29.0, 7, true),
-        ];
-        // Not ended, failed: no verdict.
-        assert_eq!(verdict(&marks, (f64::INFINITY, 1.0, Some(7))), None);
-        // Ended at work 1.5 over inliers 7: the first mark at or past 1.5 with them is the third.
-        assert_eq!(
-            verdict(&marks, (5.0, 1.5, Some(7))),
-            Some((marks[2], GiveUp::SameInliers))
-        );
-        // Past every mark, or over other inliers, or without frozen weights: not given up (yet).
-        assert_eq!(verdict(&marks, (5.0, 4.5, Some(7))), None);
-        assert_eq!(verdict(&marks, (5.0, 1.0, Some(8))), None);
-        assert_eq!(verdict(&marks, (5.0, 1.0, None)), None);
-        // A schedule creeping down by 0.1 a step, 20 above the other's end: stalled at its fourth step.
-        let creeping: Vec<Mark> = (0..6)
-            .map(|i| mark(i as f64, 30.0 - 0.1 * i as f64, 1, i >= 1))
-            .collect();
-        assert_eq!(
-            verdict(&creeping, (10.0, 0.0, Some(7))),
-            Some((creeping[4], GiveUp::Stalled))
-        );
-        // The same steps 1 above the other's end could close the gap: not stalled.
-        assert_eq!(verdict(&creeping, (28.5, 0.0, Some(7))), None);
     }
 }
