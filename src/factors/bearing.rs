@@ -87,7 +87,7 @@ impl Model for BearingFactor {
         Linearized::binary(1, self.residual(v), vars, [jp, jl])
     }
 
-    /// Through `δ` alone: [`super::sight_hessian`] of the bearing.
+    /// Through `δ` alone: `factors::sight_hessian` of the bearing.
     fn curvature(&self, v: &Values, q: &[f64; 3]) -> Option<super::Curvature> {
         let (x, m) = (&v.poses[self.pose], &v.landmarks[self.landmark]);
         let h = super::sight_hessian([m.x - x.x, m.y - x.y], 0.0, q[0]);

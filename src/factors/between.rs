@@ -16,7 +16,7 @@
 //!
 //! Second derivatives (Newton's term, [`Model::curvature`]): `e_t = A d − R_zᵀt_z` with `A = Rᵀ(θᵢ + θ_z)`,
 //! only through `θᵢ`: `∂²e_t/∂θᵢ² = −A d`, `∂²e_t/∂θᵢ∂tᵢ = −A'`, `∂²e_t/∂θᵢ∂tⱼ = A'`; `e_θ` is linear
-//! ([`super::frame_curvature`]).
+//! (`factors::frame_curvature`).
 
 use super::model::{FieldError, layout};
 use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, PoseHint};

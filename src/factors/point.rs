@@ -8,7 +8,7 @@
 //! ```
 //!
 //! Second derivatives (Newton's term, [`Model::curvature`]), only through `θ`: `∂²e/∂θ² = −Rᵀ(l − t)`,
-//! `∂²e/∂θ∂t = −dRᵀ/dθ`, `∂²e/∂θ∂l = dRᵀ/dθ` ([`super::frame_curvature`]).
+//! `∂²e/∂θ∂t = −dRᵀ/dθ`, `∂²e/∂θ∂l = dRᵀ/dθ` (`factors::frame_curvature`).
 
 use super::model::{FieldError, layout};
 use super::{G2oLayout, Information, Linearized, Model, Var, VarKind, VarList, LandmarkHint};

@@ -159,7 +159,7 @@ impl Model for RangeFactor {
         Linearized::from_parts(1, self.residual(v), &self.vars(), &jac)
     }
 
-    /// `e = s·r + b − z`: `s ∇²r` in `δ` ([`super::sight_hessian`]), and with a scale variable
+    /// `e = s·r + b − z`: `s ∇²r` in `δ` (`factors::sight_hessian`), and with a scale variable
     /// `∂²e/∂s∂m = δᵀ/r = −∂²e/∂s∂t`; the offset enters linearly.
     fn curvature(&self, v: &Values, q: &[f64; 3]) -> Option<super::Curvature> {
         let (dx, dy, r) = self.delta(v);

@@ -106,7 +106,7 @@ impl Model for RangeBearingFactor {
         )
     }
 
-    /// Through `δ` alone (`θ` enters linearly): [`super::sight_hessian`] weighted by the range's and the
+    /// Through `δ` alone (`θ` enters linearly): `factors::sight_hessian` weighted by the range's and the
     /// bearing's `q`.
     fn curvature(&self, v: &Values, q: &[f64; 3]) -> Option<super::Curvature> {
         let (x, m) = (&v.poses[self.pose], &v.landmarks[self.landmark]);
