@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Victoria Park side by side with g2o, the one peer that reads it (issue 12; docs/BENCHMARKS.md "Victoria Park
 # at the same χ²"). graphslam writes the GTSAM-text file as g2o with its odometry-composed start, then g2o and
-# graphslam's variants solve that file, interleaved, RUNS times each; prints the medians.
+# graphslam's variants solve that file, interleaved, RUNS times each; prints the medians. graphslam's default
+# start (the joint relaxation) reaches a lower minimum than the odometry start, so it is also written out and
+# g2o and graphslam are timed from it, to the same χ². A start's own time is added to graphslam's.
 #
 # usage: bench/victoria_park.sh [--runs N] [--venv DIR] [--data DIR]
 #   --venv  Python venv with g2opy (default: $VENV_REF or /work/.venv-ref)
@@ -24,7 +26,9 @@ out=$repo/target/bench-victoria-park
 mkdir -p "$out"
 (cd "$repo" && cargo build --release --quiet --bin graphslam)
 gs=$repo/target/release/graphslam
-"$gs" solve "$data/victoria_park/victoria_park.txt" --max-iterations 0 -o "$out/vp-init.g2o" >/dev/null 2>&1
+"$gs" solve "$data/victoria_park/victoria_park.txt" --init file --max-iterations 0 -o "$out/vp-init.g2o" >/dev/null 2>&1
+# graphslam's default start (the joint relaxation, DESIGN 41) as a file, so that g2o can start there too.
+"$gs" solve "$out/vp-init.g2o" --init chordal --max-iterations 0 -o "$out/vp-relaxed.g2o" >/dev/null 2>&1
 
 variants=(
     "g2o-59|$venv/bin/python $repo/bench/reference/g2o_lm.py $out/vp-init.g2o 59"
@@ -33,6 +37,9 @@ variants=(
     "graphslam --lm-damping identity|$gs solve $out/vp-init.g2o --init file --lm-damping identity --json"
     "graphslam --lm-damping identity --relative-decrease 1e-8|$gs solve $out/vp-init.g2o --init file --lm-damping identity --relative-decrease 1e-8 --max-iterations 1000 --json"
     "graphslam --algorithm dogleg|$gs solve $out/vp-init.g2o --init file --algorithm dogleg --json"
+    "graphslam default start (its time included)|$gs solve $out/vp-init.g2o --json"
+    "g2o-11 from graphslam's start|$venv/bin/python $repo/bench/reference/g2o_lm.py $out/vp-relaxed.g2o 11"
+    "graphslam from graphslam's start|$gs solve $out/vp-relaxed.g2o --init file --json"
 )
 : >"$out/runs.txt"
 for ((r = 1; r <= runs; r++)); do
@@ -41,7 +48,7 @@ for ((r = 1; r <= runs; r++)); do
         $(echo "${v#*|}") 2>/dev/null | python3 -c "
 import json, sys
 j = json.loads(sys.stdin.read().strip().splitlines()[-1])
-print('$name', j['iterations'], j['chi2_final'], j['seconds_optimize'], sep='\t')" >>"$out/runs.txt"
+print('$name', j['iterations'], j['chi2_final'], j['seconds_optimize'] + j.get('seconds_init', 0.0), sep='\t')" >>"$out/runs.txt"
     done
 done
 python3 - "$out/runs.txt" <<'PY'

@@ -422,6 +422,59 @@ fn freiburg_course_maps_the_world() {
 
 /// From odometry, plain LM stops in Victoria Park's local minimum near 5.03e5 (where g2o also ends); a Cauchy
 /// pass followed by a plain one (`--robust all:cauchy:1 --refine`) reaches a least-squares minimum ~80× lower.
+/// The joint chordal relaxation (headings, positions and trees at once, DESIGN 41) starts Victoria Park in
+/// the lower basin: `--init auto` takes it (χ² 6611 against the file's 1.3e8) and LM converges to 6184.12 in
+/// a few iterations, where the odometry start stops at 503458 (the test above).
+#[test]
+fn victoria_park_from_the_joint_relaxation_reaches_the_lower_minimum() {
+    let Some(path) = data("victoria_park/victoria_park.txt") else {
+        return;
+    };
+    let (p, _) = read(&path, &ReadOptions::default());
+    let (method, start) = solve::chordal::auto_estimate(&p, false).unwrap();
+    assert_eq!(method, solve::chordal::InitMethod::Chordal);
+    let chi_start = p.chi2(&start);
+    assert!(chi_start < 7000.0, "start χ² {chi_start}");
+    let q = Problem {
+        initial: start,
+        ..p.clone()
+    };
+    let s = solve::solve(&q, &Options::default()).unwrap();
+    assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+    assert!(s.summary.iterations <= 10, "{}", s.summary.iterations);
+    let chi = s.summary.chi2_final;
+    assert!(rel_diff(chi, 6184.12) < 1e-4, "χ² {chi}");
+}
+
+/// UTIAS MRCLAM1 likewise: from dead reckoning LM stops at χ² 316 887; from the joint relaxation it reaches
+/// 7982.55, 40 times lower, with a better path.
+#[test]
+fn utias_from_the_joint_relaxation_reaches_the_lower_minimum() {
+    let Some(dir) = data("utias_mrclam1") else {
+        return;
+    };
+    let (p, _) = read(&dir, &ReadOptions::default());
+    let t = p.truth.clone().unwrap();
+    let from_file = solve::solve(&p, &Options::default()).unwrap();
+    let (method, start) = solve::chordal::auto_estimate(&p, false).unwrap();
+    assert_eq!(method, solve::chordal::InitMethod::Chordal);
+    let q = Problem {
+        initial: start,
+        ..p.clone()
+    };
+    let s = solve::solve(&q, &Options::default()).unwrap();
+    assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+    let (a, b) = (from_file.summary.chi2_final, s.summary.chi2_final);
+    assert!(rel_diff(b, 7982.55) < 1e-4, "χ² {b}");
+    assert!(a > 30.0 * b, "from the file: χ² {a}");
+    let (_, ate_file, _) = pose_errors(&from_file.values, &t);
+    let (_, ate, _) = pose_errors(&s.values, &t);
+    assert!(
+        ate < ate_file && ate < 0.065,
+        "ATE {ate} (from the file {ate_file})"
+    );
+}
+
 #[test]
 #[cfg_attr(
     debug_assertions,

@@ -213,7 +213,9 @@ fn viewer_draws_lab1_and_lab3_in_headless_chromium() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    check_world(&chrome, dir.path(), "lab1", &[], &[0, 2, 3]);
+    // From dead reckoning, so that the slider has three steps to show (the default chordal start converges
+    // in two).
+    check_world(&chrome, dir.path(), "lab1", &["--init", "file"], &[0, 2, 3]);
     check_world(
         &chrome,
         dir.path(),

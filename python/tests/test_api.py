@@ -21,7 +21,7 @@ def test_lab1_solves_to_the_lab_figures_and_matches_the_cli(tmp_path):
     # The same world through the CLI: the file written and read back gives the same numbers.
     path = tmp_path / "lab1.g2o"
     run(cli(), "simulate", "lab1", "--seed", "1", "--out", path)
-    report = json.loads(run(cli(), "solve", path, "--json").stdout)
+    report = json.loads(run(cli(), "solve", path, "--init", "file", "--json").stdout)
     from_file = graphslam.read(path).solve()
     assert from_file.mae == pytest.approx(tuple(report["mae"]), abs=1e-12)
     assert from_file.chi2 == pytest.approx(report["chi2_final"], rel=1e-12)

@@ -16,12 +16,15 @@
 //!    Each is weighted by its translational information turned into the world frame. One sparse solve gives
 //!    every position.
 //!
-//! Landmarks are then placed from their first sightings from the new poses, as for a file without landmark
-//! vertices (the lab's `GraphSLAM_initialize`): sightings carry no relative rotation between poses, and
-//! with headings held at their relaxed values a joint linear solve over landmarks would let one drifted
-//! heading bend the whole map. Held poses (the problem's gauge) keep their value and enter as known terms; a variable that nothing in a step constrains
+//! A graph whose every landmark has a range-bearing or point sighting is relaxed whole instead, headings,
+//! positions and landmarks together ([`joint`]): its loops close through the landmarks, which the
+//! rotations alone do not see. Landmarks of other graphs (range-only, bearing-only) are placed from their
+//! first sightings from the new poses, as for a file without landmark vertices (the lab's
+//! `GraphSLAM_initialize`). Held poses (the problem's gauge) keep their value and enter as known terms; a variable that nothing in a step constrains
 //! keeps its current estimate, through a tiny pull (`1e-10` of the largest weight) towards it that also keeps
 //! every system positive definite. Biases are left as they are.
+
+pub mod joint;
 
 use super::SolveError;
 use super::linear_system::{BlockMatrix, Cholesky};
@@ -105,6 +108,8 @@ struct Reuse {
     pairs: Vec<(u32, u32)>,
     matrix: Option<BlockMatrix>,
     chol: Option<Cholesky>,
+    /// Whether `matrix` (or `chol`) holds the last system's factor.
+    factored: bool,
 }
 
 impl LinearLeastSquares {
@@ -156,9 +161,17 @@ impl LinearLeastSquares {
 
     /// The least-squares solution, with the pull towards the current values; `reuse` carries the symbolic
     /// factorization from one solve to the next.
-    fn solve(mut self, reuse: &mut Reuse) -> Result<Vec<[f64; 2]>, SolveError> {
+    fn solve(self, reuse: &mut Reuse) -> Result<Vec<[f64; 2]>, SolveError> {
+        let rhs = self.factorize(reuse)?;
+        solve_factored(reuse, &rhs)
+    }
+
+    /// Factorize the normal equations (with the pull towards the current values) into `reuse`, for
+    /// [`solve_factored`]; returns their right-hand side.
+    fn factorize(mut self, reuse: &mut Reuse) -> Result<Vec<[f64; 2]>, SolveError> {
         let n = self.current.len();
         if n == 0 {
+            reuse.factored = false;
             return Ok(Vec::new());
         }
         let eps = PULL * self.max_weight.max(1.0);
@@ -206,24 +219,40 @@ impl LinearLeastSquares {
         let not_positive = |s| {
             SolveError::LinearAlgebra(format!("chordal initialisation: pivot {s} is not positive"))
         };
-        let mut x: Vec<f64> = self.rhs.iter().flatten().copied().collect();
+        reuse.factored = false;
         match reuse.chol.as_mut() {
-            None => {
-                m.factorize_in_place().map_err(not_positive)?;
-                m.solve_with_factor(&mut x);
-            }
-            Some(chol) => {
-                chol.factorize(m).map_err(not_positive)?;
-                chol.solve_in_place(&mut x);
-            }
+            None => m.factorize_in_place().map_err(not_positive)?,
+            Some(chol) => chol.factorize(m).map_err(not_positive)?,
         }
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(SolveError::LinearAlgebra(
-                "chordal initialisation: the solution is not finite".into(),
-            ));
-        }
-        Ok(x.chunks(2).map(|c| [c[0], c[1]]).collect())
+        reuse.factored = true;
+        Ok(self.rhs)
     }
+}
+
+/// The solution of the system last factorized into `reuse` for the right-hand side `rhs`.
+fn solve_factored(reuse: &mut Reuse, rhs: &[[f64; 2]]) -> Result<Vec<[f64; 2]>, SolveError> {
+    if rhs.is_empty() {
+        return Ok(Vec::new());
+    }
+    let m = reuse.matrix.as_ref().filter(|_| reuse.factored);
+    let Some(m) = m else {
+        return Err(SolveError::LinearAlgebra(
+            "chordal: no factorization to solve with".into(),
+        ));
+    };
+    let mut x: Vec<f64> = rhs.iter().flatten().copied().collect();
+    match reuse.chol.as_mut() {
+        None => {
+            m.solve_with_factor(&mut x);
+        }
+        Some(chol) => chol.solve_in_place(&mut x),
+    }
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(SolveError::LinearAlgebra(
+            "chordal initialisation: the solution is not finite".into(),
+        ));
+    }
+    Ok(x.chunks(2).map(|c| [c[0], c[1]]).collect())
 }
 
 /// The unknown index of each free pose (`None`: held by the gauge).
@@ -371,9 +400,13 @@ pub fn chordal_poses(problem: &Problem, values: &Values) -> Result<Vec<Pose2>, S
     positions(problem, values, &theta, &mut reuse)
 }
 
-/// [`chordal_poses`], then every landmark from its first sightings from those poses (as a file without
-/// landmark vertices is initialised); biases are kept.
+/// The chordal estimate of every pose and landmark: where every landmark has a point-giving sighting, the
+/// joint relaxation ([`joint`]); otherwise [`chordal_poses`], then every landmark from its first sightings
+/// from those poses (as a file without landmark vertices is initialised). Biases are kept.
 pub fn chordal(problem: &Problem, values: &Values) -> Result<Values, SolveError> {
+    if joint::applies(problem) {
+        return joint::joint(problem, values);
+    }
     let poses = chordal_poses(problem, values)?;
     if problem.num_landmarks() == 0 {
         return Ok(Values {
@@ -399,8 +432,9 @@ pub fn chordal(problem: &Problem, values: &Values) -> Result<Values, SolveError>
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum InitMethod {
-    /// The lower-χ² of the file's estimate and the chordal one, where the problem has loop closures and the
-    /// solve is plain least squares; the file's estimate otherwise ([`auto_estimate`]).
+    /// The lower-χ² of the file's estimate and the chordal one, where the problem has loop closures or
+    /// landmarks the joint relaxation places, and the solve is plain least squares; the file's estimate
+    /// otherwise ([`auto_estimate`]).
     #[default]
     Auto,
     /// The estimate the file gives (its vertex lines; without them, the reader's spanning tree).
@@ -408,7 +442,8 @@ pub enum InitMethod {
     /// Every pose composed again along a breadth-first spanning tree of the relative-pose factors from the
     /// gauge, landmarks from their first sightings.
     SpanningTree,
-    /// [`chordal`]: headings by the chordal relaxation over every relative rotation, then positions.
+    /// [`chordal`]: headings by the chordal relaxation over every relative rotation (and, with landmarks,
+    /// every sighting), then positions and landmarks.
     Chordal,
     /// Dead reckoning: every pose composed along the relative-pose factors between consecutive poses only
     /// (odometry, controls, `i → i+1` edges), from the gauge; loop closures are not used. Landmarks from
@@ -446,8 +481,11 @@ impl InitMethod {
 /// below the file's: measured on M3500, intel and city10000 it starts at χ² 176, 383 and 607 against the
 /// file's 2.6e6, 1.8e6 and 6.5e8, and reaches the same optimum in 3 iterations instead of 5–7; on a
 /// 10⁵-pose Manhattan world it reaches the optimum where the file's odometry start stays in a local minimum
-/// (docs/BENCHMARKS.md). A file that holds a good estimate (an earlier solve) keeps it. Without loop
-/// closures the chordal estimate is the composed odometry, and under a robust kernel (`robust`) the file's
+/// (docs/BENCHMARKS.md). A file that holds a good estimate (an earlier solve) keeps it. Landmarks close
+/// loops too: where the joint relaxation places every landmark ([`joint::applies`]) it is computed and
+/// compared the same way (Victoria Park: χ² 6 611 against the file's 1.3·10⁸, and the optimum at 6 184
+/// where the file's start stops at 503 458; UTIAS: 7 983 where the file's stops at 316 887). Without loop
+/// closures or such landmarks the chordal estimate is the composed odometry, and under a robust kernel (`robust`) the file's
 /// estimate is kept: the relaxation weighs every loop closure fully, so false ones bend it (measured: with
 /// 10–50 % false closures `--robust auto` from the chordal start rejects hundreds of true closures).
 pub fn auto_estimate(problem: &Problem, robust: bool) -> Result<(InitMethod, Values), SolveError> {
@@ -455,7 +493,7 @@ pub fn auto_estimate(problem: &Problem, robust: bool) -> Result<(InitMethod, Val
         .factors
         .iter()
         .any(|f| matches!(f.pose_hint(), PoseHint::Link(i, j) if i.abs_diff(j) != 1));
-    if robust || !loops {
+    if robust || !(loops || joint::applies(problem)) {
         return Ok((InitMethod::File, problem.initial.clone()));
     }
     // A relaxation that cannot be computed (nothing relative to relax) leaves the file's estimate.
