@@ -38,8 +38,8 @@ variants=(
     "graphslam --lm-damping identity --relative-decrease 1e-8|$gs solve $out/vp-init.g2o --init file --lm-damping identity --relative-decrease 1e-8 --max-iterations 1000 --json"
     "graphslam --algorithm dogleg|$gs solve $out/vp-init.g2o --init file --algorithm dogleg --json"
     "graphslam default start (its time included)|$gs solve $out/vp-init.g2o --json"
-    "g2o-11 from graphslam's start|$venv/bin/python $repo/bench/reference/g2o_lm.py $out/vp-relaxed.g2o 11"
-    "graphslam from graphslam's start|$gs solve $out/vp-relaxed.g2o --init file --json"
+    "g2o-11 from the relaxed start|$venv/bin/python $repo/bench/reference/g2o_lm.py $out/vp-relaxed.g2o 11"
+    "graphslam from the relaxed start|$gs solve $out/vp-relaxed.g2o --init file --json"
 )
 : >"$out/runs.txt"
 for ((r = 1; r <= runs; r++)); do

@@ -18,7 +18,7 @@ use crate::factors::{Curvature, Factor, Linearized, MAX_VARS, Var};
 use crate::graph::{Problem, Values};
 
 pub use super::block_matrix::BlockMatrix;
-use super::block_matrix::index32;
+use super::block_matrix::{Scatter, index32};
 pub use super::cholesky::{Cholesky, Cholesky32, CholeskyOf, Precision};
 
 const NONE: usize = usize::MAX;
@@ -131,9 +131,9 @@ pub struct LinearSystem {
     /// The gradient `b = Σ JᵀWe` (`ξ = −b`), one entry per scalar unknown (the solver's driver moves it
     /// out as `ξ` after each linearization, leaving it empty).
     pub b: Vec<f64>,
-    /// For each active factor in turn, the pair id of each `(v, u)`, `v ≤ u`, of its free variables (in the
-    /// order [`accumulate`] visits them): where its `JᵀWJ` blocks go.
-    slots: Vec<u32>,
+    /// For each active factor in turn, where each `(v, u)`, `v ≤ u`, of its free variables goes in `Ω` (in
+    /// the order [`accumulate`] visits them): its `JᵀWJ` blocks' places.
+    slots: Slots,
     /// The factors in the system; empty: all. A pruned factor (a rejected outlier) is left out of the
     /// pattern, so it costs nothing in the factorization.
     active: Vec<bool>,
@@ -200,18 +200,25 @@ impl LinearSystem {
                 .count();
             count += free * (free + 1) / 2;
         }
-        let mut slots = Vec::with_capacity(count);
+        let mut pairs = Vec::with_capacity(count);
         for (_, f) in active_factors(problem, &active) {
             let block = free_blocks(f, &layout);
             for v in 0..MAX_VARS {
                 for u in v..MAX_VARS {
                     if block[v] != NONE && block[u] != NONE {
-                        let (p, t) = omega.pair(block[v], block[u]).expect("pair registered");
-                        slots.push(slot(p, t)?);
+                        pairs.push(omega.pair(block[v], block[u]).expect("pair registered"));
                     }
                 }
             }
         }
+        let slots = if count <= PLACED_SLOTS_MAX {
+            let placed: Option<Vec<Scatter>> = pairs.iter().map(|&p| omega.scatter(p)).collect();
+            Slots::Placed(placed.ok_or_else(too_large)?)
+        } else {
+            let ids: Result<Vec<u32>, SolveError> =
+                pairs.iter().map(|&(p, t)| slot(p, t)).collect();
+            Slots::Pairs(ids?)
+        };
         Ok(Self {
             layout,
             omega,
@@ -232,7 +239,7 @@ impl LinearSystem {
         let l = &self.layout;
         self.omega.heap_bytes()
             + self.b.capacity() * size_of::<f64>()
-            + self.slots.capacity() * size_of::<u32>()
+            + self.slots.heap_bytes()
             + self.active.capacity()
             + self.weight_seen.capacity() * size_of::<f32>()
             + (l.pose_block.capacity() + l.landmark_block.capacity() + l.bias_block.capacity())
@@ -340,9 +347,30 @@ impl LinearSystem {
         self.omega.zero();
         self.b.clear();
         self.b.resize(self.layout.n, 0.0);
+        // Moved out for the pass, which borrows the rest of the system mutably.
+        let slots = std::mem::replace(&mut self.slots, Slots::Pairs(Vec::new()));
+        let (chi2, curvature_added) = match &slots {
+            Slots::Placed(s) => self.accumulate_all(problem, values, robust, weights, s),
+            Slots::Pairs(s) => self.accumulate_all(problem, values, robust, weights, s),
+        };
+        self.slots = slots;
+        self.curvature_added = curvature_added;
+        chi2
+    }
+
+    /// [`LinearSystem::linearize`]'s pass over the active factors, adding through `slots`; returns the
+    /// robust cost and whether any curvature was added.
+    fn accumulate_all<S: Slot>(
+        &mut self,
+        problem: &Problem,
+        values: &Values,
+        robust: &RobustConfig,
+        weights: &FactorWeights,
+        slots: &[S],
+    ) -> (f64, bool) {
         let mut chi2 = 0.0;
         let mut slot = 0;
-        self.curvature_added = false;
+        let mut curvature_added = false;
         for (k, f) in active_factors(problem, &self.active) {
             let lin = f.linearize(values);
             let s = f.information().mahalanobis2(&lin.e);
@@ -353,7 +381,7 @@ impl LinearSystem {
                     t.w_b * (0..lin.dim).map(|c| info[r][c] * lin.e[c]).sum::<f64>()
                 });
                 let c = f.curvature(values, &q);
-                self.curvature_added |= c.is_some();
+                curvature_added |= c.is_some();
                 c
             } else {
                 None
@@ -362,7 +390,7 @@ impl LinearSystem {
                 f,
                 (&lin, curvature.as_ref()),
                 t,
-                &self.slots[slot..],
+                &slots[slot..],
                 &self.layout,
                 &mut self.omega,
                 &mut self.b,
@@ -370,7 +398,7 @@ impl LinearSystem {
             chi2 += rho;
             slot += used;
         }
-        chi2
+        (chi2, curvature_added)
     }
 
     /// `ξ = −Σ JᵀΩe` at `values` for plain least squares, `Ω` left as it is (the factorization it may hold
@@ -502,10 +530,60 @@ pub const WEIGHT_SOON: f32 = 1e-3;
 /// A factor in the system may leave when its weight falls below this.
 pub const WEIGHT_OUT: f32 = 1e-6;
 
-/// The bit of a slot that says its stored block is the transpose of the factor's `(v, u)` block.
+/// Up to this many slots a system holds each block's place in `Ω`'s values ([`Scatter`], 12 bytes a slot:
+/// a fifth off a pose graph's linearization); above it, each block's pair id (4 bytes, the places looked
+/// up at each addition), so that a large chain keeps within issue 8's 500 bytes per factor (measured at
+/// 10⁶ edges: 484 with pair ids, 508 with places). 3·10⁵ slots are about 10⁵ factors, 3.6 MB.
+pub const PLACED_SLOTS_MAX: usize = 300_000;
+
+/// Where each factor's blocks go in `Ω` ([`LinearSystem`]'s slots).
+enum Slots {
+    /// Each block's place in the values.
+    Placed(Vec<Scatter>),
+    /// Each block's pair id, its top bit [`TRANSPOSED`].
+    Pairs(Vec<u32>),
+}
+
+impl Slots {
+    fn heap_bytes(&self) -> usize {
+        match self {
+            Slots::Placed(s) => s.capacity() * std::mem::size_of::<Scatter>(),
+            Slots::Pairs(s) => s.capacity() * std::mem::size_of::<u32>(),
+        }
+    }
+}
+
+/// A slot: adds a factor's block to `Ω`.
+trait Slot {
+    /// Add `h` (`dims`: rows, columns; `diagonal`: a diagonal block) to `omega` at this slot.
+    fn add(&self, omega: &mut BlockMatrix, dims: (usize, usize), diagonal: bool, h: &[[f64; 3]; 3]);
+}
+
+impl Slot for Scatter {
+    #[inline]
+    fn add(
+        &self,
+        omega: &mut BlockMatrix,
+        dims: (usize, usize),
+        diagonal: bool,
+        h: &[[f64; 3]; 3],
+    ) {
+        omega.add_scattered(self, dims, diagonal, h);
+    }
+}
+
+impl Slot for u32 {
+    #[inline]
+    fn add(&self, omega: &mut BlockMatrix, _: (usize, usize), _: bool, h: &[[f64; 3]; 3]) {
+        // The stored block is (max, min): transposed when v's block comes first.
+        omega.add_block(((self & !TRANSPOSED) as usize, self & TRANSPOSED != 0), h);
+    }
+}
+
+/// The bit of a pair-id slot that says its stored block is the transpose of the factor's `(v, u)` block.
 const TRANSPOSED: u32 = 1 << 31;
 
-/// A slot: pair id `p`, and whether the stored block is transposed.
+/// A pair-id slot: pair id `p`, and whether the stored block is transposed.
 fn slot(p: usize, transposed: bool) -> Result<u32, SolveError> {
     let p = index32(p)?;
     if p & TRANSPOSED != 0 {
@@ -514,6 +592,13 @@ fn slot(p: usize, transposed: bool) -> Result<u32, SolveError> {
         )));
     }
     Ok(if transposed { p | TRANSPOSED } else { p })
+}
+
+/// The error of a system whose values outgrow the 31-bit indices of its slots.
+fn too_large() -> SolveError {
+    SolveError::LinearAlgebra(
+        "the linear system is too large: its values exceed the 2³¹ that its slots can index".into(),
+    )
 }
 
 /// Mark in `mask` the heaviest factor of every free variable that has none marked.
@@ -584,11 +669,11 @@ fn jt_omega(jac: &[[f64; 3]; 3], info: &[[f64; 3]; 3], e: &[f64; 3]) -> ([[f64; 
 /// [`Term`]), and Newton's `curvature` where given, its blocks going to the pairs at the head of `slot`.
 /// Returns its cost and how many of `slot`'s pairs it used.
 #[inline]
-fn accumulate(
+fn accumulate<S: Slot>(
     f: &Factor,
     (lin, curvature): (&Linearized, Option<&Curvature>),
     t: Term,
-    slot: &[u32],
+    slot: &[S],
     layout: &Layout,
     omega: &mut BlockMatrix,
     b: &mut [f64],
@@ -649,9 +734,8 @@ fn accumulate(
                     }
                 }
             }
-            // The stored block is (max, min): transposed when v's block comes first.
-            let s = slot[used];
-            omega.add_block(((s & !TRANSPOSED) as usize, s & TRANSPOSED != 0), &h);
+            let dims = (lin.vars[v].dim(), lin.vars[u].dim());
+            slot[used].add(omega, dims, u == v, &h);
             used += 1;
         }
     }
