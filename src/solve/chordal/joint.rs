@@ -342,9 +342,10 @@ fn anchor(problem: &Problem, values: &Values) -> Option<(usize, f64)> {
     }
 }
 
-/// The most inverse-iteration steps (measured: Victoria Park settles in 4, dlr is still turning by 0.01 rad
-/// after 10 but starts no better for more).
-const MAX_STEPS: usize = 10;
+/// The most inverse-iteration steps (measured: Victoria Park settles in 4; dlr is still turning by 0.02 rad
+/// after 5, and its solve takes the same 4 iterations from the start of 10 steps, 3 ms later; from 3
+/// steps it takes 5).
+const MAX_STEPS: usize = 5;
 /// The largest heading change (radians) of an inverse-iteration step that ends the iteration: far below
 /// what Gauss–Newton's first step corrects.
 const SETTLED: f64 = 1e-2;
