@@ -381,6 +381,22 @@ fn block_order(block_dim: &[usize], off: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>) 
     (pos, block_at)
 }
 
+/// The position of each block in `order`, when `order` is a permutation of `nb` blocks.
+fn positions(order: &[u32], nb: usize) -> Option<Vec<u32>> {
+    if order.len() != nb {
+        return None;
+    }
+    let mut pos = vec![u32::MAX; nb];
+    for (k, &b) in order.iter().enumerate() {
+        let slot = pos.get_mut(b as usize)?;
+        if *slot != u32::MAX {
+            return None;
+        }
+        *slot = k as u32;
+    }
+    Some(pos)
+}
+
 impl BlockMatrix {
     /// The pattern holding every diagonal block and the given off-diagonal block pairs (any order).
     ///
@@ -434,9 +450,26 @@ impl BlockMatrix {
         offset: &[usize],
         pairs: impl IntoIterator<Item = (usize, usize)>,
     ) -> Result<Self, SolveError> {
+        Self::try_new_in_place_in_order(block_dim, offset, pairs, None)
+    }
+
+    /// [`BlockMatrix::try_new_in_place`] in a given elimination order of the blocks (`order[k]`: the
+    /// block eliminated `k`-th); `None`, or one that is not a permutation of the blocks: its own.
+    pub fn try_new_in_place_in_order(
+        block_dim: &[usize],
+        offset: &[usize],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+        order: Option<&[u32]>,
+    ) -> Result<Self, SolveError> {
         let nb = block_dim.len();
         let off = off_diagonal_pairs(nb, pairs)?;
-        let (pos, block_at) = block_order(block_dim, &off);
+        let (pos, block_at) = match order.and_then(|o| positions(o, nb)) {
+            Some(pos) => {
+                let block_at = order.map_or_else(Vec::new, <[u32]>::to_vec);
+                (pos, block_at)
+            }
+            None => block_order(block_dim, &off),
+        };
         // The lower pattern by column position, then L's with the fill.
         let mut start = vec![0usize; nb + 1];
         for &(a, b) in &off {

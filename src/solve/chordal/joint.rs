@@ -367,7 +367,10 @@ fn spectral_headings(
         ..values.clone()
     };
     let u = Unknowns::new(problem, &origin, file, true, Some(a));
-    let mut reuse = Reuse::default();
+    let mut reuse = Reuse {
+        order: Some(relaxed_order(problem, values, &u)),
+        ..Reuse::default()
+    };
     let base = assemble(problem, &u, None, false).factorize(&mut reuse)?;
     let mut theta = file.to_vec();
     let mut r: Vec<[f64; 2]> = file.iter().map(|t| [t.cos(), t.sin()]).collect();
@@ -402,6 +405,63 @@ fn spectral_headings(
     let d = heading - theta[a];
     theta.iter_mut().for_each(|t| *t += d);
     Ok(theta)
+}
+
+/// An elimination order for the spectral step's unknowns `u`: the order of the last solve's (positions and
+/// landmarks, computed here and so cached for it and for the solver's own system, decision 35), each
+/// pose's heading vector just before its position. One AMD instead of two (measured on dlr: the relaxed
+/// system's own took 4–5 ms of the start's 28).
+fn relaxed_order(problem: &Problem, values: &Values, u: &Unknowns) -> Vec<u32> {
+    let last = Unknowns::new(problem, values, u.theta, false, None);
+    let n = last.len(problem);
+    let unknown = |t: Term| match t {
+        Term::Unknown(k) => Some(k),
+        Term::Known(_) => None,
+    };
+    // The block pairs of the last solve's system: what `assemble` adds with the headings held.
+    let pair = |a: Term, b: Term| unknown(a).zip(unknown(b));
+    let pairs: Vec<(usize, usize)> = problem
+        .factors
+        .iter()
+        .filter_map(|f| match f {
+            Factor::Between(b) => pair(last.position(b.j), last.position(b.i)),
+            Factor::Odometry(o) => pair(last.position(o.j), last.position(o.i)),
+            Factor::RangeBearing(s)
+                if range_bearing_point(s.range, s.bearing, &s.information).is_some() =>
+            {
+                pair(last.landmark(s.landmark), last.position(s.pose))
+            }
+            Factor::Point(s) => pair(last.landmark(s.landmark), last.position(s.pose)),
+            _ => None,
+        })
+        .collect();
+    let graph = crate::solve::ordering::BlockGraph::new(n, || pairs.iter().copied());
+    let order = crate::solve::ordering::block_order_of(graph, &vec![2; n]);
+    // Each unknown of the last solve is a pose's position or a landmark.
+    let mut pose_of = vec![usize::MAX; n];
+    for (i, k) in last.position.iter().enumerate() {
+        if let Some(k) = k {
+            pose_of[*k] = i;
+        }
+    }
+    let mut expanded = Vec::with_capacity(u.len(problem));
+    // A pose held in the last solve (the gauge) has only its heading here: first.
+    for (i, h) in u.heading.iter().enumerate() {
+        if let (Some(h), None) = (h, last.position[i]) {
+            expanded.push(*h as u32);
+        }
+    }
+    for &k in &order {
+        let k = k as usize;
+        match pose_of[k] {
+            usize::MAX => expanded.push((u.landmark0 + k - last.landmark0) as u32),
+            i => {
+                expanded.extend(u.heading[i].map(|h| h as u32));
+                expanded.extend(u.position[i].map(|p| p as u32));
+            }
+        }
+    }
+    expanded
 }
 
 /// The joint relaxation's estimate of every pose and landmark (module doc). Biases are kept.

@@ -110,6 +110,8 @@ struct Reuse {
     chol: Option<Cholesky>,
     /// Whether `matrix` (or `chol`) holds the last system's factor.
     factored: bool,
+    /// The elimination order of the unknowns for the next pattern (`None`: the matrix's own).
+    order: Option<Vec<u32>>,
 }
 
 impl LinearLeastSquares {
@@ -187,10 +189,11 @@ impl LinearLeastSquares {
             reuse.chol = None;
             let dims = vec![2; n];
             let offsets: Vec<usize> = (0..n).map(|a| 2 * a).collect();
-            let m = BlockMatrix::try_new_in_place(
+            let m = BlockMatrix::try_new_in_place_in_order(
                 &dims,
                 &offsets,
                 pairs.iter().map(|&(a, b)| (a as usize, b as usize)),
+                reuse.order.as_deref(),
             )?;
             if !m.factorizes_in_place() {
                 reuse.chol = Some(Cholesky::new(&m)?);
