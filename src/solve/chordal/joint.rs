@@ -1,6 +1,6 @@
 //! The chordal relaxation of a graph with landmarks: every heading, position and landmark at once.
 //!
-//! A pose graph's loops are closed by relative rotations, which [`super::headings`] relaxes alone. A
+//! A pose graph's loops are closed by relative rotations, which `chordal`'s heading step relaxes alone. A
 //! landmark graph (Victoria Park, UTIAS, the lab) closes its loops through the landmarks: two poses that see
 //! the same landmark constrain their relative heading only through the sightings' positions, so a
 //! relaxation of the rotations alone is the composed odometry. With each heading relaxed to a vector
@@ -27,9 +27,10 @@
 //! `Σ|rᵢ|² = n`: the generalised eigenvector of smallest eigenvalue of the normal equations `A`, found by
 //! inverse iteration (`A y = M x`, `M` selecting the heading vectors, then `x = y` scaled) from the file's
 //! headings, with one factorization of `A` and one solve per step, until no heading moves by more than
-//! [`SETTLED`]. The answer, blind to a global rotation, is turned onto the held pose's heading. With
-//! absolute measurements (or several held poses) the residuals have constants, the scale is fixed by them,
-//! and one linear solve with the held poses known gives the headings.
+//! `SETTLED` (0.01 rad) or after `MAX_STEPS` (5). The answer, blind to a global rotation, is turned onto
+//! the anchor's heading (the held pose, or the lab's lone pose prior). With absolute measurements (or
+//! several held poses) the residuals have constants, the scale is fixed by them, and one linear solve with
+//! the held poses known gives the headings.
 //!
 //! While `rᵢ` is unknown, a translational residual's information, given in the pose's frame, cannot be
 //! turned into the world; those solves weigh it isotropically by `√det W`, the same in every frame.
