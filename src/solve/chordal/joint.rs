@@ -160,72 +160,40 @@ fn assemble(
     frame: Option<&[f64]>,
     priors: bool,
 ) -> LinearLeastSquares {
-    let values = u.values;
     let unit = |t: f64| [t.cos(), t.sin()];
-    let mut current = vec![[0.0; 2]; u.len(problem)];
-    for (i, p) in values.poses.iter().enumerate() {
-        if let Some(k) = u.heading[i] {
-            current[k] = unit(u.theta[i]);
-        }
-        if let Some(k) = u.position[i] {
-            current[k] = [p.x, p.y];
-        }
-    }
-    for (j, m) in values.landmarks.iter().enumerate() {
-        current[u.landmark0 + j] = [m.x, m.y];
-    }
     // A weight given in pose i's frame (rotated further by `extra`), in the world.
     let weigh = |i: usize, extra: f64, w: &M2| match frame {
         Some(t) => to_world(&rot(t[i] + extra), w),
         None => isotropic(w),
     };
-    let minus = scale(&I2, -1.0);
-    let mut ls = LinearLeastSquares::new(current);
+    let mut ls = LinearLeastSquares::new(current(problem, u));
     for f in &problem.factors {
         match f {
             Factor::Between(b) => {
-                let (i, j) = (b.i, b.j);
-                let t = turning([b.measurement.x, b.measurement.y]);
-                let w = weigh(i, b.measurement.theta, &xy_block(&b.information));
-                let terms = [
-                    (u.position(j), I2),
-                    (u.position(i), minus),
-                    (u.heading(i), scale(&t, -1.0)),
-                ];
-                ls.add(&terms, [0.0; 2], w);
-                let r = rot(b.measurement.theta);
-                let w = scale(&I2, b.information.get(2, 2));
-                ls.add(
-                    &[(u.heading(j), I2), (u.heading(i), scale(&r, -1.0))],
-                    [0.0; 2],
-                    w,
-                );
+                let m = &b.measurement;
+                let w = weigh(b.i, m.theta, &xy_block(&b.information));
+                translation(&mut ls, u, (b.i, b.j), turning([m.x, m.y]), w);
+                rotation(&mut ls, u, (b.i, b.j), m.theta, b.information.get(2, 2));
             }
             Factor::Odometry(o) => {
-                let (i, j) = (o.i, o.j);
                 // Thrun's motion noise is given in the world frame.
-                let w = xy_block(&o.information);
-                let terms = [
-                    (u.position(j), I2),
-                    (u.position(i), minus),
-                    (u.heading(i), scale(&I2, -o.control.ds)),
-                ];
-                ls.add(&terms, [0.0; 2], w);
-                let r = rot(o.control.dtheta);
-                let w = scale(&I2, o.information.get(2, 2));
-                ls.add(
-                    &[(u.heading(j), I2), (u.heading(i), scale(&r, -1.0))],
-                    [0.0; 2],
-                    w,
+                let t = scale(&I2, o.control.ds);
+                translation(&mut ls, u, (o.i, o.j), t, xy_block(&o.information));
+                rotation(
+                    &mut ls,
+                    u,
+                    (o.i, o.j),
+                    o.control.dtheta,
+                    o.information.get(2, 2),
                 );
             }
             Factor::Gyro(g) => {
-                let r = rot(g.rate * g.dt);
-                let w = scale(&I2, g.information.get(0, 0));
-                ls.add(
-                    &[(u.heading(g.j), I2), (u.heading(g.i), scale(&r, -1.0))],
-                    [0.0; 2],
-                    w,
+                rotation(
+                    &mut ls,
+                    u,
+                    (g.i, g.j),
+                    g.rate * g.dt,
+                    g.information.get(0, 0),
                 );
             }
             Factor::RangeBearing(s) => {
@@ -262,6 +230,49 @@ fn assemble(
         }
     }
     ls
+}
+
+/// The current value of each of `u`'s unknowns (what the solve's tiny pull holds on to).
+fn current(problem: &Problem, u: &Unknowns) -> Vec<[f64; 2]> {
+    let values = u.values;
+    let mut current = vec![[0.0; 2]; u.len(problem)];
+    for (i, p) in values.poses.iter().enumerate() {
+        if let Some(k) = u.heading[i] {
+            current[k] = [u.theta[i].cos(), u.theta[i].sin()];
+        }
+        if let Some(k) = u.position[i] {
+            current[k] = [p.x, p.y];
+        }
+    }
+    for (j, m) in values.landmarks.iter().enumerate() {
+        current[u.landmark0 + j] = [m.x, m.y];
+    }
+    current
+}
+
+/// `tⱼ − tᵢ − T rᵢ` with weight `w` (world frame).
+fn translation(ls: &mut LinearLeastSquares, u: &Unknowns, (i, j): (usize, usize), t: M2, w: M2) {
+    let terms = [
+        (u.position(j), I2),
+        (u.position(i), scale(&I2, -1.0)),
+        (u.heading(i), scale(&t, -1.0)),
+    ];
+    ls.add(&terms, [0.0; 2], w);
+}
+
+/// `rⱼ − Rot(Δθ) rᵢ` with weight `w` on both coordinates.
+fn rotation(
+    ls: &mut LinearLeastSquares,
+    u: &Unknowns,
+    (i, j): (usize, usize),
+    dtheta: f64,
+    w: f64,
+) {
+    let terms = [
+        (u.heading(j), I2),
+        (u.heading(i), scale(&rot(dtheta), -1.0)),
+    ];
+    ls.add(&terms, [0.0; 2], scale(&I2, w));
 }
 
 /// The solution `x` of a problem over `u`, read back by variable.
