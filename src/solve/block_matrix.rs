@@ -381,6 +381,27 @@ fn block_order(block_dim: &[usize], off: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>) 
     (pos, block_at)
 }
 
+/// The lower triangle of the pattern of `off` with the blocks at positions `pos`, by column position: each
+/// column's first entry in `rows` (`start`, `nb + 1` of them) and the row position of each entry.
+fn lower_pattern(nb: usize, off: &[(u32, u32)], pos: &[u32]) -> (Vec<usize>, Vec<u32>) {
+    let mut start = vec![0usize; nb + 1];
+    for &(a, b) in off {
+        start[pos[a as usize].min(pos[b as usize]) as usize + 1] += 1;
+    }
+    for c in 0..nb {
+        start[c + 1] += start[c];
+    }
+    let mut rows = vec![0u32; off.len()];
+    let mut fill_at = start.clone();
+    for &(a, b) in off {
+        let (pa, pb) = (pos[a as usize], pos[b as usize]);
+        let c = pa.min(pb) as usize;
+        rows[fill_at[c]] = pa.max(pb);
+        fill_at[c] += 1;
+    }
+    (start, rows)
+}
+
 /// The position of each block in `order`, when `order` is a permutation of `nb` blocks.
 fn positions(order: &[u32], nb: usize) -> Option<Vec<u32>> {
     if order.len() != nb {
@@ -464,29 +485,11 @@ impl BlockMatrix {
         let nb = block_dim.len();
         let off = off_diagonal_pairs(nb, pairs)?;
         let (pos, block_at) = match order.and_then(|o| positions(o, nb)) {
-            Some(pos) => {
-                let block_at = order.map_or_else(Vec::new, <[u32]>::to_vec);
-                (pos, block_at)
-            }
+            Some(pos) => (pos, order.map_or_else(Vec::new, <[u32]>::to_vec)),
             None => block_order(block_dim, &off),
         };
         // The lower pattern by column position, then L's with the fill.
-        let mut start = vec![0usize; nb + 1];
-        for &(a, b) in &off {
-            start[pos[a as usize].min(pos[b as usize]) as usize + 1] += 1;
-        }
-        for c in 0..nb {
-            start[c + 1] += start[c];
-        }
-        let mut rows = vec![0u32; off.len()];
-        let mut fill_at = start.clone();
-        for &(a, b) in &off {
-            let (pa, pb) = (pos[a as usize], pos[b as usize]);
-            let c = pa.min(pb) as usize;
-            rows[fill_at[c]] = pa.max(pb);
-            fill_at[c] += 1;
-        }
-        drop(fill_at);
+        let (start, rows) = lower_pattern(nb, &off, &pos);
         let dim: Vec<u8> = block_at
             .iter()
             .map(|&b| block_dim[b as usize] as u8)
