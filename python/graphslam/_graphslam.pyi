@@ -82,8 +82,9 @@ class Problem:
         ``--robust`` ("auto", "gnc", "loops:dcs:1", "all:huber:1.345", ...). max_iterations: 100 (20 for
         graphslam) by default. tolerance: the lab's state-change test. linear_solver: "cholesky" or "schur".
         init: "file" (the problem's own estimate; the default here), "auto" (the CLI's default: chordal
-        where the graph has loop closures, no robust kernel is given and it lowers chi2), "odometry",
-        "spanning-tree" or "chordal". refine: with robust, solve again without kernels.
+        where the graph has loop closures or landmarks seen by range and bearing or as points, no robust
+        kernel is given and it lowers chi2; Victoria Park from "file" stops in a local minimum, chi2
+        503458, from "auto" it reaches 6184), "odometry", "spanning-tree" or "chordal". refine: with robust, solve again without kernels.
         motion_noise (σx, σy, σθ) and measurement_noise (σr, σb) override a lab problem's noise.
         reassociate: after a robust solve, give rejected sightings a second chance at another landmark, as the
         CLI does unless ``--no-reassociate`` (the moves are in the report's ``outliers.reassociated``).
