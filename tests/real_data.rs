@@ -446,6 +446,34 @@ fn victoria_park_from_the_joint_relaxation_reaches_the_lower_minimum() {
     assert!(rel_diff(chi, 6184.12) < 1e-4, "χ² {chi}");
 }
 
+/// `diagnose` names Victoria Park's odometry start as the cause of its high χ²: from the chordal start (the
+/// joint relaxation) the same solve converges 81 times lower (about 11 s: diagnose's robust and noise checks
+/// run too).
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "about two minutes in a debug build; run with --release"
+)]
+fn victoria_park_diagnose_names_the_poor_start() {
+    let Some(path) = data("victoria_park/victoria_park.txt") else {
+        return;
+    };
+    let (p, _) = read(&path, &ReadOptions::default());
+    let d = graphslam::diagnose::diagnose(&p, &Options::default());
+    let f = d
+        .findings
+        .iter()
+        .find(|f| f.code == "cause-poor-start")
+        .unwrap_or_else(|| {
+            panic!(
+                "{:?}",
+                d.findings.iter().map(|f| f.code).collect::<Vec<_>>()
+            )
+        });
+    assert_eq!(f.fix.as_deref(), Some("--init chordal"));
+    assert!(f.message.contains("6.1841e3"), "{}", f.message);
+}
+
 /// UTIAS MRCLAM1 likewise: from dead reckoning LM stops at χ² 316 887; from the joint relaxation it reaches
 /// 7982.55, 40 times lower, with a better path.
 #[test]
