@@ -317,10 +317,13 @@ fn sighting(ls: &mut LinearLeastSquares, u: &Unknowns, (i, m): (usize, usize), z
 pub fn applies(problem: &Problem) -> bool {
     let mut placed = vec![false; problem.num_landmarks()];
     for f in &problem.factors {
-        if let Factor::RangeBearing(s) = f {
-            placed[s.landmark] = true;
-        } else if let Factor::Point(s) = f {
-            placed[s.landmark] = true;
+        let sighted = match f {
+            Factor::RangeBearing(s) => s.landmark,
+            Factor::Point(s) => s.landmark,
+            _ => continue,
+        };
+        if let Some(p) = placed.get_mut(sighted) {
+            *p = true;
         }
     }
     !placed.is_empty() && placed.iter().all(|&p| p)
