@@ -184,6 +184,13 @@ fn the_audit_holds_out_a_false_closure_that_tls_accepted() {
     let plain = solve::solve(&c.problem, &options).unwrap();
     assert!(plain.audited.is_empty());
     assert!(ate(&plain.values, &reference.values) > 0.05);
+    // The second round starts from the first's answer: 4 iterations there, 15 in all (from the file's
+    // start it took 11, 22 in all).
+    assert!(
+        s.summary.iterations <= 18,
+        "{} iterations",
+        s.summary.iterations
+    );
 }
 
 /// city10000 with 10 % false closures, seed 7: the composed odometry puts two poses 30.8 m apart 3.3 m
@@ -531,4 +538,34 @@ fn true_sightings_that_tls_rejects_are_restored_by_the_leave_one_out_test() {
         assert!((a / b - 1.0).abs() < 0.01, "MAE {k}: {a} against plain {b}");
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// city10000 with half its loop closures false, seed 7: both starts accept a false closure that the
+/// composed odometry fits, and nothing stands out alone by the end of the warm phase. The bend then grew
+/// through the TLS phase, each reclassification rejecting more true closures: 94 iterations to a bent
+/// answer, then a second round (105 in all). Now a TLS phase still going after
+/// `gnc::TLS_CREEP_ITERATIONS` audits itself, drops the closure that stands alone, and goes back to its
+/// warm phase from there: one round to the clean optimum.
+#[test]
+fn a_creeping_tls_phase_audits_itself_and_drops_the_false_closure() {
+    let Some(clean) = g2o("city10000") else {
+        return;
+    };
+    let reference = solve::solve(&clean, &Options::default()).unwrap();
+    let c = false_loops_seeded(&clean, 0.5, 7);
+    let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
+    let planted: BTreeSet<usize> = c.false_factors.iter().copied().collect();
+    eprintln!("{:?}, {} iterations", s.audited, s.summary.iterations);
+    assert_eq!(s.audited.len(), 1);
+    let dropped_at = s.audited[0].iteration.expect("dropped within the start");
+    assert!(dropped_at > gnc::TLS_CREEP_ITERATIONS, "at {dropped_at}");
+    assert!(planted.contains(&s.audited[0].factor));
+    assert!(rel(s.summary.chi2_final, reference.summary.chi2_final) < 1e-6);
+    assert!(ate(&s.values, &reference.values) < 1e-3);
+    assert!(rejected(&s).is_superset(&planted));
+    assert!(
+        s.summary.iterations <= 40,
+        "{} iterations",
+        s.summary.iterations
+    );
 }

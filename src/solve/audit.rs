@@ -30,8 +30,9 @@
 //! - `t` is at least a tenth of the largest `t` (the dominant ones only: closures strained by the bend
 //!   it causes are judged again in the next round, after it is gone).
 //!
-//! `--robust auto` then solves again from the start with the suspects held as known outliers
-//! ([`super::RobustConfig::outliers`]), at most [`MAX_ROUNDS`] times. Measured on M3500, intel and
+//! `--robust auto` then solves again from that answer with the suspects held as known outliers
+//! ([`super::RobustConfig::outliers`]), at most [`MAX_ROUNDS`] times: its warm phase weighs the closures
+//! the bend made TLS reject again, and they pull the bend out. Measured on M3500, intel and
 //! city10000 with 10 % and 50 % false closures, seeds 1–12 (docs/BENCHMARKS.md): every false closure
 //! that TLS accepted had `t` ≥ 92, no true closure of a correct solution was a suspect (largest true `t`:
 //! 15 on M3500, 22 on city10000, 47 on intel).
@@ -70,8 +71,9 @@ pub struct Suspect {
     pub threshold: f64,
     /// Which audit round found it (1 for the first).
     pub round: usize,
-    /// Set when a warm phase still creeping found it ([`lone_suspect`]): the iteration of that start at
-    /// which it was dropped. The start then went on without it.
+    /// Set when a start still creeping found it ([`lone_suspect`]; in its warm phase,
+    /// [`super::gnc::CREEP_ITERATIONS`], or its TLS phase, [`super::gnc::TLS_CREEP_ITERATIONS`]): the
+    /// iteration of that start at which it was dropped. The start then went on without it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub iteration: Option<usize>,
 }
@@ -105,8 +107,8 @@ pub fn suspects(
     Ok(out)
 }
 
-/// The audit of an estimate the solve has not converged to (a warm phase still creeping after
-/// [`super::gnc::CREEP_ITERATIONS`]): the one accepted closure that is a suspect by [`suspects`]' tests
+/// The audit of an estimate the solve has not converged to (a start still creeping after
+/// [`super::gnc::CREEP_ITERATIONS`] warm or [`super::gnc::TLS_CREEP_ITERATIONS`] TLS steps): the one accepted closure that is a suspect by [`suspects`]' tests
 /// and stands [`GAP`] times above every other accepted closure, if there is one. Mid-way the closures
 /// that the bend strains stand out too (city10000 with 10 % false closures, seed 7, twelve iterations
 /// in: the false closure at 739 times the spread, a true one at 76), so only a lone culprit is named.

@@ -419,8 +419,9 @@ fn inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
 }
 
 /// `--robust auto` with its audit ([`audit`]): while accepted loop closures stand out by their deleted
-/// residuals, solve again from the start with them held as known outliers (at most [`audit::MAX_ROUNDS`]
-/// times). The times and iterations of every round are counted; the starts reported are the last round's.
+/// residuals, solve again from the answer with them held as known outliers (at most [`audit::MAX_ROUNDS`]
+/// times). The times and iterations of every round are counted; the starts reported are the last round's,
+/// the initial χ² the file's.
 fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
     let audit_round = (!options.robust.no_audit).then_some(1);
     let (mut solution, mut early, mut sys) = solve_auto(problem, options, audit_round)?;
@@ -430,6 +431,7 @@ fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, Solve
     let mut options = options.clone();
     let mut audited = Vec::new();
     let (mut seconds, mut iterations) = (0.0, 0);
+    let chi2_initial = solution.summary.chi2_initial;
     for round in 1..=audit::MAX_ROUNDS {
         // Closures a creeping warm phase dropped ([`gnc::CREEP_ITERATIONS`]) stay out of later rounds.
         let dropped = std::mem::take(&mut solution.audited);
@@ -455,11 +457,19 @@ fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, Solve
         audited.extend(found);
         seconds += solution.summary.seconds_optimize;
         iterations += solution.summary.iterations;
-        (solution, early, sys) = solve_auto(problem, &options, Some(round + 1))?;
+        // From the answer, not the file's start: the warm phase's kernel weighs again the true closures
+        // the bend had TLS reject, and they pull it out (M3500 with half its closures false, seeds 7, 9
+        // and 11: 3–4 iterations instead of 10–11, the same answers).
+        let from_answer = Problem {
+            initial: std::mem::take(&mut solution.values),
+            ..problem.clone()
+        };
+        (solution, early, sys) = solve_auto(&from_answer, &options, Some(round + 1))?;
     }
     audited.append(&mut solution.audited);
     solution.summary.seconds_optimize += seconds;
     solution.summary.iterations += iterations;
+    solution.summary.chi2_initial = chi2_initial;
     solution.audited = audited;
     Ok(solution)
 }

@@ -143,7 +143,7 @@ pub(crate) fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize)
     for a in &o.audited {
         let (when, then) = match a.iteration {
             Some(i) => (
-                format!(", a warm phase still creeping after {i} iterations"),
+                format!(", a start still creeping after {i} iterations"),
                 "the start went on without it",
             ),
             None => (String::new(), "solved again without it"),

@@ -81,6 +81,19 @@ pub const CREEP_ITERATIONS: usize = 12;
 /// marginals cost about a third of a clean solve there.
 pub const CREEP_DECREASE: f64 = 1e-2;
 
+/// A TLS phase (the μ schedule and the frozen weights after it) still going after this many
+/// linearizations is creeping: `--robust auto` audits its estimate ([`super::audit::lone_suspect`]) and,
+/// when one closure stands out alone, drops it and goes back to the warm phase from where it stands.
+/// Measured on the first rounds of the 108 corrupted files of seeds 1–18 (216 starts): 203 ended their
+/// TLS phase within 3 linearizations, 212 within 6 and the losing start of M3500 50 % seed 13 after 8;
+/// the four starts that accepted a false closure the odometry fits (city10000 50 %, seeds 7 and 16) took
+/// 19–83, the bend growing as each reclassification rejected more true closures, and the audit at the end
+/// found it at 3 000–7 700 times the closures' spread.
+pub const TLS_CREEP_ITERATIONS: usize = 8;
+
+/// How many closures one start's creeping audits may drop.
+const MAX_DROPPED: usize = 3;
+
 /// How many times the final classification may send the run back to its last phase.
 pub const MAX_RECLASSIFY: usize = 3;
 
@@ -139,6 +152,10 @@ pub struct Gnc<'a> {
     audit_round: Option<usize>,
     /// The closures that audit dropped: they weigh 0 for the rest of the run.
     dropped: Vec<Suspect>,
+    /// Linearizations since the warm phase ended ([`TLS_CREEP_ITERATIONS`]).
+    tls_iterations: usize,
+    /// Linearizations before the current phase began, for the iteration a suspect is reported at.
+    earlier_iterations: usize,
 }
 
 impl<'a> Gnc<'a> {
@@ -178,6 +195,8 @@ impl<'a> Gnc<'a> {
             creep_from: f64::NAN,
             audit_round: None,
             dropped: Vec::new(),
+            tls_iterations: 0,
+            earlier_iterations: 0,
         }
     }
 
@@ -209,6 +228,44 @@ impl<'a> Gnc<'a> {
         {
             return false;
         }
+        self.drop_lone_suspect(lin, values, round)
+    }
+
+    /// A TLS phase still going after [`TLS_CREEP_ITERATIONS`] has built a bend the frozen weights hold
+    /// (true closures that contradict it rejected): audit it, and when one closure stands out alone, drop
+    /// it and go back to the warm phase from here, whose kernel lets the rejected closures pull the bend
+    /// out. Whether one was dropped.
+    fn audit_creeping_tls(&mut self, lin: &mut Linearization, values: &Values) -> bool {
+        let Some(round) = self.audit_round else {
+            return false;
+        };
+        self.tls_iterations += 1;
+        if self.tls_iterations != TLS_CREEP_ITERATIONS + 1 || self.dropped.len() >= MAX_DROPPED {
+            return false;
+        }
+        // The weights the audit judges are the ones the last step was made with.
+        if !self.drop_lone_suspect(lin, values, round) {
+            return false;
+        }
+        self.earlier_iterations += self.warm_iterations + self.tls_iterations - 1;
+        self.phase = Phase::Warm;
+        self.loss = self.options.loss;
+        (self.mu, self.then_tls, self.reclassified) = (f64::NAN, false, 0);
+        (self.warm_iterations, self.tls_iterations) = (1, 0);
+        self.last_ratios.clear();
+        lin.weights.warm = Some(self.warm_kernel);
+        true
+    }
+
+    /// Audit `values` over the factors the solve keeps and drop the closure that stands out alone
+    /// ([`audit::lone_suspect`]), if one does; every other factor weighs 1 again. Whether one was
+    /// dropped.
+    fn drop_lone_suspect(
+        &mut self,
+        lin: &mut Linearization,
+        values: &Values,
+        round: usize,
+    ) -> bool {
         let robust = &lin.options.robust;
         let Some(mut weights) = robust::final_weights(lin.problem, robust, &lin.weights, values)
         else {
@@ -228,7 +285,7 @@ impl<'a> Gnc<'a> {
             &weights,
             robust,
             round,
-            CREEP_ITERATIONS,
+            self.earlier_iterations + self.warm_iterations + self.tls_iterations - 1,
         );
         let Ok(Some(suspect)) = found else {
             return false;
@@ -550,6 +607,13 @@ impl StepPolicy for Gnc<'_> {
     }
 
     fn reweight(&mut self, lin: &mut Linearization, values: &Values) -> bool {
+        // GM's schedule from the convex end (the fallback) takes its twenty steps by design.
+        if self.phase != Phase::Warm
+            && self.loss == GncLoss::Tls
+            && self.audit_creeping_tls(lin, values)
+        {
+            return true;
+        }
         if self.phase == Phase::Done && self.loss == GncLoss::Tls {
             return false;
         }
