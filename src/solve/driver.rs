@@ -269,6 +269,16 @@ pub fn run_keeping(
         }
     }
     final_rank(&mut lin, &values, &mut rec, &*policy, linearized)?;
+    // A converged robust run ends on the factor of its final weights (a change of weights would have
+    // linearized again), unless the rank test or the damping changed it.
+    let lambda = policy.damping().map_or(0.0, |d| d.lambda().unwrap_or(0.0));
+    lin.sys.factor_at_answer = stop.converged()
+        && !lin.options.robust.is_plain()
+        && lin.sys.omega.factorizes_in_place()
+        && !lin.sys.omega.holds_matrix()
+        && lin.sys.omega.represents_matrix()
+        && !lin.sys.curvature_added
+        && lambda <= ANSWER_FACTOR_DAMPING;
     let weights = robust::final_weights(problem, &options.robust, &lin.weights, &values);
     let mut solution = rec.finish(values, stop);
     solution.summary.factor_precision = lin.solver.precision();
@@ -276,6 +286,12 @@ pub fn run_keeping(
     solution.pruned = lin.sys.pruned_count();
     Ok((solution, lin.sys))
 }
+
+/// The largest Levenberg-Marquardt λ (relative to `Ω`'s diagonal, Marquardt's scaling) at which the
+/// factor a run ends on stands for the answer's `Ω` in the audit's marginals
+/// ([`LinearSystem::factor_at_answer`]): the marginals then move by about that fraction, far inside the
+/// audit's factor-of-three gaps. Converged runs end at 10⁻¹⁰–10⁻⁴.
+pub const ANSWER_FACTOR_DAMPING: f64 = 1e-3;
 
 /// In a robust solve: factorize only the factors that weigh ([`LinearSystem::next_pattern`]). Rejected
 /// outliers leave the pattern, so the factorizations cost about what the clean problem's do (random false

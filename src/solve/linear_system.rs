@@ -146,6 +146,11 @@ pub struct LinearSystem {
     /// Whether the last linearization added any curvature (some model under [`LinearSystem::curvature`]
     /// gave it): the step is then Newton's.
     pub curvature_added: bool,
+    /// Set by the driver at the end of a run: `Ω` is stored in place and its values hold the factor of
+    /// the last linearization, Gauss-Newton's `JᵀWJ` with the final weights, damped by at most
+    /// [`super::driver::ANSWER_FACTOR_DAMPING`] of its diagonal, made one converged step before the
+    /// answer. What the audit's marginals may use instead of linearizing and factorizing again.
+    pub factor_at_answer: bool,
 }
 
 impl LinearSystem {
@@ -229,6 +234,7 @@ impl LinearSystem {
             weight_seen: Vec::new(),
             curvature: false,
             curvature_added: false,
+            factor_at_answer: false,
         })
     }
 

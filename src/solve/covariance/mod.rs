@@ -365,7 +365,9 @@ pub type Predicted = Vec<Option<[[f64; 3]; 3]>>;
 
 /// [`predicted_covariances_of_kept`] for the factors in `which`, in a solve's own system `sys`, factorized
 /// in place ([`super::in_place`]): linearized again at `values` with `weights` and factorized in its
-/// pattern, so that no new analysis is made; the selected inverse is taken in the same storage. The
+/// pattern, so that no new analysis is made, or, where the run ended on the factor of its final weights
+/// ([`LinearSystem::factor_at_answer`], which this takes), that factor as it is; the selected inverse is
+/// taken in the same storage. The
 /// pattern holds the factors the solve last kept (pruned ones weigh next to nothing): a factor outside it
 /// gets `None`. `None` in all when `sys` is not stored for the in-place factorization, or `Ω` is not
 /// positive definite there (the caller then takes [`predicted_covariances_of_kept`], whose errors name the
@@ -384,11 +386,13 @@ pub fn predicted_covariances_in(
         gnc: weights.to_vec(),
         ..FactorWeights::default()
     };
-    sys.linearize(problem, values, &RobustConfig::default(), &scale);
-    if sys.omega.diagonal().iter().any(|d| !d.is_finite()) {
-        return None;
+    if !std::mem::take(&mut sys.factor_at_answer) {
+        sys.linearize(problem, values, &RobustConfig::default(), &scale);
+        if sys.omega.diagonal().iter().any(|d| !d.is_finite()) {
+            return None;
+        }
+        sys.omega.factorize_in_place().ok()?;
     }
-    sys.omega.factorize_in_place().ok()?;
     let sigma = sys.omega.selected_inverse()?;
     let (omega, layout) = (&sys.omega, &sys.layout);
     let sigma_block = |ba: usize, bb: usize, _: usize, _: usize| {
