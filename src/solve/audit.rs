@@ -37,7 +37,9 @@
 //! that TLS accepted had `t` ≥ 92, no true closure of a correct solution was a suspect (largest true `t`:
 //! 15 on M3500, 22 on city10000, 47 on intel).
 
-use super::covariance::{predicted_covariances_in, predicted_covariances_of_kept};
+use super::covariance::{
+    predicted_covariances_from_answer, predicted_covariances_in, predicted_covariances_of_kept,
+};
 use super::linear_system::LinearSystem;
 use super::{RobustConfig, Solution, SolveError};
 use crate::factors::Information;
@@ -197,8 +199,10 @@ fn scores(
     if accepted.len() < 10 {
         return Ok(None);
     }
-    let in_place =
-        sys.and_then(|sys| predicted_covariances_in(sys, problem, values, weights, &accepted));
+    let in_place = sys.and_then(|sys| {
+        predicted_covariances_from_answer(sys, problem, values)
+            .or_else(|| predicted_covariances_in(sys, problem, values, weights, &accepted))
+    });
     let h = match in_place {
         Some(h) => h?,
         None => predicted_covariances_of_kept(problem, values, weights)?,

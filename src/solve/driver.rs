@@ -272,18 +272,23 @@ pub fn run_keeping(
     // A converged robust run ends on the factor of its final weights (a change of weights would have
     // linearized again), unless the rank test or the damping changed it.
     let lambda = policy.damping().map_or(0.0, |d| d.lambda().unwrap_or(0.0));
-    lin.sys.factor_at_answer = stop.converged()
+    let at_answer = stop.converged()
         && !lin.options.robust.is_plain()
-        && lin.sys.omega.factorizes_in_place()
-        && !lin.sys.omega.holds_matrix()
-        && lin.sys.omega.represents_matrix()
         && !lin.sys.curvature_added
         && lambda <= ANSWER_FACTOR_DAMPING;
+    lin.sys.factor_at_answer = at_answer
+        && lin.sys.omega.factorizes_in_place()
+        && !lin.sys.omega.holds_matrix()
+        && lin.sys.omega.represents_matrix();
+
     let weights = robust::final_weights(problem, &options.robust, &lin.weights, &values);
     let mut solution = rec.finish(values, stop);
     solution.summary.factor_precision = lin.solver.precision();
     solution.weights = weights;
     solution.pruned = lin.sys.pruned_count();
+    if at_answer && !lin.sys.omega.factorizes_in_place() {
+        lin.sys.answer_factor = lin.solver.into_cholesky();
+    }
     Ok((solution, lin.sys))
 }
 

@@ -42,6 +42,12 @@ pub trait SparseSolver {
         x.copy_from_slice(&d);
         dot
     }
+    /// The double-precision Cholesky of the full system, holding its last factorization, where that is
+    /// what this solver is: what the audit's marginals may read at the end of a run
+    /// ([`LinearSystem::answer_factor`]).
+    fn into_cholesky(self: Box<Self>) -> Option<Cholesky> {
+        None
+    }
 }
 
 /// The linear system of `problem` over `layout` (factors marked in `active`; empty: all) stored as `kind`
@@ -165,6 +171,10 @@ impl SparseSolver for Deferred {
             None => vec![f64::NAN; rhs.len()],
         }
     }
+
+    fn into_cholesky(self: Box<Self>) -> Option<Cholesky> {
+        self.inner.and_then(|inner| inner.into_cholesky())
+    }
 }
 
 /// Sparse Cholesky of the full system.
@@ -185,6 +195,10 @@ impl SparseSolver for FullCholesky {
 
     fn factor_len(&self) -> usize {
         self.0.factor_len()
+    }
+
+    fn into_cholesky(self: Box<Self>) -> Option<Cholesky> {
+        Some(self.0)
     }
 }
 

@@ -151,6 +151,9 @@ pub struct LinearSystem {
     /// [`super::driver::ANSWER_FACTOR_DAMPING`] of its diagonal, made one converged step before the
     /// answer. What the audit's marginals may use instead of linearizing and factorizing again.
     pub factor_at_answer: bool,
+    /// The same for a system that faer factorizes (stored in its order, not in place): the Cholesky of
+    /// the last linearization, handed over by the solver at the end of the run.
+    pub answer_factor: Option<Cholesky>,
 }
 
 impl LinearSystem {
@@ -235,6 +238,7 @@ impl LinearSystem {
             curvature: false,
             curvature_added: false,
             factor_at_answer: false,
+            answer_factor: None,
         })
     }
 

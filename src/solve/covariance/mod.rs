@@ -274,6 +274,30 @@ fn predicted(
 ) -> Result<Vec<Option<[[f64; 3]; 3]>>, SolveError> {
     problem.validate_values(values)?;
     let (sys, chol) = factorize_at(problem, values, weights, prune)?;
+    predicted_from(problem, values, &sys, &chol)
+}
+
+/// [`predicted_covariances_of_kept`] of the factors in `sys`'s pattern from a solve's own factor: the
+/// Cholesky the run ended on ([`LinearSystem::answer_factor`], which this takes), where there is one;
+/// `None` otherwise. No analysis, linearization or factorization is made.
+pub fn predicted_covariances_from_answer(
+    sys: &mut LinearSystem,
+    problem: &Problem,
+    values: &Values,
+) -> Option<Result<Predicted, SolveError>> {
+    let chol = sys.answer_factor.take()?;
+    chol.factor()?;
+    let checked = problem.validate_values(values).map_err(SolveError::from);
+    Some(checked.and_then(|()| predicted_from(problem, values, sys, &chol)))
+}
+
+/// `H` of each factor in `sys`'s pattern from `chol`, its factorization.
+fn predicted_from(
+    problem: &Problem,
+    values: &Values,
+    sys: &LinearSystem,
+    chol: &Cholesky,
+) -> Result<Vec<Option<[[f64; 3]; 3]>>, SolveError> {
     let (symbolic, l) = chol.factor().expect("factorized");
     let factor = Supernodes::new(symbolic, l)?;
     let sigma = factor.selected_inverse()?;

@@ -338,72 +338,73 @@ fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
 }
 
 /// A converged GNC run ends on the factor of its final weights, and the audit's marginals taken from it
-/// (`LinearSystem::factor_at_answer`) are those of the answer to within the damping and the last step:
-/// the same as linearizing and factorizing again there, to 10⁻⁴.
+/// are those of the answer to within the damping and the last step: the same as linearizing and
+/// factorizing again there, to 10⁻⁴. Stored in place (`LinearSystem::factor_at_answer`) on a small
+/// world, in faer's supernodal factor (`LinearSystem::answer_factor`) on one dense with closures.
 #[test]
 fn the_audit_reads_the_marginals_from_the_factor_the_run_ended_on() {
     use crate::corrupt::{CorruptOptions, OutlierKind, corrupt};
     use crate::sim::manhattan::{ManhattanOptions, manhattan};
-    let clean = manhattan(&ManhattanOptions {
-        poses: 300,
-        ..ManhattanOptions::default()
-    })
-    .unwrap();
-    let c = corrupt(
-        &clean,
-        &CorruptOptions {
+    for (poses, closure_probability, in_place) in [(300, 0.5, true), (3000, 1.0, false)] {
+        let clean = manhattan(&ManhattanOptions {
+            poses,
+            closure_probability,
+            ..ManhattanOptions::default()
+        })
+        .unwrap();
+        let corruption = CorruptOptions {
             fraction: 0.2,
             kind: OutlierKind::Loops,
             seed: 1,
-        },
-    )
-    .unwrap();
-    let problem = &c.problem;
-    let options = Options {
-        robust: RobustConfig::parse("gnc").unwrap(),
-        ..Options::default()
-    };
-    let run = || {
+        };
+        let problem = &corrupt(&clean, &corruption).unwrap().problem;
+        let options = Options {
+            robust: RobustConfig::parse("gnc").unwrap(),
+            ..Options::default()
+        };
         let inner = Box::new(levenberg_marquardt::Marquardt::new(&options.lm));
         let mut policy = gnc::Gnc::new(problem, options.robust.gnc.unwrap(), &[], None, inner);
-        driver::run_keeping(problem, &options, &mut policy).unwrap()
-    };
-    let (s, mut kept) = run();
-    assert!(
-        kept.factor_at_answer,
-        "a converged in-place run ends on its factor"
-    );
-    let (_, mut again) = run();
-    again.factor_at_answer = false;
-    let weights = s.weights.clone().unwrap();
-    let closures: Vec<usize> = (0..problem.factors.len())
-        .filter(|&k| problem.factors[k].is_loop_closure() && weights[k] >= 0.5)
-        .collect();
-    let marginals = |sys: &mut LinearSystem| {
-        covariance::predicted_covariances_in(sys, problem, &s.values, &weights, &closures)
-            .unwrap()
-            .unwrap()
-    };
-    let (from_factor, fresh) = (marginals(&mut kept), marginals(&mut again));
-    assert!(
-        !kept.factor_at_answer,
-        "the flag is taken: the values hold a new factor next time"
-    );
-    let mut compared = 0;
-    for &k in &closures {
-        let (Some(a), Some(b)) = (from_factor[k], fresh[k]) else {
-            continue;
+        let (s, mut sys) = driver::run_keeping(problem, &options, &mut policy).unwrap();
+        assert_eq!(sys.omega.factorizes_in_place(), in_place, "{poses} poses");
+        assert!(
+            sys.factor_at_answer || sys.answer_factor.is_some(),
+            "{poses} poses: no factor kept"
+        );
+        let weights = s.weights.clone().unwrap();
+        let closures: Vec<usize> = (0..problem.factors.len())
+            .filter(|&k| problem.factors[k].is_loop_closure() && weights[k] >= 0.5)
+            .collect();
+        let from_factor = if in_place {
+            covariance::predicted_covariances_in(&mut sys, problem, &s.values, &weights, &closures)
+        } else {
+            covariance::predicted_covariances_from_answer(&mut sys, problem, &s.values)
         };
-        for i in 0..3 {
-            for j in 0..3 {
-                let scale = (b[i][i] * b[j][j]).sqrt();
-                assert!(
-                    (a[i][j] - b[i][j]).abs() <= 1e-4 * scale,
-                    "factor {k}: {a:?} vs {b:?}"
-                );
+        let from_factor = from_factor.unwrap().unwrap();
+        assert!(
+            !sys.factor_at_answer && sys.answer_factor.is_none(),
+            "the factor is taken"
+        );
+        let fresh =
+            covariance::predicted_covariances_of_kept(problem, &s.values, &weights).unwrap();
+        let mut compared = 0;
+        for &k in &closures {
+            let (Some(a), Some(b)) = (from_factor[k], fresh[k]) else {
+                continue;
+            };
+            for i in 0..3 {
+                for j in 0..3 {
+                    let scale = (b[i][i] * b[j][j]).sqrt();
+                    assert!(
+                        (a[i][j] - b[i][j]).abs() <= 1e-4 * scale,
+                        "{poses} poses, factor {k}: {a:?} vs {b:?}"
+                    );
+                }
             }
+            compared += 1;
         }
-        compared += 1;
+        assert!(
+            compared >= 10,
+            "{poses} poses: {compared} closures compared"
+        );
     }
-    assert!(compared >= 10, "{compared} closures compared");
 }
