@@ -569,3 +569,28 @@ fn a_creeping_tls_phase_audits_itself_and_drops_the_false_closure() {
         s.summary.iterations
     );
 }
+
+/// Dogleg inside `--robust auto`: its first step is Gauss-Newton's, not held to the first trust radius
+/// (Δ₀ = 1). GNC weighs the factors again at each iteration from the estimate, and from steps of norm 1
+/// around the file's start the warm phase settled in a wrong basin: intel with half its loop closures
+/// false ended at χ² 16 466 (seed 1) and 11 432 (seed 2) against the clean 359.996.
+#[test]
+fn robust_auto_with_dogleg_reaches_the_clean_optimum() {
+    let Some(clean) = g2o("intel") else { return };
+    let reference = solve::solve(&clean, &Options::default()).unwrap();
+    for seed in [1, 2] {
+        let c = false_loops_seeded(&clean, 0.5, seed);
+        let s = solve_with(&c.problem, Algorithm::Dogleg, "auto", false);
+        let planted: BTreeSet<usize> = c.false_factors.iter().copied().collect();
+        eprintln!(
+            "seed {seed}: χ² {}, {} iterations",
+            s.summary.chi2_final, s.summary.iterations
+        );
+        assert!(
+            rel(s.summary.chi2_final, reference.summary.chi2_final) < 1e-6,
+            "seed {seed}"
+        );
+        assert!(ate(&s.values, &reference.values) < 1e-3, "seed {seed}");
+        assert!(rejected(&s).is_superset(&planted), "seed {seed}");
+    }
+}

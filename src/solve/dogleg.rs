@@ -67,6 +67,12 @@ impl<'a> Dogleg<'a> {
             predicted: f64::NAN,
         }
     }
+
+    /// The same with a first trust radius of `radius` instead.
+    pub fn with_radius(mut self, radius: f64) -> Self {
+        self.radius = radius;
+        self
+    }
 }
 
 impl StepPolicy for Dogleg<'_> {

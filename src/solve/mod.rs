@@ -401,12 +401,36 @@ fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
     if robust.auto {
         return solve_audited(problem, options);
     }
-    let method = inner_method(options);
     let mut policy: Box<dyn driver::StepPolicy + '_> = match robust.gnc {
-        Some(gnc) => Box::new(gnc::Gnc::new(problem, gnc, &robust.inliers, None, method)),
-        None => method,
+        Some(gnc) => {
+            let inner = gnc_inner_method(options);
+            Box::new(gnc::Gnc::new(problem, gnc, &robust.inliers, None, inner))
+        }
+        None => inner_method(options),
     };
     driver::run(problem, options, policy.as_mut())
+}
+
+/// Dogleg's first trust radius under graduated non-convexity ([`gnc_inner_method`]): no limit on a
+/// first step in practice (coordinates are bounded by 10⁹, decision 15).
+pub const GNC_DOGLEG_FIRST_RADIUS: f64 = 1e9;
+
+/// The optimizer `options` name, as the step policy inside graduated non-convexity: as
+/// [`inner_method`], but dogleg's first step is not held to its first trust radius
+/// ([`GNC_DOGLEG_FIRST_RADIUS`]). GNC weighs the factors again at every iteration from the estimate, and a
+/// first step held to Δ₀ = 1 (GTSAM's default, and a fine one for a plain solve) leaves the warm phase
+/// reweighting around the file's start: `--robust auto --algorithm dogleg` on intel with half its loop
+/// closures false ended at χ² 5 698–9 630 on all six seeds (the clean optimum is 359.996), as at 1,
+/// and city10000's corrupted files ran for minutes; from a first Gauss-Newton step they end at the clean
+/// optimum as LM does.
+fn gnc_inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
+    match options.algorithm {
+        Algorithm::Dogleg => {
+            let first = options.dogleg.initial_radius.max(GNC_DOGLEG_FIRST_RADIUS);
+            Box::new(dogleg::Dogleg::new(&options.dogleg).with_radius(first))
+        }
+        _ => inner_method(options),
+    }
 }
 
 /// The optimizer `options` name, as a step policy.
@@ -537,9 +561,15 @@ fn run_start(
     let inliers = &options.robust.inliers[..];
     let kernel = gnc::WARM_KERNELS[index];
     let entry = gnc::RaceEntry { race, start: index };
-    let mut policy = gnc::Gnc::new(problem, gnc, inliers, Some(kernel), inner_method(options))
-        .racing(race, index)
-        .auditing(audit_round);
+    let mut policy = gnc::Gnc::new(
+        problem,
+        gnc,
+        inliers,
+        Some(kernel),
+        gnc_inner_method(options),
+    )
+    .racing(race, index)
+    .auditing(audit_round);
     let (mut solution, mut sys) = driver::run_keeping(problem, options, &mut policy)?;
     solution.audited = policy.take_dropped();
     let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
