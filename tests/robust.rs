@@ -203,22 +203,35 @@ fn a_creeping_warm_phase_audits_itself_and_drops_the_false_closure() {
     let Some(clean) = g2o("city10000") else {
         return;
     };
-    let reference = solve::solve(&clean, &Options::default()).unwrap();
-    let c = false_loops_seeded(&clean, 0.1, 7);
+    let dropped_at = one_round_without_the_false_closure(&clean, 0.1, 7, 30);
+    assert_eq!(dropped_at, gnc::CREEP_ITERATIONS);
+}
+
+/// `--robust auto` on `clean` with `fraction` false loop closures (seed `seed`): one false closure is
+/// dropped within a start (not by a second round), and the clean optimum is reached in at most
+/// `max_iterations`. Returns the iteration at which it was dropped.
+fn one_round_without_the_false_closure(
+    clean: &Problem,
+    fraction: f64,
+    seed: u64,
+    max_iterations: usize,
+) -> usize {
+    let reference = solve::solve(clean, &Options::default()).unwrap();
+    let c = false_loops_seeded(clean, fraction, seed);
     let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
     let planted: BTreeSet<usize> = c.false_factors.iter().copied().collect();
     eprintln!("{:?}, {} iterations", s.audited, s.summary.iterations);
     assert_eq!(s.audited.len(), 1);
-    assert_eq!(s.audited[0].iteration, Some(gnc::CREEP_ITERATIONS));
     assert!(planted.contains(&s.audited[0].factor));
     assert!(rel(s.summary.chi2_final, reference.summary.chi2_final) < 1e-6);
     assert!(ate(&s.values, &reference.values) < 1e-3);
     assert!(rejected(&s).is_superset(&planted));
     assert!(
-        s.summary.iterations <= 30,
+        s.summary.iterations <= max_iterations,
         "{} iterations",
         s.summary.iterations
     );
+    s.audited[0].iteration.expect("dropped within the start")
 }
 
 /// The new kernels on clean files (`loops:KERNEL`, LM and dogleg): the plain χ² at the robust estimate is
@@ -551,23 +564,8 @@ fn a_creeping_tls_phase_audits_itself_and_drops_the_false_closure() {
     let Some(clean) = g2o("city10000") else {
         return;
     };
-    let reference = solve::solve(&clean, &Options::default()).unwrap();
-    let c = false_loops_seeded(&clean, 0.5, 7);
-    let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
-    let planted: BTreeSet<usize> = c.false_factors.iter().copied().collect();
-    eprintln!("{:?}, {} iterations", s.audited, s.summary.iterations);
-    assert_eq!(s.audited.len(), 1);
-    let dropped_at = s.audited[0].iteration.expect("dropped within the start");
+    let dropped_at = one_round_without_the_false_closure(&clean, 0.5, 7, 40);
     assert!(dropped_at > gnc::TLS_CREEP_ITERATIONS, "at {dropped_at}");
-    assert!(planted.contains(&s.audited[0].factor));
-    assert!(rel(s.summary.chi2_final, reference.summary.chi2_final) < 1e-6);
-    assert!(ate(&s.values, &reference.values) < 1e-3);
-    assert!(rejected(&s).is_superset(&planted));
-    assert!(
-        s.summary.iterations <= 40,
-        "{} iterations",
-        s.summary.iterations
-    );
 }
 
 /// Dogleg inside `--robust auto`: its first step is Gauss-Newton's, not held to the first trust radius
