@@ -411,8 +411,9 @@ fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveErr
     driver::run(problem, options, policy.as_mut())
 }
 
-/// Dogleg's first trust radius under graduated non-convexity ([`gnc_inner_method`]): no limit on a
-/// first step in practice (coordinates are bounded by 10⁹, decision 15).
+/// Dogleg's first trust radius under graduated non-convexity (`--robust gnc` and `auto`, whose weights
+/// follow the estimate): no limit on a first step in practice (coordinates are bounded by 10⁹,
+/// docs/DESIGN.md decisions 15 and 44).
 pub const GNC_DOGLEG_FIRST_RADIUS: f64 = 1e9;
 
 /// The optimizer `options` name, as the step policy inside graduated non-convexity: as
