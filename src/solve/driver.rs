@@ -269,27 +269,39 @@ pub fn run_keeping(
         }
     }
     final_rank(&mut lin, &values, &mut rec, &*policy, linearized)?;
-    // A converged robust run ends on the factor of its final weights (a change of weights would have
-    // linearized again), unless the rank test or the damping changed it.
-    let lambda = policy.damping().map_or(0.0, |d| d.lambda().unwrap_or(0.0));
-    let at_answer = stop.converged()
-        && !lin.options.robust.is_plain()
-        && !lin.sys.curvature_added
-        && lambda <= ANSWER_FACTOR_DAMPING;
-    lin.sys.factor_at_answer = at_answer
-        && lin.sys.omega.factorizes_in_place()
-        && !lin.sys.omega.holds_matrix()
-        && lin.sys.omega.represents_matrix();
-
     let weights = robust::final_weights(problem, &options.robust, &lin.weights, &values);
+    let converged = stop.converged();
     let mut solution = rec.finish(values, stop);
     solution.summary.factor_precision = lin.solver.precision();
     solution.weights = weights;
     solution.pruned = lin.sys.pruned_count();
-    if at_answer && !lin.sys.omega.factorizes_in_place() {
-        lin.sys.answer_factor = lin.solver.into_cholesky();
-    }
+    keep_factor_at_answer(&mut lin, &*policy, converged);
     Ok((solution, lin.sys))
+}
+
+/// A converged robust run ends on the factor of its final weights (a change of weights would have
+/// linearized again), unless the rank test or the damping changed it: mark it for the audit's marginals
+/// ([`LinearSystem::factor_at_answer`] in place; faer's Cholesky handed over as
+/// [`LinearSystem::answer_factor`] otherwise).
+fn keep_factor_at_answer(lin: &mut Linearization, policy: &dyn StepPolicy, converged: bool) {
+    let lambda = policy.damping().map_or(0.0, |d| d.lambda().unwrap_or(0.0));
+    let at_answer = converged
+        && !lin.options.robust.is_plain()
+        && !lin.sys.curvature_added
+        && lambda <= ANSWER_FACTOR_DAMPING;
+    if !at_answer {
+        return;
+    }
+    let omega = &lin.sys.omega;
+    if omega.factorizes_in_place() {
+        lin.sys.factor_at_answer = !omega.holds_matrix() && omega.represents_matrix();
+    } else {
+        let solver = std::mem::replace(
+            &mut lin.solver,
+            Box::new(Deferred::new(super::LinearSolver::Cholesky, 0)),
+        );
+        lin.sys.answer_factor = solver.into_cholesky();
+    }
 }
 
 /// The largest Levenberg-Marquardt λ (relative to `Ω`'s diagonal, Marquardt's scaling) at which the
