@@ -421,9 +421,9 @@ pub const GNC_DOGLEG_FIRST_RADIUS: f64 = 1e9;
 /// ([`GNC_DOGLEG_FIRST_RADIUS`]). GNC weighs the factors again at every iteration from the estimate, and a
 /// first step held to Δ₀ = 1 (GTSAM's default, and a fine one for a plain solve) leaves the warm phase
 /// reweighting around the file's start: `--robust auto --algorithm dogleg` on intel with half its loop
-/// closures false ended at χ² 5 698–9 630 on all six seeds (the clean optimum is 359.996), as at 1,
-/// and city10000's corrupted files ran for minutes; from a first Gauss-Newton step they end at the clean
-/// optimum as LM does.
+/// closures false ended at χ² 5 698–16 466 on all six seeds (the clean optimum is 359.996), and
+/// city10000's corrupted files ran for minutes; from a first Gauss-Newton step 34 of the 36 files of
+/// seeds 1–6 end at the clean optimum, as with LM (docs/DESIGN.md decision 44).
 fn gnc_inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
     match options.algorithm {
         Algorithm::Dogleg => {
