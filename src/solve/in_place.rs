@@ -237,15 +237,26 @@ impl Columns<'_> {
                 values[v + packed(d, j) + i - j] -= s;
             }
         }
-        for q in pk + 1..self.below(kk).end {
+        // `K`'s rows below `J` are contiguous in `K`'s panel, and mostly in runs in `J`'s too: each run
+        // of rows that is contiguous in both is one update of long columns, which the compiler vectorizes
+        // (runs average 3–4 blocks on intel and M3500). `K`'s values lie before `J`'s (`kk < c`).
+        let (src, dst) = values.split_at_mut(v);
+        let end = self.below(kk).end;
+        let mut q = pk + 1;
+        while q < end {
             let r = self.pairs[q].0 as usize;
-            let (rq, rr) = (self.rel[q] as usize, map[r] as usize);
-            let rows = (off_k + rq, hk, v + tri + rr, h);
-            match self.dim_of::<U>(r) {
-                3 => rows_update::<3>(values, &ljk, rows, (d, dk, 3)),
-                2 => rows_update::<2>(values, &ljk, rows, (d, dk, 2)),
-                dr => rows_update::<0>(values, &ljk, rows, (d, dk, dr)),
+            let (from, to) = (off_k + self.rel[q] as usize, tri + map[r] as usize);
+            let mut len = self.dim_of::<U>(r);
+            q += 1;
+            while q < end {
+                let r = self.pairs[q].0 as usize;
+                if tri + map[r] as usize != to + len {
+                    break;
+                }
+                len += self.dim_of::<U>(r);
+                q += 1;
             }
+            run_update::<D, DK>(src, dst, &ljk, (from, hk, to, h), (d, dk, len));
         }
     }
 
@@ -444,23 +455,57 @@ fn backward_rows<const D: usize, const DR: usize>(
     }
 }
 
-/// `A_RJ −= L_RK L_JKᵀ` for one row block `R` of `DR` rows (0: `dr`, read at run time): `L_RK`'s column `t`
-/// at `src + t·hk`, `A_RJ`'s column `j` at `dst + j·h`.
+/// `A_RJ −= L_RK L_JKᵀ` for a run `R` of `len` rows, contiguous in both panels: `L_RK`'s column `t` at
+/// `src[from + t·hk..]`, `A_RJ`'s column `j` at `dst[to + j·h..]`. `D` and `DK` are `J`'s and `K`'s block
+/// sizes (0: `d` and `dk`, read at run time). Each entry sums its `dk` products in order from zero, as a
+/// row block at a time did, so the factor is the same to the bit.
 #[inline(always)]
-fn rows_update<const DR: usize>(
-    values: &mut [f64],
+fn run_update<const D: usize, const DK: usize>(
+    src: &[f64],
+    dst: &mut [f64],
     ljk: &[[f64; 3]; 3],
-    (src, hk, dst, h): (usize, usize, usize, usize),
-    (d, dk, dr): (usize, usize, usize),
+    (from, hk, to, h): (usize, usize, usize, usize),
+    (d, dk, len): (usize, usize, usize),
 ) {
-    let dr = if DR > 0 { DR } else { dr };
+    let (d, dk) = (if D > 0 { D } else { d }, if DK > 0 { DK } else { dk });
+    let cols: [&[f64]; 3] = std::array::from_fn(|t| {
+        if t < dk {
+            &src[from + t * hk..][..len]
+        } else {
+            &[]
+        }
+    });
     for (j, lj) in ljk.iter().enumerate().take(d) {
-        for i in 0..dr {
-            let mut s = 0.0;
-            for (t, l) in lj.iter().enumerate().take(dk) {
-                s += values[src + t * hk + i] * l;
+        let out = &mut dst[to + j * h..][..len];
+        match dk {
+            3 => {
+                let (a, b, c) = (cols[0], cols[1], cols[2]);
+                for i in 0..len {
+                    let mut s = 0.0;
+                    s += a[i] * lj[0];
+                    s += b[i] * lj[1];
+                    s += c[i] * lj[2];
+                    out[i] -= s;
+                }
             }
-            values[dst + j * h + i] -= s;
+            2 => {
+                let (a, b) = (cols[0], cols[1]);
+                for i in 0..len {
+                    let mut s = 0.0;
+                    s += a[i] * lj[0];
+                    s += b[i] * lj[1];
+                    out[i] -= s;
+                }
+            }
+            _ => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let mut s = 0.0;
+                    for (col, l) in cols.iter().zip(lj).take(dk) {
+                        s += col[i] * l;
+                    }
+                    *o -= s;
+                }
+            }
         }
     }
 }
