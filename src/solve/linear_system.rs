@@ -444,9 +444,7 @@ impl LinearSystem {
     pub fn check_diagonal_blocks(&self, problem: &Problem) -> Result<(), SolveError> {
         for (b, var) in self.layout.block_var.iter().enumerate() {
             let n = var.dim();
-            let m = self
-                .omega
-                .get_block(self.omega.diagonal_pair(b).expect("diagonal block"));
+            let m = self.omega.diagonal_block(b).expect("diagonal block");
             let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max);
             let mut l = [[0.0; 3]; 3];
             for j in 0..n {

@@ -835,6 +835,27 @@ impl BlockMatrix {
         }
     }
 
+    /// Block `b`'s own diagonal block of the matrix the values hold, as a dense 3×3 (`None` without one). A
+    /// matrix factorized in place reads its packed triangle directly (the singularity check reads every
+    /// block each iteration).
+    pub fn diagonal_block(&self, b: usize) -> Option<[[f64; 3]; 3]> {
+        if let (Some(cols), Some(blocked)) = (self.columns(), &self.blocked)
+            && blocked.state == Held::Matrix
+        {
+            let c = self.position(b)?;
+            let d = self.block_dim[c] as usize;
+            let mut m = [[0.0; 3]; 3];
+            for j in 0..d {
+                for i in j..d {
+                    let v = self.values[cols.diagonal_index(c, i, j)];
+                    (m[i][j], m[j][i]) = (v, v);
+                }
+            }
+            return Some(m);
+        }
+        self.diagonal_pair(b).map(|p| self.get_block(p))
+    }
+
     /// The scalar diagonal (after a factorization in place, `LLᵀ`'s).
     pub fn diagonal(&self) -> Vec<f64> {
         let mut d = vec![0.0; self.n];
