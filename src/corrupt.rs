@@ -150,12 +150,12 @@ fn false_loops(
             rng.random_range(-10.0..=10.0),
             rng.random_range(-PI..PI),
         );
-        out.factors.push(Factor::Between(BetweenFactor {
-            i: i.min(j),
-            j: i.max(j),
+        out.factors.push(Factor::Between(BetweenFactor::new(
+            i.min(j),
+            i.max(j),
             measurement,
             information,
-        }));
+        )));
     }
     Ok(Corruption {
         problem: out,
@@ -254,7 +254,7 @@ mod tests {
                 panic!("not a between factor")
             };
             assert!(b.j >= b.i + 2);
-            assert!(b.measurement.x.abs() <= 10.0 && b.measurement.y.abs() <= 10.0);
+            assert!(b.measurement().x.abs() <= 10.0 && b.measurement().y.abs() <= 10.0);
         }
         // The same seed, the same corruption; another seed, another.
         let again = corrupt(&p, &opts).unwrap();

@@ -385,12 +385,7 @@ mod tests {
         let t = truth();
         // 0→1 forward, 2→1 backward, 2→3 forward: the tree from pose 0 uses edges both ways.
         let f = |i: usize, j: usize| {
-            Factor::Between(BetweenFactor {
-                i,
-                j,
-                measurement: t[i].between(&t[j]),
-                information: i3(),
-            })
+            Factor::Between(BetweenFactor::new(i, j, t[i].between(&t[j]), i3()))
         };
         let mut p = problem(4, 0, vec![f(0, 1), f(2, 1), f(2, 3)]);
         initialize_missing(&mut p, &[false; 4], &[]).unwrap();
@@ -434,12 +429,7 @@ mod tests {
     fn landmarks_from_first_observation() {
         let x0 = Pose2::identity();
         let x1 = Pose2::new(1.0, 0.0, std::f64::consts::FRAC_PI_2);
-        let between = Factor::Between(BetweenFactor {
-            i: 0,
-            j: 1,
-            measurement: x0.between(&x1),
-            information: i3(),
-        });
+        let between = Factor::Between(BetweenFactor::new(0, 1, x0.between(&x1), i3()));
         // Landmark 0 seen as a point from pose 1 first (at (1, 2)), then from pose 0 with a wrong value.
         let pt1 = Factor::Point(PointFactor {
             pose: 1,
@@ -486,12 +476,7 @@ mod tests {
     fn known_values_are_kept_and_fixed_pose_is_the_root() {
         let t = truth();
         let f = |i: usize, j: usize| {
-            Factor::Between(BetweenFactor {
-                i,
-                j,
-                measurement: t[i].between(&t[j]),
-                information: i3(),
-            })
+            Factor::Between(BetweenFactor::new(i, j, t[i].between(&t[j]), i3()))
         };
         // No pose known, pose 2 fixed: it becomes the identity and the rest follow from it.
         let mut p = problem(4, 0, vec![f(0, 1), f(1, 2), f(2, 3)]);
@@ -520,12 +505,7 @@ mod tests {
     fn pose_prior_anchors_root_and_separate_components() {
         let t = truth();
         let f = |i: usize, j: usize| {
-            Factor::Between(BetweenFactor {
-                i,
-                j,
-                measurement: t[i].between(&t[j]),
-                information: i3(),
-            })
+            Factor::Between(BetweenFactor::new(i, j, t[i].between(&t[j]), i3()))
         };
         let pr = |pose: usize| {
             Factor::PosePrior(PosePriorFactor {
@@ -545,12 +525,7 @@ mod tests {
     #[test]
     fn unreachable_variables_are_named() {
         let t = truth();
-        let f = Factor::Between(BetweenFactor {
-            i: 0,
-            j: 1,
-            measurement: t[0].between(&t[1]),
-            information: i3(),
-        });
+        let f = Factor::Between(BetweenFactor::new(0, 1, t[0].between(&t[1]), i3()));
         let mut p = problem(3, 0, vec![f.clone()]);
         let e = initialize_missing(&mut p, &[false; 3], &[]).unwrap_err();
         assert_eq!(
@@ -591,12 +566,12 @@ mod tests {
         let lm = [Point2::new(2.0, 3.0), Point2::new(-1.0, 1.5)];
         let mut factors = Vec::new();
         for i in 0..2 {
-            factors.push(Factor::Between(BetweenFactor {
+            factors.push(Factor::Between(BetweenFactor::new(
                 i,
-                j: i + 1,
-                measurement: poses[i].between(&poses[i + 1]),
-                information: i3(),
-            }));
+                i + 1,
+                poses[i].between(&poses[i + 1]),
+                i3(),
+            )));
         }
         let one = Information::new(1, [[1.0, 0.0, 0.0], [0.0; 3], [0.0; 3]]).unwrap();
         for (i, x) in poses.iter().enumerate().take(2) {

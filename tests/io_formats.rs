@@ -508,18 +508,8 @@ fn every_kind() -> Problem {
     let landmarks = vec![Point2::new(0.1 + 0.2, -7.0), Point2::new(5e-324, -1e9)];
     let a = info3([3.0 + third, 0.1, -0.2, 2.0, 0.05, 7.0]);
     let factors = vec![
-        Factor::Between(BetweenFactor {
-            i: 0,
-            j: 1,
-            measurement: Pose2::new(1.1, -0.3, 2.9),
-            information: a,
-        }),
-        Factor::Between(BetweenFactor {
-            i: 2,
-            j: 0,
-            measurement: Pose2::new(-0.0, third, -1.0),
-            information: a,
-        }),
+        Factor::Between(BetweenFactor::new(0, 1, Pose2::new(1.1, -0.3, 2.9), a)),
+        Factor::Between(BetweenFactor::new(2, 0, Pose2::new(-0.0, third, -1.0), a)),
         Factor::Point(PointFactor {
             pose: 1,
             landmark: 0,

@@ -132,12 +132,7 @@ impl PyProblem {
         for (k, r) in odo.iter().enumerate() {
             let m = Pose2::new(r[0], r[1], r[2]);
             poses.push(poses[k].compose(&m));
-            factors.push(Factor::Between(BetweenFactor {
-                i: k,
-                j: k + 1,
-                measurement: m,
-                information: odo_info,
-            }));
+            factors.push(Factor::Between(BetweenFactor::new(k, k + 1, m, odo_info)));
         }
         if let Some(lc) = &loop_closures {
             let fields = ["i", "j", "dx", "dy", "dtheta"];
@@ -145,12 +140,7 @@ impl PyProblem {
                 let i = index("loop_closures", k, "i", r[0], n)?;
                 let j = index("loop_closures", k, "j", r[1], n)?;
                 let m = Pose2::new(r[2], r[3], r[4]);
-                factors.push(Factor::Between(BetweenFactor {
-                    i,
-                    j,
-                    measurement: m,
-                    information: loop_info,
-                }));
+                factors.push(Factor::Between(BetweenFactor::new(i, j, m, loop_info)));
             }
         }
         let mut landmark_ids: Vec<i64> = Vec::new();

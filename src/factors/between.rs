@@ -30,10 +30,38 @@ pub struct BetweenFactor {
     pub i: usize,
     /// Index of the other pose `Xⱼ` in [`Values::poses`].
     pub j: usize,
-    /// `Z`: the pose of `Xⱼ` in the frame of `Xᵢ` (metres, radians).
-    pub measurement: Pose2,
+    /// `Z`: the pose of `Xⱼ` in the frame of `Xᵢ` (metres, radians); set through
+    /// [`BetweenFactor::set_measurement`], which keeps its rotation's sine and cosine with it.
+    measurement: Pose2,
     /// Information of the residual `(e_x, e_y, e_θ)`, 3×3, in g2o's order (translation first, heading last).
     pub information: Information,
+    /// `(sin θ_z, cos θ_z)`: every residual and linearization needs them, and they cost as much as the
+    /// pose's own (a loop closure's large angle takes libm's slow path).
+    rotation: (f64, f64),
+}
+
+impl BetweenFactor {
+    /// The constraint `Xⱼ ⊖ Xᵢ = measurement` between poses `i` and `j`.
+    pub fn new(i: usize, j: usize, measurement: Pose2, information: Information) -> Self {
+        Self {
+            i,
+            j,
+            measurement,
+            information,
+            rotation: measurement.theta.sin_cos(),
+        }
+    }
+
+    /// `Z`, the pose of `Xⱼ` in the frame of `Xᵢ`.
+    pub fn measurement(&self) -> &Pose2 {
+        &self.measurement
+    }
+
+    /// Replace `Z`.
+    pub fn set_measurement(&mut self, measurement: Pose2) {
+        self.measurement = measurement;
+        self.rotation = measurement.theta.sin_cos();
+    }
 }
 
 impl Model for BetweenFactor {
@@ -58,12 +86,12 @@ impl Model for BetweenFactor {
         nums: &[f64],
         information: Information,
     ) -> Result<Self, FieldError> {
-        Ok(Self {
-            i: vars[0],
-            j: vars[1],
-            measurement: Pose2::new(nums[0], nums[1], nums[2]),
+        Ok(Self::new(
+            vars[0],
+            vars[1],
+            Pose2::new(nums[0], nums[1], nums[2]),
             information,
-        })
+        ))
     }
     fn to_g2o(&self, nums: &mut Vec<f64>) -> usize {
         let z = &self.measurement;
@@ -85,7 +113,7 @@ impl Model for BetweenFactor {
     fn residual(&self, v: &Values) -> [f64; 3] {
         let z = &self.measurement;
         let d = v.poses[self.i].between(&v.poses[self.j]);
-        let (sz, cz) = z.theta.sin_cos();
+        let (sz, cz) = self.rotation;
         let (dx, dy) = (d.x - z.x, d.y - z.y);
         [
             cz * dx + sz * dy,
@@ -98,7 +126,7 @@ impl Model for BetweenFactor {
         let xi = &v.poses[self.i];
         let xj = &v.poses[self.j];
         let (si, ci) = xi.theta.sin_cos();
-        let (sz, cz) = self.measurement.theta.sin_cos();
+        let (sz, cz) = self.rotation;
         let (dx, dy) = (xj.x - xi.x, xj.y - xi.y);
         // A = R_zᵀ Rᵢᵀ = Rᵀ(θᵢ + θ_z)
         let (sa, ca) = (si * cz + ci * sz, ci * cz - si * sz);
@@ -147,23 +175,13 @@ mod tests {
             landmarks: vec![],
             biases: vec![],
         };
-        let f = Factor::Between(BetweenFactor {
-            i: 0,
-            j: 1,
-            measurement: Pose2::new(0.5, -0.3, 1.9),
-            information: info,
-        });
+        let f = Factor::Between(BetweenFactor::new(0, 1, Pose2::new(0.5, -0.3, 1.9), info));
         check_jacobians(&f, &values);
         super::super::check_curvature(&f, &values, &[0.7, -1.3, 2.1]);
         let e = f.residual(&values);
         // Measured exactly: residual zero.
         let exact = values.poses[0].between(&values.poses[1]);
-        let f0 = BetweenFactor {
-            i: 0,
-            j: 1,
-            measurement: exact,
-            information: info,
-        };
+        let f0 = BetweenFactor::new(0, 1, exact, info);
         assert!(f0.residual(&values).iter().all(|r| r.abs() < 1e-12));
         assert!(e.iter().any(|r| r.abs() > 0.1));
     }

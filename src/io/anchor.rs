@@ -209,14 +209,7 @@ mod tests {
             measurement: truth[0],
             information: info,
         })];
-        factors.extend((0..30).map(|k| {
-            Factor::Between(BetweenFactor {
-                i: k,
-                j: k + 1,
-                measurement: step,
-                information: info,
-            })
-        }));
+        factors.extend((0..30).map(|k| Factor::Between(BetweenFactor::new(k, k + 1, step, info))));
         let mut p = Problem {
             factors,
             truth: Some(GroundTruth {

@@ -148,12 +148,7 @@ fn steps(
                 pose = pose.compose(&z);
                 let at = At::new(0, ln, "", "ODOMETRY");
                 let j = b.pose(k as i64 + 1, pose, at)?;
-                let f = Factor::Between(BetweenFactor {
-                    i: k,
-                    j,
-                    measurement: z,
-                    information: odo_info,
-                });
+                let f = Factor::Between(BetweenFactor::new(k, j, z, odo_info));
                 b.factor(f, at.src);
                 k = j;
             }

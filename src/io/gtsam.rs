@@ -161,12 +161,12 @@ fn edge(
         )?,
         None => covariance3(r, c, "C11 C12 C13 C22 C23 C33 (row by row) of a covariance")?,
     };
-    let f = Factor::Between(BetweenFactor {
+    let f = Factor::Between(BetweenFactor::new(
         i,
         j,
-        measurement: Pose2::new(dx, dy, dt),
+        Pose2::new(dx, dy, dt),
         information,
-    });
+    ));
     b.factor(f, at(r, "", tag).src);
     Ok(())
 }

@@ -327,12 +327,7 @@ fn poses(b: &mut Builder, set: &Set, odo_info: Information) -> Result<Vec<f64>, 
         times.push(t);
         let at = At::new(0, ln, "", "_DR.txt row");
         let j = b.pose(k as i64 + 1, pose, at)?;
-        let f = Factor::Between(BetweenFactor {
-            i: k,
-            j,
-            measurement: z,
-            information: odo_info,
-        });
+        let f = Factor::Between(BetweenFactor::new(k, j, z, odo_info));
         b.factor(f, at.src);
     }
     Ok(times)

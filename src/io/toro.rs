@@ -146,12 +146,12 @@ fn edge2(b: &mut Builder, r: &Record, opts: &ReadOptions) -> Result<(), ReadErro
             "I11 I12 I22 I33 I13 I23, TORO's order",
         )?,
     };
-    let f = Factor::Between(BetweenFactor {
+    let f = Factor::Between(BetweenFactor::new(
         i,
         j,
-        measurement: Pose2::new(dx, dy, dt),
+        Pose2::new(dx, dy, dt),
         information,
-    });
+    ));
     b.factor(f, at(r, "", "EDGE2").src);
     Ok(())
 }
@@ -221,7 +221,7 @@ pub fn write<W: Write>(mut w: W, problem: &Problem, values: &Values) -> std::io:
                     "a between factor without a 3×3 information matrix".into(),
                 ));
             }
-            let z = &e.measurement;
+            let z = e.measurement();
             let nums = [
                 z.x, z.y, z.theta, m[0][0], m[0][1], m[1][1], m[2][2], m[0][2], m[1][2],
             ];

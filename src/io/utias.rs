@@ -291,12 +291,7 @@ fn poses(
         let at = At::new(0, set.commands[c].line, "", "Odometry.csv row");
         pose = pose.compose(&z);
         let _ = b.pose(k as i64, pose, at);
-        let f = Factor::Between(BetweenFactor {
-            i: k - 1,
-            j: k,
-            measurement: z,
-            information,
-        });
+        let f = Factor::Between(BetweenFactor::new(k - 1, k, z, information));
         b.factor(f, at.src);
     }
     Ok(())

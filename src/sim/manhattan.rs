@@ -200,12 +200,7 @@ pub fn manhattan(opts: &ManhattanOptions) -> Result<Problem, ManhattanError> {
 }
 
 fn between(i: usize, j: usize, measurement: Pose2, information: Information) -> Factor {
-    Factor::Between(BetweenFactor {
-        i,
-        j,
-        measurement,
-        information,
-    })
+    Factor::Between(BetweenFactor::new(i, j, measurement, information))
 }
 
 /// The problem: odometry composed from the true start as the initial estimate, pose 0 fixed.

@@ -170,7 +170,7 @@ fn assemble(
     for f in &problem.factors {
         match f {
             Factor::Between(b) => {
-                let m = &b.measurement;
+                let m = b.measurement();
                 let w = weigh(b.i, m.theta, &xy_block(&b.information));
                 translation(&mut ls, u, (b.i, b.j), turning([m.x, m.y]), w);
                 rotation(&mut ls, u, (b.i, b.j), m.theta, b.information.get(2, 2));

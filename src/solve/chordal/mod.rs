@@ -303,7 +303,7 @@ fn headings(problem: &Problem, values: &Values, reuse: &mut Reuse) -> Result<Vec
                 &mut ls,
                 b.i,
                 b.j,
-                b.measurement.theta,
+                b.measurement().theta,
                 b.information.get(2, 2),
             ),
             Factor::Odometry(o) => {
@@ -356,8 +356,8 @@ fn positions(
         match f {
             Factor::Between(b) => {
                 let ri = rot(theta[b.i]);
-                let a = mul(&ri, &rot(b.measurement.theta));
-                let c = apply(&ri, [b.measurement.x, b.measurement.y]);
+                let a = mul(&ri, &rot(b.measurement().theta));
+                let c = apply(&ri, [b.measurement().x, b.measurement().y]);
                 let w = to_world(&a, &xy_block(&b.information));
                 ls.add(&[(pose(b.j), I2), (pose(b.i), minus)], c, w);
             }

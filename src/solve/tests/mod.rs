@@ -61,12 +61,12 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
         }
     }
     // A loop closure, so the pose-pose pattern is not only a chain.
-    factors.push(Factor::Between(BetweenFactor {
-        i: 0,
-        j: n - 1,
-        measurement: truth[0].between(&truth[n - 1]),
-        information: Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap(),
-    }));
+    factors.push(Factor::Between(BetweenFactor::new(
+        0,
+        n - 1,
+        truth[0].between(&truth[n - 1]),
+        Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap(),
+    )));
     let initial = Values {
         poses: truth
             .iter()
@@ -264,12 +264,12 @@ fn a_part_of_the_graph_tied_to_nothing_is_named_by_every_optimizer() {
     problem.initial.poses.push(Pose2::new(51.0, 0.0, 0.0));
     problem.pose_ids.extend([900, 901]);
     problem.fixed.extend([false, false]);
-    problem.factors.push(Factor::Between(BetweenFactor {
-        i: n,
-        j: n + 1,
-        measurement: Pose2::new(1.0, 0.0, 0.0),
-        information: Information::from_sigmas(&[0.1, 0.1, 0.1]).unwrap(),
-    }));
+    problem.factors.push(Factor::Between(BetweenFactor::new(
+        n,
+        n + 1,
+        Pose2::new(1.0, 0.0, 0.0),
+        Information::from_sigmas(&[0.1, 0.1, 0.1]).unwrap(),
+    )));
     for algorithm in [
         Algorithm::GaussNewton,
         Algorithm::LevenbergMarquardt,

@@ -17,34 +17,34 @@ fn switched_loops() -> Problem {
     let mut factors: Vec<Factor> = (0..n - 1)
         .map(|k| {
             let z = step;
-            Factor::Between(BetweenFactor {
-                i: k,
-                j: k + 1,
-                measurement: Pose2::new(
+            Factor::Between(BetweenFactor::new(
+                k,
+                k + 1,
+                Pose2::new(
                     z.x + wobble(k),
                     z.y - wobble(k + 7),
                     z.theta + wobble(k + 3),
                 ),
-                information: odo,
-            })
+                odo,
+            ))
         })
         .collect();
-    factors.push(Factor::Between(BetweenFactor {
-        i: 0,
-        j: 5,
-        measurement: {
+    factors.push(Factor::Between(BetweenFactor::new(
+        0,
+        5,
+        {
             let z = truth[0].between(&truth[5]);
             Pose2::new(z.x + 0.25, z.y - 0.2, z.theta + 0.08)
         },
-        information: loop_info,
-    }));
+        loop_info,
+    )));
     let z = truth[1].between(&truth[4]);
-    factors.push(Factor::Between(BetweenFactor {
-        i: 1,
-        j: 4,
-        measurement: Pose2::new(z.x + 0.7, z.y - 0.5, z.theta + 0.2),
-        information: loop_info,
-    }));
+    factors.push(Factor::Between(BetweenFactor::new(
+        1,
+        4,
+        Pose2::new(z.x + 0.7, z.y - 0.5, z.theta + 0.2),
+        loop_info,
+    )));
     let initial = Values {
         poses: truth
             .iter()

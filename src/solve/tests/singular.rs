@@ -18,12 +18,12 @@ fn two_chains_through_one_landmark() -> Problem {
         information: info3,
     })];
     for k in (0..4).chain(5..9) {
-        factors.push(Factor::Between(BetweenFactor {
-            i: k,
-            j: k + 1,
-            measurement: poses[k].between(&poses[k + 1]),
-            information: info3,
-        }));
+        factors.push(Factor::Between(BetweenFactor::new(
+            k,
+            k + 1,
+            poses[k].between(&poses[k + 1]),
+            info3,
+        )));
     }
     for (pose, landmark) in [(4, 0), (5, 0), (7, 1), (9, 1)] {
         let local = poses[pose].inverse_transform_point(&landmarks[landmark]);
@@ -208,7 +208,8 @@ fn an_overflowing_coordinate_is_an_error_naming_the_factor_never_converged() {
         .position(|f| matches!(f, Factor::Between(_)))
         .unwrap();
     if let Factor::Between(f) = &mut problem.factors[k] {
-        f.measurement.x = 1e308;
+        let z = *f.measurement();
+        f.set_measurement(Pose2::new(1e308, z.y, z.theta));
     }
     let err = solve(&problem, &opts(Algorithm::LevenbergMarquardt)).unwrap_err();
     assert!(
@@ -424,12 +425,12 @@ fn chain_held_by_two_landmark_priors(a: Point2, b: Point2) -> Problem {
     let landmarks = vec![a, b];
     let mut factors: Vec<Factor> = (0..2)
         .map(|k| {
-            Factor::Between(BetweenFactor {
-                i: k,
-                j: k + 1,
-                measurement: poses[k].between(&poses[k + 1]),
-                information: info3,
-            })
+            Factor::Between(BetweenFactor::new(
+                k,
+                k + 1,
+                poses[k].between(&poses[k + 1]),
+                info3,
+            ))
         })
         .collect();
     for (landmark, &m) in landmarks.iter().enumerate() {
@@ -501,12 +502,12 @@ fn long_chain(n: usize) -> Problem {
         information: info,
     })];
     factors.extend((1..n).map(|k| {
-        Factor::Between(BetweenFactor {
-            i: k - 1,
-            j: k,
-            measurement: Pose2::new(1.0, 0.0, 0.0),
-            information: info,
-        })
+        Factor::Between(BetweenFactor::new(
+            k - 1,
+            k,
+            Pose2::new(1.0, 0.0, 0.0),
+            info,
+        ))
     }));
     Problem {
         pose_times: Vec::new(),
@@ -576,7 +577,7 @@ fn a_factor_weighed_to_zero_by_tukey_leaves_its_part_free_and_is_caught() {
     let mut problem = long_chain(10);
     if let Factor::Between(f) = &mut problem.factors[5] {
         assert_eq!((f.i, f.j), (4, 5));
-        f.measurement = Pose2::new(50.0, 0.0, 0.0);
+        f.set_measurement(Pose2::new(50.0, 0.0, 0.0));
     }
     let rule = |r: &str| RobustConfig::parse(r).unwrap();
     let (tukey, huber) = (rule("all:tukey:3"), rule("all:huber:3"));
