@@ -1032,10 +1032,11 @@ fn a_multi_file_set_cites_file_and_row() {
 #[test]
 fn per_factor_memory_stays_small() {
     // What a pose-graph edge costs while read: the factor, where it came from, and (per pose) a slot in the
-    // builder; docs/FORMAT.md states the measured bytes per factor. The largest kind (a range with its
-    // optional bias and scale) sets the size; the information is stored as its upper triangle (48 bytes).
+    // builder; docs/FORMAT.md states the measured bytes per factor. The largest kind (a relative pose, which
+    // keeps its measurement's sine and cosine) sets the size; the information is stored as its upper
+    // triangle (48 bytes).
     assert_eq!(std::mem::size_of::<graphslam::factors::Information>(), 56);
-    assert_eq!(std::mem::size_of::<Factor>(), 112);
+    assert_eq!(std::mem::size_of::<Factor>(), 120);
     assert_eq!(std::mem::size_of::<graphslam::graph::Source>(), 8);
 }
 

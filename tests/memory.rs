@@ -81,11 +81,12 @@ fn a_chain_solve_holds_few_bytes_per_factor() {
     println!(
         "bytes per factor: problem {problem:.1}, system with its factor {system:.1} (after linearizing and factorizing {factorized:.1}); Ω and faer's factor {faer:.1}"
     );
-    // Measured when written: problem 120; system 213 (Ω = L 120: 15 values per pose; its block pattern,
+    // Measured when written: problem 120 (128 since `BetweenFactor` keeps its measurement's sine and
+    // cosine, DESIGN 45); system 213 (Ω = L 120: 15 values per pose; its block pattern,
     // order and column offsets 49; the factors' slots 12; the layout 32), 237 with b after a linearization,
     // the same after the factorization; faer's Ω and L held 541. At 1.1·10⁵ edges (above
     // `PLACED_SLOTS_MAX`, as a 10⁶ chain is): 220.1, 244.1 and 548.1. The bounds leave about 1–3 %.
-    assert!(problem <= 121.0, "problem: {problem:.1} B per factor");
+    assert!(problem <= 129.0, "problem: {problem:.1} B per factor");
     assert!(system <= 222.0, "linear system: {system:.1} B per factor");
     assert!(
         factorized <= system + 24.5,
@@ -96,5 +97,5 @@ fn a_chain_solve_holds_few_bytes_per_factor() {
         "in place saves {:.1} B per factor",
         faer - system
     );
-    assert!(problem + factorized <= 365.0);
+    assert!(problem + factorized <= 373.0);
 }
