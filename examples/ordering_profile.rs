@@ -91,8 +91,13 @@ fn main() {
         let hash = x.iter().fold(0u64, |h, v| h.rotate_left(5) ^ v.to_bits());
         println!("  solution hash {hash:016x}");
         println!(
-            "{name}: symbolic {ts:.4} s, nnz(L) {}, factorize {tf:.4} s, solve {tsol:.4} s",
-            chol.factor_len()
+            "{name}: symbolic {ts:.4} s, nnz(L) {} ({}), factorize {tf:.4} s, solve {tsol:.4} s",
+            chol.factor_len(),
+            if chol.is_supernodal() {
+                "supernodal"
+            } else {
+                "simplicial"
+            }
         );
     }
 }

@@ -38,6 +38,10 @@ pub struct CholeskyOf<T: Precision> {
     /// cycles, one cache miss after another (0.4 s each way for 3·10⁶ unknowns, where a gather into a
     /// second vector takes 0.02 s).
     permuted: Vec<T>,
+    /// The same in double precision for the supernodal factor's substitutions ([`super::substitution`]),
+    /// and their buffer.
+    permuted64: Vec<f64>,
+    work: Vec<f64>,
 }
 
 /// The sparse Cholesky factorization in double precision: every exact solve.
@@ -87,6 +91,11 @@ impl<T: Precision> CholeskyOf<T> {
         self.l_values.len()
     }
 
+    /// Whether faer chose its supernodal factorization for this pattern.
+    pub fn is_supernodal(&self) -> bool {
+        matches!(self.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_))
+    }
+
     /// Bytes the factorization holds: `L`'s values, its symbolic structure's index arrays (the row indices
     /// and column or supernode pointers, and the permutation of an unordered matrix) and the work space.
     pub fn heap_bytes(&self) -> usize {
@@ -104,6 +113,7 @@ impl<T: Precision> CholeskyOf<T> {
         // An ordered matrix's scalar map is shared with it and counted there.
         let perm = self.symbolic.perm().map_or(0, |p| 2 * p.len() * index);
         (self.l_values.capacity() + self.permuted.capacity()) * std::mem::size_of::<T>()
+            + (self.permuted64.capacity() + self.work.capacity()) * std::mem::size_of::<f64>()
             + symbolic
             + perm
             + self.buffer_bytes
@@ -185,6 +195,8 @@ impl<T: Precision> CholeskyOf<T> {
             scalar,
             par,
             permuted: Vec::new(),
+            permuted64: Vec::new(),
+            work: Vec::new(),
         })
     }
 
@@ -273,6 +285,9 @@ impl<T: Precision> CholeskyOf<T> {
     /// Solve `Ω x = rhs` in place with the last factorization (in `T`'s precision).
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         debug_assert!(self.factored);
+        if let SymbolicCholeskyRaw::Supernodal(s) = Arc::clone(&self.symbolic).raw() {
+            return self.solve_supernodal(s, rhs);
+        }
         let n = rhs.len();
         let llt = faer::sparse::linalg::cholesky::LltRef::<'_, u32, T>::new(
             &self.symbolic,
@@ -299,6 +314,36 @@ impl<T: Precision> CholeskyOf<T> {
                     *r = v.widen();
                 }
             }
+        }
+    }
+
+    /// [`CholeskyOf::solve_in_place`] with a supernodal factor: the substitutions written out
+    /// ([`super::substitution`]), in the factor's order.
+    fn solve_supernodal(
+        &mut self,
+        symbolic: &faer::sparse::linalg::cholesky::supernodal::SymbolicSupernodalCholesky<u32>,
+        rhs: &mut [f64],
+    ) {
+        // The caller's unknown of each of the factor's: the stored order's map, or faer's permutation.
+        let order: Option<&[u32]> = match (&self.scalar, self.symbolic.perm()) {
+            (Some(s), _) => Some(s),
+            (None, Some(p)) => Some(p.arrays().0),
+            (None, None) => None,
+        };
+        let x = &mut self.permuted64;
+        x.clear();
+        match order {
+            Some(o) => x.extend(o.iter().map(|&i| rhs[i as usize])),
+            None => x.extend_from_slice(rhs),
+        }
+        super::substitution::solve(symbolic, &self.l_values, x, &mut self.work);
+        match order {
+            Some(o) => {
+                for (&i, &v) in o.iter().zip(x.iter()) {
+                    rhs[i as usize] = v;
+                }
+            }
+            None => rhs.copy_from_slice(x),
         }
     }
 }

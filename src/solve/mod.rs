@@ -40,6 +40,7 @@ mod options;
 pub mod ordering;
 pub mod reuse;
 pub mod robust;
+pub mod substitution;
 pub mod vce;
 
 pub use options::{
