@@ -380,8 +380,16 @@ impl LinearSystem {
     ) -> (f64, bool) {
         let mut chi2 = 0.0;
         let mut slot = 0;
+        let mut fetched = 0;
         let mut curvature_added = false;
         for (k, f) in active_factors(problem, &self.active) {
+            // Ask for the places the next factors add to while this one is computed: Ω is larger than
+            // the cache, and the additions' loads would otherwise wait on memory one after another.
+            let ahead = (slot + PREFETCH_SLOTS).min(slots.len());
+            for s in &slots[fetched.min(ahead)..ahead] {
+                s.prefetch(&self.omega);
+            }
+            fetched = ahead;
             let lin = f.linearize(values);
             let s = f.information().mahalanobis2(&lin.e);
             let t = robust::term(robust, weights, k, f, s);
@@ -561,10 +569,16 @@ impl Slots {
     }
 }
 
+/// How many slots ahead [`LinearSystem::linearize`] prefetches `Ω`'s values.
+const PREFETCH_SLOTS: usize = 16;
+
 /// A slot: adds a factor's block to `Ω`.
 trait Slot {
     /// Add `h` (`dims`: rows, columns; `diagonal`: a diagonal block) to `omega` at this slot.
     fn add(&self, omega: &mut BlockMatrix, dims: (usize, usize), diagonal: bool, h: &[[f64; 3]; 3]);
+    /// Start loading the values this slot adds to into the cache (a hint; nothing where the places are
+    /// not known without a lookup).
+    fn prefetch(&self, _omega: &BlockMatrix) {}
 }
 
 impl Slot for Scatter {
@@ -577,6 +591,11 @@ impl Slot for Scatter {
         h: &[[f64; 3]; 3],
     ) {
         omega.add_scattered(self, dims, diagonal, h);
+    }
+
+    #[inline]
+    fn prefetch(&self, omega: &BlockMatrix) {
+        omega.prefetch_scattered(self);
     }
 }
 

@@ -114,6 +114,23 @@ impl BlockMatrix {
         Some(Scatter(s))
     }
 
+    /// Hints the processor to load the first value of each of `s`'s columns into the cache
+    /// ([`super::super::linear_system::LinearSystem::linearize`] asks a few factors ahead).
+    #[inline]
+    pub fn prefetch_scattered(&self, s: &Scatter) {
+        #[cfg(target_arch = "x86_64")]
+        for j in 0..3 {
+            if let Some(v) = self.values.get(s.start(j)) {
+                use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+                // SAFETY: a prefetch only hints the cache; it reads nothing the program sees, and the
+                // address is of a live element. SSE is part of every x86-64 target.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>((v as *const f64).cast::<i8>()) };
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = s;
+    }
+
     /// [`BlockMatrix::add_block`] through its [`BlockMatrix::scatter`], for a block of `dims` (rows,
     /// columns), `diagonal` when it is a block of the diagonal.
     #[inline]
