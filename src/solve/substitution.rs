@@ -33,88 +33,85 @@ pub fn solve<T: Precision>(
     let end = symbolic.supernode_end();
     let supernode = |s: usize| {
         let sn = symbolic.supernode(s);
-        let block = &l[val[s] as usize..val[s + 1] as usize];
-        (
-            block,
-            end[s] as usize - sn.start(),
-            sn.pattern(),
-            sn.start(),
-        )
+        Supernode {
+            block: &l[val[s] as usize..val[s + 1] as usize],
+            w: end[s] as usize - sn.start(),
+            rows: sn.pattern(),
+            c0: sn.start(),
+        }
     };
     for s in 0..ns {
-        let (block, w, rows, c0) = supernode(s);
-        forward(block, w, rows, c0, x, work);
+        supernode(s).forward(x, work);
     }
     for s in (0..ns).rev() {
-        let (block, w, rows, c0) = supernode(s);
-        back(block, w, rows, c0, x, work);
+        supernode(s).back(x, work);
     }
 }
 
-/// One supernode's forward step: `y_s = L_ss⁻¹ b_s`, then `b_R −= L_Rs y_s`.
-#[inline]
-fn forward<T: Precision>(
-    block: &[T],
+/// One supernode of `L`: its values `block` (`h = w + p` rows by `w` columns, column-major), its `w`
+/// columns from `c0` on, and the `p` rows of its pattern below them.
+#[derive(Clone, Copy)]
+struct Supernode<'a, T> {
+    block: &'a [T],
     w: usize,
-    rows: &[u32],
+    rows: &'a [u32],
     c0: usize,
-    x: &mut [f64],
-    work: &mut Vec<f64>,
-) {
-    let h = w + rows.len();
-    let xs = &mut x[c0..c0 + w];
-    for c in 0..w {
-        let col = &block[c * h..(c + 1) * h];
-        let v = xs[c] / col[c].widen();
-        xs[c] = v;
-        for r in c + 1..w {
-            xs[r] -= col[r].widen() * v;
-        }
-    }
-    if rows.is_empty() {
-        return;
-    }
-    work.clear();
-    work.resize(rows.len(), 0.0);
-    for c in 0..w {
-        let v = x[c0 + c];
-        let below = &block[c * h + w..(c + 1) * h];
-        for (t, &lv) in work.iter_mut().zip(below) {
-            *t += lv.widen() * v;
-        }
-    }
-    for (&r, &t) in rows.iter().zip(work.iter()) {
-        x[r as usize] -= t;
-    }
 }
 
-/// One supernode's back step: `x_s = L_ssᵀ⁻¹ (y_s − L_Rsᵀ x_R)`.
-#[inline]
-fn back<T: Precision>(
-    block: &[T],
-    w: usize,
-    rows: &[u32],
-    c0: usize,
-    x: &mut [f64],
-    work: &mut Vec<f64>,
-) {
-    let h = w + rows.len();
-    if !rows.is_empty() {
-        work.clear();
-        work.extend(rows.iter().map(|&r| x[r as usize]));
+impl<T: Precision> Supernode<'_, T> {
+    /// The forward step: `y_s = L_ss⁻¹ b_s`, then `b_R −= L_Rs y_s`.
+    #[inline]
+    fn forward(&self, x: &mut [f64], work: &mut Vec<f64>) {
+        let Supernode { block, w, rows, c0 } = *self;
+        let h = w + rows.len();
+        let xs = &mut x[c0..c0 + w];
         for c in 0..w {
+            let col = &block[c * h..(c + 1) * h];
+            let v = xs[c] / col[c].widen();
+            xs[c] = v;
+            for r in c + 1..w {
+                xs[r] -= col[r].widen() * v;
+            }
+        }
+        if rows.is_empty() {
+            return;
+        }
+        work.clear();
+        work.resize(rows.len(), 0.0);
+        for c in 0..w {
+            let v = x[c0 + c];
             let below = &block[c * h + w..(c + 1) * h];
-            x[c0 + c] -= dot(below, work);
+            for (t, &lv) in work.iter_mut().zip(below) {
+                *t += lv.widen() * v;
+            }
+        }
+        for (&r, &t) in rows.iter().zip(work.iter()) {
+            x[r as usize] -= t;
         }
     }
-    let xs = &mut x[c0..c0 + w];
-    for c in (0..w).rev() {
-        let col = &block[c * h..(c + 1) * h];
-        let mut v = xs[c];
-        for r in c + 1..w {
-            v -= col[r].widen() * xs[r];
+
+    /// The back step: `x_s = L_ssᵀ⁻¹ (y_s − L_Rsᵀ x_R)`.
+    #[inline]
+    fn back(&self, x: &mut [f64], work: &mut Vec<f64>) {
+        let Supernode { block, w, rows, c0 } = *self;
+        let h = w + rows.len();
+        if !rows.is_empty() {
+            work.clear();
+            work.extend(rows.iter().map(|&r| x[r as usize]));
+            for c in 0..w {
+                let below = &block[c * h + w..(c + 1) * h];
+                x[c0 + c] -= dot(below, work);
+            }
         }
-        xs[c] = v / col[c].widen();
+        let xs = &mut x[c0..c0 + w];
+        for c in (0..w).rev() {
+            let col = &block[c * h..(c + 1) * h];
+            let mut v = xs[c];
+            for r in c + 1..w {
+                v -= col[r].widen() * xs[r];
+            }
+            xs[c] = v / col[c].widen();
+        }
     }
 }
 
@@ -197,26 +194,25 @@ mod tests {
             chol.factorize(&m).unwrap();
             let mut got = b.clone();
             chol.solve_in_place(&mut got);
-            let err = got
-                .iter()
-                .zip(&x)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
+            let err = max_difference(&got, &x);
             assert!(err < 1e-12, "ordered {ordered}: error {err}");
 
             let mut chol32 = Cholesky32::new(&m).unwrap();
             chol32.factorize(&m).unwrap();
             let mut got = b.clone();
             chol32.solve_in_place(&mut got);
-            let err = got
-                .iter()
-                .zip(&x)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
+            let err = max_difference(&got, &x);
             assert!(
                 err < 1e-5,
                 "single precision, ordered {ordered}: error {err}"
             );
         }
+    }
+
+    fn max_difference(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
     }
 }
