@@ -282,7 +282,8 @@ impl<T: Precision> CholeskyOf<T> {
         }
     }
 
-    /// Solve `Ω x = rhs` in place with the last factorization (in `T`'s precision).
+    /// Solve `Ω x = rhs` in place with the last factorization (in `T`'s precision; with a supernodal
+    /// factor in double precision whatever `L`'s, [`super::substitution`]).
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) {
         debug_assert!(self.factored);
         if let SymbolicCholeskyRaw::Supernodal(s) = Arc::clone(&self.symbolic).raw() {
