@@ -6,6 +6,7 @@
 use super::*;
 use crate::factors::{MAX_VARS, PoseHint, VarKind, VarList};
 use crate::graph::{Origin, Source};
+use rustc_hash::FxHashMap;
 
 /// Whether poses and landmarks share one id space (g2o, TORO) or each kind has its own (GTSAM, data sets).
 /// Biases always have their own.
@@ -65,6 +66,70 @@ struct Pending {
     truth: Option<[f64; 3]>,
 }
 
+/// The slot of each `(kind, id)` named so far. Files number their vertices densely from 0 or 1, so ids up to
+/// a bound that grows with the slots (at most four per slot, and 4096, so that a crafted id cannot make it
+/// large) are looked up in a vector per kind: in file order that is a sequential read where a hash table's
+/// lookups were the reader's second largest cost (SipHash and cache misses, 10⁶ entries). Other ids go to a
+/// hash table.
+#[derive(Default)]
+struct IdIndex {
+    dense: [Vec<u32>; 3],
+    sparse: FxHashMap<(VarKind, i64), u32>,
+}
+
+impl IdIndex {
+    const NONE: u32 = u32::MAX;
+    const MIN_DENSE: usize = 4096;
+
+    fn kind(kind: VarKind) -> usize {
+        match kind {
+            VarKind::Pose => 0,
+            VarKind::Landmark => 1,
+            VarKind::Bias => 2,
+        }
+    }
+
+    fn get(&self, kind: VarKind, id: i64) -> Option<u32> {
+        let dense = &self.dense[Self::kind(kind)];
+        match usize::try_from(id).ok().and_then(|i| dense.get(i)) {
+            Some(&k) if k != Self::NONE => Some(k),
+            // An id within the vector is never in the table.
+            Some(_) => None,
+            None => self.sparse.get(&(kind, id)).copied(),
+        }
+    }
+
+    /// The slot of `(kind, id)`, which becomes `next` if it has none.
+    fn get_or_insert(&mut self, kind: VarKind, id: i64, next: u32) -> u32 {
+        let bound = (4 * next as usize).max(Self::MIN_DENSE);
+        let dense = &mut self.dense[Self::kind(kind)];
+        if let Ok(i) = usize::try_from(id)
+            && i < bound
+        {
+            if i >= dense.len() {
+                // Ids the table holds move into the vector as it grows over them.
+                let old = dense.len();
+                dense.resize((i + 1).max(2 * old).min(bound), Self::NONE);
+                let sparse = &mut self.sparse;
+                for (j, k) in dense.iter_mut().enumerate().skip(old) {
+                    if sparse.is_empty() {
+                        break;
+                    }
+                    if let Some(k_old) = sparse.remove(&(kind, j as i64)) {
+                        *k = k_old;
+                    }
+                }
+            }
+            let k = &mut dense[i];
+            if *k == Self::NONE {
+                *k = next;
+            }
+            return *k;
+        }
+        *self.sparse.entry((kind, id)).or_insert(next)
+    }
+}
+
 /// Collects what a reader parsed and turns it into a [`Problem`], checking ids and kinds.
 pub(crate) struct Builder {
     files: Vec<PathBuf>,
@@ -73,7 +138,8 @@ pub(crate) struct Builder {
     /// How error messages name this format's vertex lines, e.g. "VERTEX_SE2 or VERTEX_XY".
     vertex_tags: &'static str,
     slots: Vec<Slot>,
-    index: HashMap<(VarKind, i64), u32>,
+    /// Each named variable's slot.
+    index: IdIndex,
     bias_names: HashMap<u32, String>,
     factors: Vec<Factor>,
     sources: Vec<Source>,
@@ -96,7 +162,7 @@ impl Builder {
             implied: Implied::WhenNoVertices,
             vertex_tags,
             slots: Vec::new(),
-            index: HashMap::new(),
+            index: IdIndex::default(),
             bias_names: HashMap::new(),
             factors: Vec::new(),
             sources: Vec::new(),
@@ -128,7 +194,7 @@ impl Builder {
 
     /// Whether variable `(kind, id)` has been named.
     pub fn has(&self, kind: VarKind, id: i64) -> bool {
-        self.index.contains_key(&(kind, id))
+        self.index.get(kind, id).is_some()
     }
 
     pub fn is_shared(&self) -> bool {
@@ -152,7 +218,7 @@ impl Builder {
     /// The slot of `(kind, id)`, created on first use.
     pub fn slot(&mut self, kind: VarKind, id: i64, at: At) -> usize {
         let next = self.slots.len() as u32;
-        let k = *self.index.entry((kind, id)).or_insert(next);
+        let k = self.index.get_or_insert(kind, id, next);
         if k == next {
             self.slots.push(Slot {
                 id,
@@ -172,9 +238,7 @@ impl Builder {
             (IdSpace::Shared, VarKind::Landmark) => VarKind::Pose,
             _ => return None,
         };
-        self.index
-            .get(&(other, id))
-            .map(|&k| &self.slots[k as usize])
+        self.index.get(other, id).map(|k| &self.slots[k as usize])
     }
 
     /// A vertex line: variable `(kind, id)` with its value.
@@ -187,8 +251,8 @@ impl Builder {
     ) -> Result<usize, ReadError> {
         if let Some(d) = self
             .index
-            .get(&(kind, id))
-            .and_then(|&k| self.slots[k as usize].declared)
+            .get(kind, id)
+            .and_then(|k| self.slots[k as usize].declared)
         {
             return Err(self.error(at, self.duplicate(kind, id, d)));
         }
@@ -391,7 +455,7 @@ impl Builder {
         let mut problem = self.problem(&order, fixed, truth);
         if known.iter().flatten().any(|k| !k) {
             // Only where each variable was first named is still needed (for an error).
-            self.index = HashMap::new();
+            self.index = IdIndex::default();
             let first: Vec<Vec<At>> = order
                 .iter()
                 .map(|o| o.iter().map(|&k| self.slots[k].first).collect())
@@ -414,7 +478,8 @@ impl Builder {
             }
             if let Some(o) = self.other(s.kind, s.id) {
                 // Two references of different kinds: the later one is at fault.
-                let o_later = o.declared.is_none() && self.index[&(o.kind, o.id)] as usize > k;
+                let o_later = o.declared.is_none()
+                    && self.index.get(o.kind, o.id).expect("a slot's own id") as usize > k;
                 if !o_later {
                     return Err(self.error(s.first, self.kind_conflict(s, o)));
                 }
@@ -527,7 +592,7 @@ impl Builder {
             landmarks: vec![None; order[1].len()],
         };
         for p in &self.pending {
-            let Some(&k) = self.index.get(&(p.kind, p.id)) else {
+            let Some(k) = self.index.get(p.kind, p.id) else {
                 return Err(self.error(p.at, self.unresolved(p)));
             };
             let (i, v) = (dense[k as usize], p.truth);
@@ -693,4 +758,35 @@ fn take_exact<T>(v: &mut Vec<T>) -> Vec<T> {
     let mut v = std::mem::take(v);
     v.shrink_to_fit();
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The index answers as a hash map of every `(kind, id)` inserted would, whatever the ids: dense
+        /// from 0, shuffled, negative, huge, or small ones met after large ones (which move from the table
+        /// into the vector as it grows over them).
+        #[test]
+        fn id_index_is_a_map(ops in proptest::collection::vec(
+            (0usize..3, prop_oneof![0i64..50, 0i64..20_000, -5i64..5, Just(i64::MAX), Just(i64::MIN)]),
+            0..400,
+        )) {
+            let kinds = [VarKind::Pose, VarKind::Landmark, VarKind::Bias];
+            let mut index = IdIndex::default();
+            let mut reference = std::collections::HashMap::new();
+            for (n, &(k, id)) in ops.iter().enumerate() {
+                let kind = kinds[k];
+                prop_assert_eq!(index.get(kind, id), reference.get(&(kind, id)).copied());
+                let next = reference.len() as u32;
+                let want = *reference.entry((kind, id)).or_insert(next);
+                prop_assert_eq!(index.get_or_insert(kind, id, next), want, "op {}", n);
+            }
+            for (&(kind, id), &k) in &reference {
+                prop_assert_eq!(index.get(kind, id), Some(k));
+            }
+        }
+    }
 }
