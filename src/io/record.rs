@@ -201,8 +201,8 @@ pub(crate) fn lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
     })
 }
 
-/// The whitespace-separated fields of a line, as [`str::split_whitespace`] gives them. An ASCII line (every
-/// line of the field's formats) is split on its bytes: the same six ASCII whitespace characters (space, tab,
+/// The whitespace-separated fields of a line, as [`str::split_whitespace`] gives them. An ASCII line (in
+/// practice every line of the formats graphslam reads) is split on its bytes: the same six ASCII whitespace characters (space, tab,
 /// line feed, vertical tab, form feed, carriage return) without decoding characters, which made the split
 /// the reader's largest cost (13 % of reading a 10⁵-pose g2o file).
 pub(crate) fn fields(line: &str) -> impl Iterator<Item = &str> {
