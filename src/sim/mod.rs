@@ -376,34 +376,7 @@ pub fn simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
         }
     }
 
-    // In range: validated above, or the world's own constants times a validated scale.
-    let info = |s: &[f64]| Information::from_sigmas(s).map_err(SimError::Noise);
-    let r_info = info(&assumed.motion)?;
-    let q_info = info(&assumed.measurement)?;
-    let mut factors = Vec::with_capacity(1 + commands.len() + sightings.len());
-    factors.push(Factor::PosePrior(PosePriorFactor {
-        pose: 0,
-        measurement: spec.start,
-        information: info(&[ANCHOR_SIGMA; 3])?,
-    }));
-    for (t, u) in commands.iter().enumerate() {
-        factors.push(Factor::Odometry(OdometryFactor {
-            i: t,
-            j: t + 1,
-            control: *u,
-            information: r_info,
-        }));
-    }
-    for &(t, m, r, b) in &sightings {
-        factors.push(Factor::RangeBearing(RangeBearingFactor {
-            pose: t,
-            landmark: index[m],
-            range: r,
-            bearing: b,
-            information: q_info,
-        }));
-    }
-
+    let mut factors = lab_factors(&spec, &assumed, &commands, &sightings, &index)?;
     let (biases, bias_names) = add_sensors(opts, &spec, &truth, &index, &mut factors)?;
 
     let n = truth.len();
@@ -426,6 +399,46 @@ pub fn simulate(world: World, opts: &SimOptions) -> Result<Problem, SimError> {
             landmarks: truth_landmarks,
         }),
     })
+}
+
+/// The lab's own factors: the prior that anchors pose 0, one odometry factor per command, and one
+/// range-bearing factor per sighting (`index` maps a world landmark to its variable), with the assumed noise.
+fn lab_factors(
+    spec: &WorldSpec,
+    assumed: &LabNoise,
+    commands: &[Control],
+    sightings: &[(usize, usize, f64, f64)],
+    index: &[usize],
+) -> Result<Vec<Factor>, SimError> {
+    // In range: validated by `simulate`, or the world's own constants times a validated scale.
+    let info = |s: &[f64]| Information::from_sigmas(s).map_err(SimError::Noise);
+    let r_info = info(&assumed.motion)?;
+    let q_info = info(&assumed.measurement)?;
+    let mut factors = Vec::with_capacity(1 + commands.len() + sightings.len());
+    factors.push(Factor::PosePrior(PosePriorFactor {
+        pose: 0,
+        measurement: spec.start,
+        information: info(&[ANCHOR_SIGMA; 3])?,
+    }));
+    for (t, u) in commands.iter().enumerate() {
+        factors.push(Factor::Odometry(OdometryFactor {
+            i: t,
+            j: t + 1,
+            control: *u,
+            information: r_info,
+        }));
+    }
+    for &(t, m, r, b) in sightings {
+        factors.push(Factor::RangeBearing(RangeBearingFactor {
+            pose: t,
+            landmark: index[m],
+            range: r,
+            bearing: b,
+            information: q_info,
+        }));
+    }
+
+    Ok(factors)
 }
 
 /// The extra sensors' factors, each from its own random stream (see [`sensors`]), appended to `factors`;
