@@ -596,6 +596,7 @@ impl Columns<'_> {
             }
             let inv = lower_inverse(&ljj, d);
             let panel = v + d * (d + 1) / 2;
+            // U = L_RJ L_JJ⁻¹.
             u.clear();
             u.resize(h * d, 0.0);
             for j in 0..d {
@@ -605,59 +606,7 @@ impl Columns<'_> {
             }
             srj.clear();
             srj.resize(h * d, 0.0);
-            // Σ_RJ = −Σ_RR U, reading each stored block of Σ_RR once: the diagonal block of each row b,
-            // and the blocks (a, b), a > b, found by walking column b's rows (R's rows after b are among
-            // them, in the same ascending order).
-            let rows = self.below(c);
-            for (ib, pb) in rows.clone().enumerate() {
-                let (b, rb) = (self.pairs[pb].0, self.rel[pb] as usize);
-                // Column b's layout once: its blocks (a, b) are read at `off_b + rel + y·hb`.
-                let (db, vb, hb) = self.column_of::<U>(b as usize);
-                let off_b = vb + db * (db + 1) / 2;
-                let diag = self.symmetric_block(&sigma, b, b);
-                for j in 0..d {
-                    for (x, row) in diag.iter().enumerate().take(db) {
-                        let acc: f64 = (0..db).map(|y| row[y] * u[j * h + rb + y]).sum();
-                        srj[j * h + rb + x] -= acc;
-                    }
-                }
-                let mut p = self.below(b as usize).start;
-                for pa in rows.start + ib + 1..rows.end {
-                    let (a, ra) = (self.pairs[pa].0, self.rel[pa] as usize);
-                    let da = self.dim_of::<U>(a as usize);
-                    while self.pairs[p].0 < a {
-                        p += 1;
-                    }
-                    debug_assert_eq!(self.pairs[p], (a, b));
-                    let first = off_b + self.rel[p] as usize;
-                    // Σ_ab (rows of a), padded with zeros to 3×3 so that the products unroll.
-                    let mut blk = [[0.0; 3]; 3];
-                    for y in 0..db {
-                        for (x, row) in blk.iter_mut().enumerate().take(da) {
-                            row[y] = sigma[first + y * hb + x];
-                        }
-                    }
-                    for j in 0..d {
-                        let (mut ua, mut ub) = ([0.0; 3], [0.0; 3]);
-                        ua[..da].copy_from_slice(&u[j * h + ra..j * h + ra + da]);
-                        ub[..db].copy_from_slice(&u[j * h + rb..j * h + rb + db]);
-                        let (mut to_a, mut to_b) = ([0.0; 3], [0.0; 3]);
-                        for x in 0..3 {
-                            for y in 0..3 {
-                                to_a[x] += blk[x][y] * ub[y];
-                                to_b[y] += blk[x][y] * ua[x];
-                            }
-                        }
-                        let sj = &mut srj[j * h..(j + 1) * h];
-                        for x in 0..da {
-                            sj[ra + x] -= to_a[x];
-                        }
-                        for y in 0..db {
-                            sj[rb + y] -= to_b[y];
-                        }
-                    }
-                }
-            }
+            self.subtract_sigma_rr_times::<U>(&sigma, c, &u, &mut srj);
             for j in 0..d {
                 for i in j..d {
                     let direct: f64 = (i..d).map(|k| inv[k][i] * inv[k][j]).sum();
@@ -668,6 +617,84 @@ impl Columns<'_> {
             sigma[panel..panel + h * d].copy_from_slice(&srj);
         }
         sigma
+    }
+
+    /// `Σ_RJ −= Σ_RR U` for column `c` (`R` its rows below the diagonal, `U` and `Σ_RJ` as `h × d` panels
+    /// like its own), reading each stored block of `Σ_RR` once: the diagonal block of each row `b`, and
+    /// the blocks `(a, b)`, `a > b`, found by walking column `b`'s rows (`R`'s rows after `b` are among
+    /// them, in the same ascending order).
+    fn subtract_sigma_rr_times<const U: usize>(
+        &self,
+        sigma: &[f64],
+        c: usize,
+        u: &[f64],
+        srj: &mut [f64],
+    ) {
+        let (d, _, h) = self.column_of::<U>(c);
+        let rows = self.below(c);
+        for (ib, pb) in rows.clone().enumerate() {
+            let (b, rb) = (self.pairs[pb].0, self.rel[pb] as usize);
+            // Column b's layout once: its blocks (a, b) are read at `off_b + rel + y·hb`.
+            let (db, vb, hb) = self.column_of::<U>(b as usize);
+            let off_b = vb + db * (db + 1) / 2;
+            let diag = self.symmetric_block(sigma, b, b);
+            for j in 0..d {
+                for (x, row) in diag.iter().enumerate().take(db) {
+                    let acc: f64 = (0..db).map(|y| row[y] * u[j * h + rb + y]).sum();
+                    srj[j * h + rb + x] -= acc;
+                }
+            }
+            let mut p = self.below(b as usize).start;
+            for pa in rows.start + ib + 1..rows.end {
+                let (a, ra) = (self.pairs[pa].0, self.rel[pa] as usize);
+                let da = self.dim_of::<U>(a as usize);
+                while self.pairs[p].0 < a {
+                    p += 1;
+                }
+                debug_assert_eq!(self.pairs[p], (a, b));
+                let first = off_b + self.rel[p] as usize;
+                // Σ_ab (rows of a), padded with zeros to 3×3 so that the products unroll.
+                let mut blk = [[0.0; 3]; 3];
+                for y in 0..db {
+                    for (x, row) in blk.iter_mut().enumerate().take(da) {
+                        row[y] = sigma[first + y * hb + x];
+                    }
+                }
+                for j in 0..d {
+                    let sj = &mut srj[j * h..(j + 1) * h];
+                    subtract_pair(&blk, (da, db), &u[j * h..(j + 1) * h], sj, (ra, rb));
+                }
+            }
+        }
+    }
+}
+
+/// One column `j` of `Σ_RJ −= Σ_RR U` through the symmetric pair `(a, b)` of `Σ_RR`: `s_a −= Σ_ab u_b`
+/// and `s_b −= Σ_abᵀ u_a`, with `a`'s rows at `ra` and `b`'s at `rb` in the columns `u` and `s`, and
+/// `blk` = `Σ_ab` (`da × db`, padded with zeros to 3 × 3).
+#[inline(always)]
+fn subtract_pair(
+    blk: &[[f64; 3]; 3],
+    (da, db): (usize, usize),
+    u: &[f64],
+    s: &mut [f64],
+    (ra, rb): (usize, usize),
+) {
+    let (mut ua, mut ub) = ([0.0; 3], [0.0; 3]);
+    ua[..da].copy_from_slice(&u[ra..ra + da]);
+    ub[..db].copy_from_slice(&u[rb..rb + db]);
+    let (mut to_a, mut to_b) = ([0.0; 3], [0.0; 3]);
+    for x in 0..3 {
+        for y in 0..3 {
+            to_a[x] += blk[x][y] * ub[y];
+            to_b[y] += blk[x][y] * ua[x];
+        }
+    }
+    for x in 0..da {
+        s[ra + x] -= to_a[x];
+    }
+    for y in 0..db {
+        s[rb + y] -= to_b[y];
     }
 }
 
