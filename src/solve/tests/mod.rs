@@ -27,6 +27,32 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
         .map(|k| (k as f64 * 0.785 + 0.3, 8.0 + k as f64 * 0.3))
         .map(|(a, r)| Point2::new(r * a.cos(), r * a.sin()))
         .collect();
+    let problem = Problem {
+        pose_times: Vec::new(),
+        name: "ring".into(),
+        origin: Default::default(),
+        initial: ring_start(&truth, &landmarks, offset),
+        pose_ids: (0..n as i64).collect(),
+        landmark_ids: (100..108).collect(),
+        bias_names: vec![],
+        fixed: vec![false; n],
+        factors: ring_factors(&truth, &landmarks, u, noise),
+        truth: None,
+    };
+    (
+        problem,
+        Values {
+            poses: truth,
+            landmarks,
+            biases: vec![],
+        },
+    )
+}
+
+/// [`ring_world`]'s factors: the prior, the odometry by `u` with its measurements perturbed by `noise`,
+/// every third sighting, and one loop closure.
+fn ring_factors(truth: &[Pose2], landmarks: &[Point2], u: Control, noise: f64) -> Vec<Factor> {
+    let n = truth.len();
     let wobble = |k: usize, c: usize| noise * ((k * 7 + c * 13) as f64).sin();
     let mut factors = vec![Factor::PosePrior(PosePriorFactor {
         pose: 0,
@@ -67,7 +93,12 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
         truth[0].between(&truth[n - 1]),
         Information::from_sigmas(&[0.1, 0.1, 0.05]).unwrap(),
     )));
-    let initial = Values {
+    factors
+}
+
+/// [`ring_world`]'s initial estimate: the truth moved by `offset`.
+fn ring_start(truth: &[Pose2], landmarks: &[Point2], offset: f64) -> Values {
+    Values {
         poses: truth
             .iter()
             .enumerate()
@@ -84,27 +115,7 @@ fn ring_world(noise: f64, offset: f64) -> (Problem, Values) {
             .map(|m| Point2::new(m.x + offset, m.y - offset))
             .collect(),
         biases: vec![],
-    };
-    let problem = Problem {
-        pose_times: Vec::new(),
-        name: "ring".into(),
-        origin: Default::default(),
-        initial,
-        pose_ids: (0..n as i64).collect(),
-        landmark_ids: (100..108).collect(),
-        bias_names: vec![],
-        fixed: vec![false; n],
-        factors,
-        truth: None,
-    };
-    (
-        problem,
-        Values {
-            poses: truth,
-            landmarks,
-            biases: vec![],
-        },
-    )
+    }
 }
 
 fn opts(algorithm: Algorithm) -> Options {

@@ -118,30 +118,9 @@ fn dense_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
     x
 }
 
-/// Switchable constraints are exact joint Gauss-Newton over the map and the switches: eliminating each
-/// switch inside the linear system and recovering it after the step (`robust::switch_step`) gives the same
-/// step as Gauss-Newton on the dense augmented least-squares problem (Jacobian by central differences).
-#[test]
-fn switchable_constraints_take_the_joint_gauss_newton_step() {
-    let problem = switched_loops();
-    let phi = 1.0;
-    let x0 = problem.initial.clone();
-    let switched = [(5usize, 1.0), (6usize, 1.0)];
-    let nx = 3 * (problem.num_poses() - 1);
-    let n = nx + switched.len();
-    // The residual after moving the free poses by `d[..nx]` and the switches by `d[nx..]`.
-    let res = |d: &[f64]| {
-        let mut v = x0.clone();
-        for i in 1..problem.num_poses() {
-            v.apply(crate::factors::Var::Pose(i), &d[3 * (i - 1)..3 * i]);
-        }
-        let s: Vec<(usize, f64)> = switched
-            .iter()
-            .enumerate()
-            .map(|(q, (k, s))| (*k, s + d[nx + q]))
-            .collect();
-        augmented_residual(&problem, &v, &s, phi)
-    };
+/// The Gauss-Newton step `δ = −(JᵀJ)⁻¹ Jᵀr` of the residual `res` over `n` unknowns at zero, the Jacobian
+/// by central differences.
+fn dense_gauss_newton_step(res: impl Fn(&[f64]) -> Vec<f64>, n: usize) -> Vec<f64> {
     let r0 = res(&vec![0.0; n]);
     let h = 1e-6;
     let jac: Vec<Vec<f64>> = (0..n)
@@ -166,7 +145,34 @@ fn switchable_constraints_take_the_joint_gauss_newton_step() {
     let jtr: Vec<f64> = (0..n)
         .map(|a| -(0..r0.len()).map(|i| jac[a][i] * r0[i]).sum::<f64>())
         .collect();
-    let delta = dense_solve(jtj, jtr);
+    dense_solve(jtj, jtr)
+}
+
+/// Switchable constraints are exact joint Gauss-Newton over the map and the switches: eliminating each
+/// switch inside the linear system and recovering it after the step (`robust::switch_step`) gives the same
+/// step as Gauss-Newton on the dense augmented least-squares problem (Jacobian by central differences).
+#[test]
+fn switchable_constraints_take_the_joint_gauss_newton_step() {
+    let problem = switched_loops();
+    let phi = 1.0;
+    let x0 = problem.initial.clone();
+    let switched = [(5usize, 1.0), (6usize, 1.0)];
+    let nx = 3 * (problem.num_poses() - 1);
+    let n = nx + switched.len();
+    // The residual after moving the free poses by `d[..nx]` and the switches by `d[nx..]`.
+    let res = |d: &[f64]| {
+        let mut v = x0.clone();
+        for i in 1..problem.num_poses() {
+            v.apply(crate::factors::Var::Pose(i), &d[3 * (i - 1)..3 * i]);
+        }
+        let s: Vec<(usize, f64)> = switched
+            .iter()
+            .enumerate()
+            .map(|(q, (k, s))| (*k, s + d[nx + q]))
+            .collect();
+        augmented_residual(&problem, &v, &s, phi)
+    };
+    let delta = dense_gauss_newton_step(res, n);
     let sigma: Vec<f64> = (0..switched.len()).map(|q| 1.0 + delta[nx + q]).collect();
     // A case where neither switch is clamped: the step is the unconstrained Gauss-Newton step.
     for s in &sigma {
