@@ -65,7 +65,8 @@ pub fn write_file(
     write: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>,
 ) -> io::Result<()> {
     write_via(target, |tmp| {
-        let mut w = BufWriter::new(File::create(tmp)?);
+        // 1 MiB: a 300 MB file in 300 system calls rather than 37 000.
+        let mut w = BufWriter::with_capacity(1 << 20, File::create(tmp)?);
         write(&mut w)?;
         w.flush()?;
         w.get_ref().sync_all()
