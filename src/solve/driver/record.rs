@@ -1,0 +1,207 @@
+//! The run's bookkeeping: its trace and clock, and the tests that stop it (the relative decrease, the
+//! settled stop, the lab's state change).
+
+use super::MIN_TRUSTED_GAIN;
+use crate::graph::Values;
+use crate::solve::{Damping, Iteration, Options, Solution, StopReason, Summary, Trace};
+use std::time::Instant;
+
+/// Bookkeeping of a run: the trace, the clock, and the stopping tests.
+pub(super) struct Recorder<'a> {
+    options: &'a Options,
+    start: Instant,
+    trace: Trace,
+    chi2_initial: f64,
+    pub(super) seconds_symbolic: f64,
+    pub(super) seconds_linearize: f64,
+    pub(super) seconds_factorize: f64,
+    pub(super) reanalyses: usize,
+    /// The line search's multiple of the step about to be recorded.
+    extrapolated: Option<f64>,
+    /// Whether the step about to be recorded came from Newton's system.
+    pub(super) newton: bool,
+}
+
+impl<'a> Recorder<'a> {
+    pub(super) fn new(options: &'a Options, start: Instant) -> Self {
+        Self {
+            options,
+            start,
+            trace: Trace::default(),
+            chi2_initial: f64::NAN,
+            seconds_symbolic: 0.0,
+            seconds_linearize: 0.0,
+            seconds_factorize: 0.0,
+            reanalyses: 0,
+            extrapolated: None,
+            newton: false,
+        }
+    }
+
+    /// The step to be recorded next is `alpha` times the one proposed.
+    pub(super) fn extrapolated(&mut self, alpha: f64) {
+        self.extrapolated = Some(alpha);
+    }
+
+    pub(super) fn initial(&mut self, chi2: f64, values: &Values) {
+        self.chi2_initial = chi2;
+        self.push(0, chi2, &[], None, 0, values);
+    }
+
+    /// Record an accepted iteration.
+    pub(super) fn push(
+        &mut self,
+        iteration: usize,
+        chi2: f64,
+        step: &[f64],
+        damping: Option<Damping>,
+        rejected: usize,
+        values: &Values,
+    ) {
+        let step_max = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let step_norm = step.iter().fold(0.0, |s, v| s + v * v).sqrt();
+        self.trace.iterations.push(Iteration {
+            iteration,
+            chi2,
+            step_max,
+            step_norm,
+            lambda: damping.and_then(Damping::lambda),
+            radius: damping.and_then(Damping::radius),
+            rejected,
+            extrapolated: self.extrapolated.take(),
+            newton: std::mem::take(&mut self.newton),
+            seconds: self.start.elapsed().as_secs_f64(),
+            pass: 1,
+        });
+        if self.options.record_estimates {
+            self.trace.estimates.push(values.clone());
+        }
+        if let Some(row) = self.trace.iterations.last() {
+            self.options.progress.report(row);
+        }
+    }
+
+    /// The stopping tests after an accepted step from `chi2_before` to `chi2_after` (both finite).
+    pub(super) fn stop_test(
+        &self,
+        chi2_before: f64,
+        chi2_after: f64,
+        step: &[f64],
+        looser: Option<f64>,
+        predicted: Option<f64>,
+    ) -> Option<StopReason> {
+        let relative = looser.map_or(self.options.relative_decrease, |l| {
+            l.max(self.options.relative_decrease)
+        });
+        let step_max = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if let Some(tol) = self.options.state_tolerance {
+            // The lab's rule is the only convergence test when it is asked for.
+            return (step_max < tol).then_some(StopReason::StateChange);
+        }
+        if step_max < self.options.step_tolerance {
+            return Some(StopReason::StepSize);
+        }
+        let decrease = chi2_before - chi2_after;
+        let threshold = relative * chi2_before.max(f64::MIN_POSITIVE);
+        let trusted = predicted
+            .is_none_or(|p| !p.is_finite() || p <= threshold || decrease >= MIN_TRUSTED_GAIN * p);
+        if decrease >= 0.0 && decrease <= threshold && trusted {
+            return Some(StopReason::RelativeDecrease);
+        }
+        if looser.is_none() && self.options.robust.is_plain() && self.settled(decrease, relative) {
+            return Some(StopReason::Settled);
+        }
+        None
+    }
+
+    /// Whether χ² has settled after a step that lowered it by `decrease`. Near a minimum Gauss-Newton's
+    /// decreases shrink superlinearly: when this one is at most a tenth (`r`) of the one before, and that one
+    /// too was at most a tenth of its predecessor (where there is one), the rest is extrapolated as
+    /// `r·decrease / (1 − r)`; below the relative test's threshold the next iteration would only confirm the
+    /// stop, at the price of one more factorization (on a 10⁶-pose Manhattan world, a third of the run).
+    /// The extrapolation can be wrong where a problem with large residuals turns from superlinear to linear
+    /// convergence (Victoria Park refined from its Cauchy estimate: 77229, 13.7, then 3.9, 0.7, 0.1), so the
+    /// step must also have been small, at most [`SETTLED_LAST_DECREASE`] times the threshold: a tail that
+    /// shrinks linearly by 0.9 or faster then adds at most 9 times it (9e-5 of χ² by default). Two ratios
+    /// where there are two: a slow descent along a flat valley (Victoria Park from odometry, ratios 0.5–1)
+    /// can drop tenfold once and go on. Plain least squares only: robust weights change χ² between
+    /// iterations.
+    fn settled(&self, decrease: f64, relative: f64) -> bool {
+        let threshold = relative * self.trace.iterations.last().map_or(0.0, |i| i.chi2);
+        if decrease > SETTLED_LAST_DECREASE * threshold {
+            return false;
+        }
+        let Some(previous) = self.shrinking_tenfold(decrease) else {
+            return false;
+        };
+        let r = decrease / previous;
+        r * decrease / (1.0 - r) <= threshold
+    }
+
+    /// The decrease before the step just taken (which lowered χ² by `decrease`), when the decreases shrink
+    /// tenfold or faster: `decrease` at most a tenth of it, and it at most a tenth of its own predecessor
+    /// (where there is one).
+    fn shrinking_tenfold(&self, decrease: f64) -> Option<f64> {
+        let it = &self.trace.iterations;
+        let n = it.len();
+        // it[n - 1] is the step just taken; the one before took it[n - 3] to it[n - 2].
+        if n < 3 || decrease.is_nan() || decrease <= 0.0 {
+            return None;
+        }
+        let previous = it[n - 3].chi2 - it[n - 2].chi2;
+        if previous.is_nan() || previous <= 0.0 || decrease > 0.1 * previous {
+            return None;
+        }
+        if n >= 4 {
+            let before = it[n - 4].chi2 - it[n - 3].chi2;
+            if before.is_nan() || before <= 0.0 || previous > 0.1 * before {
+                return None;
+            }
+        }
+        Some(previous)
+    }
+
+    /// Whether the step just taken, which lowered χ² by `decrease`, may have been the last one worth
+    /// taking: at most 10⁻³ of χ², at most a tenth of the decrease before it, and that one at most a tenth
+    /// of its predecessor (where there is one). Then [`settled_by_chord`] predicts the next decrease.
+    pub(super) fn may_have_settled(&self, decrease: f64) -> bool {
+        let chi2 = self.trace.iterations.last().map_or(0.0, |i| i.chi2);
+        decrease <= 1e-3 * chi2 && self.shrinking_tenfold(decrease).is_some()
+    }
+
+    pub(super) fn finish(self, values: Values, stop_reason: StopReason) -> Solution {
+        let last = self
+            .trace
+            .iterations
+            .last()
+            .map(|i| (i.iteration, i.chi2))
+            .unwrap_or((0, self.chi2_initial));
+        let summary = Summary {
+            algorithm: self.options.algorithm,
+            linear_solver: self.options.effective_linear_solver(),
+            chi2_initial: self.chi2_initial,
+            chi2_final: last.1,
+            iterations: last.0,
+            converged: stop_reason.converged(),
+            stop_reason,
+            seconds_optimize: self.start.elapsed().as_secs_f64(),
+            seconds_symbolic: self.seconds_symbolic,
+            reanalyses: self.reanalyses,
+            seconds_linearize: self.seconds_linearize,
+            seconds_factorize: self.seconds_factorize,
+            factor_precision: Default::default(),
+        };
+        Solution {
+            values,
+            trace: self.trace,
+            summary,
+            weights: None,
+            pruned: 0,
+            starts: Vec::new(),
+            audited: Vec::new(),
+        }
+    }
+}
+
+/// The settled stop needs the last decrease to be at most this many times the relative-decrease threshold.
+pub const SETTLED_LAST_DECREASE: f64 = 10.0;
