@@ -76,45 +76,12 @@ impl Figure for FillFigure<'_> {
         let body = titled_body(root, self.title)?;
         let (bw, _) = body.dim_in_pixel();
         let (plot_area, side) = body.split_horizontally(bw.saturating_sub(SIDE_W));
-        let mut builder = ChartBuilder::on(&plot_area);
-        builder
-            .margin(12)
-            .margin_right(16)
-            .top_x_label_area_size(62)
-            .x_label_area_size(0)
-            .y_label_area_size(80);
-        let (pw, ph) = plot_dims(&mut builder)?;
-        if ph > pw {
-            builder.margin_bottom(12 + ph - pw);
-        } else {
-            builder.margin_right(16 + pw - ph);
-        }
-        let side_px = pw.min(ph).max(1);
+        let (mut builder, side_px) = square_matrix_builder(&plot_area)?;
         // The ruler: a strip 1/40 of the matrix wide left of column 0 and above row 0.
         let nf = n.max(1) as f64;
         let s = nf / 40.0;
         let mut chart = builder.build_cartesian_2d(-s..nf, -nf..s)?;
-        let index = |v: f64| {
-            if v >= 0.0 && (v - v.round()).abs() < 1e-9 {
-                fmt_linear(v)
-            } else {
-                String::new()
-            }
-        };
-        let x_fmt = |v: &f64| index(*v);
-        let y_fmt = |v: &f64| index(-*v);
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("column (variables in time order)")
-            .y_desc("row")
-            .label_style(font(LABEL_SIZE))
-            .axis_desc_style(font(DESC_SIZE))
-            .x_labels(8)
-            .y_labels(8)
-            .x_label_formatter(&x_fmt)
-            .y_label_formatter(&y_fmt)
-            .draw()?;
+        draw_matrix_axes(&mut chart, "column (variables in time order)", "row")?;
         let area = chart.plotting_area();
         let (lo, hi) = log_range(&p.blocks);
         let bin = (2 * n).div_ceil(side_px as usize).max(1);

@@ -79,47 +79,11 @@ impl Figure for OmegaFigure<'_> {
         let (bw, _) = body.dim_in_pixel();
         let (plot_area, side) = body.split_horizontally(bw.saturating_sub(SIDE_W));
 
-        // Square plot: probe the builder, then move the surplus of the longer side into its margin.
-        let mut builder = ChartBuilder::on(&plot_area);
-        builder
-            .margin(12)
-            .margin_right(16)
-            .top_x_label_area_size(62)
-            .x_label_area_size(0)
-            .y_label_area_size(80);
-        let (pw, ph) = plot_dims(&mut builder)?;
-        if ph > pw {
-            builder.margin_bottom(12 + ph - pw);
-        } else {
-            builder.margin_right(16 + pw - ph);
-        }
-        let side_px = pw.min(ph).max(1);
-
+        let (mut builder, side_px) = square_matrix_builder(&plot_area)?;
         // Row r spans y ∈ [−(r+1), −r]: row 0 on top with ordinary (increasing) ranges, labels negated.
         let nf = n.max(1) as f64;
         let mut chart = builder.build_cartesian_2d(0.0..nf, -nf..0.0)?;
-        // Block indices are integers: fractional ticks (on tiny matrices) get no label.
-        let index = |v: f64| {
-            if (v - v.round()).abs() < 1e-9 {
-                fmt_linear(v)
-            } else {
-                String::new()
-            }
-        };
-        let x_fmt = |v: &f64| index(*v);
-        let y_fmt = |v: &f64| index(-*v);
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("column block")
-            .y_desc("row block")
-            .label_style(font(LABEL_SIZE))
-            .axis_desc_style(font(DESC_SIZE))
-            .x_labels(8)
-            .y_labels(8)
-            .x_label_formatter(&x_fmt)
-            .y_label_formatter(&y_fmt)
-            .draw()?;
+        draw_matrix_axes(&mut chart, "column block", "row block")?;
 
         let area = chart.plotting_area();
         let (grid, bin) = self.draw_cells(area, side_px)?;
@@ -321,6 +285,58 @@ fn fmt_percent(p: f64) -> String {
     } else {
         "0 %".to_string()
     }
+}
+
+/// A chart builder on `area` for a matrix: column labels on top, rows on the left, and the plot made square
+/// (the builder probed, then the longer side's surplus moved into its margin). Returns the builder and the
+/// plot's side in pixels.
+fn square_matrix_builder<'a, 'b, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+) -> Result<(ChartBuilder<'a, 'b, DB>, u32), DrawingAreaErrorKind<DB::ErrorType>> {
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .margin(12)
+        .margin_right(16)
+        .top_x_label_area_size(62)
+        .x_label_area_size(0)
+        .y_label_area_size(80);
+    let (pw, ph) = plot_dims(&mut builder)?;
+    if ph > pw {
+        builder.margin_bottom(12 + ph - pw);
+    } else {
+        builder.margin_right(16 + pw - ph);
+    }
+    Ok((builder, pw.min(ph).max(1)))
+}
+
+/// The axes of a matrix drawn with row `r` at `y ∈ [−(r+1), −r]`: indices are integers, so fractional and
+/// negative ticks (tiny matrices; a ruler strip left of or above the matrix) get no label.
+fn draw_matrix_axes<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    x_desc: &str,
+    y_desc: &str,
+) -> DrawResult<DB> {
+    let index = |v: f64| {
+        if v >= 0.0 && (v - v.round()).abs() < 1e-9 {
+            fmt_linear(v)
+        } else {
+            String::new()
+        }
+    };
+    let x_fmt = |v: &f64| index(*v);
+    let y_fmt = |v: &f64| index(-*v);
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(font(LABEL_SIZE))
+        .axis_desc_style(font(DESC_SIZE))
+        .x_labels(8)
+        .y_labels(8)
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .draw()
 }
 
 #[cfg(test)]
