@@ -338,6 +338,21 @@ impl Columns<'_> {
         norm2
     }
 
+    /// Column `c`'s panel at its scalar column `j`, one row block at a time: where the block's column
+    /// starts in the values, its dimension and its first scalar in the caller's numbering.
+    fn panel_column(&self, c: usize, j: usize) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+        let (d, v, h) = self.column(c);
+        let start = v + d * (d + 1) / 2 + j * h;
+        self.below(c).map(move |p| {
+            let r = self.pairs[p].0 as usize;
+            (
+                start + self.rel[p] as usize,
+                self.dim[r] as usize,
+                self.scalar[r] as usize,
+            )
+        })
+    }
+
     /// `y = A x` with `A` the symmetric matrix whose lower triangle `values` holds (`factor`: whose factor
     /// `L` they hold, `A = LLᵀ`); caller's numbering.
     pub fn multiply(&self, values: &[f64], factor: bool, x: &[f64], y: &mut [f64]) {
@@ -350,18 +365,14 @@ impl Columns<'_> {
         let mut t = vec![0.0; x.len()];
         let nb = self.num_blocks();
         for c in 0..nb {
-            let (d, v, h) = self.column(c);
+            let (d, v, _) = self.column(c);
             let o = self.scalar[c] as usize;
-            let tri = d * (d + 1) / 2;
             for j in 0..d {
                 let mut s = 0.0;
                 for i in j..d {
                     s += values[v + packed(d, j) + i - j] * x[o + i];
                 }
-                for p in self.below(c) {
-                    let r = self.pairs[p].0 as usize;
-                    let (dr, or) = (self.dim[r] as usize, self.scalar[r] as usize);
-                    let col = v + tri + j * h + self.rel[p] as usize;
+                for (col, dr, or) in self.panel_column(c, j) {
                     for i in 0..dr {
                         s += values[col + i] * x[or + i];
                     }
@@ -375,9 +386,8 @@ impl Columns<'_> {
     /// `y += A x` for the lower triangle `A` stored here, and its strict upper part too when `symmetric`.
     fn lower_times(&self, values: &[f64], x: &[f64], y: &mut [f64], symmetric: bool) {
         for c in 0..self.num_blocks() {
-            let (d, v, h) = self.column(c);
+            let (d, v, _) = self.column(c);
             let o = self.scalar[c] as usize;
-            let tri = d * (d + 1) / 2;
             for j in 0..d {
                 for i in j..d {
                     let a = values[v + packed(d, j) + i - j];
@@ -386,10 +396,7 @@ impl Columns<'_> {
                         y[o + j] += a * x[o + i];
                     }
                 }
-                for p in self.below(c) {
-                    let r = self.pairs[p].0 as usize;
-                    let (dr, or) = (self.dim[r] as usize, self.scalar[r] as usize);
-                    let col = v + tri + j * h + self.rel[p] as usize;
+                for (col, dr, or) in self.panel_column(c, j) {
                     let mut s = 0.0;
                     for i in 0..dr {
                         y[or + i] += values[col + i] * x[o + j];
@@ -407,17 +414,13 @@ impl Columns<'_> {
     pub fn factor_diagonal(&self, values: &[f64], out: &mut [f64]) {
         out.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..self.num_blocks() {
-            let (d, v, h) = self.column(c);
+            let (d, v, _) = self.column(c);
             let o = self.scalar[c] as usize;
-            let tri = d * (d + 1) / 2;
             for j in 0..d {
                 for i in j..d {
                     out[o + i] += values[v + packed(d, j) + i - j].powi(2);
                 }
-                for p in self.below(c) {
-                    let r = self.pairs[p].0 as usize;
-                    let (dr, or) = (self.dim[r] as usize, self.scalar[r] as usize);
-                    let col = v + tri + j * h + self.rel[p] as usize;
+                for (col, dr, or) in self.panel_column(c, j) {
                     for i in 0..dr {
                         out[or + i] += values[col + i].powi(2);
                     }
