@@ -62,8 +62,9 @@ pub(crate) fn write_line<W: Write>(
 ///
 /// The digits come from `zmij` (Schubfach), about five times faster than the standard library's formatting,
 /// which made most of a large file's writing time (10⁶ poses: 1.5·10⁷ numbers). The two differ only where
-/// two shortest decimals lie equally close to `x` (17 significant digits, |x| above about 10¹¹): `zmij`
-/// takes the even last digit. Both parse back to `x`. Numbers that `zmij` writes with an exponent (below
+/// two shortest decimals lie equally close to `x`, which needs an `x` whose exact decimal ends one digit
+/// past the shortest (few binary digits after its point; in 6·10⁷ pseudo-random numbers only above
+/// 7·10¹¹): `zmij` takes the even last digit, the standard library the upper. Both parse back to `x`. Numbers that `zmij` writes with an exponent (below
 /// 10⁻⁵ and from 10¹⁶) are left to the standard library, whose form has none.
 pub(crate) fn push_f64(out: &mut Vec<u8>, text: &mut zmij::Buffer, x: f64) {
     let s = text.format_finite(x);
@@ -127,6 +128,7 @@ mod tests {
             assert_eq!(t.parse::<f64>().unwrap().to_bits(), x.to_bits(), "{t}");
             assert!(!t.contains('e') && !t.ends_with(".0"), "{t}");
             if x.abs() < 1e11 {
+                // Ties (where the two may differ) were not met below 7·10¹¹ in 6·10⁷ such numbers.
                 assert_eq!(t, format!("{x}"));
             }
         }
