@@ -166,18 +166,7 @@ impl FillFigure<'_> {
         }
         let separate = side_px as f64 * bin as f64 / n.max(1) as f64 >= SEPARATE_CELL_PX;
         for r in 0..nb {
-            let row = &grid[r * nb..(r + 1) * nb];
-            let mut c = 0;
-            while c < nb {
-                let code = row[c];
-                if code == 0 {
-                    c += 1;
-                    continue;
-                }
-                let mut end = c + 1;
-                while !separate && end < nb && row[end] == code {
-                    end += 1;
-                }
+            for (c, end, code) in cell_runs(&grid[r * nb..(r + 1) * nb], separate) {
                 let color = if code > SHADES {
                     ramp(&NEW_RAMP, code - 1 - SHADES)
                 } else {
@@ -189,7 +178,6 @@ impl FillFigure<'_> {
                     e.set_margin(1, 1, 1, 1);
                 }
                 area.draw(&e)?;
-                c = end;
             }
         }
         Ok(())

@@ -134,20 +134,8 @@ impl OmegaFigure<'_> {
             e
         };
         for r in 0..nb {
-            let row = &grid[r * nb..(r + 1) * nb];
-            let mut c = 0;
-            while c < nb {
-                let kind = row[c];
-                if kind == 0 {
-                    c += 1;
-                    continue;
-                }
-                let mut end = c + 1;
-                while !separate && end < nb && row[end] == kind {
-                    end += 1;
-                }
+            for (c, end, kind) in cell_runs(&grid[r * nb..(r + 1) * nb], separate) {
                 area.draw(&rect(r, c, end, kind))?;
-                c = end;
             }
         }
         Ok((grid, bin))
@@ -285,6 +273,24 @@ fn fmt_percent(p: f64) -> String {
     } else {
         "0 %".to_string()
     }
+}
+
+/// The drawn cells of one grid row as runs `(start, end, code)` of equal nonzero codes (0: an empty
+/// cell), so that a run is one rectangle; one cell a run where the cells are drawn `separate`.
+fn cell_runs(row: &[u8], separate: bool) -> impl Iterator<Item = (usize, usize, u8)> + '_ {
+    let mut c = 0;
+    std::iter::from_fn(move || {
+        while c < row.len() && row[c] == 0 {
+            c += 1;
+        }
+        let code = *row.get(c)?;
+        let start = c;
+        c += 1;
+        while !separate && c < row.len() && row[c] == code {
+            c += 1;
+        }
+        Some((start, c, code))
+    })
 }
 
 /// A chart builder on `area` for a matrix: column labels on top, rows on the left, and the plot made square

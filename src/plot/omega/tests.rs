@@ -145,3 +145,17 @@ fn fill_pictures_render() {
     assert!(b.contains("ringed: new") && b.contains("2 new blocks"));
     cleanup(&dir);
 }
+
+#[test]
+fn a_row_of_cells_is_drawn_as_runs_of_equal_codes() {
+    let row = [0, 1, 1, 0, 2, 2, 3, 0, 0];
+    let runs: Vec<_> = cell_runs(&row, false).collect();
+    assert_eq!(runs, vec![(1, 3, 1), (4, 6, 2), (6, 7, 3)]);
+    let cells: Vec<_> = cell_runs(&row, true).collect();
+    assert_eq!(
+        cells,
+        vec![(1, 2, 1), (2, 3, 1), (4, 5, 2), (5, 6, 2), (6, 7, 3)]
+    );
+    assert_eq!(cell_runs(&[0, 0], false).count(), 0);
+    assert_eq!(cell_runs(&[], false).count(), 0);
+}
