@@ -64,8 +64,9 @@ pub(crate) fn write_line<W: Write>(
 /// which made most of a large file's writing time (10⁶ poses: 1.5·10⁷ numbers). The two differ only where
 /// two shortest decimals lie equally close to `x`, which needs an `x` whose exact decimal ends one digit
 /// past the shortest (few binary digits after its point; in 6·10⁷ pseudo-random numbers only above
-/// 7·10¹¹): `zmij` takes the even last digit, the standard library the upper. Both parse back to `x`. Numbers that `zmij` writes with an exponent (below
-/// 10⁻⁵ and from 10¹⁶) are left to the standard library, whose form has none.
+/// 7·10¹¹): `zmij` takes the even last digit, the standard library the upper. Both parse back to `x`.
+/// Numbers that `zmij` writes with an exponent (below 10⁻⁵ and from 10¹⁶) are left to the standard
+/// library, whose form has none.
 pub(crate) fn push_f64(out: &mut Vec<u8>, text: &mut zmij::Buffer, x: f64) {
     let s = text.format_finite(x);
     if s.bytes().any(|b| b == b'e') {
