@@ -141,8 +141,8 @@ impl BlockGraph {
     }
 
     /// Nested dissection by METIS (`METIS_NodeND` with its default options, whose fixed seed makes the
-    /// same graph give the same ordering), each block weighted by its scalars `block_dim`: `perm[k]` is
-    /// the block eliminated `k`-th. `None` where METIS fails.
+    /// same graph give the same ordering, the calls taken one at a time), each block weighted by its
+    /// scalars `block_dim`: `perm[k]` is the block eliminated `k`-th. `None` where METIS fails.
     pub fn nested_dissection(&self, block_dim: &[u8]) -> Option<Vec<u32>> {
         use metis_sys::idx_t;
         let nb = self.len();
@@ -158,6 +158,12 @@ impl BlockGraph {
         let mut options = [0 as idx_t; metis_sys::METIS_NOPTIONS as usize];
         let mut perm = vec![0 as idx_t; nb];
         let mut iperm = vec![0 as idx_t; nb];
+        // METIS draws from one random number generator for the whole process (GKlib's, seeded by each
+        // call): two calls at once would interleave their draws, and the orders would change from run to
+        // run. So one call at a time.
+        let _one_at_a_time = METIS
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         // SAFETY: the arrays have the lengths METIS reads or writes (n + 1, the adjacency's, n, its
         // option count, n, n), they outlive the call, and the graph is symmetric without self-loops.
         let status = unsafe {
@@ -180,6 +186,9 @@ impl BlockGraph {
         is_valid(&perm, &inv).then_some(perm)
     }
 }
+
+/// Held while METIS runs ([`BlockGraph::nested_dissection`]).
+static METIS: Mutex<()> = Mutex::new(());
 
 /// The last ordering, with the graph it is for (and the block dimensions, where nested dissection weighs
 /// by them and they differ): the chordal start orders the same pose graph that the solve then orders again
@@ -398,6 +407,26 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(err < 1e-10, "largest error {err}");
+    }
+
+    #[test]
+    fn nested_dissection_on_two_threads_at_once_gives_the_order_of_one() {
+        // A robust solve's two starts (and tests) may order large graphs at the same time; METIS's one
+        // random number generator would then serve both calls' draws in turn.
+        let (dims, offsets, pairs) = grid(60);
+        let m = BlockMatrix::new(&dims, &offsets, pairs.iter().copied());
+        let g = BlockGraph::of(&m);
+        let d = m.block_dims();
+        let alone = g.nested_dissection(&d).expect("METIS orders a grid");
+        for _ in 0..4 {
+            let (a, b) = std::thread::scope(|s| {
+                let a = s.spawn(|| g.nested_dissection(&d));
+                let b = s.spawn(|| g.nested_dissection(&d));
+                (a.join().unwrap(), b.join().unwrap())
+            });
+            assert_eq!(a.as_ref(), Some(&alone));
+            assert_eq!(b.as_ref(), Some(&alone));
+        }
     }
 
     #[test]
