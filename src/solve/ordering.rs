@@ -19,7 +19,8 @@ use dyn_stack::{MemBuffer, MemStack};
 use faer::Index;
 use faer::sparse::SymbolicSparseColMatRef;
 use faer::sparse::linalg::amd;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering as AtomicOrdering};
+use std::sync::{Mutex, mpsc};
 
 /// AMD's order is kept on a large graph when its factor has at most this many times the graph's edges below
 /// the diagonal ([`block_order_of`]).
@@ -234,15 +235,67 @@ fn order_of(graph: &BlockGraph, block_dim: &[u8]) -> Vec<u32> {
     }
     // Nested dissection pays where elimination fills; where AMD's factor keeps within twice the graph's
     // edges (a chain, a tree, a long corridor), AMD's order is the leaner one (a chain: no fill, where
-    // nested dissection's separators double L's blocks).
+    // nested dissection's separators double L's blocks). A graph with many cycles almost always fills, so
+    // there METIS starts on a second thread at once and AMD's trial runs beside it instead of before it
+    // (10⁶ poses: AMD's 1.7 s hidden behind METIS's 6 s). The order is the same either way.
+    let edges = graph.row_idx.len() / 2;
+    let early = (edges >= graph.len() + graph.len() / CYCLIC_EDGES_PER_BLOCK)
+        .then(|| Background::start(graph, block_dim))
+        .flatten();
     let (amd, fill) = graph.amd_with_fill();
-    if fill.is_some_and(|f| f <= AMD_FILL_KEPT * (graph.row_idx.len() / 2) as f64) {
+    if fill.is_some_and(|f| f <= AMD_FILL_KEPT * edges as f64) {
+        // A nested dissection still running is not needed: it finishes on its own, its order dropped.
         return amd;
     }
     drop(amd);
-    graph
-        .nested_dissection(block_dim)
+    early
+        .and_then(Background::join)
+        .unwrap_or_else(|| graph.nested_dissection(block_dim))
         .unwrap_or_else(|| graph.amd())
+}
+
+/// [`order_of`] starts nested dissection beside AMD's trial on graphs with at least one edge per this many
+/// blocks beyond a tree's (cycle rank ≥ 10 % of the blocks; a Manhattan world's is 35 %, a chain's 0).
+const CYCLIC_EDGES_PER_BLOCK: usize = 10;
+
+/// Whether a nested dissection runs in the background: one at a time, so that repeated analyses of graphs
+/// that AMD orders well (whose background order is dropped unused) cannot pile up threads.
+static RUNNING: AtomicBool = AtomicBool::new(false);
+
+/// A nested dissection on its own thread.
+struct Background {
+    result: mpsc::Receiver<Option<Vec<u32>>>,
+}
+
+impl Background {
+    /// Start ordering a copy of `graph`; `None` (order on the calling thread) when a thread cannot be had
+    /// or another background nested dissection still runs.
+    fn start(graph: &BlockGraph, block_dim: &[u8]) -> Option<Self> {
+        if RUNNING.swap(true, AtomicOrdering::AcqRel) {
+            return None;
+        }
+        let (g, dims) = (graph.clone(), block_dim.to_vec());
+        let (send, result) = mpsc::sync_channel(1);
+        let spawned = std::thread::Builder::new()
+            .name("nested-dissection".into())
+            .spawn(move || {
+                let order = g.nested_dissection(&dims);
+                drop(g);
+                RUNNING.store(false, AtomicOrdering::Release);
+                // The receiver is gone where AMD's order was kept; the order is then dropped.
+                let _ = send.send(order);
+            });
+        if spawned.is_err() {
+            RUNNING.store(false, AtomicOrdering::Release);
+            return None;
+        }
+        Some(Self { result })
+    }
+
+    /// The order, once computed (`None` where the thread died: the caller orders again).
+    fn join(self) -> Option<Option<Vec<u32>>> {
+        self.result.recv().ok()
+    }
 }
 
 /// [`block_order`] expanded to `m`'s scalars: the ordering the solver's Cholesky uses.
@@ -427,6 +480,31 @@ mod tests {
             assert_eq!(a.as_ref(), Some(&alone));
             assert_eq!(b.as_ref(), Some(&alone));
         }
+    }
+
+    #[test]
+    fn nested_dissection_beside_amd_gives_the_order_of_one_thread() {
+        // A grid of 5·10⁴ blocks has a cycle per block, so METIS starts beside AMD's trial; with the
+        // background slot taken, the calling thread runs both in turn. Other tests may hold the slot at
+        // the same time, which only moves where the order is computed.
+        let k = 224;
+        let (dims, _, pairs) = grid(k);
+        let g = BlockGraph::new(k * k, || pairs.iter().copied());
+        assert!(g.len() >= NESTED_DISSECTION_MIN_BLOCKS);
+        let d: Vec<u8> = dims.iter().map(|&d| d as u8).collect();
+        let beside = order_of(&g, &d);
+        while RUNNING.swap(true, AtomicOrdering::SeqCst) {
+            std::thread::yield_now();
+        }
+        let alone = order_of(&g, &d);
+        RUNNING.store(false, AtomicOrdering::SeqCst);
+        assert_eq!(beside, alone);
+        // The grid fills under AMD, so the order is METIS's.
+        assert_eq!(beside, g.nested_dissection(&d).unwrap());
+        // A chain as long keeps AMD's order (it has no cycle: nothing starts in the background).
+        let n = NESTED_DISSECTION_MIN_BLOCKS;
+        let chain = BlockGraph::new(n, || (1..n).map(|b| (b, b - 1)));
+        assert_eq!(order_of(&chain, &vec![3; n]), chain.amd());
     }
 
     #[test]
