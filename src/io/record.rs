@@ -327,7 +327,9 @@ impl<'a> Record<'a> {
     /// Field `k` as a finite number.
     pub fn num(&self, k: usize) -> Result<f64, ReadError> {
         let s = self.fields[k];
-        match s.parse::<f64>() {
+        // fast_float2: the same correctly rounded values and the same accepted forms as `str::parse`
+        // (Lemire's algorithm with less overhead per call): numbers are a fifth of reading a g2o file.
+        match fast_float2::parse::<f64, _>(s) {
             Ok(v) if v.is_finite() => Ok(v),
             Ok(_) => Err(self.err(
                 self.name(k),
