@@ -445,6 +445,56 @@ mod tests {
         ' ', '\t', '\u{0b}', '\u{0c}', '\u{1}', 'a', '7', '.', '-', '\u{a0}', '\u{2003}', 'é', '#',
     ];
 
+    /// Characters a number's text is drawn from, `inf` and `nan` among them.
+    const NUMBER_ALPHABET: &[char] = &[
+        '0', '1', '5', '9', '.', 'e', 'E', '+', '-', 'i', 'n', 'f', 'a', 'N', 'x', ' ',
+    ];
+
+    #[test]
+    fn special_numbers_parse_as_the_standard_library_parses_them() {
+        for t in [
+            "1.",
+            ".5",
+            "+1.5",
+            "-0",
+            "1E+05",
+            "inf",
+            "-inf",
+            "+infinity",
+            "NaN",
+            "nan",
+            "1e",
+            "e5",
+            "1.5.2",
+            " 1",
+            "1 ",
+            "",
+            "-",
+            "+",
+            "0x10",
+            "1_0",
+            "1e400",
+            "1e-400",
+            "4.9e-324",
+            "00012",
+            "1,5",
+            "+.e1",
+            "1.7976931348623157e308",
+            "2.2250738585072011e-308",
+        ] {
+            let ours = fast_float2::parse::<f64, _>(t);
+            let std = t.parse::<f64>();
+            match (ours, std) {
+                (Ok(a), Ok(b)) => assert!(
+                    a.to_bits() == b.to_bits() || a.is_nan() && b.is_nan(),
+                    "{t:?}"
+                ),
+                (Err(_), Err(_)) => {}
+                (a, b) => panic!("{t:?}: {a:?} against {b:?}"),
+            }
+        }
+    }
+
     proptest! {
         /// The byte splitter gives exactly `split_whitespace`'s fields, on ASCII and non-ASCII lines.
         #[test]
@@ -455,6 +505,30 @@ mod tests {
             let ours: Vec<&str> = fields(&line).collect();
             let std: Vec<&str> = line.split_whitespace().collect();
             prop_assert_eq!(ours, std);
+        }
+
+        /// `Record::num`'s parser reads what `str::parse::<f64>` reads, to the same bits, and refuses what
+        /// it refuses: strings of number characters in any arrangement, and every double written
+        /// shortest, in scientific notation and to 17 digits.
+        #[test]
+        fn numbers_parse_as_the_standard_library_parses_them(
+            picks in proptest::collection::vec(0..NUMBER_ALPHABET.len(), 0..24),
+            bits in any::<u64>(),
+        ) {
+            let x = f64::from_bits(bits);
+            let texts = [
+                picks.iter().map(|&i| NUMBER_ALPHABET[i]).collect::<String>(),
+                format!("{x}"),
+                format!("{x:e}"),
+                format!("{x:.17e}"),
+            ];
+            for t in &texts {
+                let ours = fast_float2::parse::<f64, _>(t.as_str()).ok().map(f64::to_bits);
+                let std = t.parse::<f64>().ok().map(f64::to_bits);
+                let both_nan = ours.is_some_and(|b| f64::from_bits(b).is_nan())
+                    && std.is_some_and(|b| f64::from_bits(b).is_nan());
+                prop_assert!(both_nan || ours == std, "{:?}: {:?} against {:?}", t, ours, std);
+            }
         }
 
         /// Lines read through a buffer of any size, with `\n`, `\r\n` and lone `\r` breaks falling on the
