@@ -268,10 +268,11 @@ struct Background {
 }
 
 impl Background {
-    /// Start ordering a copy of `graph`; `None` (order on the calling thread) when a thread cannot be had
-    /// or another background nested dissection still runs.
+    /// Start ordering a copy of `graph`; `None` (order on the calling thread) on one thread
+    /// (`GRAPHSLAM_THREADS=1` or one core), when a thread cannot be had, or while another background
+    /// nested dissection runs.
     fn start(graph: &BlockGraph, block_dim: &[u8]) -> Option<Self> {
-        if RUNNING.swap(true, AtomicOrdering::AcqRel) {
+        if threads() < 2 || RUNNING.swap(true, AtomicOrdering::AcqRel) {
             return None;
         }
         let (g, dims) = (graph.clone(), block_dim.to_vec());
@@ -307,7 +308,7 @@ pub fn fill_reducing(m: &BlockMatrix) -> Permutation {
 pub const PARALLEL_MIN_FACTOR_LEN: usize = 20_000_000;
 
 /// Threads of a large numeric factorization (the machine this is measured on has two cores); the
-/// environment variable `GRAPHSLAM_THREADS` overrides it (1: sequential).
+/// environment variable `GRAPHSLAM_THREADS` overrides it (1: sequential, the ordering too).
 pub const FACTOR_THREADS: usize = 2;
 
 /// Threads for the numeric factorization of a factor with `factor_len` entries: one below
@@ -316,18 +317,24 @@ pub const FACTOR_THREADS: usize = 2;
 /// block sizes only, so the factor is the same bit for bit on one thread or two (checked on a 10⁶-pose
 /// world: the same solution, bit for bit).
 pub fn parallelism(factor_len: usize) -> faer::Par {
+    let threads = threads();
+    if factor_len < PARALLEL_MIN_FACTOR_LEN || threads < 2 {
+        faer::Par::Seq
+    } else {
+        faer::Par::rayon(threads)
+    }
+}
+
+/// The threads the factorization and the ordering may use: [`FACTOR_THREADS`], or `GRAPHSLAM_THREADS`
+/// where set, never more than the machine has.
+fn threads() -> usize {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let wanted = std::env::var("GRAPHSLAM_THREADS")
         .ok()
         .and_then(|v| v.trim().parse::<usize>().ok())
         .filter(|&t| t >= 1)
         .unwrap_or(FACTOR_THREADS);
-    let threads = wanted.min(cores);
-    if factor_len < PARALLEL_MIN_FACTOR_LEN || threads < 2 {
-        faer::Par::Seq
-    } else {
-        faer::Par::rayon(threads)
-    }
+    wanted.min(cores)
 }
 
 /// The scalar permutation that eliminates the blocks in `block_order`, each block's scalars together.
