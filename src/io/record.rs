@@ -482,16 +482,17 @@ mod tests {
             "1.7976931348623157e308",
             "2.2250738585072011e-308",
         ] {
-            let ours = fast_float2::parse::<f64, _>(t);
-            let std = t.parse::<f64>();
-            match (ours, std) {
-                (Ok(a), Ok(b)) => assert!(
-                    a.to_bits() == b.to_bits() || a.is_nan() && b.is_nan(),
-                    "{t:?}"
-                ),
-                (Err(_), Err(_)) => {}
-                (a, b) => panic!("{t:?}: {a:?} against {b:?}"),
-            }
+            assert!(parses_alike(t), "{t:?}");
+        }
+    }
+
+    /// Whether `fast_float2` and `str::parse::<f64>` agree on `t`: both refuse it, or both read the same
+    /// bits (any NaN alike).
+    fn parses_alike(t: &str) -> bool {
+        match (fast_float2::parse::<f64, _>(t), t.parse::<f64>()) {
+            (Ok(a), Ok(b)) => a.to_bits() == b.to_bits() || a.is_nan() && b.is_nan(),
+            (Err(_), Err(_)) => true,
+            _ => false,
         }
     }
 
@@ -523,11 +524,7 @@ mod tests {
                 format!("{x:.17e}"),
             ];
             for t in &texts {
-                let ours = fast_float2::parse::<f64, _>(t.as_str()).ok().map(f64::to_bits);
-                let std = t.parse::<f64>().ok().map(f64::to_bits);
-                let both_nan = ours.is_some_and(|b| f64::from_bits(b).is_nan())
-                    && std.is_some_and(|b| f64::from_bits(b).is_nan());
-                prop_assert!(both_nan || ours == std, "{:?}: {:?} against {:?}", t, ours, std);
+                prop_assert!(parses_alike(t), "{:?}: {:?} against {:?}", t, fast_float2::parse::<f64, _>(t.as_str()), t.parse::<f64>());
             }
         }
 
