@@ -76,7 +76,9 @@ def main():
     a = ap.parse_args()
     tmp = tempfile.mkdtemp()
     ref_path = os.path.join(tmp, "clean.g2o")
-    clean = solve(a.bin, a.clean, ["--init", "file"], ref_path)
+    # The reference is the default solve (`--init auto`): from the file's start a long Manhattan world's
+    # composed odometry stops in a local minimum, which would make every robust answer look wrong.
+    clean = solve(a.bin, a.clean, [], ref_path)
     ref = poses(ref_path)
     print(f"clean {os.path.basename(a.clean)}: chi2 {clean['chi2_final']:.6f}")
     print("| file | ATE vs clean | false rejected | true rejected | chi2 | time s | time / clean |")
