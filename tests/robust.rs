@@ -341,9 +341,11 @@ fn reported(report: &serde_json::Value) -> BTreeSet<u64> {
 /// The outlier report of `solve --json --robust gnc` on a corrupted Manhattan world (600 poses, 20 % false
 /// loop closures): each entry names the file line it came from (an `EDGE_SE2` line between the entry's ids),
 /// its kind, weight and χ²; the rejected set is the planted one; the text summary counts them; a bad
-/// `--robust` value exits 2 with a message. `--robust auto` rejects the same set: here its Geman-McClure start
-/// alone rejects 217 factors, 175 of them true loop closures (the answer before auto had two starts), so the
-/// report must show the DCS start kept, with the lower TLS objective.
+/// `--robust` value exits 2 with a message. `--robust auto` rejects the same set: here both warm starts end
+/// far from the composed odometry (Geman-McClure's alone used to reject 217 factors, 175 of them true loop
+/// closures), so the run goes on from the robust relaxation, and the report names one start, `relaxation`.
+/// On a 300-pose world one warm start ends far and its fallback wins: both starts are reported, the kept
+/// one with the lower TLS objective.
 #[test]
 fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
     let dir = temp_dir("report");
@@ -409,6 +411,38 @@ fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
         serde_json::from_str(&ok(&["solve", bad_s, "--robust", "auto", "--json"])).unwrap();
     assert_eq!(reported(&auto), false_factors);
     let starts = auto["outliers"]["starts"].as_array().expect("starts");
+    assert_eq!(starts.len(), 1, "{starts:?}");
+    assert_eq!(starts[0]["kernel"], "relaxation");
+    assert_eq!(starts[0]["kept"], true);
+    let (small, small_bad) = (dir.join("s.g2o"), dir.join("s-bad.g2o"));
+    let (small_s, small_bad_s) = (small.to_str().unwrap(), small_bad.to_str().unwrap());
+    ok(&[
+        "simulate",
+        "manhattan",
+        "--poses",
+        "300",
+        "--seed",
+        "1",
+        "--out",
+        small_s,
+    ]);
+    ok(&[
+        "corrupt",
+        small_s,
+        "--outliers",
+        "0.2",
+        "--seed",
+        "1",
+        "--out",
+        small_bad_s,
+    ]);
+    let raced: serde_json::Value =
+        serde_json::from_str(&ok(&["solve", small_bad_s, "--robust", "auto", "--json"])).unwrap();
+    assert_eq!(
+        reported(&raced),
+        planted(&dir.join("s-bad.g2o.outliers.json"))
+    );
+    let starts = raced["outliers"]["starts"].as_array().expect("starts");
     assert_eq!(starts.len(), 2, "{starts:?}");
     assert_eq!(starts[0]["kept"], true);
     assert_eq!(starts[1]["kept"], false);

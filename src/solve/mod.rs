@@ -450,7 +450,8 @@ fn inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
 /// the initial χ² the file's.
 fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
     let audit_round = (!options.robust.no_audit).then_some(1);
-    let (mut solution, mut early, mut sys) = solve_auto(problem, options, audit_round)?;
+    let relax = chordal::relaxation_judges(problem);
+    let (mut solution, mut early, mut sys) = solve_auto(problem, options, audit_round, relax)?;
     if options.robust.no_audit {
         return Ok(solution);
     }
@@ -490,7 +491,7 @@ fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, Solve
             initial: std::mem::take(&mut solution.values),
             ..problem.clone()
         };
-        (solution, early, sys) = solve_auto(&from_answer, &options, Some(round + 1))?;
+        (solution, early, sys) = solve_auto(&from_answer, &options, Some(round + 1), false)?;
     }
     audited.append(&mut solution.audited);
     solution.summary.seconds_optimize += seconds;
@@ -513,14 +514,18 @@ type Audit = Result<Vec<audit::Suspect>, SolveError>;
 /// core the other leaves free ([`audit::suspects`] for that round); the audit comes back beside the kept
 /// answer when it was that start's. The audit is a function of the answer alone, so the outcome does
 /// not depend on which start ended first.
+///
+/// With `relax`, when both warm phases end too far from the answer (each parks, [`gnc::Race::park`]),
+/// the run goes on from the robust chordal relaxation instead ([`solve_relaxed`]).
 fn solve_auto(
     problem: &Problem,
     options: &Options,
     audit_round: Option<usize>,
+    relax: bool,
 ) -> Result<(Solution, Option<Audit>, Option<LinearSystem>), SolveError> {
     let start = std::time::Instant::now();
     let race = gnc::Race::default();
-    let run = |index: usize| run_start(problem, options, &race, index, audit_round);
+    let run = |index: usize| run_start(problem, options, &race, index, audit_round, relax);
     let (first, second) = std::thread::scope(|scope| {
         let other = scope.spawn(|| run(1));
         let first = run(0);
@@ -528,6 +533,24 @@ fn solve_auto(
     });
     let second = second.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
     let wall = start.elapsed().as_secs_f64();
+    if let (Ok(x), Ok(y)) = (&first, &second)
+        && x.far
+        && y.far
+    {
+        let mut attempt = first?.solution;
+        attempt.summary.seconds_optimize = wall;
+        let t = std::time::Instant::now();
+        return match solve_relaxed(problem, options, audit_round, attempt) {
+            Ok(relaxed) => Ok(relaxed),
+            // Nothing holds some pose without the closures the relaxation dropped (a graph of loop
+            // closures alone): the run goes as before, GNC from the convex end after the warm phases.
+            Err(_) => {
+                let mut again = solve_auto(problem, options, audit_round, false)?;
+                again.0.summary.seconds_optimize += wall + t.elapsed().as_secs_f64();
+                Ok(again)
+            }
+        };
+    }
     let (best, other) = match (first, second) {
         (Ok(x), Ok(y)) => keep_better(x, y),
         (Ok(x), Err(_)) | (Err(_), Ok(x)) => (x, None),
@@ -547,14 +570,135 @@ fn solve_auto(
     Ok((solution, audit, sys))
 }
 
+/// `--robust auto` from far off: both warm phases ended with most closures beyond threshold (odometry
+/// composed over a long path, under which every closure is far off, the true ones too). Instead of GNC-GM
+/// from the convex end, whose first steps factorize every false edge's fill, the robust chordal
+/// relaxation ([`chordal::robust_chordal_poses`]) judges the closures on its two linear stages; a plain
+/// solve over the factors it kept brings the estimate into the basin, and the closures it dropped that
+/// stand within [`READMIT`] times their threshold there are admitted again (at most
+/// [`READMISSION_ROUNDS`] solves); then TLS from μ = 1 over every factor, with the creeping audit, ends
+/// the run. `attempt` is the first run's, its time the pair's; every stage's time and iterations are
+/// counted. An error (a pose that nothing the relaxation kept holds) is the caller's to fall back on.
+fn solve_relaxed(
+    problem: &Problem,
+    options: &Options,
+    audit_round: Option<usize>,
+    attempt: Solution,
+) -> Result<(Solution, Option<Audit>, Option<LinearSystem>), SolveError> {
+    let t = std::time::Instant::now();
+    let relaxed = chordal::robust_chordal_poses(problem, &problem.initial, &options.robust)?;
+    let mut kept: Vec<bool> = relaxed.weights.iter().map(|&w| w > 0.0).collect();
+    let seconds_relaxation = t.elapsed().as_secs_f64();
+    let mut values = Values {
+        poses: relaxed.poses,
+        ..problem.initial.clone()
+    };
+    let mut settled: Option<Solution> = None;
+    let gnc = robust::GncOptions {
+        from_convex: false,
+        ..options.robust.gnc.unwrap_or_default()
+    };
+    let inliers = &options.robust.inliers[..];
+    let c2 = gnc::thresholds(problem, &gnc, inliers);
+    let plain = Options {
+        robust: RobustConfig::default(),
+        refine: false,
+        ..options.clone()
+    };
+    for _ in 0..READMISSION_ROUNDS {
+        let over_kept = only_factors(problem, &kept, &values);
+        let mut next = driver::run(&over_kept, &plain, inner_method(&plain).as_mut())?;
+        values = std::mem::take(&mut next.values);
+        settled = Some(match settled {
+            None => {
+                next.summary.seconds_optimize += seconds_relaxation;
+                next
+            }
+            Some(before) => continued(before, next),
+        });
+        let mut readmitted = false;
+        for (k, f) in problem.factors.iter().enumerate() {
+            if !kept[k] && !options.robust.is_known_outlier(k) {
+                kept[k] = f.chi2(&values) <= READMIT * c2[k];
+                readmitted |= kept[k];
+            }
+        }
+        if !readmitted {
+            break;
+        }
+    }
+    let from_there = Problem {
+        initial: values,
+        ..problem.clone()
+    };
+    // TLS from μ = 1, as after a warm phase: from the basin the true closures are within their
+    // threshold, and a warm kernel would weigh them down against the odometry and drift off again.
+    let mut policy = gnc::Gnc::new(&from_there, gnc, inliers, None, gnc_inner_method(options))
+        .auditing(audit_round);
+    let (mut solution, sys) = driver::run_keeping(&from_there, options, &mut policy)?;
+    solution.audited = policy.take_dropped();
+    solution.starts = vec![RobustStart {
+        kernel: "relaxation".into(),
+        tls_objective: gnc::tls_objective(problem, &gnc, inliers, &solution.values),
+        iterations: solution.summary.iterations,
+        seconds: solution.summary.seconds_optimize,
+        work: policy.work(),
+        abandoned: false,
+        given_up: None,
+        kept: true,
+    }];
+    let before = match settled {
+        Some(settled) => continued(attempt, settled),
+        None => attempt,
+    };
+    let mut joined = continued(before, solution);
+    joined.summary.chi2_initial = problem.chi2(&problem.initial);
+    Ok((joined, None, Some(sys)))
+}
+
+/// How many times [`solve_relaxed`] solves over the factors it keeps, re-admitting those that come
+/// within [`READMIT`] times their threshold.
+const READMISSION_ROUNDS: usize = 3;
+
+/// A closure the relaxation dropped comes back when its χ² at the solve over the kept factors is within
+/// this many times its threshold `c̄²`: left out of the estimate, a true closure's residual has the
+/// estimate's own uncertainty of its relative pose added to its noise, so it can stand beyond `c̄²`
+/// there and within it once admitted. Measured at the first such solve on 31 corrupted Manhattan worlds
+/// of 10³–10⁴ poses (10–50 % false closures): the true closures the relaxation dropped stood at 1.8–4.8
+/// times `c̄²` (with 4, a 2000-pose world lost the one at 4.8: TLS kept it out), the false ones at 59
+/// and more; 16 is near the geometric middle of the gap. A false closure let in here still faces TLS.
+const READMIT: f64 = 16.0;
+
+/// `problem` over the factors marked in `kept`, from `values`.
+fn only_factors(problem: &Problem, kept: &[bool], values: &Values) -> Problem {
+    let mut origin = problem.origin.clone();
+    if origin.factors.len() == problem.factors.len() {
+        origin.factors = (origin.factors.iter().zip(kept))
+            .filter(|&(_, &k)| k)
+            .map(|(s, _)| *s)
+            .collect();
+    }
+    Problem {
+        factors: (problem.factors.iter().zip(kept))
+            .filter(|&(_, &k)| k)
+            .map(|(f, _)| f.clone())
+            .collect(),
+        origin,
+        initial: values.clone(),
+        ..problem.clone()
+    }
+}
+
 /// Start `index` of `--robust auto` ([`gnc::WARM_KERNELS`]`[index]`), racing the other in `race`; with
-/// `audit_round`, it audits its answer if it ends while the other still runs.
+/// `audit_round`, it audits its answer if it ends while the other still runs; with `relax`, it stops
+/// where both warm phases ended too far ([`gnc::Gnc::relaxing_when_far`]).
 fn run_start(
     problem: &Problem,
     options: &Options,
     race: &gnc::Race,
     index: usize,
     audit_round: Option<usize>,
+    relax: bool,
 ) -> Result<Ended, SolveError> {
     let gnc = robust::GncOptions {
         from_convex: false,
@@ -571,7 +715,8 @@ fn run_start(
         gnc_inner_method(options),
     )
     .racing(race, index)
-    .auditing(audit_round);
+    .auditing(audit_round)
+    .relaxing_when_far(relax);
     let (mut solution, mut sys) = driver::run_keeping(problem, options, &mut policy)?;
     solution.audited = policy.take_dropped();
     let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
@@ -616,6 +761,7 @@ fn run_start(
         audit,
         marks: policy.take_marks(),
         final_inliers,
+        far: policy.far(),
         // An audit made here leaves the factor in `sys`; the next would linearize it again anyway.
         sys: Some(sys),
     })
@@ -646,6 +792,8 @@ struct Ended {
     final_inliers: Option<u64>,
     /// Its last linear system, for the audit's marginals.
     sys: Option<LinearSystem>,
+    /// It stopped where both warm phases ended too far ([`gnc::Gnc::far`]).
+    far: bool,
 }
 
 impl Ended {

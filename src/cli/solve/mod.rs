@@ -103,6 +103,14 @@ pub(super) fn prepare(args: &SolveArgs) -> Result<Prepared, Box<dyn std::error::
             method
         }
         InitMethod::File => InitMethod::File,
+        // Under a robust setting the relaxation graduates the outlier-prone factors out as it goes, so
+        // false loop closures do not bend the start.
+        InitMethod::Chordal if !args.robust.is_empty() => {
+            let robust = args::robust_config(&args.robust);
+            problem.initial = chordal::chordal_robust(&problem, &problem.initial, &robust)
+                .map_err(|e| at_file(&args.file, e))?;
+            InitMethod::Chordal
+        }
         method => {
             problem.initial =
                 chordal::initial_estimate(&problem, method).map_err(|e| at_file(&args.file, e))?;

@@ -25,6 +25,9 @@
 //! every system positive definite. Biases are left as they are.
 
 pub mod joint;
+mod robust;
+
+pub use robust::{RobustRelaxation, relaxation_judges, robust_chordal_poses};
 
 use super::SolveError;
 use super::linear_system::{BlockMatrix, Cholesky};
@@ -184,6 +187,10 @@ impl LinearLeastSquares {
             self.rhs[a] = [self.rhs[a][0] + eps * x[0], self.rhs[a][1] + eps * x[1]];
         }
         let pairs: Vec<(u32, u32)> = self.off.iter().map(|&(a, b, _)| (a, b)).collect();
+        // Every change of the pattern is analysed again: a robust relaxation's first steps take out
+        // random false edges ([`robust`]), whose fill can be most of the factor however few they are
+        // (keeping the pattern while 95 % of its entries remained made a 2·10⁴-pose world's relaxation
+        // 3× slower); an analysis costs about one numeric factorization.
         if reuse.matrix.is_none() || reuse.pairs != pairs {
             reuse.matrix = None;
             reuse.chol = None;
@@ -274,8 +281,14 @@ fn free_poses(problem: &Problem) -> (Vec<Option<usize>>, usize) {
     (index, next)
 }
 
-/// Step 1: every heading from the relative and absolute rotation measurements.
-fn headings(problem: &Problem, values: &Values, reuse: &mut Reuse) -> Result<Vec<f64>, SolveError> {
+/// Step 1: every heading from the relative and absolute rotation measurements, each factor's information
+/// scaled by its weight in `weights` (empty: every factor weighs 1; a factor of weight 0 is left out).
+fn headings(
+    problem: &Problem,
+    values: &Values,
+    reuse: &mut Reuse,
+    weights: &[f64],
+) -> Result<Vec<f64>, SolveError> {
     let (index, n) = free_poses(problem);
     let unit = |t: f64| [t.cos(), t.sin()];
     let mut current = vec![[0.0; 2]; n];
@@ -297,25 +310,39 @@ fn headings(problem: &Problem, values: &Values, reuse: &mut Reuse) -> Result<Vec
             scale(&I2, w),
         );
     };
-    for f in &problem.factors {
+    for (k, f) in problem.factors.iter().enumerate() {
+        let wk = weights.get(k).copied().unwrap_or(1.0);
+        if wk == 0.0 {
+            continue;
+        }
         match f {
             Factor::Between(b) => relative(
                 &mut ls,
                 b.i,
                 b.j,
                 b.measurement().theta,
-                b.information.get(2, 2),
+                wk * b.information.get(2, 2),
             ),
-            Factor::Odometry(o) => {
-                relative(&mut ls, o.i, o.j, o.control.dtheta, o.information.get(2, 2))
-            }
-            Factor::Gyro(g) => relative(&mut ls, g.i, g.j, g.rate * g.dt, g.information.get(0, 0)),
+            Factor::Odometry(o) => relative(
+                &mut ls,
+                o.i,
+                o.j,
+                o.control.dtheta,
+                wk * o.information.get(2, 2),
+            ),
+            Factor::Gyro(g) => relative(
+                &mut ls,
+                g.i,
+                g.j,
+                g.rate * g.dt,
+                wk * g.information.get(0, 0),
+            ),
             Factor::PosePrior(p) => {
-                let w = scale(&I2, p.information.get(2, 2));
+                let w = scale(&I2, wk * p.information.get(2, 2));
                 ls.add(&[(term(p.pose), I2)], unit(p.measurement.theta), w);
             }
             Factor::Compass(c) => {
-                let w = scale(&I2, c.information.get(0, 0));
+                let w = scale(&I2, wk * c.information.get(0, 0));
                 ls.add(&[(term(c.pose), I2)], unit(c.measurement), w);
             }
             _ => {}
@@ -332,12 +359,13 @@ fn headings(problem: &Problem, values: &Values, reuse: &mut Reuse) -> Result<Vec
         .collect())
 }
 
-/// Step 2: every pose position, with the headings fixed.
+/// Step 2: every pose position, with the headings fixed; `weights` as for [`headings`].
 fn positions(
     problem: &Problem,
     values: &Values,
     theta: &[f64],
     reuse: &mut Reuse,
+    weights: &[f64],
 ) -> Result<Vec<Pose2>, SolveError> {
     let (index, n) = free_poses(problem);
     let mut current = vec![[0.0; 2]; n];
@@ -352,13 +380,17 @@ fn positions(
         None => Term::Known([values.poses[i].x, values.poses[i].y]),
     };
     let minus = scale(&I2, -1.0);
-    for f in &problem.factors {
+    for (k, f) in problem.factors.iter().enumerate() {
+        let wk = weights.get(k).copied().unwrap_or(1.0);
+        if wk == 0.0 {
+            continue;
+        }
         match f {
             Factor::Between(b) => {
                 let ri = rot(theta[b.i]);
                 let a = mul(&ri, &rot(b.measurement().theta));
                 let c = apply(&ri, [b.measurement().x, b.measurement().y]);
-                let w = to_world(&a, &xy_block(&b.information));
+                let w = scale(&to_world(&a, &xy_block(&b.information)), wk);
                 ls.add(&[(pose(b.j), I2), (pose(b.i), minus)], c, w);
             }
             Factor::Odometry(o) => {
@@ -369,15 +401,22 @@ fn positions(
                 ls.add(
                     &[(pose(o.j), I2), (pose(o.i), minus)],
                     c,
-                    xy_block(&o.information),
+                    scale(&xy_block(&o.information), wk),
                 );
             }
             Factor::Gps(g) => {
                 let c = [g.measurement.x, g.measurement.y];
-                ls.add(&[(pose(g.pose), I2)], c, xy_block(&g.information));
+                ls.add(
+                    &[(pose(g.pose), I2)],
+                    c,
+                    scale(&xy_block(&g.information), wk),
+                );
             }
             Factor::PosePrior(p) => {
-                let w = to_world(&rot(p.measurement.theta), &xy_block(&p.information));
+                let w = scale(
+                    &to_world(&rot(p.measurement.theta), &xy_block(&p.information)),
+                    wk,
+                );
                 ls.add(&[(pose(p.pose), I2)], [p.measurement.x, p.measurement.y], w);
             }
             _ => {}
@@ -399,8 +438,8 @@ fn positions(
 pub fn chordal_poses(problem: &Problem, values: &Values) -> Result<Vec<Pose2>, SolveError> {
     problem.validate_values(values)?;
     let mut reuse = Reuse::default();
-    let theta = headings(problem, values, &mut reuse)?;
-    positions(problem, values, &theta, &mut reuse)
+    let theta = headings(problem, values, &mut reuse, &[])?;
+    positions(problem, values, &theta, &mut reuse, &[])
 }
 
 /// The chordal estimate of every pose and landmark: where every landmark has a point-giving sighting, the
@@ -411,6 +450,28 @@ pub fn chordal(problem: &Problem, values: &Values) -> Result<Values, SolveError>
         return joint::joint(problem, values);
     }
     let poses = chordal_poses(problem, values)?;
+    place_landmarks(problem, values, poses)
+}
+
+/// [`chordal`] for a robust solve: the poses from [`robust_chordal_poses`] (each linear stage under
+/// GNC-TLS, so false loop closures do not bend it), then every landmark from its first sightings. The
+/// joint relaxation of a landmark graph is not made robust: such a graph gets the poses' relaxation,
+/// whose loops are the pose graph's alone.
+pub fn chordal_robust(
+    problem: &Problem,
+    values: &Values,
+    robust: &super::RobustConfig,
+) -> Result<Values, SolveError> {
+    let poses = robust_chordal_poses(problem, values, robust)?.poses;
+    place_landmarks(problem, values, poses)
+}
+
+/// `values` with `poses`, and every landmark placed from its first sightings from them.
+fn place_landmarks(
+    problem: &Problem,
+    values: &Values,
+    poses: Vec<Pose2>,
+) -> Result<Values, SolveError> {
     if problem.num_landmarks() == 0 {
         return Ok(Values {
             poses,

@@ -36,6 +36,8 @@
 //! threshold, the start was too far for the warm kernel (a long path with tight motion noise, where every
 //! sighting is far off at first): GNC-GM from the convex end runs next, then the TLS schedule; such a
 //! start first waits for the other (`Race::park`), and goes on only if the fallback fits in its budget.
+//! When both park on a pose graph with loop closures ([`Gnc::relaxing_when_far`]), both stop there, and
+//! `--robust auto` goes on from the robust chordal relaxation instead (`solve_relaxed` in [`super`]).
 
 use super::audit::{self, Suspect};
 use super::driver::{Linearization, Proposal, StepPolicy, Verdict};
@@ -156,6 +158,11 @@ pub struct Gnc<'a> {
     tls_iterations: usize,
     /// Linearizations before the current phase began, for the iteration a suspect is reported at.
     earlier_iterations: usize,
+    /// When both starts' warm phases end too far, stop instead of GNC from the convex end, for the
+    /// robust relaxation ([`Self::relaxing_when_far`]).
+    relax_when_far: bool,
+    /// Stopped so: both warm phases ended too far.
+    far: bool,
 }
 
 impl<'a> Gnc<'a> {
@@ -197,6 +204,8 @@ impl<'a> Gnc<'a> {
             dropped: Vec::new(),
             tls_iterations: 0,
             earlier_iterations: 0,
+            relax_when_far: false,
+            far: false,
         }
     }
 
@@ -205,6 +214,20 @@ impl<'a> Gnc<'a> {
     pub fn auditing(mut self, round: Option<usize>) -> Self {
         self.audit_round = round;
         self
+    }
+
+    /// When both racing starts' warm phases end too far (each parks, [`Race::park`]), stop there, so that
+    /// `--robust auto` starts again from the robust chordal relaxation instead of running GNC-GM from the
+    /// convex end ([`Self::far`]).
+    pub fn relaxing_when_far(mut self, relax: bool) -> Self {
+        self.relax_when_far = relax;
+        self
+    }
+
+    /// Whether the run stopped because both starts' warm phases ended too far
+    /// ([`Self::relaxing_when_far`]).
+    pub fn far(&self) -> bool {
+        self.far
     }
 
     /// The closures a creeping warm phase's audit dropped.
@@ -458,7 +481,7 @@ pub(crate) fn hold_every_variable(problem: &Problem, r: &[f64], w: &mut [f64]) {
 
 /// `c̄²` of each outlier-prone factor of `problem` (`χ²_d(0.999)` or the user's threshold squared); NaN
 /// for the known inliers (by kind, or declared: `inliers`, ascending).
-fn thresholds(problem: &Problem, options: &GncOptions, inliers: &[usize]) -> Vec<f64> {
+pub(crate) fn thresholds(problem: &Problem, options: &GncOptions, inliers: &[usize]) -> Vec<f64> {
     problem
         .factors
         .iter()
@@ -522,7 +545,7 @@ fn settled(last: &[f64], ratios: &[f64], weights: &[f64]) -> bool {
 }
 
 /// The TLS weight at ratio `r` and μ.
-fn tls_weight(r: f64, mu: f64) -> f64 {
+pub(crate) fn tls_weight(r: f64, mu: f64) -> f64 {
     if r <= mu / (mu + 1.0) {
         1.0
     } else if r >= (mu + 1.0) / mu {
@@ -564,7 +587,11 @@ impl StepPolicy for Gnc<'_> {
         if std::mem::take(&mut self.park) {
             // Judged before its first factorization from the convex end ([`Self::too_costly`]).
             self.other_final = race.park(start, self.work);
-            return false;
+            if self.other_final.is_none() && self.relax_when_far {
+                // Both parked: neither warm kernel saw the closures from this start.
+                (self.far, self.abandoned) = (true, true);
+            }
+            return self.far;
         }
         let mark = self.mark(lin, values, iteration - 1);
         self.marks.push(mark);

@@ -91,6 +91,9 @@ struct Progress {
     /// Waiting in [`Race::park`]: its work and objective stay as they are until the other finishes or
     /// parks too, so the other need not wait for it.
     parked: bool,
+    /// Released from [`Race::park`] by the other start parking too: both go on, whenever it wakes (even
+    /// after the other has finished).
+    released: bool,
 }
 
 impl Race {
@@ -148,13 +151,15 @@ impl Race {
     /// every false edge at first: on a large graph one such factorization costs seconds (city10000 with
     /// 50 % false closures: 6.9·10⁷ factor entries against 1.5·10⁶). So it waits for the other start:
     /// the other's final objective and work when the other finished, `None` (go on) when the other also
-    /// had to park. Both released in one step, so the outcome does not depend on timing.
+    /// had to park. Both released in one step, so the outcome does not depend on timing: the first to
+    /// park learns it was released even when it wakes only after the other has finished.
     pub(super) fn park(&self, start: usize, work: f64) -> Option<(f64, f64)> {
         let other = 1 - start;
         let mut st = self.lock();
         st[start].work = work;
         if st[other].parked {
             st[other].parked = false;
+            st[other].released = true;
             self.changed.notify_all();
             return None;
         }
@@ -164,6 +169,9 @@ impl Race {
             st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
         }
         st[start].parked = false;
+        if std::mem::take(&mut st[start].released) {
+            return None;
+        }
         st[other].finished
     }
 }
@@ -213,6 +221,23 @@ mod tests {
         // Released, neither counts as parked: the next wait is for the other's work again.
         let st = race.lock();
         assert!(!st[0].parked && !st[1].parked);
+    }
+
+    #[test]
+    fn a_start_released_by_the_other_parking_learns_so_after_the_other_has_finished() {
+        let race = Race::default();
+        // The first start is waiting in `park`; the second parks too, releasing it, and finishes
+        // before the first wakes.
+        race.lock()[0].parked = true;
+        assert_eq!(race.park(1, 3.0), None);
+        race.finish(1, f64::INFINITY, 3.0, None);
+        {
+            let st = race.lock();
+            assert!(!st[0].parked && st[0].released);
+        }
+        // The first start's wait then ends on the other's finish, and still says: released, go on.
+        assert_eq!(race.park(0, 1.0), None);
+        assert!(!race.lock()[0].released);
     }
 
     #[test]

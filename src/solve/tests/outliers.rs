@@ -414,3 +414,43 @@ fn the_audit_reads_the_marginals_from_the_factor_the_run_ended_on() {
         );
     }
 }
+
+/// `--robust auto` on a long walk from its composed odometry, where every closure is far off and both warm
+/// phases end with most closures beyond threshold: it goes on from the robust chordal relaxation
+/// (`solve_relaxed`) and ends at the clean solve's optimum, every false closure rejected and no true one.
+#[test]
+fn auto_from_far_off_starts_from_the_robust_relaxation_and_ends_at_the_clean_optimum() {
+    use crate::corrupt::{CorruptOptions, OutlierKind, corrupt};
+    use crate::sim::manhattan::{ManhattanOptions, manhattan};
+    let clean = manhattan(&ManhattanOptions {
+        poses: 2000,
+        seed: 6,
+        ..ManhattanOptions::default()
+    })
+    .unwrap();
+    let reference = solve(&clean, &Options::default()).unwrap();
+    let c = corrupt(
+        &clean,
+        &CorruptOptions {
+            fraction: 0.3,
+            kind: OutlierKind::Loops,
+            seed: 2,
+        },
+    )
+    .unwrap();
+    let options = Options {
+        robust: RobustConfig::parse("auto").unwrap(),
+        ..Options::default()
+    };
+    let s = solve(&c.problem, &options).unwrap();
+    let kernels: Vec<&str> = s.starts.iter().map(|s| s.kernel.as_str()).collect();
+    assert_eq!(kernels, ["relaxation"], "{:?}", s.starts);
+    let w = s.weights.as_ref().unwrap();
+    let rejected: Vec<usize> = (0..w.len()).filter(|&k| w[k] < robust::REJECTED).collect();
+    assert_eq!(rejected, c.false_factors);
+    let (a, b) = (s.summary.chi2_final, reference.summary.chi2_final);
+    assert!((a - b).abs() <= 1e-6 * b, "χ² {a} against the clean {b}");
+    // Every stage is counted: the first attempt, the solves over the relaxation's factors, the last.
+    assert!(s.summary.iterations > s.starts[0].iterations);
+    assert_eq!(s.summary.chi2_initial, c.problem.chi2(&c.problem.initial));
+}
