@@ -213,6 +213,31 @@ fn wrong_ids(
     })
 }
 
+/// A Manhattan world of `poses` poses (seed `seed`) with `fraction` of its loop closures false ones added
+/// (seed `corrupt_seed`), and the world itself: what the robust solver's tests start from.
+#[cfg(test)]
+pub(crate) fn corrupted_manhattan(
+    poses: usize,
+    seed: u64,
+    fraction: f64,
+    corrupt_seed: u64,
+) -> (Problem, Corruption) {
+    use crate::sim::manhattan::{ManhattanOptions, manhattan};
+    let world = manhattan(&ManhattanOptions {
+        poses,
+        seed,
+        ..ManhattanOptions::default()
+    })
+    .unwrap();
+    let opts = CorruptOptions {
+        fraction,
+        kind: OutlierKind::Loops,
+        seed: corrupt_seed,
+    };
+    let c = corrupt(&world, &opts).unwrap();
+    (world, c)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -338,26 +338,21 @@ fn reported(report: &serde_json::Value) -> BTreeSet<u64> {
         .collect()
 }
 
-/// The outlier report of `solve --json --robust gnc` on a corrupted Manhattan world (600 poses, 20 % false
-/// loop closures): each entry names the file line it came from (an `EDGE_SE2` line between the entry's ids),
-/// its kind, weight and χ²; the rejected set is the planted one; the text summary counts them; a bad
-/// `--robust` value exits 2 with a message. `--robust auto` rejects the same set: here both warm starts end
-/// far from the composed odometry (Geman-McClure's alone used to reject 217 factors, 175 of them true loop
-/// closures), so the run goes on from the robust relaxation, and the report names one start, `relaxation`.
-/// On a 300-pose world one warm start ends far and its fallback wins: both starts are reported, the kept
-/// one with the lower TLS objective.
-#[test]
-fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
-    let dir = temp_dir("report");
-    let (clean, bad) = (dir.join("m.g2o"), dir.join("m-bad.g2o"));
+/// `graphslam simulate manhattan --poses POSES --seed SEED` into `DIR/NAME.g2o`, then 20 % false loop
+/// closures (`corrupt --seed 1`) into `DIR/NAME-bad.g2o`, whose path is returned.
+fn corrupted_world(dir: &Path, name: &str, poses: &str, seed: &str) -> PathBuf {
+    let (clean, bad) = (
+        dir.join(format!("{name}.g2o")),
+        dir.join(format!("{name}-bad.g2o")),
+    );
     let (clean_s, bad_s) = (clean.to_str().unwrap(), bad.to_str().unwrap());
     ok(&[
         "simulate",
         "manhattan",
         "--poses",
-        "600",
+        poses,
         "--seed",
-        "2",
+        seed,
         "--out",
         clean_s,
     ]);
@@ -371,6 +366,22 @@ fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
         "--out",
         bad_s,
     ]);
+    bad
+}
+
+/// The outlier report of `solve --json --robust gnc` on a corrupted Manhattan world (600 poses, 20 % false
+/// loop closures): each entry names the file line it came from (an `EDGE_SE2` line between the entry's ids),
+/// its kind, weight and χ²; the rejected set is the planted one; the text summary counts them; a bad
+/// `--robust` value exits 2 with a message. `--robust auto` rejects the same set: here both warm starts end
+/// far from the composed odometry (Geman-McClure's alone used to reject 217 factors, 175 of them true loop
+/// closures), so the run goes on from the robust relaxation, and the report names one start, `relaxation`.
+/// On a 300-pose world one warm start ends far and its fallback wins: both starts are reported, the kept
+/// one with the lower TLS objective.
+#[test]
+fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
+    let dir = temp_dir("report");
+    let bad = corrupted_world(&dir, "m", "600", "2");
+    let bad_s = bad.to_str().unwrap();
     let false_factors = planted(&dir.join("m-bad.g2o.outliers.json"));
     assert!(false_factors.len() >= 5, "{false_factors:?}");
     let report: serde_json::Value =
@@ -414,28 +425,8 @@ fn the_outlier_report_names_each_rejected_factor_by_its_file_line() {
     assert_eq!(starts.len(), 1, "{starts:?}");
     assert_eq!(starts[0]["kernel"], "relaxation");
     assert_eq!(starts[0]["kept"], true);
-    let (small, small_bad) = (dir.join("s.g2o"), dir.join("s-bad.g2o"));
-    let (small_s, small_bad_s) = (small.to_str().unwrap(), small_bad.to_str().unwrap());
-    ok(&[
-        "simulate",
-        "manhattan",
-        "--poses",
-        "300",
-        "--seed",
-        "1",
-        "--out",
-        small_s,
-    ]);
-    ok(&[
-        "corrupt",
-        small_s,
-        "--outliers",
-        "0.2",
-        "--seed",
-        "1",
-        "--out",
-        small_bad_s,
-    ]);
+    let small_bad = corrupted_world(&dir, "s", "300", "1");
+    let small_bad_s = small_bad.to_str().unwrap();
     let raced: serde_json::Value =
         serde_json::from_str(&ok(&["solve", small_bad_s, "--robust", "auto", "--json"])).unwrap();
     assert_eq!(

@@ -628,7 +628,7 @@ mod tests {
     use crate::sim::manhattan::{ManhattanOptions, manhattan};
     use crate::solve::{self, Options};
 
-    fn rms_position_error(a: &[Pose2], b: &[Pose2]) -> f64 {
+    pub(super) fn rms_position_error(a: &[Pose2], b: &[Pose2]) -> f64 {
         let s: f64 = a
             .iter()
             .zip(b)

@@ -255,17 +255,14 @@ fn position_chi2(problem: &Problem, poses: &[Pose2]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::corrupt::{CorruptOptions, OutlierKind, corrupt};
+    use crate::corrupt::corrupted_manhattan;
     use crate::sim::manhattan::{ManhattanOptions, manhattan};
 
     fn rms_position_error(a: &[Pose2], problem: &Problem) -> f64 {
-        let truth = problem.truth.as_ref().unwrap();
-        let s: f64 = a
-            .iter()
-            .zip(&truth.poses)
-            .map(|(p, t)| (p.x - t.unwrap().x).powi(2) + (p.y - t.unwrap().y).powi(2))
-            .sum();
-        (s / a.len() as f64).sqrt()
+        let truth: Vec<Pose2> = (problem.truth.as_ref().unwrap().poses.iter())
+            .map(|t| t.unwrap())
+            .collect();
+        super::super::tests::rms_position_error(a, &truth)
     }
 
     /// A long walk started from its composed odometry, with 30 % of its loop closures false: the plain
@@ -273,21 +270,7 @@ mod tests {
     /// one and lands near the truth.
     #[test]
     fn false_closures_do_not_bend_the_robust_relaxation() {
-        let clean = manhattan(&ManhattanOptions {
-            poses: 2000,
-            seed: 4,
-            ..ManhattanOptions::default()
-        })
-        .unwrap();
-        let c = corrupt(
-            &clean,
-            &CorruptOptions {
-                fraction: 0.3,
-                kind: OutlierKind::Loops,
-                seed: 3,
-            },
-        )
-        .unwrap();
+        let (_, c) = corrupted_manhattan(2000, 4, 0.3, 3);
         let p = &c.problem;
         let relaxed = robust_chordal_poses(p, &p.initial, &RobustConfig::default()).unwrap();
         let rejected: Vec<usize> = (0..p.factors.len())
@@ -319,20 +302,7 @@ mod tests {
     /// Known outliers stay out and known inliers are never weighed down.
     #[test]
     fn known_inliers_and_outliers_are_kept_as_declared() {
-        let clean = manhattan(&ManhattanOptions {
-            poses: 400,
-            ..ManhattanOptions::default()
-        })
-        .unwrap();
-        let c = corrupt(
-            &clean,
-            &CorruptOptions {
-                fraction: 0.2,
-                kind: OutlierKind::Loops,
-                seed: 1,
-            },
-        )
-        .unwrap();
+        let (_, c) = corrupted_manhattan(400, ManhattanOptions::default().seed, 0.2, 1);
         let p = &c.problem;
         let closure = (0..p.factors.len())
             .find(|&k| p.factors[k].is_loop_closure() && !c.false_factors.contains(&k))

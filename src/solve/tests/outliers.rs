@@ -277,22 +277,8 @@ fn tls(r: f64, mu: f64) -> f64 {
 /// (odometry) weigh 1 throughout, and the rejected set is exactly the planted one.
 #[test]
 fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
-    use crate::corrupt::{CorruptOptions, OutlierKind, corrupt};
-    use crate::sim::manhattan::{ManhattanOptions, manhattan};
-    let clean = manhattan(&ManhattanOptions {
-        poses: 300,
-        ..ManhattanOptions::default()
-    })
-    .unwrap();
-    let c = corrupt(
-        &clean,
-        &CorruptOptions {
-            fraction: 0.2,
-            kind: OutlierKind::Loops,
-            seed: 1,
-        },
-    )
-    .unwrap();
+    let default_seed = crate::sim::manhattan::ManhattanOptions::default().seed;
+    let (_, c) = crate::corrupt::corrupted_manhattan(300, default_seed, 0.2, 1);
     let problem = &c.problem;
     let options = Options {
         robust: RobustConfig::parse("gnc").unwrap(),
@@ -420,24 +406,8 @@ fn the_audit_reads_the_marginals_from_the_factor_the_run_ended_on() {
 /// (`solve_relaxed`) and ends at the clean solve's optimum, every false closure rejected and no true one.
 #[test]
 fn auto_from_far_off_starts_from_the_robust_relaxation_and_ends_at_the_clean_optimum() {
-    use crate::corrupt::{CorruptOptions, OutlierKind, corrupt};
-    use crate::sim::manhattan::{ManhattanOptions, manhattan};
-    let clean = manhattan(&ManhattanOptions {
-        poses: 2000,
-        seed: 6,
-        ..ManhattanOptions::default()
-    })
-    .unwrap();
+    let (clean, c) = crate::corrupt::corrupted_manhattan(2000, 6, 0.3, 2);
     let reference = solve(&clean, &Options::default()).unwrap();
-    let c = corrupt(
-        &clean,
-        &CorruptOptions {
-            fraction: 0.3,
-            kind: OutlierKind::Loops,
-            seed: 2,
-        },
-    )
-    .unwrap();
     let options = Options {
         robust: RobustConfig::parse("auto").unwrap(),
         ..Options::default()
