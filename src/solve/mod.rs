@@ -234,7 +234,8 @@ pub struct Solution {
 /// One of `--robust auto`'s starts ([`gnc::WARM_KERNELS`]) and how it ended.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RobustStart {
-    /// Its warm kernel, as `--robust` writes it (`gm:1`, `dcs:1`).
+    /// Its warm kernel, as `--robust` writes it (`gm:1`, `dcs:1`), or `relaxation`: the one start of a
+    /// run that went on from the robust chordal relaxation ([`solve_relaxed`]).
     pub kernel: String,
     /// The TLS objective at its final estimate ([`gnc::tls_objective`]); lower is better.
     pub tls_objective: f64,

@@ -163,6 +163,13 @@ pub(crate) fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize)
             a.threshold
         );
     }
+    if o.starts.len() == 1 && o.starts[0].kernel == "relaxation" {
+        let _ = writeln!(
+            s,
+            "robust auto: both warm starts ended with most closures beyond threshold; went on from the \
+             robust chordal relaxation, then TLS over every factor"
+        );
+    }
     for st in &o.starts {
         let _ = writeln!(
             s,

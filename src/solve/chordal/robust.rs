@@ -11,7 +11,8 @@
 //!    doubles per step, each step one weighted linear solve, until the weights are 0 or 1 and the set of
 //!    inliers did not change.
 //! 2. **Positions**, with those headings fixed and the factors the first stage rejected left out: the same
-//!    schedule on `r = eᵀ W e / c̄²`, `e = tⱼ − tᵢ − Rᵢ t_z` in the world frame, `c̄² = χ²₂(0.999)`.
+//!    schedule on `r = eᵀ W e / c̄²`, `e = tⱼ − tᵢ − Rᵢ t_z` in the world frame, `c̄² = χ²₂(0.999)`,
+//!    from μ = 0.1 rather than the convex end (`POSITIONS_FIRST_MU`).
 //!
 //! Each stage is linear, so a step costs one factorization of a 2 × 2-block system and no linearization.
 //! A weight below 10⁻³ counts as 0 and its factor leaves the pattern, so random false edges fill the
@@ -24,7 +25,7 @@
 //! never 0, so every false edge stays in the pattern until μ is near 1. Why μ doubles (Yang et al. grow
 //! it by 1.4 for their nonlinear steps): on 30 corrupted Manhattan worlds of 10³–10⁴ poses (10, 30 and
 //! 50 % false closures, 12 876 in all) the relaxation rejected every false closure with a factor of 1.4,
-//! 2 and 3 alike, in 1 785, 995 and 713 solves, wrongly dropping 123, 174 and 514 of the 42 882 true
+//! 2 and 3 alike, in 1 785, 995 and 713 solves (both stages from the convex end), wrongly dropping 123, 174 and 514 of the 42 882 true
 //! closures, which `--robust auto` admits again.
 //!
 //! It is a start for odometry composed over a long path, where every closure is far off and the warm
@@ -44,6 +45,13 @@ const CHI2_999: [f64; 2] = [10.828, 13.816];
 
 /// μ's factor per step (see the module's text).
 const MU_STEP: f64 = 2.0;
+
+/// Where the positions' schedule starts: TLS's band at μ = 0.1 holds ratios up to 11. The headings have
+/// left few false closures by then (23 of 1 705 on a 10⁴-pose world with half its closures false), and the
+/// first solve, over every closure they kept, is near the answer. Measured on those worlds: 756 solves
+/// in all against 995 from the convex end, 155 true closures dropped against 174, every false one
+/// rejected either way; from μ = 0.3 and 1, 288 and 959 true closures dropped.
+const POSITIONS_FIRST_MU: f64 = 0.1;
 
 /// A weight below this counts as 0, so that its factor leaves the pattern: in the schedule's first
 /// steps every factor far off has a weight near `√(μ/r)`, and random false edges would fill the factor
@@ -96,7 +104,7 @@ pub fn robust_chordal_poses(
 
     let c2 = threshold.unwrap_or(CHI2_999[0]);
     let mut theta = Vec::new();
-    weights = graduate(&prone, &weights, c2, |w| {
+    weights = graduate(&prone, &weights, c2, None, |w| {
         solves += 1;
         theta = headings(problem, values, &mut reuse, w)?;
         Ok(heading_chi2(problem, &theta))
@@ -104,7 +112,7 @@ pub fn robust_chordal_poses(
 
     let c2 = threshold.unwrap_or(CHI2_999[1]);
     let mut poses = Vec::new();
-    weights = graduate(&prone, &weights, c2, |w| {
+    weights = graduate(&prone, &weights, c2, Some(POSITIONS_FIRST_MU), |w| {
         solves += 1;
         poses = positions(problem, values, &theta, &mut reuse, w)?;
         Ok(position_chi2(problem, &poses))
@@ -116,7 +124,8 @@ pub fn robust_chordal_poses(
     })
 }
 
-/// GNC-TLS from the convex end over one linear stage. `solve` solves the stage with the given weights
+/// GNC-TLS from the convex end (or, with `first_mu`, from the larger of the convex end's μ and it) over
+/// one linear stage. `solve` solves the stage with the given weights
 /// and returns each factor's χ² at its solution (NaN: the factor has no part in this stage); `prone`
 /// marks the factors GNC may weigh down, and a factor whose weight in `start` is 0 stays out. Returns the
 /// final weights, binary, after the last solve was made with them.
@@ -124,6 +133,7 @@ fn graduate(
     prone: &[bool],
     start: &[f64],
     c2: f64,
+    first_mu: Option<f64>,
     mut solve: impl FnMut(&[f64]) -> Result<Vec<f64>, SolveError>,
 ) -> Result<Vec<f64>, SolveError> {
     let judged = |k: usize| prone[k] && start[k] > 0.0;
@@ -149,7 +159,7 @@ fn graduate(
     if r_max <= 1.0 {
         return Ok(w);
     }
-    let mut mu = 1.0 / (2.0 * r_max - 1.0).max(1e-12);
+    let mut mu = (1.0 / (2.0 * r_max - 1.0).max(1e-12)).max(first_mu.unwrap_or(0.0));
 
     for _ in 0..MAX_STEPS {
         let next: Vec<f64> = (0..w.len())
