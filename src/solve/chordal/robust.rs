@@ -8,25 +8,25 @@
 //! 1. **Headings.** A factor's ratio is `r = Ω_θθ δ² / c̄²` with `δ = θⱼ − θᵢ − Δθ` (wrapped) at the
 //!    projected headings and `c̄² = χ²₁(0.999)` (or the user's threshold squared). The first solve weighs
 //!    every factor 1 (the plain relaxation, GNC's convex end); then μ starts at `1 / (2 r_max − 1)` and
-//!    doubles per step, each step one weighted linear solve, until the weights are 0 or 1 and the set of
-//!    inliers did not change.
+//!    grows by 1.4 per step, each step one weighted linear solve, until the weights are 0 or 1 and the
+//!    set of inliers did not change.
 //! 2. **Positions**, with those headings fixed and the factors the first stage rejected left out: the same
 //!    schedule on `r = eᵀ W e / c̄²`, `e = tⱼ − tᵢ − Rᵢ t_z` in the world frame, `c̄² = χ²₂(0.999)`,
 //!    from μ = 0.1 rather than the convex end (`POSITIONS_FIRST_MU`).
 //!
 //! Each stage is linear, so a step costs one factorization of a 2 × 2-block system and no linearization.
 //! A weight below 10⁻³ counts as 0 and its factor leaves the pattern, so random false edges fill the
-//! factor in the convex end's solve only, and each change of the pattern is analysed again. That first
-//! solve is costly where the false edges are many (a Manhattan world of 10⁵ poses with 3 447: the
-//! relaxation takes 20 s, against 7.5 s with μ started from the ratios at the start's headings), but
-//! it is what makes the answer independent of the start: started so, from composed odometry whose
-//! headings are radians off after 10⁵ steps, it ended 82 m from the truth with 22 137 true closures
-//! rejected, against 0.7 m and 121 from the convex end. Why TLS and not Geman-McClure here: GM's weight `(μ/(μ + r))²` is
-//! never 0, so every false edge stays in the pattern until μ is near 1. Why μ doubles (Yang et al. grow
-//! it by 1.4 for their nonlinear steps): on 30 corrupted Manhattan worlds of 10³–10⁴ poses (10, 30 and
-//! 50 % false closures, 12 876 in all) the relaxation rejected every false closure with a factor of 1.4,
-//! 2 and 3 alike, in 1 785, 995 and 713 solves (both stages from the convex end), wrongly dropping 123, 174 and 514 of the 42 882 true
-//! closures, which `--robust auto` admits again.
+//! factor in the convex end's solve only, and each change of the pattern is analysed again (keeping the
+//! pattern while 95 % of its entries remained made a 2·10⁴-pose world's relaxation 3× slower: 698 false
+//! edges were 2.5 % of the entries and most of the fill). The convex end's solve is costly where the
+//! false edges are many, but it is what makes the answer independent of the start: with μ started from
+//! the ratios at the start's headings instead, composed odometry over 10⁵ steps (headings radians off)
+//! ended 82 m from the truth with 22 137 true closures rejected, against 0.7 m and 121. Why TLS and not
+//! Geman-McClure here: GM's weight `(μ/(μ + r))²` is never 0, so every false edge stays in the pattern
+//! until μ is near 1. Why μ grows by 1.4 and not faster: doubling it took 995 solves against 1 785 over 30
+//! corrupted Manhattan worlds of 10³–10⁴ poses (10, 30 and 50 % false closures, 12 876 in all) and
+//! rejected every false closure there too, but on a 2·10⁴-pose world with half its closures false the
+//! headings went astray: 1 771 true closures rejected, 9.5 m from the truth, against 18 and 0.43 m.
 //!
 //! It is a start for odometry composed over a long path, where every closure is far off and the warm
 //! kernels of `--robust auto` see none of them (`solve_relaxed` in [`crate::solve`]); `--init chordal`
@@ -43,14 +43,15 @@ use crate::solve::robust::{RobustConfig, outlier_prone};
 /// `χ²_d(0.999)` for d = 1 (a heading) and d = 2 (a position).
 const CHI2_999: [f64; 2] = [10.828, 13.816];
 
-/// μ's factor per step (see the module's text).
-const MU_STEP: f64 = 2.0;
+/// μ's factor per step, Yang et al.'s (see the module's text).
+const MU_STEP: f64 = 1.4;
 
 /// Where the positions' schedule starts: TLS's band at μ = 0.1 holds ratios up to 11. The headings have
 /// left few false closures by then (23 of 1 705 on a 10⁴-pose world with half its closures false), and the
-/// first solve, over every closure they kept, is near the answer. Measured on those worlds: 756 solves
-/// in all against 995 from the convex end, 155 true closures dropped against 174, every false one
-/// rejected either way; from μ = 0.3 and 1, 288 and 959 true closures dropped.
+/// first solve, over every closure they kept, is near the answer. Measured on the 30 worlds of the
+/// module's text: 1 309 solves in all against 1 785 from the convex end, 117 true closures dropped
+/// against 123, every false one rejected either way (with μ doubling, from μ = 0.3 and 1, 288 and 959
+/// true closures dropped against 155 from 0.1).
 const POSITIONS_FIRST_MU: f64 = 0.1;
 
 /// A weight below this counts as 0, so that its factor leaves the pattern: in the schedule's first
@@ -58,8 +59,8 @@ const POSITIONS_FIRST_MU: f64 = 0.1;
 /// for several steps while adding next to nothing.
 const NEGLIGIBLE: f64 = 1e-3;
 
-/// A bound on the steps of one stage: μ from `1/(2 r_max − 1)` past 1 in steps of 2 takes
-/// `log₂(2 r_max)` steps, 31 for `r_max = 10⁹`; the schedule ends some 4 steps past μ = 1.
+/// A bound on the steps of one stage: μ from `1/(2 r_max − 1)` past 1 in steps of 1.4 takes
+/// `log(2 r_max)/log 1.4` steps, 64 for `r_max = 10⁹`; the schedule ends some 8 steps past μ = 1.
 const MAX_STEPS: usize = 100;
 
 /// What the robust relaxation found: the poses, and each factor's final weight (0: rejected in either
