@@ -29,7 +29,7 @@
 //! headings went astray: 1 771 true closures rejected, 9.5 m from the truth, against 18 and 0.43 m.
 //!
 //! It is a start for odometry composed over a long path, where every closure is far off and the warm
-//! kernels of `--robust auto` see none of them (`solve_relaxed` in [`crate::solve`]); `--init chordal`
+//! kernels of `--robust auto` see none of them (`solve::relaxed`); `--init chordal`
 //! takes it under any `--robust` setting.
 
 use super::{Reuse, headings, positions, rot, to_world, xy_block};

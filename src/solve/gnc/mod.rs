@@ -37,7 +37,7 @@
 //! sighting is far off at first): GNC-GM from the convex end runs next, then the TLS schedule; such a
 //! start first waits for the other (`Race::park`), and goes on only if the fallback fits in its budget.
 //! When both park on a pose graph with loop closures ([`Gnc::relaxing_when_far`]), both stop there, and
-//! `--robust auto` goes on from the robust chordal relaxation instead (`solve_relaxed` in [`super`]).
+//! `--robust auto` goes on from the robust chordal relaxation instead (`solve::relaxed`).
 
 use super::audit::{self, Suspect};
 use super::driver::{Linearization, Proposal, StepPolicy, Verdict};

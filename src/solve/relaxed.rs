@@ -1,0 +1,129 @@
+//! `--robust auto` from far off: when both warm starts end with most closures beyond threshold, the run
+//! goes on from the robust chordal relaxation ([`super::chordal::robust_chordal_poses`]), a plain solve
+//! over the closures it kept (the near ones admitted again), then TLS from μ = 1 (docs/DESIGN.md
+//! decision 21).
+
+use super::{
+    Audit, LinearSystem, Options, RobustConfig, RobustStart, Solution, SolveError, chordal,
+    continued, driver, gnc, gnc_inner_method, inner_method, robust,
+};
+use crate::graph::{Problem, Values};
+
+/// `--robust auto` from far off: both warm phases ended with most closures beyond threshold (odometry
+/// composed over a long path, under which every closure is far off, the true ones too). Instead of GNC-GM
+/// from the convex end, whose first steps factorize every false edge's fill, the robust chordal
+/// relaxation ([`chordal::robust_chordal_poses`]) judges the closures on its two linear stages; a plain
+/// solve over the factors it kept brings the estimate into the basin, and the closures it dropped that
+/// stand within [`READMIT`] times their threshold there are admitted again (at most
+/// [`READMISSION_ROUNDS`] solves); then TLS from μ = 1 over every factor, with the creeping audit, ends
+/// the run. `attempt` is the first run's, its time the pair's; every stage's time and iterations are
+/// counted. An error (a pose that nothing the relaxation kept holds) is the caller's to fall back on.
+pub(super) fn solve_relaxed(
+    problem: &Problem,
+    options: &Options,
+    audit_round: Option<usize>,
+    attempt: Solution,
+) -> Result<(Solution, Option<Audit>, Option<LinearSystem>), SolveError> {
+    let t = std::time::Instant::now();
+    let relaxed = chordal::robust_chordal_poses(problem, &problem.initial, &options.robust)?;
+    let mut kept: Vec<bool> = relaxed.weights.iter().map(|&w| w > 0.0).collect();
+    let seconds_relaxation = t.elapsed().as_secs_f64();
+    let mut values = Values {
+        poses: relaxed.poses,
+        ..problem.initial.clone()
+    };
+    let mut settled: Option<Solution> = None;
+    let gnc = robust::GncOptions {
+        from_convex: false,
+        ..options.robust.gnc.unwrap_or_default()
+    };
+    let inliers = &options.robust.inliers[..];
+    let c2 = gnc::thresholds(problem, &gnc, inliers);
+    let plain = Options {
+        robust: RobustConfig::default(),
+        refine: false,
+        ..options.clone()
+    };
+    for _ in 0..READMISSION_ROUNDS {
+        let over_kept = only_factors(problem, &kept, &values);
+        let mut next = driver::run(&over_kept, &plain, inner_method(&plain).as_mut())?;
+        values = std::mem::take(&mut next.values);
+        settled = Some(match settled {
+            None => {
+                next.summary.seconds_optimize += seconds_relaxation;
+                next
+            }
+            Some(before) => continued(before, next),
+        });
+        let mut readmitted = false;
+        for (k, f) in problem.factors.iter().enumerate() {
+            if !kept[k] && !options.robust.is_known_outlier(k) {
+                kept[k] = f.chi2(&values) <= READMIT * c2[k];
+                readmitted |= kept[k];
+            }
+        }
+        if !readmitted {
+            break;
+        }
+    }
+    let from_there = Problem {
+        initial: values,
+        ..problem.clone()
+    };
+    // TLS from μ = 1, as after a warm phase: from the basin the true closures are within their
+    // threshold, and a warm kernel would weigh them down against the odometry and drift off again.
+    let mut policy = gnc::Gnc::new(&from_there, gnc, inliers, None, gnc_inner_method(options))
+        .auditing(audit_round);
+    let (mut solution, sys) = driver::run_keeping(&from_there, options, &mut policy)?;
+    solution.audited = policy.take_dropped();
+    solution.starts = vec![RobustStart {
+        kernel: "relaxation".into(),
+        tls_objective: gnc::tls_objective(problem, &gnc, inliers, &solution.values),
+        iterations: solution.summary.iterations,
+        seconds: solution.summary.seconds_optimize,
+        work: policy.work(),
+        abandoned: false,
+        given_up: None,
+        kept: true,
+    }];
+    let before = match settled {
+        Some(settled) => continued(attempt, settled),
+        None => attempt,
+    };
+    let mut joined = continued(before, solution);
+    joined.summary.chi2_initial = problem.chi2(&problem.initial);
+    Ok((joined, None, Some(sys)))
+}
+
+/// How many times [`solve_relaxed`] solves over the factors it keeps, re-admitting those that come
+/// within [`READMIT`] times their threshold.
+const READMISSION_ROUNDS: usize = 3;
+
+/// A closure the relaxation dropped comes back when its χ² at the solve over the kept factors is within
+/// this many times its threshold `c̄²`: left out of the estimate, a true closure's residual has the
+/// estimate's own uncertainty of its relative pose added to its noise, so it can stand beyond `c̄²`
+/// there and within it once admitted. Measured at the first such solve on 31 corrupted Manhattan worlds
+/// of 10³–10⁴ poses (10–50 % false closures): the true closures the relaxation dropped stood at 1.8–4.8
+/// times `c̄²` (with 4, a 2000-pose world lost the one at 4.8: TLS kept it out), the false ones at 59
+/// and more; 16 is near the geometric middle of the gap. A false closure let in here still faces TLS.
+const READMIT: f64 = 16.0;
+
+/// `problem` over the factors marked in `kept`, from `values`.
+fn only_factors(problem: &Problem, kept: &[bool], values: &Values) -> Problem {
+    let mut origin = problem.origin.clone();
+    if origin.factors.len() == problem.factors.len() {
+        origin.factors = (origin.factors.iter().zip(kept))
+            .filter(|&(_, &k)| k)
+            .map(|(s, _)| *s)
+            .collect();
+    }
+    Problem {
+        factors: (problem.factors.iter().zip(kept))
+            .filter(|&(_, &k)| k)
+            .map(|(f, _)| f.clone())
+            .collect(),
+        origin,
+        initial: values.clone(),
+        ..problem.clone()
+    }
+}
