@@ -12,7 +12,7 @@ use graphslam::corrupt::{self, CorruptOptions, Corruption, OutlierKind};
 use graphslam::eval;
 use graphslam::io::{self, Format, ReadOptions};
 use graphslam::report::REJECTED;
-use graphslam::solve::{self, Algorithm, Options, RobustConfig, Solution, gnc};
+use graphslam::solve::{self, Algorithm, Options, RobustConfig, Solution, audit, gnc};
 use graphslam::{Problem, Values};
 
 fn g2o(name: &str) -> Option<Problem> {
@@ -191,6 +191,31 @@ fn the_audit_holds_out_a_false_closure_that_tls_accepted() {
         "{} iterations",
         s.summary.iterations
     );
+}
+
+/// intel with half its loop closures false, seed 22: TLS accepts one false closure and the map bends by
+/// 0.098 m. At that answer its deleted residual stands at 85 times the closures' spread, where intel's
+/// long tail of true scan matches reaches 46.5 and the body (below the quantile) 30.9: 2.76× the body, so
+/// the audit's `BODY_GAP` of 2.5 holds it out (at 3× it stayed in). The clean optimum returns, and no true
+/// closure is held out.
+#[test]
+fn the_audit_holds_out_a_false_closure_standing_over_a_long_tail() {
+    let Some(clean) = g2o("intel") else { return };
+    let reference = solve::solve(&clean, &Options::default()).unwrap();
+    let c = false_loops_seeded(&clean, 0.5, 22);
+    let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
+    eprintln!("{:?}", s.audited);
+    let planted: BTreeSet<usize> = c.false_factors.iter().copied().collect();
+    assert_eq!(s.audited.len(), 1);
+    assert!(planted.contains(&s.audited[0].factor));
+    let over_body = s.audited[0].scaled / 30.9;
+    assert!(
+        over_body > audit::BODY_GAP && over_body < 3.0,
+        "{over_body}"
+    );
+    assert!(ate(&s.values, &reference.values) < 1e-3);
+    assert!(rel(s.summary.chi2_final, reference.summary.chi2_final) < 1e-6);
+    assert_eq!(rejected(&s), planted);
 }
 
 /// city10000 with 10 % false closures, seed 7: the composed odometry puts two poses 30.8 m apart 3.3 m

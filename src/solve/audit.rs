@@ -25,8 +25,8 @@
 //!
 //! - `t` exceeds the χ²_d quantile at `1 − 10⁻³ / n` (n accepted closures: a Gaussian set of n would
 //!   show such a value by chance once in a thousand), and
-//! - `t` is at least [`GAP`] times every accepted closure below that quantile (it stands apart from the
-//!   body of the distribution, which on real data has longer tails than a Gaussian), and
+//! - `t` is at least [`BODY_GAP`] times every accepted closure below that quantile (it stands apart from
+//!   the body of the distribution, which on real data has longer tails than a Gaussian), and
 //! - `t` is at least a tenth of the largest `t` (the dominant ones only: closures strained by the bend
 //!   it causes are judged again in the next round, after it is gone).
 //!
@@ -35,7 +35,9 @@
 //! the bend made TLS reject again, and they pull the bend out. Measured on M3500, intel and
 //! city10000 with 10 % and 50 % false closures, seeds 1–12 (docs/BENCHMARKS.md): every false closure
 //! that TLS accepted had `t` ≥ 92, no true closure of a correct solution was a suspect (largest true `t`:
-//! 15 on M3500, 22 on city10000, 47 on intel).
+//! 15 on M3500, 22 on city10000, 47 on intel). Unseen seeds up to 100 showed false closures at 2.5–2.8×
+//! the body (intel 50 % seed 22, M3500 50 % seed 50), which the audit now holds out too; those below
+//! it (intel's at 1.3–1.7×, where its true tail reaches 1.5×) it cannot tell from the true ones.
 
 use super::covariance::{
     predicted_covariances_from_answer, predicted_covariances_in, predicted_covariances_of_kept,
@@ -47,8 +49,16 @@ use crate::graph::{Problem, Values};
 use serde::Serialize;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
-/// A suspect stands at least this many times above every accepted closure that is not beyond the
-/// quantile.
+/// A suspect of the audit at the answer stands at least this many times above every accepted closure
+/// that is not beyond the quantile. Measured at the answers of the corrupted M3500, intel and city10000
+/// files: the largest true closure of a correct solution stands 1.0× the body on M3500 and city10000 and
+/// 1.5× on intel (t = 46.6 against 31.0: its scan matches' long tail); a false closure that bent intel's
+/// map by 0.098 m (50 %, `corrupt --seed 22`) stood 2.76× above it, under the 3× this used to be.
+pub const BODY_GAP: f64 = 2.5;
+
+/// A lone suspect mid-way ([`lone_suspect`]) stands at least this many times above the body and above
+/// every other accepted closure: there the closures a bend strains stand out too (true ones up to 6× the
+/// body on city10000 with 10 % false closures, seed 8, twelve warm steps in).
 pub const GAP: f64 = 3.0;
 
 /// How many times `--robust auto` solves again with new suspects held out.
@@ -100,10 +110,8 @@ pub fn suspects(
         return Ok(Vec::new());
     };
     let mut out: Vec<Suspect> = scores
-        .closures
-        .iter()
-        .filter(|&&(_, _, t)| scores.stands_out(t) && t >= scores.worst / 10.0)
-        .map(|&(k, d2, t)| scores.suspect(problem, k, d2, t, round, None))
+        .at_answer()
+        .map(|(k, d2, t)| scores.suspect(problem, k, d2, t, round, None))
         .collect();
     out.sort_by(|a, b| b.scaled.total_cmp(&a.scaled));
     Ok(out)
@@ -144,18 +152,28 @@ struct Scores {
 }
 
 impl Scores {
-    /// Beyond the quantile, and [`GAP`] times above the body of the distribution.
-    fn stands_out(&self, t: f64) -> bool {
-        t > self.threshold && t >= GAP * self.body
+    /// Beyond the quantile, and `gap` times above the body of the distribution.
+    fn stands_out(&self, t: f64, gap: f64) -> bool {
+        t > self.threshold && t >= gap * self.body
     }
 
-    /// The largest closure's `(factor, d², t)` when it stands out and is [`GAP`] times every other.
+    /// The suspects at an answer, `(factor, d², t)`: each closure that stands out by [`BODY_GAP`] and is
+    /// within a tenth of the worst.
+    fn at_answer(&self) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
+        self.closures
+            .iter()
+            .copied()
+            .filter(|&(_, _, t)| self.stands_out(t, BODY_GAP) && t >= self.worst / 10.0)
+    }
+
+    /// The largest closure's `(factor, d², t)` when it stands out by [`GAP`] and is [`GAP`] times every
+    /// other.
     fn lone(&self) -> Option<(usize, f64, f64)> {
         let mut by_t = self.closures.clone();
         by_t.sort_by(|a, b| b.2.total_cmp(&a.2));
         let first = *by_t.first()?;
         let second = by_t.get(1).map_or(0.0, |c| c.2);
-        (self.stands_out(first.2) && first.2 >= GAP * second).then_some(first)
+        (self.stands_out(first.2, GAP) && first.2 >= GAP * second).then_some(first)
     }
 
     fn suspect(
@@ -297,6 +315,21 @@ mod tests {
         // Not beyond the quantile.
         assert_eq!(scores(&[34.0, 2.0, 1.0]).lone(), None);
         assert_eq!(scores(&[]).lone(), None);
+    }
+
+    #[test]
+    fn a_suspect_at_the_answer_stands_above_the_body() {
+        let at_answer = |t: &[f64]| -> Vec<usize> { scores(t).at_answer().map(|c| c.0).collect() };
+        // intel with half its closures false (`corrupt --seed 22`), at the answer: the false closure
+        // at 85.2, the long tail of true scan matches up to 46.5, the body at 30.9 (below the quantile).
+        assert_eq!(at_answer(&[30.9, 85.2, 46.5, 28.8, 12.0]), vec![1]);
+        // A correct answer of the same file: its tail alone is no suspect.
+        assert!(at_answer(&[30.9, 46.5, 28.8, 12.0]).is_empty());
+        // Above the quantile but within 2.5 × the body.
+        assert!(at_answer(&[30.9, 77.0, 12.0]).is_empty());
+        // Two bends: each stands out and is within a tenth of the worst; one far below the worst is not.
+        assert_eq!(at_answer(&[20.0, 900.0, 120.0, 10.0]), vec![1, 2]);
+        assert_eq!(at_answer(&[20.0, 2000.0, 120.0, 10.0]), vec![1]);
     }
 
     #[test]
