@@ -193,6 +193,28 @@ fn the_audit_holds_out_a_false_closure_that_tls_accepted() {
     );
 }
 
+/// The audit judges an optimum: an answer that ran out of iterations is returned as it is, not audited
+/// and solved again (M3500 with half its closures false, seed 7, whose converged answer the audit
+/// corrects in a second round, above).
+#[test]
+fn an_answer_that_did_not_converge_is_not_audited() {
+    let Some(clean) = g2o("M3500") else { return };
+    let c = false_loops_seeded(&clean, 0.5, 7);
+    let options = Options {
+        robust: RobustConfig::parse("auto").unwrap(),
+        max_iterations: 6,
+        ..Options::default()
+    };
+    let s = solve::solve(&c.problem, &options).unwrap();
+    assert!(!s.summary.stop_reason.converged());
+    assert!(s.audited.is_empty(), "{:?}", s.audited);
+    assert!(
+        s.summary.iterations <= 6,
+        "{} iterations",
+        s.summary.iterations
+    );
+}
+
 /// intel with half its loop closures false, seed 22: TLS accepts one false closure and the map bends by
 /// 0.098 m. At that answer its deleted residual stands at 85 times the closures' spread, where intel's
 /// long tail of true scan matches reaches 46.5 and the body (below the quantile) 30.9: 2.76× the body, so

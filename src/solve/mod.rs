@@ -448,8 +448,8 @@ fn inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
 
 /// `--robust auto` with its audit ([`audit`]): while accepted loop closures stand out by their deleted
 /// residuals, solve again from the answer with them held as known outliers (at most [`audit::MAX_ROUNDS`]
-/// times). The times and iterations of every round are counted; the starts reported are the last round's,
-/// the initial χ² the file's.
+/// times). An answer that did not converge is not audited. The times and iterations of every round are
+/// counted; the starts reported are the last round's, the initial χ² the file's.
 fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
     let audit_round = (!options.robust.no_audit).then_some(1);
     let relax = chordal::relaxation_judges(problem);
@@ -469,6 +469,13 @@ fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, Solve
             .outliers
             .extend(dropped.iter().map(|s| s.factor));
         audited.extend(dropped);
+        // The deleted residuals are those of an optimum: an answer that ran out of iterations has not
+        // separated its closures (city10000 with half its closures false, `corrupt --seed 34`: the far
+        // path's TLS at its 100-iteration limit; the suspects found there sent a second round into GNC
+        // from the convex end, 6·10⁷-entry factors, for more than a quarter of an hour).
+        if !solution.summary.stop_reason.converged() {
+            break;
+        }
         let t = std::time::Instant::now();
         let found = match early.take() {
             Some(found) => found?,
