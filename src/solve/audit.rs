@@ -27,8 +27,8 @@
 //!   show such a value by chance once in a thousand), and
 //! - `t` is at least [`BODY_GAP`] times every accepted closure below that quantile (it stands apart from
 //!   the body of the distribution, which on real data has longer tails than a Gaussian), and
-//! - `t` is at least a tenth of the largest `t` (the dominant ones only: closures strained by the bend
-//!   it causes are judged again in the next round, after it is gone).
+//! - `t` is at least a [`DOMINANT`]th of the largest `t` (the dominant ones only: closures strained by
+//!   the bend it causes are judged again in the next round, after it is gone).
 //!
 //! `--robust auto` then solves again from that answer with the suspects held as known outliers
 //! ([`super::RobustConfig::outliers`]), at most [`MAX_ROUNDS`] times: its warm phase weighs the closures
@@ -60,6 +60,13 @@ pub const BODY_GAP: f64 = 2.5;
 /// every other accepted closure: there the closures a bend strains stand out too (true ones up to 6× the
 /// body on city10000 with 10 % false closures, seed 8, twelve warm steps in).
 pub const GAP: f64 = 3.0;
+
+/// The audit at the answer holds out only the suspects within this factor of the worst one: the closures
+/// a bend strains stand out with it and are judged again once it is gone. Measured on the corrupted
+/// files: a true closure strained by a false one stood at 0.22 of it (M3500 10 %, seed 44; at a tenth, as
+/// this was until 2026-12-24, it was held out for good), two false closures of one answer at 0.80 of each
+/// other (M3500 50 %, seed 44).
+pub const DOMINANT: f64 = 3.0;
 
 /// How many times `--robust auto` solves again with new suspects held out.
 pub const MAX_ROUNDS: usize = 3;
@@ -158,12 +165,12 @@ impl Scores {
     }
 
     /// The suspects at an answer, `(factor, d², t)`: each closure that stands out by [`BODY_GAP`] and is
-    /// within a tenth of the worst.
+    /// within a [`DOMINANT`]th of the worst.
     fn at_answer(&self) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
         self.closures
             .iter()
             .copied()
-            .filter(|&(_, _, t)| self.stands_out(t, BODY_GAP) && t >= self.worst / 10.0)
+            .filter(|&(_, _, t)| self.stands_out(t, BODY_GAP) && t >= self.worst / DOMINANT)
     }
 
     /// The largest closure's `(factor, d², t)` when it stands out by [`GAP`] and is [`GAP`] times every
@@ -327,9 +334,11 @@ mod tests {
         assert!(at_answer(&[30.9, 46.5, 28.8, 12.0]).is_empty());
         // Above the quantile but within 2.5 × the body.
         assert!(at_answer(&[30.9, 77.0, 12.0]).is_empty());
-        // Two bends: each stands out and is within a tenth of the worst; one far below the worst is not.
-        assert_eq!(at_answer(&[20.0, 900.0, 120.0, 10.0]), vec![1, 2]);
-        assert_eq!(at_answer(&[20.0, 2000.0, 120.0, 10.0]), vec![1]);
+        // Two bends: each stands out and is within a third of the worst (M3500 50 %, seed 44: 270.5 and
+        // 215.8). One below a third is left for the next round: M3500 10 %, seed 44, a true closure at
+        // 48.5 strained by the false one at 217.8, body 14.9.
+        assert_eq!(at_answer(&[14.9, 270.5, 215.8, 10.0]), vec![1, 2]);
+        assert_eq!(at_answer(&[14.9, 217.8, 48.5, 10.0]), vec![1]);
     }
 
     #[test]
