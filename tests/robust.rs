@@ -193,6 +193,30 @@ fn the_audit_holds_out_a_false_closure_that_tls_accepted() {
     );
 }
 
+/// city10000 with half its loop closures false, seed 34: from the file's start both warm kernels end far
+/// off, and the robust relaxation misjudges the closures (the solve over the 6 679 it held brings back
+/// 2 315 of those it dropped). The path is then solved in five windows, and the clean optimum returns
+/// with exactly the planted closures rejected. (Before: the relaxation's answer, TLS at its iteration
+/// limit at χ² 1.07·10⁷.) About 40 s in a release build.
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy solve: run with cargo test --release"
+)]
+fn a_misjudged_relaxation_gives_way_to_windows_of_the_path() {
+    let Some(clean) = g2o("city10000") else {
+        return;
+    };
+    let reference = solve::solve(&clean, &Options::default()).unwrap();
+    let c = false_loops_seeded(&clean, 0.5, 34);
+    let s = solve_with(&c.problem, Algorithm::LevenbergMarquardt, "auto", false);
+    let planted: BTreeSet<usize> = c.false_factors.iter().copied().collect();
+    assert!(s.summary.stop_reason.converged());
+    assert!(rel(s.summary.chi2_final, reference.summary.chi2_final) < 1e-6);
+    assert!(ate(&s.values, &reference.values) < 1e-3);
+    assert_eq!(rejected(&s), planted);
+}
+
 /// The audit judges an optimum: an answer that ran out of iterations is returned as it is, not audited
 /// and solved again (M3500 with half its closures false, seed 7, whose converged answer the audit
 /// corrects in a second round, above).

@@ -43,6 +43,7 @@ pub mod reuse;
 pub mod robust;
 pub mod substitution;
 pub mod vce;
+mod windowed;
 
 pub use options::{
     Algorithm, DoglegOptions, LinearSolver, LmDamping, LmOptions, Options, Progress, RobustConfig,
@@ -550,7 +551,11 @@ fn solve_auto(
         attempt.summary.seconds_optimize = wall;
         let t = std::time::Instant::now();
         return match relaxed::solve_relaxed(problem, options, audit_round, attempt) {
-            Ok(relaxed) => Ok(relaxed),
+            Ok(relaxed::Relaxed::Solved(relaxed)) => Ok(*relaxed),
+            // The relaxation's small-angle model does not fit the file's noise: the path in windows.
+            Ok(relaxed::Relaxed::Misjudged(spent)) => {
+                windowed::solve_windowed(problem, options, audit_round, *spent)
+            }
             // Nothing holds some pose without the closures the relaxation dropped (a graph of loop
             // closures alone): the run goes as before, GNC from the convex end after the warm phases.
             Err(_) => {

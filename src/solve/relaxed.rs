@@ -1,7 +1,8 @@
 //! `--robust auto` from far off: when both warm starts end with most closures beyond threshold, the run
 //! goes on from the robust chordal relaxation ([`super::chordal::robust_chordal_poses`]), a plain solve
 //! over the closures it kept (the near ones admitted again), then TLS from μ = 1 (docs/DESIGN.md
-//! decision 21).
+//! decision 21). Where that solve brings back many of the closures the relaxation dropped, it misjudged
+//! them, and the path is solved in windows instead ([`super::windowed`]).
 
 use super::{
     Audit, LinearSystem, Options, RobustConfig, RobustStart, Solution, SolveError, chordal,
@@ -17,13 +18,14 @@ use crate::graph::{Problem, Values};
 /// stand within [`READMIT`] times their threshold there are admitted again (at most
 /// [`READMISSION_ROUNDS`] solves); then TLS from μ = 1 over every factor, with the creeping audit, ends
 /// the run. `attempt` is the first run's, its time the pair's; every stage's time and iterations are
-/// counted. An error (a pose that nothing the relaxation kept holds) is the caller's to fall back on.
+/// counted. An error (a pose that nothing the relaxation kept holds) is the caller's to fall back on;
+/// so is a relaxation that [`misjudged`] the closures ([`Relaxed::Misjudged`], with what it spent).
 pub(super) fn solve_relaxed(
     problem: &Problem,
     options: &Options,
     audit_round: Option<usize>,
     attempt: Solution,
-) -> Result<(Solution, Option<Audit>, Option<LinearSystem>), SolveError> {
+) -> Result<Relaxed, SolveError> {
     let t = std::time::Instant::now();
     let relaxed = chordal::robust_chordal_poses(problem, &problem.initial, &options.robust)?;
     let mut kept: Vec<bool> = relaxed.weights.iter().map(|&w| w > 0.0).collect();
@@ -44,10 +46,11 @@ pub(super) fn solve_relaxed(
         refine: false,
         ..options.clone()
     };
-    for _ in 0..READMISSION_ROUNDS {
+    for round in 0..READMISSION_ROUNDS {
         let over_kept = only_factors(problem, &kept, &values);
         let mut next = driver::run(&over_kept, &plain, inner_method(&plain).as_mut())?;
         values = std::mem::take(&mut next.values);
+
         settled = Some(match settled {
             None => {
                 next.summary.seconds_optimize += seconds_relaxation;
@@ -55,12 +58,21 @@ pub(super) fn solve_relaxed(
             }
             Some(before) => continued(before, next),
         });
+        let held = kept.clone();
         let mut readmitted = false;
         for (k, f) in problem.factors.iter().enumerate() {
             if !kept[k] && !options.robust.is_known_outlier(k) {
                 kept[k] = f.chi2(&values) <= READMIT * c2[k];
                 readmitted |= kept[k];
             }
+        }
+        if round == 0 && misjudged(problem, &options.robust, &held, &kept) {
+            let mut spent = match settled.take() {
+                Some(s) => continued(attempt, s),
+                None => attempt,
+            };
+            spent.trace.estimates.clear();
+            return Ok(Relaxed::Misjudged(Box::new(spent)));
         }
         if !readmitted {
             break;
@@ -92,8 +104,37 @@ pub(super) fn solve_relaxed(
     };
     let mut joined = continued(before, solution);
     joined.summary.chi2_initial = problem.chi2(&problem.initial);
-    Ok((joined, None, Some(sys)))
+    Ok(Relaxed::Solved(Box::new((joined, None, Some(sys)))))
 }
+
+/// What [`solve_relaxed`] came to.
+pub(super) enum Relaxed {
+    /// The answer, as [`super::solve_auto`] returns it.
+    Solved(Box<(Solution, Option<Audit>, Option<LinearSystem>)>),
+    /// The closures the relaxation kept do not fit together ([`misjudged`]): what was spent so far, to be
+    /// counted by whatever runs next.
+    Misjudged(Box<Solution>),
+}
+
+/// The relaxation misjudged the closures when the solve over the ones it kept brings back more than
+/// [`MISJUDGED`] times as many of those it dropped (`held`: kept by the relaxation; `kept`: and
+/// admitted again).
+fn misjudged(problem: &Problem, robust: &RobustConfig, held: &[bool], kept: &[bool]) -> bool {
+    let (mut prone, mut back) = (0usize, 0usize);
+    for (k, f) in problem.factors.iter().enumerate() {
+        if robust::outlier_prone(f) && !robust.is_known_inlier(k) {
+            prone += usize::from(held[k]);
+            back += usize::from(kept[k] && !held[k]);
+        }
+    }
+    back as f64 > MISJUDGED * prone as f64
+}
+
+/// See [`misjudged`]. Measured at the first solve over the kept closures: on Manhattan worlds of
+/// 10³–2·10⁴ poses with 10–50 % false closures 1–18 came back for 348–6 849 held (at most 0.6 %); on
+/// city10000 with half its closures false, seed 34, 2 315 for 6 679 (35 %), where the relaxation had
+/// dropped thousands of true closures and the run went on to a wrong answer.
+const MISJUDGED: f64 = 0.05;
 
 /// How many times [`solve_relaxed`] solves over the factors it keeps, re-admitting those that come
 /// within [`READMIT`] times their threshold.
