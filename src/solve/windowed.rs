@@ -49,7 +49,11 @@ pub(super) fn solve_windowed(
             },
             ..options.clone()
         };
-        let (mut answer, _, _) = solve_auto(&part, &within, None, false)?;
+        // A stretch that its own factors do not hold (a gap in the odometry, bridged only later on):
+        // the whole problem from what was solved so far.
+        let Ok((mut answer, _, _)) = solve_auto(&part, &within, None, false) else {
+            break;
+        };
         estimate[..k].copy_from_slice(&answer.values.poses);
         answer.trace.estimates.clear();
         before = continued(before, answer);
