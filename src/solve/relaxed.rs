@@ -50,7 +50,6 @@ pub(super) fn solve_relaxed(
         let over_kept = only_factors(problem, &kept, &values);
         let mut next = driver::run(&over_kept, &plain, inner_method(&plain).as_mut())?;
         values = std::mem::take(&mut next.values);
-
         settled = Some(match settled {
             None => {
                 next.summary.seconds_optimize += seconds_relaxation;
@@ -59,13 +58,7 @@ pub(super) fn solve_relaxed(
             Some(before) => continued(before, next),
         });
         let held = kept.clone();
-        let mut readmitted = false;
-        for (k, f) in problem.factors.iter().enumerate() {
-            if !kept[k] && !options.robust.is_known_outlier(k) {
-                kept[k] = f.chi2(&values) <= READMIT * c2[k];
-                readmitted |= kept[k];
-            }
-        }
+        let readmitted = readmit(problem, &options.robust, &c2, &values, &mut kept);
         if round == 0 && misjudged(problem, &options.robust, &held, &kept) {
             let mut spent = match settled.take() {
                 Some(s) => continued(attempt, s),
@@ -105,6 +98,25 @@ pub(super) fn solve_relaxed(
     let mut joined = continued(before, solution);
     joined.summary.chi2_initial = problem.chi2(&problem.initial);
     Ok(Relaxed::Solved(Box::new((joined, None, Some(sys)))))
+}
+
+/// Mark in `kept` each dropped factor (not a known outlier) whose χ² at `values` is within [`READMIT`]
+/// times its threshold; whether any was.
+fn readmit(
+    problem: &Problem,
+    robust: &RobustConfig,
+    c2: &[f64],
+    values: &Values,
+    kept: &mut [bool],
+) -> bool {
+    let mut readmitted = false;
+    for (k, f) in problem.factors.iter().enumerate() {
+        if !kept[k] && !robust.is_known_outlier(k) {
+            kept[k] = f.chi2(values) <= READMIT * c2[k];
+            readmitted |= kept[k];
+        }
+    }
+    readmitted
 }
 
 /// What [`solve_relaxed`] came to.
