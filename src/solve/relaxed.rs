@@ -60,11 +60,10 @@ pub(super) fn solve_relaxed(
         let held = kept.clone();
         let readmitted = readmit(problem, &options.robust, &c2, &values, &mut kept);
         if round == 0 && misjudged(problem, &options.robust, &held, &kept) {
-            let mut spent = match settled.take() {
+            let spent = match settled.take() {
                 Some(s) => continued(attempt, s),
                 None => attempt,
             };
-            spent.trace.estimates.clear();
             return Ok(Relaxed::Misjudged(Box::new(spent)));
         }
         if !readmitted {

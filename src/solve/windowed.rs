@@ -22,7 +22,9 @@ pub const WINDOWS: usize = 5;
 /// `--robust auto` over growing windows of the path, for a pose graph whose poses are numbered along it
 /// (no landmarks or calibrations; [`super::chordal::relaxation_judges`]). `spent` is what the runs before
 /// this one cost (their time and iterations are counted in the answer). The last window's audit and
-/// system are returned as [`solve_auto`] returns them.
+/// system are returned as [`solve_auto`] returns them. With [`Options::record_estimates`], each window's
+/// iterates are recorded over the whole path (the poses beyond the window attached as the next window
+/// will attach them); its rows' χ² are the window's own.
 pub(super) fn solve_windowed(
     problem: &Problem,
     options: &Options,
@@ -32,7 +34,6 @@ pub(super) fn solve_windowed(
     let n = problem.num_poses();
     let mut estimate = problem.initial.poses.clone();
     let mut before = spent;
-    before.trace.estimates.clear();
     let mut solved = 0;
     for w in 1..WINDOWS {
         let k = n * w / WINDOWS;
@@ -55,7 +56,17 @@ pub(super) fn solve_windowed(
             break;
         };
         estimate[..k].copy_from_slice(&answer.values.poses);
-        answer.trace.estimates.clear();
+        // The window's iterates cover its own poses; recorded whole, the rest of the path as it will
+        // be attached next, so that every row of the trace has an estimate of the whole problem.
+        for iterate in &mut answer.trace.estimates {
+            let mut poses = iterate.poses.clone();
+            poses.extend_from_slice(&problem.initial.poses[k..]);
+            attach(&mut poses, &problem.initial.poses, k, n);
+            *iterate = Values {
+                poses,
+                ..problem.initial.clone()
+            };
+        }
         before = continued(before, answer);
         solved = k;
     }

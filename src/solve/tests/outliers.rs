@@ -424,3 +424,52 @@ fn auto_from_far_off_starts_from_the_robust_relaxation_and_ends_at_the_clean_opt
     assert!(s.summary.iterations > s.starts[0].iterations);
     assert_eq!(s.summary.chi2_initial, c.problem.chi2(&c.problem.initial));
 }
+
+/// The path in windows (`solve_windowed`), called directly on a corrupted long walk: every planted closure
+/// is rejected, at most 1 % of the true ones, and the path is within a centimetre of the clean solve's on
+/// average; with `record_estimates` every row of its trace, the run before it and the windows' included,
+/// has an estimate of the whole path. (Here the windows reject two true closures standing at 2.8× and 3×
+/// their threshold, at a TLS objective 1.7 below the clean optimum's: a neighbouring TLS minimum.)
+#[test]
+fn the_windows_reject_the_planted_closures_with_an_estimate_of_the_whole_path_per_row() {
+    let (clean, c) = crate::corrupt::corrupted_manhattan(2000, 6, 0.3, 2);
+    let reference = solve(&clean, &Options::default()).unwrap();
+    let options = Options {
+        robust: RobustConfig::parse("auto").unwrap(),
+        record_estimates: true,
+        ..Options::default()
+    };
+    let before = Options {
+        max_iterations: 2,
+        record_estimates: true,
+        ..Options::default()
+    };
+    let spent = solve(&c.problem, &before).unwrap();
+    let (s, _, _) =
+        super::super::windowed::solve_windowed(&c.problem, &options, Some(0), spent).unwrap();
+    let w = s.weights.as_ref().unwrap();
+    let rejected: Vec<usize> = (0..w.len()).filter(|&k| w[k] < robust::REJECTED).collect();
+    let planted = c
+        .false_factors
+        .iter()
+        .filter(|k| rejected.contains(k))
+        .count();
+    assert_eq!(planted, c.false_factors.len());
+    let closures = c.problem.factors.len() - (c.problem.num_poses() - 1);
+    let true_rejected = rejected.len() - planted;
+    assert!(
+        100 * true_rejected <= closures - planted,
+        "{true_rejected} true closures rejected"
+    );
+    let off: f64 = (s.values.poses.iter().zip(&reference.values.poses))
+        .map(|(p, q)| (p.x - q.x).hypot(p.y - q.y))
+        .sum::<f64>()
+        / reference.values.poses.len() as f64;
+    assert!(off < 0.01, "{off} m from the clean solve on average");
+    assert_eq!(s.trace.estimates.len(), s.trace.iterations.len());
+    assert!(s.trace.iterations.len() > 3 + super::super::windowed::WINDOWS);
+    let n = c.problem.num_poses();
+    assert!(s.trace.estimates.iter().all(|v| v.poses.len() == n));
+    assert_eq!(s.trace.estimates.last().unwrap().max_change(&s.values), 0.0);
+    assert_eq!(s.summary.chi2_initial, c.problem.chi2(&c.problem.initial));
+}
