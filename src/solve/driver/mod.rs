@@ -148,6 +148,12 @@ pub trait StepPolicy {
     fn relative_decrease(&self) -> Option<f64> {
         None
     }
+    /// Whether a robust run's factor weights stay as they are for the next iteration unless the run stops
+    /// (GNC's TLS phase once its schedule is done): from here it is least squares with fixed weights, so
+    /// the stop predicted from the last factorization ([`settled_by_chord`]) applies.
+    fn weights_final(&self) -> bool {
+        false
+    }
     /// The decrease of χ² the accepted step's quadratic model predicted (`None`: the policy keeps none). The
     /// relative-decrease test then trusts a small decrease only where the model too expected little, or
     /// where the step did at least [`MIN_TRUSTED_GAIN`] of what the model promised.
@@ -579,9 +585,14 @@ fn accepted(
     let looser = policy.relative_decrease();
     let predicted = policy.predicted_decrease();
     let mut test = rec.stop_test(*chi2, chi2_new, &delta, looser, predicted);
+    let may_have_settled = if lin.options.robust.is_plain() {
+        rec.may_have_settled(*chi2 - chi2_new)
+    } else {
+        policy.weights_final() && fixed_weights_may_have_settled(*chi2, chi2_new)
+    };
     if test.is_none()
         && looser.is_none()
-        && rec.may_have_settled(*chi2 - chi2_new)
+        && may_have_settled
         && settled_by_chord(lin, policy, values, chi2_new)
     {
         test = Some(StopReason::Settled);
@@ -590,14 +601,26 @@ fn accepted(
     Ok(test)
 }
 
+/// [`Recorder::may_have_settled`] for a robust run whose weights have just become final
+/// ([`StepPolicy::weights_final`]): the trace's earlier decreases were of other weights and say nothing,
+/// so the step alone must have been small, a decrease of at most 10⁻³ of χ² (near the minimum, where `Ω`
+/// hardly changes in a step), before [`settled_by_chord`] predicts the next. On M3500 with half its
+/// closures false (seed 1), TLS's first step with its final weights took χ² from 137.913476 to
+/// 137.912951 and the chord predicted 1.8·10⁻⁸: the iteration that only confirmed it is not run.
+fn fixed_weights_may_have_settled(chi2: f64, chi2_new: f64) -> bool {
+    let decrease = chi2 - chi2_new;
+    decrease >= 0.0 && decrease <= 1e-3 * chi2_new
+}
+
 /// Whether the Gauss-Newton step from the estimate just accepted would lower χ² by less than a tenth of the
 /// relative-decrease test's threshold, predicted without a new factorization: `ξᵀM⁻¹ξ`, with `ξ` the
 /// gradient at the new estimate (one pass over the factors, no `Ω`) and `M` the factorization the accepted
 /// step came from, of `Ω` one step back (undamped, or damped by Marquardt's λ ≤ 10⁻³, which scales the
 /// prediction by at most `1 + λ`). Near the minimum `Ω` hardly changes in a step, so this is the next step's
 /// predicted decrease; the iteration that would only confirm the stop (M3500: 137.912952 → 137.912951,
-/// one factorization of six) is not run. Plain least squares with the full Cholesky and the default tests only, and only once
-/// [`Recorder::may_have_settled`] says the decreases are shrinking superlinearly.
+/// one factorization of six) is not run. Plain least squares (or a robust run's fixed final weights, the
+/// gradient weighted as the linearization weighs it) with the full Cholesky and the default tests only, and
+/// only once [`Recorder::may_have_settled`] (or [`fixed_weights_may_have_settled`]) says the step was small.
 fn settled_by_chord(
     lin: &mut Linearization,
     policy: &dyn StepPolicy,
@@ -617,12 +640,13 @@ fn settled_by_chord(
     if !small_damping
         || options.state_tolerance.is_some()
         || !factored
-        || !options.robust.is_plain()
         || options.effective_linear_solver() != super::LinearSolver::Cholesky
     {
         return false;
     }
-    let xi = lin.sys.gradient(lin.problem, values);
+    let xi = lin
+        .sys
+        .gradient(lin.problem, values, &options.robust, &lin.weights);
     // The factor as it is where it is of the last Ω. Where steps may come from an older factor by
     // conjugate gradients (decision 30), it can be two linearizations old and predicts poorly (10⁶ poses,
     // seed 2: under a tenth of the threshold where the next step took half of it): there the solve refined

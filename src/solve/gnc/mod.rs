@@ -574,6 +574,9 @@ impl StepPolicy for Gnc<'_> {
     fn proposes_from_omega(&self) -> bool {
         self.inner.proposes_from_omega()
     }
+    fn weights_final(&self) -> bool {
+        self.phase == Phase::Done && self.loss == GncLoss::Tls
+    }
 
     /// A start is given up once the other has finished with less than half its work and a lower TLS
     /// objective than this one's now ([`Race`]): measured, a start that has not caught up by then sits in
