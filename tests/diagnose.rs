@@ -1,4 +1,4 @@
-//! `graphslam diagnose`: each finding on a purpose-made bad input (src/diagnose.rs).
+//! `graphslam diagnose`: each finding on a purpose-made bad input (src/diagnose/).
 
 use graphslam::corrupt::{CorruptOptions, OutlierKind, corrupt};
 use graphslam::diagnose::{self, Diagnosis};
