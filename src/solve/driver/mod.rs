@@ -585,15 +585,17 @@ fn accepted(
     let looser = policy.relative_decrease();
     let predicted = policy.predicted_decrease();
     let mut test = rec.stop_test(*chi2, chi2_new, &delta, looser, predicted);
-    let may_have_settled = if lin.options.robust.is_plain() {
-        rec.may_have_settled(*chi2 - chi2_new)
-    } else {
-        policy.weights_final() && fixed_weights_may_have_settled(*chi2, chi2_new)
+    let may_have_settled = match looser {
+        None if lin.options.robust.is_plain() => rec.may_have_settled(*chi2 - chi2_new),
+        None => policy.weights_final() && fixed_weights_may_have_settled(*chi2, chi2_new),
+        Some(relative) => loose_phase_may_have_settled(*chi2, chi2_new, relative),
     };
+    let relative = looser.map_or(lin.options.relative_decrease, |l| {
+        l.max(lin.options.relative_decrease)
+    });
     if test.is_none()
-        && looser.is_none()
         && may_have_settled
-        && settled_by_chord(lin, policy, values, chi2_new)
+        && settled_by_chord(lin, policy, values, chi2_new, relative)
     {
         test = Some(StopReason::Settled);
     }
@@ -612,8 +614,19 @@ fn fixed_weights_may_have_settled(chi2: f64, chi2_new: f64) -> bool {
     decrease >= 0.0 && decrease <= 1e-3 * chi2_new
 }
 
+/// [`Recorder::may_have_settled`] for a phase with its own looser test `relative` (a GNC warm phase,
+/// [`StepPolicy::relative_decrease`], which needs only to get close): its kernel's weights move with the
+/// residuals, so the prediction is of the next reweighted step, and a step within ten times the phase's
+/// threshold may be its last. On M3500 with a tenth of its closures false (seed 3), DCS's warm phase
+/// went 726.553 → 725.811 (1.02·10⁻³ of its cost, just above its test) and then 725.811 → 725.8106 only
+/// to meet it.
+fn loose_phase_may_have_settled(chi2: f64, chi2_new: f64, relative: f64) -> bool {
+    let decrease = chi2 - chi2_new;
+    decrease >= 0.0 && decrease <= 10.0 * relative * chi2_new
+}
+
 /// Whether the Gauss-Newton step from the estimate just accepted would lower χ² by less than a tenth of the
-/// relative-decrease test's threshold, predicted without a new factorization: `ξᵀM⁻¹ξ`, with `ξ` the
+/// relative-decrease test's threshold (`relative` of χ²: the options' or the phase's looser one), predicted without a new factorization: `ξᵀM⁻¹ξ`, with `ξ` the
 /// gradient at the new estimate (one pass over the factors, no `Ω`) and `M` the factorization the accepted
 /// step came from, of `Ω` one step back (undamped, or damped by Marquardt's λ ≤ 10⁻³, which scales the
 /// prediction by at most `1 + λ`). Near the minimum `Ω` hardly changes in a step, so this is the next step's
@@ -626,6 +639,7 @@ fn settled_by_chord(
     policy: &dyn StepPolicy,
     values: &Values,
     chi2: f64,
+    relative: f64,
 ) -> bool {
     let options = lin.options;
     let small_damping = match policy.damping() {
@@ -657,7 +671,7 @@ fn settled_by_chord(
         lin.solver.precondition(&lin.sys, &xi)
     };
     let predicted: f64 = xi.iter().zip(&x).map(|(a, b)| a * b).sum();
-    predicted.is_finite() && predicted <= 0.1 * options.relative_decrease * chi2
+    predicted.is_finite() && predicted <= 0.1 * relative * chi2
 }
 
 /// The line search beyond an accepted step `delta` (χ² `phi0` before it, `phi1` after it), first at the

@@ -83,12 +83,28 @@ impl LinearSystem {
         (chi2, curvature_added)
     }
 
-    /// `ξ = −Σ JᵀΩe` at `values` for plain least squares, `Ω` left as it is (the factorization it may hold
-    /// stays): one pass over the active factors.
-    pub fn gradient(&self, problem: &Problem, values: &Values) -> Vec<f64> {
+    /// `ξ = −Σ w JᵀΩe` at `values`, `Ω` left as it is (the factorization it may hold stays): one pass over
+    /// the active factors, each weighted as [`LinearSystem::linearize`] weighs its gradient (`w = 1` in
+    /// plain least squares). Exact for weights that do not move with the residual (GNC's, frozen); under
+    /// a kernel it is the gradient of the linearization's reweighted model.
+    pub fn gradient(
+        &self,
+        problem: &Problem,
+        values: &Values,
+        robust: &RobustConfig,
+        weights: &FactorWeights,
+    ) -> Vec<f64> {
         let mut xi = vec![0.0; self.layout.n];
-        for (_, f) in active_factors(problem, &self.active) {
+        for (k, f) in active_factors(problem, &self.active) {
             let lin = f.linearize(values);
+            let w = if robust.is_plain() {
+                1.0
+            } else {
+                robust::term(robust, weights, k, f, f.information().mahalanobis2(&lin.e)).w_b
+            };
+            if w == 0.0 {
+                continue;
+            }
             let info = f.information().m();
             for (v, var) in lin.vars[..lin.nvars].iter().enumerate() {
                 let Some(block) = self.layout.block(*var) else {
@@ -97,7 +113,7 @@ impl LinearSystem {
                 let o = self.layout.offset[block];
                 let (_, g) = jt_omega(&lin.jac[v], &info, &lin.e);
                 for c in 0..var.dim() {
-                    xi[o + c] -= g[c];
+                    xi[o + c] -= w * g[c];
                 }
             }
         }
