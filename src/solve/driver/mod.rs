@@ -588,7 +588,9 @@ fn accepted(
     let may_have_settled = match looser {
         None if lin.options.robust.is_plain() => rec.may_have_settled(*chi2 - chi2_new),
         None => policy.weights_final() && fixed_weights_may_have_settled(*chi2, chi2_new),
-        Some(relative) => loose_phase_may_have_settled(*chi2, chi2_new, relative),
+        Some(relative) => {
+            loose_phase_may_have_settled(*chi2, chi2_new, rec.previous_decrease(), relative)
+        }
     };
     let relative = looser.map_or(lin.options.relative_decrease, |l| {
         l.max(lin.options.relative_decrease)
@@ -616,13 +618,22 @@ fn fixed_weights_may_have_settled(chi2: f64, chi2_new: f64) -> bool {
 
 /// [`Recorder::may_have_settled`] for a phase with its own looser test `relative` (a GNC warm phase,
 /// [`StepPolicy::relative_decrease`], which needs only to get close): its kernel's weights move with the
-/// residuals, so the prediction is of the next reweighted step, and a step within ten times the phase's
-/// threshold may be its last. On M3500 with a tenth of its closures false (seed 3), DCS's warm phase
-/// went 726.553 → 725.811 (1.02·10⁻³ of its cost, just above its test) and then 725.811 → 725.8106 only
-/// to meet it.
-fn loose_phase_may_have_settled(chi2: f64, chi2_new: f64, relative: f64) -> bool {
+/// residuals, so the prediction is of the next reweighted step; a step within ten times the phase's
+/// threshold and at most a tenth of the step before it (`previous`) may be its last. On M3500 with a
+/// tenth of its closures false (seed 3), DCS's warm phase went 797.509 → 726.553 → 725.811 (1.02·10⁻³ of
+/// its cost, just above its test) and then took a step to 725.8106 only to meet it. A warm phase that
+/// creeps (city10000: steps of 0.2–0.8 %, each most of the one before) is not asked: each prediction
+/// costs a pass over the factors and a pair of triangular solves.
+fn loose_phase_may_have_settled(
+    chi2: f64,
+    chi2_new: f64,
+    previous: Option<f64>,
+    relative: f64,
+) -> bool {
     let decrease = chi2 - chi2_new;
-    decrease >= 0.0 && decrease <= 10.0 * relative * chi2_new
+    decrease >= 0.0
+        && decrease <= 10.0 * relative * chi2_new
+        && previous.is_some_and(|p| decrease <= 0.1 * p)
 }
 
 /// Whether the Gauss-Newton step from the estimate just accepted would lower χ² by less than a tenth of the

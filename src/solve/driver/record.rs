@@ -161,6 +161,13 @@ impl<'a> Recorder<'a> {
         Some(previous)
     }
 
+    /// The decrease of the step before the one just recorded (`None` before the second step).
+    pub(super) fn previous_decrease(&self) -> Option<f64> {
+        let it = &self.trace.iterations;
+        let n = it.len();
+        (n >= 3).then(|| it[n - 3].chi2 - it[n - 2].chi2)
+    }
+
     /// Whether the step just taken, which lowered χ² by `decrease`, may have been the last one worth
     /// taking: at most 10⁻³ of χ², at most a tenth of the decrease before it, and that one at most a tenth
     /// of its predecessor (where there is one). Then [`settled_by_chord`] predicts the next decrease.
