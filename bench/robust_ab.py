@@ -1,0 +1,75 @@
+#!/usr/bin/env python3
+"""Two graphslam binaries side by side on corrupted files: `--robust auto`'s time over the clean solve's.
+
+For each corrupted file, RUNS rounds of three runs interleaved (the clean file with BEFORE, the corrupted
+file with BEFORE, then with AFTER), so that the machine's slow and fast phases fall on all three alike;
+the ratio is each binary's median optimize time over the clean solve's median. The clean solve starts from
+the file's estimate (`--init file`), as the robust one does (see bench/robust_score.py). Prints one line
+per file and, at the end, how many files are within 3× and 3.5× and the median ratio. Outcomes are not
+compared here: `graphslam solve FILE --robust auto --json` before and after for that.
+
+usage: bench/robust_ab.py [--runs 5] [--json OUT] BEFORE AFTER CLEAN.g2o CORRUPTED.g2o [...]
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+
+
+def optimize(binary, path, robust):
+    cmd = [binary, "solve", path, "--json"]
+    cmd += ["--robust", "auto"] if robust else ["--init", "file"]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+    d = json.loads(out)
+    return d["seconds_optimize"], d["iterations"]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--json", help="write the rows here")
+    ap.add_argument("before")
+    ap.add_argument("after")
+    ap.add_argument("clean")
+    ap.add_argument("corrupted", nargs="+")
+    a = ap.parse_args()
+    rows = []
+    for f in a.corrupted:
+        clean, before, after = [], [], []
+        for _ in range(a.runs):
+            clean.append(optimize(a.before, a.clean, False)[0])
+            t, its_before = optimize(a.before, f, True)
+            before.append(t)
+            t, its_after = optimize(a.after, f, True)
+            after.append(t)
+        c = statistics.median(clean)
+        row = {
+            "file": os.path.basename(f),
+            "clean_s": c,
+            "before": statistics.median(before) / c,
+            "after": statistics.median(after) / c,
+            "iterations_before": its_before,
+            "iterations_after": its_after,
+        }
+        rows.append(row)
+        print(
+            f"{row['file']}: clean {c:.4f} s, before {row['before']:.2f}x ({its_before} iterations), "
+            f"after {row['after']:.2f}x ({its_after})",
+            flush=True,
+        )
+    for limit in (3.0, 3.5):
+        b = sum(r["before"] <= limit for r in rows)
+        n = sum(r["after"] <= limit for r in rows)
+        print(f"within {limit}x: before {b}, after {n} of {len(rows)}")
+    print(
+        f"median: before {statistics.median(r['before'] for r in rows):.2f}, "
+        f"after {statistics.median(r['after'] for r in rows):.2f}"
+    )
+    if a.json:
+        with open(a.json, "w") as out:
+            json.dump(rows, out, indent=1)
+
+
+if __name__ == "__main__":
+    main()
