@@ -281,6 +281,12 @@ pub fn run_keeping(
     let weights = robust::final_weights(problem, &options.robust, &lin.weights, &values);
     let converged = stop.converged();
     let mut solution = rec.finish(values, stop);
+    if !options.robust.is_plain() {
+        // The cost under the weights the run ended with: a run that stopped before its first step (an
+        // answer it started from) would otherwise report its initial cost, under the weights it had
+        // before its first reweighting (every false closure at full weight).
+        solution.summary.chi2_final = chi2;
+    }
     solution.summary.factor_precision = lin.solver.precision();
     solution.weights = weights;
     solution.pruned = lin.sys.pruned_count();

@@ -474,3 +474,54 @@ fn the_windows_reject_the_planted_closures_with_an_estimate_of_the_whole_path_pe
     assert_eq!(s.trace.estimates.last().unwrap().max_change(&s.values), 0.0);
     assert_eq!(s.summary.chi2_initial, c.problem.chi2(&c.problem.initial));
 }
+
+/// Once GNC's TLS weights are final, a robust run stops on the chord's prediction (DESIGN 49) instead of
+/// taking an iteration that only confirms the stop, and loses nothing by it: run on under a
+/// relative-decrease test of 10⁻¹⁴ (where the prediction no longer stops it), the same solve ends at the
+/// same χ² to 10⁻⁷ (a tenth of the default test, as the prediction promises) with the same factors
+/// rejected, later. (Under that test the last run of `auto` on seed 3, TLS from the relaxation's answer,
+/// takes no step at all; it used to report its cost before its first reweighting, χ² 2.8·10⁶, every
+/// false closure at full weight, for an answer at 438.4.)
+#[test]
+fn a_robust_run_stops_on_the_prediction_once_its_weights_are_final_and_loses_nothing() {
+    let mut settled = 0;
+    for (mode, seed) in [("gnc", 1), ("gnc", 2), ("auto", 1), ("auto", 3)] {
+        let (_, c) = crate::corrupt::corrupted_manhattan(500, seed, 0.2, seed);
+        let options = Options {
+            robust: RobustConfig::parse(mode).unwrap(),
+            ..Options::default()
+        };
+        let s = solve(&c.problem, &options).unwrap();
+        let tight = Options {
+            relative_decrease: 1e-14,
+            ..options.clone()
+        };
+        let t = solve(&c.problem, &tight).unwrap();
+        let rejected = |w: &[f64]| -> Vec<usize> {
+            (0..w.len()).filter(|&k| w[k] < robust::REJECTED).collect()
+        };
+        let (a, b) = (s.summary.chi2_final, t.summary.chi2_final);
+        assert!(
+            (a - b).abs() <= 1e-7 * b,
+            "{mode} seed {seed}: χ² {a} against {b}"
+        );
+        assert_eq!(
+            rejected(s.weights.as_ref().unwrap()),
+            rejected(t.weights.as_ref().unwrap()),
+            "{mode} seed {seed}"
+        );
+        if s.summary.stop_reason == StopReason::Settled {
+            settled += 1;
+            assert!(
+                t.summary.iterations > s.summary.iterations,
+                "{mode} seed {seed}: {} against {}",
+                t.summary.iterations,
+                s.summary.iterations
+            );
+        }
+    }
+    assert!(
+        settled >= 2,
+        "{settled} of 4 runs stopped on the prediction"
+    );
+}
