@@ -30,7 +30,7 @@ fn hex(c: RGBColor) -> String {
 }
 
 /// Write the drawing as Graphviz DOT: `graph` (lines) or `digraph` (arrows), one line per node and per edge,
-/// node positions in points from this module's layout.
+/// node positions in points from the graph drawing's own layout (`layout.rs`).
 pub fn write_dot(d: &GraphDrawing, path: &Path) -> std::io::Result<()> {
     let pos = layout(&d.nodes, plot_size());
     let text = dot_text(d, &pos);

@@ -220,8 +220,6 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
     (np, nl, blocks)
 }
 
-/// `Ω`'s pattern over `layout`: every diagonal block and one block pair per pair of free variables sharing
-/// a factor (streamed from the factors, never collected).
 /// How a [`LinearSystem`] stores `Ω`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Storage {
@@ -234,6 +232,8 @@ enum Storage {
     InPlace,
 }
 
+/// `Ω`'s pattern over `layout`: every diagonal block and one block pair per pair of free variables sharing
+/// a factor (streamed from the factors, never collected).
 fn pattern(
     problem: &Problem,
     layout: &Layout,
