@@ -12,6 +12,7 @@ use crate::graph::{Problem, Values};
 use std::time::Instant;
 
 mod record;
+mod settle;
 
 use record::Recorder;
 pub use record::SETTLED_LAST_DECREASE;
@@ -591,104 +592,11 @@ fn accepted(
     let looser = policy.relative_decrease();
     let predicted = policy.predicted_decrease();
     let mut test = rec.stop_test(*chi2, chi2_new, &delta, looser, predicted);
-    let may_have_settled = match looser {
-        None if lin.options.robust.is_plain() => rec.may_have_settled(*chi2 - chi2_new),
-        None => policy.weights_final() && fixed_weights_may_have_settled(*chi2, chi2_new),
-        Some(relative) => {
-            loose_phase_may_have_settled(*chi2, chi2_new, rec.previous_decrease(), relative)
-        }
-    };
-    let relative = looser.map_or(lin.options.relative_decrease, |l| {
-        l.max(lin.options.relative_decrease)
-    });
-    if test.is_none()
-        && may_have_settled
-        && settled_by_chord(lin, policy, values, chi2_new, relative)
-    {
+    if test.is_none() && settle::settled(lin, policy, rec, values, (*chi2, chi2_new)) {
         test = Some(StopReason::Settled);
     }
     *chi2 = chi2_new;
     Ok(test)
-}
-
-/// [`Recorder::may_have_settled`] for a robust run whose weights have just become final
-/// ([`StepPolicy::weights_final`]): the trace's earlier decreases were of other weights and say nothing,
-/// so the step alone must have been small, a decrease of at most 10⁻³ of χ² (near the minimum, where `Ω`
-/// hardly changes in a step), before [`settled_by_chord`] predicts the next. On M3500 with half its
-/// closures false (seed 1), TLS's first step with its final weights took χ² from 137.913476 to
-/// 137.912951 and the chord predicted 1.8·10⁻⁸: the iteration that only confirmed it is not run.
-fn fixed_weights_may_have_settled(chi2: f64, chi2_new: f64) -> bool {
-    let decrease = chi2 - chi2_new;
-    decrease >= 0.0 && decrease <= 1e-3 * chi2_new
-}
-
-/// [`Recorder::may_have_settled`] for a phase with its own looser test `relative` (a GNC warm phase,
-/// [`StepPolicy::relative_decrease`], which needs only to get close): its kernel's weights move with the
-/// residuals, so the prediction is of the next reweighted step; a step within ten times the phase's
-/// threshold and at most a tenth of the step before it (`previous`) may be its last. On M3500 with a
-/// tenth of its closures false (seed 3), DCS's warm phase went 797.509 → 726.553 → 725.811 (1.02·10⁻³ of
-/// its cost, just above its test) and then took a step to 725.8106 only to meet it. A warm phase that
-/// creeps (city10000: steps of 0.2–0.8 %, each most of the one before) is not asked: each prediction
-/// costs a pass over the factors and a pair of triangular solves.
-fn loose_phase_may_have_settled(
-    chi2: f64,
-    chi2_new: f64,
-    previous: Option<f64>,
-    relative: f64,
-) -> bool {
-    let decrease = chi2 - chi2_new;
-    decrease >= 0.0
-        && decrease <= 10.0 * relative * chi2_new
-        && previous.is_some_and(|p| decrease <= 0.1 * p)
-}
-
-/// Whether the Gauss-Newton step from the estimate just accepted would lower χ² by less than a tenth of the
-/// relative-decrease test's threshold (`relative` of χ²: the options' or the phase's looser one), predicted without a new factorization: `ξᵀM⁻¹ξ`, with `ξ` the
-/// gradient at the new estimate (one pass over the factors, no `Ω`) and `M` the factorization the accepted
-/// step came from, of `Ω` one step back (undamped, or damped by Marquardt's λ ≤ 10⁻³, which scales the
-/// prediction by at most `1 + λ`). Near the minimum `Ω` hardly changes in a step, so this is the next step's
-/// predicted decrease; the iteration that would only confirm the stop (M3500: 137.912952 → 137.912951,
-/// one factorization of six) is not run. Plain least squares (or a robust run's fixed final weights, the
-/// gradient weighted as the linearization weighs it) with the full Cholesky and the default tests only, and
-/// only once [`Recorder::may_have_settled`] (or [`fixed_weights_may_have_settled`]) says the step was small.
-fn settled_by_chord(
-    lin: &mut Linearization,
-    policy: &dyn StepPolicy,
-    values: &Values,
-    chi2: f64,
-    relative: f64,
-) -> bool {
-    let options = lin.options;
-    let small_damping = match policy.damping() {
-        None | Some(super::Damping::Radius(_)) => true,
-        Some(super::Damping::Lambda(l)) => {
-            options.lm.damping == super::LmDamping::Marquardt && l <= 1e-3
-        }
-    };
-    // A factorization made in place must still be there (not yet overwritten by a linearization).
-    let factored = lin.solver.keeps_omega() || !lin.sys.omega.holds_matrix();
-    // The lab's state-change rule is the only test when it is asked for.
-    if !small_damping
-        || options.state_tolerance.is_some()
-        || !factored
-        || options.effective_linear_solver() != super::LinearSolver::Cholesky
-    {
-        return false;
-    }
-    let xi = lin
-        .sys
-        .gradient(lin.problem, values, &options.robust, &lin.weights);
-    // The factor as it is where it is of the last Ω. Where steps may come from an older factor by
-    // conjugate gradients (decision 30), it can be two linearizations old and predicts poorly (10⁶ poses,
-    // seed 2: under a tenth of the threshold where the next step took half of it): there the solve refined
-    // against the last Ω.
-    let x = if lin.reusable {
-        lin.solver.solve(&lin.sys, &xi)
-    } else {
-        lin.solver.precondition(&lin.sys, &xi)
-    };
-    let predicted: f64 = xi.iter().zip(&x).map(|(a, b)| a * b).sum();
-    predicted.is_finite() && predicted <= 0.1 * relative * chi2
 }
 
 /// The line search beyond an accepted step `delta` (χ² `phi0` before it, `phi1` after it), first at the
