@@ -161,6 +161,16 @@ impl BlockMatrix {
         Self::try_new_in_place_in_order(block_dim, offset, pairs, None)
     }
 
+    /// [`BlockMatrix::try_new_in_place`] in place whatever faer would choose: for measuring the two
+    /// kernels side by side (`examples/factor_timing.rs`).
+    pub fn try_new_in_place_forced(
+        block_dim: &[usize],
+        offset: &[usize],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+    ) -> Result<Self, SolveError> {
+        Self::in_place_or_ordered(block_dim, offset, pairs, None, true)
+    }
+
     /// [`BlockMatrix::try_new_in_place`] in a given elimination order of the blocks (`order[k]`: the
     /// block eliminated `k`-th); `None`, or one that is not a permutation of the blocks: its own.
     pub fn try_new_in_place_in_order(
@@ -168,6 +178,16 @@ impl BlockMatrix {
         offset: &[usize],
         pairs: impl IntoIterator<Item = (usize, usize)>,
         order: Option<&[u32]>,
+    ) -> Result<Self, SolveError> {
+        Self::in_place_or_ordered(block_dim, offset, pairs, order, false)
+    }
+
+    fn in_place_or_ordered(
+        block_dim: &[usize],
+        offset: &[usize],
+        pairs: impl IntoIterator<Item = (usize, usize)>,
+        order: Option<&[u32]>,
+        force: bool,
     ) -> Result<Self, SolveError> {
         let nb = block_dim.len();
         let off = off_diagonal_pairs(nb, pairs)?;
@@ -183,7 +203,7 @@ impl BlockMatrix {
             .collect();
         let (col_pairs, pair_blocks) = super::in_place::fill(nb, &start, &rows);
         drop((start, rows));
-        if super::in_place::prefers_supernodal(&dim, &col_pairs, &pair_blocks) {
+        if !force && super::in_place::prefers_supernodal(&dim, &col_pairs, &pair_blocks) {
             drop((col_pairs, pair_blocks));
             return Self::ordered_from(block_dim, offset, off, pos, block_at);
         }
@@ -395,7 +415,7 @@ impl BlockMatrix {
     }
 
     /// The block-column view of a matrix factorized in place.
-    fn columns(&self) -> Option<super::in_place::Columns<'_>> {
+    pub(crate) fn columns(&self) -> Option<super::in_place::Columns<'_>> {
         let b = self.blocked.as_ref()?;
         Some(super::in_place::Columns {
             dim: &self.block_dim,

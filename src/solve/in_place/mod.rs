@@ -15,7 +15,16 @@
 //! The columns `K` waiting to update `J` are kept in linked lists by their next row (Davis, *Direct Methods
 //! for Sparse Linear Systems*, SIAM 2006, §4.8, there by scalar columns): each `K` visits the columns of its
 //! rows in turn, and a row of `K` below `J` is always a row of `J` (the filled graph's cliques), so its place in
-//! `J`'s panel is read from a map filled once per column. Besides the values the pattern costs one row id
+//! `J`'s panel is read from a map filled once per column.
+//!
+//! Columns are grouped into supernodes ([`Columns::supernodes`]): runs of consecutive columns of one block
+//! size whose patterns below the run are the same, as in supernodal Cholesky (Ng & Peyton 1993; Davis §4.9),
+//! but kept in this storage. A supernode updates the columns inside it as one group and waits in the lists
+//! as one entry, its last column; each run of rows then takes the products of all its columns summed in
+//! registers, four rows at a time, and is written once: fewer loads and stores of `A_RJ` and fewer list
+//! visits (with AVX2, below, city10000's factorization 17.6 → 10.3 ms and intel's 1.9 → 1.2 ms,
+//! `examples/factor_timing.rs`). On x86-64 with AVX2 the same code is compiled four lanes wide instead of
+//! two: the same operations in the same order, so the factor is the same to the bit. Besides the values the pattern costs one row id
 //! and one offset per stored block, where a scalar CSC factor has one row index per stored scalar; the
 //! work space is four `u32` per block. Triangular solves run in the caller's numbering (each block's scalar
 //! offset is kept), so no permuted copy of a right-hand side is made.
@@ -98,6 +107,24 @@ impl Columns<'_> {
     /// becomes `L`. On a pivot that is not positive returns the caller's scalar index of it (`values` is
     /// then neither the matrix nor its factor).
     pub fn factorize(&self, values: &mut [f64]) -> Result<(), usize> {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { self.factorize_avx2(values) };
+        }
+        self.factorize_any(values)
+    }
+
+    /// [`Columns::factorize`] compiled for AVX2: the same operations in the same order, four lanes wide
+    /// instead of two (no fused multiply-adds: the factor is the same to the bit).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn factorize_avx2(&self, values: &mut [f64]) -> Result<(), usize> {
+        self.factorize_any(values)
+    }
+
+    #[inline(always)]
+    fn factorize_any(&self, values: &mut [f64]) -> Result<(), usize> {
         // A pose graph's blocks are all 3 × 3, the chordal start's all 2 × 2: with the dimension known at
         // compile time every block product below is unrolled.
         if self.dim.iter().all(|&d| d == 3) {
@@ -107,6 +134,31 @@ impl Columns<'_> {
         } else {
             self.factorize_dims::<0>(values)
         }
+    }
+
+    /// The supernodes: runs of consecutive columns of one block size each of which has the next as its first
+    /// row and, below it, the next one's rows (the fundamental supernodes of the block pattern). Returns each
+    /// column's run's first and last column.
+    pub fn supernodes(&self) -> (Vec<u32>, Vec<u32>) {
+        let nb = self.num_blocks();
+        let mut first = vec![0u32; nb];
+        for c in 1..nb {
+            let a = self.below(c - 1);
+            let joins = self.dim[c - 1] == self.dim[c]
+                && !a.is_empty()
+                && self.pairs[a.start].0 as usize == c
+                && a.len() == 1 + self.below(c).len();
+            first[c] = if joins { first[c - 1] } else { c as u32 };
+        }
+        let mut last = vec![0u32; nb];
+        for c in (0..nb).rev() {
+            last[c] = if c + 1 < nb && first[c + 1] == first[c] {
+                last[c + 1]
+            } else {
+                c as u32
+            };
+        }
+        (first, last)
     }
 
     /// The dimension of the block at position `b`: `U`, or where `U` is 0 the stored one.
@@ -125,6 +177,7 @@ impl Columns<'_> {
     }
 
     /// [`Columns::factorize`] with every block of dimension `U` (0: the stored dimensions).
+    #[inline(always)]
     fn factorize_dims<const U: usize>(&self, values: &mut [f64]) -> Result<(), usize> {
         let nb = self.num_blocks();
         // Columns waiting to update a column, linked by their next row; where each is in its rows.
@@ -133,11 +186,31 @@ impl Columns<'_> {
         let mut cursor = vec![0u32; nb];
         // A row's offset in the present column's panel.
         let mut map = vec![0u32; nb];
+        // A supernode's columns update the columns inside it one at a time, and those below it together,
+        // listed as its last column.
+        // Supernodes (runs of columns with one pattern below them): their columns update each column inside
+        // as one group, and wait to update the columns below as one, listed by their last column.
+        let (first, last) = self.supernodes();
+        let mut members = Vec::new();
         for c in 0..nb {
             let (d, v, h) = self.column_of::<U>(c);
             let tri = d * (d + 1) / 2;
             for p in self.below(c) {
                 map[self.pairs[p].0 as usize] = self.rel[p];
+            }
+            let s0 = first[c] as usize;
+            if s0 < c {
+                // The columns before `c` in its supernode, from their row `c` on (the next column's first).
+                let pk = self.col_pairs[c - 1] as usize + 1;
+                self.update_dispatch::<U>(
+                    (d, d),
+                    values,
+                    &map,
+                    (v, h),
+                    (s0, c - 1),
+                    pk,
+                    &mut members,
+                );
             }
             let mut k = head[c];
             while k != NONE {
@@ -145,18 +218,9 @@ impl Columns<'_> {
                 let k_next = next[kk];
                 let pk = cursor[kk] as usize;
                 let dk = self.dim_of::<U>(kk);
-                // The block sizes as constants, so that each product below is unrolled: a pose graph's
-                // and the chordal start's by `U`, a landmark map's (poses 3, landmarks 2) by dispatch.
-                match (d, dk) {
-                    (3, 3) => self.update_by::<U, 3, 3>(values, &map, (v, h), kk, pk),
-                    (3, 2) => self.update_by::<U, 3, 2>(values, &map, (v, h), kk, pk),
-                    (2, 3) => self.update_by::<U, 2, 3>(values, &map, (v, h), kk, pk),
-                    (2, 2) => self.update_by::<U, 2, 2>(values, &map, (v, h), kk, pk),
-                    (1, 1) => self.update_by::<U, 1, 1>(values, &map, (v, h), kk, pk),
-                    _ => self.update_by::<U, 0, 0>(values, &map, (v, h), kk, pk),
-                }
-                let below_k = self.below(kk);
-                if pk + 1 < below_k.end {
+                let group = (first[kk] as usize, kk);
+                self.update_dispatch::<U>((d, dk), values, &map, (v, h), group, pk, &mut members);
+                if pk + 1 < self.below(kk).end {
                     cursor[kk] = (pk + 1) as u32;
                     let r = self.pairs[pk + 1].0 as usize;
                     next[kk] = head[r];
@@ -196,7 +260,7 @@ impl Columns<'_> {
                 }
             }
             let below = self.below(c);
-            if !below.is_empty() {
+            if last[c] as usize == c && !below.is_empty() {
                 cursor[c] = below.start as u32;
                 let r = self.pairs[below.start].0 as usize;
                 next[c] = head[r];
@@ -206,51 +270,88 @@ impl Columns<'_> {
         Ok(())
     }
 
-    /// Column `c`'s update by column `kk`, from `kk`'s pair `pk` (the first row of `c` in `kk`'s panel) on:
-    /// `A_JJ −= L_JK L_JKᵀ` and `A_RJ −= L_RK L_JKᵀ` for the rows `R` of `kk` below `J`. `c`'s values start
-    /// at `v`, its panel is `h` high, and `map` holds its rows' offsets in the panel. `D` and `DK` are the
-    /// two columns' block sizes (0: read them).
+    /// [`Columns::update_by`] with the two block sizes `(d, dk)` as constants where they are common, so that
+    /// each product is unrolled: a pose graph's and the chordal start's by `U`, a landmark map's (poses 3,
+    /// landmarks 2) by this dispatch.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn update_dispatch<const U: usize>(
+        &self,
+        (d, dk): (usize, usize),
+        values: &mut [f64],
+        map: &[u32],
+        at: (usize, usize),
+        group: (usize, usize),
+        pk: usize,
+        members: &mut Vec<(usize, usize, [[f64; 3]; 3])>,
+    ) {
+        match (d, dk) {
+            (3, 3) => self.update_by::<U, 3, 3>(values, map, at, group, pk, members),
+            (3, 2) => self.update_by::<U, 3, 2>(values, map, at, group, pk, members),
+            (2, 3) => self.update_by::<U, 2, 3>(values, map, at, group, pk, members),
+            (2, 2) => self.update_by::<U, 2, 2>(values, map, at, group, pk, members),
+            (1, 1) => self.update_by::<U, 1, 1>(values, map, at, group, pk, members),
+            _ => self.update_by::<U, 0, 0>(values, map, at, group, pk, members),
+        }
+    }
+
+    /// Column `c`'s update by the supernode of columns `s0..=s1` (all of one block size), from `s1`'s pair
+    /// `pk` (row `c`) on: `A_JJ −= Σ_K L_JK L_JKᵀ` and `A_RJ −= Σ_K L_RK L_JKᵀ` over its columns `K`. Their
+    /// rows below `s1` are `s1`'s, at the same place in each panel but for a shift, so the runs found on
+    /// `s1`'s rows serve every column, and each run's products are summed over the whole supernode before
+    /// they are subtracted from `A_RJ` (four rows at a time, in registers).
     #[inline(always)]
     fn update_by<const U: usize, const D: usize, const DK: usize>(
         &self,
         values: &mut [f64],
         map: &[u32],
         (v, h): (usize, usize),
-        kk: usize,
+        (s0, s1): (usize, usize),
         pk: usize,
+        members: &mut Vec<(usize, usize, [[f64; 3]; 3])>,
     ) {
         let c = self.pairs[pk].0 as usize;
         let d = if D > 0 { D } else { self.dim_of::<U>(c) };
-        let (dk, vk, hk) = self.column_of::<U>(kk);
-        let dk = if DK > 0 { DK } else { dk };
-        let tri = d * (d + 1) / 2;
-        let off_k = vk + dk * (dk + 1) / 2;
-        // L_JK: rows of J (d) × columns of K (dk), at rel[pk] in K's panel.
-        let mut ljk = [[0.0; 3]; 3];
-        let rj = self.rel[pk] as usize;
-        for (t, col) in (0..dk).map(|t| (t, off_k + t * hk + rj)) {
-            for (i, row) in ljk.iter_mut().enumerate().take(d) {
-                row[t] = values[col + i];
+        let dk = if DK > 0 { DK } else { self.dim_of::<U>(s1) };
+        let after = pk - self.col_pairs[s1] as usize;
+        let rel_c = self.rel[pk] as usize;
+        members.clear();
+        let mut diag = [[0.0; 3]; 3];
+        for t in s0..=s1 {
+            let (_, vk, hk) = self.column_of::<U>(t);
+            // Row `c` in `t`'s pairs: past its rows up to `s1`, then as in `s1`'s.
+            let pt = self.col_pairs[t] as usize + (s1 - t) + after;
+            debug_assert_eq!(self.pairs[pt].0 as usize, c);
+            let off = vk + dk * (dk + 1) / 2;
+            let rj = self.rel[pt] as usize;
+            let mut ljk = [[0.0; 3]; 3];
+            for tt in 0..dk {
+                for (i, row) in ljk.iter_mut().enumerate().take(d) {
+                    row[tt] = values[off + tt * hk + rj + i];
+                }
             }
+            for j in 0..d {
+                for i in j..d {
+                    for tt in 0..dk {
+                        diag[i][j] += ljk[i][tt] * ljk[j][tt];
+                    }
+                }
+            }
+            // Where `t`'s panel has a row of `s1`'s panel at offset 0 (`t`'s rows are `s1`'s, shifted).
+            members.push((off + rj - rel_c, hk, ljk));
         }
         for j in 0..d {
             for i in j..d {
-                let mut s = 0.0;
-                for t in 0..dk {
-                    s += ljk[i][t] * ljk[j][t];
-                }
-                values[v + packed(d, j) + i - j] -= s;
+                values[v + packed(d, j) + i - j] -= diag[i][j];
             }
         }
-        // `K`'s rows below `J` are contiguous in `K`'s panel, and mostly in runs in `J`'s too: each run
-        // of rows that is contiguous in both is one update of long columns, which the compiler vectorizes
-        // (runs average 3–4 blocks on intel and M3500). `K`'s values lie before `J`'s (`kk < c`).
+        let tri = d * (d + 1) / 2;
         let (src, dst) = values.split_at_mut(v);
-        let end = self.below(kk).end;
+        let end = self.below(s1).end;
         let mut q = pk + 1;
         while q < end {
             let r = self.pairs[q].0 as usize;
-            let (from, to) = (off_k + self.rel[q] as usize, tri + map[r] as usize);
+            let (from, to) = (self.rel[q] as usize, tri + map[r] as usize);
             let mut len = self.dim_of::<U>(r);
             q += 1;
             while q < end {
@@ -261,7 +362,7 @@ impl Columns<'_> {
                 len += self.dim_of::<U>(r);
                 q += 1;
             }
-            run_update::<D, DK>(src, dst, &ljk, (from, hk, to, h), (d, dk, len));
+            supernode_run_update::<D, DK>(src, dst, members, (from, to, h), (d, dk, len));
         }
     }
 
@@ -463,57 +564,58 @@ fn backward_rows<const D: usize, const DR: usize>(
     }
 }
 
-/// `A_RJ −= L_RK L_JKᵀ` for a run `R` of `len` rows, contiguous in both panels: `L_RK`'s column `t` at
-/// `src[from + t·hk..]`, `A_RJ`'s column `j` at `dst[to + j·h..]`. `D` and `DK` are `J`'s and `K`'s block
-/// sizes (0: `d` and `dk`, read at run time). Each entry sums its `dk` products in order from zero, as a
-/// row block at a time did, so the factor is the same to the bit.
+/// `A_RJ −= Σ_K L_RK L_JKᵀ` over a supernode's columns `K` for a run `R` of `len` rows: `members` holds per
+/// column where its panel's column 0 has the run's rows less `from`, its panel height, and `L_JK`;
+/// `A_RJ`'s column `j` is at `dst[to + j·h..]`. Four rows at a time (then two, then one) are summed over
+/// every column in registers and subtracted once.
 #[inline(always)]
-fn run_update<const D: usize, const DK: usize>(
+fn supernode_run_update<const D: usize, const DK: usize>(
     src: &[f64],
     dst: &mut [f64],
-    ljk: &[[f64; 3]; 3],
-    (from, hk, to, h): (usize, usize, usize, usize),
+    members: &[(usize, usize, [[f64; 3]; 3])],
+    (from, to, h): (usize, usize, usize),
     (d, dk, len): (usize, usize, usize),
 ) {
+    let mut i = 0;
+    while i + 4 <= len {
+        rows_update::<D, DK, 4>(src, dst, members, (from + i, to + i, h), (d, dk));
+        i += 4;
+    }
+    if i + 2 <= len {
+        rows_update::<D, DK, 2>(src, dst, members, (from + i, to + i, h), (d, dk));
+        i += 2;
+    }
+    if i < len {
+        rows_update::<D, DK, 1>(src, dst, members, (from + i, to + i, h), (d, dk));
+    }
+}
+
+/// [`supernode_run_update`] for `N` rows.
+#[inline(always)]
+fn rows_update<const D: usize, const DK: usize, const N: usize>(
+    src: &[f64],
+    dst: &mut [f64],
+    members: &[(usize, usize, [[f64; 3]; 3])],
+    (from, to, h): (usize, usize, usize),
+    (d, dk): (usize, usize),
+) {
     let (d, dk) = (if D > 0 { D } else { d }, if DK > 0 { DK } else { dk });
-    let cols: [&[f64]; 3] = std::array::from_fn(|t| {
-        if t < dk {
-            &src[from + t * hk..][..len]
-        } else {
-            &[]
+    let mut acc = [[0.0f64; N]; 3];
+    for &(base, hk, ref ljk) in members {
+        for t in 0..dk {
+            let col: &[f64; N] = src[base + from + t * hk..][..N].try_into().unwrap();
+            for (a, lj) in acc.iter_mut().zip(ljk).take(d) {
+                let l = lj[t];
+                for x in 0..N {
+                    a[x] += col[x] * l;
+                }
+            }
         }
-    });
-    for (j, lj) in ljk.iter().enumerate().take(d) {
-        let out = &mut dst[to + j * h..][..len];
-        match dk {
-            3 => {
-                let (a, b, c) = (cols[0], cols[1], cols[2]);
-                for i in 0..len {
-                    let mut s = 0.0;
-                    s += a[i] * lj[0];
-                    s += b[i] * lj[1];
-                    s += c[i] * lj[2];
-                    out[i] -= s;
-                }
-            }
-            2 => {
-                let (a, b) = (cols[0], cols[1]);
-                for i in 0..len {
-                    let mut s = 0.0;
-                    s += a[i] * lj[0];
-                    s += b[i] * lj[1];
-                    out[i] -= s;
-                }
-            }
-            _ => {
-                for (i, o) in out.iter_mut().enumerate() {
-                    let mut s = 0.0;
-                    for (col, l) in cols.iter().zip(lj).take(dk) {
-                        s += col[i] * l;
-                    }
-                    *o -= s;
-                }
-            }
+    }
+    for (j, a) in acc.iter().enumerate().take(d) {
+        let out: &mut [f64; N] = (&mut dst[to + j * h..][..N]).try_into().unwrap();
+        for x in 0..N {
+            out[x] -= a[x];
         }
     }
 }

@@ -114,10 +114,21 @@ fn dense_solve(l: &[Vec<f64>], b: &[f64]) -> Vec<f64> {
 fn the_in_place_factor_is_the_dense_cholesky_on_random_block_matrices() {
     let cases = [(1, 12, 10, 0), (2, 40, 60, 0), (3, 80, 40, 0), (4, 7, 0, 0)];
     // The same with every block 3 × 3 (the pose graphs' unrolled kernels).
-    let uniform = [(11, 12, 10, 1), (12, 40, 60, 1), (13, 7, 0, 1)];
+    let uniform = [
+        (11, 12, 10, 1),
+        (12, 40, 60, 1),
+        (13, 7, 0, 1),
+        (14, 150, 220, 1),
+    ];
+    // The widest supernode met: the grouped updates must have run.
+    let mut widest = 0;
     for (seed, nb, extra, u) in cases.into_iter().chain(uniform) {
         let dims: &[usize] = if u == 1 { &[3] } else { &[3, 2, 1] };
         let (mut m, dense) = random_spd_of(seed, nb, extra, dims);
+        let (first, last) = m.columns().unwrap().supernodes();
+        widest = (0..first.len())
+            .map(|c| (last[c] - first[c] + 1) as usize)
+            .fold(widest, usize::max);
         let n = dense.len();
         let (pairs_before, l_len) = (m.num_block_pairs(), m.values.len());
         let x: Vec<f64> = (0..n).map(|i| (0.37 * i as f64).sin()).collect();
@@ -158,6 +169,36 @@ fn the_in_place_factor_is_the_dense_cholesky_on_random_block_matrices() {
             assert!((got[i] - x[i]).abs() < 1e-9, "seed {seed}");
         }
     }
+    assert!(widest >= 8, "widest supernode {widest}");
+}
+
+#[test]
+fn supernodes_are_the_runs_of_columns_with_one_pattern_below() {
+    // A path 0–1–2–3 in its own order: each column has one row below, the next; only the last two columns
+    // have the same pattern below the run (none), so they are one supernode.
+    let dims = [3, 3, 3, 3];
+    let offs = [0, 3, 6, 9];
+    let path = [(0, 1), (1, 2), (2, 3)];
+    let m =
+        BlockMatrix::try_new_in_place_in_order(&dims, &offs, path, Some(&[0, 1, 2, 3])).unwrap();
+    assert_eq!(
+        m.columns().unwrap().supernodes(),
+        (vec![0, 1, 2, 2], vec![0, 1, 3, 3])
+    );
+    // Every block coupled to every other: one supernode of all the columns ...
+    let all: Vec<(usize, usize)> = (0..4)
+        .flat_map(|a| (a + 1..4).map(move |b| (a, b)))
+        .collect();
+    let m = BlockMatrix::try_new_in_place(&dims, &offs, all.iter().copied()).unwrap();
+    assert_eq!(m.columns().unwrap().supernodes(), (vec![0; 4], vec![3; 4]));
+    // ... but not across block sizes.
+    let mixed = [3, 2, 3, 3];
+    let m = BlockMatrix::try_new_in_place_in_order(&mixed, &[0, 3, 5, 8], all, Some(&[0, 1, 2, 3]))
+        .unwrap();
+    assert_eq!(
+        m.columns().unwrap().supernodes(),
+        (vec![0, 1, 2, 2], vec![0, 1, 3, 3])
+    );
 }
 
 /// The dense inverse of a symmetric positive definite matrix, column by column from its Cholesky.
