@@ -1,4 +1,4 @@
-//! `L`'s pattern from the block elimination tree, and whether faer would factorize it supernodally.
+//! `L`'s pattern from the block elimination tree, and whether faer's supernodal factorization should take it.
 
 use super::NONE;
 
@@ -54,9 +54,16 @@ pub fn fill(nb: usize, start: &[usize], rows: &[u32]) -> (Vec<u32>, Vec<(u32, u3
     (col_pairs, pairs)
 }
 
-/// faer's rule for its supernodal factorization, on the scalar column counts the block pattern implies:
-/// floating-point operations per entry of `L` above 40 (its `SupernodalThreshold::AUTO` times its ratio
-/// factor). Below it faer would pick its simplicial kernel, which this one replaces.
+/// Floating-point operations per entry of `L` (counted as faer counts them, on the scalar column counts) above
+/// which faer's supernodal factorization is faster than this module's. Measured with
+/// `examples/factor_timing.rs` and whole solves (DESIGN 50): Manhattan worlds of 5 000 and 8 500 poses (70
+/// and 88 per entry) and city10000 (42) solve faster in place, one of 10⁴ poses (109) alike, one of 2·10⁴
+/// (154) a fifth slower. faer's own rule, 40 (its `SupernodalThreshold::AUTO` times its ratio factor),
+/// was the threshold before the supernodes here ([`super::Columns::supernodes`]).
+pub const SUPERNODAL_FLOPS_PER_ENTRY: f64 = 100.0;
+
+/// Whether faer's supernodal factorization should take the pattern: more than
+/// [`SUPERNODAL_FLOPS_PER_ENTRY`] operations per entry of `L`.
 pub fn prefers_supernodal(dim: &[u8], col_pairs: &[u32], pairs: &[(u32, u32)]) -> bool {
     let (mut flops, mut nnz) = (0.0f64, 0.0f64);
     for c in 0..dim.len() {
@@ -70,5 +77,5 @@ pub fn prefers_supernodal(dim: &[u8], col_pairs: &[u32], pairs: &[(u32, u32)]) -
             nnz += count;
         }
     }
-    flops / nnz.max(1.0) > 40.0
+    flops / nnz.max(1.0) > SUPERNODAL_FLOPS_PER_ENTRY
 }

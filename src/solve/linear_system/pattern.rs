@@ -47,6 +47,16 @@ impl LinearSystem {
         Self::build(problem, layout, active, Storage::InPlace)
     }
 
+    /// [`LinearSystem::in_place`] in place whatever faer would choose
+    /// ([`BlockMatrix::try_new_in_place_forced`]): for measurements.
+    pub fn in_place_forced(
+        problem: &Problem,
+        layout: Layout,
+        active: Vec<bool>,
+    ) -> Result<Self, SolveError> {
+        Self::build(problem, layout, active, Storage::InPlaceForced)
+    }
+
     fn build(
         problem: &Problem,
         layout: Layout,
@@ -230,6 +240,8 @@ enum Storage {
     /// In a fill-reducing order by block columns, factorized in place where faer would not go supernodal
     /// ([`BlockMatrix::try_new_in_place`]).
     InPlace,
+    /// [`Storage::InPlace`] whatever faer would choose.
+    InPlaceForced,
 }
 
 /// `Ω`'s pattern over `layout`: every diagonal block and one block pair per pair of free variables sharing
@@ -253,6 +265,9 @@ fn pattern(
         Storage::Plain => BlockMatrix::try_new(&dims, &layout.offset, pairs),
         Storage::Ordered => BlockMatrix::try_new_ordered(&dims, &layout.offset, pairs),
         Storage::InPlace => BlockMatrix::try_new_in_place(&dims, &layout.offset, pairs),
+        Storage::InPlaceForced => {
+            BlockMatrix::try_new_in_place_forced(&dims, &layout.offset, pairs)
+        }
     }
 }
 
