@@ -338,10 +338,14 @@ fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
 fn the_audit_reads_the_marginals_from_the_factor_the_run_ended_on() {
     use crate::corrupt::{CorruptOptions, OutlierKind, corrupt};
     use crate::sim::manhattan::{ManhattanOptions, manhattan};
-    for (poses, closure_probability, in_place) in [(300, 0.5, true), (3000, 1.0, false)] {
+    // The second world revisits a square of 16 × 16 cells: fill enough for faer's factorization.
+    for (poses, closure_probability, side, in_place) in
+        [(300, 0.5, None, true), (3000, 1.0, Some(16), false)]
+    {
         let clean = manhattan(&ManhattanOptions {
             poses,
             closure_probability,
+            side,
             ..ManhattanOptions::default()
         })
         .unwrap();

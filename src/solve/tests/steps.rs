@@ -211,11 +211,14 @@ fn a_light_returning_factor_waits_for_a_heavier_one_or_the_stop() {
 }
 
 /// A world solved with its factor in single precision ([`super::mixed`], forced here from the first entry)
-/// takes the iterations and reaches the χ² of the double solve.
+/// takes the iterations and reaches the χ² of the double solve. The world revisits a square of 16 × 16
+/// cells, so that its factor is faer's (the single-precision factor is faer's only).
 #[test]
 fn a_single_precision_factor_gives_the_double_solve() {
     let p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
-        poses: 5000,
+        poses: 3000,
+        side: Some(16),
+        closure_probability: 1.0,
         ..Default::default()
     })
     .unwrap();
