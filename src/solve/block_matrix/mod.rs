@@ -648,6 +648,15 @@ impl BlockMatrix {
         self.diagonal_pair(b).map(|p| self.get_block(p))
     }
 
+    /// Every diagonal block as [`BlockMatrix::diagonal_block`] gives it, in storage order (the order the
+    /// values lie in memory, so that a pass over all of them reads them in turn): `(block, values)`.
+    pub fn diagonal_blocks(&self) -> impl Iterator<Item = (usize, [[f64; 3]; 3])> + '_ {
+        (0..self.block_dim.len()).filter_map(move |p| {
+            let b = self.block_at(p);
+            self.diagonal_block(b).map(|m| (b, m))
+        })
+    }
+
     /// The scalar diagonal (after a factorization in place, `LLᵀ`'s).
     pub fn diagonal(&self) -> Vec<f64> {
         let mut d = vec![0.0; self.n];

@@ -170,26 +170,32 @@ impl LinearSystem {
     /// bearing to a landmark is the common case). Checked block by block with a pivot tolerance relative to the
     /// block's largest diagonal entry; Levenberg-Marquardt's damping would otherwise hide it.
     pub fn check_diagonal_blocks(&self, problem: &Problem) -> Result<(), SolveError> {
-        for (b, var) in self.layout.block_var.iter().enumerate() {
-            let n = var.dim();
-            let m = self.omega.diagonal_block(b).expect("diagonal block");
-            let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max);
-            let mut l = [[0.0; 3]; 3];
-            for j in 0..n {
-                let d = m[j][j] - (0..j).map(|k| l[j][k] * l[j][k]).sum::<f64>();
-                if d.is_nan() || d <= 1e-10 * scale || scale == 0.0 {
-                    return Err(SolveError::Singular {
-                        variable: problem.describe(*var),
-                        coordinate: j,
-                    });
-                }
-                l[j][j] = d.sqrt();
-                for i in j + 1..n {
-                    l[i][j] = (m[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>()) / l[j][j];
-                }
+        // Read in storage order (a pass through memory); the error names the first failing variable in
+        // the layout's order, as a pass in that order would.
+        let mut failed: Option<(usize, usize)> = None;
+        let mut seen = 0;
+        for (b, m) in self.omega.diagonal_blocks() {
+            seen += 1;
+            if failed.is_some_and(|(fb, _)| fb < b) {
+                continue;
+            }
+            let n = self.layout.block_var[b].dim();
+            if let Some(j) = first_failing_pivot(&m, n) {
+                failed = Some((b, j));
             }
         }
-        Ok(())
+        assert_eq!(
+            seen,
+            self.layout.block_var.len(),
+            "a diagonal block is missing"
+        );
+        match failed {
+            Some((b, j)) => Err(SolveError::Singular {
+                variable: problem.describe(self.layout.block_var[b]),
+                coordinate: j,
+            }),
+            None => Ok(()),
+        }
     }
 
     /// Turn a failed pivot into an error that names the unconstrained variable.
@@ -202,6 +208,29 @@ impl LinearSystem {
             coordinate,
         }
     }
+}
+
+/// The first coordinate whose pivot in the Cholesky of the `n × n` block `m` is not positive (below 1e-10
+/// of the block's largest diagonal entry, or NaN); every coordinate of a zero block. The pivots are those of
+/// `m = LDLᵀ` (`D`'s entries are the squares of the Cholesky factor's diagonal), found without square roots
+/// and with one division per pivot: this runs on every block at every linearization.
+fn first_failing_pivot(m: &[[f64; 3]; 3], n: usize) -> Option<usize> {
+    let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max);
+    let tolerance = 1e-10 * scale;
+    // `u[i][k] = l[i][k] · d[k]`, the unit factor's entries times their pivot.
+    let mut u = [[0.0; 3]; 3];
+    let mut inv = [0.0; 3];
+    for j in 0..n {
+        let d = m[j][j] - (0..j).map(|k| u[j][k] * u[j][k] * inv[k]).sum::<f64>();
+        if d.is_nan() || d <= tolerance || scale == 0.0 {
+            return Some(j);
+        }
+        inv[j] = 1.0 / d;
+        for i in j + 1..n {
+            u[i][j] = m[i][j] - (0..j).map(|k| u[i][k] * u[j][k] * inv[k]).sum::<f64>();
+        }
+    }
+    None
 }
 
 /// The factors of `problem` marked in `active` (empty: all), with their indices.
