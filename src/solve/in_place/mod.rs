@@ -194,7 +194,6 @@ impl Columns<'_> {
         let mut members = Vec::new();
         for c in 0..nb {
             let (d, v, h) = self.column_of::<U>(c);
-            let tri = d * (d + 1) / 2;
             for p in self.below(c) {
                 map[self.pairs[p].0 as usize] = self.rel[p];
             }
@@ -228,43 +227,53 @@ impl Columns<'_> {
                 }
                 k = k_next;
             }
-            // L_JJ = chol(A_JJ), packed lower.
-            let mut l = [[0.0; 3]; 3];
-            for j in 0..d {
-                let mut s = values[v + packed(d, j)];
-                for t in 0..j {
-                    s -= l[j][t] * l[j][t];
-                }
-                if s.is_nan() || s <= 0.0 {
-                    return Err(self.scalar[c] as usize + j);
-                }
-                l[j][j] = s.sqrt();
-                values[v + packed(d, j)] = l[j][j];
-                for i in j + 1..d {
-                    let mut s = values[v + packed(d, j) + i - j];
-                    for t in 0..j {
-                        s -= l[i][t] * l[j][t];
-                    }
-                    l[i][j] = s / l[j][j];
-                    values[v + packed(d, j) + i - j] = l[i][j];
-                }
-            }
-            // L_RJ = A_RJ · L_JJ⁻ᵀ, row by row of the panel.
-            for r in 0..h {
-                for j in 0..d {
-                    let mut s = values[v + tri + j * h + r];
-                    for t in 0..j {
-                        s -= values[v + tri + t * h + r] * l[j][t];
-                    }
-                    values[v + tri + j * h + r] = s / l[j][j];
-                }
-            }
+            self.finish_column::<U>(c, values)?;
             let below = self.below(c);
             if last[c] as usize == c && !below.is_empty() {
                 cursor[c] = below.start as u32;
                 let r = self.pairs[below.start].0 as usize;
                 next[c] = head[r];
                 head[r] = c as u32;
+            }
+        }
+        Ok(())
+    }
+
+    /// Column `c` once its updates are in: `L_JJ = chol(A_JJ)` (packed lower) and `L_RJ = A_RJ · L_JJ⁻ᵀ`,
+    /// row by row of the panel. On a pivot that is not positive returns its caller's scalar index.
+    #[inline(always)]
+    fn finish_column<const U: usize>(&self, c: usize, values: &mut [f64]) -> Result<(), usize> {
+        let (d, v, h) = self.column_of::<U>(c);
+        let tri = d * (d + 1) / 2;
+        // L_JJ = chol(A_JJ), packed lower.
+        let mut l = [[0.0; 3]; 3];
+        for j in 0..d {
+            let mut s = values[v + packed(d, j)];
+            for t in 0..j {
+                s -= l[j][t] * l[j][t];
+            }
+            if s.is_nan() || s <= 0.0 {
+                return Err(self.scalar[c] as usize + j);
+            }
+            l[j][j] = s.sqrt();
+            values[v + packed(d, j)] = l[j][j];
+            for i in j + 1..d {
+                let mut s = values[v + packed(d, j) + i - j];
+                for t in 0..j {
+                    s -= l[i][t] * l[j][t];
+                }
+                l[i][j] = s / l[j][j];
+                values[v + packed(d, j) + i - j] = l[i][j];
+            }
+        }
+        // L_RJ = A_RJ · L_JJ⁻ᵀ, row by row of the panel.
+        for r in 0..h {
+            for j in 0..d {
+                let mut s = values[v + tri + j * h + r];
+                for t in 0..j {
+                    s -= values[v + tri + t * h + r] * l[j][t];
+                }
+                values[v + tri + j * h + r] = s / l[j][j];
             }
         }
         Ok(())
