@@ -32,13 +32,24 @@ fn main() -> ExitCode {
 
 /// glibc raises its mmap threshold each time a large block is freed, up to 32 MiB, so that after the reader's
 /// and the analysis' temporary arrays the solver's vectors come from the heap, whose freed space stays
-/// resident. A fixed threshold (glibc's initial 128 KiB) keeps every large block mapped and returned when
-/// freed: about 6 % less peak memory on a 10⁶-edge chain (docs/BENCHMARKS.md, "Memory"), at no measured cost
-/// in time.
+/// resident. A fixed threshold keeps larger blocks mapped and returned when freed: about 6 % less peak memory
+/// on a 10⁶-edge chain (docs/BENCHMARKS.md, "Memory"). It is 4 MiB, not glibc's initial 128 KiB: below
+/// that, each iteration's vectors of a problem with more than 16 000 unknowns (a step, a trial estimate,
+/// the diagonal) were mapped afresh and faulted in page by page, 200 faults per iteration on Victoria Park,
+/// a tenth of its solve. Freed heap space up to 32 MiB stays resident for the next iteration's vectors.
 fn fix_mmap_threshold() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt sets one allocator parameter; no other thread exists yet.
+    // SAFETY: mallopt sets allocator parameters; no other thread exists yet.
     unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_THRESHOLD);
     }
 }
+
+/// Blocks from this size on are mapped on their own ([`fix_mmap_threshold`]).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+const MMAP_THRESHOLD: i32 = 4 << 20;
+
+/// Free space at the top of the heap beyond this is returned to the system ([`fix_mmap_threshold`]).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+const TRIM_THRESHOLD: i32 = 32 << 20;
