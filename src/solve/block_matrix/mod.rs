@@ -651,9 +651,24 @@ impl BlockMatrix {
     /// Every diagonal block as [`BlockMatrix::diagonal_block`] gives it, in storage order (the order the
     /// values lie in memory, so that a pass over all of them reads them in turn): `(block, values)`.
     pub fn diagonal_blocks(&self) -> impl Iterator<Item = (usize, [[f64; 3]; 3])> + '_ {
+        // In place, each column starts with its packed triangle: read where it lies, without looking the
+        // block's position up again (the check of every linearization reads them all).
+        let packed = self.columns().filter(|_| self.holds_matrix());
         (0..self.block_dim.len()).filter_map(move |p| {
             let b = self.block_at(p);
-            self.diagonal_block(b).map(|m| (b, m))
+            let Some(cols) = &packed else {
+                return self.diagonal_block(b).map(|m| (b, m));
+            };
+            let (d, v) = (self.block_dim[p] as usize, cols.val_ptr[p]);
+            let mut m = [[0.0; 3]; 3];
+            let mut k = v;
+            for j in 0..d {
+                for i in j..d {
+                    (m[i][j], m[j][i]) = (self.values[k], self.values[k]);
+                    k += 1;
+                }
+            }
+            Some((b, m))
         })
     }
 

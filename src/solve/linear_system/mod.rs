@@ -215,6 +215,19 @@ impl LinearSystem {
 /// `m = LDLᵀ` (`D`'s entries are the squares of the Cholesky factor's diagonal), found without square roots
 /// and with one division per pivot: this runs on every block at every linearization.
 fn first_failing_pivot(m: &[[f64; 3]; 3], n: usize) -> Option<usize> {
+    // The same operations for each size, unrolled where the size is known at compile time.
+    match n {
+        3 => first_failing_pivot_of::<3>(m),
+        2 => first_failing_pivot_of::<2>(m),
+        1 => first_failing_pivot_of::<1>(m),
+        _ => first_failing_pivot_of::<0>(m),
+    }
+}
+
+/// [`first_failing_pivot`] of an `N × N` block.
+#[inline(always)]
+fn first_failing_pivot_of<const N: usize>(m: &[[f64; 3]; 3]) -> Option<usize> {
+    let n = N;
     let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max);
     let tolerance = 1e-10 * scale;
     // `u[i][k] = l[i][k] · d[k]`, the unit factor's entries times their pivot.
