@@ -406,6 +406,22 @@ impl BlockMatrix {
         self.pair_blocks.len()
     }
 
+    /// The values' buffer, taken out (the matrix is left without values): for the next pattern's matrix to
+    /// store its values in ([`BlockMatrix::adopt_values`]).
+    pub fn take_values(&mut self) -> Vec<f64> {
+        std::mem::take(&mut self.values)
+    }
+
+    /// Store the values in `buffer` (an earlier matrix's, [`BlockMatrix::take_values`]), zeroed and sized to
+    /// this pattern, instead of the fresh allocation: its pages are resident, where a fresh block above the
+    /// CLI's mmap threshold is mapped anew and faulted in page by page at its first use (city10000's `L`,
+    /// 11.6 MB: 2 800 faults, some 8 ms, at each of a robust solve's re-analyses).
+    pub fn adopt_values(&mut self, mut buffer: Vec<f64>) {
+        buffer.clear();
+        buffer.resize(self.values.len(), 0.0);
+        self.values = buffer;
+    }
+
     /// Set every stored entry to zero, keeping the pattern (before refilling).
     pub fn zero(&mut self) {
         self.values.iter_mut().for_each(|v| *v = 0.0);

@@ -342,7 +342,10 @@ fn refresh_pattern(
     let layout = lin.sys.layout.clone();
     let seen = lin.sys.take_weights_seen();
     let kind = lin.options.effective_linear_solver();
+    // The old Ω's buffer holds the new one's values: its pages are already resident.
+    let recycled = lin.sys.omega.take_values();
     lin.sys = system(kind, lin.problem, layout, active)?;
+    lin.sys.omega.adopt_values(recycled);
     lin.sys.put_weights_seen(seen);
     lin.solver = analyse(kind, &lin.sys, lin.options.single_precision_from)?;
     lin.reusable = false;
