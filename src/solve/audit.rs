@@ -129,16 +129,19 @@ pub fn suspects(
 /// and stands [`GAP`] times above every other accepted closure, if there is one. Mid-way the closures
 /// that the bend strains stand out too (city10000 with 10 % false closures, seed 7, twelve iterations
 /// in: the false closure at 739 times the spread, a true one at 76), so only a lone culprit is named.
-/// `weights` are each factor's weights at `values`; `iteration` is recorded in the suspect.
+/// `weights` are each factor's weights at `values`; `iteration` is recorded in the suspect. With `sys`, the
+/// solve's own system stored in place, the marginals come from it (linearized at `values` under `weights`
+/// and factorized there: no new analysis or allocation of `L`; the caller linearizes it again before its
+/// next step).
 pub fn lone_suspect(
     problem: &Problem,
     values: &Values,
     weights: &[f64],
     robust: &RobustConfig,
-    round: usize,
-    iteration: usize,
+    (round, iteration): (usize, usize),
+    sys: Option<&mut LinearSystem>,
 ) -> Result<Option<Suspect>, SolveError> {
-    let Some(scores) = scores(problem, values, weights, robust, None)? else {
+    let Some(scores) = scores(problem, values, weights, robust, sys)? else {
         return Ok(None);
     };
     Ok(scores

@@ -302,13 +302,15 @@ impl<'a> Gnc<'a> {
             }
         }
         self.work += lin.solver.factor_len().max(1) as f64;
+        // From the solve's own system (this runs before the iteration's linearization, which refills it).
+        let iteration = self.earlier_iterations + self.warm_iterations + self.tls_iterations - 1;
         let found = audit::lone_suspect(
             lin.problem,
             values,
             &weights,
             robust,
-            round,
-            self.earlier_iterations + self.warm_iterations + self.tls_iterations - 1,
+            (round, iteration),
+            Some(&mut lin.sys),
         );
         let Ok(Some(suspect)) = found else {
             return false;
