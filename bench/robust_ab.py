@@ -3,12 +3,14 @@
 
 For each corrupted file, RUNS rounds of three runs interleaved (the clean file with BEFORE, the corrupted
 file with BEFORE, then with AFTER), so that the machine's slow and fast phases fall on all three alike;
-the ratio is each binary's median optimize time over the clean solve's median. The clean solve starts from
+the ratio is each binary's median optimize time over the clean solve's median. A change that also speeds
+up the clean solve reads better than it is that way: with --own-clean the clean file is timed with AFTER
+too (four runs a round) and each binary's ratio is over its own clean solve. The clean solve starts from
 the file's estimate (`--init file`), as the robust one does (see bench/robust_score.py). Prints one line
 per file and, at the end, how many files are within 3× and 3.5× and the median ratio. Outcomes are not
 compared here: `graphslam solve FILE --robust auto --json` before and after for that.
 
-usage: bench/robust_ab.py [--runs 5] [--json OUT] BEFORE AFTER CLEAN.g2o CORRUPTED.g2o [...]
+usage: bench/robust_ab.py [--runs 5] [--json OUT] [--own-clean] BEFORE AFTER CLEAN.g2o CORRUPTED.g2o [...]
 """
 import argparse
 import json
@@ -29,6 +31,11 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--json", help="write the rows here")
+    ap.add_argument(
+        "--own-clean",
+        action="store_true",
+        help="time the clean file with AFTER too; each ratio over its own binary's clean solve",
+    )
     ap.add_argument("before")
     ap.add_argument("after")
     ap.add_argument("clean")
@@ -36,25 +43,31 @@ def main():
     a = ap.parse_args()
     rows = []
     for f in a.corrupted:
-        clean, before, after = [], [], []
+        clean, clean_after, before, after = [], [], [], []
         for _ in range(a.runs):
             clean.append(optimize(a.before, a.clean, False)[0])
+            if a.own_clean:
+                clean_after.append(optimize(a.after, a.clean, False)[0])
             t, its_before = optimize(a.before, f, True)
             before.append(t)
             t, its_after = optimize(a.after, f, True)
             after.append(t)
         c = statistics.median(clean)
+        c_after = statistics.median(clean_after) if a.own_clean else c
         row = {
             "file": os.path.basename(f),
             "clean_s": c,
+            "clean_after_s": c_after,
             "before": statistics.median(before) / c,
-            "after": statistics.median(after) / c,
+            "after": statistics.median(after) / c_after,
             "iterations_before": its_before,
             "iterations_after": its_after,
         }
         rows.append(row)
         print(
-            f"{row['file']}: clean {c:.4f} s, before {row['before']:.2f}x ({its_before} iterations), "
+            f"{row['file']}: clean {c:.4f}"
+            + (f"/{c_after:.4f}" if a.own_clean else "")
+            + f" s, before {row['before']:.2f}x ({its_before} iterations), "
             f"after {row['after']:.2f}x ({its_after})",
             flush=True,
         )
