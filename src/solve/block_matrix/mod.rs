@@ -650,18 +650,24 @@ impl BlockMatrix {
         if let (Some(cols), Some(blocked)) = (self.columns(), &self.blocked)
             && blocked.state == Held::Matrix
         {
-            let c = self.position(b)?;
-            let d = self.block_dim[c] as usize;
-            let mut m = [[0.0; 3]; 3];
-            for j in 0..d {
-                for i in j..d {
-                    let v = self.values[cols.diagonal_index(c, i, j)];
-                    (m[i][j], m[j][i]) = (v, v);
-                }
-            }
-            return Some(m);
+            return Some(self.packed_triangle(&cols, self.position(b)?));
         }
         self.diagonal_pair(b).map(|p| self.get_block(p))
+    }
+
+    /// The packed diagonal block at the head of in-place column `c`, as a dense symmetric 3×3.
+    #[inline]
+    fn packed_triangle(&self, cols: &super::in_place::Columns<'_>, c: usize) -> [[f64; 3]; 3] {
+        let d = self.block_dim[c] as usize;
+        let mut m = [[0.0; 3]; 3];
+        let mut k = cols.val_ptr[c];
+        for j in 0..d {
+            for i in j..d {
+                (m[i][j], m[j][i]) = (self.values[k], self.values[k]);
+                k += 1;
+            }
+        }
+        m
     }
 
     /// Every diagonal block as [`BlockMatrix::diagonal_block`] gives it, in storage order (the order the
@@ -672,19 +678,10 @@ impl BlockMatrix {
         let packed = self.columns().filter(|_| self.holds_matrix());
         (0..self.block_dim.len()).filter_map(move |p| {
             let b = self.block_at(p);
-            let Some(cols) = &packed else {
-                return self.diagonal_block(b).map(|m| (b, m));
-            };
-            let (d, v) = (self.block_dim[p] as usize, cols.val_ptr[p]);
-            let mut m = [[0.0; 3]; 3];
-            let mut k = v;
-            for j in 0..d {
-                for i in j..d {
-                    (m[i][j], m[j][i]) = (self.values[k], self.values[k]);
-                    k += 1;
-                }
+            match &packed {
+                Some(cols) => Some((b, self.packed_triangle(cols, p))),
+                None => self.diagonal_block(b).map(|m| (b, m)),
             }
-            Some((b, m))
         })
     }
 
