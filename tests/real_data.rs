@@ -146,7 +146,16 @@ fn victoria_park_converges() {
         plain.summary.chi2_final
     );
 
-    let robust = solve_with(&p, &["all:cauchy:1"]);
+    // The Cauchy descent from odometry is long and its path chaotic: about 100 iterations, to a χ² of
+    // 1530–1580 depending on the damping's last digits, so it is given room beyond the default 100.
+    let mut o = Options {
+        max_iterations: 200,
+        ..Options::default()
+    };
+    o.robust
+        .rules
+        .push(RobustConfig::parse_rule("all:cauchy:1").unwrap());
+    let robust = solve::solve(&p, &o).unwrap();
     assert!(robust.summary.converged, "{:?}", robust.summary.stop_reason);
     let mut q = p.clone();
     q.initial = robust.values;
@@ -424,7 +433,9 @@ fn freiburg_course_maps_the_world() {
 /// pass followed by a plain one (`--robust all:cauchy:1 --refine`) reaches a least-squares minimum ~80× lower.
 /// The joint chordal relaxation (headings, positions and trees at once, DESIGN 41) starts Victoria Park in
 /// the lower basin: `--init auto` takes it (χ² 6611 against the file's 1.3e8) and LM converges to 6184.12 in
-/// a few iterations, where the odometry start stops at 503458 (the test above).
+/// a few iterations, where the odometry start stops at 503458 (the test above). Four: `Ω` is so
+/// ill-conditioned there that λ = 1e-10 still holds steps back, and λ falling by Nielsen's 1/3 took
+/// seven (DESIGN 52).
 #[test]
 fn victoria_park_from_the_joint_relaxation_reaches_the_lower_minimum() {
     let Some(path) = data("victoria_park/victoria_park.txt") else {
@@ -441,7 +452,7 @@ fn victoria_park_from_the_joint_relaxation_reaches_the_lower_minimum() {
     };
     let s = solve::solve(&q, &Options::default()).unwrap();
     assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
-    assert!(s.summary.iterations <= 10, "{}", s.summary.iterations);
+    assert!(s.summary.iterations <= 4, "{}", s.summary.iterations);
     let chi = s.summary.chi2_final;
     assert!(rel_diff(chi, 6184.12) < 1e-4, "χ² {chi}");
 }

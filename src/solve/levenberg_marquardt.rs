@@ -5,8 +5,11 @@
 //! it: the gain ratio `ϱ = (χ²_old − χ²_new) / (δᵀ(λDδ + ξ))` compares the actual to the predicted decrease;
 //! on `ϱ > 0` the step is accepted and `λ ← λ·max(1/3, 1 − (2ϱ − 1)³)` (Nielsen's and Ceres' factor, up to
 //! 2 for a step that did little of what it promised; g2o caps it at 2/3), otherwise it is rejected and
-//! `λ ← λ·ν, ν ← 2ν`. After [`LmOptions::max_trials`] rejections in
-//! one iteration the optimizer stops: no step lowers χ² any more. The predicted decrease also tells the
+//! `λ ← λ·ν, ν ← 2ν`. Where the step did what its model said to within a few per cent, the factor
+//! goes below Nielsen's 1/3 ([`lambda_factor`]): on an ill-conditioned `Ω` even λ = 1e-10 holds the
+//! weakest directions' steps back, and a model that exact has earned a nearly undamped next step.
+//! After [`LmOptions::max_trials`] rejections in one iteration the optimizer stops: no step lowers χ²
+//! any more. The predicted decrease also tells the
 //! relative-decrease test whether a small decrease can be trusted ([`super::driver::MIN_TRUSTED_GAIN`]).
 //!
 //! `D` is Marquardt's scaling, the diagonal of `Ω` (clamped to [1e-6, 1e32], as Ceres does): the damping is
@@ -47,6 +50,39 @@ pub const NEWTON_MAX_LAMBDA: f64 = 1e-3;
 /// A step is mispredicted, for the switch, where its gain ratio is off 1 by more than this.
 pub const NEWTON_GAIN_BAND: f64 = 0.25;
 
+/// The least factor on λ after an accepted step ([`lambda_factor`]): λ stays positive, so that a
+/// rejection can raise it again.
+pub const MIN_LAMBDA_FACTOR: f64 = 1e-3;
+
+/// Nielsen's factor on λ after an accepted step of gain ratio `rho > 0`, `max(1/3, 1 − (2ϱ − 1)³)`, in
+/// [1/3, 2): where the model is refit between steps (a robust kernel's weights follow the residuals),
+/// a gain ratio near 1 says nothing of the next step's model.
+pub fn nielsen_factor(rho: f64) -> f64 {
+    (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0)
+}
+
+/// The factor on λ after an accepted step of gain ratio `rho > 0`: Nielsen's `1 − (2ϱ − 1)³`, taken
+/// symmetrically about `ϱ = 1` (with `2 − ϱ` for `ϱ` above 1), at most 1/3 above 1 and at least
+/// [`MIN_LAMBDA_FACTOR`]. Below `ϱ ≈ 0.94` and above `1.06` this is Nielsen's `max(1/3, 1 − (2ϱ − 1)³)`;
+/// between them, where the step did what its model said to within 6 %, λ falls faster, about
+/// `6·|1 − ϱ|`, instead of by Nielsen's bound of 1/3. The bound comes from a well-conditioned `Ω`,
+/// where λ = 1e-8·diag Ω is already a Gauss-Newton step; on Victoria Park from graphslam's relaxed start
+/// `Ω`'s weakest directions are some 10⁻¹⁰ of its diagonal, the gain ratios were 0.998–1.0008 while
+/// λ's share of the predicted decrease was 2–37 %, and λ falling by 1/3 took six iterations where a
+/// Gauss-Newton step takes three (docs/DESIGN.md, decision 52). Plain least squares only
+/// ([`Marquardt::reweighted`]): under a kernel's reweighting a gain ratio near 1 is a coincidence of one
+/// step (Victoria Park under `all:cauchy:1`: 73 → 105 iterations with it).
+pub fn lambda_factor(rho: f64) -> f64 {
+    let t = 1.0 - 2.0 * (1.0 - rho).abs();
+    let nielsen = 1.0 - t.powi(3);
+    let factor = if rho <= 1.0 {
+        nielsen
+    } else {
+        nielsen.min(1.0 / 3.0)
+    };
+    factor.max(MIN_LAMBDA_FACTOR)
+}
+
 /// Nielsen's schedule over λ and ν.
 pub struct Marquardt<'a> {
     options: &'a LmOptions,
@@ -65,6 +101,9 @@ pub struct Marquardt<'a> {
     newton: bool,
     /// Whether a Newton system failed to factorize (Gauss-Newton's for the rest of the run).
     newton_failed: bool,
+    /// Whether the model is refit between steps (robust weights): Nielsen's factor, not
+    /// [`lambda_factor`].
+    reweighted: bool,
 }
 
 impl<'a> Marquardt<'a> {
@@ -82,7 +121,15 @@ impl<'a> Marquardt<'a> {
             mispredicted: 0,
             newton: false,
             newton_failed: false,
+            reweighted: false,
         }
+    }
+
+    /// The schedule for a robust solve, whose weights follow the residuals: λ falls by Nielsen's factor
+    /// ([`nielsen_factor`]) only.
+    pub fn reweighted(mut self) -> Self {
+        self.reweighted = true;
+        self
     }
 
     /// `D`'s entry for an undamped diagonal entry `d` (computed, not stored: a vector less per unknown).
@@ -202,12 +249,14 @@ impl StepPolicy for Marquardt<'_> {
         let rho = (chi2 - chi2_new) / self.predicted.max(1e-300);
         if chi2_new.is_finite() && rho > 0.0 {
             self.watch_model(chi2, chi2 - chi2_new, rho);
-            let alpha = 1.0 - (2.0 * rho - 1.0).powi(3);
-            // Nielsen's factor, in [1/3, 2): a step that did much less than its model promised raises λ
-            // even though it is taken. g2o caps the factor at 2/3, so every accepted step lowers λ; on
-            // Victoria Park's creeping tail that drove λ to 1e-17 and took 269 iterations where this takes
-            // 72 (DESIGN 37).
-            self.lambda *= alpha.max(1.0 / 3.0);
+            // A step that did much less than its model promised raises λ even though it is taken. g2o
+            // caps the factor at 2/3, so every accepted step lowers λ; on Victoria Park's creeping tail
+            // that drove λ to 1e-17 and took 269 iterations where this takes 72 (DESIGN 37).
+            self.lambda *= if self.reweighted {
+                nielsen_factor(rho)
+            } else {
+                lambda_factor(rho)
+            };
             self.nu = 2.0;
             return Verdict::Accept;
         }

@@ -442,7 +442,12 @@ fn gnc_inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
 fn inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
     match options.algorithm {
         Algorithm::GaussNewton | Algorithm::Graphslam => Box::new(gauss_newton::GaussNewton),
-        Algorithm::LevenbergMarquardt => Box::new(levenberg_marquardt::Marquardt::new(&options.lm)),
+        Algorithm::LevenbergMarquardt if options.robust.is_plain() => {
+            Box::new(levenberg_marquardt::Marquardt::new(&options.lm))
+        }
+        Algorithm::LevenbergMarquardt => {
+            Box::new(levenberg_marquardt::Marquardt::new(&options.lm).reweighted())
+        }
         Algorithm::Dogleg => Box::new(dogleg::Dogleg::new(&options.dogleg)),
     }
 }

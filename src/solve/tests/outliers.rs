@@ -285,7 +285,7 @@ fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
         ..Options::default()
     };
     let gnc_options = options.robust.gnc.unwrap();
-    let inner = Box::new(levenberg_marquardt::Marquardt::new(&options.lm));
+    let inner = Box::new(levenberg_marquardt::Marquardt::new(&options.lm).reweighted());
     let mut watch = WatchGnc {
         inner: gnc::Gnc::new(problem, gnc_options, &[], None, inner),
         seen: vec![],
@@ -359,7 +359,7 @@ fn the_audit_reads_the_marginals_from_the_factor_the_run_ended_on() {
             robust: RobustConfig::parse("gnc").unwrap(),
             ..Options::default()
         };
-        let inner = Box::new(levenberg_marquardt::Marquardt::new(&options.lm));
+        let inner = Box::new(levenberg_marquardt::Marquardt::new(&options.lm).reweighted());
         let mut policy = gnc::Gnc::new(problem, options.robust.gnc.unwrap(), &[], None, inner);
         let (s, mut sys) = driver::run_keeping(problem, &options, &mut policy).unwrap();
         assert_eq!(sys.omega.factorizes_in_place(), in_place, "{poses} poses");

@@ -328,7 +328,7 @@ fn the_line_search_lowers_chi2_on_a_reweighted_kernel_and_ends_at_the_same_minim
     o.max_iterations = 500;
     o.lm.newton = false;
     let searched = solve(&problem, &o).unwrap();
-    let mut plain_policy = NoLineSearch(levenberg_marquardt::Marquardt::new(&o.lm));
+    let mut plain_policy = NoLineSearch(levenberg_marquardt::Marquardt::new(&o.lm).reweighted());
     let plain = driver::run(&problem, &o, &mut plain_policy).unwrap();
     let rows = &searched.trace.iterations;
     println!(
@@ -415,5 +415,87 @@ fn newtons_steps_take_over_where_gauss_newton_creeps_and_end_at_its_minimum() {
         "{} against {} iterations",
         newton.summary.iterations,
         gauss.summary.iterations
+    );
+}
+
+/// λ's factor after an accepted step of a plain solve is Nielsen's `max(1/3, 1 − (2ϱ − 1)³)` (a robust
+/// solve's everywhere) wherever the gain ratio is more than 6 % off 1, falls below 1/3 only within it
+/// (about `6·|1 − ϱ|`), symmetrically about 1, never below its floor, and is continuous where the
+/// branches meet.
+#[test]
+fn lambda_falls_faster_only_where_the_model_predicted_within_a_few_percent() {
+    use levenberg_marquardt::{MIN_LAMBDA_FACTOR, lambda_factor, nielsen_factor};
+    let nielsen = |rho: f64| (1.0 - (2.0 * rho - 1.0).powi(3)).max(1.0 / 3.0);
+    for rho in [1e-6, 0.01, 0.5, 0.94, 0.99, 1.0, 1.01, 1.06, 3.0] {
+        assert_eq!(nielsen_factor(rho), nielsen(rho), "ϱ = {rho}");
+    }
+    for rho in [
+        1e-6, 0.01, 0.25, 0.5, 0.75, 0.9, 0.93, 1.07, 1.2, 1.5, 2.0, 10.0, 1e6,
+    ] {
+        assert!(
+            (lambda_factor(rho) - nielsen(rho)).abs() < 1e-15,
+            "ϱ = {rho}: {} against Nielsen's {}",
+            lambda_factor(rho),
+            nielsen(rho)
+        );
+    }
+    for eps in [0.05, 0.02, 0.01, 1e-3] {
+        let (below, above) = (lambda_factor(1.0 - eps), lambda_factor(1.0 + eps));
+        assert!(
+            below < 1.0 / 3.0 && (below - above).abs() < 1e-12,
+            "{eps}: {below} {above}"
+        );
+        assert!(
+            (below - 6.0 * eps).abs() < 12.0 * eps * eps + 1e-12,
+            "{eps}: {below}"
+        );
+    }
+    assert_eq!(lambda_factor(1.0), MIN_LAMBDA_FACTOR);
+    assert_eq!(lambda_factor(1.0 + 1e-5), MIN_LAMBDA_FACTOR);
+    let edge = 1.0 - (1.0 - (2.0f64 / 3.0).cbrt()) / 2.0;
+    assert!((lambda_factor(edge) - 1.0 / 3.0).abs() < 1e-12);
+    assert!((lambda_factor(2.0 - edge) - 1.0 / 3.0).abs() < 1e-12);
+}
+
+/// Where λ falls faster than Nielsen's 1/3: in a plain solve, after a step whose gain ratio was within a
+/// few per cent of 1 (near a minimum of a Manhattan world); never under a robust kernel, whose weights
+/// follow the residuals (`Marquardt::reweighted`), even where its steps are as well predicted. Read
+/// from the trace: λ after each step without a rejection over λ after the step before (λ₀ before the
+/// first).
+#[test]
+fn lambda_falls_faster_than_a_third_in_plain_solves_only() {
+    let p = crate::sim::manhattan::manhattan(&crate::sim::manhattan::ManhattanOptions {
+        poses: 1500,
+        ..Default::default()
+    })
+    .unwrap();
+    let factors = |o: &Options| {
+        let s = solve(&p, o).unwrap();
+        assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+        let mut before = o.lm.initial_lambda;
+        let mut out = Vec::new();
+        for it in &s.trace.iterations[1..] {
+            let lambda = it.lambda.unwrap();
+            if it.rejected == 0 {
+                out.push(lambda / before);
+            }
+            before = lambda;
+        }
+        out
+    };
+    let plain = factors(&opts(Algorithm::LevenbergMarquardt));
+    assert!(
+        plain.iter().any(|&f| f < 0.3),
+        "plain: no step lowered λ below Nielsen's 1/3: {plain:?}"
+    );
+    // A Huber kernel wide enough that few residuals pass it: the steps are predicted as well as the plain
+    // ones, and still λ keeps to Nielsen's factor.
+    let mut o = opts(Algorithm::LevenbergMarquardt);
+    o.robust = RobustConfig::parse("all:huber:3").unwrap();
+    let robust = factors(&o);
+    assert!(robust.len() >= 3, "{robust:?}");
+    assert!(
+        robust.iter().all(|&f| f >= (1.0 - 1e-12) / 3.0),
+        "robust: λ fell faster than Nielsen's 1/3: {robust:?} (plain {plain:?})"
     );
 }
