@@ -39,6 +39,13 @@ pub struct Linearization<'a> {
     /// In a robust solve, each factor's χ² at the estimate the iteration started from, before its step
     /// (empty otherwise): one residual pass read by the race's marks, GNC's weights and the pattern.
     pub chi2: Vec<f64>,
+    /// In a robust solve, each factor's χ² at the last trial whose cost was evaluated
+    /// ([`Linearization::cost_recording`]): once that trial is accepted it is the next iteration's
+    /// [`Linearization::chi2`], so the residual pass is not made twice.
+    next_chi2: Vec<f64>,
+    /// Whether [`Linearization::next_chi2`] is of the estimate the run now stands at (an accepted trial,
+    /// not taken further by the line search).
+    next_chi2_current: bool,
 }
 
 impl Linearization<'_> {
@@ -46,6 +53,53 @@ impl Linearization<'_> {
     pub fn cost(&self, values: &Values) -> f64 {
         robust::total_cost(self.problem, &self.options.robust, &self.weights, values)
     }
+
+    /// [`Linearization::cost`], keeping each factor's χ² at `values` in a robust solve
+    /// ([`Linearization::next_chi2`]): the same sum, term by term in the same order.
+    fn cost_recording(&mut self, values: &Values) -> f64 {
+        self.next_chi2_current = false;
+        let robust = &self.options.robust;
+        if robust.is_plain() {
+            return self.cost(values);
+        }
+        let factors = &self.problem.factors;
+        self.next_chi2.resize(factors.len(), 0.0);
+        let (weights, next) = (&self.weights, &mut self.next_chi2);
+        (0..factors.len())
+            .map(|k| {
+                let f = &factors[k];
+                let s = f.chi2(values);
+                next[k] = s;
+                robust::term(robust, weights, k, f, s).cost
+            })
+            .sum()
+    }
+
+    /// [`Linearization::cost`] at the estimate the iteration started from, from its factors' χ² where
+    /// they are kept ([`Linearization::chi2`]): after a reweighting, no residual pass.
+    fn cost_at_start(&self, values: &Values) -> f64 {
+        let factors = &self.problem.factors;
+        if self.chi2.len() != factors.len() {
+            return self.cost(values);
+        }
+        let robust = &self.options.robust;
+        (0..factors.len())
+            .map(|k| robust::term(robust, &self.weights, k, &factors[k], self.chi2[k]).cost)
+            .sum()
+    }
+
+    /// Each factor's χ² at `values`, the estimate the iteration starts from, into
+    /// [`Linearization::chi2`]: taken over from the accepted trial's cost where it is that estimate's.
+    fn chi2_at_start(&mut self, values: &Values) {
+        if std::mem::take(&mut self.next_chi2_current) {
+            std::mem::swap(&mut self.chi2, &mut self.next_chi2);
+            return;
+        }
+        self.chi2.clear();
+        self.chi2
+            .extend(self.problem.factors.iter().map(|f| f.chi2(values)));
+    }
+
     /// Factorize `Ω` as it stands and solve `Ω δ = ξ` (the Gauss-Newton step, when `Ω` is undamped).
     pub fn factorize_and_solve(&mut self) -> Result<Vec<f64>, SolveError> {
         self.solver.factorize(&mut self.sys, self.problem)?;
@@ -227,7 +281,8 @@ pub fn run_keeping(
     let mut rec = Recorder::new(options, start);
     let mut lin = setup(problem, options, &mut rec)?;
     let mut values = problem.initial.clone();
-    let mut chi2 = lin.cost(&values);
+    let mut chi2 = lin.cost_recording(&values);
+    lin.next_chi2_current = true;
     let robust = (&options.robust, &lin.weights);
     checks::finite_chi2(problem, &values, robust, chi2, "at the initial estimate")?;
     rec.initial(chi2, &values);
@@ -236,16 +291,14 @@ pub fn run_keeping(
     let mut strict = false;
     for iteration in 1..=options.max_iterations {
         if !options.robust.is_plain() {
-            lin.chi2.clear();
-            lin.chi2
-                .extend(problem.factors.iter().map(|f| f.chi2(&values)));
+            lin.chi2_at_start(&values);
         }
         if policy.abandon(&lin, &values, iteration) {
             break;
         }
         linearized = true;
         if policy.reweight(&mut lin, &values) {
-            chi2 = lin.cost(&values);
+            chi2 = lin.cost_at_start(&values);
         }
         weigh_at_start(&mut lin, &values, &mut rec);
         refresh_pattern(&mut lin, &mut rec, std::mem::take(&mut strict))?;
@@ -451,6 +504,8 @@ fn setup<'a>(
         weights: FactorWeights::new(problem, &options.robust),
         reusable: false,
         chi2: Vec::new(),
+        next_chi2: Vec::new(),
+        next_chi2_current: false,
     })
 }
 
@@ -537,7 +592,7 @@ fn iterate(
         lin.sys.layout.apply(&mut trial, &delta);
         let switches = trial_switches(lin, values, &delta);
         let before = switches.map(|s| std::mem::replace(&mut lin.weights.switches, s));
-        let chi2_new = lin.cost(&trial);
+        let chi2_new = lin.cost_recording(&trial);
         match policy.judge(lin, &delta, *chi2, chi2_new) {
             Verdict::Accept => {
                 let step = (delta, trial, chi2_new, before.is_none());
@@ -578,6 +633,9 @@ fn accepted(
         delta.iter_mut().for_each(|d| *d *= alpha);
         (trial, chi2_new) = (far, chi2_far);
         rec.extrapolated(alpha);
+    } else {
+        // The factors' χ² recorded with the trial's cost are the new estimate's.
+        lin.next_chi2_current = true;
     }
     let when = format!("after iteration {iteration}");
     let robust = (&lin.options.robust, &lin.weights);

@@ -212,10 +212,13 @@ fn switchable_constraints_take_the_joint_gauss_newton_step() {
 }
 
 /// A GNC policy that records, at each reweighting, the ratios `r = s / c̄²` it was given and the weights it
-/// set (and whether they changed).
+/// set (and whether they changed), and whether the factors' χ² the driver kept for the iteration
+/// (`Linearization::chi2`, taken over from the accepted trial's cost) were those of the estimate, bit
+/// for bit.
 struct WatchGnc<'a> {
     inner: gnc::Gnc<'a>,
     seen: Vec<(Vec<f64>, Vec<f64>, bool)>,
+    kept_exact: Vec<bool>,
 }
 
 impl driver::StepPolicy for WatchGnc<'_> {
@@ -254,6 +257,14 @@ impl driver::StepPolicy for WatchGnc<'_> {
                 }
             })
             .collect();
+        let exact: Vec<f64> = lin.problem.factors.iter().map(|f| f.chi2(values)).collect();
+        let same = lin.chi2.len() == exact.len()
+            && lin
+                .chi2
+                .iter()
+                .zip(&exact)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        self.kept_exact.push(same);
         let changed = self.inner.reweight(lin, values);
         self.seen.push((r, lin.weights.gnc.clone(), changed));
         changed
@@ -289,8 +300,16 @@ fn gnc_tls_follows_its_schedule_and_rejects_exactly_the_planted_loops() {
     let mut watch = WatchGnc {
         inner: gnc::Gnc::new(problem, gnc_options, &[], None, inner),
         seen: vec![],
+        kept_exact: vec![],
     };
     let s = driver::run(problem, &options, &mut watch).unwrap();
+    // Each iteration's factor χ² come from the accepted trial's cost (one residual pass fewer): they
+    // are the estimate's, exactly, at every reweighting.
+    assert!(
+        watch.kept_exact.len() >= 3 && watch.kept_exact.iter().all(|&e| e),
+        "{:?}",
+        watch.kept_exact
+    );
     let r_max = watch.seen[0]
         .0
         .iter()
