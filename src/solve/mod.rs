@@ -21,6 +21,7 @@
 //! numerically rank-deficient system at the end are errors, never "converged".
 
 pub mod audit;
+mod auto;
 pub mod block_matrix;
 pub mod checks;
 pub mod cholesky;
@@ -237,7 +238,7 @@ pub struct Solution {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RobustStart {
     /// Its warm kernel, as `--robust` writes it (`gm:1`, `dcs:1`), or `relaxation`: the one start of a
-    /// run that went on from the robust chordal relaxation ([`relaxed::solve_relaxed`]).
+    /// run that went on from the robust chordal relaxation (`relaxed::solve_relaxed`).
     pub kernel: String,
     /// The TLS objective at its final estimate ([`gnc::tls_objective`]); lower is better.
     pub tls_objective: f64,
@@ -403,7 +404,7 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
 fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
     let robust = &options.robust;
     if robust.auto {
-        return solve_audited(problem, options);
+        return auto::solve_audited(problem, options);
     }
     let mut policy: Box<dyn driver::StepPolicy + '_> = match robust.gnc {
         Some(gnc) => {
@@ -449,278 +450,6 @@ fn inner_method(options: &Options) -> Box<dyn driver::StepPolicy + '_> {
             Box::new(levenberg_marquardt::Marquardt::new(&options.lm).reweighted())
         }
         Algorithm::Dogleg => Box::new(dogleg::Dogleg::new(&options.dogleg)),
-    }
-}
-
-/// `--robust auto` with its audit ([`audit`]): while accepted loop closures stand out by their deleted
-/// residuals, solve again from the answer with them held as known outliers (at most [`audit::MAX_ROUNDS`]
-/// times). An answer that did not converge is not audited. The times and iterations of every round are
-/// counted; the starts reported are the last round's, the initial χ² the file's.
-fn solve_audited(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
-    let audit_round = (!options.robust.no_audit).then_some(1);
-    let relax = chordal::relaxation_judges(problem);
-    let (mut solution, mut early, mut sys) = solve_auto(problem, options, audit_round, relax)?;
-    if options.robust.no_audit {
-        return Ok(solution);
-    }
-    let mut options = options.clone();
-    let mut audited = Vec::new();
-    let (mut seconds, mut iterations) = (0.0, 0);
-    let chi2_initial = solution.summary.chi2_initial;
-    for round in 1..=audit::MAX_ROUNDS {
-        // Closures a creeping warm phase dropped ([`gnc::CREEP_ITERATIONS`]) stay out of later rounds.
-        let dropped = std::mem::take(&mut solution.audited);
-        options
-            .robust
-            .outliers
-            .extend(dropped.iter().map(|s| s.factor));
-        audited.extend(dropped);
-        // The deleted residuals are those of an optimum: an answer that ran out of iterations has not
-        // separated its closures (city10000 with half its closures false, `corrupt --seed 34`: the far
-        // path's TLS at its 100-iteration limit; the suspects found there sent a second round into GNC
-        // from the convex end, 6·10⁷-entry factors, for more than a quarter of an hour).
-        if !solution.summary.stop_reason.converged() {
-            break;
-        }
-        let t = std::time::Instant::now();
-        let found = match early.take() {
-            Some(found) => found?,
-            None => audit::suspects(problem, &solution, &options.robust, round, sys.as_mut())?,
-        };
-        seconds += t.elapsed().as_secs_f64();
-        if found.is_empty() {
-            break;
-        }
-        options
-            .robust
-            .outliers
-            .extend(found.iter().map(|s| s.factor));
-        options.robust.outliers.sort_unstable();
-        audited.extend(found);
-        seconds += solution.summary.seconds_optimize;
-        iterations += solution.summary.iterations;
-        // From the answer, not the file's start: the warm phase's kernel weighs again the true closures
-        // the bend had TLS reject, and they pull it out (M3500 with half its closures false, seeds 7, 9
-        // and 11: 3–4 iterations instead of 10–11, the same answers).
-        let from_answer = Problem {
-            initial: std::mem::take(&mut solution.values),
-            ..problem.clone()
-        };
-        (solution, early, sys) = solve_auto(&from_answer, &options, Some(round + 1), false)?;
-    }
-    audited.append(&mut solution.audited);
-    solution.summary.seconds_optimize += seconds;
-    solution.summary.iterations += iterations;
-    solution.summary.chi2_initial = chi2_initial;
-    solution.audited = audited;
-    Ok(solution)
-}
-
-/// An audit's suspects ([`audit::suspects`]), or why it could not be made.
-type Audit = Result<Vec<audit::Suspect>, SolveError>;
-
-/// `--robust auto`: TLS after each of [`gnc::WARM_KERNELS`]' warm phases, the two runs side by side on two
-/// threads; the answer with the lower TLS objective is kept (ties: the first). One warm kernel alone settles
-/// in a wrong basin on some graphs (measured in docs/BENCHMARKS.md: Geman-McClure on one of eighteen
-/// corrupted files, DCS on another), and the objective tells the wrong basin from the right one: a true loop
-/// closure rejected costs its threshold. A start given up ([`gnc::Race`]) is not kept.
-///
-/// With `audit_round`, the start that ends while the other still runs audits its answer at once, on the
-/// core the other leaves free ([`audit::suspects`] for that round); the audit comes back beside the kept
-/// answer when it was that start's. The audit is a function of the answer alone, so the outcome does
-/// not depend on which start ended first.
-///
-/// With `relax`, when both warm phases end too far from the answer (each parks, [`gnc::Race::park`]),
-/// the run goes on from the robust chordal relaxation instead ([`relaxed::solve_relaxed`]).
-fn solve_auto(
-    problem: &Problem,
-    options: &Options,
-    audit_round: Option<usize>,
-    relax: bool,
-) -> Result<(Solution, Option<Audit>, Option<LinearSystem>), SolveError> {
-    let start = std::time::Instant::now();
-    let race = gnc::Race::default();
-    let run = |index: usize| run_start(problem, options, &race, index, audit_round, relax);
-    let (first, second) = std::thread::scope(|scope| {
-        let other = scope.spawn(|| run(1));
-        let first = run(0);
-        (first, other.join())
-    });
-    let second = second.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-    let wall = start.elapsed().as_secs_f64();
-    if let (Ok(x), Ok(y)) = (&first, &second)
-        && x.far
-        && y.far
-    {
-        let mut attempt = first?.solution;
-        attempt.summary.seconds_optimize = wall;
-        let t = std::time::Instant::now();
-        return match relaxed::solve_relaxed(problem, options, audit_round, attempt) {
-            Ok(relaxed::Relaxed::Solved(relaxed)) => Ok(*relaxed),
-            // The relaxation's small-angle model does not fit the file's noise: the path in windows.
-            Ok(relaxed::Relaxed::Misjudged(spent)) => {
-                windowed::solve_windowed(problem, options, audit_round, *spent)
-            }
-            // Nothing holds some pose without the closures the relaxation dropped (a graph of loop
-            // closures alone): the run goes as before, GNC from the convex end after the warm phases.
-            Err(_) => {
-                let mut again = solve_auto(problem, options, audit_round, false)?;
-                again.0.summary.seconds_optimize += wall + t.elapsed().as_secs_f64();
-                Ok(again)
-            }
-        };
-    }
-    let (best, other) = match (first, second) {
-        (Ok(x), Ok(y)) => keep_better(x, y),
-        (Ok(x), Err(_)) | (Err(_), Ok(x)) => (x, None),
-        (Err(e), Err(_)) => return Err(e),
-    };
-    let Ended {
-        mut solution,
-        mut start,
-        audit,
-        sys,
-        ..
-    } = best;
-    start.kept = true;
-    solution.starts = std::iter::once(start).chain(other).collect();
-    // Both starts ran at once: the optimize time is the wall time of the pair.
-    solution.summary.seconds_optimize = wall;
-    Ok((solution, audit, sys))
-}
-
-/// Start `index` of `--robust auto` ([`gnc::WARM_KERNELS`]`[index]`), racing the other in `race`; with
-/// `audit_round`, it audits its answer if it ends while the other still runs; with `relax`, it stops
-/// where both warm phases ended too far ([`gnc::Gnc::relaxing_when_far`]).
-fn run_start(
-    problem: &Problem,
-    options: &Options,
-    race: &gnc::Race,
-    index: usize,
-    audit_round: Option<usize>,
-    relax: bool,
-) -> Result<Ended, SolveError> {
-    let gnc = robust::GncOptions {
-        from_convex: false,
-        ..options.robust.gnc.unwrap_or_default()
-    };
-    let inliers = &options.robust.inliers[..];
-    let kernel = gnc::WARM_KERNELS[index];
-    let entry = gnc::RaceEntry { race, start: index };
-    let mut policy = gnc::Gnc::new(
-        problem,
-        gnc,
-        inliers,
-        Some(kernel),
-        gnc_inner_method(options),
-    )
-    .racing(race, index)
-    .auditing(audit_round)
-    .relaxing_when_far(relax);
-    let (mut solution, mut sys) = driver::run_keeping(problem, options, &mut policy)?;
-    solution.audited = policy.take_dropped();
-    let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
-    let abandoned = policy.abandoned();
-    let work = policy.work();
-    let final_inliers = policy.final_inliers();
-    race.finish(
-        entry.start,
-        if abandoned { f64::INFINITY } else { objective },
-        work,
-        final_inliers,
-    );
-    let audit = match audit_round {
-        Some(round) if !abandoned && !race.other_finished(index) => {
-            let robust = &options.robust;
-            Some(audit::suspects(
-                problem,
-                &solution,
-                robust,
-                round,
-                Some(&mut sys),
-            ))
-        }
-        _ => None,
-    };
-    let mut start = RobustStart {
-        kernel: kernel.to_string(),
-        tls_objective: objective,
-        iterations: solution.summary.iterations,
-        seconds: solution.summary.seconds_optimize,
-        work,
-        abandoned,
-        given_up: None,
-        kept: false,
-    };
-    if let Some((mark, why)) = policy.given_up() {
-        start.reported_at(mark, why);
-    }
-    Ok(Ended {
-        solution,
-        start,
-        audit,
-        marks: policy.take_marks(),
-        final_inliers,
-        far: policy.far(),
-        // An audit made here leaves the factor in `sys`; the next would linearize it again anyway.
-        sys: Some(sys),
-    })
-}
-
-/// The start to keep, and the other's report: each judged against the other once both have ended
-/// ([`Ended::judged_against`]); then not given up, and the lower TLS objective (ties: the first).
-fn keep_better(mut x: Ended, mut y: Ended) -> (Ended, Option<RobustStart>) {
-    y.judged_against(&x);
-    x.judged_against(&y);
-    let rank = |s: &RobustStart| (s.abandoned, s.tls_objective);
-    if rank(&y.start) < rank(&x.start) {
-        (y, Some(x.start))
-    } else {
-        (x, Some(y.start))
-    }
-}
-
-/// How one of `--robust auto`'s starts ended.
-struct Ended {
-    solution: Solution,
-    start: RobustStart,
-    /// Its audit, when it ended while the other still ran.
-    audit: Option<Audit>,
-    /// Where it stood at each iteration ([`gnc::Mark`]).
-    marks: Vec<gnc::Mark>,
-    /// Its final inliers, hashed, when its TLS weights were frozen at the end.
-    final_inliers: Option<u64>,
-    /// Its last linear system, for the audit's marginals.
-    sys: Option<LinearSystem>,
-    /// It stopped where both warm phases ended too far ([`gnc::Gnc::far`]).
-    far: bool,
-}
-
-impl Ended {
-    /// The rules of [`gnc::verdict`], applied again once both have ended (each may have ended before it
-    /// learnt how the other did): a start that repeats `other`, or stalled above it, past the work at
-    /// which `other` ended, is not kept.
-    fn judged_against(&mut self, other: &Ended) {
-        let (o, s) = (&other.start, &self.start);
-        if o.abandoned || s.abandoned {
-            return;
-        }
-        if let Some((mark, why)) =
-            gnc::verdict(&self.marks, (o.tls_objective, o.work, other.final_inliers))
-        {
-            self.start.reported_at(mark, why);
-        }
-    }
-}
-
-impl RobustStart {
-    /// A start given up, reported where the verdict fell (it may have learnt it iterations later).
-    fn reported_at(&mut self, mark: gnc::Mark, why: gnc::GiveUp) {
-        self.tls_objective = mark.objective;
-        self.iterations = mark.iterations;
-        self.work = mark.work;
-        self.abandoned = true;
-        self.given_up = Some(why);
     }
 }
 

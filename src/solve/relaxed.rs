@@ -4,9 +4,10 @@
 //! decision 21). Where that solve brings back many of the closures the relaxation dropped, it misjudged
 //! them, and the path is solved in windows instead ([`super::windowed`]).
 
+use super::auto::Audit;
 use super::{
-    Audit, LinearSystem, Options, RobustConfig, RobustStart, Solution, SolveError, chordal,
-    continued, driver, gnc, gnc_inner_method, inner_method, robust,
+    LinearSystem, Options, RobustConfig, RobustStart, Solution, SolveError, chordal, continued,
+    driver, gnc, gnc_inner_method, inner_method, robust,
 };
 use crate::graph::{Problem, Values};
 
@@ -120,7 +121,7 @@ fn readmit(
 
 /// What [`solve_relaxed`] came to.
 pub(super) enum Relaxed {
-    /// The answer, as [`super::solve_auto`] returns it.
+    /// The answer, as [`super::auto::solve_auto`] returns it.
     Solved(Box<(Solution, Option<Audit>, Option<LinearSystem>)>),
     /// The closures the relaxation kept do not fit together ([`misjudged`]): what was spent so far, to be
     /// counted by whatever runs next.

@@ -9,7 +9,8 @@
 //! them, attaches the next stretch of the file's start to the last pose solved, solves again, and so on;
 //! the last window is the whole problem, from an estimate whose closures are all near, audited as usual.
 
-use super::{Audit, LinearSystem, Options, Solution, SolveError, continued, solve_auto};
+use super::auto::{Audit, solve_auto};
+use super::{LinearSystem, Options, Solution, SolveError, continued};
 use crate::factors::Var;
 use crate::graph::{Problem, Values};
 
