@@ -1,5 +1,5 @@
-//! The error trend: χ² per iteration (top panel) and, when ground truth is known, the mean position error [m]
-//! and mean |heading error| [rad] per iteration (bottom panel, one log axis each: left and right). Iteration 0
+//! The error trend: χ² per iteration (top panel) and, when ground truth is known, the mean position error (m)
+//! and mean |heading error| (rad) per iteration (bottom panel, one log axis each: left and right). Iteration 0
 //! is the initial estimate; all y axes are logarithmic and span whole decades.
 
 use super::*;

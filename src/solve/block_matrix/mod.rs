@@ -88,7 +88,7 @@ struct Order {
     pos: Vec<u32>,
     /// The block at each storage position.
     block_at: Vec<u32>,
-    /// The caller's scalar index of each stored scalar (shared with the [`Cholesky`] that solves in it).
+    /// The caller's scalar index of each stored scalar (shared with the [`crate::solve::cholesky::Cholesky`] that solves in it).
     scalar: Arc<[u32]>,
     /// Whether the upper triangle is stored.
     upper: bool,

@@ -170,7 +170,7 @@ impl<'a> Recorder<'a> {
 
     /// Whether the step just taken, which lowered χ² by `decrease`, may have been the last one worth
     /// taking: at most 10⁻³ of χ², at most a tenth of the decrease before it, and that one at most a tenth
-    /// of its predecessor (where there is one). Then [`settled_by_chord`] predicts the next decrease.
+    /// of its predecessor (where there is one). Then [`super::settle`]'s chord predicts the next decrease.
     pub(super) fn may_have_settled(&self, decrease: f64) -> bool {
         let chi2 = self.trace.iterations.last().map_or(0.0, |i| i.chi2);
         decrease <= 1e-3 * chi2 && self.shrinking_tenfold(decrease).is_some()

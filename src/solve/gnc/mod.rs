@@ -216,7 +216,7 @@ impl<'a> Gnc<'a> {
         self
     }
 
-    /// When both racing starts' warm phases end too far (each parks, [`Race::park`]), stop there, so that
+    /// When both racing starts' warm phases end too far (each parks, `Race::park`), stop there, so that
     /// `--robust auto` starts again from the robust chordal relaxation instead of running GNC-GM from the
     /// convex end ([`Self::far`]).
     pub fn relaxing_when_far(mut self, relax: bool) -> Self {

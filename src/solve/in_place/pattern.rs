@@ -63,7 +63,7 @@ pub fn fill(nb: usize, start: &[usize], rows: &[u32]) -> (Vec<u32>, Vec<(u32, u3
 pub const SUPERNODAL_FLOPS_PER_ENTRY: f64 = 100.0;
 
 /// Whether faer's supernodal factorization should take the pattern: more than
-/// [`SUPERNODAL_FLOPS_PER_ENTRY`] operations per entry of `L`.
+/// `SUPERNODAL_FLOPS_PER_ENTRY` operations per entry of `L`.
 pub fn prefers_supernodal(dim: &[u8], col_pairs: &[u32], pairs: &[(u32, u32)]) -> bool {
     let (mut flops, mut nnz) = (0.0f64, 0.0f64);
     for c in 0..dim.len() {
