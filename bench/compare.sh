@@ -4,8 +4,9 @@
 # For each data set, every tool runs N times (default 5), interleaved (run 1 of every tool on every data set,
 # then run 2, ...), so that a slow phase of a shared machine hits all tools alike. The table gives the
 # median optimizer time of each tool and its ratio to graphslam's median (tool / graphslam: above 1 means
-# graphslam is faster), and the time per iteration (the tools stop on different tests, so their iteration
-# counts differ). Every tool times its optimizer in-process, one-time symbolic analysis included; loading
+# graphslam is faster), each tool's fastest run (this machine runs memory-bound work at one of two speeds
+# drawn per process, docs/BENCHMARKS.md "This machine's two speeds", so a median of few runs can fall in
+# either), and the time per iteration (the tools stop on different tests, so their iteration counts differ). Every tool times its optimizer in-process, one-time symbolic analysis included; loading
 # the file is excluded:
 #   graphslam  `graphslam solve FILE --init file --json`, field seconds_optimize (LM, default options, from the
 #              file's estimate as the other tools start)
@@ -205,14 +206,22 @@ for f in files:
             first = open(f"{base}.1.json").read().strip()[:120] if os.path.exists(f"{base}.1.json") else ""
             notes.append(f"{tool} on {name}: no JSON with seconds_optimize in its output ({first!r})")
         results[tool] = runs_ok or None
-    def median(tool, key):
+    def values(tool, key):
         rs = results.get(tool)
         vals = [find(j, key) for j in rs] if rs else []
         if key == "seconds_optimize" and tool == "graphslam-auto":  # the start is paid for
             vals = [v + (find(j, "seconds_init") or 0.0) if isinstance(v, (int, float)) else v
                     for v, j in zip(vals, rs)]
-        vals = [v for v in vals if isinstance(v, (int, float))]
+        return [v for v in vals if isinstance(v, (int, float))]
+    def median(tool, key):
+        vals = values(tool, key)
         return statistics.median(vals) if vals else None
+    # This machine runs memory-bound work at one of two speeds, drawn per process (BENCHMARKS, "This
+    # machine's two speeds"): the fastest run shows each tool's fast mode, where a median of a few runs
+    # may fall in either.
+    def best(tool):
+        vals = values(tool, "seconds_optimize")
+        return min(vals) if vals else None
     base_t = median("graphslam", "seconds_optimize")
     # The fastest peer that reaches graphslam's χ² (within 1e-4 relative), against both graphslam rows.
     ref = median("graphslam", "chi2_final")
@@ -224,24 +233,30 @@ for f in files:
         pt, pname = min(fair)
         mine = [(label, median(t, "seconds_optimize")) for t, label in
                 (("graphslam", "from the file's start"), ("graphslam-auto", "default start"))]
+        fastest = [(label, best(t)) for t, label in
+                   (("graphslam", "file"), ("graphslam-auto", "default"))]
+        pb = best(pname)
         summary.append(f"{name}: fastest peer at graphslam's χ² is {pname} ({pt:.4f} s); " + ", ".join(
-            f"{label} {pt / g:.2f}×" for label, g in mine if g))
+            f"{label} {pt / g:.2f}×" for label, g in mine if g) + "; fastest runs: " + ", ".join(
+            f"{label} {pb / g:.2f}×" for label, g in fastest if g and pb))
     for tool in order:
         if tool not in active and tool not in unavailable:
             continue  # not asked for (--tools)
         t = median(tool, "seconds_optimize")
         if results[tool] is None:
-            rows.append([name, tool, "n/a", "n/a", "n/a", "n/a", "n/a"])
+            rows.append([name, tool, "n/a", "n/a", "n/a", "n/a", "n/a", "n/a"])
             continue
         it = median(tool, "iterations")
         ratio = "n/a" if t is None or not base_t else f"{t / base_t:.2f}"
         per_it = "n/a" if t is None or not it else f"{1000 * t / it:.2f}"
+        b = best(tool)
         rows.append([name, tool, fmt_chi2(median(tool, "chi2_final")),
-                     "n/a" if it is None else f"{it:g}", "n/a" if t is None else f"{t:.4f}", ratio, per_it])
+                     "n/a" if it is None else f"{it:g}", "n/a" if t is None else f"{t:.4f}",
+                     "n/a" if b is None else f"{b:.4f}", ratio, per_it])
 
-print(f"| data set | tool | χ² final | iterations | median optimize s ({runs} runs) | ratio to graphslam "
-      "| ms / iteration |")
-print("|---|---|---:|---:|---:|---:|---:|")
+print(f"| data set | tool | χ² final | iterations | median optimize s ({runs} runs) | fastest run s "
+      "| ratio to graphslam | ms / iteration |")
+print("|---|---|---:|---:|---:|---:|---:|---:|")
 for r in rows:
     print("| " + " | ".join(r) + " |")
 if notes:
@@ -255,5 +270,6 @@ if summary:
 print()
 print("graphslam-auto: graphslam's default start (--init auto), its time seconds_init + seconds_optimize. "
       "ratio = tool's median / graphslam's median optimizer time (above 1: graphslam is faster); "
-      "ms / iteration = median time / median iterations.")
+      "ms / iteration = median time / median iterations; fastest runs: the fastest peer's fastest run over "
+      "graphslam's.")
 PY
