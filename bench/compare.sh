@@ -6,8 +6,9 @@
 # median optimizer time of each tool and its ratio to graphslam's median (tool / graphslam: above 1 means
 # graphslam is faster), each tool's fastest run (this machine runs memory-bound work at one of two speeds
 # drawn per process, docs/BENCHMARKS.md "This machine's two speeds", so a median of few runs can fall in
-# either), and the time per iteration (the tools stop on different tests, so their iteration counts differ). Every tool times its optimizer in-process, one-time symbolic analysis included; loading
-# the file is excluded:
+# either), and the time per iteration (the tools stop on different tests, so their iteration counts differ).
+# Every tool times its optimizer in-process, one-time symbolic analysis included; loading the file is
+# excluded:
 #   graphslam  `graphslam solve FILE --init file --json`, field seconds_optimize (LM, default options, from the
 #              file's estimate as the other tools start)
 #   graphslam-auto  `graphslam solve FILE --json`: graphslam as a user runs it, whose default `--init auto`
