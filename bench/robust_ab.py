@@ -7,7 +7,8 @@ the ratio is each binary's median optimize time over the clean solve's median. A
 up the clean solve reads better than it is that way: with --own-clean the clean file is timed with AFTER
 too (four runs a round) and each binary's ratio is over its own clean solve. The clean solve starts from
 the file's estimate (`--init file`), as the robust one does (see bench/robust_score.py). Prints one line
-per file and, at the end, how many files are within 3× and 3.5× and the median ratio. Outcomes are not
+per file and, at the end, how many files are within 3× and 3.5× and the median ratio, each also by the
+fastest runs (this machine draws one of two speeds per process, docs/BENCHMARKS.md). Outcomes are not
 compared here: `graphslam solve FILE --robust auto --json` before and after for that.
 
 usage: bench/robust_ab.py [--runs 5] [--json OUT] [--own-clean] BEFORE AFTER CLEAN.g2o CORRUPTED.g2o [...]
@@ -60,6 +61,10 @@ def main():
             "clean_after_s": c_after,
             "before": statistics.median(before) / c,
             "after": statistics.median(after) / c_after,
+            # Fastest runs over fastest runs: this machine draws one of two speeds per process
+            # (docs/BENCHMARKS.md, "This machine's two speeds"), and a median of few runs may fall in either.
+            "before_fastest": min(before) / min(clean),
+            "after_fastest": min(after) / min(clean_after or clean),
             "iterations_before": its_before,
             "iterations_after": its_after,
         }
@@ -68,13 +73,16 @@ def main():
             f"{row['file']}: clean {c:.4f}"
             + (f"/{c_after:.4f}" if a.own_clean else "")
             + f" s, before {row['before']:.2f}x ({its_before} iterations), "
-            f"after {row['after']:.2f}x ({its_after})",
+            f"after {row['after']:.2f}x ({its_after}); fastest runs {row['before_fastest']:.2f}x, "
+            f"{row['after_fastest']:.2f}x",
             flush=True,
         )
     for limit in (3.0, 3.5):
         b = sum(r["before"] <= limit for r in rows)
         n = sum(r["after"] <= limit for r in rows)
-        print(f"within {limit}x: before {b}, after {n} of {len(rows)}")
+        bf = sum(r["before_fastest"] <= limit for r in rows)
+        nf = sum(r["after_fastest"] <= limit for r in rows)
+        print(f"within {limit}x: before {b}, after {n} of {len(rows)} (fastest runs: {bf}, {nf})")
     print(
         f"median: before {statistics.median(r['before'] for r in rows):.2f}, "
         f"after {statistics.median(r['after'] for r in rows):.2f}"
