@@ -649,6 +649,40 @@ fn true_sightings_that_tls_rejects_are_restored_by_the_leave_one_out_test() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+#[test]
+fn a_true_sighting_beyond_the_gate_is_restored_by_the_test_over_all_sightings() {
+    // lab2 seed 43: TLS rejects two true sightings whose distances to their own landmarks, marginals
+    // counted, are 14.6 and 16.0, beyond χ²₂(0.99) = 9.21 but within χ²₂ at 1 − 0.01/1584 = 24.0, the
+    // next landmark at 683 and 357. One is pose 0's sighting of landmark 44: left out, the map turned
+    // 7.5 mrad about the first pose and the position MAE doubled (0.029 → 0.063 m in x).
+    let dir = temp_dir("lab2-restore");
+    let file = dir.join("lab2.g2o");
+    let f = file.to_str().unwrap();
+    ok(&["simulate", "lab2", "--seed", "43", "--out", f]);
+    let plain = solve_json(&[f]);
+    let robust = solve_json(&[f, "--robust", "auto"]);
+    let moves = robust["outliers"]["reassociated"].as_array().unwrap();
+    let wide: Vec<f64> = moves
+        .iter()
+        .filter(|m| m["restored"] == true)
+        .map(|m| m["d2"].as_f64().unwrap())
+        .filter(|&d2| d2 > 9.21)
+        .collect();
+    assert_eq!(wide.len(), 2, "{moves:?}");
+    assert!(wide.iter().all(|&d2| d2 < 24.0), "{wide:?}");
+    assert_eq!(robust["outliers"]["rejected"], 0);
+    let chi2 = |r: &serde_json::Value| r["chi2_final"].as_f64().unwrap();
+    assert!(rel(chi2(&robust), chi2(&plain)) < 1e-6);
+    for k in 0..3 {
+        let (a, b) = (
+            robust["mae"][k].as_f64().unwrap(),
+            plain["mae"][k].as_f64().unwrap(),
+        );
+        assert!((a / b - 1.0).abs() < 0.01, "MAE {k}: {a} against plain {b}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// city10000 with half its loop closures false, seed 7: both starts accept a false closure that the
 /// composed odometry fits, and nothing stands out alone by the end of the warm phase. The bend then grew
 /// through the TLS phase, each reclassification rejecting more true closures: 94 iterations to a bent

@@ -20,6 +20,14 @@
 //! - its own landmark: it is consistent with the rest once their uncertainty is counted, so it is
 //!   **restored** as a known inlier ([`crate::solve::RobustConfig::inliers`]) for the second solve.
 //!
+//! When no landmark is within that gate, the sighting's own landmark is tried once more against the gate
+//! of a test over all `n` sightings that place a landmark, χ²₂ at `1 −` [`ReassociateOptions::restore_risk`]`/n`
+//! (a Bonferroni bound: the chance that any true sighting of the file lies beyond it): among 1 584 true
+//! sightings about sixteen lie beyond χ²₂(0.99) = 9.2 and one beyond 14, and TLS rejects some of them. If no
+//! other landmark is within that wider gate either, it is restored. On lab2 seed 43 the true sighting of
+//! landmark 44 from pose 0 (`d²` 14.6 to it, 683 to the next) was rejected for good, and without it the
+//! map turned 7.5 mrad about the first pose, twice the clean run's position MAE.
+//!
 //! An ambiguous sighting (two landmarks within the gate) or one that no landmark explains stays rejected: a
 //! wrong move would be a new outlier, a missed one only loses one measurement. The second solve uses the
 //! same options, from the robust solution. Only sightings that place a landmark by themselves are tried
@@ -43,11 +51,17 @@ use std::time::Instant;
 pub struct ReassociateOptions {
     /// A landmark explains a sighting when its innovation distance is within χ²₂ at this probability.
     pub gate: f64,
+    /// A sighting no landmark explains goes back to its own landmark when its distance there is within
+    /// χ²₂ at `1 − restore_risk / n` (`n` sightings that place a landmark) and no other landmark's is.
+    pub restore_risk: f64,
 }
 
 impl Default for ReassociateOptions {
     fn default() -> Self {
-        Self { gate: 0.99 }
+        Self {
+            gate: 0.99,
+            restore_risk: 0.01,
+        }
     }
 }
 
@@ -145,6 +159,10 @@ fn find_moves(
         return Vec::new();
     };
     let gate = chi2_quantile(2, opts.gate);
+    let sightings = (0..problem.factors.len())
+        .filter(|&k| landmark_of(problem, k).is_some())
+        .count();
+    let wide = chi2_quantile(2, 1.0 - opts.restore_risk / sightings as f64).max(gate);
     let unknown: M2 = [[f64::INFINITY, 0.0], [0.0, f64::INFINITY]];
     let cov: Vec<M2> = (0..m)
         .map(|j| marg.landmark(j).unwrap_or(unknown))
@@ -153,13 +171,20 @@ fn find_moves(
     for &(k, i, from) in &rejected {
         let Some(sx) = marg.pose(i) else { continue };
         let f = &problem.factors[k];
-        let mut within = (0..m).filter_map(|j| {
-            let d2 = distance2(&innovation(f, j, values, &cov[j]), &sx);
-            (d2 <= gate).then_some((j, d2))
-        });
-        if let (Some((to, d2)), None) = (within.next(), within.next())
-            && (to == from || !seen.contains(&(i, to)))
-        {
+        let near: Vec<(usize, f64)> = (0..m)
+            .filter_map(|j| {
+                let d2 = distance2(&innovation(f, j, values, &cov[j]), &sx);
+                (d2 <= wide).then_some((j, d2))
+            })
+            .collect();
+        let mut within = near.iter().filter(|&&(_, d2)| d2 <= gate);
+        let to = match (within.next(), within.next(), near.as_slice()) {
+            (Some(&(to, d2)), None, _) if to == from || !seen.contains(&(i, to)) => Some((to, d2)),
+            // None within the gate: its own landmark alone within the wide one restores it.
+            (None, _, &[(own, d2)]) if own == from => Some((own, d2)),
+            _ => None,
+        };
+        if let Some((to, d2)) = to {
             moves.push(Move {
                 factor: k,
                 pose: i,
