@@ -650,6 +650,48 @@ fn true_sightings_that_tls_rejects_are_restored_by_the_leave_one_out_test() {
 }
 
 #[test]
+fn ambiguous_wrong_ids_move_through_the_cross_covariance() {
+    // lab3 seed 4 with its default noise (odometry stated ten times too loose): every pose and the
+    // landmarks near it are uncertain together, so without their cross-covariance each wrong id's true
+    // landmark and one or two others came within the gate, and 14 of the 32 stayed rejected as ambiguous.
+    let dir = temp_dir("lab3-cross");
+    let (clean, bad) = (dir.join("lab3.g2o"), dir.join("lab3-bad.g2o"));
+    let (clean_s, bad_s) = (clean.to_str().unwrap(), bad.to_str().unwrap());
+    ok(&["simulate", "lab3", "--seed", "4", "--out", clean_s]);
+    let corrupt = [
+        "corrupt",
+        clean_s,
+        "--outliers",
+        "0.05",
+        "--kind",
+        "sightings",
+    ];
+    ok(&[&corrupt[..], &["--seed", "4", "--out", bad_s]].concat());
+    let sidecar = json_file(&dir.join("lab3-bad.g2o.outliers.json"));
+    let truth: std::collections::BTreeMap<u64, i64> = sidecar["false_factors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            let ids = e["true_ids"].as_array().unwrap();
+            (e["factor"].as_u64().unwrap(), ids[1].as_i64().unwrap())
+        })
+        .collect();
+    assert_eq!(truth.len(), 32);
+    let report = solve_json(&[bad_s, "--robust", "auto"]);
+    let moved: std::collections::BTreeMap<u64, i64> = report["outliers"]["reassociated"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|m| m["kept"] == true && m["restored"] == false)
+        .map(|m| (m["factor"].as_u64().unwrap(), m["to"].as_i64().unwrap()))
+        .collect();
+    assert_eq!(moved, truth);
+    assert_eq!(report["outliers"]["rejected"], 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_true_sighting_beyond_the_gate_is_restored_by_the_test_over_all_sightings() {
     // lab2 seed 43: TLS rejects two true sightings whose distances to their own landmarks, marginals
     // counted, are 14.6 and 16.0, beyond χ²₂(0.99) = 9.21 but within χ²₂ at 1 − 0.01/1584 = 24.0, the

@@ -28,17 +28,30 @@
 //! landmark 44 from pose 0 (`d²` 14.6 to it, 683 to the next) was rejected for good, and without it the
 //! map turned 7.5 mrad about the first pose, twice the clean run's position MAE.
 //!
+//! `S` leaves out the pose–landmark cross-covariance `Σxm`, as the front end does. Where a pose and the
+//! landmarks near it are uncertain together but well placed relative to each other (far from the anchor,
+//! or under an odometry noise stated too loose), that makes `S` too large, and several landmarks come
+//! within the gate. Such an ambiguous sighting is tried once more with the full
+//! `S + Jx Σxm Jmᵀ + (Jx Σxm Jmᵀ)ᵀ` (`Σxm` from two solves per landmark,
+//! [`JointCovariance::cross`]) against the landmarks within twice the wide gate (the exact distance is at
+//! least half the other, since `J Σ Jᵀ ≤ 2 (Jx Σx Jxᵀ + Jm Σm Jmᵀ)`), and goes to the one left within the
+//! gate. lab3 with its default noise (odometry ten times too loose), 5 % wrong ids, seeds 1–30: 469 of 956
+//! stayed rejected, now none. The exact test is kept to the ambiguous sightings: taken for every sighting
+//! it put true sightings of UTIAS MRCLAM1 beyond the gate (a real map's errors that the stated noise does
+//! not cover) and its ATE went from 0.074 to 0.199 m. Above [`CROSS_MAX_LANDMARKS`] candidate landmarks
+//! (dlr: 567) the ambiguous sightings stay rejected.
+//!
 //! An ambiguous sighting (two landmarks within the gate) or one that no landmark explains stays rejected: a
 //! wrong move would be a new outlier, a missed one only loses one measurement. The second solve uses the
 //! same options, from the robust solution. Only sightings that place a landmark by themselves are tried
 //! (range-bearing and point sightings): a range or a bearing alone is compatible with too many landmarks
 //! to single one out.
 
-use super::dense::{M2, chi2_quantile};
+use super::dense::{M2, M3, add2, chi2_quantile, mahalanobis2, sandwich23};
 use super::{distance2, innovation};
 use crate::factors::Var;
 use crate::graph::Problem;
-use crate::solve::covariance::marginals;
+use crate::solve::covariance::JointCovariance;
 use crate::solve::gnc::tls_objective;
 use crate::solve::robust::REJECTED;
 use crate::solve::{self, Options, Solution, SolveError};
@@ -127,6 +140,52 @@ struct Move {
     d2: f64,
 }
 
+/// A rejected sighting (factor `factor` of pose `pose`, landmark `from`; the pose's marginal `sx`) with two
+/// or more landmarks within the gate, and the landmarks that may be within it once the cross-covariance is
+/// counted.
+struct Ambiguous {
+    factor: usize,
+    pose: usize,
+    from: usize,
+    sx: M3,
+    candidates: Vec<usize>,
+}
+
+/// The most candidate landmarks whose columns of `Σ` are taken for the ambiguous sightings (two solves
+/// each, about a factorization's cost per ten on Victoria Park); beyond it the ambiguous sightings stay
+/// rejected (dlr: 567, a third of a second for nothing the rest would notice).
+pub const CROSS_MAX_LANDMARKS: usize = 128;
+
+/// `eᵀ S⁻¹ e` of sighting `f` against landmark `j`, with the joint covariance of its pose and the landmark:
+/// `S = Jx Σx Jxᵀ + Jm Σm Jmᵀ + Jx Σxm Jmᵀ + (Jx Σxm Jmᵀ)ᵀ + Q`.
+fn joint_distance2(
+    f: &crate::factors::Factor,
+    j: usize,
+    values: &crate::graph::Values,
+    (sx, sm, sxm): (&M3, &M2, &[[f64; 2]; 3]),
+) -> f64 {
+    let inn = innovation(f, j, values, sm);
+    let mut g = f.clone();
+    let pose = g.vars()[0].index();
+    g.set_vars(&[pose, j]);
+    let jm = g.linearize(values).jac[1];
+    let mut s = add2(&sandwich23(&inn.jx, sx), &inn.r);
+    // Jx Σxm Jmᵀ, added with its transpose.
+    for a in 0..2 {
+        for b in 0..2 {
+            let mut v = 0.0;
+            for k in 0..3 {
+                for l in 0..2 {
+                    v += inn.jx[a][k] * sxm[k][l] * jm[b][l];
+                }
+            }
+            s[a][b] += v;
+            s[b][a] += v;
+        }
+    }
+    mahalanobis2(inn.e, &s)
+}
+
 /// The moves of the rejected sightings at `values` (module documentation); empty where the marginals
 /// cannot be computed.
 fn find_moves(
@@ -155,9 +214,10 @@ fn find_moves(
         .into_iter()
         .chain((0..m).map(Var::Landmark))
         .collect();
-    let Ok(marg) = marginals(problem, values, &which, Some(weights)) else {
+    let Ok(mut joint) = JointCovariance::new(problem, values, &which, Some(weights)) else {
         return Vec::new();
     };
+    let marg = &joint.marginals;
     let gate = chi2_quantile(2, opts.gate);
     let sightings = (0..problem.factors.len())
         .filter(|&k| landmark_of(problem, k).is_some())
@@ -168,20 +228,34 @@ fn find_moves(
         .map(|j| marg.landmark(j).unwrap_or(unknown))
         .collect();
     let mut moves = Vec::new();
+    // Sightings with two or more landmarks within the gate, for the test with the cross-covariance.
+    let mut ambiguous: Vec<Ambiguous> = Vec::new();
     for &(k, i, from) in &rejected {
         let Some(sx) = marg.pose(i) else { continue };
         let f = &problem.factors[k];
+        let d2: Vec<f64> = (0..m)
+            .map(|j| distance2(&innovation(f, j, values, &cov[j]), &sx))
+            .collect();
         let near: Vec<(usize, f64)> = (0..m)
-            .filter_map(|j| {
-                let d2 = distance2(&innovation(f, j, values, &cov[j]), &sx);
-                (d2 <= wide).then_some((j, d2))
-            })
+            .filter(|&j| d2[j] <= wide)
+            .map(|j| (j, d2[j]))
             .collect();
         let mut within = near.iter().filter(|&&(_, d2)| d2 <= gate);
         let to = match (within.next(), within.next(), near.as_slice()) {
             (Some(&(to, d2)), None, _) if to == from || !seen.contains(&(i, to)) => Some((to, d2)),
             // None within the gate: its own landmark alone within the wide one restores it.
             (None, _, &[(own, d2)]) if own == from => Some((own, d2)),
+            (Some(_), Some(_), _) => {
+                let candidates = (0..m).filter(|&j| d2[j] <= 2.0 * wide).collect();
+                ambiguous.push(Ambiguous {
+                    factor: k,
+                    pose: i,
+                    from,
+                    sx,
+                    candidates,
+                });
+                None
+            }
             _ => None,
         };
         if let Some((to, d2)) = to {
@@ -192,6 +266,50 @@ fn find_moves(
                 to,
                 d2,
             });
+        }
+    }
+    let pairs: Vec<(usize, usize)> = ambiguous
+        .iter()
+        .flat_map(|a| a.candidates.iter().map(move |&j| (a.pose, j)))
+        .collect();
+    let columns = pairs
+        .iter()
+        .map(|&(_, j)| j)
+        .collect::<std::collections::BTreeSet<_>>()
+        .len();
+    let cross = (!pairs.is_empty() && columns <= CROSS_MAX_LANDMARKS)
+        .then(|| joint.cross(problem, &pairs).ok())
+        .flatten();
+    if let Some(cross) = cross {
+        let mut p = 0;
+        for Ambiguous {
+            factor: k,
+            pose: i,
+            from,
+            sx,
+            candidates,
+        } in ambiguous
+        {
+            let f = &problem.factors[k];
+            let mut within = Vec::new();
+            for j in candidates {
+                let d2 = joint_distance2(f, j, values, (&sx, &cov[j], &cross[p]));
+                p += 1;
+                if d2 <= gate {
+                    within.push((j, d2));
+                }
+            }
+            if let [(to, d2)] = within[..]
+                && (to == from || !seen.contains(&(i, to)))
+            {
+                moves.push(Move {
+                    factor: k,
+                    pose: i,
+                    from,
+                    to,
+                    d2,
+                });
+            }
         }
     }
     // Two moves of one pose onto one landmark: the nearer stays.
