@@ -125,7 +125,9 @@ pub struct SolveArgs {
     pub refine: bool,
     /// With --robust: leave rejected range-bearing and point sightings rejected. By default each is tried
     /// against the other landmarks, moved when exactly one explains it (innovation distance within χ²₂ at
-    /// 0.99), and the graph is solved again (a wrong landmark id corrected instead of only dropped).
+    /// 0.99; where several do, judged again with the pose–landmark cross-covariance; its own landmark alone
+    /// within χ²₂ at 1 − 0.01/n restores it), and the graph is solved again (a wrong landmark id corrected
+    /// instead of only dropped).
     #[arg(long, help_heading = "Solver")]
     pub no_reassociate: bool,
     /// With --robust auto: keep every loop closure TLS accepted. By default those whose deleted residual
