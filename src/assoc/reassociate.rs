@@ -140,9 +140,9 @@ struct Move {
     d2: f64,
 }
 
-/// A rejected sighting (factor `factor` of pose `pose`, landmark `from`; the pose's marginal `sx`) with two
-/// or more landmarks within the gate, and the landmarks that may be within it once the cross-covariance is
-/// counted.
+/// A rejected sighting (factor `factor` of pose `pose`, landmark `from`; the pose's marginal `sx`) and,
+/// where two or more landmarks are within the gate, the landmarks that may be within it once the
+/// cross-covariance is counted.
 struct Ambiguous {
     factor: usize,
     pose: usize,
@@ -202,11 +202,6 @@ fn find_moves(
     if rejected.is_empty() || m < 2 {
         return Vec::new();
     }
-    // Which landmarks each pose already sees through an inlier sighting.
-    let seen: HashSet<(usize, usize)> = (0..problem.factors.len())
-        .filter(|&k| weights[k] >= REJECTED)
-        .filter_map(|k| landmark_of(problem, k))
-        .collect();
     let which: Vec<Var> = rejected
         .iter()
         .map(|&(_, i, _)| Var::Pose(i))
@@ -217,102 +212,133 @@ fn find_moves(
     let Ok(mut joint) = JointCovariance::new(problem, values, &which, Some(weights)) else {
         return Vec::new();
     };
-    let marg = &joint.marginals;
     let gate = chi2_quantile(2, opts.gate);
     let sightings = (0..problem.factors.len())
         .filter(|&k| landmark_of(problem, k).is_some())
         .count();
-    let wide = chi2_quantile(2, 1.0 - opts.restore_risk / sightings as f64).max(gate);
     let unknown: M2 = [[f64::INFINITY, 0.0], [0.0, f64::INFINITY]];
-    let cov: Vec<M2> = (0..m)
-        .map(|j| marg.landmark(j).unwrap_or(unknown))
-        .collect();
+    let test = Test {
+        problem,
+        values,
+        gate,
+        wide: chi2_quantile(2, 1.0 - opts.restore_risk / sightings as f64).max(gate),
+        cov: (0..m)
+            .map(|j| joint.marginals.landmark(j).unwrap_or(unknown))
+            .collect(),
+        // Which landmarks each pose already sees through an inlier sighting.
+        seen: (0..problem.factors.len())
+            .filter(|&k| weights[k] >= REJECTED)
+            .filter_map(|k| landmark_of(problem, k))
+            .collect(),
+    };
     let mut moves = Vec::new();
     // Sightings with two or more landmarks within the gate, for the test with the cross-covariance.
     let mut ambiguous: Vec<Ambiguous> = Vec::new();
     for &(k, i, from) in &rejected {
-        let Some(sx) = marg.pose(i) else { continue };
+        let Some(sx) = joint.marginals.pose(i) else {
+            continue;
+        };
         let f = &problem.factors[k];
         let d2: Vec<f64> = (0..m)
-            .map(|j| distance2(&innovation(f, j, values, &cov[j]), &sx))
+            .map(|j| distance2(&innovation(f, j, values, &test.cov[j]), &sx))
             .collect();
         let near: Vec<(usize, f64)> = (0..m)
-            .filter(|&j| d2[j] <= wide)
+            .filter(|&j| d2[j] <= test.wide)
             .map(|j| (j, d2[j]))
             .collect();
         let mut within = near.iter().filter(|&&(_, d2)| d2 <= gate);
-        let to = match (within.next(), within.next(), near.as_slice()) {
-            (Some(&(to, d2)), None, _) if to == from || !seen.contains(&(i, to)) => Some((to, d2)),
-            // None within the gate: its own landmark alone within the wide one restores it.
-            (None, _, &[(own, d2)]) if own == from => Some((own, d2)),
-            (Some(_), Some(_), _) => {
-                let candidates = (0..m).filter(|&j| d2[j] <= 2.0 * wide).collect();
-                ambiguous.push(Ambiguous {
-                    factor: k,
-                    pose: i,
-                    from,
-                    sx,
-                    candidates,
-                });
-                None
-            }
-            _ => None,
-        };
-        if let Some((to, d2)) = to {
-            moves.push(Move {
-                factor: k,
-                pose: i,
-                from,
-                to,
-                d2,
-            });
-        }
-    }
-    let pairs: Vec<(usize, usize)> = ambiguous
-        .iter()
-        .flat_map(|a| a.candidates.iter().map(move |&j| (a.pose, j)))
-        .collect();
-    let columns = pairs
-        .iter()
-        .map(|&(_, j)| j)
-        .collect::<std::collections::BTreeSet<_>>()
-        .len();
-    let cross = (!pairs.is_empty() && columns <= CROSS_MAX_LANDMARKS)
-        .then(|| joint.cross(problem, &pairs).ok())
-        .flatten();
-    if let Some(cross) = cross {
-        let mut p = 0;
-        for Ambiguous {
+        let sighting = Ambiguous {
             factor: k,
             pose: i,
             from,
             sx,
-            candidates,
-        } in ambiguous
-        {
-            let f = &problem.factors[k];
-            let mut within = Vec::new();
-            for j in candidates {
-                let d2 = joint_distance2(f, j, values, (&sx, &cov[j], &cross[p]));
-                p += 1;
-                if d2 <= gate {
-                    within.push((j, d2));
-                }
+            candidates: Vec::new(),
+        };
+        match (within.next(), within.next(), near.as_slice()) {
+            (Some(&(to, d2)), None, _) => moves.extend(test.move_to(&sighting, to, d2)),
+            // None within the gate: its own landmark alone within the wide one restores it.
+            (None, _, &[(own, d2)]) if own == from => {
+                moves.extend(test.move_to(&sighting, own, d2))
             }
-            if let [(to, d2)] = within[..]
-                && (to == from || !seen.contains(&(i, to)))
-            {
-                moves.push(Move {
-                    factor: k,
-                    pose: i,
-                    from,
-                    to,
-                    d2,
-                });
-            }
+            (Some(_), Some(_), _) => ambiguous.push(Ambiguous {
+                candidates: (0..m).filter(|&j| d2[j] <= 2.0 * test.wide).collect(),
+                ..sighting
+            }),
+            _ => {}
         }
     }
-    // Two moves of one pose onto one landmark: the nearer stays.
+    moves.extend(test.settle(&mut joint, &ambiguous));
+    keep_nearer(moves)
+}
+
+/// What a rejected sighting is judged by ([`find_moves`]).
+struct Test<'a> {
+    problem: &'a Problem,
+    values: &'a crate::graph::Values,
+    /// χ²₂ at [`ReassociateOptions::gate`], and the wide gate.
+    gate: f64,
+    wide: f64,
+    /// Each landmark's marginal.
+    cov: Vec<M2>,
+    /// The (pose, landmark) pairs of the inlier sightings.
+    seen: HashSet<(usize, usize)>,
+}
+
+impl Test<'_> {
+    /// The move of `s` to landmark `to` (at distance `d2`), unless its pose already sees `to` through
+    /// an inlier sighting (one scan sees a landmark once).
+    fn move_to(&self, s: &Ambiguous, to: usize, d2: f64) -> Option<Move> {
+        (to == s.from || !self.seen.contains(&(s.pose, to))).then_some(Move {
+            factor: s.factor,
+            pose: s.pose,
+            from: s.from,
+            to,
+            d2,
+        })
+    }
+
+    /// The ambiguous sightings judged again with the pose–landmark cross-covariance: each moves to the one
+    /// landmark then within the gate. None above [`CROSS_MAX_LANDMARKS`] candidate landmarks.
+    fn settle(&self, joint: &mut JointCovariance, ambiguous: &[Ambiguous]) -> Vec<Move> {
+        let pairs: Vec<(usize, usize)> = ambiguous
+            .iter()
+            .flat_map(|a| a.candidates.iter().map(move |&j| (a.pose, j)))
+            .collect();
+        let columns = pairs
+            .iter()
+            .map(|&(_, j)| j)
+            .collect::<std::collections::BTreeSet<_>>()
+            .len();
+        if pairs.is_empty() || columns > CROSS_MAX_LANDMARKS {
+            return Vec::new();
+        }
+        let Ok(cross) = joint.cross(self.problem, &pairs) else {
+            return Vec::new();
+        };
+        let mut cross = cross.iter();
+        let mut moves = Vec::new();
+        for a in ambiguous {
+            let f = &self.problem.factors[a.factor];
+            let within: Vec<(usize, f64)> = a
+                .candidates
+                .iter()
+                .zip(cross.by_ref())
+                .map(|(&j, sxm)| {
+                    let s = (&a.sx, &self.cov[j], sxm);
+                    (j, joint_distance2(f, j, self.values, s))
+                })
+                .filter(|&(_, d2)| d2 <= self.gate)
+                .collect();
+            if let [(to, d2)] = within[..] {
+                moves.extend(self.move_to(a, to, d2));
+            }
+        }
+        moves
+    }
+}
+
+/// Two moves of one pose onto one landmark: the nearer stays.
+fn keep_nearer(mut moves: Vec<Move>) -> Vec<Move> {
     let mut best: std::collections::HashMap<(usize, usize), (f64, usize)> = Default::default();
     for mv in &moves {
         let e = best.entry((mv.pose, mv.to)).or_insert((mv.d2, mv.factor));
