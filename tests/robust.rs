@@ -398,6 +398,19 @@ fn planted(sidecar: &Path) -> BTreeSet<u64> {
         .collect()
 }
 
+/// Each wrong-id sighting of a `corrupt --kind sightings` sidecar and the landmark it really saw.
+fn true_landmarks(sidecar: &Path) -> std::collections::BTreeMap<u64, i64> {
+    json_file(sidecar)["false_factors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            let ids = e["true_ids"].as_array().unwrap();
+            (e["factor"].as_u64().unwrap(), ids[1].as_i64().unwrap())
+        })
+        .collect()
+}
+
 /// The factor indices `solve --json` reports rejected.
 fn reported(report: &serde_json::Value) -> BTreeSet<u64> {
     report["outliers"]["factors"]
@@ -571,16 +584,7 @@ fn robust_auto_rejects_wrong_landmark_ids_in_a_lab_world() {
 #[test]
 fn rejected_sightings_move_to_their_true_landmark_and_the_clean_error_returns() {
     let (dir, clean, bad) = lab1_with_wrong_ids("lab1-move");
-    let sidecar = json_file(&dir.join("lab1-bad.g2o.outliers.json"));
-    let truth: std::collections::BTreeMap<u64, i64> = sidecar["false_factors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| {
-            let ids = e["true_ids"].as_array().unwrap();
-            (e["factor"].as_u64().unwrap(), ids[1].as_i64().unwrap())
-        })
-        .collect();
+    let truth = true_landmarks(&dir.join("lab1-bad.g2o.outliers.json"));
     let plain = solve_json(&[&clean]);
     let report = solve_json(&[&bad, "--robust", "auto"]);
     let moves = report["outliers"]["reassociated"].as_array().unwrap();
@@ -667,16 +671,7 @@ fn ambiguous_wrong_ids_move_through_the_cross_covariance() {
         "sightings",
     ];
     ok(&[&corrupt[..], &["--seed", "4", "--out", bad_s]].concat());
-    let sidecar = json_file(&dir.join("lab3-bad.g2o.outliers.json"));
-    let truth: std::collections::BTreeMap<u64, i64> = sidecar["false_factors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| {
-            let ids = e["true_ids"].as_array().unwrap();
-            (e["factor"].as_u64().unwrap(), ids[1].as_i64().unwrap())
-        })
-        .collect();
+    let truth = true_landmarks(&dir.join("lab3-bad.g2o.outliers.json"));
     assert_eq!(truth.len(), 32);
     let report = solve_json(&[bad_s, "--robust", "auto"]);
     let moved: std::collections::BTreeMap<u64, i64> = report["outliers"]["reassociated"]
