@@ -144,6 +144,10 @@ pub enum StopReason {
     /// last is small, and all further ones at that rate would add up to less than `relative_decrease`
     /// (decision 30).
     Settled,
+    /// χ² stopped falling (by the relative-decrease or the settled test) while the estimate still moved:
+    /// the steps had not shrunk after [`driver::MAX_POSTPONED_STOPS`] stops put off (decision 55). χ² is at
+    /// its minimum to the tolerance, but along a flat valley the estimate may be far from the minimum's.
+    FlatValley,
 }
 
 impl StopReason {
@@ -156,6 +160,7 @@ impl StopReason {
                 | StopReason::StateChange
                 | StopReason::NoImprovement
                 | StopReason::Settled
+                | StopReason::FlatValley
         )
     }
     /// One line for people: whether it converged, and why it stopped.
@@ -168,6 +173,11 @@ impl StopReason {
             StopReason::NoImprovement => "converged: no step lowers chi2 further",
             StopReason::Settled => {
                 "converged: chi2 settled (the remaining decrease, extrapolated, is below tolerance)"
+            }
+            StopReason::FlatValley => {
+                "converged in chi2 only: chi2 stopped falling while the estimate still moved (a flat valley: \
+                 the estimate may lie far from the minimum along it; try --algorithm gauss-newton or dogleg, \
+                 or a better start)"
             }
         }
     }

@@ -18,7 +18,7 @@ mod settle;
 use line_search::search_along;
 pub use line_search::{MAX_EXTRAPOLATION, MIN_EXTRAPOLATION, extrapolation};
 use record::Recorder;
-pub use record::SETTLED_LAST_DECREASE;
+pub use record::{MAX_POSTPONED_ROBUST, MAX_POSTPONED_STOPS, SETTLED_LAST_DECREASE, SHRUNK_STEP};
 
 /// The linearized problem at the current estimate, with its linear solver and `ξ`.
 pub struct Linearization<'a> {
@@ -631,6 +631,13 @@ fn accepted(
     let mut test = rec.stop_test(*chi2, chi2_new, &delta, looser, predicted);
     if test.is_none() && settle::settled(lin, policy, rec, values, (*chi2, chi2_new)) {
         test = Some(StopReason::Settled);
+    }
+    // A fixed objective (plain least squares, or a robust run whose weights are final) is at its minimum
+    // only when the estimate has stopped moving too.
+    let fixed = looser.is_none() && (lin.options.robust.is_plain() || policy.weights_final());
+    rec.objective_fixed(fixed, !lin.options.robust.is_plain());
+    if fixed && let Some(reason @ (StopReason::RelativeDecrease | StopReason::Settled)) = test {
+        test = (!rec.still_travelling()).then(|| rec.chi2_stop(reason));
     }
     *chi2 = chi2_new;
     Ok(test)

@@ -20,6 +20,12 @@ pub(super) struct Recorder<'a> {
     extrapolated: Option<f64>,
     /// Whether the step about to be recorded came from Newton's system.
     pub(super) newton: bool,
+    /// How many χ² stops [`Recorder::still_travelling`] has put off on the present fixed objective.
+    postponed: usize,
+    /// The trace index of the first step of the present fixed objective ([`Recorder::objective_fixed`]).
+    fixed_from: Option<usize>,
+    /// How many stops that objective may put off.
+    postpone_limit: usize,
 }
 
 impl<'a> Recorder<'a> {
@@ -35,6 +41,9 @@ impl<'a> Recorder<'a> {
             reanalyses: 0,
             extrapolated: None,
             newton: false,
+            postponed: 0,
+            fixed_from: None,
+            postpone_limit: MAX_POSTPONED_STOPS,
         }
     }
 
@@ -103,9 +112,12 @@ impl<'a> Recorder<'a> {
         }
         let decrease = chi2_before - chi2_after;
         let threshold = relative * chi2_before.max(f64::MIN_POSITIVE);
-        let trusted = predicted
-            .is_none_or(|p| !p.is_finite() || p <= threshold || decrease >= MIN_TRUSTED_GAIN * p);
-        if decrease >= 0.0 && decrease <= threshold && trusted {
+        // Both tests read a small decrease as the end of the descent, which it is only where the step did
+        // what its model promised (decision 36).
+        if !model_agrees(decrease, predicted, threshold) {
+            return None;
+        }
+        if decrease >= 0.0 && decrease <= threshold {
             return Some(StopReason::RelativeDecrease);
         }
         if looser.is_none() && self.options.robust.is_plain() && self.settled(decrease, relative) {
@@ -114,7 +126,7 @@ impl<'a> Recorder<'a> {
         None
     }
 
-    /// Whether χ² has settled after a step that lowered it by `decrease`. Near a minimum Gauss-Newton's
+    /// Whether χ² has settled after a step that lowered it by `decrease` (a step whose model agreed). Near a minimum Gauss-Newton's
     /// decreases shrink superlinearly: when this one is at most a tenth (`r`) of the one before, and that one
     /// too was at most a tenth of its predecessor (where there is one), the rest is extrapolated as
     /// `r·decrease / (1 − r)`; below the relative test's threshold the next iteration would only confirm the
@@ -159,6 +171,76 @@ impl<'a> Recorder<'a> {
             }
         }
         Some(previous)
+    }
+
+    /// Whether a stop on a small χ² decrease is to be put off because the estimate is still travelling:
+    /// the step just recorded is longer than [`SHRUNK_STEP`] times the one before, or that one was longer
+    /// than [`SHRUNK_STEP`] times its own predecessor (the steps of the present fixed objective only).
+    /// Near a minimum Gauss-Newton's steps shrink with its decreases (the last two step ratios of every
+    /// standard data set's run are at most 0.27 and 0.46); along a flat valley χ² falls by 10⁻⁶ of itself
+    /// per step while the steps keep their length or zigzag (lab3 with its default noise: last steps
+    /// 1.1–4.8 times the one before, the estimate 5–17 % of its position MAE away from the minimum that a
+    /// few more steps reach). Each fixed objective puts off at most [`MAX_POSTPONED_STOPS`] stops
+    /// ([`MAX_POSTPONED_ROBUST`] with final robust weights), so a descent that only converges linearly
+    /// still ends, and none once the steps are a millionth of the first.
+    pub(super) fn still_travelling(&mut self) -> bool {
+        self.travelling(true)
+    }
+
+    /// Whether the run is still travelling by [`Recorder::still_travelling`]'s test, without counting a
+    /// stop put off (`count` false) or with it; once [`MAX_POSTPONED_STOPS`] are spent, not travelling.
+    fn travelling(&mut self, count: bool) -> bool {
+        let Some(first) = self.fixed_from else {
+            return false;
+        };
+        if count && self.postponed >= self.postpone_limit {
+            return false;
+        }
+        // The steps of this objective only: a robust run's steps before its weights were final descended
+        // another function (intel with false closures: TLS's first step with final weights is longer than
+        // the reweighted one before it).
+        let it = &self.trace.iterations[first..];
+        let n = it.len();
+        if n < 2 {
+            return false;
+        }
+        let (last, before) = (it[n - 1].step_norm, it[n - 2].step_norm);
+        let shrunk = last <= SHRUNK_STEP * before;
+        let before_shrunk = n < 3 || before <= SHRUNK_STEP * it[n - 3].step_norm;
+        // Steps a millionth of the first are rounding, not travel (a run asked for 10⁻¹² of χ²).
+        let negligible = last <= 1e-6 * it[0].step_norm;
+        let travelling = before > 0.0 && !negligible && !(shrunk && before_shrunk);
+        self.postponed += usize::from(travelling && count);
+        travelling
+    }
+
+    /// The stop to report for a χ² stop `reason` on a fixed objective: [`StopReason::FlatValley`] where the
+    /// stops put off are spent and the estimate still travels, `reason` otherwise.
+    pub(super) fn chi2_stop(&mut self, reason: StopReason) -> StopReason {
+        if self.postponed >= self.postpone_limit && self.travelling(false) {
+            StopReason::FlatValley
+        } else {
+            reason
+        }
+    }
+
+    /// Whether the step just recorded was taken on a fixed objective (plain least squares, or a robust
+    /// run's final weights): the objective's steps are counted from the first such step.
+    /// `robust`: a robust run's phase with final weights, which may put off [`MAX_POSTPONED_ROBUST`] stops.
+    pub(super) fn objective_fixed(&mut self, fixed: bool, robust: bool) {
+        if !fixed {
+            self.fixed_from = None;
+        } else if self.fixed_from.is_none() {
+            // Each fixed objective may put off its own stops: a robust run's later phases would otherwise
+            // find them spent by an earlier one.
+            self.fixed_from = Some(self.trace.iterations.len().saturating_sub(1).max(1));
+            self.postponed = 0;
+            self.postpone_limit = if robust {
+                MAX_POSTPONED_ROBUST
+            } else {
+                MAX_POSTPONED_STOPS
+            };
+        }
     }
 
     /// The decrease of the step before the one just recorded (`None` before the second step).
@@ -210,5 +292,26 @@ impl<'a> Recorder<'a> {
     }
 }
 
+/// A χ² stop is trusted after a step at most this share of the one before ([`Recorder::still_travelling`]).
+pub const SHRUNK_STEP: f64 = 0.5;
+
+/// At most this many χ² stops are put off in one run while the estimate travels.
+pub const MAX_POSTPONED_STOPS: usize = 8;
+
+/// At most this many in a robust run's phase with final weights: it begins where the reweighted phases
+/// left the estimate, anywhere along the valley, with no steps of its own to judge by (lab3 with its
+/// default noise and 5 % wrong ids, seeds 1–30: 6 of 30 runs beyond 10 % of the clean MAE with 8, 2 with
+/// 20; the 108 corrupted pose graphs of seeds 1–18 put off none).
+pub const MAX_POSTPONED_ROBUST: usize = 20;
+
 /// The settled stop needs the last decrease to be at most this many times the relative-decrease threshold.
 pub const SETTLED_LAST_DECREASE: f64 = 10.0;
+
+/// Whether a step that lowered χ² by `decrease` did what its quadratic model promised (`predicted`): at
+/// least [`MIN_TRUSTED_GAIN`] of it, or the model too expected at most `threshold`, or no model is kept.
+/// A step below it says little of what the next would do (Victoria Park from odometry, decision 36; lab3
+/// from its file's estimate with its default noise, seed 9: a decrease of 3.8·10⁻⁴ where the model
+/// promised 0.083, followed by 32 steps that lowered χ² by 0.27, 2·10⁻³ of it).
+pub(super) fn model_agrees(decrease: f64, predicted: Option<f64>, threshold: f64) -> bool {
+    predicted.is_none_or(|p| !p.is_finite() || p <= threshold || decrease >= MIN_TRUSTED_GAIN * p)
+}

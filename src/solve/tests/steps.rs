@@ -499,3 +499,83 @@ fn lambda_falls_faster_than_a_third_in_plain_solves_only() {
         "robust: λ fell faster than Nielsen's 1/3: {robust:?} (plain {plain:?})"
     );
 }
+
+/// lab3 with its default noise: the world whose assumed odometry is ten times too loose, so that its
+/// estimate lies in a long, flat valley of χ², and the run from the simulated odometry (the file's start).
+fn lab3_from_odometry(seed: u64) -> (Problem, Solution, Solution) {
+    let sim = crate::sim::SimOptions {
+        seed,
+        ..Default::default()
+    };
+    let p = crate::sim::simulate(crate::sim::World::Lab3, &sim).unwrap();
+    let default = solve(&p, &Options::default()).unwrap();
+    let tight = solve(
+        &p,
+        &Options {
+            relative_decrease: 1e-14,
+            max_iterations: 300,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    (p, default, tight)
+}
+
+/// The largest distance between the positions of two estimates of the same path.
+fn largest_position_gap(a: &Values, b: &Values) -> f64 {
+    a.poses
+        .iter()
+        .zip(&b.poses)
+        .map(|(p, q)| (p.x - q.x).hypot(p.y - q.y))
+        .fold(0.0, f64::max)
+}
+
+/// A small decrease from a step that did far less than its model promised does not settle a run (decision
+/// 36's rule, which the relative-decrease test kept and the settled test did not): on lab3 seed 9 from
+/// odometry the step at iteration 7 lowered χ² by 3.8·10⁻⁴ where its model promised 0.083, and the
+/// settled test stopped there, 2·10⁻³ of χ² above the minimum and with the path's position MAE 1.03 m
+/// against the minimum's 0.11 m.
+#[test]
+fn a_small_decrease_from_a_step_its_model_overpromised_does_not_settle() {
+    let (_, default, tight) = lab3_from_odometry(9);
+    let (a, b) = (default.summary.chi2_final, tight.summary.chi2_final);
+    assert!(default.summary.converged);
+    assert!(a - b <= 1e-6 * b, "stopped at {a} against the minimum {b}");
+    let gap = largest_position_gap(&default.values, &tight.values);
+    assert!(gap < 0.01, "a pose {gap} m from the minimum's");
+}
+
+/// Along a flat valley χ² falls by less than the relative-decrease threshold per step while the estimate
+/// still moves by decimetres: the stop waits until the steps shrink (`Recorder::still_travelling`). lab3
+/// seed 1 from odometry stopped after 40 iterations with poses 0.1–0.2 m from where the minimum's are.
+#[test]
+fn a_stop_waits_while_the_estimate_still_travels_along_a_flat_valley() {
+    let (p, default, tight) = lab3_from_odometry(1);
+    assert!(default.summary.converged);
+    assert_ne!(default.summary.stop_reason, StopReason::FlatValley);
+    let gap = largest_position_gap(&default.values, &tight.values);
+    assert!(gap < 1e-3, "a pose {gap} m from the minimum's");
+    let (a, b) = (default.summary.chi2_final, tight.summary.chi2_final);
+    assert!(a - b <= 1e-9 * b, "stopped at {a} against the minimum {b}");
+    // With a looser threshold the χ² test fires long before the steps shrink: after the stops it may put
+    // off, the run says that its estimate was still moving.
+    let loose = solve(
+        &p,
+        &Options {
+            relative_decrease: 1e-3,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(loose.summary.stop_reason, StopReason::FlatValley);
+    assert!(largest_position_gap(&loose.values, &tight.values) > 0.01);
+    // A well-conditioned problem stops as before: lab1's steps shrink tenfold at the end.
+    let lab1 =
+        crate::sim::simulate(crate::sim::World::Lab1, &crate::sim::SimOptions::default()).unwrap();
+    let s = solve(&lab1, &Options::default()).unwrap();
+    assert!(
+        s.summary.iterations <= 4,
+        "{} iterations",
+        s.summary.iterations
+    );
+}
