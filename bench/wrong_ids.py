@@ -10,7 +10,10 @@ or moved, how many moves went to the true landmark, how many true sightings were
 many rejected sightings were restored to their own landmark, and the totals; with --no-reassociate the rejected sightings stay rejected (the previous behaviour).
 
 usage: bench/wrong_ids.py [--bin PATH] [--fraction 0.05] [--seeds 1-5] [--worlds lab1,lab2,lab3]
-                          [--no-reassociate]
+                          [--no-reassociate] [--default-noise]
+
+--default-noise solves lab3 with the noise its file states (ten times too loose for its odometry), the
+run the lab shows failing, instead of the tuned one.
 """
 import argparse
 import json
@@ -40,6 +43,7 @@ def main():
     ap.add_argument("--seeds", default="1-5")
     ap.add_argument("--worlds", default="lab1,lab2,lab3")
     ap.add_argument("--no-reassociate", action="store_true")
+    ap.add_argument("--default-noise", action="store_true")
     a = ap.parse_args()
     lo, _, hi = a.seeds.partition("-")
     seeds = range(int(lo), int(hi or lo) + 1)
@@ -59,7 +63,7 @@ def main():
                      "--seed", str(seed), "--out", bad])
                 with open(bad + ".outliers.json") as f:
                     planted = {e["factor"]: e for e in json.load(f)["false_factors"]}
-                tuned = TUNED.get(world, [])
+                tuned = [] if a.default_noise else TUNED.get(world, [])
                 c = solve(a.bin, clean, tuned)
                 r = solve(a.bin, bad, tuned + ["--robust", "auto"] + extra)
                 o = r.get("outliers") or {"factors": []}
