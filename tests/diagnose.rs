@@ -336,3 +336,28 @@ fn cli_diagnose_and_solve_diagnose() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// lab3 with its default noise from its odometry, stopped on a loose χ² test while the estimate still moved:
+/// the run says so (a flat valley) and the diagnosis names it.
+#[test]
+fn a_run_stopped_in_a_flat_valley_is_named() {
+    let p = sim::simulate(
+        World::Lab3,
+        &SimOptions {
+            seed: 1,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let options = Options {
+        relative_decrease: 1e-3,
+        ..Options::default()
+    };
+    let d = diagnose::diagnose(&p, &options);
+    assert!(d.has("flat-valley"), "{:?}", codes(&d));
+    let f = d.findings.iter().find(|f| f.code == "flat-valley").unwrap();
+    assert!(f.fix.as_deref().unwrap().contains("gauss-newton"));
+    // The default tests on the same run end at the minimum: nothing to name.
+    let d = diagnose::diagnose(&p, &Options::default());
+    assert!(!d.has("flat-valley"), "{:?}", codes(&d));
+}

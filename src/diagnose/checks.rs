@@ -8,7 +8,7 @@ use crate::factors::{FactorKind, Var};
 use crate::graph::Problem;
 use crate::solve::linear_system::{Cholesky, Layout, LinearSystem};
 use crate::solve::robust::FactorWeights;
-use crate::solve::{RobustConfig, Solution};
+use crate::solve::{RobustConfig, Solution, StopReason};
 
 /// Above this, Ω is reported as ill-conditioned (double precision leaves about 4 digits).
 const ILL_CONDITIONED: f64 = 1e12;
@@ -153,6 +153,27 @@ pub(super) fn oscillation(solution: &Solution) -> Option<Finding> {
             it.len().saturating_sub(1)
         ),
         fix: Some("use --algorithm lm or dogleg (steps are judged and damped)".into()),
+    })
+}
+
+/// A run that stopped on χ² while its estimate still moved ([`StopReason::FlatValley`], DESIGN 55).
+pub(super) fn flat_valley(solution: &Solution) -> Option<Finding> {
+    if solution.summary.stop_reason != StopReason::FlatValley {
+        return None;
+    }
+    let last = solution.trace.iterations.last()?;
+    Some(Finding {
+        code: "flat-valley",
+        message: format!(
+            "χ² stopped falling ({:.6}) while the estimate still moved (the last step {:.3e} long, its \
+             largest change {:.3e}): a flat valley, along which the estimate may lie far from the minimum",
+            last.chi2, last.step_norm, last.step_max
+        ),
+        fix: Some(
+            "--algorithm gauss-newton or dogleg, or --init chordal; a valley this flat is a direction \
+             the measurements hardly determine (its marginals: --covariances OUT)"
+                .into(),
+        ),
     })
 }
 

@@ -38,7 +38,7 @@ pub use checks::{condition, structure};
 use crate::graph::Problem;
 use crate::solve::Options;
 use causes::cause;
-use checks::{ill_conditioned, not_converged, oscillation};
+use checks::{flat_valley, ill_conditioned, not_converged, oscillation};
 use residuals::{
     Residuals, estimated_noise, judge_kind, redundancies, robust_residuals, worst_factors,
 };
@@ -48,7 +48,7 @@ use serde::Serialize;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Finding {
     /// Stable name: `solve-failed`, `noise-too-small`, `noise-too-large`, `outliers`, `unconstrained`, `weak-landmark`,
-    /// `gauge`, `ill-conditioned`, `oscillation`, `not-converged`, `cause-iterations`, `cause-poor-start`,
+    /// `gauge`, `ill-conditioned`, `oscillation`, `flat-valley`, `not-converged`, `cause-iterations`, `cause-poor-start`,
     /// `cause-outliers`, `cause-noise`, `cause-non-linearity`, `cause-unknown`.
     pub code: &'static str,
     /// One sentence for a person: what was seen, with the figures behind it.
@@ -200,6 +200,7 @@ pub fn diagnose(problem: &Problem, options: &Options) -> Diagnosis {
     d.condition = condition(problem, values);
     findings.extend(ill_conditioned(d.condition));
     findings.extend(oscillation(&solution));
+    findings.extend(flat_valley(&solution));
     // A run that did not converge, or converged to a χ² far above its degrees of freedom: test
     // the causes by their fixes.
     if !d.converged || d.chi2 > 3.0 * d.dof.max(1.0) {
