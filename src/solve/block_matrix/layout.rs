@@ -4,19 +4,51 @@
 use super::{SolveError, index32};
 
 /// The distinct off-diagonal block pairs `(min, max)` of `pairs`, sorted.
+///
+/// A counting sort by the smaller block, then each bucket's larger blocks sorted: linear in the pairs
+/// but for the buckets, which hold a block's few neighbours. A comparison sort of all the pairs was
+/// most of this function's time, and this function 3 % of a robust solve's, which re-analyses its
+/// pattern as the weights change (docs/DESIGN.md, decision 56).
 pub(super) fn off_diagonal_pairs(
     nb: usize,
     pairs: impl IntoIterator<Item = (usize, usize)>,
 ) -> Result<Vec<(u32, u32)>, SolveError> {
     index32(nb)?;
-    let mut off: Vec<(u32, u32)> = Vec::new();
+    let mut raw: Vec<(u32, u32)> = Vec::new();
     for (a, b) in pairs {
         if a != b {
-            off.push((a.min(b) as u32, a.max(b) as u32));
+            raw.push((a.min(b) as u32, a.max(b) as u32));
         }
     }
-    off.sort_unstable();
-    off.dedup();
+    index32(raw.len())?;
+    // start[a]..start[a + 1]: where the pairs of smaller block a go.
+    let mut start = vec![0u32; nb + 1];
+    for &(a, _) in &raw {
+        start[a as usize + 1] += 1;
+    }
+    for a in 0..nb {
+        start[a + 1] += start[a];
+    }
+    let mut next = start.clone();
+    let mut larger = vec![0u32; raw.len()];
+    for &(a, b) in &raw {
+        let slot = &mut next[a as usize];
+        larger[*slot as usize] = b;
+        *slot += 1;
+    }
+    drop((raw, next));
+    let mut off = Vec::with_capacity(larger.len());
+    for a in 0..nb {
+        let bucket = &mut larger[start[a] as usize..start[a + 1] as usize];
+        bucket.sort_unstable();
+        let mut last = None;
+        for &b in bucket.iter() {
+            if last != Some(b) {
+                off.push((a as u32, b));
+                last = Some(b);
+            }
+        }
+    }
     off.shrink_to_fit();
     Ok(off)
 }

@@ -157,3 +157,24 @@ fn the_diagonal_pair_is_found_without_a_search_in_every_storage() {
         assert_eq!(m.diagonal_pair(dims.len()), None);
     }
 }
+
+proptest::proptest! {
+    /// The counting sort gives the distinct `(min, max)` pairs in the order a comparison sort gives,
+    /// diagonal pairs dropped, whatever the order and repetition of the input.
+    #[test]
+    fn off_diagonal_pairs_are_the_sorted_distinct_pairs(
+        nb in 1usize..40,
+        raw in proptest::collection::vec((0usize..40, 0usize..40), 0..300),
+    ) {
+        let pairs: Vec<(usize, usize)> = raw.iter().map(|&(a, b)| (a % nb, b % nb)).collect();
+        let mut expected: Vec<(u32, u32)> = pairs
+            .iter()
+            .filter(|(a, b)| a != b)
+            .map(|&(a, b)| (a.min(b) as u32, a.max(b) as u32))
+            .collect();
+        expected.sort_unstable();
+        expected.dedup();
+        let got = layout::off_diagonal_pairs(nb, pairs.iter().copied()).unwrap();
+        proptest::prop_assert_eq!(got, expected);
+    }
+}

@@ -63,26 +63,29 @@ impl LinearSystem {
         active: Vec<bool>,
         storage: Storage,
     ) -> Result<Self, SolveError> {
-        let omega = pattern(problem, &layout, &active, storage)?;
-        let mut count = 0;
-        for (_, f) in active_factors(problem, &active) {
-            let free = free_blocks(f, &layout)
-                .iter()
-                .filter(|&&b| b != NONE)
-                .count();
-            count += free * (free + 1) / 2;
-        }
+        // Each factor's blocks once: the pattern, the count and the slots read them, and the factors
+        // themselves are far larger than these four indices.
+        let blocks = factor_blocks(problem, &layout, &active);
+        let omega = pattern(&blocks, &layout, storage)?;
+        let count: usize = blocks
+            .iter()
+            .map(|block| {
+                let free = block.iter().filter(|&&b| b != FREE_NONE).count();
+                free * (free + 1) / 2
+            })
+            .sum();
         let mut pairs = Vec::with_capacity(count);
-        for (_, f) in active_factors(problem, &active) {
-            let block = free_blocks(f, &layout);
+        for block in &blocks {
             for v in 0..MAX_VARS {
                 for u in v..MAX_VARS {
-                    if block[v] != NONE && block[u] != NONE {
-                        pairs.push(omega.pair(block[v], block[u]).expect("pair registered"));
+                    if block[v] != FREE_NONE && block[u] != FREE_NONE {
+                        let (a, b) = (block[v] as usize, block[u] as usize);
+                        pairs.push(omega.pair(a, b).expect("pair registered"));
                     }
                 }
             }
         }
+        drop(blocks);
         let slots = if count <= PLACED_SLOTS_MAX {
             let placed: Option<Vec<Scatter>> = pairs.iter().map(|&p| omega.scatter(p)).collect();
             Slots::Placed(placed.ok_or_else(too_large)?)
@@ -218,8 +221,8 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
     let layout = Layout::new(problem, &[], true);
     let np = layout.num_pose_blocks;
     let nl = layout.block_var.len() - np;
-    let omega =
-        pattern(problem, &layout, &[], Storage::Plain).expect("fewer than 2³² stored entries");
+    let blocks = factor_blocks(problem, &layout, &[]);
+    let omega = pattern(&blocks, &layout, Storage::Plain).expect("fewer than 2³² stored entries");
     let mut blocks = Vec::with_capacity(2 * omega.num_block_pairs());
     for (r, c) in omega.block_pairs() {
         blocks.push((r, c));
@@ -244,20 +247,29 @@ enum Storage {
     InPlaceForced,
 }
 
+/// No free block ([`factor_blocks`]).
+const FREE_NONE: u32 = u32::MAX;
+
+/// The block of each variable of each factor in `active` (all when empty), [`FREE_NONE`] where held
+/// fixed or absent.
+fn factor_blocks(problem: &Problem, layout: &Layout, active: &[bool]) -> Vec<[u32; MAX_VARS]> {
+    active_factors(problem, active)
+        .map(|(_, f)| free_blocks(f, layout).map(|b| if b == NONE { FREE_NONE } else { b as u32 }))
+        .collect()
+}
+
 /// `Ω`'s pattern over `layout`: every diagonal block and one block pair per pair of free variables sharing
-/// a factor (streamed from the factors, never collected).
+/// a factor (`blocks`: [`factor_blocks`]).
 fn pattern(
-    problem: &Problem,
+    blocks: &[[u32; MAX_VARS]],
     layout: &Layout,
-    active: &[bool],
     storage: Storage,
 ) -> Result<BlockMatrix, SolveError> {
-    let pairs = active_factors(problem, active).flat_map(|(_, f)| {
-        let block = free_blocks(f, layout);
+    let pairs = blocks.iter().flat_map(|block| {
         (0..MAX_VARS).flat_map(move |v| {
             (v + 1..MAX_VARS)
-                .filter(move |&u| block[v] != NONE && block[u] != NONE)
-                .map(move |u| (block[v], block[u]))
+                .filter(move |&u| block[v] != FREE_NONE && block[u] != FREE_NONE)
+                .map(move |u| (block[v] as usize, block[u] as usize))
         })
     });
     let dims: Vec<usize> = (0..layout.block_var.len()).map(|b| layout.dim(b)).collect();
