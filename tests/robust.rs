@@ -126,6 +126,14 @@ fn robust_auto_survives_half_the_loop_closures_being_false() {
                 100 * wrong <= true_loops.len(),
                 "{name} {fraction}: {wrong}"
             );
+            if name == "intel" {
+                // Both starts reach one basin here; Geman-McClure's stops once it has reached DCS's
+                // inliers twice in a row, before DCS has ended (decision 56).
+                let kept = s.starts.iter().find(|st| st.kept).unwrap();
+                let other = s.starts.iter().find(|st| !st.kept).unwrap();
+                assert_eq!(other.given_up, Some(gnc::GiveUp::Agreed), "{:?}", s.starts);
+                assert!(other.work < kept.work, "{:?}", s.starts);
+            }
         }
     }
 }

@@ -228,6 +228,7 @@ fn run_start(
 /// The start to keep, and the other's report: each judged against the other once both have ended
 /// ([`Ended::judged_against`]); then not given up, and the lower TLS objective (ties: the first).
 fn keep_better(mut x: Ended, mut y: Ended) -> (Ended, Option<RobustStart>) {
+    x.agreed_with(&y);
     y.judged_against(&x);
     x.judged_against(&y);
     let rank = |s: &RobustStart| (s.abandoned, s.tls_objective);
@@ -267,6 +268,29 @@ impl Ended {
             gnc::verdict(&self.marks, (o.tls_objective, o.work, other.final_inliers))
         {
             self.start.reported_at(mark, why);
+        }
+    }
+}
+
+impl Ended {
+    /// [`gnc::agreement`] on the whole runs, for start [`gnc::AGREEING_START`] (`self`, which may have
+    /// ended before it learnt of it): given up at its mark of the first pair, unless an earlier verdict
+    /// gave it up. `other`'s marks count up to where it was given up (it ran on until it learnt that).
+    fn agreed_with(&mut self, other: &Ended) {
+        let upto = match other.start.given_up {
+            Some(_) => other
+                .marks
+                .iter()
+                .position(|m| m.work >= other.start.work)
+                .map_or(other.marks.len(), |i| i + 1),
+            None => other.marks.len(),
+        };
+        let Some(i) = gnc::agreement(&self.marks, &other.marks[..upto], f64::INFINITY) else {
+            return;
+        };
+        let mark = self.marks[i];
+        if !self.start.abandoned || mark.work < self.start.work {
+            self.start.reported_at(mark, gnc::GiveUp::Agreed);
         }
     }
 }

@@ -187,6 +187,9 @@ pub(crate) fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize)
                 Some(GiveUp::Stalled) => {
                     " (given up: its TLS schedule stalled above the other's end)"
                 }
+                Some(GiveUp::Agreed) => {
+                    " (given up: it had reached the other's inliers, twice in a row)"
+                }
                 None => "",
             }
         );

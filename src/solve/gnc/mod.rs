@@ -51,7 +51,7 @@ mod creep;
 mod race;
 
 pub use creep::{CREEP_DECREASE, CREEP_ITERATIONS, TLS_CREEP_ITERATIONS};
-pub use race::{GiveUp, Mark, Race, RaceEntry, STALL_STEPS, verdict};
+pub use race::{AGREEING_START, GiveUp, Mark, Race, RaceEntry, STALL_STEPS, agreement, verdict};
 
 /// `--robust auto`'s two warm starts, run side by side: Geman-McClure with `c = 1` on √s, and dynamic
 /// covariance scaling with Φ = 1 on s, each on the outlier-prone factors until χ² falls by less than 0.1 %
@@ -475,6 +475,10 @@ impl StepPolicy for Gnc<'_> {
         }
         let mark = self.mark(lin, values, iteration - 1);
         self.marks.push(mark);
+        if let Some(i) = race.agreed(start, mark) {
+            (self.abandoned, self.given_up) = (true, Some((self.marks[i], GiveUp::Agreed)));
+            return true;
+        }
         if self.judged(race.other_end(start)) {
             return true;
         }

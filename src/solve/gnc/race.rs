@@ -30,6 +30,9 @@ pub enum GiveUp {
     /// The other had ended first, lower, and this one's TLS schedule was closing the gap too slowly to
     /// close it in [`STALL_STEPS`] more steps.
     Stalled,
+    /// Its factors within threshold were the other's at two marks in a row ([`agreement`]): both were
+    /// in one basin, and the other went on alone.
+    Agreed,
 }
 
 /// How many more steps of its TLS schedule a start behind the other's final objective is allowed, at
@@ -64,6 +67,35 @@ pub fn verdict(marks: &[Mark], other: (f64, f64, Option<u64>)) -> Option<(Mark, 
         })
 }
 
+/// The start that an [`agreement`] gives up: Geman-McClure's. Where the two agree, DCS gets there first
+/// or at the same iteration (93 of the 96 corrupted files of seeds 1–18 whose starts agree) and lower
+/// (all 96), so it goes on alone without waiting for the other start.
+pub const AGREEING_START: usize = 0;
+
+/// Where the marks of start [`AGREEING_START`] (`a`) and of the other (`b`) first agree: the first `i`
+/// with `a[i]` and `a[i + 1]` over the same factors within threshold as `b[j]` and `b[j + 1]` for some
+/// `j` (neither at index 0, the shared start), first by the work at which both second marks were done
+/// (`i` then `j` on ties), among those done by `horizon`; the index of `a`'s second mark. One mark alike
+/// is not enough: on M3500 with half its closures false, seed 13, the warm phases pass through one set
+/// of inliers together and then part, DCS for a basin 1 700 higher; no two in a row in the 108 files of
+/// seeds 1–18 ever parted.
+pub fn agreement(a: &[Mark], b: &[Mark], horizon: f64) -> Option<usize> {
+    let mut best: Option<(f64, usize)> = None;
+    for i in 1..a.len().saturating_sub(1) {
+        for j in 1..b.len().saturating_sub(1) {
+            let work = a[i + 1].work.max(b[j + 1].work);
+            if a[i].inliers == b[j].inliers
+                && a[i + 1].inliers == b[j + 1].inliers
+                && work <= horizon
+                && best.is_none_or(|(w, _)| work < w)
+            {
+                best = Some((work, i + 1));
+            }
+        }
+    }
+    best.map(|(_, i)| i)
+}
+
 /// What `--robust auto`'s two starts share, to give up the one that has already lost, deterministically.
 ///
 /// Work is counted in entries of the Cholesky factor per iteration (its fill: what makes a start with
@@ -94,6 +126,8 @@ struct Progress {
     /// Released from [`Race::park`] by the other start parking too: both go on, whenever it wakes (even
     /// after the other has finished).
     released: bool,
+    /// Its marks so far ([`Race::agreed`]).
+    marks: Vec<Mark>,
 }
 
 impl Race {
@@ -144,6 +178,26 @@ impl Race {
             Some((objective, w)) if w < limit => Some(objective),
             _ => None,
         }
+    }
+
+    /// Record start `start`'s latest `mark`; for [`AGREEING_START`], the index of its mark at which its
+    /// marks and the other's agree ([`agreement`]), among the marks both have done by then. Does not
+    /// wait: a pair whose second marks are both done is found by whichever start records the later one,
+    /// and none with less work can appear afterwards, so the pair found does not depend on timing. The
+    /// other start is never given up so while this one runs: all its other verdicts need this one ended.
+    pub(super) fn agreed(&self, start: usize, mark: Mark) -> Option<usize> {
+        let mut st = self.lock();
+        st[start].marks.push(mark);
+        if start != AGREEING_START {
+            return None;
+        }
+        let other = &st[1 - start];
+        let horizon = if other.finished.is_some() {
+            f64::INFINITY
+        } else {
+            other.marks.last().map_or(0.0, |m| m.work)
+        };
+        agreement(&st[start].marks, &other.marks, mark.work.min(horizon))
     }
 
     /// Start `start`'s warm phase ended too far from any basin for TLS (more than half of the
@@ -292,5 +346,58 @@ mod tests {
         );
         // The same steps 1 above the other's end could close the gap: not stalled.
         assert_eq!(verdict(&creeping, (28.5, 0.0, Some(7))), None);
+    }
+
+    #[test]
+    fn two_starts_agree_at_the_first_two_marks_in_a_row_over_the_same_inliers() {
+        let mark = |work: f64, inliers| Mark {
+            iterations: work as usize,
+            work,
+            objective: 0.0,
+            inliers,
+            scheduling: false,
+        };
+        let gm = [
+            mark(0.0, 1),
+            mark(1.0, 2),
+            mark(2.0, 5),
+            mark(3.0, 6),
+            mark(4.0, 7),
+        ];
+        // DCS passes through GM's inliers 2 alone (not two in a row), then 6 and 7.
+        let dcs = [
+            mark(0.0, 1),
+            mark(1.5, 2),
+            mark(2.5, 3),
+            mark(3.5, 6),
+            mark(4.5, 7),
+        ];
+        // The shared start (index 0) never counts; 6 then 7 is the pair, GM's second mark index 4,
+        // known once both second marks are done (work 4.5).
+        assert_eq!(agreement(&gm, &dcs, f64::INFINITY), Some(4));
+        assert_eq!(agreement(&gm, &dcs, 4.5), Some(4));
+        assert_eq!(agreement(&gm, &dcs, 4.4), None);
+        // One mark alike, then apart: no agreement.
+        let parting = [mark(0.0, 1), mark(1.5, 6), mark(2.5, 8)];
+        assert_eq!(agreement(&gm, &parting, f64::INFINITY), None);
+
+        // Through the race: DCS (start 1) records its marks, GM learns of the pair at its own mark.
+        let race = Race::default();
+        for m in &dcs[..4] {
+            assert_eq!(race.agreed(1, *m), None);
+        }
+        for m in &gm[..4] {
+            assert_eq!(race.agreed(AGREEING_START, *m), None);
+        }
+        // GM's fifth mark: DCS is still running and has done work 3.5 only, so the pair is not known.
+        assert_eq!(race.agreed(AGREEING_START, gm[4]), None);
+        // Once DCS's mark of the pair is in, or DCS has finished, GM's next look finds it.
+        assert_eq!(race.agreed(1, dcs[4]), None);
+        {
+            let st = race.lock();
+            assert_eq!(agreement(&st[0].marks, &st[1].marks, 4.5), Some(4));
+        }
+        race.finish(1, 1.0, 4.5, None);
+        assert_eq!(race.agreed(AGREEING_START, mark(5.0, 7)), Some(4));
     }
 }
