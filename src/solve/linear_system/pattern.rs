@@ -221,8 +221,9 @@ pub fn information_pattern(problem: &Problem) -> (usize, usize, Vec<(usize, usiz
     let layout = Layout::new(problem, &[], true);
     let np = layout.num_pose_blocks;
     let nl = layout.block_var.len() - np;
-    let blocks = factor_blocks(problem, &layout, &[]);
-    let omega = pattern(&blocks, &layout, Storage::Plain).expect("fewer than 2³² stored entries");
+    let per_factor = factor_blocks(problem, &layout, &[]);
+    let omega =
+        pattern(&per_factor, &layout, Storage::Plain).expect("fewer than 2³² stored entries");
     let mut blocks = Vec::with_capacity(2 * omega.num_block_pairs());
     for (r, c) in omega.block_pairs() {
         blocks.push((r, c));
