@@ -182,3 +182,28 @@ fn schur_under_lm_and_dogleg_on_simulation_pose_landmark() {
         );
     }
 }
+
+/// Driven to a relative decrease of 10⁻¹⁵ from the chordal start, intel's run reaches χ²'s rounding: a step whose model
+/// promises less than 10⁻¹² of χ² and fails ends the run at once (no improvement), where each further
+/// trial would be a factorization that cannot do better (six of them before, in the last iteration).
+#[test]
+fn a_failed_step_below_rounding_ends_the_run_at_once() {
+    let Some(path) = common::dataset("g2o/intel.g2o") else {
+        return;
+    };
+    let mut problem = io::read_path(&path, Format::Auto, &ReadOptions::default()).unwrap();
+    // From the chordal start, as `graphslam solve` takes it.
+    problem.initial = solve::chordal::chordal(&problem, &problem.initial).unwrap();
+    let s = solve::solve(
+        &problem,
+        &Options {
+            relative_decrease: 1e-15,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(s.summary.stop_reason, solve::StopReason::NoImprovement);
+    let most = s.trace.iterations.iter().map(|i| i.rejected).max();
+    assert!(most <= Some(1), "{:?}", s.trace.iterations);
+    assert!((s.summary.chi2_final - 359.9961).abs() < 1e-3);
+}

@@ -50,6 +50,10 @@ pub const NEWTON_MAX_LAMBDA: f64 = 1e-3;
 /// A step is mispredicted, for the switch, where its gain ratio is off 1 by more than this.
 pub const NEWTON_GAIN_BAND: f64 = 0.25;
 
+/// A rejected step whose predicted decrease is at most this share of χ² ends the run ([`Verdict::GiveUp`],
+/// no improvement): a sum of many terms in `f64` does not resolve less.
+pub const ROUNDING_DECREASE: f64 = 1e-12;
+
 /// The least factor on λ after an accepted step ([`lambda_factor`]): λ stays positive, so that a
 /// rejection can raise it again.
 pub const MIN_LAMBDA_FACTOR: f64 = 1e-3;
@@ -259,6 +263,13 @@ impl StepPolicy for Marquardt<'_> {
             };
             self.nu = 2.0;
             return Verdict::Accept;
+        }
+        // A rejected step whose model promised less than rounding can resolve in χ² says that the
+        // optimum is reached: each further trial is a factorization that cannot do better (a
+        // 10⁶-pose world: ten of them, 11 s each, after its last useful step). Under a kernel's
+        // reweighting the next weights may still change the objective.
+        if !self.reweighted && self.predicted <= ROUNDING_DECREASE * chi2.abs() {
+            return Verdict::GiveUp;
         }
         self.raise();
         if self.rejected >= self.options.max_trials || !self.lambda.is_finite() {

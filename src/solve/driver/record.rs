@@ -207,8 +207,13 @@ impl<'a> Recorder<'a> {
         let (last, before) = (it[n - 1].step_norm, it[n - 2].step_norm);
         let shrunk = last <= SHRUNK_STEP * before;
         let before_shrunk = n < 3 || before <= SHRUNK_STEP * it[n - 3].step_norm;
-        // Steps a millionth of the first are rounding, not travel (a run asked for 10⁻¹² of χ²).
-        let negligible = last <= 1e-6 * it[0].step_norm;
+        // Steps a millionth of the first are rounding, not travel (a run asked for 10⁻¹² of χ²); so
+        // are steps that change χ² by less than a thousandth of the stop's own threshold, whatever
+        // their length (a 10⁶-pose world's steps from a single-precision factor refined by conjugate
+        // gradients: 0.1 long at 10⁻¹¹ of χ², the optimum reached).
+        let decrease = it[n - 2].chi2 - it[n - 1].chi2;
+        let negligible = last <= 1e-6 * it[0].step_norm
+            || decrease <= NEGLIGIBLE_DECREASE * self.options.relative_decrease * it[n - 1].chi2;
         let travelling = before > 0.0 && !negligible && !(shrunk && before_shrunk);
         self.postponed += usize::from(travelling && count);
         travelling
@@ -294,6 +299,11 @@ impl<'a> Recorder<'a> {
 
 /// A χ² stop is trusted after a step at most this share of the one before ([`Recorder::still_travelling`]).
 pub const SHRUNK_STEP: f64 = 0.5;
+
+/// A step whose χ² decrease is at most this share of the relative-decrease threshold (of χ²) is not
+/// travel ([`Recorder::still_travelling`]): along lab3's flat valley the steps lower χ² by 10⁻⁸–10⁻⁶ of
+/// itself, at an optimum reached they change it by rounding.
+pub const NEGLIGIBLE_DECREASE: f64 = 1e-3;
 
 /// At most this many χ² stops are put off in one run while the estimate travels.
 pub const MAX_POSTPONED_STOPS: usize = 8;

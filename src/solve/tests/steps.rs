@@ -579,3 +579,31 @@ fn a_stop_waits_while_the_estimate_still_travels_along_a_flat_valley() {
         s.summary.iterations
     );
 }
+
+/// Steps that change χ² by rounding only are not travel (`record::NEGLIGIBLE_DECREASE`): lab3 seed 5
+/// from the chordal start reaches its minimum after 12 iterations, where its next steps, 0.1–0.8 long,
+/// change χ² by 10⁻¹³ of itself; the stop used to wait for them until a step failed and every trial of
+/// that iteration was rejected (a factorization each; a 10⁶-pose world: 33 s).
+#[test]
+fn steps_that_change_chi2_by_rounding_only_are_not_travel() {
+    let sim = crate::sim::SimOptions {
+        seed: 5,
+        ..Default::default()
+    };
+    let mut p = crate::sim::simulate(crate::sim::World::Lab3, &sim).unwrap();
+    p.initial = crate::solve::chordal::chordal(&p, &p.initial).unwrap();
+    let s = solve(&p, &Options::default()).unwrap();
+    assert_eq!(s.summary.stop_reason, StopReason::RelativeDecrease);
+    let tight = solve(
+        &p,
+        &Options {
+            relative_decrease: 1e-14,
+            max_iterations: 300,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    let (a, b) = (s.summary.chi2_final, tight.summary.chi2_final);
+    assert!(a - b <= 1e-11 * b, "stopped at {a} against the minimum {b}");
+    assert!(largest_position_gap(&s.values, &tight.values) < 1e-3);
+}
