@@ -503,11 +503,20 @@ fn lambda_falls_faster_than_a_third_in_plain_solves_only() {
 /// lab3 with its default noise: the world whose assumed odometry is ten times too loose, so that its
 /// estimate lies in a long, flat valley of χ², and the run from the simulated odometry (the file's start).
 fn lab3_from_odometry(seed: u64) -> (Problem, Solution, Solution) {
+    lab3_solved(seed, false)
+}
+
+/// lab3 of `seed` from its odometry or (`chordal`) the chordal start, solved with the default options and
+/// to a relative decrease of 10⁻¹⁴ (its minimum).
+fn lab3_solved(seed: u64, chordal: bool) -> (Problem, Solution, Solution) {
     let sim = crate::sim::SimOptions {
         seed,
         ..Default::default()
     };
-    let p = crate::sim::simulate(crate::sim::World::Lab3, &sim).unwrap();
+    let mut p = crate::sim::simulate(crate::sim::World::Lab3, &sim).unwrap();
+    if chordal {
+        p.initial = crate::solve::chordal::chordal(&p, &p.initial).unwrap();
+    }
     let default = solve(&p, &Options::default()).unwrap();
     let tight = solve(
         &p,
@@ -586,23 +595,8 @@ fn a_stop_waits_while_the_estimate_still_travels_along_a_flat_valley() {
 /// that iteration was rejected (a factorization each; a 10⁶-pose world: 33 s).
 #[test]
 fn steps_that_change_chi2_by_rounding_only_are_not_travel() {
-    let sim = crate::sim::SimOptions {
-        seed: 5,
-        ..Default::default()
-    };
-    let mut p = crate::sim::simulate(crate::sim::World::Lab3, &sim).unwrap();
-    p.initial = crate::solve::chordal::chordal(&p, &p.initial).unwrap();
-    let s = solve(&p, &Options::default()).unwrap();
+    let (_, s, tight) = lab3_solved(5, true);
     assert_eq!(s.summary.stop_reason, StopReason::RelativeDecrease);
-    let tight = solve(
-        &p,
-        &Options {
-            relative_decrease: 1e-14,
-            max_iterations: 300,
-            ..Options::default()
-        },
-    )
-    .unwrap();
     let (a, b) = (s.summary.chi2_final, tight.summary.chi2_final);
     assert!(a - b <= 1e-11 * b, "stopped at {a} against the minimum {b}");
     assert!(largest_position_gap(&s.values, &tight.values) < 1e-3);
