@@ -144,6 +144,10 @@ pub struct OutlierReport {
     /// ([`crate::solve::audit`]), worst first in each round.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub audited: Vec<crate::solve::audit::Suspect>,
+    /// The scale `--robust auto` put on the loop closures' threshold `χ²_d(0.999)`, where the closures
+    /// beyond it showed a heavy tail ([`crate::solve::gnc::tail_scale`]); absent where it kept it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loop_threshold_scale: Option<f64>,
     /// Each down-weighted factor, in file order.
     pub factors: Vec<OutlierEntry>,
     /// Rejected sightings tried against the other landmarks after the robust solve
@@ -198,6 +202,7 @@ impl OutlierReport {
             pruned,
             starts: Vec::new(),
             audited: Vec::new(),
+            loop_threshold_scale: None,
             factors,
             reassociated: Vec::new(),
         }
@@ -247,6 +252,7 @@ impl SolveReport {
             outliers: solution.weights.as_ref().map(|w| OutlierReport {
                 starts: solution.starts.clone(),
                 audited: solution.audited.clone(),
+                loop_threshold_scale: solution.loop_threshold_scale,
                 ..OutlierReport::new(problem, &solution.values, w, solution.pruned)
             }),
             trace: solution.trace.iterations.clone(),

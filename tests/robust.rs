@@ -767,3 +767,31 @@ fn robust_auto_with_dogleg_reaches_the_clean_optimum() {
         assert!(rejected(&s).is_superset(&planted), "seed {seed}");
     }
 }
+
+/// A clean pose graph whose closures have a heavier tail than their stated noise
+/// (`simulation-pose-pose`: 139 of its 1 559 closures beyond `χ²_3(0.999)` at the least-squares optimum,
+/// up to 8.6 times it): `--robust auto` widens the closures' threshold through the tail
+/// (`gnc::tail_scale`) and rejects at most 1 % of them, where under the stated threshold it rejected
+/// 126; on a file whose closures fit their noise (M3500) the threshold stays.
+#[test]
+fn robust_auto_widens_the_threshold_through_a_heavy_tail_of_true_closures() {
+    let Some(heavy) = g2o("simulation-pose-pose") else {
+        return;
+    };
+    let closures = heavy.factors.iter().filter(|f| f.is_loop_closure()).count();
+    let s = solve_with(&heavy, Algorithm::LevenbergMarquardt, "auto", false);
+    let n = rejected(&s).len();
+    eprintln!(
+        "simulation-pose-pose: {n} of {closures} closures rejected, scale {:?}",
+        s.loop_threshold_scale
+    );
+    let scale = s
+        .loop_threshold_scale
+        .expect("a heavy tail widens the threshold");
+    assert!(scale > 1.0 && scale <= gnc::TAIL_MAX_SCALE, "{scale}");
+    assert!(n * 100 <= closures, "{n} of {closures} closures rejected");
+    let Some(m3500) = g2o("M3500") else { return };
+    let s = solve_with(&m3500, Algorithm::LevenbergMarquardt, "auto", false);
+    assert_eq!(s.loop_threshold_scale, None);
+    assert!(rejected(&s).is_empty());
+}

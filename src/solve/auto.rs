@@ -18,10 +18,13 @@ pub(super) fn solve_audited(problem: &Problem, options: &Options) -> Result<Solu
     let audit_round = (!options.robust.no_audit).then_some(1);
     let relax = chordal::relaxation_judges(problem);
     let (mut solution, mut early, mut sys) = solve_auto(problem, options, audit_round, relax)?;
+    let mut options = options.clone();
+    widen_through_tail(problem, &mut options, &mut solution, &mut early, &mut sys)?;
+    // Each round's solve reports its own run; the scale holds for all of them.
+    let widened = solution.loop_threshold_scale;
     if options.robust.no_audit {
         return Ok(solution);
     }
-    let mut options = options.clone();
     let mut audited = Vec::new();
     let (mut seconds, mut iterations) = (0.0, 0);
     let chi2_initial = solution.summary.chi2_initial;
@@ -67,11 +70,54 @@ pub(super) fn solve_audited(problem: &Problem, options: &Options) -> Result<Solu
         (solution, early, sys) = solve_auto(&from_answer, &options, Some(round + 1), false)?;
     }
     audited.append(&mut solution.audited);
+    solution.loop_threshold_scale = widened;
     solution.summary.seconds_optimize += seconds;
     solution.summary.iterations += iterations;
     solution.summary.chi2_initial = chi2_initial;
     solution.audited = audited;
     Ok(solution)
+}
+
+/// Where the loop closures `solution` rejects show a heavy tail just beyond their threshold
+/// ([`gnc::tail_scale`]), solve again from its answer with the closures' threshold widened through the
+/// tail (the scale kept in `options` for the audit's rounds), once. The closures a creeping start dropped
+/// stay out; the time and iterations of both solves are counted.
+fn widen_through_tail(
+    problem: &Problem,
+    options: &mut Options,
+    solution: &mut Solution,
+    early: &mut Option<Audit>,
+    sys: &mut Option<LinearSystem>,
+) -> Result<(), SolveError> {
+    if !solution.summary.stop_reason.converged() {
+        return Ok(());
+    }
+    let Some(scale) = gnc::tail_scale(problem, &solution.values, &options.robust) else {
+        return Ok(());
+    };
+    let mut gnc = options.robust.gnc.unwrap_or_default();
+    gnc.loop_scale *= scale;
+    options.robust.gnc = Some(gnc);
+    let dropped = std::mem::take(&mut solution.audited);
+    options
+        .robust
+        .outliers
+        .extend(dropped.iter().map(|s| s.factor));
+    options.robust.outliers.sort_unstable();
+    let from_answer = Problem {
+        initial: std::mem::take(&mut solution.values),
+        ..problem.clone()
+    };
+    let audit_round = (!options.robust.no_audit).then_some(1);
+    let (mut again, audit, system) = solve_auto(&from_answer, options, audit_round, false)?;
+    let first = &solution.summary;
+    again.summary.seconds_optimize += first.seconds_optimize;
+    again.summary.iterations += first.iterations;
+    again.summary.chi2_initial = first.chi2_initial;
+    again.audited.splice(0..0, dropped);
+    again.loop_threshold_scale = Some(gnc.loop_scale);
+    (*solution, *early, *sys) = (again, audit, system);
+    Ok(())
 }
 
 /// An audit's suspects ([`audit::suspects`]), or why it could not be made.

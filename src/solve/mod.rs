@@ -242,6 +242,9 @@ pub struct Solution {
     /// Accepted loop closures that `--robust auto`'s audit held out and solved again without
     /// ([`audit`]); empty when none stood out.
     pub audited: Vec<audit::Suspect>,
+    /// The scale `--robust auto` put on the loop closures' threshold where they showed a heavy tail
+    /// ([`gnc::tail_scale`]); `None` where it kept `χ²_d(0.999)`.
+    pub loop_threshold_scale: Option<f64>,
 }
 
 /// One of `--robust auto`'s starts ([`gnc::WARM_KERNELS`]) and how it ended.

@@ -102,6 +102,9 @@ pub struct GncOptions {
     pub loss: GncLoss,
     /// Threshold `c̄` on the whitened error √s; `None`: per residual dimension d, `c̄² = χ²_d(0.999)`.
     pub threshold: Option<f64>,
+    /// `c̄²` times this on the loop closures: 1, or what `--robust auto` measured where its closures have a
+    /// heavy tail ([`super::gnc::tail_scale`]).
+    pub loop_scale: f64,
     /// μ's factor per step (Yang et al.: 1.4).
     pub mu_step: f64,
     /// Start the schedule at the initial estimate's residuals (`false`: at μ = 1, for a start already near
@@ -114,6 +117,7 @@ impl Default for GncOptions {
         Self {
             loss: GncLoss::Tls,
             threshold: None,
+            loop_scale: 1.0,
             mu_step: 1.4,
             from_convex: true,
         }

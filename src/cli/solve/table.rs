@@ -140,6 +140,13 @@ pub(crate) fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize)
             tried - kept
         );
     }
+    if let Some(scale) = o.loop_threshold_scale {
+        let _ = writeln!(
+            s,
+            "robust auto: the loop closures beyond χ²(0.999) formed a continuous tail; their threshold \
+             widened {scale:.2} times and solved again from the answer"
+        );
+    }
     for a in &o.audited {
         let (when, then) = match a.iteration {
             Some(i) => (

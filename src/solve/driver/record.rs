@@ -293,6 +293,7 @@ impl<'a> Recorder<'a> {
             pruned: 0,
             starts: Vec::new(),
             audited: Vec::new(),
+            loop_threshold_scale: None,
         }
     }
 }

@@ -49,9 +49,11 @@ use std::hash::{DefaultHasher, Hash, Hasher};
 
 mod creep;
 mod race;
+mod tail;
 
 pub use creep::{CREEP_DECREASE, CREEP_ITERATIONS, TLS_CREEP_ITERATIONS};
 pub use race::{AGREEING_START, GiveUp, Mark, Race, RaceEntry, STALL_STEPS, agreement, verdict};
+pub use tail::{TAIL_GAP, TAIL_MAX_SCALE, TAIL_MIN, TAIL_SHARE, TAIL_WINDOW, tail_scale};
 
 /// `--robust auto`'s two warm starts, run side by side: Geman-McClure with `c = 1` on √s, and dynamic
 /// covariance scaling with Φ = 1 on s, each on the outlier-prone factors until χ² falls by less than 0.1 %
@@ -367,9 +369,14 @@ pub(crate) fn thresholds(problem: &Problem, options: &GncOptions, inliers: &[usi
             if !outlier_prone(f) || inliers.binary_search(&k).is_ok() {
                 return f64::NAN;
             }
-            match options.threshold {
+            let c2 = match options.threshold {
                 Some(c) => c * c,
                 None => CHI2_999[f.information().dim.clamp(1, 3) - 1],
+            };
+            if f.is_loop_closure() {
+                c2 * options.loop_scale
+            } else {
+                c2
             }
         })
         .collect()
