@@ -148,6 +148,10 @@ pub struct OutlierReport {
     /// beyond it showed a heavy tail ([`crate::solve::gnc::tail_scale`]); absent where it kept it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub loop_threshold_scale: Option<f64>,
+    /// Where `--robust auto` started from the file's estimate and from the joint relaxation: both
+    /// answers' TLS objectives and which was kept ([`crate::solve::auto::StartsCompared`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compared_starts: Option<crate::solve::auto::StartsCompared>,
     /// Each down-weighted factor, in file order.
     pub factors: Vec<OutlierEntry>,
     /// Rejected sightings tried against the other landmarks after the robust solve
@@ -203,6 +207,7 @@ impl OutlierReport {
             starts: Vec::new(),
             audited: Vec::new(),
             loop_threshold_scale: None,
+            compared_starts: None,
             factors,
             reassociated: Vec::new(),
         }
@@ -253,6 +258,7 @@ impl SolveReport {
                 starts: solution.starts.clone(),
                 audited: solution.audited.clone(),
                 loop_threshold_scale: solution.loop_threshold_scale,
+                compared_starts: solution.compared_starts,
                 ..OutlierReport::new(problem, &solution.values, w, solution.pruned)
             }),
             trace: solution.trace.iterations.clone(),

@@ -587,3 +587,57 @@ fn victoria_park_survives_robust_auto_and_its_second_chance_for_sightings() {
         .collect();
     assert!(tls(&again.problem, &again.solution, &restored) <= tls(&p, &s, &[]) * (1.0 + 1e-9));
 }
+
+/// `--robust auto` where the start is left to it (`--init auto`: `RobustConfig::relaxed_start`) also
+/// starts a landmark graph from its joint relaxation and keeps the answer with the lower TLS objective
+/// (`solve::auto::solve_from_starts`). From the file's odometry alone it rejected 743 of Victoria Park's
+/// sightings (TLS objective 16 405) and 289 of UTIAS's (ATE 0.074 m against the ground truth); from the
+/// relaxation 3 (5 376) and 43 (0.061 m).
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "about a minute in a debug build; run with --release"
+)]
+fn robust_auto_keeps_the_joint_relaxations_answer_where_its_objective_is_lower() {
+    let robust = RobustConfig {
+        relaxed_start: true,
+        ..RobustConfig::parse("auto").unwrap()
+    };
+    let o = Options {
+        robust,
+        ..Options::default()
+    };
+    let rejected = |s: &Solution| {
+        s.weights
+            .as_ref()
+            .unwrap()
+            .iter()
+            .filter(|&&w| w < 0.1)
+            .count()
+    };
+    if let Some(path) = data("victoria_park/victoria_park.txt") {
+        let (p, _) = read(&path, &ReadOptions::default());
+        let s = solve::solve(&p, &o).unwrap();
+        assert!(s.summary.converged, "{:?}", s.summary.stop_reason);
+        let c = s
+            .compared_starts
+            .expect("a landmark graph compares its two starts");
+        assert_eq!(c.kept, "relaxation");
+        assert!(c.relaxation < 0.5 * c.file, "{c:?}");
+        let n = rejected(&s);
+        assert!(n <= 20, "{n} sightings rejected");
+    }
+    let Some(dir) = data("utias_mrclam1") else {
+        return;
+    };
+    let (p, _) = read(&dir, &ReadOptions::default());
+    let t = p.truth.clone().unwrap();
+    let s = solve::solve(&p, &o).unwrap();
+    let c = s
+        .compared_starts
+        .expect("a landmark graph compares its two starts");
+    assert_eq!(c.kept, "relaxation");
+    let n = rejected(&s);
+    let (_, ate, _) = pose_errors(&s.values, &t);
+    assert!(n <= 100 && ate < 0.065, "{n} rejected, ATE {ate}");
+}

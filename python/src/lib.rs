@@ -302,6 +302,8 @@ impl PyProblem {
                 "unknown init '{init}' (expected auto, file, odometry, spanning-tree or chordal)"
             ))
         })?;
+        let mut options = options;
+        options.robust.relaxed_start = init == InitMethod::Auto;
         let noise = NoiseOverride {
             motion: sigmas::<3>("motion_noise", motion_noise)?,
             measurement: sigmas::<2>("measurement_noise", measurement_noise)?,

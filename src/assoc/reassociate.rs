@@ -381,6 +381,8 @@ pub fn reassociate(
     options.robust.inliers.sort_unstable();
     options.robust.inliers.dedup();
     moved.initial = values.clone();
+    // From the answer: the relaxation is no second start here.
+    options.robust.relaxed_start = false;
     let second = solve::solve(&moved, &options)?;
     // The second solve starts where the first ended and only adds sightings the rest explains, so by the
     // TLS objective (the restored sightings counted in full at both ends) it can only gain; a robust

@@ -10,6 +10,79 @@ use super::{
 };
 use crate::graph::Problem;
 
+/// `--robust auto` from the file's start and, on a landmark graph without loop closures whose joint
+/// relaxation places every landmark and lowers χ² ([`relaxed_start`]), from the relaxation too; the
+/// answer with the lower TLS objective ([`gnc::tls_objective`]) is kept, and both runs' time and
+/// iterations are counted. The relaxation weighs every sighting fully, so a wrong landmark id bends it
+/// (the lab's worlds with 5 % wrong ids: from it alone, lab3 seed 20 ends 37 times the clean MAE), and the
+/// file's start may lie far off (Victoria Park's and dlr's composed odometry: from it alone `--robust
+/// auto` rejects 743 and 1 403 sightings at TLS objectives 16 405 and 42 783, where from the relaxation
+/// it rejects 3 and 130 at 5 376 and 28 178); the objective tells which.
+pub(super) fn solve_from_starts(
+    problem: &Problem,
+    options: &Options,
+) -> Result<Solution, SolveError> {
+    let t = std::time::Instant::now();
+    let relaxed = relaxed_start(problem, options);
+    let seconds_relaxation = t.elapsed().as_secs_f64();
+    let from_file = solve_audited(problem, options)?;
+    let Some(relaxed) = relaxed else {
+        return Ok(from_file);
+    };
+    let second = Problem {
+        initial: relaxed,
+        ..problem.clone()
+    };
+    let from_relaxed = solve_audited(&second, options)?;
+    let gnc = options.robust.gnc.unwrap_or_default();
+    let inliers = &options.robust.inliers;
+    let objective = |s: &Solution| gnc::tls_objective(problem, &gnc, inliers, &s.values);
+    let compared = StartsCompared {
+        file: objective(&from_file),
+        relaxation: objective(&from_relaxed),
+        kept: "file",
+    };
+    let (mut kept, other, compared) = if compared.relaxation < compared.file {
+        let kept = "relaxation";
+        (from_relaxed, from_file, StartsCompared { kept, ..compared })
+    } else {
+        (from_file, from_relaxed, compared)
+    };
+    kept.summary.seconds_optimize += other.summary.seconds_optimize + seconds_relaxation;
+    kept.summary.iterations += other.summary.iterations;
+    kept.summary.chi2_initial = problem.chi2(&problem.initial);
+    kept.compared_starts = Some(compared);
+    Ok(kept)
+}
+
+/// The TLS objectives at the answers `--robust auto` reached from the file's start and from the joint
+/// relaxation ([`solve_from_starts`]), and which start's answer was kept (`file` or `relaxation`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct StartsCompared {
+    /// The start whose answer was kept.
+    pub kept: &'static str,
+    /// The TLS objective of the answer from the file's start.
+    pub file: f64,
+    /// The TLS objective of the answer from the joint relaxation.
+    pub relaxation: f64,
+}
+
+/// The joint relaxation of `problem` as a second start for `--robust auto` ([`solve_from_starts`]):
+/// where the caller left the start to the solver (`RobustConfig::relaxed_start`), the graph has
+/// landmarks that the relaxation places ([`chordal::joint::applies`]) and no loop closures (a pose
+/// graph's relaxation is the robust one of `--init chordal`), and the relaxation lowers χ² from the
+/// file's start (a second pass that starts at an answer keeps it).
+fn relaxed_start(problem: &Problem, options: &Options) -> Option<crate::graph::Values> {
+    if !options.robust.relaxed_start
+        || problem.factors.iter().any(|f| f.is_loop_closure())
+        || !chordal::joint::applies(problem)
+    {
+        return None;
+    }
+    let relaxed = chordal::chordal(problem, &problem.initial).ok()?;
+    (problem.chi2(&relaxed) < problem.chi2(&problem.initial)).then_some(relaxed)
+}
+
 /// `--robust auto` with its audit ([`audit`]): while accepted loop closures stand out by their deleted
 /// residuals, solve again from the answer with them held as known outliers (at most [`audit::MAX_ROUNDS`]
 /// times). An answer that did not converge is not audited. The times and iterations of every round are

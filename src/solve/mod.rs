@@ -21,7 +21,7 @@
 //! numerically rank-deficient system at the end are errors, never "converged".
 
 pub mod audit;
-mod auto;
+pub mod auto;
 pub mod block_matrix;
 pub mod checks;
 pub mod cholesky;
@@ -245,6 +245,9 @@ pub struct Solution {
     /// The scale `--robust auto` put on the loop closures' threshold where they showed a heavy tail
     /// ([`gnc::tail_scale`]); `None` where it kept `χ²_d(0.999)`.
     pub loop_threshold_scale: Option<f64>,
+    /// Where `--robust auto` also started from the joint relaxation: both answers' TLS objectives and
+    /// which was kept ([`auto::solve_from_starts`]).
+    pub compared_starts: Option<auto::StartsCompared>,
 }
 
 /// One of `--robust auto`'s starts ([`gnc::WARM_KERNELS`]) and how it ended.
@@ -417,7 +420,7 @@ pub fn solve(problem: &Problem, options: &Options) -> Result<Solution, SolveErro
 fn solve_pass(problem: &Problem, options: &Options) -> Result<Solution, SolveError> {
     let robust = &options.robust;
     if robust.auto {
-        return auto::solve_audited(problem, options);
+        return auto::solve_from_starts(problem, options);
     }
     let mut policy: Box<dyn driver::StepPolicy + '_> = match robust.gnc {
         Some(gnc) => {
@@ -508,9 +511,13 @@ pub fn continued(first: Solution, second: Solution) -> Solution {
         chi2_initial: a.chi2_initial,
         ..b
     };
+    // What `--robust auto` decided once for the run (the first's start, a widened threshold) holds for
+    // a second run that went on from its answer.
     Solution {
         trace,
         summary,
+        loop_threshold_scale: second.loop_threshold_scale.or(first.loop_threshold_scale),
+        compared_starts: second.compared_starts.or(first.compared_starts),
         ..second
     }
 }

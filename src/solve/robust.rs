@@ -143,6 +143,10 @@ pub struct RobustConfig {
     /// `--robust auto` audits the accepted loop closures by their leave-one-out residuals
     /// ([`super::audit`]); `--no-audit` turns it off.
     pub no_audit: bool,
+    /// `--robust auto` on a landmark graph without loop closures also starts from the joint relaxation
+    /// and keeps the answer with the lower TLS objective ([`super::auto`]): set where the start is left
+    /// to the solver (`--init auto`).
+    pub relaxed_start: bool,
 }
 
 impl RobustConfig {

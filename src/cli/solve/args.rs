@@ -416,6 +416,7 @@ pub(crate) fn options(args: &SolveArgs, record_estimates: bool) -> Options {
         },
         robust: RobustConfig {
             no_audit: args.no_audit,
+            relaxed_start: args.init == InitMethod::Auto,
             ..robust_config(&args.robust)
         },
         ..base

@@ -140,6 +140,20 @@ pub(crate) fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize)
             tried - kept
         );
     }
+    if let Some(c) = o.compared_starts {
+        let _ = writeln!(
+            s,
+            "robust auto: from the file's start TLS objective {:.3}, from the joint relaxation {:.3}; \
+             kept the answer from the {}",
+            c.file,
+            c.relaxation,
+            if c.kept == "file" {
+                "file's start"
+            } else {
+                "relaxation"
+            }
+        );
+    }
     if let Some(scale) = o.loop_threshold_scale {
         let _ = writeln!(
             s,

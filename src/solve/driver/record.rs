@@ -294,6 +294,7 @@ impl<'a> Recorder<'a> {
             starts: Vec::new(),
             audited: Vec::new(),
             loop_threshold_scale: None,
+            compared_starts: None,
         }
     }
 }
