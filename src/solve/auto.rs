@@ -165,7 +165,10 @@ fn widen_through_tail(
     if !solution.summary.stop_reason.converged() {
         return Ok(());
     }
-    let Some(scale) = gnc::tail_scale(problem, &solution.values, &options.robust) else {
+    let t = std::time::Instant::now();
+    let found = gnc::tail_scale(problem, &solution.values, &options.robust);
+    solution.summary.seconds_optimize += t.elapsed().as_secs_f64();
+    let Some(scale) = found else {
         return Ok(());
     };
     let mut gnc = options.robust.gnc.unwrap_or_default();
