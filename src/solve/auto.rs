@@ -50,7 +50,7 @@ pub(super) fn solve_from_starts(
     };
     kept.summary.seconds_optimize += other.summary.seconds_optimize + seconds_relaxation;
     kept.summary.iterations += other.summary.iterations;
-    kept.summary.chi2_initial = problem.chi2(&problem.initial);
+    // χ² initial stays the kept start's: the report names that start (`init`).
     kept.compared_starts = Some(compared);
     Ok(kept)
 }

@@ -176,7 +176,15 @@ pub fn run(args: SolveArgs) -> CliResult {
     };
     let mut report = SolveReport::new(&problem, &solution, t0.elapsed().as_secs_f64());
     report.figures = figures;
-    report.init = start.name();
+    // `--robust auto` on a landmark graph kept the answer from the joint relaxation it also started from.
+    let relaxed = solution
+        .compared_starts
+        .is_some_and(|c| c.kept == "relaxation");
+    report.init = if relaxed {
+        InitMethod::Chordal.name()
+    } else {
+        start.name()
+    };
     report.seconds_init = seconds_init;
     report.seconds_read = seconds_read;
     report.seconds_write = seconds_write;
