@@ -299,6 +299,7 @@ fn run_start(
     .relaxing_when_far(relax);
     let (mut solution, mut sys) = driver::run_keeping(problem, options, &mut policy)?;
     solution.audited = policy.take_dropped();
+    policy.agreed_at_end();
     let objective = gnc::tls_objective(problem, &gnc, inliers, &solution.values);
     let abandoned = policy.abandoned();
     let work = policy.work();
@@ -349,9 +350,15 @@ fn run_start(
 
 /// The start to keep, and the other's report: each judged against the other once both have ended
 /// ([`Ended::judged_against`]); then not given up, and the lower TLS objective (ties: the first).
+///
+/// `x` is the agreeing start ([`gnc::AGREEING_START`]). `y` is judged against `x`'s end first, then the
+/// agreement is sought over `y`'s marks up to that verdict: a `y` that learnt of `x`'s end only after its
+/// own (it ran ahead) then counts the same marks as one that stopped at the verdict, so the start kept
+/// does not depend on which thread ran ahead (city10000 with half its closures false, `corrupt --seed
+/// 46`: before, `x` was kept in some runs and `y` in others, 19 or 23 iterations).
 fn keep_better(mut x: Ended, mut y: Ended) -> (Ended, Option<RobustStart>) {
-    x.agreed_with(&y);
     y.judged_against(&x);
+    x.agreed_with(&y);
     x.judged_against(&y);
     let rank = |s: &RobustStart| (s.abandoned, s.tls_objective);
     if rank(&y.start) < rank(&x.start) {

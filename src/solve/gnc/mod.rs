@@ -222,6 +222,22 @@ impl<'a> Gnc<'a> {
         self.final_inliers
     }
 
+    /// At the end of a racing run not given up: give it up where its marks agreed with the other
+    /// start's ([`Race::agreed_at_end`]). Whether it was.
+    pub fn agreed_at_end(&mut self) -> bool {
+        let Some((race, start)) = self.race else {
+            return false;
+        };
+        if self.abandoned {
+            return false;
+        }
+        let Some(i) = race.agreed_at_end(start, self.work) else {
+            return false;
+        };
+        (self.abandoned, self.given_up) = (true, Some((self.marks[i], GiveUp::Agreed)));
+        true
+    }
+
     /// Where the run stood at each iteration, when racing.
     pub fn take_marks(&mut self) -> Vec<Mark> {
         std::mem::take(&mut self.marks)

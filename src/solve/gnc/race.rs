@@ -188,6 +188,8 @@ impl Race {
     pub(super) fn agreed(&self, start: usize, mark: Mark) -> Option<usize> {
         let mut st = self.lock();
         st[start].marks.push(mark);
+        // An agreeing start at its end may be waiting for this mark ([`Race::agreed_at_end`]).
+        self.changed.notify_all();
         if start != AGREEING_START {
             return None;
         }
@@ -198,6 +200,32 @@ impl Race {
             other.marks.last().map_or(0.0, |m| m.work)
         };
         agreement(&st[start].marks, &other.marks, mark.work.min(horizon))
+    }
+
+    /// At the end of start `start`'s run (work `work` in all, not given up): for [`AGREEING_START`], the
+    /// index of its mark at which its marks and the other's agree ([`agreement`]) among the pairs done by
+    /// `work`, once the other has done that much too (or has finished or parked). A pair that the other
+    /// completes after this start's last mark would have given this start up had the other been quicker,
+    /// and a start that ends instead changes what the other makes of it ([`GiveUp::SameInliers`]); so it
+    /// is given up here, whatever the timing. (Before, city10000 with half its closures false, seed 55,
+    /// took 158 or 159 iterations from one run to the next; DESIGN 60.) The wait cannot deadlock: the other waits
+    /// for this start only while this one has done less than half the other's work
+    /// ([`Race::beaten_by`]), and this one only while the other has done less than this one.
+    pub(super) fn agreed_at_end(&self, start: usize, work: f64) -> Option<usize> {
+        if start != AGREEING_START {
+            return None;
+        }
+        let other = 1 - start;
+        let mut st = self.lock();
+        st[start].work = work;
+        self.changed.notify_all();
+        while st[other].finished.is_none()
+            && !st[other].parked
+            && st[other].marks.last().map_or(0.0, |m| m.work) < work
+        {
+            st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
+        }
+        agreement(&st[start].marks, &st[other].marks, work)
     }
 
     /// Start `start`'s warm phase ended too far from any basin for TLS (more than half of the
@@ -399,5 +427,45 @@ mod tests {
         }
         race.finish(1, 1.0, 4.5, None);
         assert_eq!(race.agreed(AGREEING_START, mark(5.0, 7)), Some(4));
+    }
+
+    #[test]
+    fn an_agreeing_start_at_its_end_waits_for_the_other_to_complete_the_pair() {
+        let mark = |work: f64, inliers| Mark {
+            iterations: work as usize,
+            work,
+            objective: 0.0,
+            inliers,
+            scheduling: false,
+        };
+        let race = Race::default();
+        // GM's marks 6 then 7; DCS has only reached 6 when GM ends at work 4.2.
+        for m in [mark(0.0, 1), mark(1.0, 2), mark(3.0, 6), mark(4.0, 7)] {
+            assert_eq!(race.agreed(AGREEING_START, m), None);
+        }
+        for m in [mark(0.0, 1), mark(2.0, 3), mark(3.5, 6)] {
+            assert_eq!(race.agreed(1, m), None);
+        }
+        let at_end = std::thread::scope(|scope| {
+            let gm = scope.spawn(|| race.agreed_at_end(AGREEING_START, 4.2));
+            // DCS's next mark completes the pair (work 4.1, before GM's end): GM, waiting, is given up
+            // at its mark 3, as it would have been had DCS been quicker.
+            race.agreed(1, mark(4.1, 7));
+            // A later mark lets GM's wait end whichever order the two threads ran in.
+            race.agreed(1, mark(5.0, 8));
+            gm.join().unwrap()
+        });
+        assert_eq!(at_end, Some(3));
+        // A pair completed only after GM's end does not give it up; nor does anything give up the
+        // other start.
+        let race = Race::default();
+        for m in [mark(0.0, 1), mark(1.0, 6), mark(2.0, 7)] {
+            race.agreed(AGREEING_START, m);
+        }
+        for m in [mark(0.0, 1), mark(1.5, 6), mark(3.0, 7)] {
+            race.agreed(1, m);
+        }
+        assert_eq!(race.agreed_at_end(AGREEING_START, 2.5), None);
+        assert_eq!(race.agreed_at_end(1, 9.0), None);
     }
 }
