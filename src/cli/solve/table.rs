@@ -127,31 +127,44 @@ pub(crate) fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize)
          system; {} re-analyses",
         o.rejected, o.downweighted, o.pruned, reanalyses
     );
-    if !o.reassociated.is_empty() {
-        let moves = o.reassociated.iter().filter(|m| !m.restored);
-        let tried = moves.clone().count();
-        let kept = moves.filter(|m| m.kept).count();
-        let restored = o.reassociated.len() - tried;
-        let _ = writeln!(
-            s,
-            "re-associated: {kept} rejected sightings moved to the one landmark that explains them and kept \
-             ({tried} tried, {} rejected again and put back); {restored} restored to their own landmark \
-             (within the gate once the marginals are counted)",
-            tried - kept
-        );
+    reassociation_line(s, o);
+    auto_decision_lines(s, o);
+    audit_lines(s, o);
+    start_lines(s, o);
+}
+
+/// The second chance for rejected sightings, where it moved or restored any.
+fn reassociation_line(s: &mut String, o: &OutlierReport) {
+    if o.reassociated.is_empty() {
+        return;
     }
+    let moves = o.reassociated.iter().filter(|m| !m.restored);
+    let tried = moves.clone().count();
+    let kept = moves.filter(|m| m.kept).count();
+    let restored = o.reassociated.len() - tried;
+    let _ = writeln!(
+        s,
+        "re-associated: {kept} rejected sightings moved to the one landmark that explains them and kept \
+         ({tried} tried, {} rejected again and put back); {restored} restored to their own landmark \
+         (within the gate once the marginals are counted)",
+        tried - kept
+    );
+}
+
+/// What `--robust auto` decided for the whole run: which of a landmark graph's two starts it kept, and a
+/// threshold widened through the closures' heavy tail.
+fn auto_decision_lines(s: &mut String, o: &OutlierReport) {
     if let Some(c) = o.compared_starts {
+        let kept = if c.kept == "file" {
+            "file's start"
+        } else {
+            "relaxation"
+        };
         let _ = writeln!(
             s,
             "robust auto: from the file's start TLS objective {:.3}, from the joint relaxation {:.3}; \
-             kept the answer from the {}",
-            c.file,
-            c.relaxation,
-            if c.kept == "file" {
-                "file's start"
-            } else {
-                "relaxation"
-            }
+             kept the answer from the {kept}",
+            c.file, c.relaxation
         );
     }
     if let Some(scale) = o.loop_threshold_scale {
@@ -161,6 +174,10 @@ pub(crate) fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize)
              widened {scale:.2} times and solved again from the answer"
         );
     }
+}
+
+/// Each closure the audit held out.
+fn audit_lines(s: &mut String, o: &OutlierReport) {
     for a in &o.audited {
         let (when, then) = match a.iteration {
             Some(i) => (
@@ -184,6 +201,10 @@ pub(crate) fn robust_lines(s: &mut String, o: &OutlierReport, reanalyses: usize)
             a.threshold
         );
     }
+}
+
+/// `--robust auto`'s starts, the kept one first.
+fn start_lines(s: &mut String, o: &OutlierReport) {
     if o.starts.len() == 1 && o.starts[0].kernel == "relaxation" {
         let _ = writeln!(
             s,

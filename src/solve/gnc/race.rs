@@ -376,15 +376,19 @@ mod tests {
         assert_eq!(verdict(&creeping, (28.5, 0.0, Some(7))), None);
     }
 
-    #[test]
-    fn two_starts_agree_at_the_first_two_marks_in_a_row_over_the_same_inliers() {
-        let mark = |work: f64, inliers| Mark {
+    /// A mark at `work` over the inliers hashed as `inliers`.
+    fn mark(work: f64, inliers: u64) -> Mark {
+        Mark {
             iterations: work as usize,
             work,
             objective: 0.0,
             inliers,
             scheduling: false,
-        };
+        }
+    }
+
+    #[test]
+    fn two_starts_agree_at_the_first_two_marks_in_a_row_over_the_same_inliers() {
         let gm = [
             mark(0.0, 1),
             mark(1.0, 2),
@@ -431,13 +435,6 @@ mod tests {
 
     #[test]
     fn an_agreeing_start_at_its_end_waits_for_the_other_to_complete_the_pair() {
-        let mark = |work: f64, inliers| Mark {
-            iterations: work as usize,
-            work,
-            objective: 0.0,
-            inliers,
-            scheduling: false,
-        };
         let race = Race::default();
         // GM's marks 6 then 7; DCS has only reached 6 when GM ends at work 4.2.
         for m in [mark(0.0, 1), mark(1.0, 2), mark(3.0, 6), mark(4.0, 7)] {
